@@ -1,0 +1,1 @@
+//! Experiment runners shared by the `runner` binary and the criterion benchmarks.

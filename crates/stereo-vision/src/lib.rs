@@ -1,0 +1,1 @@
+//! Camera models, rectification, stereo matching and colour segmentation (issue #6).
