@@ -13,39 +13,53 @@ pub struct Rule {
     pub why: &'static str,
 }
 
-const OURS: &[&str] = &[
-    "nets",
-    "rl-core",
-    "stereo-vision",
-    "robots",
-    "sim-worlds",
-    "bench",
-    "xtask",
-    "integration-tests",
-];
+const OURS: &[&str] =
+    &["nets", "rl-core", "stereo-vision", "robots", "sim-worlds", "bench", "xtask", "integration-tests"];
 
 /// The rules of docs/ARCHITECTURE.md ("Invariants").
 pub const RULES: &[Rule] = &[
     Rule {
         krate: "nets",
         forbidden: &[
-            "rl-core", "stereo-vision", "robots", "sim-worlds", "bench", "xtask", "integration-tests",
-            "rapier3d", "parry3d", "urdf-rs",
+            "rl-core",
+            "stereo-vision",
+            "robots",
+            "sim-worlds",
+            "bench",
+            "xtask",
+            "integration-tests",
+            "rapier3d",
+            "parry3d",
+            "urdf-rs",
         ],
         why: "nets depends on no crate of ours and knows nothing of worlds",
     },
     Rule {
         krate: "stereo-vision",
         forbidden: &[
-            "nets", "rl-core", "robots", "sim-worlds", "bench", "xtask", "integration-tests",
-            "rapier3d", "parry3d", "urdf-rs",
+            "nets",
+            "rl-core",
+            "robots",
+            "sim-worlds",
+            "bench",
+            "xtask",
+            "integration-tests",
+            "rapier3d",
+            "parry3d",
+            "urdf-rs",
         ],
         why: "stereo-vision depends on no crate of ours",
     },
     Rule {
         krate: "robots",
         forbidden: &[
-            "nets", "rl-core", "stereo-vision", "sim-worlds", "bench", "xtask", "integration-tests",
+            "nets",
+            "rl-core",
+            "stereo-vision",
+            "sim-worlds",
+            "bench",
+            "xtask",
+            "integration-tests",
             "rapier3d",
         ],
         why: "robots depends on no crate of ours",
@@ -53,8 +67,15 @@ pub const RULES: &[Rule] = &[
     Rule {
         krate: "rl-core",
         forbidden: &[
-            "stereo-vision", "robots", "sim-worlds", "bench", "xtask", "integration-tests",
-            "rapier3d", "parry3d", "urdf-rs",
+            "stereo-vision",
+            "robots",
+            "sim-worlds",
+            "bench",
+            "xtask",
+            "integration-tests",
+            "rapier3d",
+            "parry3d",
+            "urdf-rs",
         ],
         why: "rl-core knows nothing of rapier, cameras or URDF (it may use nets)",
     },
@@ -66,8 +87,15 @@ pub const RULES: &[Rule] = &[
     Rule {
         krate: "xtask",
         forbidden: &[
-            "nets", "rl-core", "stereo-vision", "robots", "sim-worlds", "bench", "rapier3d",
-            "parry3d", "faer",
+            "nets",
+            "rl-core",
+            "stereo-vision",
+            "robots",
+            "sim-worlds",
+            "bench",
+            "rapier3d",
+            "parry3d",
+            "faer",
         ],
         why: "xtask stays light: heavy work runs in release binaries it launches",
     },
@@ -76,10 +104,8 @@ pub const RULES: &[Rule] = &[
 /// Check `cargo metadata --format-version 1` JSON against [`RULES`]; returns one line per breach.
 /// Dev-dependencies are exempt (a crate's tests may use a sibling), normal and build ones are not.
 pub fn check_dependency_rules(metadata: &Value) -> Result<Vec<String>, String> {
-    let packages = metadata
-        .get("packages")
-        .and_then(Value::as_array)
-        .ok_or("cargo metadata: no `packages` array")?;
+    let packages =
+        metadata.get("packages").and_then(Value::as_array).ok_or("cargo metadata: no `packages` array")?;
     let mut breaches = Vec::new();
     let mut seen = Vec::new();
     for p in packages {

@@ -53,9 +53,7 @@ fn workspace_keeps_the_dependency_rules() {
 
 #[test]
 fn dependency_checker_catches_a_violation() {
-    let pkg = |name: &str, deps: &[(&str, Option<&str>)]| {
-        json!({"name": name, "dependencies": deps.iter().map(|(d, k)| json!({"name": d, "kind": k})).collect::<Vec<_>>()})
-    };
+    let pkg = |name: &str, deps: &[(&str, Option<&str>)]| json!({"name": name, "dependencies": deps.iter().map(|(d, k)| json!({"name": d, "kind": k})).collect::<Vec<_>>()});
     let all_ok = [
         pkg("nets", &[("faer", None)]),
         pkg("stereo-vision", &[]),
