@@ -1,17 +1,87 @@
 //! The release binary that `cargo xtask experiment|train|perf` launches for the heavy work.
 
 use anyhow::{Result, bail};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "runner", about = "vision-avoid experiment and training runner")]
+struct Cli {
+    #[command(subcommand)]
+    task: Task,
+}
+
+#[derive(Subcommand)]
+enum Task {
+    /// Reproduce one study (see EXPERIMENTS.md).
+    Experiment(ExperimentArgs),
+    /// One training run of one algorithm on one environment.
+    Train(TrainArgs),
+    /// The headline speed figures.
+    Perf(PerfArgs),
+}
+
+/// Flags shared by every experiment.
+#[derive(Args, Debug, Clone)]
+pub struct ExperimentArgs {
+    /// Experiment name: q-vs-dqn, brabo, simnav, robobo, uav.
+    name: String,
+    /// Smallest size (minutes; used by tests and CI smoke runs).
+    #[arg(long, conflicts_with = "full")]
+    quick: bool,
+    /// The paper's scale.
+    #[arg(long)]
+    full: bool,
+    /// Number of seeds (default depends on the size).
+    #[arg(long)]
+    seeds: Option<usize>,
+    /// Output folder (default results/<name>/<run-id>/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Experiment-specific flags, passed through (e.g. `--obs depth`).
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    rest: Vec<String>,
+}
+
+#[derive(Args, Debug, Clone)]
+struct TrainArgs {
+    #[arg(long)]
+    env: String,
+    #[arg(long)]
+    algo: String,
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long)]
+    seed: Option<u64>,
+    #[arg(long)]
+    steps: Option<u64>,
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug, Clone)]
+struct PerfArgs {
+    #[arg(long)]
+    quick: bool,
+    #[arg(long)]
+    peers: bool,
+}
 
 fn main() -> Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    match args.first().map(String::as_str) {
-        Some("experiment") => {
-            let name = args.get(1).map(String::as_str).unwrap_or("");
-            bail!("experiment `{name}` is not implemented yet (see the issues); nothing was run")
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match cli.task {
+        Task::Experiment(a) => {
+            bail!("experiment `{}` is not implemented yet (see the issues); nothing was run", a.name)
         }
-        Some("train") => bail!("`train` is not implemented yet (issue #4); nothing was run"),
-        Some("perf") => bail!("`perf` is not implemented yet (issue #10); nothing was run"),
-        Some(other) => bail!("unknown runner task `{other}`; expected experiment, train or perf"),
-        None => bail!("usage: runner <experiment|train|perf> ..."),
+        Task::Train(t) => {
+            bail!("`train --env {} --algo {}` is not implemented yet (issue #4); nothing was run", t.env, t.algo)
+        }
+        Task::Perf(_) => bail!("`perf` is not implemented yet (issue #10); nothing was run"),
     }
 }
