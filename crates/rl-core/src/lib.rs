@@ -1,7 +1,24 @@
 //! The Gymnasium-style `Env` contract, value-based agents and their training loops (issue #4).
+//!
+//! - [`env`], [`space`]: the contract; [`wrappers`]: `TimeLimit`, `FrameStack`, `DiscreteObs`;
+//!   [`check`]: `check_env`, which every environment of the workspace runs; [`vector`]: N envs with
+//!   next-step autoreset.
+//! - [`envs`]: CartPole-v1 (Gymnasium-exact) and a configurable grid world (BRABO).
+//! - [`schedule`], [`tabular`]: ε schedules, discretisers, Q-learning and SARSA.
+//! - [`search`]: GA and PSO over bounded integer/real boxes.
 
+pub mod check;
 pub mod env;
+pub mod envs;
+pub mod schedule;
 pub mod space;
+pub mod tabular;
+pub mod vector;
+pub mod wrappers;
 
+pub use check::{CheckConfig, CheckError, CheckReport, InSpace, SampleAction, check_env};
 pub use env::{Env, EnvError, Step};
+pub use schedule::Schedule;
 pub use space::Space;
+pub use vector::{Exec, VecEnv, VecStep};
+pub use wrappers::{DiscreteEncoding, DiscreteObs, FrameStack, TimeLimit};

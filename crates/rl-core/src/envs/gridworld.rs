@@ -1,0 +1,294 @@
+//! A configurable grid world: size, start, goal, obstacles and a reward table (the BRABO study's).
+//!
+//! Cells are given 1-based as (row, column), as in the BRABO paper; the observation is the 0-based
+//! cell index `(row - 1) * cols + (col - 1)`. Actions: 0 = N (row − 1), 1 = S (row + 1),
+//! 2 = E (column + 1), 3 = W (column − 1).
+//!
+//! One step's reward is the sum of the components that apply (EXPERIMENTS.md, brabo decisions):
+//! - moving into an obstacle: `obstacle` (−1); the agent then jumps to the free cell beyond the
+//!   obstacle (+`jump`, +1) if that cell is inside the grid and free, else it stays;
+//! - moving off the grid: the agent stays, `off_grid` (−1);
+//! - shaping by the Manhattan distance `d` to the goal, from the cell before to the cell after:
+//!   [`Shaping::Closer`] pays `closer` (+5) when `d` decreases, nothing otherwise (the paper's rule,
+//!   which can be farmed by stepping back and forth); [`Shaping::Potential`] pays
+//!   `closer · (d_before − γ_s · d_after)` (Ng et al. potential-based shaping with Φ = −closer·d;
+//!   with γ_s = 1, stepping back and forth earns nothing);
+//! - reaching the goal: `goal` (+10) and the episode terminates;
+//! - every step also pays `step` (0 by default).
+//!
+//! All transitions are precomputed into a table at construction, so `step` is a lookup.
+
+use crate::env::{Env, EnvError, Step};
+use crate::space::Space;
+use serde::{Deserialize, Serialize};
+
+/// The reward table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GridRewards {
+    pub goal: f64,
+    pub closer: f64,
+    pub obstacle: f64,
+    pub jump: f64,
+    pub off_grid: f64,
+    pub step: f64,
+}
+
+impl Default for GridRewards {
+    fn default() -> Self {
+        GridRewards { goal: 10.0, closer: 5.0, obstacle: -1.0, jump: 1.0, off_grid: -1.0, step: 0.0 }
+    }
+}
+
+/// How moving closer to the goal is rewarded.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Shaping {
+    /// `closer` when the distance to the goal decreases (the paper).
+    Closer,
+    /// `closer · (d_before − gamma · d_after)`.
+    Potential { gamma: f64 },
+}
+
+/// A grid world's layout and rewards. Cells are 1-based (row, column).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridConfig {
+    pub rows: usize,
+    pub cols: usize,
+    pub start: (usize, usize),
+    pub goal: (usize, usize),
+    #[serde(default)]
+    pub obstacles: Vec<(usize, usize)>,
+    #[serde(default)]
+    pub rewards: GridRewards,
+    #[serde(default = "default_shaping")]
+    pub shaping: Shaping,
+}
+
+fn default_shaping() -> Shaping {
+    Shaping::Closer
+}
+
+impl GridConfig {
+    /// The BRABO study's world: 7 × 10, start (1,1), goal (5,9), obstacles (2,3) and (4,8).
+    pub fn brabo() -> Self {
+        GridConfig {
+            rows: 7,
+            cols: 10,
+            start: (1, 1),
+            goal: (5, 9),
+            obstacles: vec![(2, 3), (4, 8)],
+            rewards: GridRewards::default(),
+            shaping: Shaping::Closer,
+        }
+    }
+}
+
+impl Default for GridConfig {
+    fn default() -> Self {
+        Self::brabo()
+    }
+}
+
+/// A layout that cannot be built, naming the field and value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GridError {
+    #[error("grid size {rows} x {cols}: both must be at least 1")]
+    Empty { rows: usize, cols: usize },
+    #[error("{field} ({row}, {col}) lies outside the 1-based {rows} x {cols} grid")]
+    Outside { field: &'static str, row: usize, col: usize, rows: usize, cols: usize },
+    #[error("{field} ({row}, {col}) is an obstacle")]
+    OnObstacle { field: &'static str, row: usize, col: usize },
+}
+
+/// Action names, by index.
+pub const ACTIONS: [&str; 4] = ["N", "S", "E", "W"];
+
+#[derive(Debug, Clone, Copy)]
+struct Tr {
+    next: u32,
+    terminal: bool,
+    reward: f64,
+}
+
+/// The grid world environment (`Discrete(rows·cols)` observations, `Discrete(4)` actions).
+#[derive(Debug, Clone)]
+pub struct GridWorld {
+    cfg: GridConfig,
+    table: Vec<Tr>,
+    blocked: Vec<bool>,
+    start: u32,
+    goal: u32,
+    pos: u32,
+    live: bool,
+}
+
+impl GridWorld {
+    pub fn new(cfg: GridConfig) -> Result<Self, GridError> {
+        let (rows, cols) = (cfg.rows, cfg.cols);
+        if rows == 0 || cols == 0 {
+            return Err(GridError::Empty { rows, cols });
+        }
+        let inside = |field: &'static str, (r, c): (usize, usize)| {
+            if r == 0 || c == 0 || r > rows || c > cols {
+                Err(GridError::Outside { field, row: r, col: c, rows, cols })
+            } else {
+                Ok((r - 1) * cols + (c - 1))
+            }
+        };
+        let start = inside("start", cfg.start)?;
+        let goal = inside("goal", cfg.goal)?;
+        let mut blocked = vec![false; rows * cols];
+        for &o in &cfg.obstacles {
+            blocked[inside("obstacles", o)?] = true;
+        }
+        if blocked[start] {
+            return Err(GridError::OnObstacle { field: "start", row: cfg.start.0, col: cfg.start.1 });
+        }
+        if blocked[goal] {
+            return Err(GridError::OnObstacle { field: "goal", row: cfg.goal.0, col: cfg.goal.1 });
+        }
+        let (gr, gc) = ((goal / cols) as i64, (goal % cols) as i64);
+        let dist = |i: usize| ((i / cols) as i64 - gr).abs() + ((i % cols) as i64 - gc).abs();
+        let rw = &cfg.rewards;
+        let mut table = Vec::with_capacity(rows * cols * 4);
+        for cell in 0..rows * cols {
+            let (r, c) = ((cell / cols) as i64, (cell % cols) as i64);
+            for a in 0..4 {
+                let (dr, dc) = [(-1, 0), (1, 0), (0, 1), (0, -1)][a];
+                let idx = |r: i64, c: i64| {
+                    (r >= 0 && c >= 0 && r < rows as i64 && c < cols as i64)
+                        .then(|| r as usize * cols + c as usize)
+                };
+                let mut reward = rw.step;
+                let next = match idx(r + dr, c + dc) {
+                    None => {
+                        reward += rw.off_grid;
+                        cell
+                    }
+                    Some(n) if blocked[n] => {
+                        reward += rw.obstacle;
+                        match idx(r + 2 * dr, c + 2 * dc) {
+                            Some(b) if !blocked[b] => {
+                                reward += rw.jump;
+                                b
+                            }
+                            _ => cell,
+                        }
+                    }
+                    Some(n) => n,
+                };
+                let (d0, d1) = (dist(cell) as f64, dist(next) as f64);
+                reward += match cfg.shaping {
+                    Shaping::Closer => {
+                        if d1 < d0 {
+                            rw.closer
+                        } else {
+                            0.0
+                        }
+                    }
+                    Shaping::Potential { gamma } => rw.closer * (d0 - gamma * d1),
+                };
+                let terminal = next == goal;
+                if terminal {
+                    reward += rw.goal;
+                }
+                table.push(Tr { next: next as u32, terminal, reward });
+            }
+        }
+        Ok(GridWorld {
+            cfg,
+            table,
+            blocked,
+            start: start as u32,
+            goal: goal as u32,
+            pos: start as u32,
+            live: false,
+        })
+    }
+    pub fn config(&self) -> &GridConfig {
+        &self.cfg
+    }
+    pub fn n_states(&self) -> usize {
+        self.cfg.rows * self.cfg.cols
+    }
+    /// The current cell index (0-based).
+    pub fn pos(&self) -> usize {
+        self.pos as usize
+    }
+    pub fn start_index(&self) -> usize {
+        self.start as usize
+    }
+    pub fn goal_index(&self) -> usize {
+        self.goal as usize
+    }
+    pub fn is_obstacle(&self, cell: usize) -> bool {
+        self.blocked.get(cell).copied().unwrap_or(false)
+    }
+    /// 0-based cell index → 1-based (row, column).
+    pub fn cell_rc(&self, cell: usize) -> (usize, usize) {
+        (cell / self.cfg.cols + 1, cell % self.cfg.cols + 1)
+    }
+    /// The deterministic transition: (next cell, reward, terminated). `None` for a bad cell/action.
+    #[inline]
+    pub fn transition(&self, cell: usize, action: usize) -> Option<(usize, f64, bool)> {
+        if action >= 4 {
+            return None;
+        }
+        self.table.get(cell * 4 + action).map(|t| (t.next as usize, t.reward, t.terminal))
+    }
+    /// The fewest steps from the start to the goal (breadth-first over the transitions, jumps
+    /// included), or `None` if the goal cannot be reached.
+    pub fn shortest_path_len(&self) -> Option<usize> {
+        let n = self.n_states();
+        let mut dist = vec![usize::MAX; n];
+        let mut q = std::collections::VecDeque::new();
+        dist[self.start as usize] = 0;
+        q.push_back(self.start as usize);
+        while let Some(c) = q.pop_front() {
+            if c == self.goal as usize {
+                return Some(dist[c]);
+            }
+            for a in 0..4 {
+                let t = self.table[c * 4 + a].next as usize;
+                if dist[t] == usize::MAX {
+                    dist[t] = dist[c] + 1;
+                    q.push_back(t);
+                }
+            }
+        }
+        None
+    }
+}
+
+impl Env for GridWorld {
+    type Obs = usize;
+    type Action = usize;
+    fn observation_space(&self) -> Space {
+        Space::Discrete(self.n_states())
+    }
+    fn action_space(&self) -> Space {
+        Space::Discrete(4)
+    }
+    fn reset(&mut self, _seed: Option<u64>) -> usize {
+        self.pos = self.start;
+        self.live = true;
+        self.pos as usize
+    }
+    #[inline]
+    fn step(&mut self, action: usize) -> Result<Step<usize>, EnvError> {
+        if action >= 4 {
+            return Err(EnvError::BadAction { action: action.to_string(), space: "Discrete(4)".into() });
+        }
+        if !self.live {
+            return Err(EnvError::NeedsReset);
+        }
+        let t = self.table[self.pos as usize * 4 + action];
+        self.pos = t.next;
+        if t.terminal {
+            self.live = false;
+        }
+        Ok(Step { obs: t.next as usize, reward: t.reward, terminated: t.terminal, truncated: false })
+    }
+}

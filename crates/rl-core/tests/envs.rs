@@ -1,0 +1,224 @@
+//! The Env contract on the reference envs and wrappers: `check_env`, TimeLimit, FrameStack, the
+//! vector env's next-step autoreset, and the BRABO grid world's reward table.
+
+use rl_core::envs::cartpole::{CartPole, MAX_EPISODE_STEPS};
+use rl_core::envs::gridworld::{GridConfig, GridError, GridRewards, GridWorld, Shaping};
+use rl_core::{
+    CheckConfig, CheckError, DiscreteEncoding, DiscreteObs, Env, EnvError, Exec, FrameStack, Space, Step,
+    TimeLimit, VecEnv, check_env,
+};
+
+fn rc(g: &GridWorld, r: usize, c: usize) -> usize {
+    let _ = g;
+    (r - 1) * 10 + (c - 1)
+}
+
+#[test]
+fn reference_envs_pass_the_checker() {
+    let cfg = CheckConfig { max_steps: 600, ..CheckConfig::default() };
+    let rep = check_env(CartPole::v1, &cfg).expect("CartPole-v1");
+    assert!(rep.episodes_finished >= 6, "{rep:?}");
+    check_env(CartPole::new, &cfg).expect("CartPole unwrapped");
+    check_env(|| GridWorld::new(GridConfig::brabo()).unwrap(), &cfg).expect("grid");
+    check_env(|| FrameStack::new(CartPole::v1(), 4), &cfg).expect("frame stack");
+    check_env(
+        || DiscreteObs::new(GridWorld::new(GridConfig::brabo()).unwrap(), DiscreteEncoding::OneHot).unwrap(),
+        &cfg,
+    )
+    .expect("one-hot grid");
+}
+
+/// An env that breaks the contract in a chosen way, to show the checker is not vacuous.
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum Flaw {
+    None,
+    ObsOutside,
+    AcceptsBadAction,
+    NonDeterministic,
+    StepsAfterEnd,
+}
+
+struct Toy {
+    flaw: Flaw,
+    t: u32,
+    live: bool,
+    salt: u32,
+}
+
+static COUNTER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
+impl Env for Toy {
+    type Obs = Vec<f32>;
+    type Action = usize;
+    fn observation_space(&self) -> Space {
+        Space::uniform_box(&[1], 0.0, 10.0)
+    }
+    fn action_space(&self) -> Space {
+        Space::Discrete(2)
+    }
+    fn reset(&mut self, _seed: Option<u64>) -> Vec<f32> {
+        self.t = 0;
+        self.live = true;
+        if self.flaw == Flaw::NonDeterministic {
+            self.salt = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed) % 2;
+        }
+        vec![0.0]
+    }
+    fn step(&mut self, a: usize) -> Result<Step<Vec<f32>>, EnvError> {
+        if a >= 2 && self.flaw != Flaw::AcceptsBadAction {
+            return Err(EnvError::BadAction { action: a.to_string(), space: "Discrete(2)".into() });
+        }
+        let tolerate = self.flaw == Flaw::StepsAfterEnd && self.t > 0;
+        if !self.live && !tolerate {
+            return Err(EnvError::NeedsReset);
+        }
+        self.t += 1;
+        let terminated = self.t >= 5;
+        self.live = !terminated;
+        let v = if self.flaw == Flaw::ObsOutside && self.t == 3 { 11.0 } else { self.t as f32 };
+        Ok(Step { obs: vec![v], reward: (a as u32 + self.salt) as f64, terminated, truncated: false })
+    }
+}
+
+#[test]
+fn checker_catches_each_flaw() {
+    let cfg = CheckConfig::default();
+    let mk = |flaw| move || Toy { flaw, t: 0, live: false, salt: 0 };
+    check_env(mk(Flaw::None), &cfg).expect("the sound toy passes");
+    assert!(matches!(
+        check_env(mk(Flaw::ObsOutside), &cfg),
+        Err(CheckError::ObsOutsideSpace { step: 3, .. })
+    ));
+    assert!(matches!(check_env(mk(Flaw::AcceptsBadAction), &cfg), Err(CheckError::BadActionAccepted { .. })));
+    assert!(matches!(check_env(mk(Flaw::NonDeterministic), &cfg), Err(CheckError::NotDeterministic { .. })));
+    assert!(matches!(check_env(mk(Flaw::StepsAfterEnd), &cfg), Err(CheckError::StepAfterEnd(_))));
+}
+
+#[test]
+fn time_limit_truncates_cartpole_at_500() {
+    let mut env = CartPole::v1();
+    env.reset(Some(3));
+    // Balance with a simple controller so that the limit, not a fall, ends the episode.
+    let mut obs = env.inner().obs();
+    let mut n = 0;
+    loop {
+        let a = if obs[2] + 0.5 * obs[3] > 0.0 { 1 } else { 0 };
+        let s = env.step(a).unwrap();
+        n += 1;
+        obs = s.obs.clone();
+        if s.done() {
+            assert!(s.truncated && !s.terminated, "step {n}: {s:?}");
+            break;
+        }
+    }
+    assert_eq!(n, MAX_EPISODE_STEPS);
+    assert_eq!(env.step(0), Err(EnvError::NeedsReset));
+    env.reset(None);
+    assert_eq!(env.step(2), Err(EnvError::BadAction { action: "2".into(), space: "Discrete(2)".into() }));
+}
+
+#[test]
+fn frame_stack_keeps_the_last_k_oldest_first() {
+    let mut env = FrameStack::new(CartPole::new(), 3);
+    let o0 = env.reset(Some(1));
+    assert_eq!(o0.len(), 12);
+    assert_eq!(&o0[0..4], &o0[4..8]);
+    assert_eq!(&o0[0..4], &o0[8..12]);
+    let o1 = env.step(1).unwrap().obs;
+    let o2 = env.step(0).unwrap().obs;
+    assert_eq!(&o2[0..4], &o0[0..4]);
+    assert_eq!(&o2[4..8], &o1[8..12]);
+    assert_eq!(&o2[8..12], env.inner().obs().as_slice());
+    match env.observation_space() {
+        Space::Box { shape, low, .. } => {
+            assert_eq!(shape, vec![3, 4]);
+            assert_eq!(low.len(), 12);
+        }
+        s => panic!("{s}"),
+    }
+}
+
+#[test]
+fn vector_env_next_step_autoreset_sequential_equals_rayon() {
+    let run = |exec| {
+        let envs: Vec<_> = (0..3).map(|_| TimeLimit::new(CartPole::new(), 7)).collect();
+        let mut v = VecEnv::new(envs, exec).unwrap();
+        let first = v.reset(Some(10));
+        let mut log = vec![(first, vec![0.0; 3], vec![false; 3], vec![false; 3])];
+        for t in 0..20 {
+            let s = v.step((0..3).map(|i| (i + t) % 2).collect()).unwrap();
+            log.push((s.obs, s.rewards, s.terminated, s.truncated));
+        }
+        log
+    };
+    let seq = run(Exec::Sequential);
+    assert_eq!(seq, run(Exec::Rayon));
+    // Sub-env i is seeded with 10 + i, like a single env.
+    let mut single = CartPole::new();
+    assert_eq!(seq[0].0[2], single.reset(Some(12)));
+    // Step 7 truncates everyone (limit 7); step 8 is the reset step: reward 0, flags false, reset obs.
+    for i in 0..3 {
+        assert!(seq[7].3[i], "env {i} truncated at step 7");
+        assert_eq!(seq[8].1[i], 0.0);
+        assert!(!seq[8].2[i] && !seq[8].3[i]);
+        assert_eq!(seq[9].1[i], 1.0);
+    }
+    assert_ne!(seq[8].0[0], seq[7].0[0]);
+}
+
+#[test]
+fn brabo_grid_rewards() {
+    let mut g = GridWorld::new(GridConfig::brabo()).unwrap();
+    assert_eq!(g.n_states(), 70);
+    assert_eq!(g.reset(None), 0);
+    let (n, s, e, w) = (0, 1, 2, 3);
+    // Leaving the grid: stay, -1.
+    assert_eq!(g.transition(0, n), Some((0, -1.0, false)));
+    assert_eq!(g.transition(0, w), Some((0, -1.0, false)));
+    // Closer: +5; farther: 0.
+    assert_eq!(g.transition(0, s), Some((rc(&g, 2, 1), 5.0, false)));
+    assert_eq!(g.transition(rc(&g, 2, 1), n), Some((0, 0.0, false)));
+    // Into obstacle (2,3) from (2,2) going E: -1, jump to (2,4) +1, closer +5.
+    assert_eq!(g.transition(rc(&g, 2, 2), e), Some((rc(&g, 2, 4), 5.0, false)));
+    // Into obstacle (2,3) from (1,3) going S: jump to (3,3), closer.
+    assert_eq!(g.transition(rc(&g, 1, 3), s), Some((rc(&g, 3, 3), 5.0, false)));
+    // Into obstacle (4,8) from (4,9) going W: jump to (4,7), farther: -1 + 1.
+    assert_eq!(g.transition(rc(&g, 4, 9), w), Some((rc(&g, 4, 7), 0.0, false)));
+    // Goal: +10 plus closer, terminates.
+    assert_eq!(g.transition(rc(&g, 4, 9), s), Some((rc(&g, 5, 9), 15.0, true)));
+    assert_eq!(g.transition(0, 4), None);
+
+    // An obstacle at the edge: no free cell beyond, so the agent stays with -1.
+    let cfg = GridConfig { obstacles: vec![(1, 2)], ..GridConfig::brabo() };
+    let g2 = GridWorld::new(cfg).unwrap();
+    assert_eq!(g2.transition(rc(&g2, 2, 2), n), Some((rc(&g2, 2, 2), -1.0, false)));
+
+    // Potential shaping: back and forth earns nothing.
+    let cfg = GridConfig { shaping: Shaping::Potential { gamma: 1.0 }, ..GridConfig::brabo() };
+    let p = GridWorld::new(cfg).unwrap();
+    let (a, r1, _) = p.transition(0, s).unwrap();
+    let (b, r2, _) = p.transition(a, n).unwrap();
+    assert_eq!((b, r1 + r2), (0, 0.0));
+    assert_eq!(p.transition(rc(&p, 2, 2), e).unwrap().1, 10.0, "jump of two cells: -1 + 1 + 5*2");
+
+    // The fewest steps: 10 with the two jumps (E over (2,3), S over (4,8)).
+    assert_eq!(g.shortest_path_len(), Some(10));
+    let plain = GridWorld::new(GridConfig { obstacles: vec![], ..GridConfig::brabo() }).unwrap();
+    assert_eq!(plain.shortest_path_len(), Some(12));
+}
+
+#[test]
+fn grid_config_errors_name_the_field() {
+    let bad = GridConfig { goal: (8, 1), ..GridConfig::brabo() };
+    let e = GridWorld::new(bad).unwrap_err();
+    assert_eq!(e, GridError::Outside { field: "goal", row: 8, col: 1, rows: 7, cols: 10 });
+    assert!(e.to_string().contains("goal (8, 1)"), "{e}");
+    let bad = GridConfig { start: (2, 3), ..GridConfig::brabo() };
+    assert!(matches!(GridWorld::new(bad), Err(GridError::OnObstacle { field: "start", .. })));
+    let toml_text = "rows = 3\ncols = 4\nstart = [1, 1]\ngoal = [3, 4]\n[rewards]\ngoal = 1.0\n";
+    let c: GridConfig = toml::from_str(toml_text).unwrap();
+    assert_eq!(c.rewards, GridRewards { goal: 1.0, ..GridRewards::default() });
+    assert!(
+        toml::from_str::<GridConfig>("rows = 3\ncols = 4\nstart = [1,1]\ngoal = [3,4]\nbogus = 1\n").is_err()
+    );
+}
