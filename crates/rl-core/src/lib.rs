@@ -11,6 +11,7 @@ pub mod check;
 pub mod env;
 pub mod envs;
 pub mod schedule;
+pub mod search;
 pub mod space;
 pub mod tabular;
 pub mod vector;
