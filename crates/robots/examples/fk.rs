@@ -1,0 +1,54 @@
+//! Forward kinematics of a URDF: `fk -- --urdf FILE [--joints name=rad,...]` prints every link frame
+//! (URDF link frame, in the root link's frame) as JSON `{"links": {"<link>": {"xyz", "quat_xyzw"}}}`.
+
+use anyhow::{Context, Result, bail};
+use glam::DQuat;
+use robots::Robot;
+use serde_json::{Map, Value, json};
+
+fn parse_joints(spec: &str) -> Result<Vec<(String, f64)>> {
+    let mut out = Vec::new();
+    for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (name, value) = item
+            .split_once('=')
+            .with_context(|| format!("--joints entry {item:?}: expected name=radians"))?;
+        let v: f64 = value
+            .trim()
+            .parse()
+            .with_context(|| format!("--joints entry {item:?}: {value:?} is not a number"))?;
+        if !v.is_finite() {
+            bail!("--joints entry {item:?}: value must be finite");
+        }
+        out.push((name.trim().to_string(), v));
+    }
+    Ok(out)
+}
+
+fn main() -> Result<()> {
+    let mut urdf = None;
+    let mut joints = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--urdf" => urdf = Some(args.next().context("--urdf needs a file name")?),
+            "--joints" => joints = parse_joints(&args.next().context("--joints needs name=rad,...")?)?,
+            "-h" | "--help" => {
+                println!("usage: fk --urdf FILE [--joints name=rad,name=rad,...]");
+                return Ok(());
+            }
+            other => bail!("unknown argument {other:?} (usage: fk --urdf FILE [--joints name=rad,...])"),
+        }
+    }
+    let urdf = urdf.context("missing --urdf FILE")?;
+    let robot = Robot::from_urdf_file(&urdf)?;
+    let q = robot.config_from_named(&joints)?;
+    let poses = robot.forward_kinematics(&q)?;
+    let mut links = Map::new();
+    for (link, pose) in robot.links.iter().zip(&poses) {
+        let r = DQuat::from_mat3(&pose.matrix3).normalize();
+        let t = pose.translation;
+        links.insert(link.name.clone(), json!({"xyz": [t.x, t.y, t.z], "quat_xyzw": [r.x, r.y, r.z, r.w]}));
+    }
+    println!("{}", serde_json::to_string(&json!({ "links": Value::Object(links) }))?);
+    Ok(())
+}

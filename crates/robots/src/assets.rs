@@ -1,0 +1,49 @@
+//! The robot models of `assets/robots/`, embedded in the library so that users need no file paths.
+
+use std::path::PathBuf;
+
+use crate::error::Result;
+use crate::model::Robot;
+
+/// `assets/robots/miro.urdf`.
+pub const MIRO_URDF: &str = include_str!("../../../assets/robots/miro.urdf");
+
+/// Directory holding the robot assets in this source tree (`<workspace>/assets/robots`).
+pub fn assets_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots")
+}
+
+/// The MiRo model (see `assets/robots/README.md` for every number).
+pub fn miro() -> Result<Robot> {
+    Robot::from_urdf_str(MIRO_URDF, "assets/robots/miro.urdf")
+}
+
+/// MiRo link and joint names that other crates use.
+pub mod miro_names {
+    /// Root link: on the floor midway between the wheel contact points, x forward, y left, z up.
+    pub const BASE: &str = "base_link";
+    /// Body link (fixed to the base with the −5° pitch).
+    pub const BODY: &str = "body";
+    /// Head link (child of the PITCH joint).
+    pub const HEAD: &str = "head";
+    /// Left eye camera link (x along the optical axis, y left, z up).
+    pub const CAMERA_LEFT: &str = "camera_left";
+    /// Right eye camera link (x along the optical axis, y left, z up).
+    pub const CAMERA_RIGHT: &str = "camera_right";
+    /// Left camera optical frame (z along the optical axis, x right, y down; OpenCV convention).
+    pub const CAMERA_LEFT_OPTICAL: &str = "camera_left_optical";
+    /// Right camera optical frame (z along the optical axis, x right, y down; OpenCV convention).
+    pub const CAMERA_RIGHT_OPTICAL: &str = "camera_right_optical";
+    /// Sonar link (x along the beam).
+    pub const SONAR: &str = "sonar";
+    /// Neck lift joint (8°…60°).
+    pub const LIFT: &str = "lift";
+    /// Neck yaw joint (−55°…55°).
+    pub const YAW: &str = "yaw";
+    /// Head pitch joint (−22°…8°).
+    pub const PITCH: &str = "pitch";
+    /// Left wheel joint (continuous, axis +y).
+    pub const WHEEL_LEFT: &str = "wheel_left_joint";
+    /// Right wheel joint (continuous, axis +y).
+    pub const WHEEL_RIGHT: &str = "wheel_right_joint";
+}
