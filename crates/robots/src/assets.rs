@@ -8,6 +8,9 @@ use crate::model::Robot;
 /// `assets/robots/miro.urdf`.
 pub const MIRO_URDF: &str = include_str!("../../../assets/robots/miro.urdf");
 
+/// `assets/robots/tal_brabo.urdf` (generated from [`crate::dh::tal_brabo`]).
+pub const TAL_BRABO_URDF: &str = include_str!("../../../assets/robots/tal_brabo.urdf");
+
 /// Directory holding the robot assets in this source tree (`<workspace>/assets/robots`).
 pub fn assets_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots")
@@ -16,6 +19,12 @@ pub fn assets_dir() -> PathBuf {
 /// The MiRo model (see `assets/robots/README.md` for every number).
 pub fn miro() -> Result<Robot> {
     Robot::from_urdf_str(MIRO_URDF, "assets/robots/miro.urdf")
+}
+
+/// The TAL BRABO 5-DOF arm (DH table A1 of seed 002); DH frame `i` is link `link_i`, joints
+/// `joint_1` … `joint_5`; the end-effector frame is `link_5`.
+pub fn tal_brabo() -> Result<Robot> {
+    Robot::from_urdf_str(TAL_BRABO_URDF, "assets/robots/tal_brabo.urdf")
 }
 
 /// MiRo link and joint names that other crates use.

@@ -7,12 +7,15 @@
 //! - [`drive`] integrates differential-drive motion exactly over a control period.
 
 pub mod assets;
+pub mod dh;
 pub mod drive;
 pub mod error;
+pub mod ik;
 pub mod model;
 pub mod urdf;
 
 pub use error::{Result, RobotError};
+pub use ik::{IkOptions, IkSolution, IkTarget};
 pub use model::{
     Geometry, Inertial, Jacobian, Joint, JointKind, JointLimits, Link, Mimic, Pose, Robot, Shape,
     mat3_to_rpy, pose_from_xyz_rpy, rotation_error, rpy_to_mat3,
