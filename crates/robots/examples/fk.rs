@@ -1,6 +1,8 @@
 //! Forward kinematics of a URDF: `fk -- --urdf FILE [--joints name=rad,...]` prints every link frame
 //! (URDF link frame, in the root link's frame) as JSON `{"links": {"<link>": {"xyz", "quat_xyzw"}}}`.
 
+use std::io::Write as _;
+
 use anyhow::{Context, Result, bail};
 use glam::DQuat;
 use robots::Robot;
@@ -49,6 +51,11 @@ fn main() -> Result<()> {
         let t = pose.translation;
         links.insert(link.name.clone(), json!({"xyz": [t.x, t.y, t.z], "quat_xyzw": [r.x, r.y, r.z, r.w]}));
     }
-    println!("{}", serde_json::to_string(&json!({ "links": Value::Object(links) }))?);
-    Ok(())
+    let text = serde_json::to_string(&json!({ "links": Value::Object(links) }))?;
+    let mut out = std::io::stdout().lock();
+    // A closed pipe (e.g. `| head`) is not an error worth a panic.
+    match writeln!(out, "{text}").and_then(|_| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => Ok(r?),
+    }
 }
