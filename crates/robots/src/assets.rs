@@ -11,6 +11,12 @@ pub const MIRO_URDF: &str = include_str!("../../../assets/robots/miro.urdf");
 /// `assets/robots/tal_brabo.urdf` (generated from [`crate::dh::tal_brabo`]).
 pub const TAL_BRABO_URDF: &str = include_str!("../../../assets/robots/tal_brabo.urdf");
 
+/// `assets/robots/robobo.urdf`.
+pub const ROBOBO_URDF: &str = include_str!("../../../assets/robots/robobo.urdf");
+
+/// `assets/robots/quadrotor.urdf` (its parameters: [`crate::quadrotor::quadrotor_params`]).
+pub const QUADROTOR_URDF: &str = include_str!("../../../assets/robots/quadrotor.urdf");
+
 /// Directory holding the robot assets in this source tree (`<workspace>/assets/robots`).
 pub fn assets_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots")
@@ -25,6 +31,34 @@ pub fn miro() -> Result<Robot> {
 /// `joint_1` … `joint_5`; the end-effector frame is `link_5`.
 pub fn tal_brabo() -> Result<Robot> {
     Robot::from_urdf_str(TAL_BRABO_URDF, "assets/robots/tal_brabo.urdf")
+}
+
+/// The Robobo model: differential drive, five front IR frames, pan-tilt smartphone camera.
+pub fn robobo() -> Result<Robot> {
+    Robot::from_urdf_str(ROBOBO_URDF, "assets/robots/robobo.urdf")
+}
+
+/// The quadrotor model (frames and geometry; physical parameters in the JSON sidecar).
+pub fn quadrotor() -> Result<Robot> {
+    Robot::from_urdf_str(QUADROTOR_URDF, "assets/robots/quadrotor.urdf")
+}
+
+/// Robobo link and joint names, and its wheel geometry.
+pub mod robobo_names {
+    /// Root link on the floor midway between the wheel contact points.
+    pub const BASE: &str = "base_link";
+    /// The five front IR sensor links, left to right (x along the beam).
+    pub const IR_FRONT: [&str; 5] = ["ir_front_ll", "ir_front_l", "ir_front_c", "ir_front_r", "ir_front_rr"];
+    /// Camera link (x along the optical axis).
+    pub const CAMERA: &str = "camera";
+    /// Camera optical frame (z forward, x right, y down).
+    pub const CAMERA_OPTICAL: &str = "camera_optical";
+    /// Pan joint (about +z, ±180°).
+    pub const PAN: &str = "pan";
+    /// Tilt joint (5°…105°; 90° = camera axis horizontal).
+    pub const TILT: &str = "tilt";
+    /// Wheel geometry.
+    pub const DRIVE: crate::drive::DiffDrive = crate::drive::DiffDrive { wheel_radius: 0.032, track: 0.115 };
 }
 
 /// MiRo link and joint names that other crates use.

@@ -5,6 +5,8 @@
 //!   [`glam::DAffine3`]; [`Robot::jacobian`] the geometric Jacobian of a link.
 //! - [`assets`] embeds the robot models of `assets/robots/` (MiRo, TAL BRABO, quadrotor, Robobo).
 //! - [`drive`] integrates differential-drive motion exactly over a control period.
+//! - [`dh`] builds URDFs from standard DH tables (TAL BRABO); [`ik`] solves inverse kinematics.
+//! - [`quadrotor`] holds quadrotor parameters and motion primitives; [`trajectory`] times joint paths.
 
 pub mod assets;
 pub mod dh;
@@ -12,6 +14,8 @@ pub mod drive;
 pub mod error;
 pub mod ik;
 pub mod model;
+pub mod quadrotor;
+pub mod trajectory;
 pub mod urdf;
 
 pub use error::{Result, RobotError};
