@@ -74,9 +74,9 @@ fn brabo_path_timing_respects_limits_and_is_tight() {
     // Velocities are the derivative of positions (central differences).
     for k in (1..samples.len() - 2).step_by(37) {
         let (a, b) = (&samples[k - 1], &samples[k + 1]);
-        for i in 0..5 {
+        for (i, v) in vmax.iter().enumerate() {
             let fd = (b.q[i] - a.q[i]) / (b.t - a.t);
-            assert!((fd - samples[k].qd[i]).abs() < 1e-3 * vmax[i], "joint {i} at t={}", samples[k].t);
+            assert!((fd - samples[k].qd[i]).abs() < 1e-3 * v, "joint {i} at t={}", samples[k].t);
         }
     }
     // Tool speed from the Jacobian matches finite differences of FK.
