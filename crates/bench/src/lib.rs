@@ -4,6 +4,7 @@
 //! - [`stats`]: means, 95 % intervals over seeds, slopes through the origin.
 //! - [`plot`]: PNG line charts with an embedded font (no system font needed).
 
+pub mod experiments;
 pub mod plot;
 pub mod results;
 pub mod stats;

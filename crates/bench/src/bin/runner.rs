@@ -1,6 +1,7 @@
 //! The release binary that `cargo xtask experiment|train|perf` launches for the heavy work.
 
 use anyhow::{Result, bail};
+use bench::experiments::{self, ExperimentOptions, Size};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -77,10 +78,31 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
         Task::Experiment(a) => {
-            bail!("experiment `{}` is not implemented yet (see the issues); nothing was run", a.name)
+            let size = if a.quick {
+                Size::Quick
+            } else if a.full {
+                Size::Full
+            } else {
+                Size::Default
+            };
+            let opts = ExperimentOptions { size, seeds: a.seeds, out: a.out, rest: a.rest, progress: true };
+            match a.name.as_str() {
+                "q-vs-dqn" => experiments::q_vs_dqn::run(&opts),
+                "brabo" => experiments::brabo::run(&opts),
+                "simnav" | "robobo" | "uav" => {
+                    bail!("experiment `{}` is not implemented yet (planned); nothing was run", a.name)
+                }
+                other => {
+                    bail!("unknown experiment `{other}`; expected q-vs-dqn, brabo, simnav, robobo or uav")
+                }
+            }
         }
         Task::Train(t) => {
-            bail!("`train --env {} --algo {}` is not implemented yet (issue #4); nothing was run", t.env, t.algo)
+            bail!(
+                "`train --env {} --algo {}` is not implemented yet (issue #4); nothing was run",
+                t.env,
+                t.algo
+            )
         }
         Task::Perf(_) => bail!("`perf` is not implemented yet (issue #10); nothing was run"),
     }
