@@ -5,6 +5,7 @@
 //! - [`plot`]: PNG line charts with an embedded font (no system font needed).
 
 pub mod experiments;
+pub mod perf;
 pub mod plot;
 pub mod results;
 pub mod stats;

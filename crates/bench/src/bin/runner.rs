@@ -104,6 +104,6 @@ fn main() -> Result<()> {
                 t.algo
             )
         }
-        Task::Perf(_) => bail!("`perf` is not implemented yet (issue #10); nothing was run"),
+        Task::Perf(p) => bench::perf::run(p.quick, p.peers),
     }
 }
