@@ -1,0 +1,76 @@
+//! Weights as safetensors files with PyTorch names and shapes (f32, little-endian).
+//!
+//! A file written here loads with `safetensors.torch.load_file` into the equivalent PyTorch
+//! `nn.Sequential` via `load_state_dict` (checked by `tools/check_safetensors_torch.py`). The layer
+//! spec is stored as JSON in the metadata under `"layers"`.
+
+use crate::{NetError, Sequential};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use std::collections::HashMap;
+use std::path::Path;
+
+impl Sequential {
+    /// The parameters as safetensors bytes.
+    pub fn to_safetensors_bytes(&self) -> Result<Vec<u8>, NetError> {
+        let bytes: Vec<Vec<u8>> = self
+            .param_infos()
+            .iter()
+            .map(|i| self.params()[i.offset..i.offset + i.len].iter().flat_map(|v| v.to_le_bytes()).collect())
+            .collect();
+        let mut views = Vec::with_capacity(bytes.len());
+        for (i, b) in self.param_infos().iter().zip(&bytes) {
+            let v = TensorView::new(Dtype::F32, i.shape.clone(), b)
+                .map_err(|e| NetError::Format { path: i.name.clone(), msg: e.to_string() })?;
+            views.push((i.name.clone(), v));
+        }
+        let layers = serde_json::to_string(self.specs())
+            .map_err(|e| NetError::Format { path: "layers".into(), msg: e.to_string() })?;
+        let meta = HashMap::from([("layers".to_string(), layers)]);
+        safetensors::serialize(views, Some(meta))
+            .map_err(|e| NetError::Format { path: "<safetensors>".into(), msg: e.to_string() })
+    }
+
+    /// Writes the parameters to `path` atomically (temporary file in the same folder, then rename).
+    pub fn save_safetensors(&self, path: &Path) -> Result<(), NetError> {
+        let bytes = self.to_safetensors_bytes()?;
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let tmp = std::path::PathBuf::from(tmp);
+        std::fs::write(&tmp, &bytes).map_err(|source| NetError::Io { path: tmp.clone(), source })?;
+        std::fs::rename(&tmp, path).map_err(|source| NetError::Io { path: path.to_path_buf(), source })
+    }
+
+    /// Loads parameters from safetensors bytes; `origin` names the source in errors. The tensor names
+    /// must be exactly the network's and every shape must match (f32 only); nothing changes on error.
+    pub fn load_safetensors_bytes(&mut self, bytes: &[u8], origin: &str) -> Result<(), NetError> {
+        let st = SafeTensors::deserialize(bytes)
+            .map_err(|e| NetError::Format { path: origin.to_string(), msg: e.to_string() })?;
+        let tensors = st.tensors();
+        self.check_named(tensors.iter().map(|(n, v)| (n.as_str(), v.shape())))?;
+        for (name, v) in &tensors {
+            if v.dtype() != Dtype::F32 {
+                return Err(NetError::Format {
+                    path: origin.to_string(),
+                    msg: format!("tensor '{name}' has dtype {:?}, expected F32", v.dtype()),
+                });
+            }
+        }
+        for (name, v) in &tensors {
+            let info = self.param_infos().iter().find(|i| &i.name == name).cloned();
+            if let Some(info) = info {
+                let dst = &mut self.params_mut()[info.offset..info.offset + info.len];
+                for (d, c) in dst.iter_mut().zip(v.data().chunks_exact(4)) {
+                    *d = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Loads parameters from a safetensors file (see [`Sequential::load_safetensors_bytes`]).
+    pub fn load_safetensors(&mut self, path: &Path) -> Result<(), NetError> {
+        let bytes =
+            std::fs::read(path).map_err(|source| NetError::Io { path: path.to_path_buf(), source })?;
+        self.load_safetensors_bytes(&bytes, &path.display().to_string())
+    }
+}

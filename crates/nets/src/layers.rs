@@ -1,0 +1,886 @@
+//! The layers: forward (training / evaluation) and backward over a flat parameter buffer.
+//!
+//! Each layer owns the offsets of its parameters inside the network's flat parameter vector and the
+//! buffers it needs between `forward` and `backward`, reused across calls (no allocation once the
+//! batch shape has been seen). Shapes are documented on [`crate::LayerSpec`].
+
+#![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
+
+use crate::gemm::gemm;
+use crate::{LayerSpec, Mode, NetError, Tensor};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Name, shape and position of one parameter tensor in the flat parameter vector.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ParamInfo {
+    /// PyTorch `named_parameters()` name, e.g. `0.weight`.
+    pub name: String,
+    /// PyTorch shape, e.g. `[out, in]` for a linear weight.
+    pub shape: Vec<usize>,
+    /// First index in the flat vector.
+    pub offset: usize,
+    /// Number of values.
+    pub len: usize,
+}
+
+/// Collects parameter declarations while layers are built.
+#[derive(Default)]
+pub(crate) struct ParamAlloc {
+    pub infos: Vec<ParamInfo>,
+    /// PyTorch-default uniform init bound of each parameter, `U(-b, b)`.
+    pub bounds: Vec<f32>,
+    pub total: usize,
+}
+
+impl ParamAlloc {
+    fn add(&mut self, name: String, shape: Vec<usize>, bound: f32) -> usize {
+        let len = shape.iter().product();
+        let offset = self.total;
+        self.infos.push(ParamInfo { name, shape, offset, len });
+        self.bounds.push(bound);
+        self.total += len;
+        offset
+    }
+}
+
+fn inv_sqrt(n: usize) -> f32 {
+    1.0 / (n as f32).sqrt()
+}
+
+#[derive(Clone, Debug)]
+pub(crate) enum Layer {
+    Linear(Linear),
+    Relu,
+    Tanh,
+    Flatten,
+    Conv2d(Conv2d),
+    MaxPool2d(MaxPool2d),
+    Dropout(Dropout),
+    Dueling(Dueling),
+    Lstm(Lstm),
+}
+
+fn spec_err(layer: usize, kind: &'static str, msg: impl Into<String>) -> NetError {
+    NetError::InvalidSpec { layer, kind, msg: msg.into() }
+}
+
+fn shape_err(layer: usize, kind: &'static str, got: &[usize], expected: impl Into<String>) -> NetError {
+    NetError::InputShape { layer, kind, got: got.to_vec(), expected: expected.into() }
+}
+
+impl Layer {
+    pub(crate) fn build(
+        idx: usize,
+        spec: &LayerSpec,
+        alloc: &mut ParamAlloc,
+        seed: u64,
+    ) -> Result<Self, NetError> {
+        let kind = spec.kind();
+        let nonzero = |name: &str, v: usize| {
+            if v == 0 { Err(spec_err(idx, kind, format!("{name} must be > 0"))) } else { Ok(()) }
+        };
+        Ok(match *spec {
+            LayerSpec::Linear { inputs, outputs } => {
+                nonzero("in", inputs)?;
+                nonzero("out", outputs)?;
+                let b = inv_sqrt(inputs);
+                let w = alloc.add(format!("{idx}.weight"), vec![outputs, inputs], b);
+                let bias = alloc.add(format!("{idx}.bias"), vec![outputs], b);
+                Layer::Linear(Linear { inputs, outputs, w, b: bias })
+            }
+            LayerSpec::Relu => Layer::Relu,
+            LayerSpec::Tanh => Layer::Tanh,
+            LayerSpec::Flatten => Layer::Flatten,
+            LayerSpec::Conv2d { in_channels, out_channels, kernel, stride, padding } => {
+                nonzero("in_channels", in_channels)?;
+                nonzero("out_channels", out_channels)?;
+                nonzero("kernel[0]", kernel[0])?;
+                nonzero("kernel[1]", kernel[1])?;
+                nonzero("stride[0]", stride[0])?;
+                nonzero("stride[1]", stride[1])?;
+                let fan_in = in_channels * kernel[0] * kernel[1];
+                let b = inv_sqrt(fan_in);
+                let w = alloc.add(
+                    format!("{idx}.weight"),
+                    vec![out_channels, in_channels, kernel[0], kernel[1]],
+                    b,
+                );
+                let bias = alloc.add(format!("{idx}.bias"), vec![out_channels], b);
+                Layer::Conv2d(Conv2d {
+                    cin: in_channels,
+                    cout: out_channels,
+                    k: kernel,
+                    s: stride,
+                    pad: padding,
+                    w,
+                    b: bias,
+                    geo: ConvGeo::default(),
+                    cols: Vec::new(),
+                    ybuf: Vec::new(),
+                    dcols: Vec::new(),
+                })
+            }
+            LayerSpec::MaxPool2d { kernel, stride } => {
+                nonzero("kernel[0]", kernel[0])?;
+                nonzero("kernel[1]", kernel[1])?;
+                nonzero("stride[0]", stride[0])?;
+                nonzero("stride[1]", stride[1])?;
+                Layer::MaxPool2d(MaxPool2d { k: kernel, s: stride, argmax: Vec::new() })
+            }
+            LayerSpec::Dropout { p } => {
+                if !(0.0..1.0).contains(&p) {
+                    return Err(spec_err(idx, kind, format!("p = {p}, expected 0 <= p < 1")));
+                }
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(idx as u64 + 1);
+                Layer::Dropout(Dropout { p, rng, mask: Vec::new(), trained: false })
+            }
+            LayerSpec::Dueling { inputs, actions } => {
+                nonzero("in", inputs)?;
+                nonzero("actions", actions)?;
+                let b = inv_sqrt(inputs);
+                let vw = alloc.add(format!("{idx}.value.weight"), vec![1, inputs], b);
+                let vb = alloc.add(format!("{idx}.value.bias"), vec![1], b);
+                let aw = alloc.add(format!("{idx}.advantage.weight"), vec![actions, inputs], b);
+                let ab = alloc.add(format!("{idx}.advantage.bias"), vec![actions], b);
+                Layer::Dueling(Dueling {
+                    inputs,
+                    actions,
+                    vw,
+                    vb,
+                    aw,
+                    ab,
+                    v: Vec::new(),
+                    a: Vec::new(),
+                    gv: Vec::new(),
+                    ga: Vec::new(),
+                })
+            }
+            LayerSpec::LstmLast { input_size, hidden_size } | LayerSpec::Lstm { input_size, hidden_size } => {
+                nonzero("input_size", input_size)?;
+                nonzero("hidden_size", hidden_size)?;
+                let h = hidden_size;
+                let b = inv_sqrt(h);
+                let wih = alloc.add(format!("{idx}.lstm.weight_ih_l0"), vec![4 * h, input_size], b);
+                let whh = alloc.add(format!("{idx}.lstm.weight_hh_l0"), vec![4 * h, h], b);
+                let bih = alloc.add(format!("{idx}.lstm.bias_ih_l0"), vec![4 * h], b);
+                let bhh = alloc.add(format!("{idx}.lstm.bias_hh_l0"), vec![4 * h], b);
+                Layer::Lstm(Lstm {
+                    input: input_size,
+                    hidden: h,
+                    all_steps: matches!(spec, LayerSpec::Lstm { .. }),
+                    wih,
+                    whh,
+                    bih,
+                    bhh,
+                    bt: 0,
+                    tt: 0,
+                    buf: LstmBuffers::default(),
+                })
+            }
+        })
+    }
+
+    /// Output shape for an input shape; the error names the layer.
+    pub(crate) fn out_shape(&self, idx: usize, x: &[usize]) -> Result<Vec<usize>, NetError> {
+        match self {
+            Layer::Linear(l) => {
+                if x.is_empty() || x[x.len() - 1] != l.inputs {
+                    return Err(shape_err(idx, "linear", x, format!("[.., {}]", l.inputs)));
+                }
+                let mut s = x.to_vec();
+                let last = s.len() - 1;
+                s[last] = l.outputs;
+                Ok(s)
+            }
+            Layer::Relu | Layer::Tanh | Layer::Dropout(_) => Ok(x.to_vec()),
+            Layer::Flatten => {
+                if x.is_empty() {
+                    return Err(shape_err(idx, "flatten", x, "[batch, ...]"));
+                }
+                Ok(vec![x[0], x[1..].iter().product()])
+            }
+            Layer::Conv2d(c) => {
+                let want = || {
+                    format!(
+                        "[batch, {}, H, W] with H + 2*{} >= {}, W + 2*{} >= {}",
+                        c.cin, c.pad[0], c.k[0], c.pad[1], c.k[1]
+                    )
+                };
+                if x.len() != 4
+                    || x[1] != c.cin
+                    || x[2] + 2 * c.pad[0] < c.k[0]
+                    || x[3] + 2 * c.pad[1] < c.k[1]
+                {
+                    return Err(shape_err(idx, "conv2d", x, want()));
+                }
+                let oh = (x[2] + 2 * c.pad[0] - c.k[0]) / c.s[0] + 1;
+                let ow = (x[3] + 2 * c.pad[1] - c.k[1]) / c.s[1] + 1;
+                Ok(vec![x[0], c.cout, oh, ow])
+            }
+            Layer::MaxPool2d(p) => {
+                if x.len() != 4 || x[2] < p.k[0] || x[3] < p.k[1] {
+                    return Err(shape_err(
+                        idx,
+                        "maxpool2d",
+                        x,
+                        format!("[batch, C, H >= {}, W >= {}]", p.k[0], p.k[1]),
+                    ));
+                }
+                Ok(vec![x[0], x[1], (x[2] - p.k[0]) / p.s[0] + 1, (x[3] - p.k[1]) / p.s[1] + 1])
+            }
+            Layer::Dueling(d) => {
+                if x.len() != 2 || x[1] != d.inputs {
+                    return Err(shape_err(idx, "dueling", x, format!("[batch, {}]", d.inputs)));
+                }
+                Ok(vec![x[0], d.actions])
+            }
+            Layer::Lstm(l) => {
+                let kind = if l.all_steps { "lstm" } else { "lstm_last" };
+                if x.len() != 3 || x[2] != l.input || x[1] == 0 {
+                    return Err(shape_err(idx, kind, x, format!("[batch, time >= 1, {}]", l.input)));
+                }
+                if l.all_steps { Ok(vec![x[0], x[1], l.hidden]) } else { Ok(vec![x[0], l.hidden]) }
+            }
+        }
+    }
+
+    /// `y = layer(x)`; `y` already has the output shape.
+    pub(crate) fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor, mode: Mode) {
+        match self {
+            Layer::Linear(l) => l.forward(p, x, y),
+            Layer::Relu => {
+                for (o, &i) in y.data.iter_mut().zip(&x.data) {
+                    *o = i.max(0.0);
+                }
+            }
+            Layer::Tanh => {
+                for (o, &i) in y.data.iter_mut().zip(&x.data) {
+                    *o = i.tanh();
+                }
+            }
+            Layer::Flatten => y.data.copy_from_slice(&x.data),
+            Layer::Conv2d(c) => c.forward(p, x, y),
+            Layer::MaxPool2d(m) => m.forward(x, y),
+            Layer::Dropout(d) => d.forward(x, y, mode),
+            Layer::Dueling(d) => d.forward(p, x, y),
+            Layer::Lstm(l) => l.forward(p, x, y),
+        }
+    }
+
+    /// Accumulates parameter gradients into `g` and, when `gx` is given, writes the input gradient.
+    pub(crate) fn backward(
+        &mut self,
+        p: &[f32],
+        g: &mut [f32],
+        x: &Tensor,
+        y: &Tensor,
+        gy: &Tensor,
+        gx: Option<&mut Tensor>,
+    ) {
+        match self {
+            Layer::Linear(l) => l.backward(p, g, x, gy, gx),
+            Layer::Relu => {
+                if let Some(gx) = gx {
+                    for ((o, &gyv), &yv) in gx.data.iter_mut().zip(&gy.data).zip(&y.data) {
+                        *o = if yv > 0.0 { gyv } else { 0.0 };
+                    }
+                }
+            }
+            Layer::Tanh => {
+                if let Some(gx) = gx {
+                    for ((o, &gyv), &yv) in gx.data.iter_mut().zip(&gy.data).zip(&y.data) {
+                        *o = gyv * (1.0 - yv * yv);
+                    }
+                }
+            }
+            Layer::Flatten => {
+                if let Some(gx) = gx {
+                    gx.data.copy_from_slice(&gy.data);
+                }
+            }
+            Layer::Conv2d(c) => c.backward(p, g, gy, gx),
+            Layer::MaxPool2d(m) => {
+                if let Some(gx) = gx {
+                    m.backward(gy, gx)
+                }
+            }
+            Layer::Dropout(d) => {
+                if let Some(gx) = gx {
+                    d.backward(gy, gx)
+                }
+            }
+            Layer::Dueling(d) => d.backward(p, g, x, gy, gx),
+            Layer::Lstm(l) => l.backward(p, g, gy, gx),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Linear
+
+/// `y = x Wᵀ + b` over the last dimension.
+#[derive(Clone, Debug)]
+pub(crate) struct Linear {
+    inputs: usize,
+    outputs: usize,
+    w: usize,
+    b: usize,
+}
+
+impl Linear {
+    fn forward(&self, p: &[f32], x: &Tensor, y: &mut Tensor) {
+        let (i, o) = (self.inputs, self.outputs);
+        let rows = x.data.len() / i;
+        let bias = &p[self.b..self.b + o];
+        for r in 0..rows {
+            y.data[r * o..(r + 1) * o].copy_from_slice(bias);
+        }
+        gemm(rows, o, i, &x.data, false, &p[self.w..self.w + o * i], true, &mut y.data, true);
+    }
+
+    fn backward(&self, p: &[f32], g: &mut [f32], x: &Tensor, gy: &Tensor, gx: Option<&mut Tensor>) {
+        let (i, o) = (self.inputs, self.outputs);
+        let rows = x.data.len() / i;
+        // dW [o, i] += gyᵀ [o, rows] · x [rows, i]
+        gemm(o, i, rows, &gy.data, true, &x.data, false, &mut g[self.w..self.w + o * i], true);
+        let gb = &mut g[self.b..self.b + o];
+        for r in 0..rows {
+            for (a, &v) in gb.iter_mut().zip(&gy.data[r * o..(r + 1) * o]) {
+                *a += v;
+            }
+        }
+        if let Some(gx) = gx {
+            // dx [rows, i] = gy [rows, o] · W [o, i]
+            gemm(rows, i, o, &gy.data, false, &p[self.w..self.w + o * i], false, &mut gx.data, false);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Conv2d (im2col + GEMM)
+
+#[derive(Clone, Debug, Default)]
+struct ConvGeo {
+    batch: usize,
+    h: usize,
+    w: usize,
+    oh: usize,
+    ow: usize,
+}
+
+/// 2-D convolution; `cols` holds the im2col matrix `[cin·kh·kw, batch·oh·ow]` of the last forward.
+#[derive(Clone, Debug)]
+pub(crate) struct Conv2d {
+    cin: usize,
+    cout: usize,
+    k: [usize; 2],
+    s: [usize; 2],
+    pad: [usize; 2],
+    w: usize,
+    b: usize,
+    geo: ConvGeo,
+    cols: Vec<f32>,
+    /// `[cout, batch·oh·ow]` GEMM output / output gradient.
+    ybuf: Vec<f32>,
+    dcols: Vec<f32>,
+}
+
+impl Conv2d {
+    fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor) {
+        let (bsz, h, w) = (x.shape[0], x.shape[2], x.shape[3]);
+        let (oh, ow) = (y.shape[2], y.shape[3]);
+        self.geo = ConvGeo { batch: bsz, h, w, oh, ow };
+        let (kh, kw) = (self.k[0], self.k[1]);
+        let kk = self.cin * kh * kw;
+        let plane = oh * ow;
+        let n = bsz * plane;
+        self.cols.resize(kk * n, 0.0);
+        // im2col: cols[(c·kh + i)·kw + j, b·P + oy·ow + ox] = x[b, c, oy·sh + i − ph, ox·sw + j − pw]
+        for c in 0..self.cin {
+            for i in 0..kh {
+                for j in 0..kw {
+                    let row = (c * kh + i) * kw + j;
+                    let dst_row = &mut self.cols[row * n..(row + 1) * n];
+                    for b in 0..bsz {
+                        let src = &x.data[(b * self.cin + c) * h * w..(b * self.cin + c + 1) * h * w];
+                        let dst = &mut dst_row[b * plane..(b + 1) * plane];
+                        for oy in 0..oh {
+                            let iy = (oy * self.s[0] + i) as isize - self.pad[0] as isize;
+                            let drow = &mut dst[oy * ow..(oy + 1) * ow];
+                            if iy < 0 || iy >= h as isize {
+                                drow.fill(0.0);
+                                continue;
+                            }
+                            let srow = &src[iy as usize * w..(iy as usize + 1) * w];
+                            for (ox, d) in drow.iter_mut().enumerate() {
+                                let ix = (ox * self.s[1] + j) as isize - self.pad[1] as isize;
+                                *d = if ix < 0 || ix >= w as isize { 0.0 } else { srow[ix as usize] };
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        self.ybuf.resize(self.cout * n, 0.0);
+        gemm(
+            self.cout,
+            n,
+            kk,
+            &p[self.w..self.w + self.cout * kk],
+            false,
+            &self.cols,
+            false,
+            &mut self.ybuf,
+            false,
+        );
+        let bias = &p[self.b..self.b + self.cout];
+        for b in 0..bsz {
+            for o in 0..self.cout {
+                let src = &self.ybuf[o * n + b * plane..o * n + (b + 1) * plane];
+                let dst = &mut y.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
+                let bo = bias[o];
+                for (d, &s) in dst.iter_mut().zip(src) {
+                    *d = s + bo;
+                }
+            }
+        }
+    }
+
+    fn backward(&mut self, p: &[f32], g: &mut [f32], gy: &Tensor, gx: Option<&mut Tensor>) {
+        let ConvGeo { batch: bsz, h, w, oh, ow } = self.geo;
+        let (kh, kw) = (self.k[0], self.k[1]);
+        let kk = self.cin * kh * kw;
+        let plane = oh * ow;
+        let n = bsz * plane;
+        // gy [b, o, P] → ybuf [o, b·P]; bias grad on the way.
+        let gb = &mut g[self.b..self.b + self.cout];
+        for b in 0..bsz {
+            for o in 0..self.cout {
+                let src = &gy.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
+                self.ybuf[o * n + b * plane..o * n + (b + 1) * plane].copy_from_slice(src);
+                gb[o] += src.iter().sum::<f32>();
+            }
+        }
+        // dW [o, kk] += gy' [o, n] · colsᵀ [n, kk]
+        gemm(
+            self.cout,
+            kk,
+            n,
+            &self.ybuf,
+            false,
+            &self.cols,
+            true,
+            &mut g[self.w..self.w + self.cout * kk],
+            true,
+        );
+        let Some(gx) = gx else { return };
+        // dcols [kk, n] = Wᵀ [kk, o] · gy' [o, n]
+        self.dcols.resize(kk * n, 0.0);
+        gemm(
+            kk,
+            n,
+            self.cout,
+            &p[self.w..self.w + self.cout * kk],
+            true,
+            &self.ybuf,
+            false,
+            &mut self.dcols,
+            false,
+        );
+        gx.data.fill(0.0);
+        for c in 0..self.cin {
+            for i in 0..kh {
+                for j in 0..kw {
+                    let row = (c * kh + i) * kw + j;
+                    let src_row = &self.dcols[row * n..(row + 1) * n];
+                    for b in 0..bsz {
+                        let dst = &mut gx.data[(b * self.cin + c) * h * w..(b * self.cin + c + 1) * h * w];
+                        let src = &src_row[b * plane..(b + 1) * plane];
+                        for oy in 0..oh {
+                            let iy = (oy * self.s[0] + i) as isize - self.pad[0] as isize;
+                            if iy < 0 || iy >= h as isize {
+                                continue;
+                            }
+                            let drow = &mut dst[iy as usize * w..(iy as usize + 1) * w];
+                            for (ox, &s) in src[oy * ow..(oy + 1) * ow].iter().enumerate() {
+                                let ix = (ox * self.s[1] + j) as isize - self.pad[1] as isize;
+                                if ix >= 0 && ix < w as isize {
+                                    drow[ix as usize] += s;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// MaxPool2d
+
+/// Max pooling; `argmax[k]` is the flat input index that produced output `k` (first maximum wins).
+#[derive(Clone, Debug)]
+pub(crate) struct MaxPool2d {
+    k: [usize; 2],
+    s: [usize; 2],
+    argmax: Vec<u32>,
+}
+
+impl MaxPool2d {
+    fn forward(&mut self, x: &Tensor, y: &mut Tensor) {
+        let (bsz, c, h, w) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
+        let (oh, ow) = (y.shape[2], y.shape[3]);
+        self.argmax.resize(y.data.len(), 0);
+        for bc in 0..bsz * c {
+            let base = bc * h * w;
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    let mut best = f32::NEG_INFINITY;
+                    let mut arg = base + oy * self.s[0] * w + ox * self.s[1];
+                    for i in 0..self.k[0] {
+                        let row = base + (oy * self.s[0] + i) * w + ox * self.s[1];
+                        for j in 0..self.k[1] {
+                            let v = x.data[row + j];
+                            if v > best || v.is_nan() {
+                                best = v;
+                                arg = row + j;
+                            }
+                        }
+                    }
+                    let o = (bc * oh + oy) * ow + ox;
+                    y.data[o] = best;
+                    self.argmax[o] = arg as u32;
+                }
+            }
+        }
+    }
+
+    fn backward(&self, gy: &Tensor, gx: &mut Tensor) {
+        gx.data.fill(0.0);
+        for (&a, &g) in self.argmax.iter().zip(&gy.data) {
+            gx.data[a as usize] += g;
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Dropout
+
+/// Inverted dropout with its own ChaCha8 stream (the network seed, stream = layer index + 1).
+#[derive(Clone, Debug)]
+pub(crate) struct Dropout {
+    p: f32,
+    rng: ChaCha8Rng,
+    /// Per-element scale of the last training forward: 0 or 1/(1−p).
+    mask: Vec<f32>,
+    /// Whether the last forward was in training mode.
+    trained: bool,
+}
+
+impl Dropout {
+    fn forward(&mut self, x: &Tensor, y: &mut Tensor, mode: Mode) {
+        if mode == Mode::Eval || self.p == 0.0 {
+            self.trained = false;
+            y.data.copy_from_slice(&x.data);
+            return;
+        }
+        self.trained = true;
+        let keep = 1.0 / (1.0 - self.p);
+        self.mask.resize(x.data.len(), 0.0);
+        for ((m, o), &i) in self.mask.iter_mut().zip(y.data.iter_mut()).zip(&x.data) {
+            *m = if self.rng.random::<f32>() < self.p { 0.0 } else { keep };
+            *o = i * *m;
+        }
+    }
+
+    fn backward(&self, gy: &Tensor, gx: &mut Tensor) {
+        if self.trained {
+            for ((o, &g), &m) in gx.data.iter_mut().zip(&gy.data).zip(&self.mask) {
+                *o = g * m;
+            }
+        } else {
+            gx.data.copy_from_slice(&gy.data);
+        }
+    }
+
+    pub(crate) fn reseed(&mut self, seed: u64, idx: usize) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.rng.set_stream(idx as u64 + 1);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Dueling
+
+/// `Q = V + A − mean(A)` with two linear heads on a `[batch, in]` input.
+#[derive(Clone, Debug)]
+pub(crate) struct Dueling {
+    inputs: usize,
+    actions: usize,
+    vw: usize,
+    vb: usize,
+    aw: usize,
+    ab: usize,
+    v: Vec<f32>,
+    a: Vec<f32>,
+    gv: Vec<f32>,
+    ga: Vec<f32>,
+}
+
+impl Dueling {
+    fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor) {
+        let (i, na) = (self.inputs, self.actions);
+        let bsz = x.shape[0];
+        self.v.clear();
+        self.v.resize(bsz, p[self.vb]);
+        self.a.resize(bsz * na, 0.0);
+        for r in 0..bsz {
+            self.a[r * na..(r + 1) * na].copy_from_slice(&p[self.ab..self.ab + na]);
+        }
+        gemm(bsz, 1, i, &x.data, false, &p[self.vw..self.vw + i], true, &mut self.v, true);
+        gemm(bsz, na, i, &x.data, false, &p[self.aw..self.aw + na * i], true, &mut self.a, true);
+        for r in 0..bsz {
+            let arow = &self.a[r * na..(r + 1) * na];
+            let mean = arow.iter().sum::<f32>() / na as f32;
+            for (q, &av) in y.data[r * na..(r + 1) * na].iter_mut().zip(arow) {
+                *q = self.v[r] + av - mean;
+            }
+        }
+    }
+
+    fn backward(&mut self, p: &[f32], g: &mut [f32], x: &Tensor, gy: &Tensor, gx: Option<&mut Tensor>) {
+        let (i, na) = (self.inputs, self.actions);
+        let bsz = x.shape[0];
+        self.gv.resize(bsz, 0.0);
+        self.ga.resize(bsz * na, 0.0);
+        for r in 0..bsz {
+            let grow = &gy.data[r * na..(r + 1) * na];
+            let s: f32 = grow.iter().sum();
+            self.gv[r] = s;
+            let m = s / na as f32;
+            for (o, &gq) in self.ga[r * na..(r + 1) * na].iter_mut().zip(grow) {
+                *o = gq - m;
+            }
+        }
+        gemm(1, i, bsz, &self.gv, true, &x.data, false, &mut g[self.vw..self.vw + i], true);
+        g[self.vb] += self.gv.iter().sum::<f32>();
+        gemm(na, i, bsz, &self.ga, true, &x.data, false, &mut g[self.aw..self.aw + na * i], true);
+        for r in 0..bsz {
+            for (o, &v) in g[self.ab..self.ab + na].iter_mut().zip(&self.ga[r * na..(r + 1) * na]) {
+                *o += v;
+            }
+        }
+        if let Some(gx) = gx {
+            gemm(bsz, i, 1, &self.gv, false, &p[self.vw..self.vw + i], false, &mut gx.data, false);
+            gemm(bsz, i, na, &self.ga, false, &p[self.aw..self.aw + na * i], false, &mut gx.data, true);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// LSTM
+
+/// Time-major working buffers of the LSTM (`T` steps, `B` batch, `H` hidden, `I` input).
+#[derive(Clone, Debug, Default)]
+struct LstmBuffers {
+    /// Input, time-major `[T, B, I]`.
+    xt: Vec<f32>,
+    /// Gate activations `[T, B, 4H]` (i, f, g, o after their nonlinearities).
+    gates: Vec<f32>,
+    /// Cell states `[T, B, H]`.
+    c: Vec<f32>,
+    /// tanh of the cell states `[T, B, H]`.
+    tc: Vec<f32>,
+    /// Hidden states `[T + 1, B, H]`, slot 0 the zero initial state.
+    h: Vec<f32>,
+    /// Bias sum b_ih + b_hh `[4H]`.
+    bsum: Vec<f32>,
+    /// Gate pre-activation gradients `[T, B, 4H]`.
+    dg: Vec<f32>,
+    dh: Vec<f32>,
+    dc: Vec<f32>,
+    /// Input gradient, time-major `[T, B, I]`.
+    dxt: Vec<f32>,
+}
+
+/// Single-layer LSTM, PyTorch gate order (i, f, g, o), zero initial state, BPTT over the sequence.
+#[derive(Clone, Debug)]
+pub(crate) struct Lstm {
+    input: usize,
+    hidden: usize,
+    all_steps: bool,
+    wih: usize,
+    whh: usize,
+    bih: usize,
+    bhh: usize,
+    bt: usize,
+    tt: usize,
+    buf: LstmBuffers,
+}
+
+#[inline]
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+impl Lstm {
+    fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor) {
+        let (bsz, t_len, ni, h) = (x.shape[0], x.shape[1], self.input, self.hidden);
+        let g4 = 4 * h;
+        self.bt = bsz;
+        self.tt = t_len;
+        let bf = &mut self.buf;
+        bf.xt.resize(t_len * bsz * ni, 0.0);
+        for b in 0..bsz {
+            for t in 0..t_len {
+                bf.xt[(t * bsz + b) * ni..(t * bsz + b + 1) * ni]
+                    .copy_from_slice(&x.data[(b * t_len + t) * ni..(b * t_len + t + 1) * ni]);
+            }
+        }
+        bf.bsum.resize(g4, 0.0);
+        for (k, s) in bf.bsum.iter_mut().enumerate() {
+            *s = p[self.bih + k] + p[self.bhh + k];
+        }
+        bf.gates.resize(t_len * bsz * g4, 0.0);
+        for r in 0..t_len * bsz {
+            bf.gates[r * g4..(r + 1) * g4].copy_from_slice(&bf.bsum);
+        }
+        let wih = &p[self.wih..self.wih + g4 * ni];
+        let whh = &p[self.whh..self.whh + g4 * h];
+        gemm(t_len * bsz, g4, ni, &bf.xt, false, wih, true, &mut bf.gates, true);
+        bf.c.resize(t_len * bsz * h, 0.0);
+        bf.tc.resize(t_len * bsz * h, 0.0);
+        bf.h.resize((t_len + 1) * bsz * h, 0.0);
+        bf.h[..bsz * h].fill(0.0);
+        let bh = bsz * h;
+        for t in 0..t_len {
+            let (hprev, hnext) = bf.h.split_at_mut((t + 1) * bh);
+            let hprev = &hprev[t * bh..];
+            let z = &mut bf.gates[t * bsz * g4..(t + 1) * bsz * g4];
+            if t > 0 {
+                gemm(bsz, g4, h, hprev, false, whh, true, z, true);
+            }
+            let (cprev_all, ccur_all) = bf.c.split_at_mut(t * bh);
+            let ccur = &mut ccur_all[..bh];
+            let tc = &mut bf.tc[t * bh..(t + 1) * bh];
+            let hn = &mut hnext[..bh];
+            for b in 0..bsz {
+                let zr = &mut z[b * g4..(b + 1) * g4];
+                for k in 0..h {
+                    let ig = sigmoid(zr[k]);
+                    let fg = sigmoid(zr[h + k]);
+                    let gg = zr[2 * h + k].tanh();
+                    let og = sigmoid(zr[3 * h + k]);
+                    zr[k] = ig;
+                    zr[h + k] = fg;
+                    zr[2 * h + k] = gg;
+                    zr[3 * h + k] = og;
+                    let cp = if t > 0 { cprev_all[(t - 1) * bh + b * h + k] } else { 0.0 };
+                    let cv = fg * cp + ig * gg;
+                    ccur[b * h + k] = cv;
+                    let tcv = cv.tanh();
+                    tc[b * h + k] = tcv;
+                    hn[b * h + k] = og * tcv;
+                }
+            }
+        }
+        if self.all_steps {
+            for b in 0..bsz {
+                for t in 0..t_len {
+                    y.data[(b * t_len + t) * h..(b * t_len + t + 1) * h]
+                        .copy_from_slice(&bf.h[(t + 1) * bh + b * h..(t + 1) * bh + (b + 1) * h]);
+                }
+            }
+        } else {
+            y.data.copy_from_slice(&bf.h[t_len * bh..(t_len + 1) * bh]);
+        }
+    }
+
+    fn backward(&mut self, p: &[f32], g: &mut [f32], gy: &Tensor, gx: Option<&mut Tensor>) {
+        let (bsz, t_len, ni, h) = (self.bt, self.tt, self.input, self.hidden);
+        let g4 = 4 * h;
+        let bh = bsz * h;
+        let bf = &mut self.buf;
+        let wih = &p[self.wih..self.wih + g4 * ni];
+        let whh = &p[self.whh..self.whh + g4 * h];
+        bf.dg.resize(t_len * bsz * g4, 0.0);
+        bf.dh.clear();
+        bf.dh.resize(bh, 0.0);
+        bf.dc.clear();
+        bf.dc.resize(bh, 0.0);
+        for t in (0..t_len).rev() {
+            if self.all_steps {
+                for b in 0..bsz {
+                    let src = &gy.data[(b * t_len + t) * h..(b * t_len + t + 1) * h];
+                    for (d, &s) in bf.dh[b * h..(b + 1) * h].iter_mut().zip(src) {
+                        *d += s;
+                    }
+                }
+            } else if t == t_len - 1 {
+                for (d, &s) in bf.dh.iter_mut().zip(&gy.data) {
+                    *d += s;
+                }
+            }
+            let gates = &bf.gates[t * bsz * g4..(t + 1) * bsz * g4];
+            let dgt = &mut bf.dg[t * bsz * g4..(t + 1) * bsz * g4];
+            for b in 0..bsz {
+                let gr = &gates[b * g4..(b + 1) * g4];
+                let dr = &mut dgt[b * g4..(b + 1) * g4];
+                for k in 0..h {
+                    let idx = b * h + k;
+                    let (ig, fg, gg, og) = (gr[k], gr[h + k], gr[2 * h + k], gr[3 * h + k]);
+                    let tcv = bf.tc[t * bh + idx];
+                    let cp = if t > 0 { bf.c[(t - 1) * bh + idx] } else { 0.0 };
+                    let dhv = bf.dh[idx];
+                    let dov = dhv * tcv;
+                    let dcv = bf.dc[idx] + dhv * og * (1.0 - tcv * tcv);
+                    dr[k] = dcv * gg * ig * (1.0 - ig);
+                    dr[h + k] = dcv * cp * fg * (1.0 - fg);
+                    dr[2 * h + k] = dcv * ig * (1.0 - gg * gg);
+                    dr[3 * h + k] = dov * og * (1.0 - og);
+                    bf.dc[idx] = dcv * fg;
+                }
+            }
+            if t > 0 {
+                // dh_{t-1} = dG_t [B, 4H] · W_hh [4H, H]
+                gemm(bsz, h, g4, dgt, false, whh, false, &mut bf.dh, false);
+            }
+        }
+        let rows = t_len * bsz;
+        // dW_ih [4H, I] += dGᵀ [4H, TB] · xt [TB, I]; dW_hh += dG[1..]ᵀ · h[1..T]
+        gemm(g4, ni, rows, &bf.dg, true, &bf.xt, false, &mut g[self.wih..self.wih + g4 * ni], true);
+        if t_len > 1 {
+            gemm(
+                g4,
+                h,
+                (t_len - 1) * bsz,
+                &bf.dg[bsz * g4..],
+                true,
+                &bf.h[bh..t_len * bh],
+                false,
+                &mut g[self.whh..self.whh + g4 * h],
+                true,
+            );
+        }
+        for r in 0..rows {
+            let dr = &bf.dg[r * g4..(r + 1) * g4];
+            for (k, &v) in dr.iter().enumerate() {
+                g[self.bih + k] += v;
+                g[self.bhh + k] += v;
+            }
+        }
+        if let Some(gx) = gx {
+            bf.dxt.resize(rows * ni, 0.0);
+            gemm(rows, ni, g4, &bf.dg, false, wih, false, &mut bf.dxt, false);
+            for b in 0..bsz {
+                for t in 0..t_len {
+                    gx.data[(b * t_len + t) * ni..(b * t_len + t + 1) * ni]
+                        .copy_from_slice(&bf.dxt[(t * bsz + b) * ni..(t * bsz + b + 1) * ni]);
+                }
+            }
+        }
+    }
+}

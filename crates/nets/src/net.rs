@@ -1,0 +1,379 @@
+//! `Sequential`: a chain of layers over one flat parameter vector, built from a serde spec.
+
+use crate::layers::{Layer, ParamAlloc, ParamInfo};
+use crate::{LayerSpec, NetError, Tensor};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Training (dropout active) or evaluation (dropout is the identity).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// Training mode.
+    Train,
+    /// Evaluation mode.
+    Eval,
+}
+
+/// A named tensor, as used by [`NetState`] and [`Sequential::named_params`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NamedTensor {
+    /// PyTorch parameter name.
+    pub name: String,
+    /// The tensor.
+    pub tensor: Tensor,
+}
+
+/// A serialisable snapshot of a network: its spec and every parameter (for checkpoints).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NetState {
+    /// The layers.
+    pub layers: Vec<LayerSpec>,
+    /// Every parameter, in `named_parameters()` order.
+    pub params: Vec<NamedTensor>,
+}
+
+/// A feed-forward chain of layers (PyTorch `nn.Sequential`).
+///
+/// All parameters live in one flat `f32` vector (in `named_parameters()` order, each tensor row-major
+/// with its PyTorch shape), and their gradients in another of the same layout; see
+/// [`Sequential::param_infos`]. Activations and layer scratch buffers are kept between `forward` and
+/// `backward` and reused, so a training step does not allocate once the batch shape is known.
+#[derive(Clone, Debug)]
+pub struct Sequential {
+    specs: Vec<LayerSpec>,
+    layers: Vec<Layer>,
+    infos: Vec<ParamInfo>,
+    params: Vec<f32>,
+    grads: Vec<f32>,
+    /// `acts[0]` = input, `acts[i + 1]` = output of layer `i`.
+    acts: Vec<Tensor>,
+    /// Gradients with respect to `acts`.
+    gacts: Vec<Tensor>,
+    shapes: Vec<Vec<usize>>,
+    ready: bool,
+}
+
+impl Sequential {
+    /// Builds the network and initialises it like PyTorch's defaults: every weight and bias of a
+    /// layer with fan-in `n` is drawn from `U(−1/√n, 1/√n)` (Linear, Conv2d, dueling heads;
+    /// LSTM: `n` = hidden size), from a ChaCha8 stream seeded by `seed`. Dropout layers draw their
+    /// masks from further streams of the same seed.
+    pub fn new(specs: &[LayerSpec], seed: u64) -> Result<Self, NetError> {
+        let mut alloc = ParamAlloc::default();
+        let mut layers = Vec::with_capacity(specs.len());
+        for (i, s) in specs.iter().enumerate() {
+            layers.push(Layer::build(i, s, &mut alloc, seed)?);
+        }
+        let mut params = vec![0.0f32; alloc.total];
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for (info, &b) in alloc.infos.iter().zip(&alloc.bounds) {
+            for v in &mut params[info.offset..info.offset + info.len] {
+                *v = rng.random_range(-b..=b);
+            }
+        }
+        let n = layers.len();
+        Ok(Self {
+            specs: specs.to_vec(),
+            layers,
+            infos: alloc.infos,
+            grads: vec![0.0; params.len()],
+            params,
+            acts: vec![Tensor::default(); n + 1],
+            gacts: vec![Tensor::default(); n + 1],
+            shapes: vec![Vec::new(); n + 1],
+            ready: false,
+        })
+    }
+
+    /// Rebuilds a network from a snapshot (`seed` only seeds dropout masks).
+    pub fn from_state(state: &NetState, seed: u64) -> Result<Self, NetError> {
+        let mut net = Self::new(&state.layers, seed)?;
+        net.set_named_params(&state.params)?;
+        Ok(net)
+    }
+
+    /// A snapshot of spec and parameters.
+    pub fn state(&self) -> NetState {
+        NetState { layers: self.specs.clone(), params: self.named_params() }
+    }
+
+    /// The layer specs.
+    pub fn specs(&self) -> &[LayerSpec] {
+        &self.specs
+    }
+
+    /// Number of layers.
+    pub fn len(&self) -> usize {
+        self.layers.len()
+    }
+
+    /// Whether the network has no layers (the identity).
+    pub fn is_empty(&self) -> bool {
+        self.layers.is_empty()
+    }
+
+    /// Total number of scalar parameters.
+    pub fn param_count(&self) -> usize {
+        self.params.len()
+    }
+
+    /// Name, shape and offset of every parameter tensor, in `named_parameters()` order.
+    pub fn param_infos(&self) -> &[ParamInfo] {
+        &self.infos
+    }
+
+    /// All parameters, flat (layout: [`Sequential::param_infos`]).
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    /// All parameters, flat and mutable.
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+
+    /// All accumulated gradients, flat (same layout as the parameters).
+    pub fn grads(&self) -> &[f32] {
+        &self.grads
+    }
+
+    /// All accumulated gradients, flat and mutable.
+    pub fn grads_mut(&mut self) -> &mut [f32] {
+        &mut self.grads
+    }
+
+    /// Parameters and gradients at once (for optimisers).
+    pub fn params_and_grads_mut(&mut self) -> (&mut [f32], &mut [f32]) {
+        (&mut self.params, &mut self.grads)
+    }
+
+    /// Sets every gradient to zero.
+    pub fn zero_grad(&mut self) {
+        self.grads.fill(0.0);
+    }
+
+    /// One parameter tensor by name (a copy).
+    pub fn param(&self, name: &str) -> Option<Tensor> {
+        let i = self.infos.iter().find(|i| i.name == name)?;
+        Some(Tensor { shape: i.shape.clone(), data: self.params[i.offset..i.offset + i.len].to_vec() })
+    }
+
+    /// One gradient tensor by name (a copy).
+    pub fn grad(&self, name: &str) -> Option<Tensor> {
+        let i = self.infos.iter().find(|i| i.name == name)?;
+        Some(Tensor { shape: i.shape.clone(), data: self.grads[i.offset..i.offset + i.len].to_vec() })
+    }
+
+    /// Every parameter as a named tensor, in `named_parameters()` order.
+    pub fn named_params(&self) -> Vec<NamedTensor> {
+        self.named_from(&self.params)
+    }
+
+    /// Every gradient as a named tensor, in `named_parameters()` order.
+    pub fn named_grads(&self) -> Vec<NamedTensor> {
+        self.named_from(&self.grads)
+    }
+
+    fn named_from(&self, flat: &[f32]) -> Vec<NamedTensor> {
+        self.infos
+            .iter()
+            .map(|i| NamedTensor {
+                name: i.name.clone(),
+                tensor: Tensor { shape: i.shape.clone(), data: flat[i.offset..i.offset + i.len].to_vec() },
+            })
+            .collect()
+    }
+
+    /// Sets one parameter; the shape must match exactly.
+    pub fn set_param(&mut self, name: &str, value: &Tensor) -> Result<(), NetError> {
+        value.validate()?;
+        let Some(i) = self.infos.iter().find(|i| i.name == name) else {
+            return Err(NetError::UnexpectedParam { name: name.to_string(), found: value.shape.clone() });
+        };
+        if i.shape != value.shape {
+            return Err(NetError::ParamShape {
+                name: name.to_string(),
+                expected: i.shape.clone(),
+                found: value.shape.clone(),
+            });
+        }
+        self.params[i.offset..i.offset + i.len].copy_from_slice(&value.data);
+        Ok(())
+    }
+
+    /// Sets every parameter from named tensors: the names must be exactly the network's (no missing,
+    /// no extra) and every shape must match. Nothing is changed on error.
+    pub fn set_named_params(&mut self, tensors: &[NamedTensor]) -> Result<(), NetError> {
+        self.check_named(tensors.iter().map(|t| (t.name.as_str(), t.tensor.shape.as_slice())))?;
+        for t in tensors {
+            t.tensor.validate()?;
+        }
+        for t in tensors {
+            self.set_param(&t.name, &t.tensor)?;
+        }
+        Ok(())
+    }
+
+    /// Checks that `(name, shape)` pairs are exactly this network's parameters.
+    pub(crate) fn check_named<'a>(
+        &self,
+        items: impl Iterator<Item = (&'a str, &'a [usize])>,
+    ) -> Result<(), NetError> {
+        let mut seen = vec![false; self.infos.len()];
+        for (name, shape) in items {
+            match self.infos.iter().position(|i| i.name == name) {
+                None => {
+                    return Err(NetError::UnexpectedParam { name: name.to_string(), found: shape.to_vec() });
+                }
+                Some(k) => {
+                    if self.infos[k].shape != shape {
+                        return Err(NetError::ParamShape {
+                            name: name.to_string(),
+                            expected: self.infos[k].shape.clone(),
+                            found: shape.to_vec(),
+                        });
+                    }
+                    seen[k] = true;
+                }
+            }
+        }
+        if let Some(k) = seen.iter().position(|s| !s) {
+            return Err(NetError::MissingParam {
+                name: self.infos[k].name.clone(),
+                expected: self.infos[k].shape.clone(),
+            });
+        }
+        Ok(())
+    }
+
+    fn same_layout(&self, other: &Sequential) -> Result<(), NetError> {
+        if self.infos.len() != other.infos.len()
+            || self.infos.iter().zip(&other.infos).any(|(a, b)| a.name != b.name || a.shape != b.shape)
+        {
+            return Err(NetError::LayoutMismatch(format!(
+                "networks differ: {} vs {} parameter tensors ({} vs {} values)",
+                self.infos.len(),
+                other.infos.len(),
+                self.params.len(),
+                other.params.len()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Hard target update: copies every parameter of `other` (same architecture) into `self`.
+    pub fn copy_from(&mut self, other: &Sequential) -> Result<(), NetError> {
+        self.same_layout(other)?;
+        self.params.copy_from_slice(&other.params);
+        Ok(())
+    }
+
+    /// Polyak (soft) target update: `θ ← τ·θ_other + (1 − τ)·θ`, `τ` in `[0, 1]`.
+    pub fn soft_update(&mut self, other: &Sequential, tau: f32) -> Result<(), NetError> {
+        self.same_layout(other)?;
+        if !(0.0..=1.0).contains(&tau) {
+            return Err(NetError::InvalidArgument(format!(
+                "soft_update: tau = {tau}, expected 0 <= tau <= 1"
+            )));
+        }
+        for (t, &s) in self.params.iter_mut().zip(&other.params) {
+            *t = tau * s + (1.0 - tau) * *t;
+        }
+        Ok(())
+    }
+
+    /// Restarts the dropout mask streams from `seed`.
+    pub fn reseed_dropout(&mut self, seed: u64) {
+        for (i, l) in self.layers.iter_mut().enumerate() {
+            if let Layer::Dropout(d) = l {
+                d.reseed(seed, i);
+            }
+        }
+    }
+
+    /// Output shape for an input shape (errors name the first layer that rejects it).
+    pub fn output_shape(&self, input: &[usize]) -> Result<Vec<usize>, NetError> {
+        let mut s = input.to_vec();
+        for (i, l) in self.layers.iter().enumerate() {
+            s = l.out_shape(i, &s)?;
+        }
+        Ok(s)
+    }
+
+    /// Forward pass; returns a copy of the output. See [`Sequential::forward_ref`].
+    pub fn forward(&mut self, x: &Tensor, mode: crate::Mode) -> Result<Tensor, NetError> {
+        self.forward_ref(x, mode).cloned()
+    }
+
+    /// Forward pass, returning a reference to the network's output buffer (no allocation once the
+    /// batch shape has been seen). Activations are kept for a following [`Sequential::backward`].
+    pub fn forward_ref(&mut self, x: &Tensor, mode: Mode) -> Result<&Tensor, NetError> {
+        x.validate()?;
+        self.ready = false;
+        if self.shapes[0] != x.shape {
+            self.shapes[0] = x.shape.clone();
+            for i in 0..self.layers.len() {
+                let s = self.layers[i].out_shape(i, &self.shapes[i])?;
+                self.shapes[i + 1] = s;
+            }
+        }
+        self.acts[0].assign(x);
+        for i in 0..self.layers.len() {
+            let (lo, hi) = self.acts.split_at_mut(i + 1);
+            let y = &mut hi[0];
+            y.set_shape(&self.shapes[i + 1]);
+            self.layers[i].forward(&self.params, &lo[i], y, mode);
+        }
+        self.ready = true;
+        Ok(&self.acts[self.layers.len()])
+    }
+
+    /// Backward pass after a forward: accumulates every parameter gradient (call
+    /// [`Sequential::zero_grad`] first to start afresh) and returns the gradient with respect to the
+    /// input. `grad_out` must have the output's shape.
+    pub fn backward(&mut self, grad_out: &Tensor) -> Result<Tensor, NetError> {
+        self.backward_impl(grad_out, true)?;
+        Ok(self.gacts[0].clone())
+    }
+
+    /// As [`Sequential::backward`] but skips the input gradient (saves the first layer's input-gradient
+    /// work; what a training step needs).
+    pub fn backward_params(&mut self, grad_out: &Tensor) -> Result<(), NetError> {
+        self.backward_impl(grad_out, false)
+    }
+
+    /// As [`Sequential::backward`], returning a reference to the internal input-gradient buffer.
+    pub fn backward_ref(&mut self, grad_out: &Tensor) -> Result<&Tensor, NetError> {
+        self.backward_impl(grad_out, true)?;
+        Ok(&self.gacts[0])
+    }
+
+    fn backward_impl(&mut self, grad_out: &Tensor, input_grad: bool) -> Result<(), NetError> {
+        if !self.ready {
+            return Err(NetError::NoForward);
+        }
+        grad_out.validate()?;
+        let n = self.layers.len();
+        if grad_out.shape != self.acts[n].shape {
+            return Err(NetError::ShapeMismatch {
+                what: "backward: grad_out".into(),
+                got: grad_out.shape.clone(),
+                expected: self.acts[n].shape.clone(),
+            });
+        }
+        self.gacts[n].assign(grad_out);
+        for i in (0..n).rev() {
+            let (lo, hi) = self.gacts.split_at_mut(i + 1);
+            let gy = &hi[0];
+            let gx = if i > 0 || input_grad {
+                lo[i].set_shape(&self.shapes[i]);
+                Some(&mut lo[i])
+            } else {
+                None
+            };
+            self.layers[i].backward(&self.params, &mut self.grads, &self.acts[i], &self.acts[i + 1], gy, gx);
+        }
+        Ok(())
+    }
+}
