@@ -215,34 +215,36 @@ impl Sequential {
         Ok(())
     }
 
-    /// Checks that `(name, shape)` pairs are exactly this network's parameters.
+    /// Checks that `(name, shape)` pairs are exactly this network's parameters; the first problem in
+    /// `named_parameters()` order is reported (shape mismatch or missing), then unexpected names.
     pub(crate) fn check_named<'a>(
         &self,
         items: impl Iterator<Item = (&'a str, &'a [usize])>,
     ) -> Result<(), NetError> {
-        let mut seen = vec![false; self.infos.len()];
-        for (name, shape) in items {
-            match self.infos.iter().position(|i| i.name == name) {
+        let items: Vec<(&str, &[usize])> = items.collect();
+        for info in &self.infos {
+            match items.iter().find(|(n, _)| *n == info.name) {
                 None => {
-                    return Err(NetError::UnexpectedParam { name: name.to_string(), found: shape.to_vec() });
+                    return Err(NetError::MissingParam {
+                        name: info.name.clone(),
+                        expected: info.shape.clone(),
+                    });
                 }
-                Some(k) => {
-                    if self.infos[k].shape != shape {
-                        return Err(NetError::ParamShape {
-                            name: name.to_string(),
-                            expected: self.infos[k].shape.clone(),
-                            found: shape.to_vec(),
-                        });
-                    }
-                    seen[k] = true;
+                Some((_, shape)) if *shape != info.shape.as_slice() => {
+                    return Err(NetError::ParamShape {
+                        name: info.name.clone(),
+                        expected: info.shape.clone(),
+                        found: shape.to_vec(),
+                    });
                 }
+                Some(_) => {}
             }
         }
-        if let Some(k) = seen.iter().position(|s| !s) {
-            return Err(NetError::MissingParam {
-                name: self.infos[k].name.clone(),
-                expected: self.infos[k].shape.clone(),
-            });
+        let mut extra: Vec<&(&str, &[usize])> =
+            items.iter().filter(|(n, _)| !self.infos.iter().any(|i| i.name == *n)).collect();
+        extra.sort();
+        if let Some((name, shape)) = extra.first() {
+            return Err(NetError::UnexpectedParam { name: name.to_string(), found: shape.to_vec() });
         }
         Ok(())
     }
