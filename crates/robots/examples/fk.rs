@@ -4,9 +4,7 @@
 use std::io::Write as _;
 
 use anyhow::{Context, Result, bail};
-use glam::DQuat;
 use robots::Robot;
-use serde_json::{Map, Value, json};
 
 fn parse_joints(spec: &str) -> Result<Vec<(String, f64)>> {
     let mut out = Vec::new();
@@ -44,14 +42,7 @@ fn main() -> Result<()> {
     let urdf = urdf.context("missing --urdf FILE")?;
     let robot = Robot::from_urdf_file(&urdf)?;
     let q = robot.config_from_named(&joints)?;
-    let poses = robot.forward_kinematics(&q)?;
-    let mut links = Map::new();
-    for (link, pose) in robot.links.iter().zip(&poses) {
-        let r = DQuat::from_mat3(&pose.matrix3).normalize();
-        let t = pose.translation;
-        links.insert(link.name.clone(), json!({"xyz": [t.x, t.y, t.z], "quat_xyzw": [r.x, r.y, r.z, r.w]}));
-    }
-    let text = serde_json::to_string(&json!({ "links": Value::Object(links) }))?;
+    let text = serde_json::to_string(&robot.fk_json(&q)?)?;
     let mut out = std::io::stdout().lock();
     // A closed pipe (e.g. `| head`) is not an error worth a panic.
     match writeln!(out, "{text}").and_then(|_| out.flush()) {

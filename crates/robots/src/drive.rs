@@ -1,5 +1,8 @@
 //! Differential-drive kinematics integrated exactly over a control period (constant v, ω: a circular arc).
 
+use crate::error::{Result, RobotError};
+use crate::model::{Geometry, Robot};
+
 /// Planar pose of a mobile base: position in metres, heading in radians (x forward, y left, yaw about +z).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Pose2 {
@@ -61,6 +64,35 @@ pub struct DiffDrive {
 impl DiffDrive {
     /// MiRo: wheel radius 0.045 m, track 0.164 m (see `assets/robots/README.md`).
     pub const MIRO: DiffDrive = DiffDrive { wheel_radius: 0.045, track: 0.164 };
+
+    /// Wheel geometry read from a URDF: the track is the distance between the two wheel joints'
+    /// origins at zero configuration, the radius that of the left wheel's first collision cylinder
+    /// (or sphere). Errors name the joint or link that does not fit.
+    pub fn from_robot(robot: &Robot, left_joint: &str, right_joint: &str) -> Result<DiffDrive> {
+        let q = robot.zero_config();
+        let poses = robot.forward_kinematics(&q)?;
+        let l = robot.joint(left_joint)?;
+        let r = robot.joint(right_joint)?;
+        let track = (poses[l.child].translation - poses[r.child].translation).length();
+        let link = &robot.links[l.child];
+        let radius = link
+            .collisions
+            .iter()
+            .chain(&link.visuals)
+            .find_map(|s| match s.geometry {
+                Geometry::Cylinder { radius, .. } | Geometry::Sphere { radius } => Some(radius),
+                _ => None,
+            })
+            .ok_or_else(|| {
+                RobotError::Invalid(format!("wheel link {:?} has no cylinder or sphere geometry", link.name))
+            })?;
+        if track.is_nan() || track <= 0.0 {
+            return Err(RobotError::Invalid(format!(
+                "wheel joints {left_joint:?} and {right_joint:?} coincide"
+            )));
+        }
+        Ok(DiffDrive { wheel_radius: radius, track })
+    }
 
     /// Body speeds `(v, ω)` from wheel angular speeds (rad/s; positive drives forward).
     pub fn body_speeds(&self, left: f64, right: f64) -> (f64, f64) {

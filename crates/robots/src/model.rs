@@ -431,6 +431,22 @@ impl Robot {
         self.jacobian_by_index(q, self.link_index(link)?, DVec3::ZERO)
     }
 
+    /// Every link frame at `q` as the JSON of the `fk` example (INTERFACES.md):
+    /// `{"links": {"<link>": {"xyz": [x, y, z], "quat_xyzw": [x, y, z, w]}}}`, root-link frame.
+    pub fn fk_json(&self, q: &[f64]) -> Result<serde_json::Value> {
+        let poses = self.forward_kinematics(q)?;
+        let mut links = serde_json::Map::new();
+        for (link, pose) in self.links.iter().zip(&poses) {
+            let r = DQuat::from_mat3(&pose.matrix3).normalize();
+            let t = pose.translation;
+            links.insert(
+                link.name.clone(),
+                serde_json::json!({"xyz": [t.x, t.y, t.z], "quat_xyzw": [r.x, r.y, r.z, r.w]}),
+            );
+        }
+        Ok(serde_json::json!({ "links": links }))
+    }
+
     /// Names of every link, in URDF order.
     pub fn link_names(&self) -> Vec<&str> {
         self.links.iter().map(|l| l.name.as_str()).collect()

@@ -140,3 +140,29 @@ fn diff_drive_exact_arc() {
     assert!((v2 - 0.1).abs() < 1e-15 && (w2 - 0.79).abs() < 1e-14);
     assert!(((r - l) * d.wheel_radius - 0.79 * 0.164).abs() < 1e-14);
 }
+
+#[test]
+fn drive_geometry_from_urdf_and_fk_json() {
+    let r = assets::miro().unwrap();
+    let d = DiffDrive::from_robot(&r, n::WHEEL_LEFT, n::WHEEL_RIGHT).unwrap();
+    assert!(
+        (d.track - DiffDrive::MIRO.track).abs() < 1e-15 && d.wheel_radius == DiffDrive::MIRO.wheel_radius
+    );
+    let rb = assets::robobo().unwrap();
+    let d = DiffDrive::from_robot(&rb, "wheel_left_joint", "wheel_right_joint").unwrap();
+    assert_eq!(d, robots::assets::robobo_names::DRIVE);
+    assert!(DiffDrive::from_robot(&r, n::WHEEL_LEFT, "nope").is_err());
+    // The fk example's JSON: every link, xyz and a unit quaternion.
+    let q = r.config_from_named(&[(n::LIFT, 0.6)]).unwrap();
+    let v = r.fk_json(&q).unwrap();
+    let links = v["links"].as_object().unwrap();
+    assert_eq!(links.len(), r.links.len());
+    let cam = &links[n::CAMERA_LEFT];
+    let p = r.link_pose(&q, n::CAMERA_LEFT).unwrap();
+    let xyz: Vec<f64> = cam["xyz"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(xyz, p.translation.to_array().to_vec());
+    let qx: Vec<f64> = cam["quat_xyzw"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let quat = glam::DQuat::from_xyzw(qx[0], qx[1], qx[2], qx[3]);
+    assert!((quat.length() - 1.0).abs() < 1e-12);
+    assert!((glam::DMat3::from_quat(quat).x_axis - p.matrix3.x_axis).length() < 1e-12);
+}
