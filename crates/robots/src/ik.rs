@@ -43,7 +43,7 @@ impl Default for IkOptions {
             position_tolerance: 1e-6,
             orientation_tolerance: 1e-6,
             max_iterations: 200,
-            restarts: 30,
+            restarts: 100,
             damping: 1e-2,
             seed: 0,
         }

@@ -191,7 +191,7 @@ impl Joint {
         match self.kind {
             JointKind::Fixed => self.origin,
             JointKind::Revolute | JointKind::Continuous => {
-                self.origin * DAffine3::from_quat(DQuat::from_axis_angle(self.axis, q))
+                self.origin * DAffine3::from_mat3(DMat3::from_axis_angle(self.axis, q))
             }
             JointKind::Prismatic => self.origin * DAffine3::from_translation(self.axis * q),
         }

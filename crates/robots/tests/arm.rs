@@ -160,9 +160,11 @@ fn ik_reaches_random_reachable_targets_within_limits() {
     let r = brabo();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let opts = IkOptions { seed: 5, ..IkOptions::default() };
-    let n = 200;
+    let n = 500;
     for full_pose in [false, true] {
         let mut ok = 0;
+        let mut attempts = 0;
+        let mut iterations = 0;
         for _ in 0..n {
             let goal_q = random_config(&r, &mut rng);
             let goal = r.link_pose(&goal_q, "link_5").unwrap();
@@ -177,10 +179,17 @@ fn ik_reaches_random_reachable_targets_within_limits() {
                     assert!(rotation_error(goal.matrix3, p.matrix3).length() <= 1e-4);
                 }
                 ok += 1;
+                attempts += sol.attempts;
+                iterations += sol.iterations;
             } else {
                 assert_eq!(q, r.zero_config(), "failure must leave q unchanged");
             }
         }
+        println!(
+            "ik full_pose={full_pose}: reached {ok}/{n}, mean attempts {:.2}, mean iterations {:.1}",
+            attempts as f64 / ok.max(1) as f64,
+            iterations as f64 / ok.max(1) as f64
+        );
         assert!(ok * 100 >= 99 * n, "full_pose={full_pose}: reached {ok}/{n}");
     }
 }
@@ -201,4 +210,27 @@ fn ik_failure_is_typed_and_leaves_q_unchanged() {
     assert!(matches!(e, RobotError::NoDof { .. }));
     let e = r.inverse_kinematics("nope", &IkTarget::Position(DVec3::ZERO), &mut q, &opts).unwrap_err();
     assert!(matches!(e, RobotError::UnknownLink { .. }));
+}
+
+#[test]
+fn ik_on_a_redundant_arm_written_by_others() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let r = Robot::from_urdf_file(dir.join("tests/fixtures/pybullet_data/kuka_iiwa_model.urdf")).unwrap();
+    assert_eq!(r.num_dofs(), 7);
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let opts = IkOptions { seed: 1, ..IkOptions::default() };
+    let n = 100;
+    let mut ok = 0;
+    for _ in 0..n {
+        let goal = r.link_pose(&random_config(&r, &mut rng), "lbr_iiwa_link_7").unwrap();
+        let mut q = r.zero_config();
+        if r.inverse_kinematics("lbr_iiwa_link_7", &IkTarget::Pose(goal), &mut q, &opts).is_ok() {
+            assert!(r.within_limits(&q));
+            let p = r.link_pose(&q, "lbr_iiwa_link_7").unwrap();
+            assert!((p.translation - goal.translation).length() <= 1e-4);
+            ok += 1;
+        }
+    }
+    println!("ik kuka full pose: reached {ok}/{n}");
+    assert!(ok * 100 >= 99 * n, "reached {ok}/{n}");
 }
