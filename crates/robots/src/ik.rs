@@ -216,6 +216,30 @@ impl Robot {
         })
     }
 
+    /// Joint waypoints for a Cartesian path of tool positions: each point is solved by IK starting
+    /// from the previous solution (so consecutive waypoints stay on one branch where possible),
+    /// the first from `q0`. The error names the first point that could not be reached.
+    pub fn ik_waypoints(
+        &self,
+        link: &str,
+        points: &[DVec3],
+        q0: &[f64],
+        opts: &IkOptions,
+    ) -> Result<Vec<Vec<f64>>> {
+        let mut q = q0.to_vec();
+        let mut out = Vec::with_capacity(points.len());
+        for (k, p) in points.iter().enumerate() {
+            self.inverse_kinematics(link, &IkTarget::Position(*p), &mut q, opts).map_err(|e| match e {
+                RobotError::IkNoConvergence { .. } => RobotError::Invalid(format!(
+                    "path point {k} at {p:?} m is not reachable by {link:?}: {e}"
+                )),
+                other => other,
+            })?;
+            out.push(q.clone());
+        }
+        Ok(out)
+    }
+
     fn ik_attempt(
         &self,
         prob: &Problem<'_>,

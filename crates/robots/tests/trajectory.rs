@@ -2,9 +2,9 @@
 //! the schedule is the shortest such straight-line schedule, and speeds come out of the Jacobian.
 
 use glam::DVec3;
+use robots::IkOptions;
 use robots::dh::TAL_BRABO_MAX_ACCEL;
 use robots::trajectory::{Trajectory, link_speeds};
-use robots::{IkOptions, IkTarget};
 
 #[test]
 fn single_joint_profiles_are_textbook() {
@@ -31,15 +31,17 @@ fn brabo_path_timing_respects_limits_and_is_tight() {
     // The paper's path from start (528.805, 27.553) mm to goal (539.86, 204.84) mm at z = 300 mm,
     // here as straight lines through a detour point, with IK for each waypoint.
     let pts_mm = [(528.805, 27.553), (546.821, 63.139), (546.821, 135.0), (539.86, 204.84)];
-    let mut q = robot.zero_config();
     let opts = IkOptions::default();
-    let mut waypoints = Vec::new();
-    for &(x, y) in &pts_mm {
-        let target = IkTarget::Position(DVec3::new(x / 1000.0, y / 1000.0, 0.300));
-        robot.inverse_kinematics("link_5", &target, &mut q, &opts).unwrap();
-        assert!(robot.within_limits(&q));
-        waypoints.push(q.clone());
+    let points: Vec<DVec3> = pts_mm.iter().map(|&(x, y)| DVec3::new(x / 1000.0, y / 1000.0, 0.300)).collect();
+    let waypoints = robot.ik_waypoints("link_5", &points, &robot.zero_config(), &opts).unwrap();
+    for (w, p) in waypoints.iter().zip(&points) {
+        assert!(robot.within_limits(w));
+        assert!((robot.link_pose(w, "link_5").unwrap().translation - *p).length() < 1e-6);
     }
+    // An unreachable point is named.
+    let far = [points[0], DVec3::new(2.0, 0.0, 0.3)];
+    let e = robot.ik_waypoints("link_5", &far, &robot.zero_config(), &opts).unwrap_err();
+    assert!(e.to_string().contains("path point 1"), "{e}");
     let vmax: Vec<f64> = robot.dof_limits().iter().map(|l| l.velocity).collect();
     let traj = Trajectory::time_waypoints(&waypoints, &vmax, &TAL_BRABO_MAX_ACCEL).unwrap();
     let dt = 0.002;
