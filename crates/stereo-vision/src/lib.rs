@@ -1,1 +1,31 @@
 //! Camera models, rectification, stereo matching and colour segmentation (issue #6).
+//!
+//! - [`image`]: owned u8/u16/i16/f32 images, PNG and PFM (Middlebury) I/O.
+//! - [`camera`]: pinhole + Brown–Conrady cameras; project, unproject, undistort.
+//! - [`rectify`]: Bouguet rectification (OpenCV `stereoRectify`), undistort-rectify maps, remap.
+//! - [`bm`]: block matching with OpenCV StereoBM's semantics.
+//! - [`postfilter`]: speckle filter and left–right consistency check.
+//! - [`depth`]: disparity → depth / 3-D points, and the MiRo 3-cell state.
+//! - [`rig`]: [`rig::StereoRig`], the whole undistort → rectify → match → depth pipeline.
+
+pub mod bm;
+pub mod camera;
+pub mod depth;
+pub mod error;
+pub mod image;
+pub mod postfilter;
+pub mod rectify;
+pub mod rig;
+pub mod sgbm;
+
+pub use bm::{Disparity, StereoBm, StereoBmParams};
+pub use camera::{Camera, Distortion, Intrinsics};
+pub use error::{Result, VisionError};
+pub use image::{
+    Image, ImageF32, ImageU8, ImageU16, read_pfm, read_png_u8, read_png_u16, write_pfm, write_png_u8,
+    write_png_u16,
+};
+pub use rectify::{
+    Rectification, RectifyOptions, RemapTable, init_undistort_rectify_map, remap, stereo_rectify,
+};
+pub use rig::{RectifiedPair, StereoRig};

@@ -1,0 +1,2 @@
+//! Criterion benches (filled in later).
+fn main() {}

@@ -1,0 +1,562 @@
+//! Block matching with the semantics of OpenCV's `StereoBM` (XSOBEL prefilter).
+//!
+//! The output equals OpenCV's fixed-point disparity (`CV_16S`, disparity × 16) pixel for pixel on
+//! the valid region (the same prefilter, sums of absolute differences, texture and uniqueness tests,
+//! parabolic subpixel step, left–right check and speckle filter). Sums are running box sums (the cost
+//! per pixel does not depend on the block size), kept in `u16` lanes whenever
+//! `2·preFilterCap·blockSize² < 65536`, and the inner loops are compiled for AVX2 when the CPU has it.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, VisionError};
+use crate::image::{Image, check_same_shape};
+use crate::postfilter::{filter_speckles, validate_disparity_row};
+
+/// Fixed-point scale of [`Disparity`] (OpenCV's `StereoMatcher::DISP_SCALE`).
+pub const DISP_SCALE: i32 = 16;
+
+/// A disparity map in OpenCV's fixed-point convention (disparity × 16 in `i16`); invalid pixels hold
+/// `(min_disparity − 1) × 16`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Disparity {
+    /// Width.
+    pub width: usize,
+    /// Height.
+    pub height: usize,
+    /// Row-major fixed-point disparities.
+    pub data: Vec<i16>,
+    /// The matcher's minimum disparity (defines the invalid value).
+    pub min_disparity: i32,
+}
+
+impl Disparity {
+    /// The invalid marker `(min_disparity − 1) × 16`.
+    pub fn invalid_value(&self) -> i16 {
+        ((self.min_disparity - 1) * DISP_SCALE) as i16
+    }
+    /// Disparity (pixels) at (x, y), `None` when invalid.
+    pub fn get(&self, x: usize, y: usize) -> Option<f32> {
+        let v = self.data[y * self.width + x];
+        (v != self.invalid_value()).then(|| v as f32 / DISP_SCALE as f32)
+    }
+    /// Float disparity (pixels) with invalid pixels as `+inf` (Middlebury's PFM convention).
+    pub fn to_f32(&self) -> Image<f32> {
+        let inv = self.invalid_value();
+        let data = self
+            .data
+            .iter()
+            .map(|&v| if v == inv { f32::INFINITY } else { v as f32 / DISP_SCALE as f32 })
+            .collect();
+        Image::from_vec(self.width, self.height, 1, data).expect("consistent size")
+    }
+    /// Number of valid pixels.
+    pub fn valid_count(&self) -> usize {
+        let inv = self.invalid_value();
+        self.data.iter().filter(|&&v| v != inv).count()
+    }
+}
+
+/// Parameters of [`StereoBm`]; defaults are OpenCV's (`StereoBM_create()`), except `block_size`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StereoBmParams {
+    /// Smallest disparity searched.
+    pub min_disparity: i32,
+    /// Number of disparities searched: a positive multiple of 16.
+    pub num_disparities: i32,
+    /// Odd block size, 5…255, smaller than the image's width and height.
+    pub block_size: i32,
+    /// Clamp of the x-Sobel prefilter, 1…63.
+    pub pre_filter_cap: i32,
+    /// Minimum sum over the block of |prefiltered − cap| in the left image; below it the pixel is invalid.
+    pub texture_threshold: i32,
+    /// Percentage margin by which the best cost must beat every non-neighbouring disparity.
+    pub uniqueness_ratio: i32,
+    /// Speckle filter: maximum region size (0 disables).
+    pub speckle_window_size: i32,
+    /// Speckle filter: maximum difference between neighbours, in 1/16 px (as OpenCV's StereoBM).
+    pub speckle_range: i32,
+    /// Left–right check tolerance in pixels; negative disables it.
+    pub disp12_max_diff: i32,
+    /// Worker threads (row bands); 1 runs on the calling thread.
+    pub threads: usize,
+}
+
+impl Default for StereoBmParams {
+    fn default() -> Self {
+        Self {
+            min_disparity: 0,
+            num_disparities: 64,
+            block_size: 15,
+            pre_filter_cap: 31,
+            texture_threshold: 10,
+            uniqueness_ratio: 15,
+            speckle_window_size: 0,
+            speckle_range: 0,
+            disp12_max_diff: -1,
+            threads: 1,
+        }
+    }
+}
+
+impl StereoBmParams {
+    /// Checks every parameter (independent of the image size).
+    pub fn validate(&self) -> Result<()> {
+        if self.num_disparities <= 0 || self.num_disparities % 16 != 0 {
+            return Err(VisionError::param(
+                "num_disparities",
+                self.num_disparities,
+                "a positive multiple of 16",
+            ));
+        }
+        if self.block_size < 5 || self.block_size > 255 || self.block_size % 2 == 0 {
+            return Err(VisionError::param("block_size", self.block_size, "odd, within 5..=255"));
+        }
+        if !(1..=63).contains(&self.pre_filter_cap) {
+            return Err(VisionError::param("pre_filter_cap", self.pre_filter_cap, "within 1..=63"));
+        }
+        if self.texture_threshold < 0 {
+            return Err(VisionError::param("texture_threshold", self.texture_threshold, "non-negative"));
+        }
+        if self.uniqueness_ratio < 0 {
+            return Err(VisionError::param("uniqueness_ratio", self.uniqueness_ratio, "non-negative"));
+        }
+        if self.speckle_window_size < 0 {
+            return Err(VisionError::param("speckle_window_size", self.speckle_window_size, "non-negative"));
+        }
+        if self.threads == 0 {
+            return Err(VisionError::param("threads", 0, "at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// OpenCV-compatible block matcher.
+#[derive(Clone, Debug, Default)]
+pub struct StereoBm {
+    /// Parameters.
+    pub params: StereoBmParams,
+}
+
+/// OpenCV's `getValidDisparityROI` for full-image inputs: (x0, x1, y0, y1), half-open.
+pub fn valid_disparity_roi(
+    width: usize,
+    height: usize,
+    min_disparity: i32,
+    num_disparities: i32,
+    block_size: i32,
+) -> Option<(usize, usize, usize, usize)> {
+    let sw2 = block_size / 2;
+    let max_d = min_disparity + num_disparities - 1;
+    let xmin = max_d.max(0) + sw2;
+    let xmax = width as i32 - sw2;
+    let ymin = sw2;
+    let ymax = height as i32 - sw2;
+    (xmax > xmin && ymax > ymin).then_some((xmin as usize, xmax as usize, ymin as usize, ymax as usize))
+}
+
+/// OpenCV's x-Sobel prefilter: `clamp(Sobel_x, −cap, cap) + cap` (rows reflected at the top and
+/// bottom, the first and last column and — for odd heights — the last row set to `cap`).
+pub fn prefilter_xsobel(src: &Image<u8>, cap: i32) -> Image<u8> {
+    let (w, h) = src.size();
+    let cap8 = cap as u8;
+    let mut dst = Image::<u8>::filled(w, h, 1, cap8);
+    if w < 2 || h < 2 {
+        return dst;
+    }
+    let d = src.data();
+    let row = |y: usize| &d[y * w..(y + 1) * w];
+    let mut y = 0;
+    while y + 1 < h {
+        let r1 = row(y);
+        let r0 = if y > 0 { row(y - 1) } else { row(1) };
+        let r2 = row(y + 1);
+        let r3 = if y + 2 < h { row(y + 2) } else { r1 };
+        for (dy, (a, b, c)) in [(0usize, (r0, r1, r2)), (1, (r1, r2, r3))] {
+            let out = dst.row_mut(y + dy);
+            for x in 1..w - 1 {
+                let v = (a[x + 1] as i32 - a[x - 1] as i32)
+                    + 2 * (b[x + 1] as i32 - b[x - 1] as i32)
+                    + (c[x + 1] as i32 - c[x - 1] as i32);
+                out[x] = (v.clamp(-cap, cap) + cap) as u8;
+            }
+        }
+        y += 2;
+    }
+    dst
+}
+
+/// Accumulator lane type for the sums (u16 when the maximum sum fits, else u32).
+trait Acc: Copy + Default + Send + Sync + Ord + 'static {
+    const MAX: Self;
+    fn from_u8(v: u8) -> Self;
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn to_u32(self) -> u32;
+}
+impl Acc for u16 {
+    const MAX: Self = u16::MAX;
+    #[inline(always)]
+    fn from_u8(v: u8) -> Self {
+        v as u16
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        self.wrapping_add(o)
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        self.wrapping_sub(o)
+    }
+    #[inline(always)]
+    fn to_u32(self) -> u32 {
+        self as u32
+    }
+}
+impl Acc for u32 {
+    const MAX: Self = u32::MAX;
+    #[inline(always)]
+    fn from_u8(v: u8) -> Self {
+        v as u32
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        self.wrapping_add(o)
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        self.wrapping_sub(o)
+    }
+    #[inline(always)]
+    fn to_u32(self) -> u32 {
+        self
+    }
+}
+
+/// Everything a band needs, shared read-only.
+struct BmCtx<'a> {
+    w: usize,
+    h: usize,
+    nd: usize,
+    min_d: i32,
+    sw2: usize,
+    /// Prefiltered left image.
+    left: &'a [u8],
+    /// Prefiltered right image with every row reversed.
+    right_rev: &'a [u8],
+    /// First computed column (OpenCV's `lofs`) and one past the last.
+    cx0: usize,
+    cx1: usize,
+    /// For each cost column j (image column cx0 − sw2 − 1 + j): the left column and the start in
+    /// the reversed right row of the k = 0..nd run.
+    lcol: Vec<usize>,
+    rstart: Vec<usize>,
+    /// tab[v] = |v − cap| (texture).
+    tex_tab: [u8; 256],
+    texture_threshold: u32,
+    uniqueness: u32,
+    want_cost: bool,
+}
+
+/// One band of rows `[y0, y1)`: fixed-point disparities (full width) and costs.
+fn bm_band<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+    let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
+    let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
+    let mut out = vec![invalid; (y1 - y0) * w];
+    let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
+    let ncols = ctx.lcol.len();
+    let mut colsum = vec![A::default(); ncols * nd];
+    let mut texcol = vec![0u32; ncols];
+    let mut sad = vec![A::default(); nd];
+    // Initial vertical sums over rows y0 - sw2 ..= y0 + sw2 - 1 (the loop adds the last row).
+    for yy in (y0 - sw2)..(y0 + sw2) {
+        add_row::<A>(ctx, yy, None, &mut colsum, &mut texcol);
+    }
+    for y in y0..y1 {
+        let old = if y > y0 { Some(y - sw2 - 1) } else { None };
+        add_row::<A>(ctx, y + sw2, old, &mut colsum, &mut texcol);
+        let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
+        let crow = if ctx.want_cost { &mut costs[(y - y0) * w..(y - y0 + 1) * w] } else { &mut [][..] };
+        match_row::<A>(ctx, &colsum, &texcol, &mut sad, orow, crow);
+    }
+    (out, costs)
+}
+
+/// Adds the absolute differences of row `ynew` to the vertical sums and subtracts row `yold`'s.
+#[inline(always)]
+fn add_row<A: Acc>(ctx: &BmCtx, ynew: usize, yold: Option<usize>, colsum: &mut [A], texcol: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked at run time).
+            unsafe { add_row_avx2::<A>(ctx, ynew, yold, colsum, texcol) };
+            return;
+        }
+    }
+    add_row_impl::<A>(ctx, ynew, yold, colsum, texcol)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn add_row_avx2<A: Acc>(
+    ctx: &BmCtx,
+    ynew: usize,
+    yold: Option<usize>,
+    colsum: &mut [A],
+    texcol: &mut [u32],
+) {
+    add_row_impl::<A>(ctx, ynew, yold, colsum, texcol)
+}
+
+#[inline(always)]
+fn add_row_impl<A: Acc>(ctx: &BmCtx, ynew: usize, yold: Option<usize>, colsum: &mut [A], texcol: &mut [u32]) {
+    let (w, nd) = (ctx.w, ctx.nd);
+    let ln = &ctx.left[ynew * w..(ynew + 1) * w];
+    let rn = &ctx.right_rev[ynew * w..(ynew + 1) * w];
+    match yold {
+        None => {
+            for (j, cs) in colsum.chunks_exact_mut(nd).enumerate() {
+                let lv = ln[ctx.lcol[j]];
+                let r = &rn[ctx.rstart[j]..ctx.rstart[j] + nd];
+                for (c, &rv) in cs.iter_mut().zip(r) {
+                    *c = c.add(A::from_u8(lv.abs_diff(rv)));
+                }
+                texcol[j] += ctx.tex_tab[lv as usize] as u32;
+            }
+        }
+        Some(yo) => {
+            let lo = &ctx.left[yo * w..(yo + 1) * w];
+            let ro = &ctx.right_rev[yo * w..(yo + 1) * w];
+            for (j, cs) in colsum.chunks_exact_mut(nd).enumerate() {
+                let (lc, rs) = (ctx.lcol[j], ctx.rstart[j]);
+                let (lvn, lvo) = (ln[lc], lo[lc]);
+                let rnn = &rn[rs..rs + nd];
+                let roo = &ro[rs..rs + nd];
+                for ((c, &a), &b) in cs.iter_mut().zip(rnn).zip(roo) {
+                    *c = c.add(A::from_u8(lvn.abs_diff(a))).sub(A::from_u8(lvo.abs_diff(b)));
+                }
+                texcol[j] = texcol[j] + ctx.tex_tab[lvn as usize] as u32 - ctx.tex_tab[lvo as usize] as u32;
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn match_row<A: Acc>(
+    ctx: &BmCtx,
+    colsum: &[A],
+    texcol: &[u32],
+    sad: &mut [A],
+    orow: &mut [i16],
+    crow: &mut [u32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked at run time).
+            unsafe { match_row_avx2::<A>(ctx, colsum, texcol, sad, orow, crow) };
+            return;
+        }
+    }
+    match_row_impl::<A>(ctx, colsum, texcol, sad, orow, crow)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn match_row_avx2<A: Acc>(
+    ctx: &BmCtx,
+    colsum: &[A],
+    texcol: &[u32],
+    sad: &mut [A],
+    orow: &mut [i16],
+    crow: &mut [u32],
+) {
+    match_row_impl::<A>(ctx, colsum, texcol, sad, orow, crow)
+}
+
+/// Horizontal running sums, winner-take-all, texture, uniqueness and subpixel for one row.
+#[inline(always)]
+fn match_row_impl<A: Acc>(
+    ctx: &BmCtx,
+    colsum: &[A],
+    texcol: &[u32],
+    sad: &mut [A],
+    orow: &mut [i16],
+    crow: &mut [u32],
+) {
+    let (nd, sw2) = (ctx.nd, ctx.sw2);
+    let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
+    // Cost column j covers image column cx0 - sw2 - 1 + j; the window of output column x
+    // (cx0 <= x < cx1) is columns x - sw2 ..= x + sw2, i.e. j = x - cx0 + 1 ..= x - cx0 + 2·sw2 + 1.
+    // Start with columns j = 0 .. 2·sw2 (column j = 0 is subtracted at the first step).
+    for v in sad.iter_mut() {
+        *v = A::default();
+    }
+    let mut tsum = 0u32;
+    for j in 0..=2 * sw2 {
+        let cs = &colsum[j * nd..(j + 1) * nd];
+        for (s, &c) in sad.iter_mut().zip(cs) {
+            *s = s.add(c);
+        }
+        tsum += texcol[j];
+    }
+    for x in ctx.cx0..ctx.cx1 {
+        let jn = x - ctx.cx0 + 2 * sw2 + 1;
+        let jo = jn - 2 * sw2 - 1;
+        let cn = &colsum[jn * nd..(jn + 1) * nd];
+        let co = &colsum[jo * nd..(jo + 1) * nd];
+        let mut minv = A::MAX;
+        for ((s, &a), &b) in sad.iter_mut().zip(cn).zip(co) {
+            *s = s.add(a).sub(b);
+            minv = minv.min(*s);
+        }
+        tsum = tsum + texcol[jn] - texcol[jo];
+        if tsum < ctx.texture_threshold {
+            continue;
+        }
+        // OpenCV scans disparities from the largest down and keeps the first strict minimum:
+        // among equal costs the largest disparity wins.
+        let k = sad.iter().rposition(|&v| v == minv).unwrap_or(0);
+        let minsad = minv.to_u32();
+        if ctx.uniqueness > 0 {
+            let thresh = minsad + minsad * ctx.uniqueness / 100;
+            let mut n_below = 0u32;
+            for &v in sad.iter() {
+                n_below += (v.to_u32() <= thresh) as u32;
+            }
+            let lo = k.saturating_sub(1);
+            let hi = (k + 1).min(nd - 1);
+            let near = (lo..=hi).filter(|&i| sad[i].to_u32() <= thresh).count() as u32;
+            if n_below > near {
+                continue;
+            }
+        }
+        let base = ctx.min_d + k as i32;
+        let v = if k > 0 && k + 1 < nd {
+            let p = sad[k - 1].to_u32() as i32;
+            let n = sad[k + 1].to_u32() as i32;
+            let d = p + n - 2 * minsad as i32 + (p - n).abs();
+            (base * 256 + if d != 0 { (p - n) * 256 / d } else { 0 } + 15) >> 4
+        } else {
+            (base * 256 + 15) >> 4
+        };
+        orow[x] = v as i16;
+        if !crow.is_empty() {
+            crow[x] = minsad;
+        }
+    }
+    let _ = invalid;
+}
+
+impl StereoBm {
+    /// A matcher with `params` (checked when computing).
+    pub fn new(params: StereoBmParams) -> Self {
+        Self { params }
+    }
+
+    /// Disparity of a rectified pair (grey or RGB; RGB is converted with OpenCV's weights).
+    pub fn compute(&self, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
+        check_same_shape("StereoBm left/right images", left, right)?;
+        let p = &self.params;
+        p.validate()?;
+        let (w, h) = left.size();
+        if p.block_size as usize >= w.min(h) {
+            return Err(VisionError::param(
+                "block_size",
+                p.block_size,
+                &format!("smaller than the image's width and height ({w}x{h})"),
+            ));
+        }
+        let lg = left.to_gray();
+        let rg = right.to_gray();
+        let lp = prefilter_xsobel(&lg, p.pre_filter_cap);
+        let rp = prefilter_xsobel(&rg, p.pre_filter_cap);
+        Ok(self.compute_prefiltered(&lp, &rp))
+    }
+
+    /// Matching on already prefiltered images (sizes checked by the caller).
+    fn compute_prefiltered(&self, lp: &Image<u8>, rp: &Image<u8>) -> Disparity {
+        let p = &self.params;
+        let (w, h) = lp.size();
+        let nd = p.num_disparities as usize;
+        let min_d = p.min_disparity;
+        let invalid = ((min_d - 1) * DISP_SCALE) as i16;
+        let mut disp = Disparity { width: w, height: h, data: vec![invalid; w * h], min_disparity: min_d };
+        let lofs = (nd as i32 - 1 + min_d).max(0);
+        let rofs = -(nd as i32 - 1 + min_d).min(0);
+        let width1 = w as i32 - rofs - nd as i32 + 1;
+        if lofs >= w as i32 || rofs >= w as i32 || width1 < 1 {
+            return disp;
+        }
+        let Some((rx0, rx1, ry0, ry1)) = valid_disparity_roi(w, h, min_d, p.num_disparities, p.block_size)
+        else {
+            return disp;
+        };
+        let sw2 = (p.block_size / 2) as usize;
+        let cx0 = lofs as usize;
+        let cx1 = ((lofs + width1) as usize).min(w);
+        // Cost columns cover image columns cx0 - sw2 - 1 ..= cx1 - 1 + sw2, clamped like OpenCV.
+        let mut lcol = Vec::new();
+        let mut rstart = Vec::new();
+        for xi in (cx0 as i64 - sw2 as i64 - 1)..(cx1 as i64 + sw2 as i64) {
+            let xr = xi - lofs as i64; // OpenCV's x relative to lptr0/rptr0
+            let l = (xr.clamp(-(lofs as i64), w as i64 - 1 - lofs as i64) + lofs as i64) as usize;
+            let rb = (xr.clamp(-(rofs as i64), w as i64 - nd as i64 - rofs as i64) + rofs as i64) as usize;
+            // Right columns rb + (nd-1-k) for k = 0..nd; reversed row index w-1-c.
+            lcol.push(l);
+            rstart.push(w - 1 - (rb + nd - 1));
+        }
+        let right_rev: Vec<u8> = (0..h).flat_map(|y| rp.row(y).iter().rev().copied()).collect();
+        let mut tex_tab = [0u8; 256];
+        for (v, t) in tex_tab.iter_mut().enumerate() {
+            *t = (v as i32 - p.pre_filter_cap).unsigned_abs() as u8;
+        }
+        let ctx = BmCtx {
+            w,
+            h,
+            nd,
+            min_d,
+            sw2,
+            left: lp.data(),
+            right_rev: &right_rev,
+            cx0,
+            cx1,
+            lcol,
+            rstart,
+            tex_tab,
+            texture_threshold: p.texture_threshold as u32,
+            uniqueness: p.uniqueness_ratio as u32,
+            want_cost: p.disp12_max_diff >= 0,
+        };
+        let _ = ctx.h;
+        let use_u16 = 2 * p.pre_filter_cap as u64 * (p.block_size as u64).pow(2) < 65536;
+        let rows = ry1 - ry0;
+        let nb = p.threads.clamp(1, rows);
+        let bands: Vec<(usize, usize)> =
+            (0..nb).map(|b| (ry0 + rows * b / nb, ry0 + rows * (b + 1) / nb)).collect();
+        let run = |&(a, b): &(usize, usize)| {
+            let (mut d, c) = if use_u16 { bm_band::<u16>(&ctx, a, b) } else { bm_band::<u32>(&ctx, a, b) };
+            if p.disp12_max_diff >= 0 {
+                let mut buf = Vec::new();
+                for (drow, crow) in d.chunks_exact_mut(w).zip(c.chunks_exact(w)) {
+                    validate_disparity_row(drow, crow, min_d, p.num_disparities, p.disp12_max_diff, &mut buf);
+                }
+            }
+            // Outside the valid ROI columns everything is invalid.
+            for drow in d.chunks_exact_mut(w) {
+                drow[..rx0].fill(invalid);
+                drow[rx1..].fill(invalid);
+            }
+            d
+        };
+        let results: Vec<Vec<i16>> =
+            if nb == 1 { bands.iter().map(run).collect() } else { bands.par_iter().map(run).collect() };
+        for ((a, b), d) in bands.iter().zip(results) {
+            disp.data[a * w..b * w].copy_from_slice(&d);
+        }
+        if p.speckle_window_size > 0 && p.speckle_range >= 0 {
+            filter_speckles(&mut disp.data, w, h, invalid, p.speckle_window_size as usize, p.speckle_range);
+        }
+        disp
+    }
+}

@@ -1,0 +1,401 @@
+//! Bouguet stereo rectification with the semantics of OpenCV's `stereoRectify`, undistort-rectify
+//! maps like `initUndistortRectifyMap`, and bilinear `remap`.
+//!
+//! Conventions (OpenCV's): `r`, `t` take a point from camera 1's frame to camera 2's frame,
+//! `x2 = r·x1 + t`. Each camera is rotated half of the relative rotation so that both optical axes
+//! become parallel, then both are turned together so the baseline lies along the rectified x axis
+//! (or y for vertical pairs). This also works for toed-out (divergent) pairs such as MiRo's eyes,
+//! whose optical axes diverge by 54°: the rectified images then share less of the field of view, and
+//! `alpha` decides how much of each source image is kept (see [`RectifyOptions::alpha`]).
+
+use glam::{DMat3, DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{Camera, rodrigues, rodrigues_inv};
+use crate::error::{Result, VisionError};
+use crate::image::Image;
+
+/// Options of [`stereo_rectify`] (OpenCV's `flags`, `alpha`, `newImageSize`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RectifyOptions {
+    /// `CALIB_ZERO_DISPARITY` (OpenCV's default in Python): both rectified principal points equal,
+    /// so points at infinity have zero disparity.
+    pub zero_disparity: bool,
+    /// Free scaling. Negative (default −1): no extra scaling — the rectified focal length is the
+    /// mean of the two vertical focal lengths (horizontal pairs; horizontal ones for vertical pairs),
+    /// scaled to `new_size`, and each principal point centres its image's corners. 0: zoom so only valid pixels are
+    /// visible (no black borders in either image). 1: shrink so every source pixel is kept. Values in
+    /// between interpolate the scale linearly; values above 1 are treated as 1. For strongly toed-out
+    /// pairs the "all valid" rectangle (alpha = 0) can be very small; alpha = −1 or a small positive
+    /// value is usually the right choice there.
+    pub alpha: f64,
+    /// Output image size; `None` keeps the input size.
+    pub new_size: Option<(usize, usize)>,
+}
+
+impl Default for RectifyOptions {
+    fn default() -> Self {
+        Self { zero_disparity: true, alpha: -1.0, new_size: None }
+    }
+}
+
+/// An axis-aligned pixel rectangle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Rect {
+    /// Left column.
+    pub x: i64,
+    /// Top row.
+    pub y: i64,
+    /// Width.
+    pub width: i64,
+    /// Height.
+    pub height: i64,
+}
+
+/// The outputs of [`stereo_rectify`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Rectification {
+    /// Rotation from camera 1's frame to rectified camera 1's frame.
+    pub r1: DMat3,
+    /// Rotation from camera 2's frame to rectified camera 2's frame.
+    pub r2: DMat3,
+    /// Projection matrix of rectified camera 1 (rows).
+    pub p1: [[f64; 4]; 3],
+    /// Projection matrix of rectified camera 2 (rows); `p2[0][3] = f·Tx` (horizontal pairs).
+    pub p2: [[f64; 4]; 3],
+    /// Disparity-to-depth matrix (rows): `[X Y Z W]ᵀ = Q·[x y d 1]ᵀ`.
+    pub q: [[f64; 4]; 4],
+    /// Rectangle of rectified image 1 where all pixels are valid.
+    pub roi1: Rect,
+    /// Rectangle of rectified image 2 where all pixels are valid.
+    pub roi2: Rect,
+    /// True for horizontal pairs (baseline mostly along x).
+    pub horizontal: bool,
+    /// Rectified image size.
+    pub size: (usize, usize),
+}
+
+impl Rectification {
+    /// The rectified focal length (pixels).
+    pub fn focal(&self) -> f64 {
+        self.p1[0][0]
+    }
+    /// Signed baseline along the rectified axis (metres or whatever unit `t` used); OpenCV's `Tx`,
+    /// negative when camera 2 is to the right of camera 1.
+    pub fn tx(&self) -> f64 {
+        let idx = if self.horizontal { 0 } else { 1 };
+        self.p2[idx][3] / self.p2[0][0]
+    }
+    /// The 3×3 part of P1.
+    pub fn p1_3x3(&self) -> DMat3 {
+        p33(&self.p1)
+    }
+    /// The 3×3 part of P2.
+    pub fn p2_3x3(&self) -> DMat3 {
+        p33(&self.p2)
+    }
+}
+
+fn p33(p: &[[f64; 4]; 3]) -> DMat3 {
+    crate::camera::mat3_rows([
+        [p[0][0], p[0][1], p[0][2]],
+        [p[1][0], p[1][1], p[1][2]],
+        [p[2][0], p[2][1], p[2][2]],
+    ])
+}
+
+/// Inner and outer rectangles of the rectified image (OpenCV's `icvGetRectangles`): a 9×9 grid
+/// over the source image is undistorted and rectified; outer is its bounding box, inner is bounded
+/// by the innermost border samples.
+fn get_rectangles(cam: &Camera, r: DMat3, newp: DMat3) -> Result<([f64; 4], [f64; 4])> {
+    const N: usize = 9;
+    let mut pts = Vec::with_capacity(N * N);
+    for y in 0..N {
+        for x in 0..N {
+            pts.push(DVec2::new(
+                x as f64 * (cam.width as f64 - 1.0) / (N - 1) as f64,
+                y as f64 * (cam.height as f64 - 1.0) / (N - 1) as f64,
+            ));
+        }
+    }
+    let out = cam.undistort_points(&pts, Some(r), Some(newp), 5);
+    let (mut ix0, mut ix1, mut iy0, mut iy1) = (f64::MIN, f64::MAX, f64::MIN, f64::MAX);
+    let (mut ox0, mut ox1, mut oy0, mut oy1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for y in 0..N {
+        for x in 0..N {
+            let p = out[y * N + x];
+            if !(p.x.is_finite() && p.y.is_finite()) {
+                return Err(VisionError::Degenerate(
+                    "a source pixel maps to infinity in the rectified image (field of view too wide \
+                     for the relative rotation)"
+                        .into(),
+                ));
+            }
+            ox0 = ox0.min(p.x);
+            ox1 = ox1.max(p.x);
+            oy0 = oy0.min(p.y);
+            oy1 = oy1.max(p.y);
+            if x == 0 {
+                ix0 = ix0.max(p.x);
+            }
+            if x == N - 1 {
+                ix1 = ix1.min(p.x);
+            }
+            if y == 0 {
+                iy0 = iy0.max(p.y);
+            }
+            if y == N - 1 {
+                iy1 = iy1.min(p.y);
+            }
+        }
+    }
+    Ok(([ix0, iy0, ix1 - ix0, iy1 - iy0], [ox0, oy0, ox1 - ox0, oy1 - oy0]))
+}
+
+/// Bouguet rectification of a calibrated pair, as OpenCV's `stereoRectify` (5-coefficient model).
+/// Both cameras must have the same image size.
+pub fn stereo_rectify(
+    cam1: &Camera,
+    cam2: &Camera,
+    r: DMat3,
+    t: DVec3,
+    opts: &RectifyOptions,
+) -> Result<Rectification> {
+    if cam1.width != cam2.width || cam1.height != cam2.height {
+        return Err(VisionError::SizeMismatch {
+            what: "stereo_rectify camera image sizes".into(),
+            left_w: cam1.width,
+            left_h: cam1.height,
+            left_c: 1,
+            right_w: cam2.width,
+            right_h: cam2.height,
+            right_c: 1,
+        });
+    }
+    if !(t.is_finite() && t.length() > 0.0) {
+        return Err(VisionError::param("t", format!("{t:?}"), "a finite, non-zero baseline"));
+    }
+    let det = r.determinant();
+    if !(r.is_finite() && (det - 1.0).abs() < 1e-6) {
+        return Err(VisionError::param("r", format!("{r:?}"), "a rotation matrix (det = 1)"));
+    }
+    let (nx, ny) = (cam1.width as f64, cam1.height as f64);
+    // Split the rotation in two halves.
+    let om = rodrigues_inv(&r);
+    let r_r = rodrigues(om * -0.5);
+    let tt = r_r * t;
+    let idx = if tt.x.abs() > tt.y.abs() { 0 } else { 1 };
+    let c = tt[idx];
+    let nt = tt.length();
+    let mut uu = DVec3::ZERO;
+    uu[idx] = if c > 0.0 { 1.0 } else { -1.0 };
+    // Turn so that the baseline lies along the chosen axis.
+    let mut ww = tt.cross(uu);
+    let nw = ww.length();
+    if nw > 0.0 {
+        ww *= (c.abs() / nt).clamp(-1.0, 1.0).acos() / nw;
+    }
+    let w_r = rodrigues(ww);
+    let r1 = w_r * r_r.transpose();
+    let r2 = w_r * r_r;
+    let t_new = r2 * t;
+
+    // Common focal length: the mean of the two vertical (horizontal pairs) or horizontal (vertical
+    // pairs) focal lengths, scaled to the output size (OpenCV 4.x/5.x).
+    let (nw_, nh_) = opts.new_size.unwrap_or((cam1.width, cam1.height));
+    let ratio = if idx == 1 { nw_ as f64 / nx / 2.0 } else { nh_ as f64 / ny / 2.0 };
+    let fc_new = if idx == 0 { cam1.k.fy + cam2.k.fy } else { cam1.k.fx + cam2.k.fx } * ratio;
+    if !(fc_new.is_finite() && fc_new > 0.0) {
+        return Err(VisionError::Degenerate(format!("rectified focal length {fc_new} is not positive")));
+    }
+
+    // Principal points: centre the rectified image corners.
+    let mut cc = [DVec2::ZERO; 2];
+    for (k, cam) in [cam1, cam2].into_iter().enumerate() {
+        let corners = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(nx - 1.0, 0.0),
+            DVec2::new(0.0, ny - 1.0),
+            DVec2::new(nx - 1.0, ny - 1.0),
+        ];
+        let rk = if k == 0 { r1 } else { r2 };
+        let a = crate::camera::mat3_rows([[fc_new, 0.0, 0.0], [0.0, fc_new, 0.0], [0.0, 0.0, 1.0]]);
+        let proj = cam.undistort_points(&corners, Some(rk), Some(a), 5);
+        let mut avg = DVec2::ZERO;
+        for p in &proj {
+            avg += *p;
+        }
+        avg /= 4.0;
+        cc[k] = DVec2::new((nx - 1.0) / 2.0 - avg.x, (ny - 1.0) / 2.0 - avg.y);
+    }
+    if opts.zero_disparity {
+        let m = (cc[0] + cc[1]) * 0.5;
+        cc = [m, m];
+    } else if idx == 0 {
+        let m = (cc[0].y + cc[1].y) * 0.5;
+        cc[0].y = m;
+        cc[1].y = m;
+    } else {
+        let m = (cc[0].x + cc[1].x) * 0.5;
+        cc[0].x = m;
+        cc[1].x = m;
+    }
+
+    let mk = |f: f64, c: DVec2| crate::camera::mat3_rows([[f, 0.0, c.x], [0.0, f, c.y], [0.0, 0.0, 1.0]]);
+    let (inner1, outer1) = get_rectangles(cam1, r1, mk(fc_new, cc[0]))?;
+    let (inner2, outer2) = get_rectangles(cam2, r2, mk(fc_new, cc[1]))?;
+
+    let (nwf, nhf) = (nw_ as f64, nh_ as f64);
+    let (cx1_0, cy1_0, cx2_0, cy2_0) = (cc[0].x, cc[0].y, cc[1].x, cc[1].y);
+    let cx1 = nwf * cx1_0 / nx;
+    let cy1 = nhf * cy1_0 / ny;
+    let cx2 = nwf * cx2_0 / nx;
+    let cy2 = nhf * cy2_0 / ny;
+    let mut s = 1.0;
+    let alpha = opts.alpha.min(1.0);
+    if alpha >= 0.0 {
+        let fmax = |a: f64, b: f64| a.max(b);
+        let fmin = |a: f64, b: f64| a.min(b);
+        let ratio = |r: &[f64; 4], cx: f64, cy: f64, cx0: f64, cy0: f64, f: &dyn Fn(f64, f64) -> f64| {
+            f(
+                f(f(cx / (cx0 - r[0]), cy / (cy0 - r[1])), (nwf - 1.0 - cx) / (r[0] + r[2] - cx0)),
+                (nhf - 1.0 - cy) / (r[1] + r[3] - cy0),
+            )
+        };
+        let s0 = fmax(
+            ratio(&inner1, cx1, cy1, cx1_0, cy1_0, &fmax),
+            ratio(&inner2, cx2, cy2, cx2_0, cy2_0, &fmax),
+        );
+        let s1 = fmin(
+            ratio(&outer1, cx1, cy1, cx1_0, cy1_0, &fmin),
+            ratio(&outer2, cx2, cy2, cx2_0, cy2_0, &fmin),
+        );
+        s = s0 * (1.0 - alpha) + s1 * alpha;
+        if !(s.is_finite() && s > 0.0) {
+            return Err(VisionError::Degenerate(format!(
+                "alpha scaling {s} is not positive (the rectified images do not overlap the source)"
+            )));
+        }
+    }
+    let f = fc_new * s;
+    let mut p1 = [[f, 0.0, cx1, 0.0], [0.0, f, cy1, 0.0], [0.0, 0.0, 1.0, 0.0]];
+    let mut p2 = [[f, 0.0, cx2, 0.0], [0.0, f, cy2, 0.0], [0.0, 0.0, 1.0, 0.0]];
+    p2[idx][3] = t_new[idx] * fc_new * s;
+    // OpenCV keeps p1 untouched in its last column.
+    p1[0][3] = 0.0;
+
+    let roi = |inner: &[f64; 4], cx: f64, cy: f64, cx0: f64, cy0: f64| {
+        let x = ((inner[0] - cx0) * s + cx).ceil() as i64;
+        let y = ((inner[1] - cy0) * s + cy).ceil() as i64;
+        let w = (inner[2] * s).floor() as i64;
+        let h = (inner[3] * s).floor() as i64;
+        // Intersect with the image.
+        let x0 = x.max(0);
+        let y0 = y.max(0);
+        let x1 = (x + w).min(nw_ as i64);
+        let y1 = (y + h).min(nh_ as i64);
+        if x1 > x0 && y1 > y0 {
+            Rect { x: x0, y: y0, width: x1 - x0, height: y1 - y0 }
+        } else {
+            Rect::default()
+        }
+    };
+    let roi1 = roi(&inner1, cx1, cy1, cx1_0, cy1_0);
+    let roi2 = roi(&inner2, cx2, cy2, cx2_0, cy2_0);
+
+    let tn = t_new[idx];
+    let dcc = if idx == 0 { cx1 - cx2 } else { cy1 - cy2 };
+    let q =
+        [[1.0, 0.0, 0.0, -cx1], [0.0, 1.0, 0.0, -cy1], [0.0, 0.0, 0.0, f], [0.0, 0.0, -1.0 / tn, dcc / tn]];
+    Ok(Rectification { r1, r2, p1, p2, q, roi1, roi2, horizontal: idx == 0, size: (nw_, nh_) })
+}
+
+/// Per-pixel source coordinates for [`remap`], as OpenCV's `initUndistortRectifyMap` (`CV_32FC1`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RemapTable {
+    /// Output width.
+    pub width: usize,
+    /// Output height.
+    pub height: usize,
+    /// Source x for every output pixel (row-major).
+    pub map_x: Vec<f32>,
+    /// Source y for every output pixel (row-major).
+    pub map_y: Vec<f32>,
+}
+
+/// The undistort-rectify map of `cam` for rotation `r` and new camera matrix `new_k` (3×3, usually
+/// the left 3×3 of P1 or P2), output `size` — OpenCV's `initUndistortRectifyMap`.
+pub fn init_undistort_rectify_map(
+    cam: &Camera,
+    r: DMat3,
+    new_k: DMat3,
+    size: (usize, usize),
+) -> Result<RemapTable> {
+    let m = new_k * r;
+    if m.determinant().abs() < 1e-300 || !m.is_finite() {
+        return Err(VisionError::Degenerate("new_k · r is singular".into()));
+    }
+    let ir = m.inverse();
+    let (w, h) = size;
+    let mut map_x = vec![0f32; w * h];
+    let mut map_y = vec![0f32; w * h];
+    let (fx, fy, u0, v0) = (cam.k.fx, cam.k.fy, cam.k.cx, cam.k.cy);
+    let d = cam.dist;
+    for i in 0..h {
+        for j in 0..w {
+            let v = ir * DVec3::new(j as f64, i as f64, 1.0);
+            let iw = 1.0 / v.z;
+            let (x, y) = (v.x * iw, v.y * iw);
+            let (xd, yd) = d.distort(x, y);
+            map_x[i * w + j] = (fx * xd + u0) as f32;
+            map_y[i * w + j] = (fy * yd + v0) as f32;
+        }
+    }
+    Ok(RemapTable { width: w, height: h, map_x, map_y })
+}
+
+/// Bilinear remap with a constant border (OpenCV's `remap(…, INTER_LINEAR, BORDER_CONSTANT)`):
+/// `out(x, y) = src(map_x(x, y), map_y(x, y))`; neighbours outside the source take `border`.
+/// Works for any channel count; results are rounded to nearest.
+pub fn remap(src: &Image<u8>, map: &RemapTable, border: u8) -> Image<u8> {
+    let c = src.channels();
+    let (sw, sh) = (src.width() as i64, src.height() as i64);
+    let mut out = Image::<u8>::new(map.width, map.height, c);
+    let data = src.data();
+    let o = out.data_mut();
+    let fetch = |x: i64, y: i64, k: usize| -> f32 {
+        if x >= 0 && y >= 0 && x < sw && y < sh {
+            data[((y * sw + x) as usize) * c + k] as f32
+        } else {
+            border as f32
+        }
+    };
+    for i in 0..map.width * map.height {
+        let (mx, my) = (map.map_x[i], map.map_y[i]);
+        if !(mx.is_finite() && my.is_finite()) || mx < -1.0 || my < -1.0 || mx > sw as f32 || my > sh as f32 {
+            for k in 0..c {
+                o[i * c + k] = border;
+            }
+            continue;
+        }
+        let x0 = mx.floor();
+        let y0 = my.floor();
+        let (fx, fy) = (mx - x0, my - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let inside = x0 >= 0 && y0 >= 0 && x0 + 1 < sw && y0 + 1 < sh;
+        for k in 0..c {
+            let (a, b, cc, dd) = if inside {
+                let base = ((y0 * sw + x0) as usize) * c + k;
+                let below = base + (sw as usize) * c;
+                (data[base] as f32, data[base + c] as f32, data[below] as f32, data[below + c] as f32)
+            } else {
+                (fetch(x0, y0, k), fetch(x0 + 1, y0, k), fetch(x0, y0 + 1, k), fetch(x0 + 1, y0 + 1, k))
+            };
+            let top = a + (b - a) * fx;
+            let bot = cc + (dd - cc) * fx;
+            let v = top + (bot - top) * fy;
+            o[i * c + k] = v.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}

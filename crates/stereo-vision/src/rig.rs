@@ -1,0 +1,117 @@
+//! [`StereoRig`]: the whole pipeline — undistort and rectify a (possibly toed-out) calibrated pair,
+//! match, and turn disparity into depth, 3-D points and the cell state.
+
+use glam::{DAffine3, DMat3, DVec3};
+
+use crate::bm::{Disparity, StereoBm};
+use crate::camera::{Camera, mat3_rows};
+use crate::depth::{disparity_to_depth, reproject_image_to_3d};
+use crate::error::{Result, VisionError};
+use crate::image::{Image, check_same_shape};
+use crate::rectify::{
+    Rectification, RectifyOptions, RemapTable, init_undistort_rectify_map, remap, stereo_rectify,
+};
+
+/// Rotation taking ROS body axes (x forward, y left, z up) to OpenCV optical axes (x right, y down,
+/// z forward): `p_optical = OPTICAL_FROM_ROS · p_ros`.
+pub fn optical_from_ros() -> DMat3 {
+    mat3_rows([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+}
+
+/// A calibrated stereo pair with precomputed rectification maps.
+#[derive(Clone, Debug)]
+pub struct StereoRig {
+    /// Left (reference) camera.
+    pub left: Camera,
+    /// Right camera.
+    pub right: Camera,
+    /// Rectification (R1, R2, P1, P2, Q).
+    pub rect: Rectification,
+    map_left: RemapTable,
+    map_right: RemapTable,
+}
+
+/// A rectified grey pair, ready for matching.
+#[derive(Clone, Debug)]
+pub struct RectifiedPair {
+    /// Rectified left image.
+    pub left: Image<u8>,
+    /// Rectified right image.
+    pub right: Image<u8>,
+}
+
+impl RectifiedPair {
+    /// Block-matching disparity of the pair.
+    pub fn disparity_bm(&self, bm: &StereoBm) -> Result<Disparity> {
+        bm.compute(&self.left, &self.right)
+    }
+}
+
+impl StereoRig {
+    /// A rig from the relative pose `x_right = r·x_left + t` (OpenCV's `R`, `T`).
+    pub fn new(left: Camera, right: Camera, r: DMat3, t: DVec3, opts: &RectifyOptions) -> Result<Self> {
+        let rect = stereo_rectify(&left, &right, r, t, opts)?;
+        let map_left = init_undistort_rectify_map(&left, rect.r1, rect.p1_3x3(), rect.size)?;
+        let map_right = init_undistort_rectify_map(&right, rect.r2, rect.p2_3x3(), rect.size)?;
+        Ok(Self { left, right, rect, map_left, map_right })
+    }
+
+    /// A rig from camera-to-world poses with OpenCV optical axes (x right, y down, z forward).
+    pub fn from_poses(
+        left: Camera,
+        right: Camera,
+        world_from_left: DAffine3,
+        world_from_right: DAffine3,
+        opts: &RectifyOptions,
+    ) -> Result<Self> {
+        let rel = world_from_right.inverse() * world_from_left;
+        Self::new(left, right, rel.matrix3, rel.translation, opts)
+    }
+
+    /// Rectified focal length (pixels).
+    pub fn focal(&self) -> f64 {
+        self.rect.focal()
+    }
+
+    /// Baseline length (units of `t`).
+    pub fn baseline(&self) -> f64 {
+        self.rect.tx().abs()
+    }
+
+    /// Undistort-rectify maps (left, right).
+    pub fn maps(&self) -> (&RemapTable, &RemapTable) {
+        (&self.map_left, &self.map_right)
+    }
+
+    /// Rectifies a raw pair (grey or RGB; RGB goes to grey first with OpenCV's weights).
+    pub fn rectify(&self, left: &Image<u8>, right: &Image<u8>) -> Result<RectifiedPair> {
+        check_same_shape("StereoRig left/right images", left, right)?;
+        if left.width() != self.left.width || left.height() != self.left.height {
+            return Err(VisionError::param(
+                "image size",
+                format!("{}x{}", left.width(), left.height()),
+                &format!("the cameras' {}x{}", self.left.width, self.left.height),
+            ));
+        }
+        Ok(RectifiedPair {
+            left: remap(&left.to_gray(), &self.map_left, 0),
+            right: remap(&right.to_gray(), &self.map_right, 0),
+        })
+    }
+
+    /// Rectifies and matches with `bm`.
+    pub fn disparity_bm(&self, left: &Image<u8>, right: &Image<u8>, bm: &StereoBm) -> Result<Disparity> {
+        self.rectify(left, right)?.disparity_bm(bm)
+    }
+
+    /// Depth Z = f·T/d (units of `t`, NaN where invalid) in the rectified left frame.
+    pub fn depth(&self, disp: &Disparity) -> Image<f32> {
+        disparity_to_depth(disp, self.focal(), self.baseline())
+    }
+
+    /// 3-D points (3 channels, NaN where invalid) in the rectified left camera frame; multiply by
+    /// `rect.r1ᵀ` for the original left camera frame.
+    pub fn points(&self, disp: &Disparity) -> Image<f32> {
+        reproject_image_to_3d(disp, &self.rect.q)
+    }
+}

@@ -1,0 +1,733 @@
+//! Semi-global block matching with the semantics of OpenCV's `StereoSGBM`.
+//!
+//! Cost: Birchfield–Tomasi sampling-insensitive differences of the x-derivative image (clipped at
+//! `max(preFilterCap, 15) | 1`) plus a quarter of those of the raw intensities, summed over a
+//! `block_size`² window with replicated borders. Aggregation: `L_r(p,d) = C(p,d) + min(L_r(p−r,d),
+//! L_r(p−r,d±1) + P1, min_k L_r(p−r,k) + P2) − min_k L_r(p−r,k)` along
+//! - [`SgbmMode::Sgbm`]: 5 paths in one top-to-bottom pass (left, upper-left, up, upper-right, and a
+//!   right-to-left sweep of each row), keeping only two rows of path costs — OpenCV's `MODE_SGBM`;
+//! - [`SgbmMode::Hh`]: 8 paths in two passes over a full cost volume — OpenCV's `MODE_HH`;
+//! - [`SgbmMode::ThreeWay`]: 3 paths (left, right, up) in one pass with row memory only. (OpenCV's
+//!   `MODE_SGBM_3WAY` also uses these three directions but processes fixed stripes with overlaps,
+//!   so its output differs slightly near stripe borders.)
+//!
+//! Then winner-take-all (ties: smallest disparity), uniqueness, parabolic subpixel, the left–right
+//! check (tolerance `max(disp12_max_diff, 1)`, always on as in OpenCV), a 3×3 median and the
+//! speckle filter (`speckle_range` in pixels).
+
+use serde::{Deserialize, Serialize};
+
+use crate::bm::{DISP_SCALE, Disparity};
+use crate::error::{Result, VisionError};
+use crate::image::{Image, check_same_shape};
+use crate::postfilter::filter_speckles;
+
+/// Aggregation mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SgbmMode {
+    /// 5 paths, one pass, two rows of memory (OpenCV `MODE_SGBM`).
+    Sgbm,
+    /// 8 paths, two passes, full volume (OpenCV `MODE_HH`).
+    Hh,
+    /// 3 paths (left, right, up), one pass.
+    ThreeWay,
+}
+
+/// Parameters of [`StereoSgbm`]; OpenCV's names and defaults (`StereoSGBM_create()`), except
+/// `num_disparities` 64 and `block_size` 5.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StereoSgbmParams {
+    /// Smallest disparity.
+    pub min_disparity: i32,
+    /// Number of disparities: a positive multiple of 16.
+    pub num_disparities: i32,
+    /// Odd block size ≥ 1.
+    pub block_size: i32,
+    /// Penalty for a disparity change of 1 (0 → OpenCV's 2).
+    pub p1: i32,
+    /// Penalty for larger changes (raised to at least P1 + 1; 0 → 5).
+    pub p2: i32,
+    /// Left–right tolerance in pixels (values below 1 mean 1, as in OpenCV).
+    pub disp12_max_diff: i32,
+    /// Clip of the derivative image (effective value `max(cap, 15) | 1`).
+    pub pre_filter_cap: i32,
+    /// Uniqueness margin in percent (0 disables).
+    pub uniqueness_ratio: i32,
+    /// Speckle filter: maximum region size (0 disables).
+    pub speckle_window_size: i32,
+    /// Speckle filter: maximum neighbour difference in pixels.
+    pub speckle_range: i32,
+    /// Aggregation mode.
+    pub mode: SgbmMode,
+}
+
+impl Default for StereoSgbmParams {
+    fn default() -> Self {
+        Self {
+            min_disparity: 0,
+            num_disparities: 64,
+            block_size: 5,
+            p1: 8 * 25,
+            p2: 32 * 25,
+            disp12_max_diff: 0,
+            pre_filter_cap: 0,
+            uniqueness_ratio: 0,
+            speckle_window_size: 0,
+            speckle_range: 0,
+            mode: SgbmMode::Sgbm,
+        }
+    }
+}
+
+impl StereoSgbmParams {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<()> {
+        if self.num_disparities <= 0 || self.num_disparities % 16 != 0 {
+            return Err(VisionError::param(
+                "num_disparities",
+                self.num_disparities,
+                "a positive multiple of 16",
+            ));
+        }
+        if self.block_size < 1 || self.block_size % 2 == 0 || self.block_size > 51 {
+            return Err(VisionError::param("block_size", self.block_size, "odd, within 1..=51"));
+        }
+        if self.p1 < 0 || self.p2 < 0 || self.p1 > 16000 || self.p2 > 16000 {
+            return Err(VisionError::param("p1/p2", format!("{}/{}", self.p1, self.p2), "within 0..=16000"));
+        }
+        if self.uniqueness_ratio < 0 || self.uniqueness_ratio >= 100 {
+            return Err(VisionError::param("uniqueness_ratio", self.uniqueness_ratio, "within 0..100"));
+        }
+        if self.pre_filter_cap < 0 || self.pre_filter_cap > 63 {
+            return Err(VisionError::param("pre_filter_cap", self.pre_filter_cap, "within 0..=63"));
+        }
+        if self.speckle_window_size < 0 {
+            return Err(VisionError::param("speckle_window_size", self.speckle_window_size, "non-negative"));
+        }
+        Ok(())
+    }
+}
+
+/// OpenCV-compatible semi-global matcher.
+#[derive(Clone, Debug, Default)]
+pub struct StereoSgbm {
+    /// Parameters.
+    pub params: StereoSgbmParams,
+}
+
+/// Geometry shared by all rows.
+struct Geo {
+    w: usize,
+    h: usize,
+    nd: usize,
+    min_d: i32,
+    /// Cost columns: image columns min_x1 .. max_x1.
+    min_x1: usize,
+    width1: usize,
+    sw2: usize,
+    sh2: usize,
+}
+
+/// Per-row pixel cost (width1 × nd) of row `y` (OpenCV's `calcPixelCostBT`, grey images).
+struct PixelCost<'a> {
+    left: &'a Image<u8>,
+    right: &'a Image<u8>,
+    tab: Vec<u8>,
+    tab_ofs: i32,
+    ftzero: u8,
+    // scratch
+    p1: Vec<u8>,
+    r1: Vec<u8>,
+    p2: Vec<u8>,
+    r2: Vec<u8>,
+    v0: [Vec<u8>; 2],
+    v1: [Vec<u8>; 2],
+}
+
+impl<'a> PixelCost<'a> {
+    fn new(left: &'a Image<u8>, right: &'a Image<u8>, cap: i32) -> Self {
+        let ftzero = cap.max(15) | 1;
+        let tab_ofs = 256 * 4;
+        let tab: Vec<u8> =
+            (0..(256 + 2 * tab_ofs)).map(|i| ((i - tab_ofs).clamp(-ftzero, ftzero) + ftzero) as u8).collect();
+        let w = left.width();
+        Self {
+            left,
+            right,
+            tab,
+            tab_ofs,
+            ftzero: ftzero as u8,
+            p1: vec![0; w],
+            r1: vec![0; w],
+            p2: vec![0; w],
+            r2: vec![0; w],
+            v0: [vec![0; w], vec![0; w]],
+            v1: [vec![0; w], vec![0; w]],
+        }
+    }
+
+    fn row(&mut self, g: &Geo, y: usize, cost: &mut [u16]) {
+        let w = g.w;
+        let (l, r) = (self.left, self.right);
+        let yn = if y > 0 { y - 1 } else { y };
+        let ys = if y + 1 < g.h { y + 1 } else { y };
+        let tab = &self.tab;
+        let ofs = self.tab_ofs;
+        let z = self.ftzero;
+        // Derivative (prefiltered) and raw rows; columns 0 and w-1 hold the clip's zero level in
+        // both planes, as in OpenCV. The right rows are stored reversed.
+        let deriv = |img: &Image<u8>, x: usize| -> u8 {
+            let (a, b, c) = (img.row(y), img.row(yn), img.row(ys));
+            let v = (a[x + 1] as i32 - a[x - 1] as i32) * 2 + b[x + 1] as i32 - b[x - 1] as i32
+                + c[x + 1] as i32
+                - c[x - 1] as i32;
+            tab[(v + ofs) as usize]
+        };
+        self.p1[0] = z;
+        self.p1[w - 1] = z;
+        self.r1[0] = z;
+        self.r1[w - 1] = z;
+        self.p2[0] = z;
+        self.p2[w - 1] = z;
+        self.r2[0] = z;
+        self.r2[w - 1] = z;
+        let lrow = l.row(y);
+        let rrow = r.row(y);
+        for x in 1..w - 1 {
+            self.p1[x] = deriv(l, x);
+            self.r1[x] = lrow[x];
+            self.p2[w - 1 - x] = deriv(r, x);
+            self.r2[w - 1 - x] = rrow[x];
+        }
+        // Half-sample min/max of the right rows (reversed index space).
+        for (c, src) in [&self.p2, &self.r2].into_iter().enumerate() {
+            let (v0, v1) = (&mut self.v0[c], &mut self.v1[c]);
+            for i in 0..w {
+                let v = src[i] as i32;
+                let vl = if i > 0 { (v + src[i - 1] as i32) / 2 } else { v };
+                let vr = if i + 1 < w { (v + src[i + 1] as i32) / 2 } else { v };
+                v0[i] = vl.min(vr).min(v) as u8;
+                v1[i] = vl.max(vr).max(v) as u8;
+            }
+        }
+        let nd = g.nd;
+        cost.fill(0);
+        for c in 0..2 {
+            let (src1, src2) = if c == 0 { (&self.p1, &self.p2) } else { (&self.r1, &self.r2) };
+            let shift = if c == 0 { 0 } else { 2 };
+            let (v0s, v1s) = (&self.v0[c], &self.v1[c]);
+            for j in 0..g.width1 {
+                let x = g.min_x1 + j;
+                let u = src1[x] as i32;
+                let ul = if x > 0 { (u + src1[x - 1] as i32) / 2 } else { u };
+                let ur = if x + 1 < w { (u + src1[x + 1] as i32) / 2 } else { u };
+                let u0 = ul.min(ur).min(u) as u8;
+                let u1 = ul.max(ur).max(u) as u8;
+                let u = u as u8;
+                // Right pixel x - d for d = min_d + k  →  reversed index w-1-x+min_d+k.
+                let base = (w as i64 - 1 - x as i64 + g.min_d as i64) as usize;
+                let vv = &src2[base..base + nd];
+                let a0 = &v0s[base..base + nd];
+                let a1 = &v1s[base..base + nd];
+                let out = &mut cost[j * nd..(j + 1) * nd];
+                bt_kernel(u, u0, u1, vv, a0, a1, out, shift);
+            }
+        }
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn bt_kernel(u: u8, u0: u8, u1: u8, v: &[u8], v0: &[u8], v1: &[u8], out: &mut [u16], shift: u32) {
+    for (((o, &v), &v0), &v1) in out.iter_mut().zip(v).zip(v0).zip(v1) {
+        let c0 = u.saturating_sub(v1).max(v0.saturating_sub(u));
+        let c1 = v.saturating_sub(u1).max(u0.saturating_sub(v));
+        *o += (c0.min(c1) >> shift) as u16;
+    }
+}
+
+/// Block-summed cost rows C(y) = Σ_{|k|≤sh2} hsum(clamp(y+k)), hsum = horizontal box of the pixel
+/// cost with replicated borders inside the cost columns.
+struct BlockCost<'a> {
+    pc: PixelCost<'a>,
+    pix: Vec<u16>,
+    /// Ring of horizontal sums, indexed by row % ring.
+    hsum: Vec<Vec<u16>>,
+    ring: usize,
+    /// Running vertical sum for the current row.
+    c: Vec<u16>,
+    next_y: usize,
+}
+
+impl<'a> BlockCost<'a> {
+    fn new(g: &Geo, pc: PixelCost<'a>) -> Self {
+        let ring = 2 * g.sh2 + 2;
+        let n = g.width1 * g.nd;
+        Self { pc, pix: vec![0; n], hsum: vec![vec![0; n]; ring], ring, c: vec![0; n], next_y: 0 }
+    }
+
+    fn compute_hsum(&mut self, g: &Geo, y: usize) {
+        let nd = g.nd;
+        self.pc.row(g, y, &mut self.pix);
+        let hs = &mut self.hsum[y % self.ring];
+        let w1 = g.width1 as i64;
+        let pix = &self.pix;
+        let cl = |i: i64| i.clamp(0, w1 - 1) as usize;
+        // First column.
+        {
+            let out = &mut hs[0..nd];
+            out.fill(0);
+            for i in -(g.sw2 as i64)..=(g.sw2 as i64) {
+                let s = cl(i);
+                for (o, &p) in out.iter_mut().zip(&pix[s * nd..(s + 1) * nd]) {
+                    *o = o.wrapping_add(p);
+                }
+            }
+        }
+        for j in 1..g.width1 {
+            let add = cl(j as i64 + g.sw2 as i64);
+            let sub = cl(j as i64 - g.sw2 as i64 - 1);
+            let (prev, cur) = hs.split_at_mut(j * nd);
+            let prev = &prev[(j - 1) * nd..];
+            let cur = &mut cur[..nd];
+            for (((o, &p), &a), &s) in cur
+                .iter_mut()
+                .zip(prev)
+                .zip(&pix[add * nd..(add + 1) * nd])
+                .zip(&pix[sub * nd..(sub + 1) * nd])
+            {
+                *o = p.wrapping_add(a).wrapping_sub(s);
+            }
+        }
+    }
+
+    /// Advances to row `y` (must be called for y = 0, 1, 2, … in order) and returns C(y).
+    fn next(&mut self, g: &Geo) -> &[u16] {
+        let y = self.next_y;
+        self.next_y += 1;
+        let h = g.h;
+        if y == 0 {
+            self.c.fill(0);
+            for k in 0..=g.sh2 {
+                let kk = k.min(h - 1);
+                if k < h {
+                    self.compute_hsum(g, kk);
+                }
+                let scale = if k == 0 { g.sh2 as u16 + 1 } else { 1 };
+                let hs = &self.hsum[kk % self.ring];
+                for (c, &v) in self.c.iter_mut().zip(hs) {
+                    *c = c.wrapping_add(v.wrapping_mul(scale));
+                }
+            }
+        } else {
+            let k = y + g.sh2;
+            if k < h {
+                self.compute_hsum(g, k);
+            }
+            let add = k.min(h - 1) % self.ring;
+            let sub = (y as i64 - g.sh2 as i64 - 1).max(0) as usize % self.ring;
+            let (ha, hsb) = (&self.hsum[add], &self.hsum[sub]);
+            for ((c, &a), &s) in self.c.iter_mut().zip(ha).zip(hsb) {
+                *c = c.wrapping_add(a).wrapping_sub(s);
+            }
+        }
+        &self.c
+    }
+}
+
+/// One path step for one pixel: `out[1..=nd]` = new L, `s += L`; returns min L. `prev` has a
+/// `u16::MAX` pad at index 0 and nd + 1.
+#[inline(always)]
+fn path_step(
+    c: &[u16],
+    prev: &[u16],
+    prev_min: u16,
+    p1: u16,
+    p2: u16,
+    out: &mut [u16],
+    s: &mut [u16],
+) -> u16 {
+    let delta = prev_min.saturating_add(p2);
+    let nd = c.len();
+    let mut m = u16::MAX;
+    let (pm, p0, pp) = (&prev[0..nd], &prev[1..nd + 1], &prev[2..nd + 2]);
+    for (((((o, sv), &cv), &a), &b), &e) in
+        out[1..nd + 1].iter_mut().zip(s.iter_mut()).zip(c).zip(pm).zip(p0).zip(pp)
+    {
+        let v = b.min(a.saturating_add(p1)).min(e.saturating_add(p1)).min(delta);
+        let l = cv.wrapping_add(v - prev_min);
+        *o = l;
+        m = m.min(l);
+        *sv = sv.saturating_add(l);
+    }
+    m
+}
+
+#[inline(always)]
+fn path_step_dispatch(
+    c: &[u16],
+    prev: &[u16],
+    prev_min: u16,
+    p1: u16,
+    p2: u16,
+    out: &mut [u16],
+    s: &mut [u16],
+) -> u16 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked at run time).
+            return unsafe { path_step_avx2(c, prev, prev_min, p1, p2, out, s) };
+        }
+    }
+    path_step(c, prev, prev_min, p1, p2, out, s)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn path_step_avx2(
+    c: &[u16],
+    prev: &[u16],
+    prev_min: u16,
+    p1: u16,
+    p2: u16,
+    out: &mut [u16],
+    s: &mut [u16],
+) -> u16 {
+    path_step(c, prev, prev_min, p1, p2, out, s)
+}
+
+/// Rows of path costs with padding: `rows[x]` is `[MAX, L(0..nd), MAX]`; one extra zero row on each
+/// side serves as the image border (L = 0, min 0).
+struct PathRow {
+    data: Vec<u16>,
+    mins: Vec<u16>,
+    stride: usize,
+}
+
+impl PathRow {
+    fn new(width1: usize, nd: usize) -> Self {
+        let stride = nd + 2;
+        let mut r = Self { data: vec![0; (width1 + 2) * stride], mins: vec![0; width1 + 2], stride };
+        r.clear();
+        r
+    }
+    fn clear(&mut self) {
+        self.data.fill(0);
+        self.mins.fill(0);
+        for cell in self.data.chunks_exact_mut(self.stride) {
+            cell[0] = u16::MAX;
+            let n = cell.len();
+            cell[n - 1] = u16::MAX;
+        }
+    }
+    /// Cell of cost column `j` (−1 ..= width1).
+    #[inline(always)]
+    fn cell(&self, j: i64) -> &[u16] {
+        let i = (j + 1) as usize;
+        &self.data[i * self.stride..(i + 1) * self.stride]
+    }
+    #[inline(always)]
+    fn min(&self, j: i64) -> u16 {
+        self.mins[(j + 1) as usize]
+    }
+}
+
+impl StereoSgbm {
+    /// A matcher with `params`.
+    pub fn new(params: StereoSgbmParams) -> Self {
+        Self { params }
+    }
+
+    /// Disparity of a rectified pair (grey or RGB; RGB is converted to grey with OpenCV's weights).
+    pub fn compute(&self, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
+        check_same_shape("StereoSgbm left/right images", left, right)?;
+        let p = &self.params;
+        p.validate()?;
+        let (w, h) = left.size();
+        if w < 3 || h < 1 {
+            return Err(VisionError::param("image size", format!("{w}x{h}"), "at least 3 pixels wide"));
+        }
+        let lg = left.to_gray();
+        let rg = right.to_gray();
+        let min_d = p.min_disparity;
+        let max_d = min_d + p.num_disparities;
+        let invalid = ((min_d - 1) * DISP_SCALE) as i16;
+        let mut disp = Disparity { width: w, height: h, data: vec![invalid; w * h], min_disparity: min_d };
+        let min_x1 = max_d.max(0) as i64;
+        let max_x1 = w as i64 + min_d.min(0) as i64;
+        if min_x1 >= max_x1 {
+            return Ok(disp);
+        }
+        let g = Geo {
+            w,
+            h,
+            nd: p.num_disparities as usize,
+            min_d,
+            min_x1: min_x1 as usize,
+            width1: (max_x1 - min_x1) as usize,
+            sw2: (p.block_size / 2) as usize,
+            sh2: (p.block_size / 2) as usize,
+        };
+        let p1 = if p.p1 > 0 { p.p1 } else { 2 };
+        let p2 = (if p.p2 > 0 { p.p2 } else { 5 }).max(p1 + 1);
+        let pc = PixelCost::new(&lg, &rg, p.pre_filter_cap);
+        let mut bc = BlockCost::new(&g, pc);
+        let sel = Selector {
+            uniqueness: p.uniqueness_ratio,
+            disp12: p.disp12_max_diff.max(1),
+            invalid: invalid as i32,
+        };
+        match p.mode {
+            SgbmMode::Sgbm | SgbmMode::ThreeWay => self.one_pass(
+                &g,
+                &mut bc,
+                p1 as u16,
+                p2 as u16,
+                &sel,
+                &mut disp.data,
+                p.mode == SgbmMode::Sgbm,
+            ),
+            SgbmMode::Hh => self.two_pass(&g, &mut bc, p1 as u16, p2 as u16, &sel, &mut disp.data),
+        }
+        let mut med = median3x3_i16(&disp.data, w, h);
+        if p.speckle_window_size > 0 {
+            filter_speckles(
+                &mut med,
+                w,
+                h,
+                invalid,
+                p.speckle_window_size as usize,
+                DISP_SCALE * p.speckle_range,
+            );
+        }
+        disp.data = med;
+        Ok(disp)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn one_pass(
+        &self,
+        g: &Geo,
+        bc: &mut BlockCost,
+        p1: u16,
+        p2: u16,
+        sel: &Selector,
+        out: &mut [i16],
+        diag: bool,
+    ) {
+        let (nd, w1) = (g.nd, g.width1);
+        // Paths from the previous row: up-left (1), up (2), up-right (3); `prev`/`cur` swap per row.
+        let mut prev: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
+        let mut cur: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
+        let stride = nd + 2;
+        let mut horiz = vec![u16::MAX; stride];
+        let mut horiz_next = vec![u16::MAX; stride];
+        let mut s = vec![0u16; w1 * nd];
+        let mut scratch = Vec::new();
+        for y in 0..g.h {
+            let c = bc.next(g);
+            s.fill(0);
+            // Left-to-right sweep: horizontal path 0 and the paths from the row above.
+            reset_cell(&mut horiz);
+            let mut hmin = 0u16;
+            for j in 0..w1 {
+                let cj = &c[j * nd..(j + 1) * nd];
+                let sj = &mut s[j * nd..(j + 1) * nd];
+                horiz_next[0] = u16::MAX;
+                horiz_next[stride - 1] = u16::MAX;
+                let m0 = path_step_dispatch(cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
+                std::mem::swap(&mut horiz, &mut horiz_next);
+                hmin = m0;
+                let ji = j as i64;
+                let dirs: &[(usize, i64)] = if diag { &[(0, -1), (1, 0), (2, 1)] } else { &[(1, 0)] };
+                for &(k, dx) in dirs {
+                    let (pr, cr) = (&prev[k], &mut cur[k]);
+                    let i = j + 1;
+                    let cell = &mut cr.data[i * stride..(i + 1) * stride];
+                    let m = path_step_dispatch(cj, pr.cell(ji + dx), pr.min(ji + dx), p1, p2, cell, sj);
+                    cr.mins[i] = m;
+                }
+            }
+            // Right-to-left sweep (path 4), then selection.
+            reset_cell(&mut horiz);
+            hmin = 0;
+            let row = &mut out[y * g.w..(y + 1) * g.w];
+            let mut picks = std::mem::take(&mut scratch);
+            picks.clear();
+            picks.resize(w1, (i32::MAX, 0u16, 0i32));
+            for j in (0..w1).rev() {
+                let cj = &c[j * nd..(j + 1) * nd];
+                let sj = &mut s[j * nd..(j + 1) * nd];
+                horiz_next[0] = u16::MAX;
+                horiz_next[stride - 1] = u16::MAX;
+                let m4 = path_step_dispatch(cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
+                std::mem::swap(&mut horiz, &mut horiz_next);
+                hmin = m4;
+                picks[j] = sel.pick(sj);
+            }
+            sel.finish_row(g, &picks, row);
+            scratch = picks;
+            std::mem::swap(&mut prev, &mut cur);
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn two_pass(&self, g: &Geo, bc: &mut BlockCost, p1: u16, p2: u16, sel: &Selector, out: &mut [i16]) {
+        let (nd, w1, h) = (g.nd, g.width1, g.h);
+        let n = w1 * nd;
+        let mut cvol = vec![0u16; n * h];
+        for y in 0..h {
+            let c = bc.next(g);
+            cvol[y * n..(y + 1) * n].copy_from_slice(c);
+        }
+        let mut svol = vec![0u16; n * h];
+        let stride = nd + 2;
+        for pass in 0..2 {
+            let mut prev: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
+            let mut cur: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
+            let mut horiz = vec![u16::MAX; stride];
+            let mut horiz_next = vec![u16::MAX; stride];
+            let ys: Vec<usize> = if pass == 0 { (0..h).collect() } else { (0..h).rev().collect() };
+            for &y in &ys {
+                let c = &cvol[y * n..(y + 1) * n];
+                let s = &mut svol[y * n..(y + 1) * n];
+                reset_cell(&mut horiz);
+                let mut hmin = 0u16;
+                let js: Vec<usize> = if pass == 0 { (0..w1).collect() } else { (0..w1).rev().collect() };
+                for &j in &js {
+                    let cj = &c[j * nd..(j + 1) * nd];
+                    let sj = &mut s[j * nd..(j + 1) * nd];
+                    horiz_next[0] = u16::MAX;
+                    horiz_next[stride - 1] = u16::MAX;
+                    let m0 = path_step_dispatch(cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
+                    std::mem::swap(&mut horiz, &mut horiz_next);
+                    hmin = m0;
+                    let ji = j as i64;
+                    for (k, dx) in [(0usize, -1i64), (1, 0), (2, 1)] {
+                        let (pr, cr) = (&prev[k], &mut cur[k]);
+                        let i = j + 1;
+                        let cell = &mut cr.data[i * stride..(i + 1) * stride];
+                        let m = path_step_dispatch(cj, pr.cell(ji + dx), pr.min(ji + dx), p1, p2, cell, sj);
+                        cr.mins[i] = m;
+                    }
+                }
+                std::mem::swap(&mut prev, &mut cur);
+            }
+        }
+        let mut picks = vec![(i32::MAX, 0u16, 0i32); w1];
+        for y in 0..h {
+            let s = &svol[y * n..(y + 1) * n];
+            for j in (0..w1).rev() {
+                picks[j] = sel.pick(&s[j * nd..(j + 1) * nd]);
+            }
+            sel.finish_row(g, &picks, &mut out[y * g.w..(y + 1) * g.w]);
+        }
+    }
+}
+
+fn reset_cell(cell: &mut [u16]) {
+    cell.fill(0);
+    cell[0] = u16::MAX;
+    let n = cell.len();
+    cell[n - 1] = u16::MAX;
+}
+
+/// Winner selection, uniqueness, subpixel and the left–right check.
+struct Selector {
+    uniqueness: i32,
+    disp12: i32,
+    invalid: i32,
+}
+
+impl Selector {
+    /// (fixed-point disparity or i32::MAX when rejected, min cost, best index).
+    #[inline]
+    fn pick(&self, s: &[u16]) -> (i32, u16, i32) {
+        let nd = s.len();
+        let min_s = *s.iter().min().unwrap_or(&u16::MAX);
+        let best = s.iter().position(|&v| v == min_s).unwrap_or(0);
+        if self.uniqueness > 0 {
+            let lim = min_s as i64 * 100;
+            let r = (100 - self.uniqueness) as i64;
+            for (d, &v) in s.iter().enumerate() {
+                if (v as i64) * r < lim && (best as i64 - d as i64).abs() > 1 {
+                    return (i32::MAX, min_s, best as i32);
+                }
+            }
+        }
+        let d = best as i32;
+        let v = if best > 0 && best + 1 < nd {
+            let (a, b, c) = (s[best - 1] as i32, s[best] as i32, s[best + 1] as i32);
+            let denom2 = (a + c - 2 * b).max(1);
+            d * DISP_SCALE + ((a - c) * DISP_SCALE + denom2) / (denom2 * 2)
+        } else {
+            d * DISP_SCALE
+        };
+        (v, min_s, best as i32)
+    }
+
+    fn finish_row(&self, g: &Geo, picks: &[(i32, u16, i32)], row: &mut [i16]) {
+        let w = g.w;
+        let mut disp2 = vec![self.invalid; w];
+        let mut disp2cost = vec![u16::MAX; w];
+        // OpenCV fills disp2 while scanning x from right to left.
+        for j in (0..g.width1).rev() {
+            let (v, c, best) = picks[j];
+            if v == i32::MAX {
+                continue;
+            }
+            let x = g.min_x1 + j;
+            let x2 = x as i64 - best as i64 - g.min_d as i64;
+            if x2 >= 0 && (x2 as usize) < w {
+                let x2 = x2 as usize;
+                if disp2cost[x2] > c {
+                    disp2cost[x2] = c;
+                    disp2[x2] = best + g.min_d;
+                }
+            }
+            row[x] = (v + g.min_d * DISP_SCALE) as i16;
+        }
+        let inv = self.invalid;
+        for (x, r) in row.iter_mut().enumerate().skip(g.min_x1).take(g.width1) {
+            let d1 = *r as i32;
+            if d1 == inv {
+                continue;
+            }
+            let d_lo = d1 >> 4;
+            let d_hi = (d1 + DISP_SCALE - 1) >> 4;
+            let (xa, xb) = (x as i64 - d_lo as i64, x as i64 - d_hi as i64);
+            let bad = |xx: i64, dd: i32| {
+                xx >= 0
+                    && (xx as usize) < w
+                    && disp2[xx as usize] >= g.min_d
+                    && (disp2[xx as usize] - dd).abs() > self.disp12
+            };
+            if bad(xa, d_lo) && bad(xb, d_hi) {
+                *r = inv as i16;
+            }
+        }
+    }
+}
+
+/// 3×3 median of an i16 image with replicated borders (OpenCV's `medianBlur(…, 3)`).
+pub fn median3x3_i16(src: &[i16], w: usize, h: usize) -> Vec<i16> {
+    let mut out = vec![0i16; w * h];
+    for y in 0..h {
+        let rows = [y.saturating_sub(1), y, (y + 1).min(h - 1)];
+        for x in 0..w {
+            let cols = [x.saturating_sub(1), x, (x + 1).min(w - 1)];
+            let mut v = [0i16; 9];
+            let mut k = 0;
+            for &r in &rows {
+                for &c in &cols {
+                    v[k] = src[r * w + c];
+                    k += 1;
+                }
+            }
+            v.sort_unstable();
+            out[y * w + x] = v[4];
+        }
+    }
+    out
+}
