@@ -328,7 +328,16 @@ impl Robot {
     }
 
     /// Position of joint `j` (0 for fixed joints, the mimic relation for mimic joints).
-    pub fn joint_position(&self, q: &[f64], j: usize) -> f64 {
+    pub fn joint_position(&self, q: &[f64], j: usize) -> Result<f64> {
+        self.check_len(q)?;
+        if j >= self.joints.len() {
+            return Err(RobotError::UnknownJoint { robot: self.name.clone(), name: format!("#{j}") });
+        }
+        Ok(self.joint_value(q, j))
+    }
+
+    /// Joint position without checks (`q` has been length-checked by the caller).
+    fn joint_value(&self, q: &[f64], j: usize) -> f64 {
         let joint = &self.joints[j];
         if let Some(d) = joint.dof {
             q[d]
@@ -339,6 +348,13 @@ impl Robot {
         }
     }
 
+    fn check_link(&self, link: usize) -> Result<()> {
+        if link >= self.links.len() {
+            return Err(RobotError::UnknownLink { robot: self.name.clone(), name: format!("#{link}") });
+        }
+        Ok(())
+    }
+
     /// Forward kinematics of every link: `out[link]` is the link frame in the root frame.
     pub fn forward_kinematics_into(&self, q: &[f64], out: &mut Vec<Pose>) -> Result<()> {
         self.check_len(q)?;
@@ -346,7 +362,7 @@ impl Robot {
         out.resize(self.links.len(), DAffine3::IDENTITY);
         for &j in &self.order {
             let joint = &self.joints[j];
-            out[joint.child] = out[joint.parent] * joint.transform(self.joint_position(q, j));
+            out[joint.child] = out[joint.parent] * joint.transform(self.joint_value(q, j));
         }
         Ok(())
     }
@@ -361,10 +377,11 @@ impl Robot {
     /// Pose of one link (by index) in the root frame, walking only its chain.
     pub fn link_pose_by_index(&self, q: &[f64], link: usize) -> Result<Pose> {
         self.check_len(q)?;
+        self.check_link(link)?;
         let mut pose = DAffine3::IDENTITY;
         let mut cur = link;
         while let Some(j) = self.links[cur].parent_joint {
-            pose = self.joints[j].transform(self.joint_position(q, j)) * pose;
+            pose = self.joints[j].transform(self.joint_value(q, j)) * pose;
             cur = self.joints[j].parent;
         }
         Ok(pose)
@@ -375,9 +392,13 @@ impl Robot {
         self.link_pose_by_index(q, self.link_index(link)?)
     }
 
-    /// Joint indices from the root down to `link` (inclusive of its parent joint).
+    /// Joint indices from the root down to `link` (inclusive of its parent joint); empty for an
+    /// index that is not a link.
     pub fn chain(&self, link: usize) -> Vec<usize> {
         let mut chain = Vec::new();
+        if link >= self.links.len() {
+            return chain;
+        }
         let mut cur = link;
         while let Some(j) = self.links[cur].parent_joint {
             chain.push(j);
@@ -390,12 +411,13 @@ impl Robot {
     /// Geometric Jacobian of the point `point` (given in `link`'s frame) of link `link`.
     pub fn jacobian_by_index(&self, q: &[f64], link: usize, point: DVec3) -> Result<Jacobian> {
         self.check_len(q)?;
+        self.check_link(link)?;
         let chain = self.chain(link);
         let mut frames = Vec::with_capacity(chain.len());
         let mut pose = DAffine3::IDENTITY;
         for &j in &chain {
             // Joint frame (child frame) after the joint motion: axis and origin are expressed there.
-            pose *= self.joints[j].transform(self.joint_position(q, j));
+            pose *= self.joints[j].transform(self.joint_value(q, j));
             frames.push(pose);
         }
         let p = pose.transform_point3(point);

@@ -133,13 +133,12 @@ impl Trajectory {
     }
 
     /// State at time `t` (clamped to the trajectory).
+    /// An empty trajectory gives an empty sample.
     pub fn sample(&self, t: f64) -> TrajectorySample {
         let t = t.clamp(0.0, self.duration());
-        let seg = self
-            .segments
-            .iter()
-            .find(|s| t <= s.t0 + s.duration)
-            .unwrap_or_else(|| &self.segments[self.segments.len() - 1]);
+        let Some(seg) = self.segments.iter().find(|s| t <= s.t0 + s.duration).or(self.segments.last()) else {
+            return TrajectorySample { t, q: Vec::new(), qd: Vec::new(), qdd: Vec::new() };
+        };
         let (s, sd, sdd) = seg.path(t - seg.t0);
         let dq: Vec<f64> = seg.q1.iter().zip(&seg.q0).map(|(a, b)| a - b).collect();
         TrajectorySample {

@@ -63,7 +63,7 @@ fn fk_matches_pybullet() {
             // Mimic joints: our relation must reproduce the value the generator set.
             for (name, &v) in &cfg.joints {
                 let j = robot.joint_index(name).unwrap();
-                assert!((robot.joint_position(&q, j) - v).abs() < 1e-12, "{}: {name}", case.urdf);
+                assert!((robot.joint_position(&q, j).unwrap() - v).abs() < 1e-12, "{}: {name}", case.urdf);
             }
             let poses = robot.forward_kinematics(&q).unwrap();
             assert_eq!(cfg.links.len(), robot.links.len(), "{}: link count", case.urdf);

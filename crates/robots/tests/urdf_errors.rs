@@ -247,3 +247,20 @@ fn joint_kinds_and_limits_are_read() {
     ));
     assert!(matches!(r.link_pose(&[0.0, 0.0], "zz"), Err(RobotError::UnknownLink { .. })));
 }
+
+#[test]
+fn truncated_and_garbled_files_never_panic() {
+    let text = robots::assets::MIRO_URDF;
+    let mut errors = 0;
+    for cut in (0..text.len()).step_by(7).filter(|&c| text.is_char_boundary(c)) {
+        if Robot::from_urdf_str(&text[..cut], "cut.urdf").is_err() {
+            errors += 1;
+        }
+    }
+    assert!(errors > 0);
+    for junk in
+        ["<", "<robot", "<robot name='x'><link name=\"a", "<<<>>>", "<robot><joint type=", "\u{feff}<robot/>"]
+    {
+        let _ = Robot::from_urdf_str(junk, "junk.urdf");
+    }
+}
