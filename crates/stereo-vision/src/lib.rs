@@ -6,12 +6,17 @@
 //! - [`bm`]: block matching with OpenCV StereoBM's semantics.
 //! - [`postfilter`]: speckle filter and left–right consistency check.
 //! - [`depth`]: disparity → depth / 3-D points, and the MiRo 3-cell state.
+//! - [`sgbm`]: semi-global matching with OpenCV StereoSGBM's semantics (5-path, 8-path, 3-way).
+//! - [`colour`]: HSV, channel subtraction, median, thresholds, connected components.
+//! - [`fit`]: homogeneous pixel → world least-squares fit.
 //! - [`rig`]: [`rig::StereoRig`], the whole undistort → rectify → match → depth pipeline.
 
 pub mod bm;
 pub mod camera;
+pub mod colour;
 pub mod depth;
 pub mod error;
+pub mod fit;
 pub mod image;
 pub mod postfilter;
 pub mod rectify;

@@ -49,6 +49,7 @@ fn bm_agrees_with_opencv_and_is_as_accurate() {
             );
             assert!((cv_bad2 - stored).abs() < 1e-9, "metric definition differs from the script's");
             assert!(frac >= 0.99, "{scene_name}/{case}: only {frac} within 1 px");
+            assert!(exact >= 0.999, "{scene_name}/{case}: only {exact} bit-exact");
             let n = (w * h) as f64;
             assert!((a.only_ours + a.only_theirs) as f64 / n < 0.01, "{scene_name}/{case}: validity differs");
             assert!(ours_bad2 <= cv_bad2 + 1e-3, "{scene_name}/{case}: bad-2 {ours_bad2} > OpenCV {cv_bad2}");

@@ -1,0 +1,137 @@
+//! `disparity`: match a rectified PNG pair with BM or SGBM, write the float disparity as PFM
+//! (Middlebury: little-endian, bottom-to-top, invalid = +inf) and print one JSON line with
+//! `algo`, `width`, `height`, `median_ms` (over `--repeat` runs after a warm-up) and `threads`.
+//!
+//! `cargo run --release -p stereo-vision --example disparity -- --left L.png --right R.png
+//!  --algo bm|sgbm [--paths 5|8|3way] --num-disparities N --block-size B [--repeat K] [--threads T]
+//!  --out OUT.pfm`
+
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use stereo_vision::bm::{StereoBm, StereoBmParams};
+use stereo_vision::image::{read_png_u8, write_pfm};
+use stereo_vision::sgbm::{SgbmMode, StereoSgbm, StereoSgbmParams};
+
+struct Args {
+    left: String,
+    right: String,
+    algo: String,
+    paths: String,
+    num_disparities: i32,
+    block_size: i32,
+    repeat: usize,
+    threads: usize,
+    out: String,
+}
+
+fn parse() -> Result<Args> {
+    let mut a = Args {
+        left: String::new(),
+        right: String::new(),
+        algo: String::new(),
+        paths: "5".into(),
+        num_disparities: 0,
+        block_size: 0,
+        repeat: 1,
+        threads: 1,
+        out: String::new(),
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut val = || it.next().with_context(|| format!("{flag} needs a value"));
+        match flag.as_str() {
+            "--left" => a.left = val()?,
+            "--right" => a.right = val()?,
+            "--algo" => a.algo = val()?,
+            "--paths" => a.paths = val()?,
+            "--num-disparities" => {
+                a.num_disparities = val()?.parse().context("--num-disparities: integer")?
+            }
+            "--block-size" => a.block_size = val()?.parse().context("--block-size: integer")?,
+            "--repeat" => a.repeat = val()?.parse().context("--repeat: integer")?,
+            "--threads" => a.threads = val()?.parse().context("--threads: integer")?,
+            "--out" => a.out = val()?,
+            "-h" | "--help" => {
+                println!(
+                    "disparity --left L.png --right R.png --algo bm|sgbm [--paths 5|8|3way] \
+                     --num-disparities N --block-size B [--repeat K] [--threads T] --out OUT.pfm"
+                );
+                std::process::exit(0);
+            }
+            other => bail!("unknown argument `{other}`"),
+        }
+    }
+    for (name, v) in [("--left", &a.left), ("--right", &a.right), ("--algo", &a.algo), ("--out", &a.out)] {
+        if v.is_empty() {
+            bail!("{name} is required");
+        }
+    }
+    if a.num_disparities == 0 || a.block_size == 0 {
+        bail!("--num-disparities and --block-size are required");
+    }
+    if a.repeat == 0 || a.threads == 0 {
+        bail!("--repeat and --threads must be at least 1");
+    }
+    Ok(a)
+}
+
+fn main() -> Result<()> {
+    let a = parse()?;
+    let left = read_png_u8(&a.left)?;
+    let right = read_png_u8(&a.right)?;
+    let (left, right) = (left.to_gray(), right.to_gray());
+    let run: Box<dyn Fn() -> Result<stereo_vision::Disparity> + Send + Sync> = match a.algo.as_str() {
+        "bm" => {
+            let bm = StereoBm::new(StereoBmParams {
+                num_disparities: a.num_disparities,
+                block_size: a.block_size,
+                threads: a.threads,
+                ..Default::default()
+            });
+            Box::new(move || Ok(bm.compute(&left, &right)?))
+        }
+        "sgbm" => {
+            let mode = match a.paths.as_str() {
+                "5" => SgbmMode::Sgbm,
+                "8" => SgbmMode::Hh,
+                "3way" => SgbmMode::ThreeWay,
+                p => bail!("--paths `{p}`: expected 5, 8 or 3way"),
+            };
+            let b2 = a.block_size * a.block_size;
+            let sg = StereoSgbm::new(StereoSgbmParams {
+                num_disparities: a.num_disparities,
+                block_size: a.block_size,
+                p1: 8 * 3 * b2,
+                p2: 32 * 3 * b2,
+                mode,
+                ..Default::default()
+            });
+            Box::new(move || Ok(sg.compute(&left, &right)?))
+        }
+        other => bail!("--algo `{other}`: expected bm or sgbm"),
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(a.threads).build()?;
+    let mut disp = pool.install(&run)?; // warm-up
+    let mut times = Vec::with_capacity(a.repeat);
+    for _ in 0..a.repeat {
+        let t = Instant::now();
+        disp = pool.install(&run)?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(|x, y| x.total_cmp(y));
+    let median = if times.len() % 2 == 1 {
+        times[times.len() / 2]
+    } else {
+        0.5 * (times[times.len() / 2 - 1] + times[times.len() / 2])
+    };
+    write_pfm(&disp.to_f32(), &a.out)?;
+    println!(
+        "{}",
+        serde_json::json!({
+            "algo": a.algo, "width": disp.width, "height": disp.height,
+            "median_ms": median, "threads": a.threads,
+        })
+    );
+    Ok(())
+}
