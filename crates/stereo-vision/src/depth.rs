@@ -164,4 +164,21 @@ impl CellQuantiser {
         let means = self.cell_means(depth_m)?;
         self.state_from_means(means)
     }
+
+    /// The state over columns `[x0, x1)` only (e.g. [`crate::rig::StereoRig::common_columns`]).
+    pub fn state_in_columns(&self, depth_m: &Image<f32>, x0: usize, x1: usize) -> Result<CellState> {
+        if x0 >= x1 || x1 > depth_m.width() {
+            return Err(VisionError::param(
+                "columns",
+                format!("{x0}..{x1}"),
+                &format!("a non-empty range within 0..{}", depth_m.width()),
+            ));
+        }
+        let (w, h) = (x1 - x0, depth_m.height());
+        let mut sub = Image::<f32>::new(w, h, 1);
+        for y in 0..h {
+            sub.row_mut(y).copy_from_slice(&depth_m.row(y)[x0..x1]);
+        }
+        self.state(&sub)
+    }
 }

@@ -83,6 +83,28 @@ impl StereoRig {
         (&self.map_left, &self.map_right)
     }
 
+    /// Columns `[x0, x1)` of the rectified images where, along the middle row, both undistort-rectify
+    /// maps land inside their source images: the part of the view the two cameras share. For a
+    /// toed-out pair this is much narrower than the image (MiRo-like eyes turned 27° outward with a
+    /// 62° field of view share only about 8°), so per-column statistics such as the 3-cell state
+    /// should be taken over these columns — shrunk by `min_disparity + num_disparities + block/2` on
+    /// the left (where the match would fall outside the right view) and `block/2` on the right.
+    pub fn common_columns(&self) -> (usize, usize) {
+        let (w, h) = self.rect.size;
+        let y = h / 2;
+        let inside = |m: &RemapTable, cam: &Camera, x: usize| {
+            let (mx, my) = (m.map_x[y * w + x], m.map_y[y * w + x]);
+            mx >= 0.0 && my >= 0.0 && mx <= cam.width as f32 - 1.0 && my <= cam.height as f32 - 1.0
+        };
+        let ok: Vec<bool> = (0..w)
+            .map(|x| inside(&self.map_left, &self.left, x) && inside(&self.map_right, &self.right, x))
+            .collect();
+        match (ok.iter().position(|&v| v), ok.iter().rposition(|&v| v)) {
+            (Some(a), Some(b)) => (a, b + 1),
+            _ => (0, 0),
+        }
+    }
+
     /// Rectifies a raw pair (grey or RGB; RGB goes to grey first with OpenCV's weights).
     pub fn rectify(&self, left: &Image<u8>, right: &Image<u8>) -> Result<RectifiedPair> {
         check_same_shape("StereoRig left/right images", left, right)?;
