@@ -1,0 +1,666 @@
+//! `MiroEnv`: the MiRo obstacle-avoidance task of the q-vs-dqn experiment (paper 000,
+//! EXPERIMENTS.md) in `miro_room` (7 × 9 m) or `miro_arena` (3 × 3 m).
+//!
+//! - Actions (`Discrete(3)`): 0 = left (turn in place at +ω), 1 = right (−ω), 2 = forward (v), held
+//!   for the control period; ω = 0.79 rad/s, v = 0.1 m/s, period 0.5 s (config). Motion by
+//!   `robots::drive::integrate`, swept against the scene with the URDF collision geometry.
+//! - Rewards: forward +2, left/right +0.3; a contact during the motion gives −10 and terminates
+//!   the episode (the robot stops at the contact pose). Truncation after `max_steps` (1000).
+//! - Start: a uniformly random pose in the scene's `robot` spawn region whose clearance is at
+//!   least `start_clearance`, drawn from the environment's ChaCha8 stream (`reset(Some(seed))`
+//!   reseeds it; same seed, same episode, bit for bit).
+//! - Observation: `Vec<f32>` of the 3 mean distances (metres, optical-axis depth Z, left/middle/
+//!   right column cells of the rectified left view restricted to the columns both eyes see), each
+//!   clamped to [0, 20]; a cell with no valid pixel reads 0 (treated as "near", like the Q state's
+//!   nearest bin). [`MiroEnv::state_index`] quantises them as the paper: centimetres, 140…440 in
+//!   steps of 5, 60 bins a cell, 216 000 states. For a network input, [`normalise`] maps
+//!   140…440 cm to 0…1.
+//! - `ObsMode::Stereo`: both eyes rendered (RGB, lens distortion, pixel noise) → stereo-vision
+//!   undistort + rectify + StereoBM → Z = f·T/d. `ObsMode::Depth`: ground-truth depth rendered from
+//!   the same rectified left camera (no distortion, no noise).
+//! - Cameras: the eye optical frames come from `miro.urdf` forward kinematics at the configured
+//!   neck pose. The paper's 120° × 62° field is not a pinhole pair; we use a pinhole of
+//!   `hfov_deg` = 116° horizontally (square pixels, so 84° vertically at 16:9), chosen so that the
+//!   two eyes turned 27° outward overlap by 116 − 54 = 62°, "a little over 60°" as the paper says.
+
+use crate::camera::{CameraModel, Intrinsics};
+use crate::error::SimError;
+use crate::record::{StepRecord, Trajectory};
+use crate::render::{DepthImage, RenderSettings, Renderer, RgbImage};
+use crate::robot_body::{collision_body, pose_from_affine};
+use crate::scene::Scene;
+use crate::world::{Body, Pose2, World};
+use glam::{DAffine3, DMat3, DVec3, Mat3, Quat};
+use parry3d::math::Pose;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rl_core::{Env, EnvError, Space, Step};
+use robots::assets::miro_names;
+use stereo_vision::depth::CellQuantiser;
+use stereo_vision::{Camera, Distortion, Image, StereoBm, StereoBmParams, StereoRig};
+
+/// Action indices.
+pub const LEFT: usize = 0;
+pub const RIGHT: usize = 1;
+pub const FORWARD: usize = 2;
+
+/// Largest distance reported in an observation (m).
+pub const MAX_DISTANCE_M: f32 = 20.0;
+
+/// How observations are computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObsMode {
+    /// Render both eyes, rectify, block-match, reproject.
+    Stereo,
+    /// Ground-truth depth rendered from the rectified left camera.
+    Depth,
+}
+
+impl std::str::FromStr for ObsMode {
+    type Err = SimError;
+    fn from_str(s: &str) -> Result<Self, SimError> {
+        match s {
+            "stereo" => Ok(ObsMode::Stereo),
+            "depth" => Ok(ObsMode::Depth),
+            other => Err(SimError::config("obs", other, "`stereo` or `depth`")),
+        }
+    }
+}
+
+/// Every parameter of the MiRo environment (defaults: EXPERIMENTS.md q-vs-dqn).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MiroConfig {
+    /// Scene name in `assets/scenes/` (`miro_room`, `miro_arena`) or a path to a `.toml` file.
+    pub scene: String,
+    pub obs: ObsMode,
+    /// Eye image size (pixels).
+    pub width: u32,
+    pub height: u32,
+    /// Horizontal field of view of each eye's pinhole (degrees).
+    pub hfov_deg: f64,
+    /// Brown–Conrady (k1, k2, p1, p2, k3) of both eyes (the stereo pipeline undistorts it).
+    pub distortion: [f64; 5],
+    /// Pixel noise of the eye images (8-bit levels).
+    pub noise_sigma: f32,
+    /// Neck joints (rad): LIFT, YAW, PITCH.
+    pub neck: [f64; 3],
+    pub linear_speed: f64,
+    pub angular_speed: f64,
+    pub control_period: f64,
+    pub reward_forward: f64,
+    pub reward_turn: f64,
+    pub reward_collision: f64,
+    pub max_steps: usize,
+    /// Minimum clearance (m) of a start pose.
+    pub start_clearance: f32,
+    /// StereoBM block size (odd); 0 chooses from the width (≈ width / 40).
+    pub bm_block_size: i32,
+    /// StereoBM disparities (multiple of 16); 0 chooses enough for depths down to 0.2 m.
+    pub bm_num_disparities: i32,
+    /// StereoBM texture threshold and uniqueness ratio (OpenCV defaults 10 and 15).
+    pub bm_texture_threshold: i32,
+    pub bm_uniqueness_ratio: i32,
+    /// Split rendering rows over rayon threads (off when several envs run in parallel).
+    pub parallel_render: bool,
+    /// Record per-step poses, actions and rewards of the current episode.
+    pub record: bool,
+}
+
+impl Default for MiroConfig {
+    fn default() -> Self {
+        MiroConfig {
+            scene: "miro_room".into(),
+            obs: ObsMode::Stereo,
+            width: 320,
+            height: 180,
+            hfov_deg: 116.0,
+            distortion: [-0.05, 0.01, 0.0, 0.0, 0.0],
+            noise_sigma: 2.0,
+            neck: [34f64.to_radians(), 0.0, 0.0],
+            linear_speed: 0.1,
+            angular_speed: 0.79,
+            control_period: 0.5,
+            reward_forward: 2.0,
+            reward_turn: 0.3,
+            reward_collision: -10.0,
+            max_steps: 1000,
+            start_clearance: 0.15,
+            bm_block_size: 0,
+            bm_num_disparities: 0,
+            bm_texture_threshold: 10,
+            bm_uniqueness_ratio: 15,
+            parallel_render: true,
+            record: true,
+        }
+    }
+}
+
+impl MiroConfig {
+    /// The training room with observation mode `obs`.
+    pub fn room(obs: ObsMode) -> Self {
+        MiroConfig { obs, ..Default::default() }
+    }
+    /// The unseen 3 × 3 m arena with observation mode `obs`.
+    pub fn arena(obs: ObsMode) -> Self {
+        MiroConfig { scene: "miro_arena".into(), obs, ..Default::default() }
+    }
+
+    fn validate(&self) -> Result<(), SimError> {
+        let pos = |field: &str, v: f64| -> Result<(), SimError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::config(field, v, "a positive number"))
+            }
+        };
+        if self.width < 32 || self.height < 16 || self.width > 4096 || self.height > 4096 {
+            return Err(SimError::config(
+                "width/height",
+                format!("{}x{}", self.width, self.height),
+                "at least 32x16, at most 4096x4096",
+            ));
+        }
+        if !(self.hfov_deg > 60.0 && self.hfov_deg < 170.0) {
+            return Err(SimError::config(
+                "hfov_deg",
+                self.hfov_deg,
+                "in (60, 170) so that the toed-out eyes overlap",
+            ));
+        }
+        pos("linear_speed", self.linear_speed)?;
+        pos("angular_speed", self.angular_speed)?;
+        pos("control_period", self.control_period)?;
+        if self.max_steps == 0 {
+            return Err(SimError::config("max_steps", 0, "at least 1"));
+        }
+        if !(self.noise_sigma.is_finite() && self.noise_sigma >= 0.0) {
+            return Err(SimError::config("noise_sigma", self.noise_sigma, ">= 0"));
+        }
+        if !(self.start_clearance.is_finite() && self.start_clearance >= 0.0) {
+            return Err(SimError::config("start_clearance", self.start_clearance, ">= 0"));
+        }
+        Ok(())
+    }
+}
+
+/// Maps a distance in metres to the network input scale: 1.4 m → 0, 4.4 m → 1 (not clamped).
+pub fn normalise(obs: &[f32]) -> Vec<f32> {
+    obs.iter().map(|d| (d * 100.0 - 140.0) / 300.0).collect()
+}
+
+/// One observation's intermediate images (for figures and debugging).
+#[derive(Debug, Clone)]
+pub struct Capture {
+    pub left: RgbImage,
+    pub right: RgbImage,
+    /// Rectified grey pair (stereo mode).
+    pub rectified: Option<(Image<u8>, Image<u8>)>,
+    /// Disparity in pixels (NaN invalid), rectified left frame (stereo mode).
+    pub disparity: Option<Image<f32>>,
+    /// Depth used for the state (stereo: from disparity; depth: ground truth), cropped to the cells.
+    pub depth: Image<f32>,
+    /// Ground-truth depth of the same crop.
+    pub true_depth: DepthImage,
+    pub obs: Vec<f32>,
+}
+
+/// The MiRo environment.
+pub struct MiroEnv {
+    pub config: MiroConfig,
+    world: World,
+    renderer: Renderer,
+    body: Body,
+    /// base_link → optical frames (constant for the neck pose).
+    base_from_left: Pose,
+    base_from_right: Pose,
+    eye: CameraModel,
+    rig: StereoRig,
+    bm: StereoBm,
+    /// Rectified left camera restricted to the cell columns, and rect_from_base pose.
+    crop_cam: CameraModel,
+    crop_u0: usize,
+    crop_u1: usize,
+    base_from_rect: Pose,
+    quantiser: CellQuantiser,
+    rng: ChaCha8Rng,
+    pose: Pose2,
+    steps: usize,
+    live: bool,
+    last_obs: Vec<f32>,
+    trajectory: Trajectory,
+    episode: u64,
+}
+
+impl std::fmt::Debug for MiroEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MiroEnv").field("config", &self.config).field("pose", &self.pose).finish()
+    }
+}
+
+fn mat3_f32(m: &DMat3) -> Mat3 {
+    m.as_mat3()
+}
+
+impl MiroEnv {
+    /// Build the environment (loads the scene and `miro.urdf`, builds the stereo rig); `seed`
+    /// seeds the random stream until the first `reset(Some(..))`.
+    pub fn new(config: MiroConfig, seed: u64) -> Result<Self, SimError> {
+        config.validate()?;
+        let scene = if config.scene.ends_with(".toml") {
+            Scene::load(&config.scene)?
+        } else {
+            Scene::builtin(&config.scene)?
+        };
+        if scene.spawn("robot").is_none() {
+            return Err(SimError::config(
+                "scene spawn regions",
+                &scene.source,
+                "a [[spawn]] region named `robot`",
+            ));
+        }
+        let robot = robots::assets::miro()?;
+        let q = robot.config_from_named(&[
+            (miro_names::LIFT, config.neck[0]),
+            (miro_names::YAW, config.neck[1]),
+            (miro_names::PITCH, config.neck[2]),
+        ])?;
+        if !robot.within_limits(&q) {
+            return Err(SimError::config(
+                "neck",
+                format!("{:?}", config.neck),
+                "LIFT/YAW/PITCH within miro.urdf's limits",
+            ));
+        }
+        let body = collision_body(&robot, &q)?;
+        let a_left: DAffine3 = robot.link_pose(&q, miro_names::CAMERA_LEFT_OPTICAL)?;
+        let a_right: DAffine3 = robot.link_pose(&q, miro_names::CAMERA_RIGHT_OPTICAL)?;
+
+        let intr = Intrinsics::from_hfov(config.width, config.height, config.hfov_deg)
+            .with_distortion(config.distortion);
+        let eye = CameraModel::new(intr);
+        let sv_cam = Camera::new(
+            stereo_vision::Intrinsics { fx: intr.fx, fy: intr.fy, cx: intr.cx, cy: intr.cy },
+            Distortion::from_array(config.distortion),
+            config.width as usize,
+            config.height as usize,
+        )?;
+        let rig = StereoRig::from_poses(sv_cam, sv_cam, a_left, a_right, &Default::default())?;
+        let f = rig.focal();
+        let baseline = rig.baseline();
+        let block = if config.bm_block_size > 0 {
+            config.bm_block_size
+        } else {
+            let b = (config.width as i32 / 40).max(5);
+            if b % 2 == 0 { b + 1 } else { b }
+        };
+        let ndisp = if config.bm_num_disparities > 0 {
+            config.bm_num_disparities
+        } else {
+            let need = (f * baseline / 0.2).ceil() as i32;
+            ((need + 15) / 16 * 16).max(16)
+        };
+        let bm = StereoBm::new(StereoBmParams {
+            block_size: block,
+            num_disparities: ndisp,
+            texture_threshold: config.bm_texture_threshold,
+            uniqueness_ratio: config.bm_uniqueness_ratio,
+            ..Default::default()
+        });
+        bm.params.validate()?;
+
+        // The rectified left camera and the columns both eyes see (tested along the middle row).
+        let p1 = rig.rect.p1;
+        let (rw, rh) = rig.rect.size;
+        let (rfx, rfy, rcx, rcy) = (p1[0][0], p1[1][1], p1[0][2], p1[1][2]);
+        let r1 = rig.rect.r1; // p_rect = R1 · p_left
+        let r2 = rig.rect.r2;
+        let in_image = |cam: &Camera, p: DVec3| -> bool {
+            cam.project(p).is_some_and(|px| {
+                px.x >= 0.0
+                    && px.y >= 0.0
+                    && px.x <= (cam.width - 1) as f64
+                    && px.y <= (cam.height - 1) as f64
+            })
+        };
+        let mut u0 = None;
+        let mut u1 = 0usize;
+        for u in 0..rw {
+            let ok = [0.1, 0.5, 0.9].iter().all(|fr| {
+                let v = fr * (rh as f64 - 1.0);
+                let d = DVec3::new((u as f64 - rcx) / rfx, (v - rcy) / rfy, 1.0);
+                in_image(&rig.left, r1.transpose() * d) && in_image(&rig.right, r2.transpose() * d)
+            });
+            if ok {
+                if u0.is_none() {
+                    u0 = Some(u);
+                }
+                u1 = u + 1;
+            }
+        }
+        let crop_u0 = u0.ok_or_else(|| {
+            SimError::config("hfov_deg", config.hfov_deg, "a field of view where the eyes overlap")
+        })?;
+        let crop_u1 = u1;
+        if crop_u1 - crop_u0 < 3 {
+            return Err(SimError::config(
+                "width",
+                config.width,
+                "enough pixels for 3 cells in the eyes' overlap",
+            ));
+        }
+        let crop_intr = Intrinsics {
+            width: (crop_u1 - crop_u0) as u32,
+            height: rh as u32,
+            fx: rfx,
+            fy: rfy,
+            cx: rcx - crop_u0 as f64,
+            cy: rcy,
+            distortion: None,
+        };
+        let base_from_left = pose_from_affine(&a_left);
+        let base_from_right = pose_from_affine(&a_right);
+        let r1f = mat3_f32(&r1);
+        let base_from_rect = Pose::from_parts(
+            base_from_left.translation,
+            (base_from_left.rotation * Quat::from_mat3(&r1f.transpose())).normalize(),
+        );
+        let world = World::new(scene.clone());
+        let renderer = Renderer::new(&scene);
+        let env = MiroEnv {
+            trajectory: Trajectory::new(&scene.name),
+            config,
+            world,
+            renderer,
+            body,
+            base_from_left,
+            base_from_right,
+            eye,
+            rig,
+            bm,
+            crop_cam: CameraModel::new(crop_intr),
+            crop_u0,
+            crop_u1,
+            base_from_rect,
+            quantiser: CellQuantiser::default(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            pose: Pose2::default(),
+            steps: 0,
+            live: false,
+            last_obs: vec![0.0; 3],
+            episode: 0,
+        };
+        // a start pose must exist
+        let mut probe = ChaCha8Rng::seed_from_u64(seed ^ 0xabcd);
+        env.sample_start(&mut probe)?;
+        Ok(env)
+    }
+
+    fn sample_start(&self, rng: &mut ChaCha8Rng) -> Result<Pose2, SimError> {
+        let Some(region) = self.world.scene.spawn("robot") else {
+            return Err(SimError::config(
+                "scene spawn regions",
+                &self.world.scene.source,
+                "a region named `robot`",
+            ));
+        };
+        for _ in 0..20_000 {
+            let x = rng.random_range(region.rect.min.x..=region.rect.max.x);
+            let y = rng.random_range(region.rect.min.y..=region.rect.max.y);
+            let yaw = if region.yaw[0] < region.yaw[1] {
+                rng.random_range(region.yaw[0]..region.yaw[1])
+            } else {
+                region.yaw[0]
+            };
+            let p = Pose2::new(x, y, yaw);
+            if self.world.body_clearance(&self.body, p, 0.0, 1.0) >= self.config.start_clearance {
+                return Ok(p);
+            }
+        }
+        Err(SimError::config(
+            "start_clearance",
+            self.config.start_clearance,
+            "a clearance that some pose in the `robot` spawn region has",
+        ))
+    }
+
+    /// The world (scene and parry shapes).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+    /// The robot's collision body (URDF collision elements at the neck pose, base frame).
+    pub fn body(&self) -> &Body {
+        &self.body
+    }
+    /// The stereo rig (eye cameras, rectification).
+    pub fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+    /// Current planar pose.
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+    /// Steps taken in this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+    /// The recorded trajectory of the current (or last) episode.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
+    }
+    /// The column range `[u0, u1)` of the rectified left image that the cells cover.
+    pub fn cell_columns(&self) -> (usize, usize) {
+        (self.crop_u0, self.crop_u1)
+    }
+    /// The quantiser (140…440 cm, step 5, 3 cells).
+    pub fn quantiser(&self) -> &CellQuantiser {
+        &self.quantiser
+    }
+    /// Number of Q-table states (216 000).
+    pub fn num_states(&self) -> usize {
+        self.quantiser.num_states()
+    }
+
+    /// The Q-table index of an observation (3 mean distances in metres; 0 = no valid pixel, which
+    /// falls in the nearest bin).
+    pub fn state_index(&self, obs: &[f32]) -> usize {
+        let q = &self.quantiser;
+        obs.iter().take(q.cells).fold(0usize, |acc, &d| acc * q.bins + q.bin(d as f64 * 100.0))
+    }
+
+    /// Eye optical poses in the world at planar pose `p` (left, right).
+    pub fn eye_poses(&self, p: Pose2) -> (Pose, Pose) {
+        let base = p.to_pose(0.0);
+        (base * self.base_from_left, base * self.base_from_right)
+    }
+
+    /// Place the robot (for figures and tests; a live episode continues from there).
+    pub fn set_pose(&mut self, p: Pose2) {
+        self.pose = p;
+    }
+
+    /// Render both eyes at the current pose.
+    pub fn render_eyes(&self, noise_seed: u64) -> (RgbImage, RgbImage) {
+        let (l, r) = self.eye_poses(self.pose);
+        let s = RenderSettings {
+            noise_sigma: self.config.noise_sigma,
+            noise_seed,
+            parallel: self.config.parallel_render,
+        };
+        let s2 = RenderSettings { noise_seed: noise_seed ^ 0x9e37_79b9_7f4a_7c15, ..s };
+        (self.renderer.render_rgb(&self.eye, &l, &s), self.renderer.render_rgb(&self.eye, &r, &s2))
+    }
+
+    /// Ground-truth depth of the cell crop of the rectified left camera at the current pose.
+    pub fn true_depth(&self) -> DepthImage {
+        let pose = self.pose.to_pose(0.0) * self.base_from_rect;
+        self.renderer.render_depth(&self.crop_cam, &pose, self.config.parallel_render)
+    }
+
+    fn obs_from_depth(&self, depth: &Image<f32>) -> Vec<f32> {
+        match self.quantiser.cell_means(depth) {
+            Ok(means) => means
+                .iter()
+                .map(|m| m.map(|v| (v as f32).clamp(0.0, MAX_DISTANCE_M)).unwrap_or(0.0))
+                .collect(),
+            Err(_) => vec![0.0; 3],
+        }
+    }
+
+    fn crop(&self, img: &Image<f32>) -> Image<f32> {
+        let (u0, u1) = (self.crop_u0, self.crop_u1);
+        Image::from_fn(u1 - u0, img.height(), |x, y| img.get(x + u0, y, 0))
+    }
+
+    /// Observe at the current pose, returning every intermediate image.
+    pub fn capture(&self, noise_seed: u64) -> Result<Capture, SimError> {
+        let (left, right) = self.render_eyes(noise_seed);
+        let true_depth = self.true_depth();
+        let to_img = |i: &RgbImage| Image::from_vec(i.width as usize, i.height as usize, 3, i.data.clone());
+        match self.config.obs {
+            ObsMode::Stereo => {
+                let pair = self.rig.rectify(&to_img(&left)?, &to_img(&right)?)?;
+                let disp = pair.disparity_bm(&self.bm)?;
+                let depth = self.crop(&self.rig.depth(&disp));
+                let obs = self.obs_from_depth(&depth);
+                Ok(Capture {
+                    left,
+                    right,
+                    rectified: Some((pair.left, pair.right)),
+                    disparity: Some(disp.to_f32()),
+                    depth,
+                    true_depth,
+                    obs,
+                })
+            }
+            ObsMode::Depth => {
+                let depth = Image::from_vec(
+                    true_depth.width as usize,
+                    true_depth.height as usize,
+                    1,
+                    true_depth.data.clone(),
+                )?;
+                let obs = self.obs_from_depth(&depth);
+                Ok(Capture { left, right, rectified: None, disparity: None, depth, true_depth, obs })
+            }
+        }
+    }
+
+    fn observe(&mut self) -> Result<Vec<f32>, SimError> {
+        let noise_seed = self.rng.random::<u64>();
+        match self.config.obs {
+            ObsMode::Stereo => {
+                let (left, right) = self.render_eyes(noise_seed);
+                let l = Image::from_vec(left.width as usize, left.height as usize, 3, left.data)?;
+                let r = Image::from_vec(right.width as usize, right.height as usize, 3, right.data)?;
+                let disp = self.rig.disparity_bm(&l, &r, &self.bm)?;
+                let depth = self.crop(&self.rig.depth(&disp));
+                Ok(self.obs_from_depth(&depth))
+            }
+            ObsMode::Depth => {
+                let d = self.true_depth();
+                let img = Image::from_vec(d.width as usize, d.height as usize, 1, d.data)?;
+                Ok(self.obs_from_depth(&img))
+            }
+        }
+    }
+
+    fn record(&mut self, action: Option<usize>, reward: f64, collided: bool) {
+        if self.config.record {
+            self.trajectory.records.push(StepRecord {
+                step: self.steps,
+                pose: self.pose,
+                action,
+                reward,
+                collided,
+            });
+        }
+    }
+
+    fn observe_or_zero(&mut self) -> Vec<f32> {
+        // The rendering/stereo chain cannot fail for a validated configuration; keep the contract
+        // of `reset` (no Result) without panicking if it ever does.
+        self.observe().unwrap_or_else(|_| vec![0.0; 3])
+    }
+}
+
+impl Env for MiroEnv {
+    type Obs = Vec<f32>;
+    type Action = usize;
+
+    fn observation_space(&self) -> Space {
+        Space::uniform_box(&[3], 0.0, MAX_DISTANCE_M)
+    }
+
+    fn action_space(&self) -> Space {
+        Space::Discrete(3)
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        let mut rng = self.rng.clone();
+        // new() proved a start pose exists; fall back to the region centre only if sampling fails.
+        self.pose = self.sample_start(&mut rng).unwrap_or_else(|_| {
+            let r = self.world.scene.spawn("robot").map(|s| s.rect);
+            r.map(|r| Pose2::new(0.5 * (r.min.x + r.max.x), 0.5 * (r.min.y + r.max.y), 0.0))
+                .unwrap_or_default()
+        });
+        self.rng = rng;
+        self.steps = 0;
+        self.live = true;
+        self.episode += 1;
+        self.trajectory = Trajectory::new(&self.world.scene.name);
+        self.record(None, 0.0, false);
+        let obs = self.observe_or_zero();
+        self.last_obs = obs.clone();
+        obs
+    }
+
+    fn step(&mut self, action: usize) -> Result<Step<Vec<f32>>, EnvError> {
+        if !self.live {
+            return Err(EnvError::NeedsReset);
+        }
+        let c = &self.config;
+        let (v, w, reward) = match action {
+            LEFT => (0.0, c.angular_speed, c.reward_turn),
+            RIGHT => (0.0, -c.angular_speed, c.reward_turn),
+            FORWARD => (c.linear_speed, 0.0, c.reward_forward),
+            _ => {
+                return Err(EnvError::BadAction { action: format!("{action}"), space: "Discrete(3)".into() });
+            }
+        };
+        let from = robots::drive::Pose2::new(self.pose.x as f64, self.pose.y as f64, self.pose.yaw as f64);
+        let to = robots::drive::integrate(from, v, w, c.control_period);
+        // unwrapped target yaw so that the sweep turns the short way the robot actually turns
+        let to2 = Pose2::new(to.x as f32, to.y as f32, (from.yaw + w * c.control_period) as f32);
+        let hit = self.world.sweep_body(&self.body, self.pose, to2, 0.0);
+        let (reward, terminated) = match hit {
+            Some((s, _)) => {
+                let p = self.pose;
+                self.pose = Pose2::new(
+                    p.x + (to2.x - p.x) * s,
+                    p.y + (to2.y - p.y) * s,
+                    p.yaw + (to2.yaw - p.yaw) * s,
+                );
+                (c.reward_collision, true)
+            }
+            None => {
+                self.pose = Pose2::new(to.x as f32, to.y as f32, to.yaw as f32);
+                (reward, false)
+            }
+        };
+        // keep yaw wrapped
+        self.pose.yaw = robots::drive::wrap_angle(self.pose.yaw as f64) as f32;
+        self.steps += 1;
+        let truncated = !terminated && self.steps >= self.config.max_steps;
+        self.record(Some(action), reward, terminated);
+        if terminated || truncated {
+            self.live = false;
+        }
+        let obs = self.observe().map_err(|e| EnvError::Other(e.to_string()))?;
+        self.last_obs = obs.clone();
+        Ok(Step { obs, reward, terminated, truncated })
+    }
+}

@@ -1,0 +1,309 @@
+//! Recording and figures: per-step trajectories, coverage of the free floor, floor-plan route
+//! plots, and image dumps (camera frames, depth, disparity) as PNG, written atomically.
+
+use crate::error::SimError;
+use crate::render::{DepthImage, RgbImage};
+use crate::scene::Shape;
+use crate::world::{Body, Pose2, World};
+use glam::{Mat3, Vec2, Vec3};
+use std::path::Path;
+
+/// One step of an episode (`action` is `None` for the start pose written by `reset`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StepRecord {
+    pub step: usize,
+    pub pose: Pose2,
+    pub action: Option<usize>,
+    pub reward: f64,
+    pub collided: bool,
+}
+
+/// The records of one episode in one scene.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Trajectory {
+    pub scene: String,
+    pub records: Vec<StepRecord>,
+}
+
+impl Trajectory {
+    pub fn new(scene: &str) -> Self {
+        Trajectory { scene: scene.to_string(), records: Vec::new() }
+    }
+    pub fn positions(&self) -> Vec<Vec2> {
+        self.records.iter().map(|r| r.pose.position()).collect()
+    }
+    pub fn collisions(&self) -> usize {
+        self.records.iter().filter(|r| r.collided).count()
+    }
+    pub fn total_reward(&self) -> f64 {
+        self.records.iter().map(|r| r.reward).sum()
+    }
+    /// CSV with a header: `step,x,y,yaw,action,reward,collided` (action −1 for the start row).
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from("step,x,y,yaw,action,reward,collided\n");
+        for r in &self.records {
+            s += &format!(
+                "{},{},{},{},{},{},{}\n",
+                r.step,
+                r.pose.x,
+                r.pose.y,
+                r.pose.yaw,
+                r.action.map(|a| a as i64).unwrap_or(-1),
+                r.reward,
+                r.collided as u8
+            );
+        }
+        s
+    }
+}
+
+/// Share of free floor cells visited. A cell is free when the robot body fits at its centre at
+/// one of 8 headings; a cell is visited when a recorded base position lies in it.
+#[derive(Debug, Clone)]
+pub struct CoverageGrid {
+    pub origin: Vec2,
+    pub cell: f32,
+    pub nx: usize,
+    pub ny: usize,
+    pub free: Vec<bool>,
+    pub visited: Vec<bool>,
+}
+
+impl CoverageGrid {
+    /// Cells of `cell` metres over the scene bounds.
+    pub fn new(world: &World, body: &Body, cell: f32) -> Result<Self, SimError> {
+        if !(cell.is_finite() && cell > 0.01) {
+            return Err(SimError::config("coverage cell", cell, "a cell size above 0.01 m"));
+        }
+        let b = world.scene.bounds;
+        let nx = (b.size().x / cell).ceil().max(1.0) as usize;
+        let ny = (b.size().y / cell).ceil().max(1.0) as usize;
+        let mut free = vec![false; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = b.min + Vec2::new((i as f32 + 0.5) * cell, (j as f32 + 0.5) * cell);
+                free[j * nx + i] = (0..8).any(|k| {
+                    let yaw = k as f32 * std::f32::consts::FRAC_PI_4;
+                    !world.body_collides(body, Pose2::new(c.x, c.y, yaw), 0.0)
+                });
+            }
+        }
+        Ok(CoverageGrid { origin: b.min, cell, nx, ny, free, visited: vec![false; nx * ny] })
+    }
+
+    fn index(&self, p: Vec2) -> Option<usize> {
+        let q = (p - self.origin) / self.cell;
+        if q.x < 0.0 || q.y < 0.0 {
+            return None;
+        }
+        let (i, j) = (q.x as usize, q.y as usize);
+        (i < self.nx && j < self.ny).then_some(j * self.nx + i)
+    }
+
+    pub fn visit(&mut self, p: Vec2) {
+        if let Some(k) = self.index(p) {
+            self.visited[k] = true;
+        }
+    }
+
+    pub fn visit_trajectory(&mut self, t: &Trajectory) {
+        for r in &t.records {
+            self.visit(r.pose.position());
+        }
+    }
+
+    pub fn free_cells(&self) -> usize {
+        self.free.iter().filter(|f| **f).count()
+    }
+
+    /// Visited free cells / free cells (0 when no cell is free).
+    pub fn coverage(&self) -> f64 {
+        let free = self.free_cells();
+        if free == 0 {
+            return 0.0;
+        }
+        let v = self.free.iter().zip(&self.visited).filter(|(f, v)| **f && **v).count();
+        v as f64 / free as f64
+    }
+
+    pub fn clear(&mut self) {
+        self.visited.iter_mut().for_each(|v| *v = false);
+    }
+}
+
+/// Write bytes atomically (temporary file in the same folder, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
+    let err = |m: String| SimError::Io { path: path.display().to_string(), message: m };
+    if let Some(dir) = path.parent()
+        && !dir.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+    }
+    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(|e| err(e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+}
+
+/// Encode 8-bit RGB (3 channels) or grey (1 channel) pixels as PNG.
+pub fn encode_png(width: u32, height: u32, channels: u8, data: &[u8]) -> Result<Vec<u8>, SimError> {
+    let err = |m: String| SimError::Io { path: "<png>".into(), message: m };
+    if data.len() != (width * height * channels as u32) as usize {
+        return Err(err(format!("{} bytes for {width}x{height}x{channels}", data.len())));
+    }
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width, height);
+        enc.set_color(if channels == 3 { png::ColorType::Rgb } else { png::ColorType::Grayscale });
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().map_err(|e| err(e.to_string()))?;
+        w.write_image_data(data).map_err(|e| err(e.to_string()))?;
+    }
+    Ok(out)
+}
+
+/// Write an RGB frame as PNG.
+pub fn write_rgb_png(path: &Path, img: &RgbImage) -> Result<(), SimError> {
+    write_atomic(path, &encode_png(img.width, img.height, 3, &img.data)?)
+}
+
+/// Colour map (a perceptual-ish "turbo"-like ramp) for t in [0, 1].
+pub fn colormap(t: f32) -> [u8; 3] {
+    let t = t.clamp(0.0, 1.0);
+    let stops = [
+        Vec3::new(0.19, 0.07, 0.23),
+        Vec3::new(0.16, 0.47, 0.93),
+        Vec3::new(0.10, 0.85, 0.65),
+        Vec3::new(0.64, 0.98, 0.23),
+        Vec3::new(0.98, 0.73, 0.21),
+        Vec3::new(0.85, 0.22, 0.03),
+        Vec3::new(0.48, 0.02, 0.01),
+    ];
+    let x = t * (stops.len() - 1) as f32;
+    let i = (x.floor() as usize).min(stops.len() - 2);
+    let c = stops[i].lerp(stops[i + 1], x - i as f32) * 255.0;
+    [c.x as u8, c.y as u8, c.z as u8]
+}
+
+/// Colour-map a float image (NaN / inf / outside → black) with values in [lo, hi].
+pub fn colorize(width: u32, height: u32, data: &[f32], lo: f32, hi: f32) -> Vec<u8> {
+    let mut out = Vec::with_capacity(data.len() * 3);
+    for &v in data {
+        if v.is_finite() && hi > lo {
+            out.extend_from_slice(&colormap((v - lo) / (hi - lo)));
+        } else {
+            out.extend_from_slice(&[0, 0, 0]);
+        }
+    }
+    debug_assert_eq!(out.len(), (width * height * 3) as usize);
+    out
+}
+
+/// Write a depth image (m) as a colour-mapped PNG, near = dark blue, `max_m` and beyond = dark red.
+pub fn write_depth_png(path: &Path, depth: &DepthImage, max_m: f32) -> Result<(), SimError> {
+    let px = colorize(depth.width, depth.height, &depth.data, 0.0, max_m);
+    write_atomic(path, &encode_png(depth.width, depth.height, 3, &px)?)
+}
+
+/// Write a disparity image (pixels, NaN invalid) as a colour-mapped PNG scaled to its own maximum.
+pub fn write_disparity_png(path: &Path, width: u32, height: u32, disp: &[f32]) -> Result<(), SimError> {
+    let hi = disp.iter().copied().filter(|v| v.is_finite()).fold(0.0f32, f32::max).max(1.0);
+    let px = colorize(width, height, disp, 0.0, hi);
+    write_atomic(path, &encode_png(width, height, 3, &px)?)
+}
+
+/// A simple RGB canvas for floor plans.
+struct Canvas {
+    w: u32,
+    h: u32,
+    px: Vec<u8>,
+}
+
+impl Canvas {
+    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as u32) < self.w && (y as u32) < self.h {
+            let k = ((y as u32 * self.w + x as u32) * 3) as usize;
+            self.px[k..k + 3].copy_from_slice(&c);
+        }
+    }
+    fn disc(&mut self, x: f32, y: f32, r: f32, c: [u8; 3]) {
+        let ri = r.ceil() as i64;
+        for dy in -ri..=ri {
+            for dx in -ri..=ri {
+                if (dx * dx + dy * dy) as f32 <= r * r {
+                    self.set(x as i64 + dx, y as i64 + dy, c);
+                }
+            }
+        }
+    }
+    fn line(&mut self, a: Vec2, b: Vec2, width: f32, c: [u8; 3]) {
+        let n = ((b - a).length().ceil() as usize).max(1);
+        for k in 0..=n {
+            let p = a.lerp(b, k as f32 / n as f32);
+            self.disc(p.x, p.y, width * 0.5, c);
+        }
+    }
+}
+
+/// A route to draw: the trajectory and its colour.
+pub struct Route<'a> {
+    pub trajectory: &'a Trajectory,
+    pub color: [u8; 3],
+}
+
+/// Floor-plan route plot (Fig. 13 style): obstacles' footprints in grey, each route as a polyline
+/// with a green start dot and a red cross at each collision; `px_per_m` pixels a metre.
+pub fn plot_routes(path: &Path, world: &World, routes: &[Route], px_per_m: f32) -> Result<(), SimError> {
+    let b = world.scene.bounds;
+    let margin = 0.2;
+    let w = ((b.size().x + 2.0 * margin) * px_per_m).ceil() as u32;
+    let h = ((b.size().y + 2.0 * margin) * px_per_m).ceil() as u32;
+    if w == 0 || h == 0 || w > 10_000 || h > 10_000 {
+        return Err(SimError::config(
+            "px_per_m",
+            px_per_m,
+            "a scale giving a plot of 1..10000 pixels a side",
+        ));
+    }
+    let mut cv = Canvas { w, h, px: vec![255; (w * h * 3) as usize] };
+    // world → pixel (y up in the plot)
+    let to_px = |p: Vec2| Vec2::new((p.x - b.min.x + margin) * px_per_m, (b.max.y + margin - p.y) * px_per_m);
+    let from_px =
+        |x: f32, y: f32| Vec2::new(x / px_per_m + b.min.x - margin, b.max.y + margin - y / px_per_m);
+    // footprints: test each pixel centre against each object's floor-plan shape
+    for y in 0..h {
+        for x in 0..w {
+            let p = from_px(x as f32 + 0.5, y as f32 + 0.5);
+            let inside_bounds = b.contains(p);
+            let mut c = if inside_bounds { [250, 250, 245] } else { [225, 225, 225] };
+            for o in &world.scene.objects {
+                let m = Mat3::from_quat(o.rotation).transpose();
+                let l = m * (Vec3::new(p.x, p.y, o.position.z) - o.position);
+                let inside = match o.shape {
+                    Shape::Cuboid { half_extents: he } => l.x.abs() <= he.x && l.y.abs() <= he.y,
+                    Shape::Cylinder { radius, .. }
+                    | Shape::Capsule { radius, .. }
+                    | Shape::Sphere { radius } => Vec2::new(l.x, l.y).length() <= radius,
+                };
+                if inside {
+                    c = [120, 120, 128];
+                }
+            }
+            cv.set(x as i64, y as i64, c);
+        }
+    }
+    for r in routes {
+        let pts: Vec<Vec2> = r.trajectory.positions().into_iter().map(to_px).collect();
+        for s in pts.windows(2) {
+            cv.line(s[0], s[1], 2.0, r.color);
+        }
+        if let Some(p) = pts.first() {
+            cv.disc(p.x, p.y, 5.0, [20, 160, 40]);
+        }
+        for rec in r.trajectory.records.iter().filter(|r| r.collided) {
+            let p = to_px(rec.pose.position());
+            cv.line(p - Vec2::splat(6.0), p + Vec2::splat(6.0), 2.5, [220, 20, 20]);
+            cv.line(p + Vec2::new(-6.0, 6.0), p + Vec2::new(6.0, -6.0), 2.5, [220, 20, 20]);
+        }
+    }
+    write_atomic(path, &encode_png(w, h, 3, &cv.px)?)
+}

@@ -1,0 +1,556 @@
+//! The fast renderer: RGB and depth from any [`CameraModel`] by analytic ray–primitive
+//! intersection, with screen-tile binning.
+//!
+//! Per frame, each primitive's oriented bounding box is taken into the camera frame, clipped to
+//! `z >= NEAR`, and its extent on the normalised image plane (x/z, y/z) bounds the tiles it can
+//! cover; each tile keeps its candidate primitives sorted by their nearest possible depth, and each
+//! pixel tests candidates in that order, stopping as soon as the next one cannot be nearer than the
+//! hit it has. Because tiles are bounded by their actual (undistorted) rays, this is conservative
+//! under lens distortion too. Intersections are exact (slabs, quadrics, caps), so depths agree with
+//! parry's ray casts to float precision (see `tests/renderer.rs`). The plane floor is tested first.
+//!
+//! Shading: Lambertian, `albedo · (ambient + Σ intensity · max(0, n·l))`, no shadows, linear RGB
+//! stored as 8-bit. Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
+//! uniforms per channel), keyed by (seed, pixel), so it is identical with or without threads.
+//! Surfaces are one-sided: a camera inside a primitive does not see that primitive.
+
+use crate::camera::CameraModel;
+use crate::scene::{Light, Scene, Shape};
+use crate::texture::TextureEval;
+use glam::{Mat3, Vec3};
+use parry3d::math::Pose;
+use rayon::prelude::*;
+
+/// One band of rows: its index and its slices of the outputs.
+type Band<'a> = (usize, Option<&'a mut [u8]>, Option<&'a mut [f32]>);
+
+/// Nearest depth rendered (m).
+pub const NEAR: f32 = 1e-3;
+
+/// An 8-bit RGB image, row-major, 3 bytes a pixel.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RgbImage {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<u8>,
+}
+
+impl RgbImage {
+    pub fn new(width: u32, height: u32) -> Self {
+        RgbImage { width, height, data: vec![0; (width * height * 3) as usize] }
+    }
+    pub fn pixel(&self, i: u32, j: u32) -> [u8; 3] {
+        let k = ((j * self.width + i) * 3) as usize;
+        [self.data[k], self.data[k + 1], self.data[k + 2]]
+    }
+    /// Luma (BT.601) as a grey image.
+    pub fn to_gray(&self) -> Vec<u8> {
+        self.data
+            .chunks_exact(3)
+            .map(|p| ((p[0] as u32 * 299 + p[1] as u32 * 587 + p[2] as u32 * 114 + 500) / 1000) as u8)
+            .collect()
+    }
+}
+
+/// Optical-axis depth Z in metres, row-major; `f32::INFINITY` where nothing is hit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthImage {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<f32>,
+}
+
+impl DepthImage {
+    pub fn new(width: u32, height: u32) -> Self {
+        DepthImage { width, height, data: vec![f32::INFINITY; (width * height) as usize] }
+    }
+    pub fn at(&self, i: u32, j: u32) -> f32 {
+        self.data[(j * self.width + i) as usize]
+    }
+}
+
+/// Per-frame options.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderSettings {
+    /// Standard deviation of the pixel noise, in 8-bit levels (0 = none).
+    pub noise_sigma: f32,
+    /// Key of the noise pattern (use a new one per frame for fresh noise).
+    pub noise_seed: u64,
+    /// Split rows across rayon's threads.
+    pub parallel: bool,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings { noise_sigma: 0.0, noise_seed: 0, parallel: true }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Prim {
+    shape: Shape,
+    pos: Vec3,
+    /// world_from_local
+    rot: Mat3,
+    material: usize,
+}
+
+/// A primitive in the camera frame for one frame.
+#[derive(Debug, Clone, Copy)]
+struct FramePrim {
+    shape: Shape,
+    /// local_from_camera rotation.
+    rot: Mat3,
+    /// Camera origin in the local frame.
+    origin: Vec3,
+}
+
+/// The scene prepared for rendering.
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    prims: Vec<Prim>,
+    textures: Vec<TextureEval>,
+    floor: Option<(f32, usize)>,
+    lights: Vec<Light>,
+    ambient: f32,
+    /// Colour where nothing is hit.
+    pub background: Vec3,
+}
+
+struct Frame<'a> {
+    cam: &'a CameraModel,
+    prims: Vec<FramePrim>,
+    /// candidates per tile: offsets into `cands`
+    offsets: Vec<u32>,
+    cands: Vec<(f32, u16)>,
+    /// floor plane in camera frame: n·p = k
+    floor: Option<(Vec3, f32)>,
+}
+
+#[inline]
+fn hash64(mut x: u64) -> u64 {
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    x ^ (x >> 33)
+}
+
+/// Approximately N(0, 1) from 64 hashed bits: Irwin–Hall of four 16-bit uniforms.
+#[inline]
+fn gauss_from_bits(h: u64) -> f32 {
+    let s = (h & 0xffff) + ((h >> 16) & 0xffff) + ((h >> 32) & 0xffff) + ((h >> 48) & 0xffff);
+    ((s as f32 / 65535.0) - 2.0) * 3.0f32.sqrt()
+}
+
+impl Renderer {
+    pub fn new(scene: &Scene) -> Self {
+        let prims = scene
+            .objects
+            .iter()
+            .map(|o| Prim {
+                shape: o.shape,
+                pos: o.position,
+                rot: Mat3::from_quat(o.rotation),
+                material: o.material,
+            })
+            .collect();
+        Renderer {
+            prims,
+            textures: scene.materials.iter().map(TextureEval::new).collect(),
+            floor: scene.floor,
+            lights: scene.lights.clone(),
+            ambient: scene.ambient,
+            background: Vec3::new(0.55, 0.6, 0.65),
+        }
+    }
+
+    /// Number of primitives (floor excluded).
+    pub fn len(&self) -> usize {
+        self.prims.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.prims.is_empty()
+    }
+
+    fn prepare<'a>(&self, cam: &'a CameraModel, pose: &Pose) -> Frame<'a> {
+        let rc = Mat3::from_quat(pose.rotation); // world_from_camera
+        let rc_t = rc.transpose();
+        let cpos = pose.translation;
+        let ntiles = cam.tile_rects.len();
+        let mut per_tile: Vec<Vec<(f32, u16)>> = vec![Vec::new(); ntiles];
+        let mut prims = Vec::with_capacity(self.prims.len());
+        for (idx, p) in self.prims.iter().enumerate() {
+            let local_from_cam = p.rot.transpose() * rc;
+            let origin = p.rot.transpose() * (cpos - p.pos);
+            prims.push(FramePrim { shape: p.shape, rot: local_from_cam, origin });
+            // OBB corners in the camera frame
+            let he = p.shape.local_half_extents();
+            let cam_from_local = rc_t * p.rot;
+            let centre = rc_t * (p.pos - cpos);
+            let ax = cam_from_local.x_axis * he.x;
+            let ay = cam_from_local.y_axis * he.y;
+            let az = cam_from_local.z_axis * he.z;
+            let mut corners = [Vec3::ZERO; 8];
+            for (k, c) in corners.iter_mut().enumerate() {
+                let sx = if k & 1 == 0 { -1.0 } else { 1.0 };
+                let sy = if k & 2 == 0 { -1.0 } else { 1.0 };
+                let sz = if k & 4 == 0 { -1.0 } else { 1.0 };
+                *c = centre + ax * sx + ay * sy + az * sz;
+            }
+            let mut r = [f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY];
+            let mut zmin = f32::INFINITY;
+            let mut any = false;
+            let mut add = |q: Vec3, r: &mut [f32; 4], zmin: &mut f32| {
+                let x = q.x / q.z;
+                let y = q.y / q.z;
+                r[0] = r[0].min(x);
+                r[1] = r[1].max(x);
+                r[2] = r[2].min(y);
+                r[3] = r[3].max(y);
+                *zmin = zmin.min(q.z);
+                any = true;
+            };
+            for c in &corners {
+                if c.z >= NEAR {
+                    add(*c, &mut r, &mut zmin);
+                }
+            }
+            // edges crossing the near plane
+            for a in 0..8usize {
+                for bit in [1usize, 2, 4] {
+                    let b = a | bit;
+                    if b == a {
+                        continue;
+                    }
+                    let (ca, cb) = (corners[a], corners[b]);
+                    if (ca.z >= NEAR) != (cb.z >= NEAR) {
+                        let t = (NEAR - ca.z) / (cb.z - ca.z);
+                        let mut q = ca + (cb - ca) * t;
+                        q.z = NEAR;
+                        add(q, &mut r, &mut zmin);
+                    }
+                }
+            }
+            if !any {
+                continue;
+            }
+            // the near bound of the primitive itself can be below the OBB's (never above)
+            let zmin = zmin.max(0.0);
+            for (t, tr) in cam.tile_rects.iter().enumerate() {
+                if tr[1] >= r[0] && tr[0] <= r[1] && tr[3] >= r[2] && tr[2] <= r[3] {
+                    per_tile[t].push((zmin, idx as u16));
+                }
+            }
+        }
+        let mut offsets = Vec::with_capacity(ntiles + 1);
+        let mut cands = Vec::new();
+        offsets.push(0);
+        for mut v in per_tile {
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            cands.extend_from_slice(&v);
+            offsets.push(cands.len() as u32);
+        }
+        let floor = self.floor.map(|(h, _)| (rc_t * Vec3::Z, h - cpos.z));
+        Frame { cam, prims, offsets, cands, floor }
+    }
+
+    /// Render RGB and/or depth from a camera at `pose` (`world_from_camera`, optical frame).
+    pub fn render(
+        &self,
+        cam: &CameraModel,
+        pose: &Pose,
+        settings: &RenderSettings,
+        mut rgb: Option<&mut RgbImage>,
+        mut depth: Option<&mut DepthImage>,
+    ) {
+        let (w, h) = (cam.width(), cam.height());
+        if let Some(img) = rgb.as_deref_mut()
+            && (img.width != w || img.height != h)
+        {
+            *img = RgbImage::new(w, h);
+        }
+        if let Some(img) = depth.as_deref_mut()
+            && (img.width != w || img.height != h)
+        {
+            *img = DepthImage::new(w, h);
+        }
+        let frame = self.prepare(cam, pose);
+        let rc = Mat3::from_quat(pose.rotation);
+        let band = cam.tile as usize;
+        let wu = w as usize;
+        let job = |ty: usize, rgb_band: Option<&mut [u8]>, depth_band: Option<&mut [f32]>| {
+            let mut tbuf = vec![0f32; wu * band];
+            let mut ibuf = vec![u16::MAX; wu * band];
+            let rows = band.min(h as usize - ty * band);
+            self.trace_band(&frame, ty, rows, &mut tbuf, &mut ibuf);
+            if let Some(d) = depth_band {
+                for (k, v) in d.iter_mut().enumerate() {
+                    *v = tbuf[k];
+                }
+            }
+            if let Some(c) = rgb_band {
+                self.shade_band(&frame, &rc, pose.translation, ty * band, rows, &tbuf, &ibuf, settings, c);
+            }
+        };
+        let rgb_chunks = rgb.map(|img| img.data.chunks_mut(wu * band * 3));
+        let depth_chunks = depth.map(|img| img.data.chunks_mut(wu * band));
+        let nb = cam.tiles_y as usize;
+        let mut rc_v: Vec<Option<&mut [u8]>> = match rgb_chunks {
+            Some(c) => c.map(Some).collect(),
+            None => (0..nb).map(|_| None).collect(),
+        };
+        let mut dc_v: Vec<Option<&mut [f32]>> = match depth_chunks {
+            Some(c) => c.map(Some).collect(),
+            None => (0..nb).map(|_| None).collect(),
+        };
+        let work: Vec<Band> =
+            rc_v.drain(..).zip(dc_v.drain(..)).enumerate().map(|(i, (a, b))| (i, a, b)).collect();
+        if settings.parallel {
+            work.into_par_iter().for_each(|(ty, a, b)| job(ty, a, b));
+        } else {
+            work.into_iter().for_each(|(ty, a, b)| job(ty, a, b));
+        }
+    }
+
+    /// Convenience: a new RGB image.
+    pub fn render_rgb(&self, cam: &CameraModel, pose: &Pose, settings: &RenderSettings) -> RgbImage {
+        let mut img = RgbImage::new(cam.width(), cam.height());
+        self.render(cam, pose, settings, Some(&mut img), None);
+        img
+    }
+
+    /// Convenience: a new depth image (Z along the optical axis, m).
+    pub fn render_depth(&self, cam: &CameraModel, pose: &Pose, parallel: bool) -> DepthImage {
+        let mut img = DepthImage::new(cam.width(), cam.height());
+        let s = RenderSettings { parallel, ..Default::default() };
+        self.render(cam, pose, &s, None, Some(&mut img));
+        img
+    }
+
+    /// Depth of one ray (camera-frame direction `d` with d.z = 1 gives optical depth), and the hit
+    /// primitive (`u16::MAX` for the floor).
+    fn trace_band(&self, frame: &Frame, ty: usize, rows: usize, tbuf: &mut [f32], ibuf: &mut [u16]) {
+        let cam = frame.cam;
+        let w = cam.width() as usize;
+        let tile = cam.tile as usize;
+        for tx in 0..cam.tiles_x as usize {
+            let t = ty * cam.tiles_x as usize + tx;
+            let cands = &frame.cands[frame.offsets[t] as usize..frame.offsets[t + 1] as usize];
+            let x0 = tx * tile;
+            let x1 = (x0 + tile).min(w);
+            for r in 0..rows {
+                let j = ty * tile + r;
+                for i in x0..x1 {
+                    let d = cam.rays[j * w + i];
+                    let mut best = f32::INFINITY;
+                    let mut id = u16::MAX;
+                    if let Some((n, k)) = frame.floor {
+                        let nd = n.dot(d);
+                        if nd < 0.0 && k < 0.0 {
+                            let tt = k / nd;
+                            if tt >= NEAR {
+                                best = tt;
+                            }
+                        }
+                    }
+                    for &(zmin, pi) in cands {
+                        if zmin >= best {
+                            break;
+                        }
+                        let fp = &frame.prims[pi as usize];
+                        let tt = intersect(fp, d);
+                        if tt < best {
+                            best = tt;
+                            id = pi;
+                        }
+                    }
+                    tbuf[r * w + i] = best;
+                    ibuf[r * w + i] = id;
+                }
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn shade_band(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        j0: usize,
+        rows: usize,
+        tbuf: &[f32],
+        ibuf: &[u16],
+        settings: &RenderSettings,
+        out: &mut [u8],
+    ) {
+        let cam = frame.cam;
+        let w = cam.width() as usize;
+        let noisy = settings.noise_sigma > 0.0;
+        let key = hash64(settings.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
+        for r in 0..rows {
+            for i in 0..w {
+                let k = r * w + i;
+                let t = tbuf[k];
+                let mut c = if t.is_finite() {
+                    let d = cam.rays[(j0 + r) * w + i];
+                    let pc = d * t;
+                    let pw = cpos + *rc * pc;
+                    let (nw, mat) = if ibuf[k] == u16::MAX {
+                        (Vec3::Z, self.floor.map(|f| f.1).unwrap_or(0))
+                    } else {
+                        let fp = &frame.prims[ibuf[k] as usize];
+                        let nl = normal_local(fp, d, t);
+                        let p = &self.prims[ibuf[k] as usize];
+                        (p.rot * nl, p.material)
+                    };
+                    let albedo = self.textures[mat].albedo(pw, nw);
+                    let mut light = self.ambient;
+                    for l in &self.lights {
+                        light += match *l {
+                            Light::Directional { direction, intensity } => {
+                                intensity * (-direction).dot(nw).max(0.0)
+                            }
+                            Light::Point { position, intensity } => {
+                                intensity * (position - pw).normalize_or_zero().dot(nw).max(0.0)
+                            }
+                        };
+                    }
+                    albedo * light * 255.0
+                } else {
+                    self.background * 255.0
+                };
+                if noisy {
+                    let pix = ((j0 + r) * w + i) as u64;
+                    let s = settings.noise_sigma;
+                    c.x += s * gauss_from_bits(hash64(key ^ (pix * 3)));
+                    c.y += s * gauss_from_bits(hash64(key ^ (pix * 3 + 1)));
+                    c.z += s * gauss_from_bits(hash64(key ^ (pix * 3 + 2)));
+                }
+                let o = &mut out[k * 3..k * 3 + 3];
+                o[0] = (c.x + 0.5).clamp(0.0, 255.0) as u8;
+                o[1] = (c.y + 0.5).clamp(0.0, 255.0) as u8;
+                o[2] = (c.z + 0.5).clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+/// Smallest t >= NEAR with the ray (camera origin, direction d in the camera frame) entering the
+/// primitive from outside; infinity if none.
+#[inline]
+fn intersect(fp: &FramePrim, d: Vec3) -> f32 {
+    let o = fp.origin;
+    let dl = fp.rot * d;
+    match fp.shape {
+        Shape::Cuboid { half_extents: h } => {
+            let inv = dl.recip();
+            let t1 = (-h - o) * inv;
+            let t2 = (h - o) * inv;
+            let tmin = t1.min(t2).max_element();
+            let tmax = t1.max(t2).min_element();
+            if tmin <= tmax && tmin >= NEAR { tmin } else { f32::INFINITY }
+        }
+        Shape::Sphere { radius } => sphere_t(o, dl, radius),
+        Shape::Cylinder { radius, half_height } => {
+            let mut best = f32::INFINITY;
+            // side
+            let a = dl.x * dl.x + dl.y * dl.y;
+            let c = o.x * o.x + o.y * o.y - radius * radius;
+            if a > 0.0 && c > 0.0 {
+                let b = o.x * dl.x + o.y * dl.y;
+                let disc = b * b - a * c;
+                if disc >= 0.0 && b < 0.0 {
+                    let t = c / (-b + disc.sqrt());
+                    let z = o.z + t * dl.z;
+                    if t >= NEAR && z.abs() <= half_height {
+                        best = t;
+                    }
+                }
+            }
+            // caps
+            if o.z > half_height && dl.z < 0.0 || o.z < -half_height && dl.z > 0.0 {
+                let zc = if o.z > 0.0 { half_height } else { -half_height };
+                let t = (zc - o.z) / dl.z;
+                let x = o.x + t * dl.x;
+                let y = o.y + t * dl.y;
+                if t >= NEAR && x * x + y * y <= radius * radius && t < best {
+                    best = t;
+                }
+            }
+            best
+        }
+        Shape::Capsule { radius, half_height } => {
+            let mut best = f32::INFINITY;
+            let a = dl.x * dl.x + dl.y * dl.y;
+            let c = o.x * o.x + o.y * o.y - radius * radius;
+            if a > 0.0 && c > 0.0 {
+                let b = o.x * dl.x + o.y * dl.y;
+                let disc = b * b - a * c;
+                if disc >= 0.0 && b < 0.0 {
+                    let t = c / (-b + disc.sqrt());
+                    let z = o.z + t * dl.z;
+                    if t >= NEAR && z.abs() <= half_height {
+                        best = t;
+                    }
+                }
+            }
+            for zc in [half_height, -half_height] {
+                let t = sphere_t(o - Vec3::new(0.0, 0.0, zc), dl, radius);
+                if t < best {
+                    best = t;
+                }
+            }
+            best
+        }
+    }
+}
+
+#[inline]
+fn sphere_t(o: Vec3, d: Vec3, r: f32) -> f32 {
+    // |o + t d|^2 = r^2, entry root, numerically stable form
+    let a = d.length_squared();
+    let b = o.dot(d);
+    let c = o.length_squared() - r * r;
+    if c <= 0.0 || b >= 0.0 {
+        return f32::INFINITY;
+    }
+    let disc = b * b - a * c;
+    if disc < 0.0 {
+        return f32::INFINITY;
+    }
+    let t = c / (-b + disc.sqrt());
+    if t >= NEAR { t } else { f32::INFINITY }
+}
+
+/// Outward unit normal (local frame) at the hit of ray `d` at `t`.
+#[inline]
+fn normal_local(fp: &FramePrim, d: Vec3, t: f32) -> Vec3 {
+    let p = fp.origin + (fp.rot * d) * t;
+    match fp.shape {
+        Shape::Cuboid { half_extents: h } => {
+            let q = (p / h).abs();
+            if q.x >= q.y && q.x >= q.z {
+                Vec3::new(p.x.signum(), 0.0, 0.0)
+            } else if q.y >= q.z {
+                Vec3::new(0.0, p.y.signum(), 0.0)
+            } else {
+                Vec3::new(0.0, 0.0, p.z.signum())
+            }
+        }
+        Shape::Sphere { .. } => p.normalize_or(Vec3::Z),
+        Shape::Cylinder { radius, half_height } => {
+            let rr = (p.x * p.x + p.y * p.y).sqrt();
+            if (p.z.abs() - half_height).abs() < (rr - radius).abs() {
+                Vec3::new(0.0, 0.0, p.z.signum())
+            } else {
+                Vec3::new(p.x, p.y, 0.0).normalize_or(Vec3::X)
+            }
+        }
+        Shape::Capsule { half_height, .. } => {
+            let z = p.z.clamp(-half_height, half_height);
+            (p - Vec3::new(0.0, 0.0, z)).normalize_or(Vec3::Z)
+        }
+    }
+}

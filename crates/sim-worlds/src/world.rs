@@ -1,0 +1,262 @@
+//! Geometry and contacts on parry: the scene's primitives as parry shapes, collision queries for
+//! a moving robot body (conservative advancement, so contacts are never stepped over), and the
+//! parry ray-cast depth renderer kept as the correctness reference for [`crate::render`].
+//!
+//! Contact rule: a body collides when parry's intersection test says so or its distance to an
+//! obstacle is at most [`CONTACT_TOLERANCE`] (exact touching is a collision, a 1 mm gap is not). The floor is not an
+//! obstacle for ground robots; it takes part in ray casts only.
+
+use crate::camera::CameraModel;
+use crate::render::{DepthImage, NEAR};
+use crate::scene::{Scene, Shape as SceneShape};
+use glam::{Quat, Vec2, Vec3};
+use parry3d::bounding_volume::Aabb;
+use parry3d::math::Pose;
+use parry3d::query::{self, Ray, RayCast};
+use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, HalfSpace, Shape, SharedShape};
+use rayon::prelude::*;
+
+/// Distance (m) at or below which two shapes are in contact (parry's GJK/EPA distances are good
+/// to a few 1e-5 m on curved shapes, so 0.1 mm is the resolution we promise).
+pub const CONTACT_TOLERANCE: f32 = 1e-4;
+
+/// A planar pose of a ground robot: position on the floor and heading (rad, from +x towards +y).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Pose2 {
+    pub x: f32,
+    pub y: f32,
+    pub yaw: f32,
+}
+
+impl Pose2 {
+    pub fn new(x: f32, y: f32, yaw: f32) -> Self {
+        Pose2 { x, y, yaw }
+    }
+    /// The 3-D pose at floor height `z`.
+    pub fn to_pose(&self, z: f32) -> Pose {
+        Pose::from_parts(Vec3::new(self.x, self.y, z), Quat::from_rotation_z(self.yaw))
+    }
+    pub fn position(&self) -> Vec2 {
+        Vec2::new(self.x, self.y)
+    }
+}
+
+/// A rigid body shape carried by a robot: `shape` at `offset` in the robot's base frame.
+#[derive(Clone)]
+pub struct Body {
+    pub shape: SharedShape,
+    pub offset: Pose,
+    /// Largest distance of any point of the shape from the base frame's z axis (for sweeps).
+    pub reach: f32,
+}
+
+impl std::fmt::Debug for Body {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Body").field("offset", &self.offset).field("reach", &self.reach).finish()
+    }
+}
+
+impl Body {
+    pub fn new(shape: SharedShape, offset: Pose) -> Self {
+        // reach: the farthest AABB corner (conservative) of the shape placed at the offset.
+        let aabb = shape.compute_aabb(&offset);
+        let mut reach = 0.0f32;
+        for x in [aabb.mins.x, aabb.maxs.x] {
+            for y in [aabb.mins.y, aabb.maxs.y] {
+                reach = reach.max(Vec2::new(x, y).length());
+            }
+        }
+        Body { shape, offset, reach }
+    }
+    /// A vertical cylinder of `radius` from `z0` to `z1` centred on the base frame's axis.
+    pub fn cylinder(radius: f32, z0: f32, z1: f32) -> Self {
+        let off = Pose::from_parts(
+            Vec3::new(0.0, 0.0, 0.5 * (z0 + z1)),
+            Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
+        );
+        Body::new(SharedShape::new(Cylinder::new(0.5 * (z1 - z0), radius)), off)
+    }
+}
+
+/// The static world: the scene and its primitives as parry shapes.
+#[derive(Clone)]
+pub struct World {
+    pub scene: Scene,
+    shapes: Vec<(Pose, SharedShape)>,
+    aabbs: Vec<Aabb>,
+}
+
+impl std::fmt::Debug for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("World").field("scene", &self.scene.name).field("shapes", &self.shapes.len()).finish()
+    }
+}
+
+/// The parry shape and its pose for a scene primitive (parry's cylinders stand along y; ours along z).
+pub fn parry_shape(shape: &SceneShape, position: Vec3, rotation: Quat) -> (Pose, SharedShape) {
+    let up = Quat::from_rotation_x(std::f32::consts::FRAC_PI_2);
+    match *shape {
+        SceneShape::Cuboid { half_extents } => {
+            (Pose::from_parts(position, rotation), SharedShape::new(Cuboid::new(half_extents)))
+        }
+        SceneShape::Sphere { radius } => {
+            (Pose::from_parts(position, rotation), SharedShape::new(Ball::new(radius)))
+        }
+        SceneShape::Cylinder { radius, half_height } => {
+            (Pose::from_parts(position, rotation * up), SharedShape::new(Cylinder::new(half_height, radius)))
+        }
+        SceneShape::Capsule { radius, half_height } => {
+            (Pose::from_parts(position, rotation), SharedShape::new(Capsule::new_z(half_height, radius)))
+        }
+    }
+}
+
+impl World {
+    pub fn new(scene: Scene) -> Self {
+        let shapes: Vec<(Pose, SharedShape)> =
+            scene.objects.iter().map(|o| parry_shape(&o.shape, o.position, o.rotation)).collect();
+        let aabbs = shapes.iter().map(|(p, s)| s.compute_aabb(p)).collect();
+        World { scene, shapes, aabbs }
+    }
+
+    /// The obstacles, in scene order.
+    pub fn shapes(&self) -> &[(Pose, SharedShape)] {
+        &self.shapes
+    }
+
+    /// Smallest distance from `shape` at `pose` to any obstacle (0 when overlapping), and which.
+    /// Obstacles whose bounding boxes are farther than `cutoff` are skipped (`cutoff` is returned
+    /// when none is nearer).
+    pub fn distance(&self, shape: &dyn Shape, pose: &Pose, cutoff: f32) -> (f32, Option<usize>) {
+        let aabb = shape.compute_aabb(pose);
+        let mut best = cutoff;
+        let mut which = None;
+        for (i, ((p, s), ob)) in self.shapes.iter().zip(&self.aabbs).enumerate() {
+            if aabb_gap(&aabb, ob) >= best {
+                continue;
+            }
+            // `contact` (SAT / GJK-EPA with a prediction distance) is exact on our primitives;
+            // parry 0.31's `distance` overestimates some cuboid–cuboid gaps by millimetres.
+            let d = match query::contact(pose, shape, p, s.as_ref(), best) {
+                Ok(Some(c)) if c.dist > 1e-3 => c.dist,
+                Ok(Some(c)) => {
+                    let hit = query::intersection_test(pose, shape, p, s.as_ref());
+                    if hit.map(|r| r.intersecting).unwrap_or(false) { 0.0 } else { c.dist.max(0.0) }
+                }
+                Ok(None) => continue,
+                Err(_) => match query::distance(pose, shape, p, s.as_ref()) {
+                    Ok(d) => d.distance,
+                    Err(_) => {
+                        let hit = query::intersection_test(pose, shape, p, s.as_ref());
+                        if hit.map(|r| r.intersecting).unwrap_or(false) {
+                            0.0
+                        } else {
+                            continue;
+                        }
+                    }
+                },
+            };
+            if d < best {
+                best = d;
+                which = Some(i);
+            }
+        }
+        (best, which)
+    }
+
+    /// Whether `shape` at `pose` touches or overlaps an obstacle.
+    pub fn collides(&self, shape: &dyn Shape, pose: &Pose) -> bool {
+        self.distance(shape, pose, 1.0).0 <= CONTACT_TOLERANCE
+    }
+
+    /// Whether a robot body at planar pose `at` (base at floor height `z`) is in contact.
+    pub fn body_collides(&self, body: &Body, at: Pose2, z: f32) -> bool {
+        let pose = at.to_pose(z) * body.offset;
+        self.collides(body.shape.as_ref(), &pose)
+    }
+
+    /// Clearance of a body at a planar pose (capped at `cutoff`).
+    pub fn body_clearance(&self, body: &Body, at: Pose2, z: f32, cutoff: f32) -> f32 {
+        let pose = at.to_pose(z) * body.offset;
+        self.distance(body.shape.as_ref(), &pose, cutoff).0
+    }
+
+    /// Sweep a body from `from` to `to` (position interpolated linearly, yaw linearly — exact for a
+    /// straight drive or a turn in place) by conservative advancement. Returns the fraction of the
+    /// motion at first contact and the obstacle, or `None` if the whole motion is free.
+    pub fn sweep_body(&self, body: &Body, from: Pose2, to: Pose2, z: f32) -> Option<(f32, usize)> {
+        let dxy = (to.position() - from.position()).length();
+        let dyaw = (to.yaw - from.yaw).abs();
+        let bound = dxy + dyaw * body.reach; // max displacement of any body point over the motion
+        let at = |s: f32| {
+            Pose2::new(
+                from.x + (to.x - from.x) * s,
+                from.y + (to.y - from.y) * s,
+                from.yaw + (to.yaw - from.yaw) * s,
+            )
+        };
+        let mut s = 0.0f32;
+        for _ in 0..10_000 {
+            let pose = at(s).to_pose(z) * body.offset;
+            let (d, which) = self.distance(body.shape.as_ref(), &pose, bound + 1.0);
+            if d <= CONTACT_TOLERANCE {
+                return Some((s, which.unwrap_or(0)));
+            }
+            if bound <= 0.0 || s >= 1.0 {
+                return None;
+            }
+            // advance so that no point moves farther than the current clearance: with distances
+            // good to ~1e-4 m an overshoot is at most that deep and is caught at the next pose.
+            let step = (d.max(0.5 * CONTACT_TOLERANCE) / bound).max(1e-7);
+            s = (s + step).min(1.0);
+        }
+        None
+    }
+
+    /// First hit of a ray (origin, direction; `t` in units of |dir|) against obstacles and the
+    /// floor, parry's `cast_ray` with solid shapes. Returns `(t, Some(index))`, or `(t, None)` for
+    /// the floor.
+    pub fn cast_ray(&self, origin: Vec3, dir: Vec3, max_t: f32) -> Option<(f32, Option<usize>)> {
+        let ray = Ray::new(origin, dir);
+        let mut best: Option<(f32, Option<usize>)> = None;
+        let mut tmax = max_t;
+        if let Some((h, _)) = self.scene.floor {
+            let hs = HalfSpace::new(Vec3::Z);
+            if origin.z > h
+                && let Some(t) = hs.cast_ray(&Pose::translation(0.0, 0.0, h), &ray, tmax, true)
+                && t >= NEAR
+            {
+                best = Some((t, None));
+                tmax = t;
+            }
+        }
+        for (i, (p, s)) in self.shapes.iter().enumerate() {
+            if let Some(t) = s.cast_ray(p, &ray, tmax, true)
+                && t >= NEAR
+                && t < tmax
+            {
+                best = Some((t, Some(i)));
+                tmax = t;
+            }
+        }
+        best
+    }
+
+    /// The reference depth image by parry ray casts (one per pixel, every shape): optical depth Z.
+    pub fn reference_depth(&self, cam: &CameraModel, pose: &Pose) -> DepthImage {
+        let (w, h) = (cam.width(), cam.height());
+        let mut img = DepthImage::new(w, h);
+        img.data.par_chunks_mut(w as usize).enumerate().for_each(|(j, row)| {
+            for (i, v) in row.iter_mut().enumerate() {
+                let d = pose.rotation * cam.ray(i as u32, j as u32);
+                *v = self.cast_ray(pose.translation, d, 1e4).map(|(t, _)| t).unwrap_or(f32::INFINITY);
+            }
+        });
+        img
+    }
+}
+
+fn aabb_gap(a: &Aabb, b: &Aabb) -> f32 {
+    let gap = (b.mins - a.maxs).max(a.mins - b.maxs).max(Vec3::ZERO);
+    gap.length()
+}

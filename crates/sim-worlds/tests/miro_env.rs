@@ -1,0 +1,162 @@
+//! The MiRo environments: the rl-core env checker, the task's rules (motion, rewards, collision
+//! termination, truncation), determinism, and stereo observations against ground-truth depth.
+
+use rl_core::{CheckConfig, Env, EnvError, check_env};
+use sim_worlds::miro::{FORWARD, LEFT, MiroConfig, MiroEnv, ObsMode, RIGHT};
+use sim_worlds::world::Pose2;
+
+fn small(mut c: MiroConfig) -> MiroConfig {
+    c.width = 96;
+    c.height = 54;
+    c
+}
+
+fn checker(cfg: MiroConfig) {
+    let report = check_env(
+        || MiroEnv::new(cfg.clone(), 3).unwrap(),
+        &CheckConfig { seed: 5, max_steps: 12, episodes: 1 },
+    )
+    .unwrap_or_else(|e| panic!("{cfg:?}: {e}"));
+    assert!(report.steps > 0);
+}
+
+#[test]
+fn env_checker_room_and_arena_both_modes() {
+    checker(small(MiroConfig::room(ObsMode::Stereo)));
+    checker(small(MiroConfig::room(ObsMode::Depth)));
+    checker(small(MiroConfig::arena(ObsMode::Stereo)));
+    checker(small(MiroConfig::arena(ObsMode::Depth)));
+}
+
+#[test]
+fn actions_move_as_specified_and_pay_the_paper_rewards() {
+    let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Depth)), 1).unwrap();
+    env.reset(Some(9));
+    env.set_pose(Pose2::new(3.5, 6.8, 0.0)); // open floor between the table and the sofa
+    let s = env.step(FORWARD).unwrap();
+    assert_eq!(s.reward, 2.0);
+    let p = env.pose();
+    assert!((p.x - 3.55).abs() < 1e-6 && (p.y - 6.8).abs() < 1e-6 && p.yaw == 0.0, "{p:?}");
+    let s = env.step(LEFT).unwrap();
+    assert_eq!(s.reward, 0.3);
+    assert!((env.pose().yaw - 0.395).abs() < 1e-6 && (env.pose().x - 3.55).abs() < 1e-6);
+    let s = env.step(RIGHT).unwrap();
+    assert_eq!(s.reward, 0.3);
+    assert!(env.pose().yaw.abs() < 1e-6);
+    assert!(!s.terminated && !s.truncated);
+    assert!(matches!(env.step(3), Err(EnvError::BadAction { .. })));
+    assert_eq!(env.num_states(), 216_000);
+}
+
+#[test]
+fn driving_into_a_wall_terminates_with_minus_ten_at_the_contact() {
+    let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Depth)), 1).unwrap();
+    env.reset(Some(1));
+    // facing the west wall (x = 0) from x = 0.5
+    env.set_pose(Pose2::new(0.5, 4.5, std::f32::consts::PI));
+    let mut last = None;
+    for _ in 0..20 {
+        let s = env.step(FORWARD).unwrap();
+        if s.done() {
+            last = Some(s);
+            break;
+        }
+        assert_eq!(s.reward, 2.0);
+    }
+    let s = last.expect("the wall must be hit within 20 steps");
+    assert!(s.terminated && !s.truncated);
+    assert_eq!(s.reward, -10.0);
+    let c = env.world().body_clearance(env.body(), env.pose(), 0.0, 1.0);
+    assert!(c <= 1e-4, "stopped at the contact pose, clearance {c}");
+    assert!(matches!(env.step(FORWARD), Err(EnvError::NeedsReset)));
+    let t = env.trajectory();
+    assert_eq!(t.collisions(), 1);
+    assert!(t.records.last().unwrap().collided);
+}
+
+#[test]
+fn truncation_after_max_steps_is_not_termination() {
+    let mut cfg = small(MiroConfig::arena(ObsMode::Depth));
+    cfg.max_steps = 4;
+    let mut env = MiroEnv::new(cfg, 1).unwrap();
+    env.reset(Some(2));
+    for k in 0..4 {
+        let s = env.step(LEFT).unwrap();
+        assert!(!s.terminated);
+        assert_eq!(s.truncated, k == 3);
+    }
+}
+
+#[test]
+fn same_seed_same_episode_bit_for_bit() {
+    let run = |seed| {
+        let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Stereo)), 0).unwrap();
+        let mut out = vec![env.reset(Some(seed))];
+        let mut poses = vec![env.pose()];
+        for k in 0..8 {
+            let s = env.step([FORWARD, LEFT, FORWARD, RIGHT][k % 4]).unwrap();
+            let done = s.done();
+            out.push(s.obs);
+            poses.push(env.pose());
+            if done {
+                break;
+            }
+        }
+        (out, poses)
+    };
+    let (a, pa) = run(77);
+    let (b, pb) = run(77);
+    let bits = |v: &Vec<Vec<f32>>| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a), bits(&b));
+    assert_eq!(pa, pb);
+    let (_, pc) = run(78);
+    assert_ne!(pa[0], pc[0], "another seed, another start");
+}
+
+#[test]
+fn start_poses_are_free_and_inside_the_room() {
+    let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Depth)), 4).unwrap();
+    for s in 0..10 {
+        env.reset(Some(s));
+        let p = env.pose();
+        assert!((0.0..7.0).contains(&p.x) && (0.0..9.0).contains(&p.y));
+        assert!(env.world().body_clearance(env.body(), p, 0.0, 1.0) >= 0.15);
+    }
+}
+
+#[test]
+fn stereo_distances_follow_the_true_depth() {
+    // facing the textured east wall from 2.5 m: the stereo means must track the rendered truth
+    let mut cfg = MiroConfig::room(ObsMode::Stereo);
+    cfg.width = 320;
+    cfg.height = 180;
+    cfg.parallel_render = true;
+    let env = {
+        let mut e = MiroEnv::new(cfg, 1).unwrap();
+        e.reset(Some(1));
+        e.set_pose(Pose2::new(4.4, 4.0, 0.0));
+        e
+    };
+    let cap = env.capture(5).unwrap();
+    let q = env.quantiser();
+    let truth = q
+        .cell_means(
+            &stereo_vision::Image::from_vec(
+                cap.true_depth.width as usize,
+                cap.true_depth.height as usize,
+                1,
+                cap.true_depth.data.clone(),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+    for (k, (s, t)) in cap.obs.iter().zip(&truth).enumerate() {
+        let t = t.unwrap() as f32;
+        assert!(*s > 0.0, "cell {k} has no valid disparity");
+        assert!((s - t).abs() / t < 0.25, "cell {k}: stereo {s} m vs true {t} m");
+    }
+    let valid = cap.disparity.as_ref().unwrap().data().iter().filter(|v| v.is_finite()).count();
+    assert!(valid > 1000, "only {valid} valid disparities");
+    let idx = env.state_index(&cap.obs);
+    assert!(idx < 216_000);
+}
