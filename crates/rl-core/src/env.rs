@@ -46,4 +46,14 @@ pub trait Env {
     fn reset(&mut self, seed: Option<u64>) -> Self::Obs;
     /// Advance one step. A bad action, or a step without a live episode, is an error.
     fn step(&mut self, action: Self::Action) -> Result<Step<Self::Obs>, EnvError>;
+
+    /// The environment's whole state (episode and random streams) as bytes, for checkpoints that
+    /// resume bit for bit; `None` (the default) when the environment does not support it.
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        None
+    }
+    /// Restore a [`Env::snapshot`]. The default refuses.
+    fn restore(&mut self, _bytes: &[u8]) -> Result<(), EnvError> {
+        Err(EnvError::Other("this environment does not support restoring a snapshot".into()))
+    }
 }

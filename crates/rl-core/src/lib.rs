@@ -6,14 +6,21 @@
 //! - [`envs`]: CartPole-v1 (Gymnasium-exact) and a configurable grid world (BRABO).
 //! - [`schedule`], [`tabular`]: ε schedules, discretisers, Q-learning and SARSA.
 //! - [`search`]: GA and PSO over bounded integer/real boxes.
+//! - [`replay`], [`dqn`]: replay buffer (transitions and sequences) and DQN / Double / Dueling / DRQN.
+//! - [`train`]: training loops with metrics, callbacks, evaluation, checkpoints ([`checkpoint`]),
+//!   and [`train::TrainConfig`] / [`train::run_training`] behind `cargo xtask train`.
 
 pub mod check;
+pub mod checkpoint;
+pub mod dqn;
 pub mod env;
 pub mod envs;
+pub mod replay;
 pub mod schedule;
 pub mod search;
 pub mod space;
 pub mod tabular;
+pub mod train;
 pub mod vector;
 pub mod wrappers;
 

@@ -68,6 +68,24 @@ impl<E: Env> Env for TimeLimit<E> {
         }
         Ok(s)
     }
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        let mut b = (self.elapsed as u64).to_le_bytes().to_vec();
+        b.push(self.live as u8);
+        b.extend(self.env.snapshot()?);
+        Some(b)
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        if bytes.len() < 9 {
+            return Err(EnvError::Other(format!(
+                "TimeLimit snapshot: {} bytes, need at least 9",
+                bytes.len()
+            )));
+        }
+        self.env.restore(&bytes[9..])?;
+        self.elapsed = u64::from_le_bytes(bytes[..8].try_into().unwrap_or_default()) as usize;
+        self.live = bytes[8] != 0;
+        Ok(())
+    }
 }
 
 /// Stacks the last `k` observations of a `Vec<f32>` environment, oldest first
@@ -134,6 +152,29 @@ impl<E: Env<Obs = Vec<f32>>> Env for FrameStack<E> {
         self.frames.pop_front();
         self.frames.push_back(s.obs);
         Ok(Step { obs: self.stacked(), reward: s.reward, terminated: s.terminated, truncated: s.truncated })
+    }
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        let mut b = (self.frames.len() as u64).to_le_bytes().to_vec();
+        let d = self.frames.front().map_or(0, Vec::len);
+        b.extend_from_slice(&(d as u64).to_le_bytes());
+        for f in &self.frames {
+            b.extend(crate::checkpoint::f32_bytes(f));
+        }
+        b.extend(self.env.snapshot()?);
+        Some(b)
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        let bad = || EnvError::Other("FrameStack snapshot is malformed".into());
+        let mut r = crate::checkpoint::Reader::new(bytes);
+        let (k, d) = (r.u64().ok_or_else(bad)? as usize, r.u64().ok_or_else(bad)? as usize);
+        let mut frames = VecDeque::with_capacity(k);
+        for _ in 0..k {
+            frames.push_back(r.f32s(d).ok_or_else(bad)?);
+        }
+        let used = 16 + k * d * 4;
+        self.env.restore(&bytes[used..])?;
+        self.frames = frames;
+        Ok(())
     }
 }
 
@@ -212,5 +253,11 @@ impl<E: Env<Obs = usize>> Env for DiscreteObs<E> {
             terminated: s.terminated,
             truncated: s.truncated,
         })
+    }
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        self.env.snapshot()
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        self.env.restore(bytes)
     }
 }

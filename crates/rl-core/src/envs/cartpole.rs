@@ -123,4 +123,26 @@ impl Env for CartPole {
         }
         Ok(Step { obs: self.obs(), reward: 1.0, terminated, truncated: false })
     }
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        let mut b: Vec<u8> = self.state.iter().flat_map(|v| v.to_bits().to_le_bytes()).collect();
+        b.push(self.live as u8);
+        b.extend_from_slice(&crate::checkpoint::rng_bytes(&self.rng));
+        Some(b)
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        let bad =
+            || EnvError::Other(format!("CartPole snapshot: {} bytes are not a CartPole state", bytes.len()));
+        let mut r = crate::checkpoint::Reader::new(bytes);
+        let mut st = [0.0; 4];
+        for v in &mut st {
+            *v = r.f64().ok_or_else(bad)?;
+        }
+        let live = r.u8().ok_or_else(bad)? != 0;
+        let rng = crate::checkpoint::bytes_rng(r.take(56).ok_or_else(bad)?).ok_or_else(bad)?;
+        if !r.done() {
+            return Err(bad());
+        }
+        (self.state, self.live, self.rng) = (st, live, rng);
+        Ok(())
+    }
 }

@@ -291,4 +291,19 @@ impl Env for GridWorld {
         }
         Ok(Step { obs: t.next as usize, reward: t.reward, terminated: t.terminal, truncated: false })
     }
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        let mut b = self.pos.to_le_bytes().to_vec();
+        b.push(self.live as u8);
+        Some(b)
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        match bytes {
+            [a, b, c, d, live] if (u32::from_le_bytes([*a, *b, *c, *d]) as usize) < self.n_states() => {
+                self.pos = u32::from_le_bytes([*a, *b, *c, *d]);
+                self.live = *live != 0;
+                Ok(())
+            }
+            _ => Err(EnvError::Other(format!("GridWorld snapshot: {bytes:?} is not a valid grid state"))),
+        }
+    }
 }

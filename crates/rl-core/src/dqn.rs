@@ -1,0 +1,402 @@
+//! Deep Q-learning on `nets`: DQN with flags for Double targets, a Dueling head and a recurrent
+//! (LSTM, DRQN-style) network trained on sequences from replay.
+//!
+//! One gradient step (SB3's `DQN.train`, per step of `gradient_steps`):
+//! 1. sample `batch_size` transitions (or windows of `seq_len` steps when recurrent);
+//! 2. `v' = max_a Q_target(s', a)`, or with `double`, `Q_target(s', argmax_a Q_online(s', a))`;
+//! 3. `y = r + γ (1 − terminated) v'` (truncated transitions bootstrap);
+//! 4. Huber (smooth L1, β 1) or MSE between `Q_online(s, a)` and `y`, mean over the batch;
+//! 5. gradients clipped to global norm `max_grad_norm`, one optimiser step.
+//!
+//! The schedule around it (when to act randomly, train, and update the target) lives in
+//! [`crate::train`], with SB3's `learning_starts`, `train_freq`, `gradient_steps`,
+//! `target_update_interval` semantics.
+
+use crate::replay::{Batch, History, ReplayBuffer};
+use crate::schedule::Schedule;
+use nets::{
+    AdamConfig, AnyOptimizer, LayerSpec, Mode, NetError, Optimizer, OptimizerConfig, Sequential, Tensor,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// The TD loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Loss {
+    /// Smooth L1 with β = 1 (SB3's and CleanRL's default).
+    Huber,
+    Mse,
+}
+
+/// A recurrent Q-network: an LSTM over the last `seq_len` observations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Recurrent {
+    /// LSTM hidden units.
+    pub hidden: usize,
+    /// Steps per training sequence and per acting window.
+    pub seq_len: usize,
+}
+
+/// DQN's settings. `Default` is RL-Zoo's CartPole-v1 DQN (INTERFACES.md): Adam 2.3e-3, batch 64,
+/// buffer 100 000, learning_starts 1000, γ 0.99, target update every 10 steps, train_freq 256,
+/// gradient_steps 128, ε 1 → 0.04 over the first 16 % of steps, net [256, 256], Huber loss, gradient
+/// norm clipped at 10 (SB3's default), hard target updates (τ = 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    /// Hidden layer sizes of the MLP (ReLU between); after the LSTM when recurrent.
+    pub hidden: Vec<usize>,
+    /// Dueling head `Q = V + A − mean(A)` instead of a linear output.
+    pub dueling: bool,
+    /// Double-DQN targets.
+    pub double: bool,
+    /// An LSTM first layer trained on sequences (DRQN-style).
+    pub recurrent: Option<Recurrent>,
+    /// A full network spec that replaces `hidden`/`dueling`/`recurrent`'s construction (its input
+    /// must take the observation, its output one value per action).
+    pub layers: Option<Vec<LayerSpec>>,
+    pub optimizer: OptimizerConfig,
+    pub gamma: f32,
+    pub batch_size: usize,
+    pub buffer_size: usize,
+    /// Steps of uniformly random actions before learning; training starts once the step count
+    /// exceeds it (SB3).
+    pub learning_starts: u64,
+    /// Train every `train_freq` environment steps...
+    pub train_freq: u64,
+    /// ...with this many gradient steps.
+    pub gradient_steps: u64,
+    /// Update the target network every this many environment steps (SB3 counts env steps).
+    pub target_update_interval: u64,
+    /// Polyak factor of the target update: 1 = hard copy.
+    pub tau: f32,
+    pub loss: Loss,
+    /// Global gradient-norm clip (`None`: no clipping).
+    pub max_grad_norm: Option<f32>,
+    /// An explicit ε schedule over environment steps; when `None`, SB3's linear schedule from
+    /// `exploration_initial_eps` to `exploration_final_eps` over `exploration_fraction` of the run.
+    pub epsilon: Option<Schedule>,
+    pub exploration_fraction: f64,
+    pub exploration_initial_eps: f64,
+    pub exploration_final_eps: f64,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            hidden: vec![256, 256],
+            dueling: false,
+            double: false,
+            recurrent: None,
+            layers: None,
+            optimizer: OptimizerConfig::Adam(AdamConfig { lr: 2.3e-3, ..AdamConfig::default() }),
+            gamma: 0.99,
+            batch_size: 64,
+            buffer_size: 100_000,
+            learning_starts: 1000,
+            train_freq: 256,
+            gradient_steps: 128,
+            target_update_interval: 10,
+            tau: 1.0,
+            loss: Loss::Huber,
+            max_grad_norm: Some(10.0),
+            epsilon: None,
+            exploration_fraction: 0.16,
+            exploration_initial_eps: 1.0,
+            exploration_final_eps: 0.04,
+        }
+    }
+}
+
+impl DqnConfig {
+    /// The q-vs-dqn (MiRo) study's DQN: 3 → 10 → 3, γ 0.9, Adam 1e-3, batch 32, replay 10 000,
+    /// target copied every 100 steps, constant ε 0.1, MSE loss, training every step.
+    pub fn miro() -> Self {
+        DqnConfig {
+            hidden: vec![10],
+            optimizer: OptimizerConfig::Adam(AdamConfig { lr: 1e-3, ..AdamConfig::default() }),
+            gamma: 0.9,
+            batch_size: 32,
+            buffer_size: 10_000,
+            learning_starts: 32,
+            train_freq: 1,
+            gradient_steps: 1,
+            target_update_interval: 100,
+            loss: Loss::Mse,
+            max_grad_norm: None,
+            epsilon: Some(Schedule::constant(0.1)),
+            ..DqnConfig::default()
+        }
+    }
+
+    /// The ε schedule for a run of `total_steps`.
+    pub fn epsilon_schedule(&self, total_steps: u64) -> Schedule {
+        self.epsilon.unwrap_or(Schedule::Linear {
+            start: self.exploration_initial_eps,
+            end: self.exploration_final_eps,
+            duration: (self.exploration_fraction * total_steps as f64) as u64,
+        })
+    }
+
+    /// The Q-network for `obs_dim` inputs and `n_actions` outputs.
+    pub fn network(&self, obs_dim: usize, n_actions: usize) -> Vec<LayerSpec> {
+        if let Some(l) = &self.layers {
+            return l.clone();
+        }
+        let mut layers = Vec::new();
+        let mut width = obs_dim;
+        if let Some(r) = self.recurrent {
+            layers.push(LayerSpec::LstmLast { input_size: obs_dim, hidden_size: r.hidden });
+            width = r.hidden;
+        }
+        for &h in &self.hidden {
+            layers.push(LayerSpec::linear(width, h));
+            layers.push(LayerSpec::Relu);
+            width = h;
+        }
+        if self.dueling {
+            layers.push(LayerSpec::Dueling { inputs: width, actions: n_actions });
+        } else {
+            layers.push(LayerSpec::linear(width, n_actions));
+        }
+        layers
+    }
+}
+
+/// Errors of the DQN agent.
+#[derive(Debug, thiserror::Error)]
+pub enum DqnError {
+    #[error("network: {0}")]
+    Net(#[from] NetError),
+    #[error("replay: {0}")]
+    Replay(String),
+    #[error("invalid DQN config: {0}")]
+    Config(String),
+}
+
+/// Figures of one gradient step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainStats {
+    pub loss: f32,
+    /// Mean of `Q_online(s, a)` over the batch (CleanRL's `losses/q_values`).
+    pub q_mean: f32,
+}
+
+/// Derive independent seeds from one (SplitMix64).
+pub fn derive_seed(seed: u64, stream: u64) -> u64 {
+    crate::search::eval_seed(seed, 0x5EED, stream)
+}
+
+/// The DQN agent: online and target networks, optimiser, replay buffer, and its action stream.
+#[derive(Debug, Clone)]
+pub struct Dqn {
+    pub cfg: DqnConfig,
+    pub online: Sequential,
+    pub target: Sequential,
+    pub opt: AnyOptimizer,
+    pub replay: ReplayBuffer,
+    /// The ε-greedy action stream.
+    pub rng: ChaCha8Rng,
+    /// Gradient steps taken.
+    pub n_updates: u64,
+    obs_dim: usize,
+    n_actions: usize,
+    seed: u64,
+    batch: Batch,
+}
+
+impl Dqn {
+    /// A fresh agent; every stream derives from `seed`.
+    pub fn new(obs_dim: usize, n_actions: usize, cfg: DqnConfig, seed: u64) -> Result<Self, DqnError> {
+        if obs_dim == 0 || n_actions == 0 {
+            return Err(DqnError::Config(format!(
+                "obs_dim {obs_dim} and n_actions {n_actions} must be >= 1"
+            )));
+        }
+        if cfg.batch_size == 0 || cfg.train_freq == 0 || cfg.target_update_interval == 0 {
+            return Err(DqnError::Config(format!(
+                "batch_size ({}), train_freq ({}) and target_update_interval ({}) must be >= 1",
+                cfg.batch_size, cfg.train_freq, cfg.target_update_interval
+            )));
+        }
+        if !(cfg.tau > 0.0 && cfg.tau <= 1.0) {
+            return Err(DqnError::Config(format!("tau {} must lie in (0, 1]", cfg.tau)));
+        }
+        if let Some(r) = cfg.recurrent
+            && (r.seq_len == 0 || r.hidden == 0)
+        {
+            return Err(DqnError::Config(format!("recurrent {r:?}: seq_len and hidden must be >= 1")));
+        }
+        let spec = cfg.network(obs_dim, n_actions);
+        let online = Sequential::new(&spec, derive_seed(seed, 1))?;
+        let in_shape: Vec<usize> = match cfg.recurrent {
+            Some(r) => vec![1, r.seq_len, obs_dim],
+            None => vec![1, obs_dim],
+        };
+        let out = online.output_shape(&in_shape)?;
+        if out != vec![1, n_actions] {
+            return Err(DqnError::Config(format!(
+                "the network maps input {in_shape:?} to {out:?}, expected [1, {n_actions}]"
+            )));
+        }
+        let mut target = online.clone();
+        target.copy_from(&online)?;
+        Ok(Dqn {
+            opt: AnyOptimizer::new(&cfg.optimizer),
+            replay: ReplayBuffer::new(cfg.buffer_size, obs_dim, derive_seed(seed, 2)),
+            rng: ChaCha8Rng::seed_from_u64(derive_seed(seed, 3)),
+            cfg,
+            online,
+            target,
+            n_updates: 0,
+            obs_dim,
+            n_actions,
+            seed,
+            batch: Batch::default(),
+        })
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// Sequence length of the network input (1 when not recurrent).
+    pub fn seq_len(&self) -> usize {
+        self.cfg.recurrent.map_or(1, |r| r.seq_len)
+    }
+    /// A fresh acting history for this agent.
+    pub fn history(&self) -> History {
+        History::new(self.seq_len(), self.obs_dim)
+    }
+
+    /// Q-values of one input: an observation, or a `[seq_len, obs_dim]` window when recurrent.
+    pub fn q_values(&mut self, input: &[f32]) -> Result<Vec<f32>, DqnError> {
+        let shape = match self.cfg.recurrent {
+            Some(r) => vec![1, r.seq_len, self.obs_dim],
+            None => vec![1, self.obs_dim],
+        };
+        let x = Tensor::new(shape, input.to_vec())?;
+        Ok(self.online.forward_ref(&x, Mode::Eval)?.data().to_vec())
+    }
+
+    /// The greedy action (lowest index on ties).
+    pub fn greedy(&mut self, input: &[f32]) -> Result<usize, DqnError> {
+        let q = self.q_values(input)?;
+        Ok(argmax(&q))
+    }
+
+    /// ε-greedy: a uniformly random action with probability `eps` (SB3 draws the coin first).
+    pub fn act(&mut self, input: &[f32], eps: f64) -> Result<usize, DqnError> {
+        if self.rng.random::<f64>() < eps {
+            Ok(self.rng.random_range(0..self.n_actions))
+        } else {
+            self.greedy(input)
+        }
+    }
+
+    /// A uniformly random action from the agent's stream (before `learning_starts`).
+    pub fn random_action(&mut self) -> usize {
+        self.rng.random_range(0..self.n_actions)
+    }
+
+    /// Store a transition in replay.
+    pub fn remember(
+        &mut self,
+        obs: &[f32],
+        action: usize,
+        reward: f64,
+        next_obs: &[f32],
+        terminated: bool,
+        episode_end: bool,
+    ) -> Result<(), DqnError> {
+        self.replay
+            .push(obs, action, reward as f32, next_obs, terminated, episode_end)
+            .map_err(DqnError::Replay)
+    }
+
+    /// Update the target network: a hard copy when `tau == 1`, else Polyak averaging.
+    pub fn update_target(&mut self) -> Result<(), DqnError> {
+        if self.cfg.tau >= 1.0 {
+            self.target.copy_from(&self.online)?;
+        } else {
+            self.target.soft_update(&self.online, self.cfg.tau)?;
+        }
+        Ok(())
+    }
+
+    /// One gradient step on a replay batch.
+    pub fn train_step(&mut self) -> Result<TrainStats, DqnError> {
+        let bs = self.cfg.batch_size;
+        let d = self.obs_dim;
+        let mut batch = std::mem::take(&mut self.batch);
+        let shape = match self.cfg.recurrent {
+            Some(r) => {
+                self.replay.sample_sequences(bs, r.seq_len, &mut batch);
+                vec![bs, r.seq_len, d]
+            }
+            None => {
+                self.replay.sample(bs, &mut batch);
+                vec![bs, d]
+            }
+        };
+        if batch.actions.len() != bs {
+            self.batch = batch;
+            return Err(DqnError::Replay("train_step on an empty replay buffer".into()));
+        }
+        let next = Tensor::new(shape.clone(), std::mem::take(&mut batch.next_obs))?;
+        let a = self.n_actions;
+        let next_q_target = self.target.forward_ref(&next, Mode::Eval)?.data().to_vec();
+        let next_v: Vec<f32> = if self.cfg.double {
+            let next_q_online = self.online.forward_ref(&next, Mode::Eval)?;
+            (0..bs)
+                .map(|i| {
+                    let row = &next_q_online.data()[i * a..(i + 1) * a];
+                    next_q_target[i * a + argmax(row)]
+                })
+                .collect()
+        } else {
+            (0..bs)
+                .map(|i| next_q_target[i * a..(i + 1) * a].iter().copied().fold(f32::NEG_INFINITY, f32::max))
+                .collect()
+        };
+        let gamma = self.cfg.gamma;
+        let targets: Vec<f32> =
+            (0..bs).map(|i| batch.rewards[i] + (1.0 - batch.terminated[i]) * gamma * next_v[i]).collect();
+        let x = Tensor::new(shape, std::mem::take(&mut batch.obs))?;
+        self.online.reseed_dropout(derive_seed(self.seed, 1000 + self.n_updates));
+        let q = self.online.forward_ref(&x, Mode::Train)?;
+        let q_mean =
+            batch.actions.iter().enumerate().map(|(i, &ac)| q.data()[i * a + ac]).sum::<f32>() / bs as f32;
+        let (loss, grad) = match self.cfg.loss {
+            Loss::Huber => nets::q_huber(q, &batch.actions, &targets)?,
+            Loss::Mse => nets::q_mse(q, &batch.actions, &targets)?,
+        };
+        self.online.zero_grad();
+        self.online.backward_params(&grad)?;
+        if let Some(m) = self.cfg.max_grad_norm {
+            nets::clip_grad_norm(&mut self.online, m);
+        }
+        self.opt.step(&mut self.online)?;
+        self.n_updates += 1;
+        self.batch = batch;
+        Ok(TrainStats { loss, q_mean })
+    }
+}
+
+/// Index of the largest value (lowest index on ties; NaN never wins).
+pub fn argmax(v: &[f32]) -> usize {
+    let mut best = 0;
+    for i in 1..v.len() {
+        if v[i] > v[best] {
+            best = i;
+        }
+    }
+    best
+}

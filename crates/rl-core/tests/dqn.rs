@@ -1,0 +1,253 @@
+//! DQN (plain, Double, Dueling, recurrent) learns a small grid task; replay sequences; same seed →
+//! identical metrics; resuming from a mid-run checkpoint reproduces the uninterrupted run; damaged
+//! checkpoints are refused with a clear error.
+
+use rl_core::checkpoint::CheckpointError;
+use rl_core::dqn::{Dqn, DqnConfig, Loss, Recurrent};
+use rl_core::envs::{CartPole, GridConfig, GridWorld, Shaping};
+use rl_core::replay::{Batch, ReplayBuffer};
+use rl_core::train::{RunConfig, StopAt, TrainError, evaluate_greedy, train_dqn};
+use rl_core::{DiscreteEncoding, DiscreteObs, Env, Schedule, TimeLimit};
+use std::path::PathBuf;
+
+type Grid = DiscreteObs<TimeLimit<GridWorld>>;
+
+/// A 3 × 4 world, start (1,1), goal (3,4), one obstacle at (2,2): 5 steps at best.
+fn small_grid() -> Grid {
+    let cfg = GridConfig {
+        rows: 3,
+        cols: 4,
+        start: (1, 1),
+        goal: (3, 4),
+        obstacles: vec![(2, 2)],
+        shaping: Shaping::Potential { gamma: 1.0 },
+        ..GridConfig::brabo()
+    };
+    DiscreteObs::new(TimeLimit::new(GridWorld::new(cfg).unwrap(), 30), DiscreteEncoding::OneHot).unwrap()
+}
+
+fn small_cfg() -> DqnConfig {
+    DqnConfig {
+        hidden: vec![32],
+        buffer_size: 5000,
+        batch_size: 32,
+        learning_starts: 200,
+        train_freq: 1,
+        gradient_steps: 1,
+        target_update_interval: 50,
+        gamma: 0.9,
+        optimizer: nets::OptimizerConfig::Adam(nets::AdamConfig { lr: 3e-3, ..Default::default() }),
+        epsilon: Some(Schedule::linear(1.0, 0.05, 1500)),
+        ..DqnConfig::default()
+    }
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rl-core-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn quiet(steps: u64, seed: u64) -> RunConfig {
+    RunConfig { total_steps: steps, seed, progress: false, final_eval_episodes: 1, ..RunConfig::default() }
+}
+
+fn learns(cfg: DqnConfig, steps: u64, label: &str) {
+    let (mut env, mut eval) = (small_grid(), small_grid());
+    let mut agent = Dqn::new(12, 4, cfg, 1).unwrap();
+    let out = tmp(label);
+    let r = train_dqn(&mut agent, &mut env, &mut eval, &quiet(steps, 1), &out, None, &mut |_: &_| {
+        rl_core::train::Control::Continue
+    })
+    .unwrap();
+    assert_eq!(r.steps, steps);
+    // Greedy rollout: the shortest path (5 steps), so the return is 5 * 5 (potential) + 10 (goal).
+    let mut g = small_grid();
+    let mut h = agent.history();
+    h.reset(&g.reset(None));
+    let mut n = 0;
+    loop {
+        let s = g.step(agent.greedy(&h.window()).unwrap()).unwrap();
+        n += 1;
+        h.push(&s.obs);
+        if s.done() {
+            assert!(s.terminated, "{label}: greedy policy did not reach the goal");
+            break;
+        }
+    }
+    assert_eq!(n, g.inner().inner().shortest_path_len().unwrap(), "{label}");
+    assert_eq!(r.eval_mean_return, 35.0, "{label}");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+#[test]
+fn dqn_learns_the_small_grid() {
+    learns(small_cfg(), 2500, "dqn");
+}
+
+#[test]
+fn double_dueling_dqn_learns_the_small_grid() {
+    learns(DqnConfig { double: true, dueling: true, loss: Loss::Mse, ..small_cfg() }, 2500, "double-dueling");
+}
+
+#[test]
+fn recurrent_dqn_learns_the_small_grid() {
+    let cfg = DqnConfig {
+        recurrent: Some(Recurrent { hidden: 16, seq_len: 2 }),
+        hidden: vec![],
+        optimizer: nets::OptimizerConfig::Adam(nets::AdamConfig { lr: 1e-2, ..Default::default() }),
+        ..small_cfg()
+    };
+    learns(cfg, 3000, "drqn");
+}
+
+#[test]
+fn replay_ring_and_sequences() {
+    let mut rb = ReplayBuffer::new(5, 1, 0);
+    // Two episodes: 0,1,2 (ends), 3,4,5,6 — capacity 5 keeps transitions 2..=6.
+    for t in 0..7u32 {
+        let end = t == 2 || t == 6;
+        rb.push(&[t as f32], t as usize, t as f32, &[t as f32 + 0.5], t == 2, end).unwrap();
+    }
+    assert_eq!(rb.len(), 5);
+    assert!(rb.push(&[0.0, 1.0], 0, 0.0, &[0.0], false, false).is_err());
+    let mut b = Batch::default();
+    rb.sample_sequences(200, 3, &mut b);
+    assert_eq!(b.obs.len(), 600);
+    for i in 0..200 {
+        let t = b.actions[i] as f32;
+        assert!((2.0..=6.0).contains(&t));
+        let w = &b.obs[i * 3..i * 3 + 3];
+        let nw = &b.next_obs[i * 3..i * 3 + 3];
+        assert_eq!(w[2], t, "the window ends at the sampled transition");
+        assert_eq!(nw[2], t + 0.5);
+        assert_eq!(&nw[..2], &w[1..]);
+        // Episode 2 starts at transition 3: windows never reach back into transition 2.
+        let want: Vec<f32> = match t as u32 {
+            2 => vec![2.0, 2.0, 2.0],
+            3 => vec![3.0, 3.0, 3.0],
+            4 => vec![3.0, 3.0, 4.0],
+            5 => vec![3.0, 4.0, 5.0],
+            _ => vec![4.0, 5.0, 6.0],
+        };
+        assert_eq!(w, want.as_slice());
+        assert_eq!(b.terminated[i], if t == 2.0 { 1.0 } else { 0.0 });
+    }
+    // Every stored transition gets sampled, and seeding makes sampling repeatable.
+    let mut seen = [false; 7];
+    b.actions.iter().for_each(|&a| seen[a] = true);
+    assert_eq!(seen, [false, false, true, true, true, true, true]);
+    let mut a1 = rb.clone();
+    let (mut x, mut y) = (Batch::default(), Batch::default());
+    a1.sample(16, &mut x);
+    let mut a2 = ReplayBuffer::from_parts(rb.to_parts()).unwrap();
+    a2.sample(16, &mut y);
+    assert_eq!(x, y);
+}
+
+fn cartpole_cfg() -> DqnConfig {
+    DqnConfig {
+        hidden: vec![16],
+        buffer_size: 2000,
+        learning_starts: 300,
+        train_freq: 64,
+        gradient_steps: 8,
+        target_update_interval: 10,
+        batch_size: 16,
+        dueling: true,
+        double: true,
+        ..DqnConfig::default()
+    }
+}
+
+fn cartpole_run(
+    out: &PathBuf,
+    run: &RunConfig,
+    resume: Option<&std::path::Path>,
+    stop: u64,
+) -> (Vec<f32>, bool) {
+    let (mut env, mut eval) = (CartPole::v1(), CartPole::v1());
+    let mut agent = Dqn::new(4, 2, cartpole_cfg(), 9).unwrap();
+    let r = train_dqn(&mut agent, &mut env, &mut eval, run, out, resume, &mut StopAt(stop)).unwrap();
+    (agent.online.params().to_vec(), r.stopped)
+}
+
+#[test]
+fn same_seed_same_metrics_and_resume_reproduces_the_run() {
+    let run = RunConfig { eval_every: 500, eval_episodes: 2, checkpoint_every: 700, ..quiet(1500, 4) };
+    let (a, b, c) = (tmp("a"), tmp("b"), tmp("c"));
+    let (wa, _) = cartpole_run(&a, &run, None, u64::MAX);
+    let (wb, _) = cartpole_run(&b, &run, None, u64::MAX);
+    let ma = std::fs::read(a.join("metrics.jsonl")).unwrap();
+    assert!(ma.len() > 1000, "metrics were written");
+    assert_eq!(ma, std::fs::read(b.join("metrics.jsonl")).unwrap());
+    assert_eq!(std::fs::read(a.join("metrics.csv")).unwrap(), std::fs::read(b.join("metrics.csv")).unwrap());
+    assert_eq!(wa, wb);
+    let text = String::from_utf8(ma.clone()).unwrap();
+    for name in ["charts/episodic_return", "losses/td_loss", "losses/q_values", "eval/mean_return"] {
+        assert!(text.contains(name), "{name} missing");
+    }
+
+    // Interrupted at 1000 (after the checkpoint at 700), resumed: the same files and weights.
+    let (_, stopped) = cartpole_run(&c, &run, None, 1000);
+    assert!(stopped);
+    let saved = c.join("checkpoint.bin");
+    let kept = tmp("ckpt");
+    std::fs::create_dir_all(&kept).unwrap();
+    std::fs::copy(&saved, kept.join("at700.bin")).unwrap();
+    let (wc, stopped) = cartpole_run(&c, &run, Some(&kept.join("at700.bin")), u64::MAX);
+    assert!(!stopped);
+    assert_eq!(wc, wa, "resumed weights equal the uninterrupted run's");
+    assert_eq!(std::fs::read(c.join("metrics.jsonl")).unwrap(), ma);
+
+    // A different seed gives different metrics.
+    let d = tmp("d");
+    cartpole_run(&d, &RunConfig { seed: 5, ..run.clone() }, None, u64::MAX);
+    assert_ne!(std::fs::read(d.join("metrics.jsonl")).unwrap(), ma);
+
+    // Damaged checkpoints are refused with a clear error.
+    let bytes = std::fs::read(kept.join("at700.bin")).unwrap();
+    let mut flipped = bytes.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x40;
+    std::fs::write(kept.join("flipped.bin"), &flipped).unwrap();
+    std::fs::write(kept.join("short.bin"), &bytes[..bytes.len() - 100]).unwrap();
+    std::fs::write(kept.join("junk.bin"), b"not a checkpoint at all").unwrap();
+    let err = |f: &str| {
+        let (mut env, mut eval) = (CartPole::v1(), CartPole::v1());
+        let mut agent = Dqn::new(4, 2, cartpole_cfg(), 9).unwrap();
+        let e =
+            train_dqn(&mut agent, &mut env, &mut eval, &run, &tmp("e"), Some(&kept.join(f)), &mut StopAt(0));
+        e.unwrap_err()
+    };
+    let e = err("flipped.bin");
+    assert!(matches!(e, TrainError::Checkpoint(CheckpointError::Corrupted { .. })), "{e}");
+    assert!(e.to_string().contains("corrupted checkpoint"), "{e}");
+    let e = err("short.bin");
+    assert!(matches!(e, TrainError::Checkpoint(CheckpointError::Truncated { .. })), "{e}");
+    assert!(e.to_string().contains("truncated") && e.to_string().contains("short.bin"), "{e}");
+    assert!(matches!(err("junk.bin"), TrainError::Checkpoint(CheckpointError::BadMagic { .. })));
+    // A checkpoint of another configuration is refused too.
+    let (mut env, mut eval) = (CartPole::v1(), CartPole::v1());
+    let mut other = Dqn::new(4, 2, DqnConfig { gamma: 0.5, ..cartpole_cfg() }, 9).unwrap();
+    let e = train_dqn(
+        &mut other,
+        &mut env,
+        &mut eval,
+        &run,
+        &tmp("f"),
+        Some(&kept.join("at700.bin")),
+        &mut StopAt(0),
+    )
+    .unwrap_err();
+    assert!(matches!(e, TrainError::Checkpoint(CheckpointError::Mismatch { .. })), "{e}");
+
+    // evaluate_greedy is deterministic for a fixed agent.
+    let mut agent = Dqn::new(4, 2, cartpole_cfg(), 9).unwrap();
+    let mut e1 = CartPole::v1();
+    let x = evaluate_greedy(&mut agent, &mut e1, 3, 1).unwrap();
+    assert_eq!(x, evaluate_greedy(&mut agent, &mut e1, 3, 1).unwrap());
+    for p in [a, b, c, d, kept] {
+        let _ = std::fs::remove_dir_all(p);
+    }
+}
