@@ -1,6 +1,7 @@
 //! Replays Gymnasium 1.4.0 CartPole-v1 transitions (file from `CARTPOLE_REFERENCE`, default the crate's
 //! copy of `shared/fixtures/cartpole/gymnasium_cartpole_v1.json`, generated with Gymnasium's
-//! `CartPoleEnv` unwrapped and random actions) through [`rl_core::envs::CartPole`].
+//! `CartPoleEnv` unwrapped and random actions; `tools/gen_cartpole_reference.py` regenerates such a
+//! file) through [`rl_core::envs::CartPole`].
 
 use rl_core::Env;
 use rl_core::envs::CartPole;
