@@ -12,8 +12,11 @@
 use crate::NetError;
 use std::cell::RefCell;
 
-/// Products with `m·n·k` at or above this use `faer`; smaller ones use the plain loops.
-pub const FAER_MIN_WORK: usize = 64 * 64 * 64;
+/// Products with `m·n·k` at or above this use `faer`; smaller ones use the plain loops. Measured
+/// (thread CPU time, `NETS_BENCH_CPU=1 cargo bench -p nets --bench train_step -- gemm`): `faer` was
+/// faster at every size tried, from 32×10×3 (0.14 µs vs 0.78 µs) to 128³ (36 µs vs 65 µs), so every
+/// product goes to `faer`; the loops stay as the measured alternative and as a cross-check in tests.
+pub const FAER_MIN_WORK: usize = 1;
 
 /// Which implementation [`gemm_with`] uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

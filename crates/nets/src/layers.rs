@@ -8,7 +8,7 @@
 
 use crate::gemm::gemm;
 use crate::{LayerSpec, Mode, NetError, Tensor};
-use rand::{Rng, SeedableRng};
+use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// Name, shape and position of one parameter tensor in the flat parameter vector.
@@ -255,11 +255,7 @@ impl Layer {
                     *o = i.max(0.0);
                 }
             }
-            Layer::Tanh => {
-                for (o, &i) in y.data.iter_mut().zip(&x.data) {
-                    *o = i.tanh();
-                }
-            }
+            Layer::Tanh => crate::simd::tanh_slice(&mut y.data, &x.data),
             Layer::Flatten => y.data.copy_from_slice(&x.data),
             Layer::Conv2d(c) => c.forward(p, x, y),
             Layer::MaxPool2d(m) => m.forward(x, y),
@@ -589,10 +585,14 @@ impl Dropout {
         }
         self.trained = true;
         let keep = 1.0 / (1.0 - self.p);
+        // One draw from the layer's ChaCha8 stream keys a counter-based hash for this pass; an element
+        // is dropped when its 32-bit hash is below p·2³².
+        let key = self.rng.next_u64();
+        let threshold = (self.p as f64 * 4_294_967_296.0).min(u32::MAX as f64) as u32;
         self.mask.resize(x.data.len(), 0.0);
-        for ((m, o), &i) in self.mask.iter_mut().zip(y.data.iter_mut()).zip(&x.data) {
-            *m = if self.rng.random::<f32>() < self.p { 0.0 } else { keep };
-            *o = i * *m;
+        crate::simd::dropout_mask(&mut self.mask, key, threshold, keep);
+        for ((o, &i), &m) in y.data.iter_mut().zip(&x.data).zip(&self.mask) {
+            *o = i * m;
         }
     }
 
@@ -607,6 +607,7 @@ impl Dropout {
     }
 
     pub(crate) fn reseed(&mut self, seed: u64, idx: usize) {
+        // same derivation as in `Layer::build`
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         self.rng.set_stream(idx as u64 + 1);
     }
@@ -696,7 +697,7 @@ struct LstmBuffers {
     tc: Vec<f32>,
     /// Hidden states `[T + 1, B, H]`, slot 0 the zero initial state.
     h: Vec<f32>,
-    /// Bias sum b_ih + b_hh `[4H]`.
+    /// Bias sum b_ih + b_hh `[4H]` (forward); bias gradient sum (backward).
     bsum: Vec<f32>,
     /// Gate pre-activation gradients `[T, B, 4H]`.
     dg: Vec<f32>,
@@ -719,11 +720,6 @@ pub(crate) struct Lstm {
     bt: usize,
     tt: usize,
     buf: LstmBuffers,
-}
-
-#[inline]
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
 }
 
 impl Lstm {
@@ -764,28 +760,9 @@ impl Lstm {
                 gemm(bsz, g4, h, hprev, false, whh, true, z, true);
             }
             let (cprev_all, ccur_all) = bf.c.split_at_mut(t * bh);
-            let ccur = &mut ccur_all[..bh];
+            let c_prev = if t > 0 { Some(&cprev_all[(t - 1) * bh..]) } else { None };
             let tc = &mut bf.tc[t * bh..(t + 1) * bh];
-            let hn = &mut hnext[..bh];
-            for b in 0..bsz {
-                let zr = &mut z[b * g4..(b + 1) * g4];
-                for k in 0..h {
-                    let ig = sigmoid(zr[k]);
-                    let fg = sigmoid(zr[h + k]);
-                    let gg = zr[2 * h + k].tanh();
-                    let og = sigmoid(zr[3 * h + k]);
-                    zr[k] = ig;
-                    zr[h + k] = fg;
-                    zr[2 * h + k] = gg;
-                    zr[3 * h + k] = og;
-                    let cp = if t > 0 { cprev_all[(t - 1) * bh + b * h + k] } else { 0.0 };
-                    let cv = fg * cp + ig * gg;
-                    ccur[b * h + k] = cv;
-                    let tcv = cv.tanh();
-                    tc[b * h + k] = tcv;
-                    hn[b * h + k] = og * tcv;
-                }
-            }
+            crate::simd::lstm_cell(z, c_prev, &mut ccur_all[..bh], tc, &mut hnext[..bh], h);
         }
         if self.all_steps {
             for b in 0..bsz {
@@ -826,24 +803,9 @@ impl Lstm {
             }
             let gates = &bf.gates[t * bsz * g4..(t + 1) * bsz * g4];
             let dgt = &mut bf.dg[t * bsz * g4..(t + 1) * bsz * g4];
-            for b in 0..bsz {
-                let gr = &gates[b * g4..(b + 1) * g4];
-                let dr = &mut dgt[b * g4..(b + 1) * g4];
-                for k in 0..h {
-                    let idx = b * h + k;
-                    let (ig, fg, gg, og) = (gr[k], gr[h + k], gr[2 * h + k], gr[3 * h + k]);
-                    let tcv = bf.tc[t * bh + idx];
-                    let cp = if t > 0 { bf.c[(t - 1) * bh + idx] } else { 0.0 };
-                    let dhv = bf.dh[idx];
-                    let dov = dhv * tcv;
-                    let dcv = bf.dc[idx] + dhv * og * (1.0 - tcv * tcv);
-                    dr[k] = dcv * gg * ig * (1.0 - ig);
-                    dr[h + k] = dcv * cp * fg * (1.0 - fg);
-                    dr[2 * h + k] = dcv * ig * (1.0 - gg * gg);
-                    dr[3 * h + k] = dov * og * (1.0 - og);
-                    bf.dc[idx] = dcv * fg;
-                }
-            }
+            let c_prev = if t > 0 { Some(&bf.c[(t - 1) * bh..t * bh]) } else { None };
+            let tc = &bf.tc[t * bh..(t + 1) * bh];
+            crate::simd::lstm_cell_backward(gates, tc, c_prev, &bf.dh, &mut bf.dc, dgt, h);
             if t > 0 {
                 // dh_{t-1} = dG_t [B, 4H] · W_hh [4H, H]
                 gemm(bsz, h, g4, dgt, false, whh, false, &mut bf.dh, false);
@@ -865,12 +827,18 @@ impl Lstm {
                 true,
             );
         }
-        for r in 0..rows {
-            let dr = &bf.dg[r * g4..(r + 1) * g4];
-            for (k, &v) in dr.iter().enumerate() {
-                g[self.bih + k] += v;
-                g[self.bhh + k] += v;
+        bf.bsum.clear();
+        bf.bsum.resize(g4, 0.0);
+        for dr in bf.dg.chunks_exact(g4) {
+            for (a, &v) in bf.bsum.iter_mut().zip(dr) {
+                *a += v;
             }
+        }
+        for (a, &v) in g[self.bih..self.bih + g4].iter_mut().zip(&bf.bsum) {
+            *a += v;
+        }
+        for (a, &v) in g[self.bhh..self.bhh + g4].iter_mut().zip(&bf.bsum) {
+            *a += v;
         }
         if let Some(gx) = gx {
             bf.dxt.resize(rows * ni, 0.0);

@@ -21,6 +21,7 @@ mod layers;
 mod loss;
 mod net;
 mod optim;
+mod simd;
 mod spec;
 mod tensor;
 

@@ -1,6 +1,6 @@
 //! Losses returning the loss value and its gradient with respect to the network output.
 //!
-//! All are means (PyTorch `reduction="mean"`), accumulated in f64. The `_into` forms write the
+//! All are means (PyTorch `reduction="mean"`); sums are accumulated in f64. The `_into` forms write the
 //! gradient into a caller-owned tensor (resized as needed) to avoid allocation in training loops.
 
 use crate::{NetError, Tensor};
@@ -38,14 +38,26 @@ pub fn mse(pred: &Tensor, target: &Tensor) -> Result<(f32, Tensor), NetError> {
 pub fn mse_into(pred: &Tensor, target: &Tensor, grad: &mut Tensor) -> Result<f32, NetError> {
     check_same("mse", pred, target)?;
     grad.set_shape(&pred.shape);
-    let n = pred.data.len() as f64;
-    let mut sum = 0.0f64;
-    for ((g, &p), &t) in grad.data.iter_mut().zip(&pred.data).zip(&target.data) {
-        let d = p as f64 - t as f64;
-        sum += d * d;
-        *g = (2.0 * d / n) as f32;
+    let n = pred.data.len();
+    let scale = (2.0 / n as f64) as f32;
+    // Eight f64 lanes keep the sum accurate and let the loop vectorise.
+    let mut lanes = [0.0f64; 8];
+    let mut chunks =
+        grad.data.chunks_exact_mut(8).zip(pred.data.chunks_exact(8).zip(target.data.chunks_exact(8)));
+    for (g, (p, t)) in &mut chunks {
+        for k in 0..8 {
+            let d = p[k] - t[k];
+            lanes[k] += (d * d) as f64;
+            g[k] = d * scale;
+        }
     }
-    Ok((sum / n) as f32)
+    let tail = n / 8 * 8;
+    for i in tail..n {
+        let d = pred.data[i] - target.data[i];
+        lanes[0] += (d * d) as f64;
+        grad.data[i] = d * scale;
+    }
+    Ok((lanes.iter().sum::<f64>() / n as f64) as f32)
 }
 
 /// Huber / smooth-L1 loss with beta 1 over all elements.
@@ -59,14 +71,16 @@ pub fn huber(pred: &Tensor, target: &Tensor) -> Result<(f32, Tensor), NetError> 
 pub fn huber_into(pred: &Tensor, target: &Tensor, grad: &mut Tensor) -> Result<f32, NetError> {
     check_same("huber", pred, target)?;
     grad.set_shape(&pred.shape);
-    let n = pred.data.len() as f64;
-    let mut sum = 0.0f64;
-    for ((g, &p), &t) in grad.data.iter_mut().zip(&pred.data).zip(&target.data) {
-        let (l, d) = smooth_l1(p as f64 - t as f64);
-        sum += l;
-        *g = (d / n) as f32;
+    let n = pred.data.len();
+    let inv_n = (1.0 / n as f64) as f32;
+    let mut lanes = [0.0f64; 8];
+    for (i, (g, (&p, &t))) in grad.data.iter_mut().zip(pred.data.iter().zip(&target.data)).enumerate() {
+        let d = p - t;
+        let (l, dl) = if d.abs() < 1.0 { (0.5 * d * d, d) } else { (d.abs() - 0.5, d.signum()) };
+        lanes[i % 8] += l as f64;
+        *g = dl * inv_n;
     }
-    Ok((sum / n) as f32)
+    Ok((lanes.iter().sum::<f64>() / n as f64) as f32)
 }
 
 fn check_q(what: &str, q: &Tensor, actions: &[usize], targets: &[f32]) -> Result<(usize, usize), NetError> {

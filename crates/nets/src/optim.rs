@@ -271,15 +271,18 @@ impl Optimizer for Adam {
         let step_size = (c.lr as f64 / bc1) as f32;
         let inv_bc2_sqrt = (1.0 / bc2.sqrt()) as f32;
         let (eps, wd) = (c.eps, c.weight_decay);
-        for (((p, &g), m), v) in
-            params.iter_mut().zip(grads).zip(self.exp_avg.iter_mut()).zip(self.exp_avg_sq.iter_mut())
-        {
-            let g = g + wd * *p;
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            let denom = v.sqrt() * inv_bc2_sqrt + eps;
-            *p -= step_size * *m / denom;
-        }
+        crate::simd::adam_update(
+            params,
+            grads,
+            &mut self.exp_avg,
+            &mut self.exp_avg_sq,
+            b1,
+            b2,
+            step_size,
+            inv_bc2_sqrt,
+            eps,
+            wd,
+        );
         Ok(())
     }
 

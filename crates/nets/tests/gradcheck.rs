@@ -1,14 +1,17 @@
 //! Finite-difference gradient checks for every layer type and every loss, on small random shapes.
 //!
 //! The scalar checked is `L = Σ r ⊙ net(x)` for a fixed random `r`, summed in f64; central
-//! differences in f32 with step 1e-3 are compared with the analytic gradients at 2e-3 of the
+//! differences in f32 (step 1e-3 with kinks, 5e-3 for smooth nets) are compared with the analytic gradients at 2e-3 of the
 //! gradient's scale (a wrong gradient is off by O(1)).
 
 use nets::{LayerSpec, Mode, Sequential, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// Step for layers with kinks (ReLU, max-pool), small so that no kink is crossed.
 const EPS: f32 = 1e-3;
+/// Step for smooth layers (tanh, LSTM): larger, to keep f32 rounding noise down.
+const EPS_SMOOTH: f32 = 5e-3;
 const TOL: f64 = 2e-3;
 
 fn rand_tensor(rng: &mut ChaCha8Rng, shape: &[usize], scale: f32) -> Tensor {
@@ -32,12 +35,16 @@ fn check_close(what: &str, analytic: &[f32], numeric: &[f64]) {
 
 /// Checks every parameter gradient and every input-gradient entry of `specs` on input shape `shape`.
 fn gradcheck(specs: &[LayerSpec], shape: &[usize], mode: Mode, seed: u64) {
-    gradcheck_scaled(specs, shape, mode, seed, 1.0)
+    gradcheck_scaled(specs, shape, mode, seed, 1.0, EPS)
+}
+
+fn gradcheck_smooth(specs: &[LayerSpec], shape: &[usize], mode: Mode, seed: u64) {
+    gradcheck_scaled(specs, shape, mode, seed, 1.0, EPS_SMOOTH)
 }
 
 /// As [`gradcheck`] with every initial parameter multiplied by `param_scale` (deeper nets have
 /// gradients too small for f32 central differences at PyTorch's default init).
-fn gradcheck_scaled(specs: &[LayerSpec], shape: &[usize], mode: Mode, seed: u64, param_scale: f32) {
+fn gradcheck_scaled(specs: &[LayerSpec], shape: &[usize], mode: Mode, seed: u64, param_scale: f32, eps: f32) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut net = Sequential::new(specs, seed).expect("spec");
     net.params_mut().iter_mut().for_each(|p| *p *= param_scale);
@@ -54,23 +61,23 @@ fn gradcheck_scaled(specs: &[LayerSpec], shape: &[usize], mode: Mode, seed: u64,
     let mut num_p = vec![0.0f64; net.param_count()];
     for (i, np) in num_p.iter_mut().enumerate() {
         let orig = net.params()[i];
-        net.params_mut()[i] = orig + EPS;
+        net.params_mut()[i] = orig + eps;
         let lp = objective(&mut net, &x, &r, mode, seed);
-        net.params_mut()[i] = orig - EPS;
+        net.params_mut()[i] = orig - eps;
         let lm = objective(&mut net, &x, &r, mode, seed);
         net.params_mut()[i] = orig;
-        *np = (lp - lm) / (2.0 * EPS as f64);
+        *np = (lp - lm) / (2.0 * eps as f64);
     }
     let mut num_x = vec![0.0f64; x.data.len()];
     let mut xp = x.clone();
     for (i, nx) in num_x.iter_mut().enumerate() {
         let orig = x.data[i];
-        xp.data[i] = orig + EPS;
+        xp.data[i] = orig + eps;
         let lp = objective(&mut net, &xp, &r, mode, seed);
-        xp.data[i] = orig - EPS;
+        xp.data[i] = orig - eps;
         let lm = objective(&mut net, &xp, &r, mode, seed);
         xp.data[i] = orig;
-        *nx = (lp - lm) / (2.0 * EPS as f64);
+        *nx = (lp - lm) / (2.0 * eps as f64);
     }
     for info in net.param_infos() {
         check_close(
@@ -92,7 +99,12 @@ fn linear() {
 #[test]
 fn relu_and_tanh() {
     gradcheck(&[LayerSpec::linear(4, 6), LayerSpec::Relu, LayerSpec::linear(6, 2)], &[5, 4], Mode::Train, 3);
-    gradcheck(&[LayerSpec::linear(4, 6), LayerSpec::Tanh, LayerSpec::linear(6, 2)], &[5, 4], Mode::Train, 4);
+    gradcheck_smooth(
+        &[LayerSpec::linear(4, 6), LayerSpec::Tanh, LayerSpec::linear(6, 2)],
+        &[5, 4],
+        Mode::Train,
+        4,
+    );
 }
 
 #[test]
@@ -103,7 +115,7 @@ fn conv2d_flatten() {
         LayerSpec::Flatten,
         LayerSpec::linear(3 * 4 * 4, 2),
     ];
-    gradcheck(&specs, &[2, 2, 7, 5], Mode::Train, 5);
+    gradcheck_smooth(&specs, &[2, 2, 7, 5], Mode::Train, 5);
 }
 
 #[test]
@@ -138,15 +150,15 @@ fn dueling() {
 
 #[test]
 fn lstm_last_and_all_steps() {
-    gradcheck(&[LayerSpec::LstmLast { input_size: 3, hidden_size: 4 }], &[2, 5, 3], Mode::Train, 10);
-    gradcheck(
+    gradcheck_smooth(&[LayerSpec::LstmLast { input_size: 3, hidden_size: 4 }], &[2, 5, 3], Mode::Train, 10);
+    gradcheck_smooth(
         &[LayerSpec::Lstm { input_size: 2, hidden_size: 3 }, LayerSpec::linear(3, 2)],
         &[3, 4, 2],
         Mode::Train,
         11,
     );
     // a single step
-    gradcheck(&[LayerSpec::LstmLast { input_size: 2, hidden_size: 3 }], &[2, 1, 2], Mode::Train, 12);
+    gradcheck_smooth(&[LayerSpec::LstmLast { input_size: 2, hidden_size: 3 }], &[2, 1, 2], Mode::Train, 12);
 }
 
 type LossFn<'a> = &'a dyn Fn(&Tensor) -> Result<(f32, Tensor), nets::NetError>;
@@ -202,5 +214,5 @@ fn composed_cnn_dueling() {
         LayerSpec::Relu,
         LayerSpec::Dueling { inputs: 4, actions: 3 },
     ];
-    gradcheck_scaled(&specs, &[2, 2, 8, 8], Mode::Train, 14, 2.5);
+    gradcheck_scaled(&specs, &[2, 2, 8, 8], Mode::Train, 14, 2.5, 2e-3);
 }
