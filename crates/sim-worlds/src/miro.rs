@@ -309,7 +309,7 @@ impl MiroEnv {
         });
         bm.params.validate()?;
 
-        // The rectified left camera and the columns both eyes see (tested along the middle row).
+        // The rectified left camera and the columns both eyes see (tested at 30, 50 and 70 % height).
         let p1 = rig.rect.p1;
         let (rw, rh) = rig.rect.size;
         let (rfx, rfy, rcx, rcy) = (p1[0][0], p1[1][1], p1[0][2], p1[1][2]);
@@ -326,7 +326,7 @@ impl MiroEnv {
         let mut u0 = None;
         let mut u1 = 0usize;
         for u in 0..rw {
-            let ok = [0.1, 0.5, 0.9].iter().all(|fr| {
+            let ok = [0.3, 0.5, 0.7].iter().all(|fr| {
                 let v = fr * (rh as f64 - 1.0);
                 let d = DVec3::new((u as f64 - rcx) / rfx, (v - rcy) / rfy, 1.0);
                 in_image(&rig.left, r1.transpose() * d) && in_image(&rig.right, r2.transpose() * d)

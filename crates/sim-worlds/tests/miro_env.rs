@@ -138,22 +138,34 @@ fn stereo_distances_follow_the_true_depth() {
         e
     };
     let cap = env.capture(5).unwrap();
-    let q = env.quantiser();
-    let truth = q
-        .cell_means(
-            &stereo_vision::Image::from_vec(
-                cap.true_depth.width as usize,
-                cap.true_depth.height as usize,
-                1,
-                cap.true_depth.data.clone(),
-            )
-            .unwrap(),
-        )
-        .unwrap();
-    for (k, (s, t)) in cap.obs.iter().zip(&truth).enumerate() {
-        let t = t.unwrap() as f32;
-        assert!(*s > 0.0, "cell {k} has no valid disparity");
-        assert!((s - t).abs() / t < 0.25, "cell {k}: stereo {s} m vs true {t} m");
+    let (w, h) = (cap.depth.width(), cap.depth.height());
+    assert_eq!((w as u32, h as u32), (cap.true_depth.width, cap.true_depth.height));
+    // pixel by pixel where block matching found a disparity
+    let mut n = 0;
+    let mut good = 0;
+    let mut cells = [(0f64, 0f64, 0usize); 3];
+    for y in 0..h {
+        for x in 0..w {
+            let s = cap.depth.get(x, y, 0);
+            let t = cap.true_depth.at(x as u32, y as u32);
+            if s.is_finite() && s > 0.0 && t.is_finite() {
+                n += 1;
+                if (s - t).abs() / t < 0.1 {
+                    good += 1;
+                }
+                let c = &mut cells[(x * 3 / w).min(2)];
+                c.0 += s as f64;
+                c.1 += t as f64;
+                c.2 += 1;
+            }
+        }
+    }
+    assert!(n > w * h / 4, "only {n} of {} pixels have a disparity", w * h);
+    assert!(good * 10 >= n * 7, "only {good} of {n} stereo depths within 10 % of the truth");
+    for (k, c) in cells.iter().enumerate() {
+        let (s, t) = (c.0 / c.2 as f64, c.1 / c.2 as f64);
+        assert!((s - t).abs() / t < 0.15, "cell {k}: stereo mean {s} m vs true {t} m on the same pixels");
+        assert!(cap.obs[k] > 0.0);
     }
     let valid = cap.disparity.as_ref().unwrap().data().iter().filter(|v| v.is_finite()).count();
     assert!(valid > 1000, "only {valid} valid disparities");
