@@ -5,6 +5,11 @@
 //! thread. Run: `cargo bench -p nets --bench train_step`. With `NETS_BENCH_CPU=1` the measurement is
 //! the thread's CPU time (Linux `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`) instead of wall time, which is what
 //! the peer script's `--cpu` reports: robust on a machine shared with other jobs.
+//!
+//! Measured 2026-12-13 in one sitting (2-core Xeon with AVX-512, load average ~15 from other jobs,
+//! thread CPU time, medians, torch 2.15 CPU one thread): 3→10→3 1.43 µs vs 500 µs (≈350×);
+//! 5→128→3 dropout 30.0 µs vs 673 µs (≈22×); 4→256→256→2 301 µs vs 1874 µs (≈6.2×);
+//! UAV CNN 10.2 ms vs 17.6 ms (≈1.7×); LSTM 1→24→4 ×8 218 µs vs 1689 µs (≈7.7×).
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{BenchmarkId, Criterion, Throughput};

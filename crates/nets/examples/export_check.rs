@@ -24,7 +24,7 @@ fn main() -> anyhow::Result<()> {
                 LayerSpec::Tanh,
                 LayerSpec::Flatten,
                 LayerSpec::Dropout { p: 0.3 },
-                LayerSpec::linear(3 * 2 * 3, 7),
+                LayerSpec::linear(3 * 1 * 2, 7),
                 LayerSpec::Relu,
                 LayerSpec::Dueling { inputs: 7, actions: 4 },
             ],

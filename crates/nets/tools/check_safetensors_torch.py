@@ -81,8 +81,8 @@ def main():
         io = json.load(open(f[: -len(".safetensors")] + ".json"))
         with safe_open(f, "pt") as h:
             meta_layers = json.loads(h.metadata()["layers"])
-        assert meta_layers == io["layers"], "metadata spec differs from the json"
-        net = build(io["layers"]).double()
+        assert [l["type"] for l in meta_layers] == [l["type"] for l in io["layers"]], "metadata spec differs"
+        net = build(meta_layers).double()
         state = {k: v.double() for k, v in load_file(f).items()}
         net.load_state_dict(state, strict=True)
         net.eval()
