@@ -24,7 +24,7 @@ fn main() -> anyhow::Result<()> {
                 LayerSpec::Tanh,
                 LayerSpec::Flatten,
                 LayerSpec::Dropout { p: 0.3 },
-                LayerSpec::linear(3 * 1 * 2, 7),
+                LayerSpec::linear(6, 7), // 3 channels × 1 × 2
                 LayerSpec::Relu,
                 LayerSpec::Dueling { inputs: 7, actions: 4 },
             ],
