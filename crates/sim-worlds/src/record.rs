@@ -250,7 +250,7 @@ pub struct Route<'a> {
     pub color: [u8; 3],
 }
 
-/// Floor-plan route plot (Fig. 13 style): obstacles' footprints in grey, each route as a polyline
+/// Floor-plan route plot (Fig. 13 style): footprints of obstacles reaching below 1 m in grey, each route as a polyline
 /// with a green start dot and a red cross at each collision; `px_per_m` pixels a metre.
 pub fn plot_routes(path: &Path, world: &World, routes: &[Route], px_per_m: f32) -> Result<(), SimError> {
     let b = world.scene.bounds;
@@ -276,6 +276,11 @@ pub fn plot_routes(path: &Path, world: &World, routes: &[Route], px_per_m: f32) 
             let inside_bounds = b.contains(p);
             let mut c = if inside_bounds { [250, 250, 245] } else { [225, 225, 225] };
             for o in &world.scene.objects {
+                // ceilings and shelves above 1 m are not obstacles on the floor plan
+                let zext = (Mat3::from_quat(o.rotation).abs() * o.shape.local_half_extents()).z;
+                if o.position.z - zext > 1.0 {
+                    continue;
+                }
                 let m = Mat3::from_quat(o.rotation).transpose();
                 let l = m * (Vec3::new(p.x, p.y, o.position.z) - o.position);
                 let inside = match o.shape {
