@@ -1,0 +1,170 @@
+//! `--peers`: the Python tools a user would otherwise pick, run on the same work in the same
+//! invocation, one thread each.
+//!
+//! The interpreter is `$PERF_PYTHON` when set (e.g. an existing venv), else
+//! `target/perf/venv/bin/python`, created on first use from `crates/bench/peers/requirements.txt`
+//! (`python3 -m venv` + `pip install -r`; a PyPI torch wheel brings its CUDA libraries, several GB).
+//! The venv is rebuilt when the requirements file changes.
+//!
+//! Peers: `crates/bench/peers/torch_train_step.py` (the nets shapes, handed over as JSON in the
+//! `nets` LayerSpec format), `crates/bench/peers/opencv_stereo.py` (the stereo pairs, written as
+//! PNG), and SB3 DQN on CartPole (`../shared/peers/sb3_cartpole_dqn.py` when it exists, else
+//! `crates/bench/peers/sb3_cartpole_dqn.py`, the same settings).
+
+use super::Figure;
+use super::work::{NetShape, StereoWork};
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn peers_dir() -> PathBuf {
+    super::workspace_root().join("crates/bench/peers")
+}
+
+/// The Python interpreter to use, creating the venv when needed.
+pub fn python(dir: &Path) -> Result<PathBuf> {
+    if let Ok(p) = std::env::var("PERF_PYTHON") {
+        let p = PathBuf::from(p);
+        if !p.exists() {
+            bail!("PERF_PYTHON={} does not exist", p.display());
+        }
+        return Ok(p);
+    }
+    let req_path = peers_dir().join("requirements.txt");
+    let req =
+        std::fs::read_to_string(&req_path).with_context(|| format!("reading {}", req_path.display()))?;
+    let venv = dir.join("venv");
+    let py = venv.join("bin/python");
+    let stamp = venv.join(".requirements.txt");
+    if py.exists() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(req.as_str()) {
+        return Ok(py);
+    }
+    tracing::info!("creating {} from {} (torch from PyPI is several GB)", venv.display(), req_path.display());
+    let st = Command::new("python3")
+        .args(["-m", "venv"])
+        .arg(&venv)
+        .status()
+        .context("running python3 -m venv")?;
+    if !st.success() {
+        bail!("python3 -m venv {} failed ({st})", venv.display());
+    }
+    let st = Command::new(&py)
+        .args(["-m", "pip", "install", "--quiet", "-r"])
+        .arg(&req_path)
+        .status()
+        .context("running pip install")?;
+    if !st.success() {
+        bail!("pip install -r {} failed ({st})", req_path.display());
+    }
+    crate::results::write_atomic(&stamp, req.as_bytes())?;
+    Ok(py)
+}
+
+/// Runs `script args…` with `py` and parses every stdout line that is a JSON object.
+pub fn json_lines(py: &Path, script: &Path, args: &[String]) -> Result<Vec<serde_json::Value>> {
+    tracing::info!("peer: {} {}", script.display(), args.join(" "));
+    let out = Command::new(py)
+        .arg(script)
+        .args(args)
+        .env("OMP_NUM_THREADS", "1")
+        .env("MKL_NUM_THREADS", "1")
+        .output()
+        .with_context(|| format!("running {} {}", py.display(), script.display()))?;
+    if !out.status.success() {
+        bail!("{} failed ({}): {}", script.display(), out.status, String::from_utf8_lossy(&out.stderr));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: Vec<serde_json::Value> = text
+        .lines()
+        .filter(|l| l.trim_start().starts_with('{'))
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    if v.is_empty() {
+        bail!("{} printed no JSON line; stdout: {text}", script.display());
+    }
+    Ok(v)
+}
+
+fn num(v: &serde_json::Value, key: &str, what: &str) -> Result<f64> {
+    v.get(key).and_then(|x| x.as_f64()).with_context(|| format!("{what}: no number `{key}` in {v}"))
+}
+
+fn find<'a>(figs: &'a mut [Figure], name: &str) -> Result<&'a mut Figure> {
+    figs.iter_mut().find(|f| f.name == name).with_context(|| format!("no figure {name}"))
+}
+
+/// Versions of the peer packages, e.g. `torch 2.15.0`.
+fn versions(py: &Path) -> Result<serde_json::Value> {
+    let out = Command::new(py)
+        .args([
+            "-c",
+            "import json,torch,cv2,stable_baselines3 as s,gymnasium as g,numpy as n;\
+             print(json.dumps({'torch':torch.__version__,'opencv':cv2.__version__,'sb3':s.__version__,\
+             'gymnasium':g.__version__,'numpy':n.__version__}))",
+        ])
+        .output()
+        .context("asking the peers' versions")?;
+    if !out.status.success() {
+        bail!("the peer environment lacks a package: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    serde_json::from_slice(&out.stdout).context("parsing the peers' versions")
+}
+
+/// Runs every peer and attaches its figures.
+pub fn run_all(
+    quick: bool,
+    dir: &Path,
+    shapes: &[NetShape],
+    pairs: &[(String, StereoWork)],
+    dqn_steps: u64,
+    dqn_name: &str,
+    figs: &mut Vec<Figure>,
+) -> Result<()> {
+    let py = python(dir)?;
+    let ver = versions(&py)?;
+    let v = |k: &str| ver.get(k).and_then(|x| x.as_str()).unwrap_or("?").to_string();
+    let q: Vec<String> = if quick { vec!["--quick".into()] } else { vec![] };
+
+    // PyTorch train steps on the same shapes
+    let shapes_path = dir.join("nets_shapes.json");
+    crate::results::write_json(&shapes_path, &shapes)?;
+    let mut args = vec![shapes_path.display().to_string()];
+    args.extend(q.iter().cloned());
+    let torch = format!("pytorch-{}", v("torch"));
+    for line in json_lines(&py, &peers_dir().join("torch_train_step.py"), &args)? {
+        let name = line.get("name").and_then(|x| x.as_str()).context("torch peer: line without name")?;
+        let ms = num(&line, "median_ms", "torch peer")?;
+        find(figs, &format!("nets/train_step/{name}"))?.set_peer(&torch, ms * 1e3);
+    }
+
+    // OpenCV on the same pairs
+    let mut args = Vec::new();
+    for (tag, sw) in pairs {
+        let l = dir.join(format!("pair_{tag}_left.png"));
+        let r = dir.join(format!("pair_{tag}_right.png"));
+        stereo_vision::write_png_u8(&sw.left, &l).with_context(|| format!("writing {}", l.display()))?;
+        stereo_vision::write_png_u8(&sw.right, &r).with_context(|| format!("writing {}", r.display()))?;
+        args.push(format!("{tag}={},{}", l.display(), r.display()));
+    }
+    args.extend(q.iter().cloned());
+    let cv = format!("opencv-{}", v("opencv"));
+    for line in json_lines(&py, &peers_dir().join("opencv_stereo.py"), &args)? {
+        let algo = line.get("algo").and_then(|x| x.as_str()).context("opencv peer: line without algo")?;
+        let name = line.get("name").and_then(|x| x.as_str()).context("opencv peer: line without name")?;
+        let ms = num(&line, "median_ms", "opencv peer")?;
+        let valid = line.get("valid").cloned().unwrap_or_default();
+        let f = find(figs, &format!("stereo/{algo}/{name}"))?;
+        f.set_peer(&cv, ms);
+        f.extra.insert("peer_valid_pixels".into(), valid);
+    }
+
+    // SB3 DQN on CartPole, same settings, same number of steps
+    let shared = super::workspace_root().join("../shared/peers/sb3_cartpole_dqn.py");
+    let script = if shared.exists() { shared } else { peers_dir().join("sb3_cartpole_dqn.py") };
+    let line = json_lines(&py, &script, &["0".into(), dqn_steps.to_string()])?.remove(0);
+    let f = find(figs, dqn_name)?;
+    f.set_peer(&format!("sb3-{}", v("sb3")), num(&line, "train_s", "sb3 peer")?);
+    f.extra.insert("peer_eval_mean_return".into(), line.get("eval_mean").cloned().unwrap_or_default());
+    figs.push(Figure::from_seconds("peer/versions", "-", 1.0, 1).extra("versions", ver));
+    Ok(())
+}
