@@ -97,13 +97,37 @@ fn main() -> Result<()> {
                 }
             }
         }
-        Task::Train(t) => {
-            bail!(
-                "`train --env {} --algo {}` is not implemented yet (issue #4); nothing was run",
-                t.env,
-                t.algo
-            )
-        }
+        Task::Train(t) => train(t),
         Task::Perf(p) => bench::perf::run(p.quick, p.peers),
     }
+}
+
+/// `cargo xtask train`: one run of rl-core's training entry point, into `--out` or
+/// `results/train/{env}__{algo}__{seed}__{time}/`.
+fn train(t: TrainArgs) -> Result<()> {
+    use rl_core::train::{Algo, EnvName, TrainConfig, run_training};
+    let mut cfg = match &t.config {
+        Some(path) => TrainConfig::load(path).map_err(|e| anyhow::anyhow!("{e}"))?,
+        None => TrainConfig::default(),
+    };
+    cfg.env = t.env.parse::<EnvName>().map_err(|e| anyhow::anyhow!("--env {}: {e}", t.env))?;
+    cfg.algo = t.algo.parse::<Algo>().map_err(|e| anyhow::anyhow!("--algo {}: {e}", t.algo))?;
+    if let Some(seed) = t.seed {
+        cfg.seed = seed;
+    }
+    if let Some(steps) = t.steps {
+        cfg.steps = steps;
+    }
+    cfg.progress = true;
+    let out = t.out.unwrap_or_else(|| {
+        bench::results::workspace_root().join("results/train").join(bench::results::run_name(
+            cfg.env.as_str(),
+            cfg.algo.as_str(),
+            cfg.seed,
+        ))
+    });
+    let summary = run_training(&cfg, &out).map_err(|e| anyhow::anyhow!("training failed: {e}"))?;
+    println!("{}", serde_json::to_string(&summary)?);
+    eprintln!("results in {}", out.display());
+    Ok(())
 }

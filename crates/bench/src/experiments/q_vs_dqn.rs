@@ -1,8 +1,357 @@
-//! Placeholder until the experiment lands: it runs nothing and says so.
+//! `cargo xtask experiment q-vs-dqn`: the MiRo stereo-vision study (paper 000, EXPERIMENTS.md)
+//! end to end on the embedded simulator.
+//!
+//! Tabular Q-learning (216 000 states) and DQN (3 → 10 → 3) learn obstacle avoidance in
+//! `miro-room` from stereo (default) or ground-truth depth observations (`--obs stereo|depth|both`),
+//! several seeds in parallel (one job per observation pipeline, learner and seed, each on one
+//! thread, so results do not depend on the thread count). Each trained policy is then tested
+//! greedily in the room and in the unseen 3 × 3 m arena.
+//!
+//! Headline, the paper's way: reward per step = least-squares slope through the origin of the
+//! cumulative total reward vs cumulative training steps (sampled every `curve_every` steps), per
+//! seed, then mean ± 95 % Student-t interval over seeds.
+//!
+//! Output folder (`--out`, default `results/q-vs-dqn/<run-id>/`):
+//! - `summary.json`: `obs`, `results.q_learning` / `results.dqn` (`reward_per_step.mean/ci95`,
+//!   `test.room` / `test.arena` with `collisions_per_1000_steps` and `coverage` as means over seeds),
+//!   `claims`. With `--obs both` the top level is the stereo run (the paper's setting) and
+//!   `by_obs.stereo` / `by_obs.depth` hold each pipeline in the same layout.
+//! - `config.json`: the whole [`config::Plan`], the seeds, `git describe`.
+//! - `jobs/<obs>/<learner>_seed<k>.json`: each finished job, written atomically; a rerun with the
+//!   same `--out` reuses a job whose configuration fingerprint matches (resume after interruption).
+//! - CSV curves, `report.md`, PNG figures (see [`figures`]).
+//!
+//! Hidden flag `--tiny`: a debug-build-friendly size for the end-to-end test.
+
+mod config;
+mod figures;
+mod job;
+mod summary;
+
+pub use config::{Learner, Plan, SceneKind};
+pub use job::JobResult;
 
 use super::ExperimentOptions;
+use crate::results::{git_describe, now_stamp, write_atomic, write_json};
+use anyhow::{Context, Result, anyhow};
+use config::obs_key;
+use rayon::prelude::*;
+use serde_json::{Value, json};
+use sim_worlds::miro::ObsMode;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+use summary::{ObsSummary, markdown_table, text_table};
+
+const NAME: &str = "q-vs-dqn";
+
+fn job_path(out: &Path, obs: ObsMode, l: Learner, seed: u64) -> PathBuf {
+    out.join("jobs").join(obs_key(obs)).join(format!("{}_seed{seed}.json", l.key()))
+}
+
+/// A finished job on disk, if its fingerprint matches the plan.
+fn load_finished(path: &Path, fingerprint: &Value) -> Option<JobResult> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let v: Value = serde_json::from_str(&text).ok()?;
+    // Compare after the same text round trip the stored copy went through: an f32 field becomes a
+    // different f64 in memory (0.001f32 → 0.0010000000474974513) than after printing and parsing.
+    let fingerprint: Value = serde_json::from_str(&fingerprint.to_string()).ok()?;
+    if v["fingerprint"] != fingerprint {
+        return None;
+    }
+    serde_json::from_value(v["result"].clone()).ok()
+}
 
 /// Run the experiment.
-pub fn run(_opts: &ExperimentOptions) -> anyhow::Result<()> {
-    anyhow::bail!("experiment `q-vs-dqn` is not implemented yet; nothing was run")
+pub fn run(opts: &ExperimentOptions) -> Result<()> {
+    let t0 = Instant::now();
+    let plan = Plan::from_options(opts)?;
+    // `--out` after an experiment flag reaches us in `rest`
+    let late_out = opts.rest.iter().position(|a| a == "--out").and_then(|i| opts.rest.get(i + 1));
+    let out = late_out.map(PathBuf::from).unwrap_or_else(|| opts.out_dir(NAME));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating the output folder {}", out.display()))?;
+    let git = git_describe();
+    write_json(
+        &out.join("config.json"),
+        &json!({
+            "experiment": NAME,
+            "size": plan.size,
+            "seeds": plan.seeds,
+            "git_describe": git,
+            "started_utc": now_stamp(),
+            "threads": if plan.threads > 0 { plan.threads } else { rayon::current_num_threads() },
+            "command": std::env::args().collect::<Vec<_>>(),
+            "plan": plan,
+        }),
+    )?;
+
+    // Jobs: finished ones are loaded, the rest run in parallel.
+    let mut all = Vec::new();
+    for &obs in &plan.obs {
+        for &seed in &plan.seeds {
+            for l in Learner::ALL {
+                all.push((obs, l, seed));
+            }
+        }
+    }
+    let first_seed = plan.seeds.first().copied().unwrap_or(0);
+    let mut done: Vec<Option<JobResult>> = all
+        .iter()
+        .map(|&(obs, l, seed)| {
+            load_finished(&job_path(&out, obs, l, seed), &plan.job_fingerprint(obs, l, seed))
+        })
+        .collect();
+    let todo: Vec<usize> = (0..all.len()).filter(|&i| done[i].is_none()).collect();
+    let reused = all.len() - todo.len();
+    eprintln!(
+        "q-vs-dqn ({} size): {} jobs ({} obs × {} seeds × 2 learners), {} reused from {}; {} training steps each",
+        plan.size,
+        all.len(),
+        plan.obs.len(),
+        plan.seeds.len(),
+        reused,
+        out.display(),
+        plan.train_steps
+    );
+    let progress = AtomicU64::new(0);
+    let finished = AtomicBool::new(false);
+    let total = todo.len() as u64 * job::job_steps(&plan);
+    let results: Vec<(usize, Result<JobResult>)> = std::thread::scope(|scope| {
+        if opts.progress && total > 0 {
+            let (progress, finished) = (&progress, &finished);
+            scope.spawn(move || {
+                let bar = indicatif::ProgressBar::new(total);
+                bar.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{elapsed_precise} {bar:40} {pos}/{len} env steps ({per_sec}, eta {eta}) {msg}",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                );
+                while !finished.load(Ordering::Relaxed) {
+                    bar.set_position(progress.load(Ordering::Relaxed).min(total));
+                    std::thread::sleep(Duration::from_millis(250));
+                }
+                bar.finish_and_clear();
+            });
+        }
+        let work = || {
+            todo.par_iter()
+                .with_max_len(1)
+                .map(|&i| {
+                    let (obs, l, seed) = all[i];
+                    let res =
+                        job::run_job(&plan, obs, l, seed, seed == first_seed, &progress).and_then(|r| {
+                            let file =
+                                json!({"fingerprint": plan.job_fingerprint(obs, l, seed), "result": r});
+                            write_json(&job_path(&out, obs, l, seed), &file)?;
+                            Ok(r)
+                        });
+                    let res = res.with_context(|| format!("job {} {} seed {seed}", obs_key(obs), l.key()));
+                    (i, res)
+                })
+                .collect::<Vec<_>>()
+        };
+        let r = if plan.threads > 0 {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(plan.threads)
+                .build()
+                .map(|pool| pool.install(work))
+                .map_err(|e| anyhow!("--threads {}: cannot build the thread pool: {e}", plan.threads))
+        } else {
+            Ok(work())
+        };
+        finished.store(true, Ordering::Relaxed);
+        r
+    })?;
+    for (i, r) in results {
+        done[i] = Some(r?);
+    }
+    let jobs: Vec<JobResult> =
+        done.into_iter().map(|j| j.ok_or_else(|| anyhow!("a job has no result"))).collect::<Result<_>>()?;
+
+    // Aggregate, write, draw, report.
+    let sums: Vec<ObsSummary> = plan.obs.iter().map(|&o| ObsSummary::of(o, &jobs)).collect();
+    write_csvs(&out, &jobs)?;
+    let mut figs: Vec<PathBuf> = Vec::new();
+    for s in &sums {
+        figs.push(figures::training_curves(&out, &jobs, s, &plan)?);
+        figs.push(figures::episode_rewards(&out, &jobs, s.obs)?);
+        figs.push(figures::dqn_loss(&out, &jobs, s.obs)?);
+        figs.extend(figures::routes(&out, &plan, &jobs, s.obs)?);
+    }
+    let (montage, disp) = figures::disparity(&out, &plan)?;
+    figs.push(montage);
+    figs.push(disp);
+    let wall_s = t0.elapsed().as_secs_f64();
+
+    let mut summary = sums[0].json(&plan);
+    summary["experiment"] = json!(NAME);
+    summary["size"] = json!(plan.size);
+    summary["wall_s"] = json!(wall_s);
+    summary["jobs_reused"] = json!(reused);
+    summary["git_describe"] = json!(git);
+    summary["paper"] = json!({"reward_per_step": {"dqn": summary::PAPER_DQN, "q_learning": summary::PAPER_Q},
+        "test_collisions": 0});
+    summary["figures"] =
+        json!(figs.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy()).collect::<Vec<_>>());
+    if sums.len() > 1 {
+        summary["by_obs"] =
+            Value::Object(sums.iter().map(|s| (obs_key(s.obs).to_string(), s.json(&plan))).collect());
+    }
+    write_json(&out.join("summary.json"), &summary)?;
+
+    let mut tables = String::new();
+    for s in &sums {
+        tables += &text_table(
+            &format!(
+                "q-vs-dqn, {} observations, {} seeds × {} training steps per learner",
+                obs_key(s.obs),
+                plan.seeds.len(),
+                plan.train_steps
+            ),
+            &s.rows,
+        );
+        tables += "\n";
+    }
+    write_atomic(&out.join("report.md"), report_md(&plan, &sums, &figs, wall_s, &git).as_bytes())?;
+    println!("{tables}wall time {wall_s:.1} s; results in {}", out.display());
+    Ok(())
+}
+
+fn write_csvs(out: &Path, jobs: &[JobResult]) -> Result<()> {
+    let obs_modes: Vec<ObsMode> = {
+        let mut v: Vec<ObsMode> = jobs.iter().map(|j| j.obs).collect();
+        v.dedup();
+        v.sort_by_key(|o| obs_key(*o));
+        v.dedup();
+        v
+    };
+    for obs in obs_modes {
+        let k = obs_key(obs);
+        let js: Vec<&JobResult> = jobs.iter().filter(|j| j.obs == obs).collect();
+        let mut curves = String::from("learner,seed,step,cum_reward\n");
+        let mut eps = String::from("learner,seed,episode,end_step,steps,total_reward,collided\n");
+        let mut loss = String::from("seed,step,td_loss,q_mean\n");
+        let mut test = String::from(
+            "learner,seed,scene,episodes,steps,collisions,collisions_per_1000_steps,coverage,forward_share,mean_return\n",
+        );
+        for j in &js {
+            let l = j.learner.key();
+            for (x, y) in summary::curve_steps(&j.train).iter().zip(&j.train.cum_reward) {
+                curves += &format!("{l},{},{x},{y}\n", j.seed);
+            }
+            for (n, e) in j.train.episodes.iter().enumerate() {
+                eps += &format!(
+                    "{l},{},{n},{},{},{},{}\n",
+                    j.seed, e.end_step, e.steps, e.total_reward, e.collided as u8
+                );
+            }
+            for r in &j.train.loss {
+                loss += &format!("{},{},{},{}\n", j.seed, r.step, r.td_loss, r.q_mean);
+            }
+            for t in &j.test {
+                test += &format!(
+                    "{l},{},{},{},{},{},{},{},{},{}\n",
+                    j.seed,
+                    t.scene.key(),
+                    t.episodes,
+                    t.steps,
+                    t.collisions,
+                    t.collisions_per_1000_steps,
+                    t.coverage,
+                    t.forward_share,
+                    t.mean_return
+                );
+                for (e, r) in t.routes.iter().enumerate() {
+                    let p = out.join("routes").join(format!(
+                        "{k}_{l}_seed{}_{}_ep{e}.csv",
+                        j.seed,
+                        t.scene.key()
+                    ));
+                    write_atomic(&p, r.to_csv().as_bytes())?;
+                }
+            }
+        }
+        write_atomic(&out.join(format!("curves_{k}.csv")), curves.as_bytes())?;
+        write_atomic(&out.join(format!("episodes_{k}.csv")), eps.as_bytes())?;
+        write_atomic(&out.join(format!("dqn_loss_{k}.csv")), loss.as_bytes())?;
+        write_atomic(&out.join(format!("test_{k}.csv")), test.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn report_md(plan: &Plan, sums: &[ObsSummary], figs: &[PathBuf], wall_s: f64, git: &str) -> String {
+    let mut s = format!(
+        "# q-vs-dqn: Q-learning vs DQN for stereo-vision obstacle avoidance (paper 000)\n\n\
+         Size `{}`, {} seeds ({:?}), {} training steps per learner and seed in `miro-room`, images {}×{}; \
+         greedy tests: {} episode(s) of up to {} steps per scene; wall time {:.1} s; `git describe` {}.\n\n\
+         Reward per step is computed the paper's way: the least-squares slope through the origin of cumulative \
+         total reward vs cumulative training steps (sampled every {} steps), per seed, then mean ± 95 % \
+         Student-t interval over seeds. The paper reports one run per learner (DQN 3100/9486 = 0.327, \
+         Q-learning 2940/11750 = 0.25) and no interval.\n\n",
+        plan.size,
+        plan.seeds.len(),
+        plan.seeds,
+        plan.train_steps,
+        plan.room.width,
+        plan.room.height,
+        plan.eval_episodes,
+        plan.eval_steps,
+        wall_s,
+        git,
+        plan.curve_every,
+    );
+    if sums.len() > 1 {
+        s += "With `--obs both`, `summary.json`'s top level is the stereo run (the paper's setting); \
+              `by_obs.stereo` and `by_obs.depth` hold both pipelines in the same layout.\n\n";
+    }
+    for o in sums {
+        s += &format!("## {} observations\n\n", obs_key(o.obs));
+        s += &markdown_table(&o.rows);
+        s += &format!(
+            "\nTraining: reward per step over the first tenth {} and the last tenth {} (Q-learning), \
+             {} → {} (DQN); total reward / total steps {} (Q-learning), {} (DQN); training collisions per \
+             1000 steps {} (Q-learning), {} (DQN); forward share in training {} (Q-learning), {} (DQN). \
+             Distinct Q-table states observed in training: {} (Q-learning run), {} (DQN run) of 216 000; \
+             share of observations with all three cells in the nearest bin (< 1.45 m): {} / {}.\n\n",
+            o.q.first_tenth.show(3),
+            o.q.last_tenth.show(3),
+            o.dqn.first_tenth.show(3),
+            o.dqn.last_tenth.show(3),
+            o.q.overall_ratio.show(3),
+            o.dqn.overall_ratio.show(3),
+            o.q.train_collisions_per_1000.show(2),
+            o.dqn.train_collisions_per_1000.show(2),
+            o.q.train_forward_share.show(3),
+            o.dqn.train_forward_share.show(3),
+            o.q.states_visited.show(0),
+            o.dqn.states_visited.show(0),
+            o.q.near_share.show(3),
+            o.dqn.near_share.show(3),
+        );
+    }
+    s += "## Why our numbers differ from the paper's\n\n\
+          - The absolute level of reward per step depends on how often the robot collides and how much it \
+          turns, which depends on the room (our 7 × 9 m room is walls plus boxes and cylinders, not the \
+          paper's Gazebo furniture), the start poses and the length of training. An always-forward robot \
+          in an open room earns close to 2 per step; turning in place earns 0.3 per step. The paper's \
+          0.25–0.33 lies between, i.e. its robots turned a great deal or collided often during ~10 000 \
+          steps of ε = 0.1 training.\n\
+          - The Q table has 216 000 states; a few thousand to a few tens of thousands of steps visit only \
+          a small share of them, and an unvisited state's greedy action is the first (turn left), so the \
+          tabular policy spins wherever it has not learnt. DQN generalises over the 3 inputs, and sees \
+          distances below 1.4 m (negative inputs) that the table folds into its first bin.\n\
+          - The paper ran one training per learner; we report several seeds with an interval, so a \
+          difference the paper saw in one run may or may not be significant here.\n\n";
+    s += "## Figures\n\n";
+    for f in figs {
+        if let Some(n) = f.file_name() {
+            s += &format!("- `{}`\n", n.to_string_lossy());
+        }
+    }
+    s += "\nRoutes (`fig13_*`): the first seed's greedy test episodes over the floor plan (grey: \
+          obstacles; green dot: start; red cross: collision; one colour per episode). `fig4_*`: left and \
+          right eye (top), block-matching disparity of the rectified pair (middle), the stereo depth of the \
+          cells' crop beside the ground-truth depth (bottom; 0–5 m).\n";
+    s
 }

@@ -1,0 +1,140 @@
+//! End to end: `q-vs-dqn` on its hidden `--tiny` size with ground-truth depth observations. Checks
+//! the summary's keys (INTERFACES.md), that every output file is written, that DQN's
+//! reward per step improves from the first tenth of training to the last, and that a rerun with the
+//! same `--out` resumes: it reuses finished seeds and recomputes a deleted one bit for bit on a
+//! different number of threads.
+
+use bench::experiments::{ExperimentOptions, Size, q_vs_dqn};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+fn opts(out: &Path, threads: usize) -> ExperimentOptions {
+    ExperimentOptions {
+        size: Size::Quick,
+        seeds: None,
+        out: Some(out.to_path_buf()),
+        rest: ["--tiny", "--obs", "depth", "--threads", &threads.to_string()].map(String::from).to_vec(),
+        progress: false,
+    }
+}
+
+/// A job file's result without its wall-clock times.
+fn without_times(mut v: Value) -> Value {
+    let r = &mut v["result"];
+    r.as_object_mut().map(|o| o.remove("wall_s"));
+    r["train"].as_object_mut().map(|o| o.remove("wall_s"));
+    v
+}
+
+fn read_json(p: &Path) -> Value {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn number(v: &Value, path: &str) -> f64 {
+    let mut cur = v;
+    for k in path.split('.') {
+        cur = &cur[k];
+    }
+    cur.as_f64().unwrap_or_else(|| panic!("summary.json: `{path}` is not a number: {cur}"))
+}
+
+#[test]
+fn tiny_run_writes_everything_learns_and_resumes() {
+    let out: PathBuf = std::env::temp_dir().join(format!("q-vs-dqn-e2e-{}", std::process::id()));
+    std::fs::remove_dir_all(&out).ok();
+    q_vs_dqn::run(&opts(&out, 2)).expect("tiny run");
+
+    let s = read_json(&out.join("summary.json"));
+    assert_eq!(s["obs"], "depth");
+    for l in ["q_learning", "dqn"] {
+        let r = |k: &str| number(&s, &format!("results.{l}.{k}"));
+        let m = r("reward_per_step.mean");
+        assert!(m.is_finite() && (-10.0..=2.0).contains(&m), "{l}: reward per step {m} outside [-10, 2]");
+        assert!(r("reward_per_step.ci95") >= 0.0);
+        for sc in ["room", "arena"] {
+            let c = r(&format!("test.{sc}.collisions_per_1000_steps"));
+            assert!((0.0..=1000.0).contains(&c), "{l} {sc}: collisions per 1000 steps {c}");
+            let cov = r(&format!("test.{sc}.coverage"));
+            assert!(cov > 0.0 && cov <= 1.0, "{l} {sc}: coverage {cov} (the start cell alone counts)");
+        }
+    }
+    // Learning: DQN's reward per step rises from the first tenth of training to the last (mean of
+    // the 2 seeds; release run of this size: 1.01 -> 1.68). Q-learning is not checked here: in 1500
+    // steps its 216 000-state table barely changes (0.54 -> 0.36 in the same run).
+    let first = number(&s, "results.dqn.reward_per_step_first_tenth.mean");
+    let last = number(&s, "results.dqn.reward_per_step_last_tenth.mean");
+    assert!(last > first + 0.2, "dqn: reward per step first tenth {first}, last tenth {last}");
+
+    for f in [
+        "config.json",
+        "report.md",
+        "curves_depth.csv",
+        "episodes_depth.csv",
+        "dqn_loss_depth.csv",
+        "test_depth.csv",
+    ] {
+        let p = out.join(f);
+        let len = std::fs::metadata(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).len();
+        assert!(len > 50, "{} has only {len} bytes", p.display());
+    }
+    let figs = s["figures"].as_array().expect("summary.figures");
+    for name in [
+        "fig12_training_depth.png",
+        "fig12_episodes_depth.png",
+        "fig12_dqn_loss_depth.png",
+        "fig13_routes_depth_dqn_room.png",
+        "fig13_routes_depth_dqn_arena.png",
+        "fig13_routes_depth_q_learning_room.png",
+        "fig4_disparity.png",
+        "fig4_eyes_disparity_depth.png",
+    ] {
+        assert!(figs.iter().any(|f| f == name), "summary.figures lacks {name}");
+        let bytes = std::fs::read(out.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(&bytes[1..4], b"PNG", "{name} is not a PNG");
+        assert!(bytes.len() > 1000, "{name}: {} bytes", bytes.len());
+    }
+    let cfg = read_json(&out.join("config.json"));
+    assert_eq!(cfg["plan"]["seeds"].as_array().map(Vec::len), Some(2));
+    assert!(cfg["git_describe"].is_string());
+    let curves = std::fs::read_to_string(out.join("curves_depth.csv")).unwrap();
+    assert_eq!(curves.lines().next(), Some("learner,seed,step,cum_reward"));
+    assert_eq!(curves.lines().count(), 1 + 4 * 150, "2 learners × 2 seeds × 150 samples");
+
+    // Resume: delete one finished seed, rerun on one thread; the other three are reused and the
+    // recomputed one is identical.
+    let job = out.join("jobs/depth/dqn_seed1.json");
+    let before = without_times(read_json(&job));
+    std::fs::remove_file(&job).unwrap();
+    q_vs_dqn::run(&opts(&out, 1)).expect("resumed run");
+    let s2 = read_json(&out.join("summary.json"));
+    assert_eq!(s2["jobs_reused"], 3);
+    assert!(without_times(read_json(&job)) == before, "the recomputed job differs from the first run's");
+    // Aggregates over reused (text round-tripped) and fresh per-seed values agree to rounding.
+    assert_close(&s2["results"], &s["results"], "results");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Structural equality of two JSON values, numbers within 1e-12 relative (aggregates recomputed
+/// from per-seed values that went through a text round trip differ in the last bits).
+fn assert_close(a: &Value, b: &Value, path: &str) {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            assert!((x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1.0), "{path}: {x} vs {y}");
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{path}: lengths");
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                assert_close(p, q, &format!("{path}[{i}]"));
+            }
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            assert_eq!(x.keys().collect::<Vec<_>>(), y.keys().collect::<Vec<_>>(), "{path}: keys");
+            for (k, p) in x {
+                assert_close(p, &y[k], &format!("{path}.{k}"));
+            }
+        }
+        _ => assert_eq!(a, b, "{path}"),
+    }
+}
