@@ -1,0 +1,188 @@
+//! The experiment's pictures drawn with plotters directly: paths on the grid (Fig. 12/14 style),
+//! the path in robot coordinates (Fig. 15), and the camera image with its detections. Line charts
+//! (convergence, speed profile, joint velocities, tuning) go through `crate::plot`.
+
+use super::robot::grid_to_robot_mm;
+use anyhow::{Result, anyhow};
+use plotters::prelude::*;
+use sim_worlds::RgbImage;
+use std::path::Path;
+
+/// One panel: a layout and a path on it.
+pub struct GridPanel {
+    pub title: String,
+    pub rows: usize,
+    pub cols: usize,
+    pub start: (usize, usize),
+    pub goal: (usize, usize),
+    pub obstacles: Vec<(usize, usize)>,
+    pub path: Vec<(usize, usize)>,
+}
+
+const BLUE: RGBColor = RGBColor(40, 70, 220);
+const RED: RGBColor = RGBColor(220, 40, 30);
+const GREEN: RGBColor = RGBColor(40, 170, 60);
+const PATH: RGBColor = RGBColor(250, 160, 0);
+
+fn e<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> anyhow::Error + '_ {
+    move |err| anyhow!("plot {}: {err}", path.display())
+}
+
+/// Panels side by side (`per_row` a row), row 1 at the top as in the paper's grid figures. Jumps
+/// over an obstacle show as a two-cell segment.
+pub fn grid_paths(path: &Path, panels: &[GridPanel], per_row: usize) -> Result<()> {
+    crate::plot::register_font();
+    let per_row = per_row.max(1);
+    let n_rows = panels.len().div_ceil(per_row).max(1);
+    let (pw, ph) = (420u32, 330u32);
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (pw * per_row as u32, ph * n_rows as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(e(path))?;
+        let areas = root.split_evenly((n_rows, per_row));
+        for (p, area) in panels.iter().zip(areas) {
+            let (rows, cols) = (p.rows as f64, p.cols as f64);
+            let mut chart = ChartBuilder::on(&area)
+                .caption(&p.title, ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(24)
+                .y_label_area_size(28)
+                .build_cartesian_2d(0.5..cols + 0.5, 0.5..rows + 0.5)
+                .map_err(e(path))?;
+            let y = |r: usize| rows + 1.0 - r as f64;
+            chart
+                .configure_mesh()
+                .x_labels(p.cols)
+                .y_labels(p.rows)
+                .disable_mesh()
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .y_label_formatter(&|v| format!("{:.0}", rows + 1.0 - v))
+                .label_style(("sans-serif", 12))
+                .draw()
+                .map_err(e(path))?;
+            let cell = |r: usize, c: usize, col: RGBColor| {
+                Rectangle::new([(c as f64 - 0.45, y(r) - 0.45), (c as f64 + 0.45, y(r) + 0.45)], col.filled())
+            };
+            let mut rects = Vec::new();
+            for r in 1..=p.rows {
+                for c in 1..=p.cols {
+                    rects.push(Rectangle::new(
+                        [(c as f64 - 0.5, y(r) - 0.5), (c as f64 + 0.5, y(r) + 0.5)],
+                        RGBColor(200, 200, 200).stroke_width(1),
+                    ));
+                }
+            }
+            chart.draw_series(rects).map_err(e(path))?;
+            chart.draw_series(p.obstacles.iter().map(|&(r, c)| cell(r, c, GREEN))).map_err(e(path))?;
+            chart
+                .draw_series([cell(p.start.0, p.start.1, BLUE), cell(p.goal.0, p.goal.1, RED)])
+                .map_err(e(path))?;
+            let pts: Vec<(f64, f64)> = p.path.iter().map(|&(r, c)| (c as f64, y(r))).collect();
+            chart.draw_series(LineSeries::new(pts.clone(), PATH.stroke_width(3))).map_err(e(path))?;
+            chart.draw_series(pts.iter().map(|&q| Circle::new(q, 3, BLACK.filled()))).map_err(e(path))?;
+        }
+        root.present().map_err(e(path))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|err| anyhow!("renaming plot to {}: {err}", path.display()))?;
+    Ok(())
+}
+
+/// The layout and path in robot coordinates by eq. 11 (Fig. 15): cells as squares of their mapped
+/// corners, the path at z = 300 mm seen from above.
+pub fn robot_path(path: &Path, title: &str, p: &GridPanel) -> Result<()> {
+    crate::plot::register_font();
+    let corners = |r: usize, c: usize, s: f64| -> Vec<(f64, f64)> {
+        [(-s, -s), (-s, s), (s, s), (s, -s)]
+            .iter()
+            .map(|&(dr, dc)| {
+                let (x, y) = (r as f64 + dr, c as f64 + dc);
+                let m = super::paper::EQ11;
+                (m[0][0] * x + m[0][1] * y + m[0][2], m[1][0] * x + m[1][1] * y + m[1][2])
+            })
+            .collect()
+    };
+    let mut all = Vec::new();
+    for r in 1..=p.rows {
+        for c in 1..=p.cols {
+            all.extend(corners(r, c, 0.5));
+        }
+    }
+    let (x0, x1) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), q| (a.min(q.0), b.max(q.0)));
+    let (y0, y1) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), q| (a.min(q.1), b.max(q.1)));
+    let span = (x1 - x0).max(y1 - y0) + 10.0;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (640, 640)).into_drawing_area();
+        root.fill(&WHITE).map_err(e(path))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(cx - span / 2.0..cx + span / 2.0, cy - span / 2.0..cy + span / 2.0)
+            .map_err(e(path))?;
+        chart
+            .configure_mesh()
+            .x_desc("robot X (mm)")
+            .y_desc("robot Y (mm)")
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(e(path))?;
+        let mut cells = Vec::new();
+        for r in 1..=p.rows {
+            for c in 1..=p.cols {
+                let mut q = corners(r, c, 0.5);
+                q.push(q[0]);
+                cells.push(PathElement::new(q, RGBColor(205, 205, 205).stroke_width(1)));
+            }
+        }
+        chart.draw_series(cells).map_err(e(path))?;
+        let block = |r: usize, c: usize, col: RGBColor| Polygon::new(corners(r, c, 0.4), col.filled());
+        chart.draw_series(p.obstacles.iter().map(|&(r, c)| block(r, c, GREEN))).map_err(e(path))?;
+        chart
+            .draw_series([block(p.start.0, p.start.1, BLUE), block(p.goal.0, p.goal.1, RED)])
+            .map_err(e(path))?;
+        let pts: Vec<(f64, f64)> = p.path.iter().map(|&c| grid_to_robot_mm(c)).collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), PATH.stroke_width(3)))
+            .map_err(e(path))?
+            .label("path at z = 300 mm")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], PATH.stroke_width(3)));
+        chart.draw_series(pts.iter().map(|&q| Circle::new(q, 3, BLACK.filled()))).map_err(e(path))?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(e(path))?;
+        root.present().map_err(e(path))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|err| anyhow!("renaming plot to {}: {err}", path.display()))?;
+    Ok(())
+}
+
+/// The rendered camera image with a cross on each detected centroid.
+pub fn camera_image(path: &Path, img: &RgbImage, marks: &[(f64, f64)]) -> Result<()> {
+    let tmp = path.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&tmp, (img.width, img.height)).into_drawing_area();
+        for v in 0..img.height {
+            for u in 0..img.width {
+                let [r, g, b] = img.pixel(u, v);
+                root.draw_pixel((u as i32, v as i32), &RGBColor(r, g, b)).map_err(e(path))?;
+            }
+        }
+        for &(u, v) in marks {
+            let (u, v) = (u.round() as i32, v.round() as i32);
+            root.draw(&PathElement::new(vec![(u - 6, v), (u + 6, v)], WHITE.stroke_width(2)))
+                .map_err(e(path))?;
+            root.draw(&PathElement::new(vec![(u, v - 6), (u, v + 6)], WHITE.stroke_width(2)))
+                .map_err(e(path))?;
+        }
+        root.present().map_err(e(path))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|err| anyhow!("renaming plot to {}: {err}", path.display()))?;
+    Ok(())
+}
