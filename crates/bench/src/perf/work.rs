@@ -377,7 +377,7 @@ impl MiroSteps {
         self.k += 1;
         let s = self
             .env
-            .step(if self.k % 5 == 0 { LEFT } else { FORWARD })
+            .step(if self.k.is_multiple_of(5) { LEFT } else { FORWARD })
             .map_err(|e| anyhow!("miro step: {e}"))?;
         if s.done() {
             self.env.reset(None);
