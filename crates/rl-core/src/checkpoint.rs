@@ -199,7 +199,8 @@ pub fn f32_bytes(v: &[f32]) -> Vec<u8> {
 
 /// LE bytes → f32s (`None` if the length is not a multiple of 4).
 pub fn bytes_f32(b: &[u8]) -> Option<Vec<f32>> {
-    (b.len() % 4 == 0)
+    b.len()
+        .is_multiple_of(4)
         .then(|| b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
 }
 
@@ -210,7 +211,8 @@ pub fn u32_bytes(v: &[u32]) -> Vec<u8> {
 
 /// LE bytes → u32s.
 pub fn bytes_u32(b: &[u8]) -> Option<Vec<u32>> {
-    (b.len() % 4 == 0)
+    b.len()
+        .is_multiple_of(4)
         .then(|| b.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
 }
 

@@ -103,7 +103,7 @@ impl ReplayBuffer {
                 self.obs_dim
             ));
         }
-        let flag = (terminated as u8) * TERMINATED | (episode_end as u8) * EPISODE_END;
+        let flag = ((terminated as u8) * TERMINATED) | ((episode_end as u8) * EPISODE_END);
         let d = self.obs_dim;
         if self.actions.len() < self.capacity {
             self.obs.extend_from_slice(obs);

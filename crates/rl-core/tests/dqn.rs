@@ -161,7 +161,7 @@ fn cartpole_cfg() -> DqnConfig {
 }
 
 fn cartpole_run(
-    out: &PathBuf,
+    out: &std::path::Path,
     run: &RunConfig,
     resume: Option<&std::path::Path>,
     stop: u64,

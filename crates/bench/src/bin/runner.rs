@@ -1,6 +1,6 @@
 //! The release binary that `cargo xtask experiment|train|perf` launches for the heavy work.
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use bench::experiments::{self, ExperimentOptions, Size};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -78,6 +78,27 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.task {
         Task::Experiment(a) => {
+            // The shared flags may also come after an experiment flag (clap then hands them over
+            // in `rest`): take them out so every experiment sees them in one place.
+            let mut a = a;
+            let mut rest = Vec::new();
+            let mut it = std::mem::take(&mut a.rest).into_iter();
+            while let Some(arg) = it.next() {
+                match arg.as_str() {
+                    "--quick" => a.quick = true,
+                    "--full" => a.full = true,
+                    "--out" => a.out = Some(it.next().map(PathBuf::from).context("--out needs a folder")?),
+                    "--seeds" => {
+                        let v = it.next().context("--seeds needs a number")?;
+                        a.seeds = Some(v.parse().with_context(|| format!("--seeds {v}: expected a count"))?);
+                    }
+                    _ => rest.push(arg),
+                }
+            }
+            a.rest = rest;
+            if a.quick && a.full {
+                bail!("--quick and --full exclude each other");
+            }
             let size = if a.quick {
                 Size::Quick
             } else if a.full {

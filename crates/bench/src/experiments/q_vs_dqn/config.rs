@@ -133,8 +133,8 @@ impl Plan {
         room.record = false;
         let mut arena = room.clone();
         arena.scene = MiroConfig::arena(ObsMode::Stereo).scene;
-        let mut q_learning = QLearningConfig::default();
-        q_learning.max_steps_per_episode = room.max_steps as u64;
+        let q_learning =
+            QLearningConfig { max_steps_per_episode: room.max_steps as u64, ..QLearningConfig::default() };
         Ok(Plan {
             size: size.to_string(),
             obs: vec![ObsMode::Stereo],
