@@ -22,7 +22,10 @@ const TASKS: &[(&str, &str)] = &[
         "train --env <env> --algo <algo> [--config F.toml] [--seed N] [--steps N] [--out DIR]",
         "one training run",
     ),
-    ("perf [--quick] [--peers]", "headline speed figures to target/perf/latest.jsonl"),
+    (
+        "perf [--quick] [--peers] [--only nets,stereo,..]",
+        "headline speed figures to target/perf/latest.jsonl",
+    ),
     ("ci", "run .ci/run (fmt, clippy, cargo test --workspace)"),
     ("list", "this list"),
 ];

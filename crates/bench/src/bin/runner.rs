@@ -66,6 +66,9 @@ struct PerfArgs {
     quick: bool,
     #[arg(long)]
     peers: bool,
+    /// Only these groups of figures (comma-separated: nets, rl, env, render, stereo, robots, dqn).
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
 }
 
 fn main() -> Result<()> {
@@ -119,7 +122,7 @@ fn main() -> Result<()> {
             }
         }
         Task::Train(t) => train(t),
-        Task::Perf(p) => bench::perf::run(p.quick, p.peers),
+        Task::Perf(p) => bench::perf::run(p.quick, p.peers, &p.only),
     }
 }
 

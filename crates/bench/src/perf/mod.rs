@@ -20,7 +20,7 @@ pub mod peers;
 pub mod timing;
 pub mod work;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::hint::black_box;
 use std::io::Write;
@@ -240,8 +240,20 @@ fn timed_figure(
     Ok((Figure::from_seconds(name, unit, s.median_s / items_per_call, threads), s))
 }
 
+/// The groups of figures `--only` can select (the first part of a figure's name; `dqn` is the
+/// whole-run `rl/dqn_cartpole_*` figure, `rl` the rest of `rl/`).
+pub const GROUPS: [&str; 7] = ["nets", "rl", "env", "render", "stereo", "robots", "dqn"];
+
 /// Measures every figure (see the module docs) and writes `target/perf/latest.jsonl`.
-pub fn run(quick: bool, peers: bool) -> Result<()> {
+/// `only` restricts the run to some of [`GROUPS`] (peaks are always measured); such a partial run
+/// writes `target/perf/only-<groups>.jsonl` and leaves `latest.jsonl` alone.
+pub fn run(quick: bool, peers: bool, only: &[String]) -> Result<()> {
+    for g in only {
+        if !GROUPS.contains(&g.as_str()) {
+            bail!("--only: unknown group `{g}`; expected some of {}", GROUPS.join(", "));
+        }
+    }
+    let want = |g: &str| only.is_empty() || only.iter().any(|o| o == g);
     let dir = out_dir();
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let plan = if quick { Plan::quick() } else { Plan::normal() };
@@ -261,7 +273,7 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
     }
 
     // nets
-    let shapes = work::net_shapes();
+    let shapes = if want("nets") { work::net_shapes() } else { Vec::new() };
     for sh in &shapes {
         let mut st = work::NetStep::new(sh)?;
         let (f, _) = timed_figure(&plan, &format!("nets/train_step/{}", sh.name), "µs", 1, 1.0, || {
@@ -279,7 +291,7 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
     }
 
     // rl-core
-    {
+    if want("rl") {
         let mut d = work::DqnUpdate::new()?;
         let (f, _) = timed_figure(&plan, "rl/dqn_update/cartpole_256x256_b64", "µs", 1, 1.0, || {
             black_box(d.step()?);
@@ -309,6 +321,8 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
                 .with_goal(Goal::AtLeast(20e6))
                 .extra("steps_per_call", steps_done / calls.max(1)),
         );
+    }
+    if want("env") {
         let mut c = work::CartPoleSteps::default();
         let (f, _) = timed_figure(&plan, "env/cartpole", "steps/s", 1, 1000.0, || {
             for _ in 0..1000 {
@@ -320,10 +334,15 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
     }
 
     // sim-worlds: env steps (one thread) and rendering
-    for (name, obs) in [
-        ("env/miro-room-depth", sim_worlds::ObsMode::Depth),
-        ("env/miro-room-stereo", sim_worlds::ObsMode::Stereo),
-    ] {
+    let env_steps: &[(&str, sim_worlds::ObsMode)] = if want("env") {
+        &[
+            ("env/miro-room-depth", sim_worlds::ObsMode::Depth),
+            ("env/miro-room-stereo", sim_worlds::ObsMode::Stereo),
+        ]
+    } else {
+        &[]
+    };
+    for &(name, obs) in env_steps {
         let mut m = work::MiroSteps::new(obs, 0, 0)?;
         let (f, _) = timed_figure(&plan, name, "steps/s", 1, 1.0, || {
             black_box(m.step()?);
@@ -331,8 +350,10 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
         })?;
         figs.push(f.with_peaks(&p, None).extra("eye", "320x180"));
     }
+    let renders: &[(u32, u32, usize, f64)] =
+        if want("render") { &[(640, 360, 2, 60.0), (160, 90, 2, 600.0), (640, 360, 1, 0.0)] } else { &[] };
     let rw = work::RenderWork::new()?;
-    for (w, h, threads, goal) in [(640u32, 360u32, 2usize, 60.0), (160, 90, 2, 600.0), (640, 360, 1, 0.0)] {
+    for &(w, h, threads, goal) in renders {
         let mut sr = rw.stereo(w, h, threads > 1);
         let name = if threads == 1 {
             format!("render/miro-stereo-{w}x{h}@1t")
@@ -350,7 +371,7 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
         }
         figs.push(f);
     }
-    {
+    if want("render") {
         let mut d = rw.depth84();
         let (f, _) = timed_figure(&plan, "render/depth-84x84", "frames/s", 2, 2.0, || {
             black_box(d.two());
@@ -364,7 +385,8 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
 
     // stereo-vision
     let mut pairs = Vec::new();
-    for (w, h) in [(640usize, 360usize), (741, 500)] {
+    let sizes: &[(usize, usize)] = if want("stereo") { &[(640, 360), (741, 500)] } else { &[] };
+    for &(w, h) in sizes {
         let sw = work::StereoWork::new(w, h);
         let tag = format!("{w}x{h}");
         // 16-bit lane operations per pixel and disparity: BM's running box sums (column update:
@@ -389,7 +411,8 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
     }
 
     // robots
-    for (name, r) in work::robots()? {
+    let robots = if want("robots") { work::robots()? } else { Vec::new() };
+    for (name, r) in robots {
         let q = work::mid_config(&r);
         let mut out = Vec::new();
         let joints = r.num_dofs();
@@ -407,7 +430,7 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
                 .extra("dofs", joints),
         );
     }
-    {
+    if want("robots") {
         let ik = work::IkSolve::new()?;
         let (f, _) = timed_figure(&plan, "robots/ik/tal_brabo_pose", "µs", 1, 1.0, || {
             black_box(ik.solve()?);
@@ -419,7 +442,7 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
     // DQN on CartPole, whole training run
     let dqn_steps: u64 = if quick { 10_000 } else { 50_000 };
     let dqn_name = format!("rl/dqn_cartpole_{}k", dqn_steps / 1000);
-    {
+    if want("dqn") {
         let r = with_threads(1, || work::dqn_cartpole_run(dqn_steps, 0, &dir.join("dqn_cartpole")))??;
         let updates = r.updates as f64;
         let acting = (dqn_steps as f64) * 2.0 * (4 * 256 + 256 * 256 + 256 * 2) as f64;
@@ -436,7 +459,8 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
     }
 
     if peers {
-        peers::run_all(quick, &dir, &shapes, &pairs, dqn_steps, &dqn_name, &mut figs)?;
+        let dqn = want("dqn").then_some((dqn_steps, dqn_name.as_str()));
+        peers::run_all(quick, &dir, &shapes, &pairs, dqn, &mut figs)?;
     }
 
     let mut text = String::new();
@@ -444,7 +468,11 @@ pub fn run(quick: bool, peers: bool) -> Result<()> {
         text.push_str(&serde_json::to_string(f).context("serialising a figure")?);
         text.push('\n');
     }
-    let path = dir.join("latest.jsonl");
+    let path = if only.is_empty() {
+        dir.join("latest.jsonl")
+    } else {
+        dir.join(format!("only-{}.jsonl", only.join("-")))
+    };
     crate::results::write_atomic(&path, text.as_bytes())?;
     let mut out = std::io::stdout().lock();
     out.write_all(text.as_bytes()).context("writing to stdout")?;

@@ -116,8 +116,7 @@ pub fn run_all(
     dir: &Path,
     shapes: &[NetShape],
     pairs: &[(String, StereoWork)],
-    dqn_steps: u64,
-    dqn_name: &str,
+    dqn: Option<(u64, &str)>,
     figs: &mut Vec<Figure>,
 ) -> Result<()> {
     let py = python(dir)?;
@@ -126,45 +125,51 @@ pub fn run_all(
     let q: Vec<String> = if quick { vec!["--quick".into()] } else { vec![] };
 
     // PyTorch train steps on the same shapes
-    let shapes_path = dir.join("nets_shapes.json");
-    crate::results::write_json(&shapes_path, &shapes)?;
-    let mut args = vec![shapes_path.display().to_string()];
-    args.extend(q.iter().cloned());
-    let torch = format!("pytorch-{}", v("torch"));
-    for line in json_lines(&py, &peers_dir().join("torch_train_step.py"), &args)? {
-        let name = line.get("name").and_then(|x| x.as_str()).context("torch peer: line without name")?;
-        let ms = num(&line, "median_ms", "torch peer")?;
-        find(figs, &format!("nets/train_step/{name}"))?.set_peer(&torch, ms * 1e3);
+    if !shapes.is_empty() {
+        let shapes_path = dir.join("nets_shapes.json");
+        crate::results::write_json(&shapes_path, &shapes)?;
+        let mut args = vec![shapes_path.display().to_string()];
+        args.extend(q.iter().cloned());
+        let torch = format!("pytorch-{}", v("torch"));
+        for line in json_lines(&py, &peers_dir().join("torch_train_step.py"), &args)? {
+            let name = line.get("name").and_then(|x| x.as_str()).context("torch peer: line without name")?;
+            let ms = num(&line, "median_ms", "torch peer")?;
+            find(figs, &format!("nets/train_step/{name}"))?.set_peer(&torch, ms * 1e3);
+        }
     }
 
     // OpenCV on the same pairs
-    let mut args = Vec::new();
-    for (tag, sw) in pairs {
-        let l = dir.join(format!("pair_{tag}_left.png"));
-        let r = dir.join(format!("pair_{tag}_right.png"));
-        stereo_vision::write_png_u8(&sw.left, &l).with_context(|| format!("writing {}", l.display()))?;
-        stereo_vision::write_png_u8(&sw.right, &r).with_context(|| format!("writing {}", r.display()))?;
-        args.push(format!("{tag}={},{}", l.display(), r.display()));
-    }
-    args.extend(q.iter().cloned());
-    let cv = format!("opencv-{}", v("opencv"));
-    for line in json_lines(&py, &peers_dir().join("opencv_stereo.py"), &args)? {
-        let algo = line.get("algo").and_then(|x| x.as_str()).context("opencv peer: line without algo")?;
-        let name = line.get("name").and_then(|x| x.as_str()).context("opencv peer: line without name")?;
-        let ms = num(&line, "median_ms", "opencv peer")?;
-        let valid = line.get("valid").cloned().unwrap_or_default();
-        let f = find(figs, &format!("stereo/{algo}/{name}"))?;
-        f.set_peer(&cv, ms);
-        f.extra.insert("peer_valid_pixels".into(), valid);
+    if !pairs.is_empty() {
+        let mut args = Vec::new();
+        for (tag, sw) in pairs {
+            let l = dir.join(format!("pair_{tag}_left.png"));
+            let r = dir.join(format!("pair_{tag}_right.png"));
+            stereo_vision::write_png_u8(&sw.left, &l).with_context(|| format!("writing {}", l.display()))?;
+            stereo_vision::write_png_u8(&sw.right, &r).with_context(|| format!("writing {}", r.display()))?;
+            args.push(format!("{tag}={},{}", l.display(), r.display()));
+        }
+        args.extend(q.iter().cloned());
+        let cv = format!("opencv-{}", v("opencv"));
+        for line in json_lines(&py, &peers_dir().join("opencv_stereo.py"), &args)? {
+            let algo = line.get("algo").and_then(|x| x.as_str()).context("opencv peer: line without algo")?;
+            let name = line.get("name").and_then(|x| x.as_str()).context("opencv peer: line without name")?;
+            let ms = num(&line, "median_ms", "opencv peer")?;
+            let valid = line.get("valid").cloned().unwrap_or_default();
+            let f = find(figs, &format!("stereo/{algo}/{name}"))?;
+            f.set_peer(&cv, ms);
+            f.extra.insert("peer_valid_pixels".into(), valid);
+        }
     }
 
     // SB3 DQN on CartPole, same settings, same number of steps
-    let shared = super::workspace_root().join("../shared/peers/sb3_cartpole_dqn.py");
-    let script = if shared.exists() { shared } else { peers_dir().join("sb3_cartpole_dqn.py") };
-    let line = json_lines(&py, &script, &["0".into(), dqn_steps.to_string()])?.remove(0);
-    let f = find(figs, dqn_name)?;
-    f.set_peer(&format!("sb3-{}", v("sb3")), num(&line, "train_s", "sb3 peer")?);
-    f.extra.insert("peer_eval_mean_return".into(), line.get("eval_mean").cloned().unwrap_or_default());
+    if let Some((dqn_steps, dqn_name)) = dqn {
+        let shared = super::workspace_root().join("../shared/peers/sb3_cartpole_dqn.py");
+        let script = if shared.exists() { shared } else { peers_dir().join("sb3_cartpole_dqn.py") };
+        let line = json_lines(&py, &script, &["0".into(), dqn_steps.to_string()])?.remove(0);
+        let f = find(figs, dqn_name)?;
+        f.set_peer(&format!("sb3-{}", v("sb3")), num(&line, "train_s", "sb3 peer")?);
+        f.extra.insert("peer_eval_mean_return".into(), line.get("eval_mean").cloned().unwrap_or_default());
+    }
     figs.push(Figure::from_seconds("peer/versions", "-", 1.0, 1).extra("versions", ver));
     Ok(())
 }
