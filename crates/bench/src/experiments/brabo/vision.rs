@@ -10,9 +10,8 @@
 //! Calibration: the blue and red blocks are placed on known calibration cells (two per image, the
 //! green blocks elsewhere) and their blob centroids give the correspondences. Calibrating on the
 //! blocks themselves, rather than on table-plane points, folds the parallax of the 14 mm tall
-//! blocks seen from a 26° tilted camera into the fit. The fit is written here (3 × 3 normal
-//! equations) because stereo-vision's `fit::PixelToWorld` takes `glam::DVec2` and bench does not
-//! depend on glam.
+//! blocks seen from a 26° tilted camera into the fit. The fits are stereo-vision's
+//! ([`PixelToWorld::fit`] for eq. A7, [`PixelToWorld::fit_homography`] for the tilted camera).
 
 use anyhow::{Result, bail};
 use serde::Serialize;
@@ -20,6 +19,8 @@ use sim_worlds::RgbImage;
 use sim_worlds::brabo::{BraboLayout, BraboWorkspace};
 use stereo_vision::Image;
 use stereo_vision::colour;
+pub use stereo_vision::fit::FitModel;
+use stereo_vision::fit::PixelToWorld;
 
 /// The three object classes, in the paper's colours.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -215,19 +216,6 @@ fn kmeans_split(px: &[(f64, f64)], k: usize) -> Vec<Blob> {
         .collect()
 }
 
-/// Which homogeneous map the calibration fits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FitModel {
-    /// The paper's `T = P0 · P⁺` (linear least squares; its last row comes out `[0 0 1]`, so the
-    /// map is affine).
-    Affine,
-    /// The same homogeneous 3 × 3 with its projective row estimated as well (`t22 = 1`, linear
-    /// least squares on `x·(t20 u + t21 v + 1) = t00 u + t01 v + t02`, Hartley-normalised pixels):
-    /// a plane-to-plane homography, which a tilted pinhole camera needs.
-    Projective,
-}
-
 /// The fitted pixel → grid map of eq. A7: `[row, col, w]ᵀ = M · [u, v, 1]ᵀ`, then divided by `w`.
 /// As the paper's 4 × 4 it is `[[m00, m01, 0, m02], [m10, m11, 0, m12], [0, 0, 0, 0],
 /// [m20, m21, 0, m22]]`.
@@ -237,69 +225,22 @@ pub struct PixelToGrid {
 }
 
 impl PixelToGrid {
-    /// Least-squares fit of `model` to pixel → (row, col) correspondences.
+    /// Least-squares fit of `model` to pixel → (row, col) correspondences (stereo-vision's
+    /// [`PixelToWorld::fit_model`]), scaled to `m22 = 1`.
     pub fn fit(pixels: &[(f64, f64)], cells: &[(f64, f64)], model: FitModel) -> Result<Self> {
-        let n = pixels.len();
-        let need = if model == FitModel::Affine { 3 } else { 4 };
-        if cells.len() != n || n < need {
-            bail!(
-                "pixel → grid fit ({model:?}) needs at least {need} correspondences, got {n} pixels and {} cells",
+        let v = |p: &[(f64, f64)]| p.iter().map(|&(a, b)| glam::DVec2::new(a, b)).collect::<Vec<_>>();
+        let t = PixelToWorld::fit_model(&v(pixels), &v(cells), model).map_err(|e| {
+            anyhow::anyhow!(
+                "pixel → grid fit ({model:?}) of {} pixels to {} cells: {e}",
+                pixels.len(),
                 cells.len()
-            );
-        }
-        // Hartley normalisation of the pixels: centroid at 0, mean distance √2.
-        let (mu, mv) = (
-            pixels.iter().map(|p| p.0).sum::<f64>() / n as f64,
-            pixels.iter().map(|p| p.1).sum::<f64>() / n as f64,
-        );
-        let md =
-            pixels.iter().map(|p| ((p.0 - mu).powi(2) + (p.1 - mv).powi(2)).sqrt()).sum::<f64>() / n as f64;
-        if !(md > 0.0 && md.is_finite()) {
-            bail!("pixel → grid fit: the calibration pixels coincide");
-        }
-        let k = std::f64::consts::SQRT_2 / md;
-        let norm = [[k, 0.0, -k * mu], [0.0, k, -k * mv], [0.0, 0.0, 1.0]];
-        let q: Vec<(f64, f64)> = pixels.iter().map(|p| (k * (p.0 - mu), k * (p.1 - mv))).collect();
-        let unknowns = if model == FitModel::Affine { 6 } else { 8 };
-        let mut ata = vec![0.0f64; unknowns * unknowns];
-        let mut atb = vec![0.0f64; unknowns];
-        let mut add = |row: &[f64], b: f64| {
-            for i in 0..unknowns {
-                for j in 0..unknowns {
-                    ata[i * unknowns + j] += row[i] * row[j];
-                }
-                atb[i] += row[i] * b;
-            }
-        };
-        for (&(u, v), &(x, y)) in q.iter().zip(cells) {
-            if model == FitModel::Affine {
-                add(&[u, v, 1.0, 0.0, 0.0, 0.0], x);
-                add(&[0.0, 0.0, 0.0, u, v, 1.0], y);
-            } else {
-                add(&[u, v, 1.0, 0.0, 0.0, 0.0, -x * u, -x * v], x);
-                add(&[0.0, 0.0, 0.0, u, v, 1.0, -y * u, -y * v], y);
-            }
-        }
-        let h = solve(&mut ata, &mut atb, unknowns).ok_or_else(|| {
-            anyhow::anyhow!("pixel → grid fit ({model:?}): the calibration pixels are degenerate (collinear)")
+            )
         })?;
-        let t = [
-            [h[0], h[1], h[2]],
-            [h[3], h[4], h[5]],
-            if unknowns == 8 { [h[6], h[7], 1.0] } else { [0.0, 0.0, 1.0] },
-        ];
-        let mut m = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                m[i][j] = (0..3).map(|l| t[i][l] * norm[l][j]).sum();
-            }
+        let s = t.t[2][2];
+        if !(s.abs() > 1e-300 && s.is_finite()) {
+            bail!("pixel → grid fit ({model:?}): the map sends the pixel origin to infinity");
         }
-        // Homogeneous matrices are defined up to scale: report the one with m22 = 1.
-        let s = m[2][2];
-        if s.abs() > 1e-300 {
-            m.iter_mut().flatten().for_each(|v| *v /= s);
-        }
-        Ok(PixelToGrid { m })
+        Ok(PixelToGrid { m: t.t.map(|row| row.map(|x| x / s)) })
     }
     /// Continuous grid coordinates (row, col) of a pixel.
     pub fn apply(&self, (u, v): (f64, f64)) -> (f64, f64) {
@@ -317,37 +258,6 @@ impl PixelToGrid {
             [m[2][0], m[2][1], 0.0, m[2][2]],
         ]
     }
-}
-
-/// Gaussian elimination with partial pivoting of the `n × n` system (row-major); `None` if
-/// singular.
-fn solve(a: &mut [f64], b: &mut [f64], n: usize) -> Option<Vec<f64>> {
-    let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
-    for col in 0..n {
-        let piv = (col..n).max_by(|&i, &j| a[i * n + col].abs().total_cmp(&a[j * n + col].abs()))?;
-        if a[piv * n + col].abs() <= 1e-13 * scale {
-            return None;
-        }
-        if piv != col {
-            for j in 0..n {
-                a.swap(col * n + j, piv * n + j);
-            }
-            b.swap(col, piv);
-        }
-        for i in col + 1..n {
-            let f = a[i * n + col] / a[col * n + col];
-            for j in col..n {
-                a[i * n + j] -= f * a[col * n + j];
-            }
-            b[i] -= f * b[col];
-        }
-    }
-    let mut x = vec![0.0; n];
-    for i in (0..n).rev() {
-        let s: f64 = (i + 1..n).map(|j| a[i * n + j] * x[j]).sum();
-        x[i] = (b[i] - s) / a[i * n + i];
-    }
-    Some(x)
 }
 
 /// The nearest cell of continuous grid coordinates, if inside the grid.
