@@ -7,11 +7,16 @@ use stereo_vision::bm::{StereoBm, StereoBmParams};
 use stereo_vision::image::read_png_u8;
 use stereo_vision::sgbm::{SgbmMode, StereoSgbm, StereoSgbmParams};
 
+/// The pair `benches/data/{size}_{left,right}.png`, or `$STEREO_BENCH_PAIRS/pair_{size}_{left,right}.png`
+/// (the images `cargo xtask perf` writes) when that variable is set.
 fn pair(size: &str) -> (stereo_vision::ImageU8, stereo_vision::ImageU8) {
-    let d = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data");
+    let (d, prefix) = match std::env::var("STEREO_BENCH_PAIRS") {
+        Ok(d) => (d, "pair_"),
+        Err(_) => (concat!(env!("CARGO_MANIFEST_DIR"), "/benches/data").to_string(), ""),
+    };
     (
-        read_png_u8(format!("{d}/{size}_left.png")).expect("left"),
-        read_png_u8(format!("{d}/{size}_right.png")).expect("right"),
+        read_png_u8(format!("{d}/{prefix}{size}_left.png")).expect("left"),
+        read_png_u8(format!("{d}/{prefix}{size}_right.png")).expect("right"),
     )
 }
 

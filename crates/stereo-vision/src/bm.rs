@@ -282,6 +282,198 @@ fn bm_band<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     (out, costs)
 }
 
+/// [`bm_band`] with `u16` sums: the explicit AVX2 kernel when the CPU has it (and `simd`), else the
+/// portable one.
+fn bm_band_u16(ctx: &BmCtx, y0: usize, y1: usize, simd: bool) -> (Vec<i16>, Vec<u32>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if simd && ctx.nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked at run time).
+            return unsafe { simd_x86::bm_band_u16_avx2(ctx, y0, y1) };
+        }
+    }
+    let _ = simd;
+    bm_band::<u16>(ctx, y0, y1)
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd_x86 {
+    //! Explicit AVX2 kernel of the `u16` block matcher: the vertical column sums are updated
+    //! incrementally for 16 disparities per instruction and fused with the horizontal running sum,
+    //! winner search (largest disparity among equal costs), uniqueness test and subpixel step.
+
+    use std::arch::x86_64::*;
+
+    use super::{BmCtx, DISP_SCALE, add_row_impl};
+
+    /// Bit mask (two bits per `u16` lane, as `movemask_epi8` gives) of the lanes `k − 1 ..= k + 1`
+    /// inside the 16-lane chunk starting at lane `base`.
+    #[inline(always)]
+    fn near_mask(k: usize, base: usize) -> u32 {
+        let sh = 2 * (k as i64 - 1 - base as i64);
+        let m: u64 = if sh >= 0 {
+            if sh < 64 { 0x3F << sh } else { 0 }
+        } else if -sh < 64 {
+            0x3F >> (-sh)
+        } else {
+            0
+        };
+        m as u32
+    }
+
+    /// One band of rows `[y0, y1)` (see `bm_band`); requires `ctx.nd.is_multiple_of(16)` and sums below 65536.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn bm_band_u16_avx2(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+        let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
+        let nv = nd / 16;
+        let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
+        let mut out = vec![invalid; (y1 - y0) * w];
+        let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
+        let ncols = ctx.lcol.len();
+        let mut colsum = vec![0u16; ncols * nd];
+        let mut texcol = vec![0u32; ncols];
+        let mut sad = vec![0u16; nd];
+        for (&lc, &rs) in ctx.lcol.iter().zip(&ctx.rstart) {
+            assert!(lc < w && rs + nd <= w, "cost column outside the row");
+        }
+        // Initial vertical sums over rows y0 - sw2 ..= y0 + sw2 - 1; the row loop adds the last one.
+        for yy in (y0 - sw2)..(y0 + sw2) {
+            add_row_impl::<u16>(ctx, yy, None, &mut colsum, &mut texcol);
+        }
+        let thr = ctx.texture_threshold;
+        let uniq = ctx.uniqueness;
+        let lut = &ctx.tex_tab;
+        // SAFETY: every cost column j < ncols holds nd sums, its right-image run rs .. rs + nd lies
+        // inside the row (checked above), and `sad` holds nd values.
+        unsafe {
+            for y in y0..y1 {
+                let ynew = y + sw2;
+                // The first row of the band only adds; later rows also subtract row y - sw2 - 1.
+                let yold = if y > y0 { y - sw2 - 1 } else { ynew };
+                let sub = y > y0;
+                let ln = &ctx.left[ynew * w..(ynew + 1) * w];
+                let rn = &ctx.right_rev[ynew * w..(ynew + 1) * w];
+                let lo = &ctx.left[yold * w..(yold + 1) * w];
+                let ro = &ctx.right_rev[yold * w..(yold + 1) * w];
+                let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
+                let mut crow =
+                    if ctx.want_cost { Some(&mut costs[(y - y0) * w..(y - y0 + 1) * w]) } else { None };
+                let cs = colsum.as_mut_ptr();
+                let sp = sad.as_mut_ptr();
+                let zero = _mm_setzero_si128();
+                // Updates cost column j to this row and returns a pointer to it.
+                let update = |j: usize, texcol: &mut [u32]| -> *const u16 {
+                    let (lc, rs) = (ctx.lcol[j], ctx.rstart[j]);
+                    let (lvn, lvo) = (ln[lc], lo[lc]);
+                    // SAFETY: j < ncols, and rs + nd <= w was checked above.
+                    {
+                        let col = cs.add(j * nd);
+                        let bn = _mm_set1_epi8(lvn as i8);
+                        let bo = if sub { _mm_set1_epi8(lvo as i8) } else { zero };
+                        let (pn, po) = (rn.as_ptr().add(rs), ro.as_ptr().add(rs));
+                        for c in 0..nv {
+                            let a = _mm_loadu_si128(pn.add(16 * c) as *const __m128i);
+                            let da = _mm_or_si128(_mm_subs_epu8(a, bn), _mm_subs_epu8(bn, a));
+                            let v = _mm256_loadu_si256(col.add(16 * c) as *const __m256i);
+                            let mut v = _mm256_add_epi16(v, _mm256_cvtepu8_epi16(da));
+                            if sub {
+                                let b = _mm_loadu_si128(po.add(16 * c) as *const __m128i);
+                                let db = _mm_or_si128(_mm_subs_epu8(b, bo), _mm_subs_epu8(bo, b));
+                                v = _mm256_sub_epi16(v, _mm256_cvtepu8_epi16(db));
+                            }
+                            _mm256_storeu_si256(col.add(16 * c) as *mut __m256i, v);
+                        }
+                        let t = &mut texcol[j];
+                        *t += lut[lvn as usize] as u32;
+                        if sub {
+                            *t -= lut[lvo as usize] as u32;
+                        }
+                        col
+                    }
+                };
+                // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
+                for c in 0..nv {
+                    _mm256_storeu_si256(sp.add(16 * c) as *mut __m256i, _mm256_setzero_si256());
+                }
+                let mut tsum = 0u32;
+                for j in 0..=2 * sw2 {
+                    let col = update(j, &mut texcol);
+                    for c in 0..nv {
+                        let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
+                        let v = _mm256_loadu_si256(col.add(16 * c) as *const __m256i);
+                        _mm256_storeu_si256(sp.add(16 * c) as *mut __m256i, _mm256_add_epi16(s, v));
+                    }
+                    tsum += texcol[j];
+                }
+                for x in ctx.cx0..ctx.cx1 {
+                    let jn = x - ctx.cx0 + 2 * sw2 + 1;
+                    let jo = jn - 2 * sw2 - 1;
+                    let cn = update(jn, &mut texcol);
+                    let co = cs.add(jo * nd) as *const u16;
+                    let mut vmin = _mm256_set1_epi16(-1);
+                    for c in 0..nv {
+                        let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
+                        let a = _mm256_loadu_si256(cn.add(16 * c) as *const __m256i);
+                        let b = _mm256_loadu_si256(co.add(16 * c) as *const __m256i);
+                        let s = _mm256_sub_epi16(_mm256_add_epi16(s, a), b);
+                        _mm256_storeu_si256(sp.add(16 * c) as *mut __m256i, s);
+                        vmin = _mm256_min_epu16(vmin, s);
+                    }
+                    tsum = tsum + texcol[jn] - texcol[jo];
+                    if tsum < thr {
+                        continue;
+                    }
+                    let m = _mm_min_epu16(_mm256_castsi256_si128(vmin), _mm256_extracti128_si256::<1>(vmin));
+                    let minsad = (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u32;
+                    let vm = _mm256_set1_epi16(minsad as u16 as i16);
+                    // Largest disparity with the minimum cost (OpenCV keeps the first strict minimum
+                    // scanning from the largest disparity down).
+                    let mut k = 0usize;
+                    for c in (0..nv).rev() {
+                        let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
+                        let mk = _mm256_movemask_epi8(_mm256_cmpeq_epi16(s, vm)) as u32;
+                        if mk != 0 {
+                            k = 16 * c + (31 - mk.leading_zeros() as usize) / 2;
+                            break;
+                        }
+                    }
+                    if uniq > 0 {
+                        let thresh = (minsad + minsad * uniq / 100).min(65535);
+                        let vt = _mm256_set1_epi16(thresh as u16 as i16);
+                        let mut reject = false;
+                        for c in 0..nv {
+                            let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
+                            let below = _mm256_cmpeq_epi16(_mm256_min_epu16(s, vt), s);
+                            let mk = _mm256_movemask_epi8(below) as u32 & !near_mask(k, 16 * c);
+                            if mk != 0 {
+                                reject = true;
+                                break;
+                            }
+                        }
+                        if reject {
+                            continue;
+                        }
+                    }
+                    let base = ctx.min_d + k as i32;
+                    let v = if k > 0 && k + 1 < nd {
+                        let p = *sp.add(k - 1) as i32;
+                        let n = *sp.add(k + 1) as i32;
+                        let d = p + n - 2 * minsad as i32 + (p - n).abs();
+                        (base * 256 + if d != 0 { (p - n) * 256 / d } else { 0 } + 15) >> 4
+                    } else {
+                        (base * 256 + 15) >> 4
+                    };
+                    orow[x] = v as i16;
+                    if let Some(cr) = crow.as_deref_mut() {
+                        cr[x] = minsad;
+                    }
+                }
+            }
+        }
+        (out, costs)
+    }
+}
+
 /// Adds the absolute differences of row `ynew` to the vertical sums and subtracts row `yold`'s.
 #[inline(always)]
 fn add_row<A: Acc>(ctx: &BmCtx, ynew: usize, yold: Option<usize>, colsum: &mut [A], texcol: &mut [u32]) {
@@ -476,6 +668,11 @@ impl StereoBm {
 
     /// Matching on already prefiltered images (sizes checked by the caller).
     fn compute_prefiltered(&self, lp: &Image<u8>, rp: &Image<u8>) -> Disparity {
+        self.compute_prefiltered_with(lp, rp, true)
+    }
+
+    /// As [`Self::compute_prefiltered`]; `simd = false` forces the portable kernels (tests).
+    fn compute_prefiltered_with(&self, lp: &Image<u8>, rp: &Image<u8>, simd: bool) -> Disparity {
         let p = &self.params;
         let (w, h) = lp.size();
         let nd = p.num_disparities as usize;
@@ -535,7 +732,7 @@ impl StereoBm {
         let bands: Vec<(usize, usize)> =
             (0..nb).map(|b| (ry0 + rows * b / nb, ry0 + rows * (b + 1) / nb)).collect();
         let run = |&(a, b): &(usize, usize)| {
-            let (mut d, c) = if use_u16 { bm_band::<u16>(&ctx, a, b) } else { bm_band::<u32>(&ctx, a, b) };
+            let (mut d, c) = if use_u16 { bm_band_u16(&ctx, a, b, simd) } else { bm_band::<u32>(&ctx, a, b) };
             if p.disp12_max_diff >= 0 {
                 let mut buf = Vec::new();
                 for (drow, crow) in d.chunks_exact_mut(w).zip(c.chunks_exact(w)) {
@@ -558,5 +755,69 @@ impl StereoBm {
             filter_speckles(&mut disp.data, w, h, invalid, p.speckle_window_size as usize, p.speckle_range);
         }
         disp
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A textured pair: the right image is the left one shifted by a disparity that varies by band,
+    /// plus a little noise, all from one seed.
+    pub(crate) fn textured_pair(w: usize, h: usize, seed: u64) -> (Image<u8>, Image<u8>) {
+        let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut next = move || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 33) as u32
+        };
+        let base: Vec<u8> = (0..w * h).map(|_| (next() % 256) as u8).collect();
+        let mut l = Image::<u8>::filled(w, h, 1, 0);
+        let mut r = Image::<u8>::filled(w, h, 1, 0);
+        for y in 0..h {
+            let d = 3 + (y * 7 / h) * 5;
+            for x in 0..w {
+                // Smooth a little so the Sobel prefilter sees structure, not only noise.
+                let v = |xx: usize| {
+                    let xx = xx.min(w - 1);
+                    (base[y * w + xx] as u32 + base[y * w + (xx + 1).min(w - 1)] as u32) / 2
+                };
+                l.row_mut(y)[x] = v(x) as u8;
+                r.row_mut(y)[x] = (v(x + d) as i32 + (next() % 5) as i32 - 2).clamp(0, 255) as u8;
+            }
+        }
+        (l, r)
+    }
+
+    #[test]
+    fn simd_kernel_equals_portable_kernel() {
+        let (l, r) = textured_pair(173, 61, 7);
+        let lp = prefilter_xsobel(&l, 31);
+        let rp = prefilter_xsobel(&r, 31);
+        let cases = [
+            (0, 64, 15, 10, 15, -1),
+            (0, 16, 5, 0, 0, -1),
+            (-5, 32, 9, 100, 15, 1),
+            (7, 48, 21, 10, 5, 0),
+            (-40, 32, 7, 30, 50, 2),
+            (0, 16, 11, 0, 100, -1),
+        ];
+        for (min_d, nd, bs, tex, uniq, d12) in cases {
+            for threads in [1, 3] {
+                let bm = StereoBm::new(StereoBmParams {
+                    min_disparity: min_d,
+                    num_disparities: nd,
+                    block_size: bs,
+                    texture_threshold: tex,
+                    uniqueness_ratio: uniq,
+                    disp12_max_diff: d12,
+                    threads,
+                    ..Default::default()
+                });
+                let a = bm.compute_prefiltered_with(&lp, &rp, false);
+                let b = bm.compute_prefiltered_with(&lp, &rp, true);
+                assert!(a.valid_count() > 100, "case {min_d} {nd} {bs}: too few valid pixels");
+                assert_eq!(a, b, "case min_d {min_d} nd {nd} block {bs} tex {tex} uniq {uniq} d12 {d12}");
+            }
+        }
     }
 }

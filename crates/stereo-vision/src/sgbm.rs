@@ -166,6 +166,7 @@ impl<'a> PixelCost<'a> {
         }
     }
 
+    #[inline(always)]
     fn row(&mut self, g: &Geo, y: usize, cost: &mut [u16]) {
         let w = g.w;
         let (l, r) = (self.left, self.right);
@@ -266,6 +267,7 @@ impl<'a> BlockCost<'a> {
         Self { pc, pix: vec![0; n], hsum: vec![vec![0; n]; ring], ring, c: vec![0; n], next_y: 0 }
     }
 
+    #[inline(always)]
     fn compute_hsum(&mut self, g: &Geo, y: usize) {
         let nd = g.nd;
         self.pc.row(g, y, &mut self.pix);
@@ -301,8 +303,30 @@ impl<'a> BlockCost<'a> {
         }
     }
 
-    /// Advances to row `y` (must be called for y = 0, 1, 2, … in order) and returns C(y).
-    fn next(&mut self, g: &Geo) -> &[u16] {
+    /// Advances to row `y` (must be called for y = 0, 1, 2, … in order) and returns C(y); the
+    /// loops are compiled for AVX2 when the CPU has it (and `simd`).
+    fn next(&mut self, g: &Geo, simd: bool) -> &[u16] {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd && std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is available (checked at run time).
+                unsafe { self.next_avx2(g) };
+                return &self.c;
+            }
+        }
+        let _ = simd;
+        self.next_impl(g);
+        &self.c
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn next_avx2(&mut self, g: &Geo) {
+        self.next_impl(g)
+    }
+
+    #[inline(always)]
+    fn next_impl(&mut self, g: &Geo) {
         let y = self.next_y;
         self.next_y += 1;
         let h = g.h;
@@ -331,7 +355,6 @@ impl<'a> BlockCost<'a> {
                 *c = c.wrapping_add(a).wrapping_sub(s);
             }
         }
-        &self.c
     }
 }
 
@@ -397,6 +420,187 @@ unsafe fn path_step_avx2(
     path_step(c, prev, prev_min, p1, p2, out, s)
 }
 
+#[cfg(target_arch = "x86_64")]
+mod simd_x86 {
+    //! Explicit AVX2 kernel of the one-pass modes: for each pixel the horizontal path and the paths
+    //! from the row above are updated together, 16 disparities per instruction, their sum written
+    //! once; the right-to-left sweep adds the fifth path and picks the winner.
+
+    use std::arch::x86_64::*;
+
+    use super::{DISP_SCALE, Geo, PathRow, Selector};
+
+    #[inline(always)]
+    unsafe fn hmin(v: __m256i) -> u16 {
+        unsafe {
+            let m = _mm_min_epu16(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+            (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u16
+        }
+    }
+
+    /// One path step for 16 disparities: `L = C + min(prev[d], prev[d∓1] + P1, delta) − prev_min`
+    /// with `prev` pointing at the pad before the cell's `d`.
+    #[inline(always)]
+    unsafe fn step(cv: __m256i, prev: *const u16, vp1: __m256i, delta: __m256i, pm: __m256i) -> __m256i {
+        unsafe {
+            let a = _mm256_loadu_si256(prev as *const __m256i);
+            let b = _mm256_loadu_si256(prev.add(1) as *const __m256i);
+            let e = _mm256_loadu_si256(prev.add(2) as *const __m256i);
+            let v = _mm256_min_epu16(
+                _mm256_min_epu16(b, _mm256_adds_epu16(a, vp1)),
+                _mm256_min_epu16(_mm256_adds_epu16(e, vp1), delta),
+            );
+            _mm256_add_epi16(cv, _mm256_sub_epi16(v, pm))
+        }
+    }
+
+    /// Both sweeps of one row: path costs into `cur` (and `hrow`), the sums into `s` and the picks.
+    /// `DIAG` selects the 5-path mode (else the 3-path one: left, up, right).
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn row_avx2<const DIAG: bool>(
+        g: &Geo,
+        c: &[u16],
+        prev: &[PathRow],
+        cur: &mut [PathRow],
+        hrow: &mut PathRow,
+        s: &mut [u16],
+        p1: u16,
+        p2: u16,
+        sel: &Selector,
+        picks: &mut [(i32, u16, i32)],
+    ) {
+        let (nd, w1) = (g.nd, g.width1);
+        let nv = nd / 16;
+        let stride = nd + 2;
+        assert!(c.len() >= w1 * nd && s.len() >= w1 * nd && picks.len() >= w1);
+        assert!(prev.len() == 3 && cur.len() == 3);
+        for r in prev.iter().chain(cur.iter()).chain(std::iter::once(&*hrow)) {
+            assert!(r.stride == stride && r.data.len() >= (w1 + 2) * stride && r.mins.len() >= w1 + 2);
+        }
+        let vp1 = _mm256_set1_epi16(p1 as i16);
+        let bc = |m: u16| _mm256_set1_epi16(m as i16);
+        let cp = c.as_ptr();
+        let sp = s.as_mut_ptr();
+        let hp = hrow.data.as_mut_ptr();
+        let pp: [*const u16; 3] = [prev[0].data.as_ptr(), prev[1].data.as_ptr(), prev[2].data.as_ptr()];
+        let (c0, rest) = cur.split_at_mut(1);
+        let (c1, c2) = rest.split_at_mut(1);
+        let cp_out: [*mut u16; 3] =
+            [c0[0].data.as_mut_ptr(), c1[0].data.as_mut_ptr(), c2[0].data.as_mut_ptr()];
+        let mut hmin_prev = 0u16;
+        // SAFETY (whole sweep): cells i = 0 ..= w1 + 1 of every path row exist (checked above), and
+        // cost/sum cells j < w1 hold nd values.
+        for j in 0..w1 {
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                // Previous cells: horizontal j − 1, up-left j − 1, up j, up-right j + 1 (cell i = j + 1
+                // holds column j).
+                let ph = hp.add(j * stride) as *const u16;
+                let pm0 = hmin_prev;
+                let (m1, m2, m3) = (prev[0].mins[j], prev[1].mins[j + 1], prev[2].mins[j + 2]);
+                let (pa, pb, pc) =
+                    (pp[0].add(j * stride), pp[1].add((j + 1) * stride), pp[2].add((j + 2) * stride));
+                let oh = hp.add((j + 1) * stride + 1);
+                let (oa, ob, oc) = (
+                    cp_out[0].add((j + 1) * stride + 1),
+                    cp_out[1].add((j + 1) * stride + 1),
+                    cp_out[2].add((j + 1) * stride + 1),
+                );
+                let (d0, d1, d2, d3) = (
+                    bc(pm0.saturating_add(p2)),
+                    bc(m1.saturating_add(p2)),
+                    bc(m2.saturating_add(p2)),
+                    bc(m3.saturating_add(p2)),
+                );
+                let (q0, q1, q2, q3) = (bc(pm0), bc(m1), bc(m2), bc(m3));
+                let ones = _mm256_set1_epi16(-1);
+                let (mut n0, mut n1, mut n2, mut n3) = (ones, ones, ones, ones);
+                for k in 0..nv {
+                    let o = 16 * k;
+                    let cv = _mm256_loadu_si256(cj.add(o) as *const __m256i);
+                    let l0 = step(cv, ph.add(o), vp1, d0, q0);
+                    _mm256_storeu_si256(oh.add(o) as *mut __m256i, l0);
+                    n0 = _mm256_min_epu16(n0, l0);
+                    let l2 = step(cv, pb.add(o), vp1, d2, q2);
+                    _mm256_storeu_si256(ob.add(o) as *mut __m256i, l2);
+                    n2 = _mm256_min_epu16(n2, l2);
+                    let mut sum = _mm256_adds_epu16(l0, l2);
+                    if DIAG {
+                        let l1 = step(cv, pa.add(o), vp1, d1, q1);
+                        _mm256_storeu_si256(oa.add(o) as *mut __m256i, l1);
+                        n1 = _mm256_min_epu16(n1, l1);
+                        let l3 = step(cv, pc.add(o), vp1, d3, q3);
+                        _mm256_storeu_si256(oc.add(o) as *mut __m256i, l3);
+                        n3 = _mm256_min_epu16(n3, l3);
+                        sum = _mm256_adds_epu16(sum, _mm256_adds_epu16(l1, l3));
+                    }
+                    _mm256_storeu_si256(sj.add(o) as *mut __m256i, sum);
+                }
+                hmin_prev = hmin(n0);
+                c1[0].mins[j + 1] = hmin(n2);
+                if DIAG {
+                    c0[0].mins[j + 1] = hmin(n1);
+                    c2[0].mins[j + 1] = hmin(n3);
+                }
+            }
+        }
+        // Right-to-left sweep: the horizontal path from the right reuses `hrow` (cell w1 + 1 is the
+        // zero border; cell j + 2 was written one step earlier).
+        hmin_prev = 0;
+        for j in (0..w1).rev() {
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                let ph = hp.add((j + 2) * stride) as *const u16;
+                let oh = hp.add((j + 1) * stride + 1);
+                let d0 = bc(hmin_prev.saturating_add(p2));
+                let q0 = bc(hmin_prev);
+                let mut n0 = _mm256_set1_epi16(-1);
+                let mut ns = n0;
+                for k in 0..nv {
+                    let o = 16 * k;
+                    let cv = _mm256_loadu_si256(cj.add(o) as *const __m256i);
+                    let l = step(cv, ph.add(o), vp1, d0, q0);
+                    _mm256_storeu_si256(oh.add(o) as *mut __m256i, l);
+                    n0 = _mm256_min_epu16(n0, l);
+                    let sv = _mm256_adds_epu16(_mm256_loadu_si256(sj.add(o) as *const __m256i), l);
+                    _mm256_storeu_si256(sj.add(o) as *mut __m256i, sv);
+                    ns = _mm256_min_epu16(ns, sv);
+                }
+                hmin_prev = hmin(n0);
+                let sl = std::slice::from_raw_parts(sj as *const u16, nd);
+                if sel.uniqueness > 0 {
+                    picks[j] = sel.pick(sl);
+                    continue;
+                }
+                // Winner: the smallest disparity with the minimum sum.
+                let min_s = hmin(ns);
+                let vm = bc(min_s);
+                let mut best = 0usize;
+                for k in 0..nv {
+                    let v = _mm256_loadu_si256(sj.add(16 * k) as *const __m256i);
+                    let mk = _mm256_movemask_epi8(_mm256_cmpeq_epi16(v, vm)) as u32;
+                    if mk != 0 {
+                        best = 16 * k + mk.trailing_zeros() as usize / 2;
+                        break;
+                    }
+                }
+                let d = best as i32;
+                let v = if best > 0 && best + 1 < nd {
+                    let (a, b, c) = (sl[best - 1] as i32, sl[best] as i32, sl[best + 1] as i32);
+                    let denom2 = (a + c - 2 * b).max(1);
+                    d * DISP_SCALE + ((a - c) * DISP_SCALE + denom2) / (denom2 * 2)
+                } else {
+                    d * DISP_SCALE
+                };
+                picks[j] = (v, min_s, d);
+            }
+        }
+    }
+}
+
 /// Rows of path costs with padding: `rows[x]` is `[MAX, L(0..nd), MAX]`; one extra zero row on each
 /// side serves as the image border (L = 0, min 0).
 struct PathRow {
@@ -441,6 +645,11 @@ impl StereoSgbm {
 
     /// Disparity of a rectified pair (grey or RGB; RGB is converted to grey with OpenCV's weights).
     pub fn compute(&self, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
+        self.compute_with(left, right, true)
+    }
+
+    /// As [`Self::compute`]; `simd = false` forces the portable kernels (tests).
+    fn compute_with(&self, left: &Image<u8>, right: &Image<u8>, simd: bool) -> Result<Disparity> {
         check_same_shape("StereoSgbm left/right images", left, right)?;
         let p = &self.params;
         p.validate()?;
@@ -487,8 +696,9 @@ impl StereoSgbm {
                 &sel,
                 &mut disp.data,
                 p.mode == SgbmMode::Sgbm,
+                simd,
             ),
-            SgbmMode::Hh => self.two_pass(&g, &mut bc, p1 as u16, p2 as u16, &sel, &mut disp.data),
+            SgbmMode::Hh => self.two_pass(&g, &mut bc, p1 as u16, p2 as u16, &sel, &mut disp.data, simd),
         }
         let mut med = median3x3_i16(&disp.data, w, h);
         if p.speckle_window_size > 0 {
@@ -515,18 +725,45 @@ impl StereoSgbm {
         sel: &Selector,
         out: &mut [i16],
         diag: bool,
+        simd: bool,
     ) {
         let (nd, w1) = (g.nd, g.width1);
         // Paths from the previous row: up-left (1), up (2), up-right (3); `prev`/`cur` swap per row.
         let mut prev: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
         let mut cur: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd && nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
+                let mut hrow = PathRow::new(w1, nd);
+                let mut s = vec![0u16; w1 * nd];
+                let mut picks = vec![(i32::MAX, 0u16, 0i32); w1];
+                for y in 0..g.h {
+                    let c = bc.next(g, simd);
+                    // SAFETY: AVX2 is available (checked at run time); nd % 16 == 0.
+                    unsafe {
+                        if diag {
+                            simd_x86::row_avx2::<true>(
+                                g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
+                            )
+                        } else {
+                            simd_x86::row_avx2::<false>(
+                                g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
+                            )
+                        }
+                    }
+                    sel.finish_row(g, &picks, &mut out[y * g.w..(y + 1) * g.w]);
+                    std::mem::swap(&mut prev, &mut cur);
+                }
+                return;
+            }
+        }
         let stride = nd + 2;
         let mut horiz = vec![u16::MAX; stride];
         let mut horiz_next = vec![u16::MAX; stride];
         let mut s = vec![0u16; w1 * nd];
         let mut scratch = Vec::new();
         for y in 0..g.h {
-            let c = bc.next(g);
+            let c = bc.next(g, simd);
             s.fill(0);
             // Left-to-right sweep: horizontal path 0 and the paths from the row above.
             reset_cell(&mut horiz);
@@ -573,12 +810,22 @@ impl StereoSgbm {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn two_pass(&self, g: &Geo, bc: &mut BlockCost, p1: u16, p2: u16, sel: &Selector, out: &mut [i16]) {
+    #[allow(clippy::too_many_arguments)]
+    fn two_pass(
+        &self,
+        g: &Geo,
+        bc: &mut BlockCost,
+        p1: u16,
+        p2: u16,
+        sel: &Selector,
+        out: &mut [i16],
+        simd: bool,
+    ) {
         let (nd, w1, h) = (g.nd, g.width1, g.h);
         let n = w1 * nd;
         let mut cvol = vec![0u16; n * h];
         for y in 0..h {
-            let c = bc.next(g);
+            let c = bc.next(g, simd);
             cvol[y * n..(y + 1) * n].copy_from_slice(c);
         }
         let mut svol = vec![0u16; n * h];
@@ -710,8 +957,45 @@ impl Selector {
     }
 }
 
-/// 3×3 median of an i16 image with replicated borders (OpenCV's `medianBlur(…, 3)`).
+/// 3×3 median of an i16 image with replicated borders (OpenCV's `medianBlur(…, 3)`): each column
+/// triple is sorted, then the median is `med(max of the minima, med of the medians, min of the maxima)`.
 pub fn median3x3_i16(src: &[i16], w: usize, h: usize) -> Vec<i16> {
+    let mut out = vec![0i16; w * h];
+    if w == 0 || h == 0 {
+        return out;
+    }
+    let (mut lo, mut mid, mut hi) = (vec![0i16; w + 2], vec![0i16; w + 2], vec![0i16; w + 2]);
+    for y in 0..h {
+        let r0 = &src[y.saturating_sub(1) * w..][..w];
+        let r1 = &src[y * w..][..w];
+        let r2 = &src[(y + 1).min(h - 1) * w..][..w];
+        // Sorted column triples, with replicated columns at both ends (index x + 1 is column x).
+        for x in 0..w {
+            let (a, b, c) = (r0[x], r1[x], r2[x]);
+            let (mn, mx) = (a.min(b), a.max(b));
+            lo[x + 1] = mn.min(c);
+            hi[x + 1] = mx.max(c);
+            mid[x + 1] = mn.max(mx.min(c));
+        }
+        for v in [&mut lo, &mut mid, &mut hi] {
+            v[0] = v[1];
+            v[w + 1] = v[w];
+        }
+        let orow = &mut out[y * w..(y + 1) * w];
+        for x in 0..w {
+            let a = lo[x].max(lo[x + 1]).max(lo[x + 2]);
+            let c = hi[x].min(hi[x + 1]).min(hi[x + 2]);
+            let (m0, m1, m2) = (mid[x], mid[x + 1], mid[x + 2]);
+            let b = m0.min(m1).max(m0.max(m1).min(m2));
+            orow[x] = a.min(b).max(a.max(b).min(c));
+        }
+    }
+    out
+}
+
+/// Reference 3×3 median (sorting the nine values), for tests.
+#[cfg(test)]
+fn median3x3_i16_sort(src: &[i16], w: usize, h: usize) -> Vec<i16> {
     let mut out = vec![0i16; w * h];
     for y in 0..h {
         let rows = [y.saturating_sub(1), y, (y + 1).min(h - 1)];
@@ -730,4 +1014,56 @@ pub fn median3x3_i16(src: &[i16], w: usize, h: usize) -> Vec<i16> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bm::tests::textured_pair;
+
+    #[test]
+    fn median_equals_sorting_median() {
+        let mut s = 12345u64;
+        for (w, h) in [(1, 1), (1, 7), (9, 1), (2, 2), (37, 23)] {
+            let src: Vec<i16> = (0..w * h)
+                .map(|_| {
+                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((s >> 40) % 41) as i16 - 20
+                })
+                .collect();
+            assert_eq!(median3x3_i16(&src, w, h), median3x3_i16_sort(&src, w, h), "{w}x{h}");
+        }
+    }
+
+    #[test]
+    fn simd_kernels_equal_portable_kernels() {
+        let (l, r) = textured_pair(131, 37, 3);
+        let cases = [
+            (0, 64, 5, 600, 2400, 0, SgbmMode::Sgbm),
+            (0, 16, 3, 0, 0, 10, SgbmMode::Sgbm),
+            (-7, 32, 1, 8, 32, 0, SgbmMode::Sgbm),
+            (5, 48, 7, 100, 1000, 5, SgbmMode::Sgbm),
+            (0, 32, 5, 200, 800, 0, SgbmMode::ThreeWay),
+            (-3, 16, 3, 50, 60, 15, SgbmMode::ThreeWay),
+            (0, 32, 5, 200, 800, 0, SgbmMode::Hh),
+            // Sums that saturate u16: large penalties and a big block.
+            (0, 16, 11, 16000, 16000, 0, SgbmMode::Sgbm),
+        ];
+        for (min_d, nd, bs, p1, p2, uniq, mode) in cases {
+            let sg = StereoSgbm::new(StereoSgbmParams {
+                min_disparity: min_d,
+                num_disparities: nd,
+                block_size: bs,
+                p1,
+                p2,
+                uniqueness_ratio: uniq,
+                mode,
+                ..Default::default()
+            });
+            let a = sg.compute_with(&l, &r, false).expect("portable");
+            let b = sg.compute_with(&l, &r, true).expect("simd");
+            assert!(a.valid_count() > 100, "{mode:?} {min_d} {nd}: too few valid pixels");
+            assert_eq!(a, b, "mode {mode:?} min_d {min_d} nd {nd} block {bs} p1 {p1} p2 {p2} uniq {uniq}");
+        }
+    }
 }

@@ -1,0 +1,40 @@
+//! Runs BM (block 15) or SGBM 5-path (block 5) with 64 disparities N times on a PNG pair, for
+//! profilers (`perf`, `valgrind --tool=callgrind`) and quick timings: `stereo_profile bm|sgbm LEFT RIGHT [N]`.
+
+use std::time::Instant;
+
+use stereo_vision::bm::{StereoBm, StereoBmParams};
+use stereo_vision::image::read_png_u8;
+use stereo_vision::sgbm::{SgbmMode, StereoSgbm, StereoSgbmParams};
+
+fn main() -> anyhow::Result<()> {
+    let a: Vec<String> = std::env::args().collect();
+    anyhow::ensure!(a.len() >= 4, "usage: stereo_profile bm|sgbm LEFT RIGHT [N]");
+    let (l, r) = (read_png_u8(&a[2])?, read_png_u8(&a[3])?);
+    let n: usize = a.get(4).map(|s| s.parse()).transpose()?.unwrap_or(10);
+    let mut times = Vec::new();
+    let mut valid = 0;
+    for _ in 0..n {
+        let t = Instant::now();
+        let d = match a[1].as_str() {
+            "bm" => {
+                StereoBm::new(StereoBmParams { num_disparities: 64, block_size: 15, ..Default::default() })
+                    .compute(&l, &r)?
+            }
+            _ => StereoSgbm::new(StereoSgbmParams {
+                num_disparities: 64,
+                block_size: 5,
+                p1: 8 * 3 * 25,
+                p2: 32 * 3 * 25,
+                mode: SgbmMode::Sgbm,
+                ..Default::default()
+            })
+            .compute(&l, &r)?,
+        };
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        valid = d.valid_count();
+    }
+    times.sort_by(f64::total_cmp);
+    println!("{} median {:.2} ms min {:.2} ms valid {valid}", a[1], times[n / 2], times[0]);
+    Ok(())
+}
