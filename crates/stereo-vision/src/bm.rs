@@ -284,16 +284,37 @@ fn bm_band<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
 
 /// [`bm_band`] with `u16` sums: the explicit AVX2 kernel when the CPU has it (and `simd`), else the
 /// portable one.
-fn bm_band_u16(ctx: &BmCtx, y0: usize, y1: usize, simd: bool) -> (Vec<i16>, Vec<u32>) {
+fn bm_band_u16(ctx: &BmCtx, y0: usize, y1: usize, simd: Simd) -> (Vec<i16>, Vec<u32>) {
     #[cfg(target_arch = "x86_64")]
     {
-        if simd && ctx.nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
+        if simd == Simd::Best
+            && ctx.nd.is_multiple_of(32)
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx2")
+        {
+            // SAFETY: AVX-512F/BW and AVX2 are available (checked at run time).
+            return unsafe { simd_x86::bm_band_u16_avx512(ctx, y0, y1) };
+        }
+        if simd != Simd::None && ctx.nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: AVX2 is available (checked at run time).
             return unsafe { simd_x86::bm_band_u16_avx2(ctx, y0, y1) };
         }
     }
     let _ = simd;
     bm_band::<u16>(ctx, y0, y1)
+}
+
+/// Which explicit SIMD kernels may run (tests compare them with the portable code).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Simd {
+    /// Portable code only.
+    None,
+    /// At most AVX2.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Avx2,
+    /// The widest the CPU has (AVX-512BW, else AVX2).
+    Best,
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -445,6 +466,175 @@ mod simd_x86 {
                             let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
                             let below = _mm256_cmpeq_epi16(_mm256_min_epu16(s, vt), s);
                             let mk = _mm256_movemask_epi8(below) as u32 & !near_mask(k, 16 * c);
+                            if mk != 0 {
+                                reject = true;
+                                break;
+                            }
+                        }
+                        if reject {
+                            continue;
+                        }
+                    }
+                    let base = ctx.min_d + k as i32;
+                    let v = if k > 0 && k + 1 < nd {
+                        let p = *sp.add(k - 1) as i32;
+                        let n = *sp.add(k + 1) as i32;
+                        let d = p + n - 2 * minsad as i32 + (p - n).abs();
+                        (base * 256 + if d != 0 { (p - n) * 256 / d } else { 0 } + 15) >> 4
+                    } else {
+                        (base * 256 + 15) >> 4
+                    };
+                    orow[x] = v as i16;
+                    if let Some(cr) = crow.as_deref_mut() {
+                        cr[x] = minsad;
+                    }
+                }
+            }
+        }
+        (out, costs)
+    }
+
+    /// Bit mask (one bit per lane) of the lanes `k − 1 ..= k + 1` inside the 32-lane chunk
+    /// starting at lane `base`.
+    #[inline(always)]
+    fn near_mask1(k: usize, base: usize) -> u32 {
+        let sh = k as i64 - 1 - base as i64;
+        let m: u64 = if sh >= 0 {
+            if sh < 64 { 0x7 << sh } else { 0 }
+        } else if -sh < 64 {
+            0x7 >> (-sh)
+        } else {
+            0
+        };
+        m as u32
+    }
+
+    /// As [`bm_band_u16_avx2`] with 32 disparities per AVX-512BW instruction; requires
+    /// `ctx.nd.is_multiple_of(32)`.
+    #[target_feature(enable = "avx512f,avx512bw,avx2")]
+    pub(super) unsafe fn bm_band_u16_avx512(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+        let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
+        let nv = nd / 32;
+        let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
+        let mut out = vec![invalid; (y1 - y0) * w];
+        let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
+        let ncols = ctx.lcol.len();
+        let mut colsum = vec![0u16; ncols * nd];
+        let mut texcol = vec![0u32; ncols];
+        let mut sad = vec![0u16; nd];
+        for (&lc, &rs) in ctx.lcol.iter().zip(&ctx.rstart) {
+            assert!(lc < w && rs + nd <= w, "cost column outside the row");
+        }
+        // Initial vertical sums over rows y0 - sw2 ..= y0 + sw2 - 1; the row loop adds the last one.
+        for yy in (y0 - sw2)..(y0 + sw2) {
+            add_row_impl::<u16>(ctx, yy, None, &mut colsum, &mut texcol);
+        }
+        let thr = ctx.texture_threshold;
+        let uniq = ctx.uniqueness;
+        let lut = &ctx.tex_tab;
+        // SAFETY: every cost column j < ncols holds nd sums, its right-image run rs .. rs + nd lies
+        // inside the row (checked above), and `sad` holds nd values.
+        unsafe {
+            for y in y0..y1 {
+                let ynew = y + sw2;
+                // The first row of the band only adds; later rows also subtract row y - sw2 - 1.
+                let yold = if y > y0 { y - sw2 - 1 } else { ynew };
+                let sub = y > y0;
+                let ln = &ctx.left[ynew * w..(ynew + 1) * w];
+                let rn = &ctx.right_rev[ynew * w..(ynew + 1) * w];
+                let lo = &ctx.left[yold * w..(yold + 1) * w];
+                let ro = &ctx.right_rev[yold * w..(yold + 1) * w];
+                let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
+                let mut crow =
+                    if ctx.want_cost { Some(&mut costs[(y - y0) * w..(y - y0 + 1) * w]) } else { None };
+                let cs = colsum.as_mut_ptr();
+                let sp = sad.as_mut_ptr();
+                let zero = _mm256_setzero_si256();
+                // Updates cost column j to this row and returns a pointer to it.
+                let update = |j: usize, texcol: &mut [u32]| -> *const u16 {
+                    let (lc, rs) = (ctx.lcol[j], ctx.rstart[j]);
+                    let (lvn, lvo) = (ln[lc], lo[lc]);
+                    // SAFETY: j < ncols, and rs + nd <= w was checked above.
+                    {
+                        let col = cs.add(j * nd);
+                        let bn = _mm256_set1_epi8(lvn as i8);
+                        let bo = if sub { _mm256_set1_epi8(lvo as i8) } else { zero };
+                        let (pn, po) = (rn.as_ptr().add(rs), ro.as_ptr().add(rs));
+                        for c in 0..nv {
+                            let a = _mm256_loadu_si256(pn.add(32 * c) as *const __m256i);
+                            let da = _mm256_or_si256(_mm256_subs_epu8(a, bn), _mm256_subs_epu8(bn, a));
+                            let v = _mm512_loadu_epi16(col.add(32 * c) as *const i16);
+                            let mut v = _mm512_add_epi16(v, _mm512_cvtepu8_epi16(da));
+                            if sub {
+                                let b = _mm256_loadu_si256(po.add(32 * c) as *const __m256i);
+                                let db = _mm256_or_si256(_mm256_subs_epu8(b, bo), _mm256_subs_epu8(bo, b));
+                                v = _mm512_sub_epi16(v, _mm512_cvtepu8_epi16(db));
+                            }
+                            _mm512_storeu_epi16(col.add(32 * c) as *mut i16, v);
+                        }
+                        let t = &mut texcol[j];
+                        *t += lut[lvn as usize] as u32;
+                        if sub {
+                            *t -= lut[lvo as usize] as u32;
+                        }
+                        col
+                    }
+                };
+                // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
+                for c in 0..nv {
+                    _mm512_storeu_epi16(sp.add(32 * c) as *mut i16, _mm512_setzero_si512());
+                }
+                let mut tsum = 0u32;
+                for j in 0..=2 * sw2 {
+                    let col = update(j, &mut texcol);
+                    for c in 0..nv {
+                        let s = _mm512_loadu_epi16(sp.add(32 * c) as *const i16);
+                        let v = _mm512_loadu_epi16(col.add(32 * c) as *const i16);
+                        _mm512_storeu_epi16(sp.add(32 * c) as *mut i16, _mm512_add_epi16(s, v));
+                    }
+                    tsum += texcol[j];
+                }
+                for x in ctx.cx0..ctx.cx1 {
+                    let jn = x - ctx.cx0 + 2 * sw2 + 1;
+                    let jo = jn - 2 * sw2 - 1;
+                    let cn = update(jn, &mut texcol);
+                    let co = cs.add(jo * nd) as *const u16;
+                    let mut vmin = _mm512_set1_epi16(-1);
+                    for c in 0..nv {
+                        let s = _mm512_loadu_epi16(sp.add(32 * c) as *const i16);
+                        let a = _mm512_loadu_epi16(cn.add(32 * c) as *const i16);
+                        let b = _mm512_loadu_epi16(co.add(32 * c) as *const i16);
+                        let s = _mm512_sub_epi16(_mm512_add_epi16(s, a), b);
+                        _mm512_storeu_epi16(sp.add(32 * c) as *mut i16, s);
+                        vmin = _mm512_min_epu16(vmin, s);
+                    }
+                    tsum = tsum + texcol[jn] - texcol[jo];
+                    if tsum < thr {
+                        continue;
+                    }
+                    let vmin =
+                        _mm256_min_epu16(_mm512_castsi512_si256(vmin), _mm512_extracti64x4_epi64::<1>(vmin));
+                    let m = _mm_min_epu16(_mm256_castsi256_si128(vmin), _mm256_extracti128_si256::<1>(vmin));
+                    let minsad = (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u32;
+                    let vm = _mm512_set1_epi16(minsad as u16 as i16);
+                    // Largest disparity with the minimum cost (OpenCV keeps the first strict minimum
+                    // scanning from the largest disparity down).
+                    let mut k = 0usize;
+                    for c in (0..nv).rev() {
+                        let s = _mm512_loadu_epi16(sp.add(32 * c) as *const i16);
+                        let mk = _mm512_cmpeq_epi16_mask(s, vm);
+                        if mk != 0 {
+                            k = 32 * c + 31 - mk.leading_zeros() as usize;
+                            break;
+                        }
+                    }
+                    if uniq > 0 {
+                        let thresh = (minsad + minsad * uniq / 100).min(65535);
+                        let vt = _mm512_set1_epi16(thresh as u16 as i16);
+                        let mut reject = false;
+                        for c in 0..nv {
+                            let s = _mm512_loadu_epi16(sp.add(32 * c) as *const i16);
+                            let mk = _mm512_cmple_epu16_mask(s, vt) & !near_mask1(k, 32 * c);
                             if mk != 0 {
                                 reject = true;
                                 break;
@@ -668,11 +858,11 @@ impl StereoBm {
 
     /// Matching on already prefiltered images (sizes checked by the caller).
     fn compute_prefiltered(&self, lp: &Image<u8>, rp: &Image<u8>) -> Disparity {
-        self.compute_prefiltered_with(lp, rp, true)
+        self.compute_prefiltered_with(lp, rp, Simd::Best)
     }
 
-    /// As [`Self::compute_prefiltered`]; `simd = false` forces the portable kernels (tests).
-    fn compute_prefiltered_with(&self, lp: &Image<u8>, rp: &Image<u8>, simd: bool) -> Disparity {
+    /// As [`Self::compute_prefiltered`] with a choice of kernels (tests).
+    fn compute_prefiltered_with(&self, lp: &Image<u8>, rp: &Image<u8>, simd: Simd) -> Disparity {
         let p = &self.params;
         let (w, h) = lp.size();
         let nd = p.num_disparities as usize;
@@ -800,6 +990,8 @@ pub(crate) mod tests {
             (7, 48, 21, 10, 5, 0),
             (-40, 32, 7, 30, 50, 2),
             (0, 16, 11, 0, 100, -1),
+            (3, 96, 13, 5, 10, -1),
+            (-20, 64, 5, 0, 25, 0),
         ];
         for (min_d, nd, bs, tex, uniq, d12) in cases {
             for threads in [1, 3] {
@@ -813,10 +1005,15 @@ pub(crate) mod tests {
                     threads,
                     ..Default::default()
                 });
-                let a = bm.compute_prefiltered_with(&lp, &rp, false);
-                let b = bm.compute_prefiltered_with(&lp, &rp, true);
+                let a = bm.compute_prefiltered_with(&lp, &rp, Simd::None);
                 assert!(a.valid_count() > 100, "case {min_d} {nd} {bs}: too few valid pixels");
-                assert_eq!(a, b, "case min_d {min_d} nd {nd} block {bs} tex {tex} uniq {uniq} d12 {d12}");
+                for simd in [Simd::Avx2, Simd::Best] {
+                    let b = bm.compute_prefiltered_with(&lp, &rp, simd);
+                    assert_eq!(
+                        a, b,
+                        "{simd:?}: min_d {min_d} nd {nd} block {bs} tex {tex} uniq {uniq} d12 {d12}"
+                    );
+                }
             }
         }
     }

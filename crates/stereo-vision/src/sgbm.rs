@@ -172,78 +172,89 @@ impl<'a> PixelCost<'a> {
         let (l, r) = (self.left, self.right);
         let yn = if y > 0 { y - 1 } else { y };
         let ys = if y + 1 < g.h { y + 1 } else { y };
-        let tab = &self.tab;
-        let ofs = self.tab_ofs;
         let z = self.ftzero;
+        let zi = z as i32;
+        debug_assert_eq!(self.tab[self.tab_ofs as usize], z);
         // Derivative (prefiltered) and raw rows; columns 0 and w-1 hold the clip's zero level in
-        // both planes, as in OpenCV. The right rows are stored reversed.
-        let deriv = |img: &Image<u8>, x: usize| -> u8 {
+        // both planes, as in OpenCV. The right rows are stored reversed. (`clamp(v, −z, z) + z` is
+        // the clip table's value for every |v| ≤ 4·255.)
+        let deriv = |img: &Image<u8>, out: &mut [u8]| {
             let (a, b, c) = (img.row(y), img.row(yn), img.row(ys));
-            let v = (a[x + 1] as i32 - a[x - 1] as i32) * 2 + b[x + 1] as i32 - b[x - 1] as i32
-                + c[x + 1] as i32
-                - c[x - 1] as i32;
-            tab[(v + ofs) as usize]
+            out[0] = z;
+            out[w - 1] = z;
+            for (x, o) in out[1..w - 1].iter_mut().enumerate() {
+                let v = (a[x + 2] as i32 - a[x] as i32) * 2 + b[x + 2] as i32 - b[x] as i32 + c[x + 2] as i32
+                    - c[x] as i32;
+                *o = (v.clamp(-zi, zi) + zi) as u8;
+            }
         };
-        self.p1[0] = z;
-        self.p1[w - 1] = z;
+        deriv(l, &mut self.p1);
+        deriv(r, &mut self.v0[0]);
+        for (o, &v) in self.p2.iter_mut().zip(self.v0[0].iter().rev()) {
+            *o = v;
+        }
+        let (lrow, rrow) = (l.row(y), r.row(y));
+        self.r1.copy_from_slice(lrow);
+        for (o, &v) in self.r2.iter_mut().zip(rrow.iter().rev()) {
+            *o = v;
+        }
         self.r1[0] = z;
         self.r1[w - 1] = z;
-        self.p2[0] = z;
-        self.p2[w - 1] = z;
         self.r2[0] = z;
         self.r2[w - 1] = z;
-        let lrow = l.row(y);
-        let rrow = r.row(y);
-        for x in 1..w - 1 {
-            self.p1[x] = deriv(l, x);
-            self.r1[x] = lrow[x];
-            self.p2[w - 1 - x] = deriv(r, x);
-            self.r2[w - 1 - x] = rrow[x];
-        }
         // Half-sample min/max of the right rows (reversed index space).
+        let mm = |v: i32, vl: i32, vr: i32| {
+            let (vl, vr) = ((v + vl) / 2, (v + vr) / 2);
+            (vl.min(vr).min(v) as u8, vl.max(vr).max(v) as u8)
+        };
         for (c, src) in [&self.p2, &self.r2].into_iter().enumerate() {
             let (v0, v1) = (&mut self.v0[c], &mut self.v1[c]);
-            for i in 0..w {
-                let v = src[i] as i32;
-                let vl = if i > 0 { (v + src[i - 1] as i32) / 2 } else { v };
-                let vr = if i + 1 < w { (v + src[i + 1] as i32) / 2 } else { v };
-                v0[i] = vl.min(vr).min(v) as u8;
-                v1[i] = vl.max(vr).max(v) as u8;
+            (v0[0], v1[0]) = mm(src[0] as i32, src[0] as i32, src[1] as i32);
+            (v0[w - 1], v1[w - 1]) = mm(src[w - 1] as i32, src[w - 2] as i32, src[w - 1] as i32);
+            for ((o0, o1), t) in v0[1..w - 1].iter_mut().zip(&mut v1[1..w - 1]).zip(src.windows(3)) {
+                (*o0, *o1) = mm(t[1] as i32, t[0] as i32, t[2] as i32);
             }
         }
         let nd = g.nd;
-        cost.fill(0);
-        for c in 0..2 {
-            let (src1, src2) = if c == 0 { (&self.p1, &self.p2) } else { (&self.r1, &self.r2) };
-            let shift = if c == 0 { 0 } else { 2 };
-            let (v0s, v1s) = (&self.v0[c], &self.v1[c]);
-            for j in 0..g.width1 {
-                let x = g.min_x1 + j;
-                let u = src1[x] as i32;
-                let ul = if x > 0 { (u + src1[x - 1] as i32) / 2 } else { u };
-                let ur = if x + 1 < w { (u + src1[x + 1] as i32) / 2 } else { u };
-                let u0 = ul.min(ur).min(u) as u8;
-                let u1 = ul.max(ur).max(u) as u8;
-                let u = u as u8;
-                // Right pixel x - d for d = min_d + k  →  reversed index w-1-x+min_d+k.
-                let base = (w as i64 - 1 - x as i64 + g.min_d as i64) as usize;
-                let vv = &src2[base..base + nd];
-                let a0 = &v0s[base..base + nd];
-                let a1 = &v1s[base..base + nd];
-                let out = &mut cost[j * nd..(j + 1) * nd];
-                bt_kernel(u, u0, u1, vv, a0, a1, out, shift);
-            }
+        let (v0d, v1d, v0r, v1r) = (&self.v0[0], &self.v1[0], &self.v0[1], &self.v1[1]);
+        let half = |src: &[u8], x: usize| {
+            let u = src[x] as i32;
+            let ul = if x > 0 { (u + src[x - 1] as i32) / 2 } else { u };
+            let ur = if x + 1 < w { (u + src[x + 1] as i32) / 2 } else { u };
+            (u as u8, ul.min(ur).min(u) as u8, ul.max(ur).max(u) as u8)
+        };
+        for j in 0..g.width1 {
+            let x = g.min_x1 + j;
+            let (ud, ud0, ud1) = half(&self.p1, x);
+            let (ur, ur0, ur1) = half(&self.r1, x);
+            // Right pixel x - d for d = min_d + k  →  reversed index w-1-x+min_d+k.
+            let base = (w as i64 - 1 - x as i64 + g.min_d as i64) as usize;
+            let out = &mut cost[j * nd..(j + 1) * nd];
+            bt_kernel2(
+                [ud, ud0, ud1, ur, ur0, ur1],
+                [&self.p2[base..base + nd], &v0d[base..base + nd], &v1d[base..base + nd]],
+                [&self.r2[base..base + nd], &v0r[base..base + nd], &v1r[base..base + nd]],
+                out,
+            );
         }
     }
 }
 
+/// Birchfield–Tomasi cost of both planes for one left pixel: derivative + raw / 4.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn bt_kernel(u: u8, u0: u8, u1: u8, v: &[u8], v0: &[u8], v1: &[u8], out: &mut [u16], shift: u32) {
-    for (((o, &v), &v0), &v1) in out.iter_mut().zip(v).zip(v0).zip(v1) {
+fn bt_kernel2(u: [u8; 6], d: [&[u8]; 3], r: [&[u8]; 3], out: &mut [u16]) {
+    let bt = |u: u8, u0: u8, u1: u8, v: u8, v0: u8, v1: u8| {
         let c0 = u.saturating_sub(v1).max(v0.saturating_sub(u));
         let c1 = v.saturating_sub(u1).max(u0.saturating_sub(v));
-        *o += (c0.min(c1) >> shift) as u16;
+        c0.min(c1)
+    };
+    let n = out.len();
+    let (dv, d0, d1) = (&d[0][..n], &d[1][..n], &d[2][..n]);
+    let (rv, r0, r1) = (&r[0][..n], &r[1][..n], &r[2][..n]);
+    for i in 0..n {
+        let a = bt(u[0], u[1], u[2], dv[i], d0[i], d1[i]) as u16;
+        let b = (bt(u[3], u[4], u[5], rv[i], r0[i], r1[i]) >> 2) as u16;
+        out[i] = a + b;
     }
 }
 
@@ -267,14 +278,29 @@ impl<'a> BlockCost<'a> {
         Self { pc, pix: vec![0; n], hsum: vec![vec![0; n]; ring], ring, c: vec![0; n], next_y: 0 }
     }
 
+    /// Horizontal sums of row `y` into its ring slot; with `vsub = Some(slot)` also
+    /// `c += hsum(y) − hsum[slot]` in the same sweep.
     #[inline(always)]
-    fn compute_hsum(&mut self, g: &Geo, y: usize) {
+    fn compute_hsum(&mut self, g: &Geo, y: usize, vsub: Option<usize>) {
         let nd = g.nd;
         self.pc.row(g, y, &mut self.pix);
-        let hs = &mut self.hsum[y % self.ring];
+        let slot = y % self.ring;
+        let mut hs_v = std::mem::take(&mut self.hsum[slot]);
+        let hs = &mut hs_v[..];
         let w1 = g.width1 as i64;
         let pix = &self.pix;
         let cl = |i: i64| i.clamp(0, w1 - 1) as usize;
+        let old = vsub.map(|v| &self.hsum[v][..]);
+        let cv = &mut self.c;
+        // Vertical update of cost column j right after its horizontal sum (still in L1).
+        let vert = |cv: &mut [u16], hs: &[u16], j: usize| {
+            if let Some(old) = old {
+                let r = j * nd..(j + 1) * nd;
+                for ((c, &a), &s) in cv[r.clone()].iter_mut().zip(&hs[r.clone()]).zip(&old[r]) {
+                    *c = c.wrapping_add(a).wrapping_sub(s);
+                }
+            }
+        };
         // First column.
         {
             let out = &mut hs[0..nd];
@@ -286,6 +312,7 @@ impl<'a> BlockCost<'a> {
                 }
             }
         }
+        vert(cv, hs, 0);
         for j in 1..g.width1 {
             let add = cl(j as i64 + g.sw2 as i64);
             let sub = cl(j as i64 - g.sw2 as i64 - 1);
@@ -300,7 +327,9 @@ impl<'a> BlockCost<'a> {
             {
                 *o = p.wrapping_add(a).wrapping_sub(s);
             }
+            vert(cv, hs, j);
         }
+        self.hsum[slot] = hs_v;
     }
 
     /// Advances to row `y` (must be called for y = 0, 1, 2, … in order) and returns C(y); the
@@ -335,7 +364,7 @@ impl<'a> BlockCost<'a> {
             for k in 0..=g.sh2 {
                 let kk = k.min(h - 1);
                 if k < h {
-                    self.compute_hsum(g, kk);
+                    self.compute_hsum(g, kk, None);
                 }
                 let scale = if k == 0 { g.sh2 as u16 + 1 } else { 1 };
                 let hs = &self.hsum[kk % self.ring];
@@ -345,11 +374,12 @@ impl<'a> BlockCost<'a> {
             }
         } else {
             let k = y + g.sh2;
-            if k < h {
-                self.compute_hsum(g, k);
-            }
             let add = k.min(h - 1) % self.ring;
             let sub = (y as i64 - g.sh2 as i64 - 1).max(0) as usize % self.ring;
+            if k < h {
+                self.compute_hsum(g, k, Some(sub));
+                return;
+            }
             let (ha, hsb) = (&self.hsum[add], &self.hsum[sub]);
             for ((c, &a), &s) in self.c.iter_mut().zip(ha).zip(hsb) {
                 *c = c.wrapping_add(a).wrapping_sub(s);
