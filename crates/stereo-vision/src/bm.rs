@@ -307,7 +307,7 @@ fn bm_band_u16(ctx: &BmCtx, y0: usize, y1: usize, simd: Simd) -> (Vec<i16>, Vec<
 
 /// Which explicit SIMD kernels may run (tests compare them with the portable code).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Simd {
+pub(crate) enum Simd {
     /// Portable code only.
     None,
     /// At most AVX2.

@@ -17,7 +17,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::bm::{DISP_SCALE, Disparity};
+use crate::bm::{DISP_SCALE, Disparity, Simd};
 use crate::error::{Result, VisionError};
 use crate::image::{Image, check_same_shape};
 use crate::postfilter::filter_speckles;
@@ -629,6 +629,179 @@ mod simd_x86 {
             }
         }
     }
+
+    // AVX-512BW versions of the above (32 disparities per instruction).
+
+    #[inline(always)]
+    unsafe fn hmin512(v: __m512i) -> u16 {
+        unsafe {
+            let v = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64::<1>(v));
+            let m = _mm_min_epu16(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+            (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u16
+        }
+    }
+
+    /// One path step for 32 disparities: `L = C + min(prev[d], prev[d∓1] + P1, delta) − prev_min`
+    /// with `prev` pointing at the pad before the cell's `d`.
+    #[inline(always)]
+    unsafe fn step512(cv: __m512i, prev: *const u16, vp1: __m512i, delta: __m512i, pm: __m512i) -> __m512i {
+        unsafe {
+            let a = _mm512_loadu_epi16(prev as *const i16);
+            let b = _mm512_loadu_epi16(prev.add(1) as *const i16);
+            let e = _mm512_loadu_epi16(prev.add(2) as *const i16);
+            let v = _mm512_min_epu16(
+                _mm512_min_epu16(b, _mm512_adds_epu16(a, vp1)),
+                _mm512_min_epu16(_mm512_adds_epu16(e, vp1), delta),
+            );
+            _mm512_add_epi16(cv, _mm512_sub_epi16(v, pm))
+        }
+    }
+
+    /// Both sweeps of one row: path costs into `cur` (and `hrow`), the sums into `s` and the picks.
+    /// `DIAG` selects the 5-path mode (else the 3-path one: left, up, right).
+    #[target_feature(enable = "avx512f,avx512bw,avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn row_avx512<const DIAG: bool>(
+        g: &Geo,
+        c: &[u16],
+        prev: &[PathRow],
+        cur: &mut [PathRow],
+        hrow: &mut PathRow,
+        s: &mut [u16],
+        p1: u16,
+        p2: u16,
+        sel: &Selector,
+        picks: &mut [(i32, u16, i32)],
+    ) {
+        let (nd, w1) = (g.nd, g.width1);
+        let nv = nd / 32;
+        let stride = nd + 2;
+        assert!(c.len() >= w1 * nd && s.len() >= w1 * nd && picks.len() >= w1);
+        assert!(prev.len() == 3 && cur.len() == 3);
+        for r in prev.iter().chain(cur.iter()).chain(std::iter::once(&*hrow)) {
+            assert!(r.stride == stride && r.data.len() >= (w1 + 2) * stride && r.mins.len() >= w1 + 2);
+        }
+        let vp1 = _mm512_set1_epi16(p1 as i16);
+        let bc = |m: u16| _mm512_set1_epi16(m as i16);
+        let cp = c.as_ptr();
+        let sp = s.as_mut_ptr();
+        let hp = hrow.data.as_mut_ptr();
+        let pp: [*const u16; 3] = [prev[0].data.as_ptr(), prev[1].data.as_ptr(), prev[2].data.as_ptr()];
+        let (c0, rest) = cur.split_at_mut(1);
+        let (c1, c2) = rest.split_at_mut(1);
+        let cp_out: [*mut u16; 3] =
+            [c0[0].data.as_mut_ptr(), c1[0].data.as_mut_ptr(), c2[0].data.as_mut_ptr()];
+        let mut hmin_prev = 0u16;
+        // SAFETY (whole sweep): cells i = 0 ..= w1 + 1 of every path row exist (checked above), and
+        // cost/sum cells j < w1 hold nd values.
+        for j in 0..w1 {
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                // Previous cells: horizontal j − 1, up-left j − 1, up j, up-right j + 1 (cell i = j + 1
+                // holds column j).
+                let ph = hp.add(j * stride) as *const u16;
+                let pm0 = hmin_prev;
+                let (m1, m2, m3) = (prev[0].mins[j], prev[1].mins[j + 1], prev[2].mins[j + 2]);
+                let (pa, pb, pc) =
+                    (pp[0].add(j * stride), pp[1].add((j + 1) * stride), pp[2].add((j + 2) * stride));
+                let oh = hp.add((j + 1) * stride + 1);
+                let (oa, ob, oc) = (
+                    cp_out[0].add((j + 1) * stride + 1),
+                    cp_out[1].add((j + 1) * stride + 1),
+                    cp_out[2].add((j + 1) * stride + 1),
+                );
+                let (d0, d1, d2, d3) = (
+                    bc(pm0.saturating_add(p2)),
+                    bc(m1.saturating_add(p2)),
+                    bc(m2.saturating_add(p2)),
+                    bc(m3.saturating_add(p2)),
+                );
+                let (q0, q1, q2, q3) = (bc(pm0), bc(m1), bc(m2), bc(m3));
+                let ones = _mm512_set1_epi16(-1);
+                let (mut n0, mut n1, mut n2, mut n3) = (ones, ones, ones, ones);
+                for k in 0..nv {
+                    let o = 32 * k;
+                    let cv = _mm512_loadu_epi16(cj.add(o) as *const i16);
+                    let l0 = step512(cv, ph.add(o), vp1, d0, q0);
+                    _mm512_storeu_epi16(oh.add(o) as *mut i16, l0);
+                    n0 = _mm512_min_epu16(n0, l0);
+                    let l2 = step512(cv, pb.add(o), vp1, d2, q2);
+                    _mm512_storeu_epi16(ob.add(o) as *mut i16, l2);
+                    n2 = _mm512_min_epu16(n2, l2);
+                    let mut sum = _mm512_adds_epu16(l0, l2);
+                    if DIAG {
+                        let l1 = step512(cv, pa.add(o), vp1, d1, q1);
+                        _mm512_storeu_epi16(oa.add(o) as *mut i16, l1);
+                        n1 = _mm512_min_epu16(n1, l1);
+                        let l3 = step512(cv, pc.add(o), vp1, d3, q3);
+                        _mm512_storeu_epi16(oc.add(o) as *mut i16, l3);
+                        n3 = _mm512_min_epu16(n3, l3);
+                        sum = _mm512_adds_epu16(sum, _mm512_adds_epu16(l1, l3));
+                    }
+                    _mm512_storeu_epi16(sj.add(o) as *mut i16, sum);
+                }
+                hmin_prev = hmin512(n0);
+                c1[0].mins[j + 1] = hmin512(n2);
+                if DIAG {
+                    c0[0].mins[j + 1] = hmin512(n1);
+                    c2[0].mins[j + 1] = hmin512(n3);
+                }
+            }
+        }
+        // Right-to-left sweep: the horizontal path from the right reuses `hrow` (cell w1 + 1 is the
+        // zero border; cell j + 2 was written one step earlier).
+        hmin_prev = 0;
+        for j in (0..w1).rev() {
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                let ph = hp.add((j + 2) * stride) as *const u16;
+                let oh = hp.add((j + 1) * stride + 1);
+                let d0 = bc(hmin_prev.saturating_add(p2));
+                let q0 = bc(hmin_prev);
+                let mut n0 = _mm512_set1_epi16(-1);
+                let mut ns = n0;
+                for k in 0..nv {
+                    let o = 32 * k;
+                    let cv = _mm512_loadu_epi16(cj.add(o) as *const i16);
+                    let l = step512(cv, ph.add(o), vp1, d0, q0);
+                    _mm512_storeu_epi16(oh.add(o) as *mut i16, l);
+                    n0 = _mm512_min_epu16(n0, l);
+                    let sv = _mm512_adds_epu16(_mm512_loadu_epi16(sj.add(o) as *const i16), l);
+                    _mm512_storeu_epi16(sj.add(o) as *mut i16, sv);
+                    ns = _mm512_min_epu16(ns, sv);
+                }
+                hmin_prev = hmin512(n0);
+                let sl = std::slice::from_raw_parts(sj as *const u16, nd);
+                if sel.uniqueness > 0 {
+                    picks[j] = sel.pick(sl);
+                    continue;
+                }
+                // Winner: the smallest disparity with the minimum sum.
+                let min_s = hmin512(ns);
+                let vm = bc(min_s);
+                let mut best = 0usize;
+                for k in 0..nv {
+                    let v = _mm512_loadu_epi16(sj.add(32 * k) as *const i16);
+                    let mk = _mm512_cmpeq_epi16_mask(v, vm);
+                    if mk != 0 {
+                        best = 32 * k + mk.trailing_zeros() as usize;
+                        break;
+                    }
+                }
+                let d = best as i32;
+                let v = if best > 0 && best + 1 < nd {
+                    let (a, b, c) = (sl[best - 1] as i32, sl[best] as i32, sl[best + 1] as i32);
+                    let denom2 = (a + c - 2 * b).max(1);
+                    d * DISP_SCALE + ((a - c) * DISP_SCALE + denom2) / (denom2 * 2)
+                } else {
+                    d * DISP_SCALE
+                };
+                picks[j] = (v, min_s, d);
+            }
+        }
+    }
 }
 
 /// Rows of path costs with padding: `rows[x]` is `[MAX, L(0..nd), MAX]`; one extra zero row on each
@@ -675,11 +848,11 @@ impl StereoSgbm {
 
     /// Disparity of a rectified pair (grey or RGB; RGB is converted to grey with OpenCV's weights).
     pub fn compute(&self, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
-        self.compute_with(left, right, true)
+        self.compute_with(left, right, Simd::Best)
     }
 
-    /// As [`Self::compute`]; `simd = false` forces the portable kernels (tests).
-    fn compute_with(&self, left: &Image<u8>, right: &Image<u8>, simd: bool) -> Result<Disparity> {
+    /// As [`Self::compute`] with a choice of kernels (tests).
+    fn compute_with(&self, left: &Image<u8>, right: &Image<u8>, simd: Simd) -> Result<Disparity> {
         check_same_shape("StereoSgbm left/right images", left, right)?;
         let p = &self.params;
         p.validate()?;
@@ -755,7 +928,7 @@ impl StereoSgbm {
         sel: &Selector,
         out: &mut [i16],
         diag: bool,
-        simd: bool,
+        simd: Simd,
     ) {
         let (nd, w1) = (g.nd, g.width1);
         // Paths from the previous row: up-left (1), up (2), up-right (3); `prev`/`cur` swap per row.
@@ -763,15 +936,28 @@ impl StereoSgbm {
         let mut cur: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
         #[cfg(target_arch = "x86_64")]
         {
-            if simd && nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
+            let avx512 = simd == Simd::Best
+                && nd.is_multiple_of(32)
+                && std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512bw");
+            if simd != Simd::None && nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
                 let mut hrow = PathRow::new(w1, nd);
                 let mut s = vec![0u16; w1 * nd];
                 let mut picks = vec![(i32::MAX, 0u16, 0i32); w1];
                 for y in 0..g.h {
-                    let c = bc.next(g, simd);
-                    // SAFETY: AVX2 is available (checked at run time); nd % 16 == 0.
+                    let c = bc.next(g, true);
+                    // SAFETY: AVX2 (and for `avx512` AVX-512F/BW) is available (checked at run time);
+                    // nd % 16 == 0 (nd % 32 == 0 for `avx512`).
                     unsafe {
-                        if diag {
+                        if avx512 && diag {
+                            simd_x86::row_avx512::<true>(
+                                g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
+                            )
+                        } else if avx512 {
+                            simd_x86::row_avx512::<false>(
+                                g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
+                            )
+                        } else if diag {
                             simd_x86::row_avx2::<true>(
                                 g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
                             )
@@ -793,7 +979,7 @@ impl StereoSgbm {
         let mut s = vec![0u16; w1 * nd];
         let mut scratch = Vec::new();
         for y in 0..g.h {
-            let c = bc.next(g, simd);
+            let c = bc.next(g, simd != Simd::None);
             s.fill(0);
             // Left-to-right sweep: horizontal path 0 and the paths from the row above.
             reset_cell(&mut horiz);
@@ -849,13 +1035,13 @@ impl StereoSgbm {
         p2: u16,
         sel: &Selector,
         out: &mut [i16],
-        simd: bool,
+        simd: Simd,
     ) {
         let (nd, w1, h) = (g.nd, g.width1, g.h);
         let n = w1 * nd;
         let mut cvol = vec![0u16; n * h];
         for y in 0..h {
-            let c = bc.next(g, simd);
+            let c = bc.next(g, simd != Simd::None);
             cvol[y * n..(y + 1) * n].copy_from_slice(c);
         }
         let mut svol = vec![0u16; n * h];
@@ -1078,6 +1264,8 @@ mod tests {
             (0, 32, 5, 200, 800, 0, SgbmMode::Hh),
             // Sums that saturate u16: large penalties and a big block.
             (0, 16, 11, 16000, 16000, 0, SgbmMode::Sgbm),
+            (0, 32, 11, 16000, 16000, 0, SgbmMode::Sgbm),
+            (-2, 64, 3, 10, 300, 0, SgbmMode::ThreeWay),
         ];
         for (min_d, nd, bs, p1, p2, uniq, mode) in cases {
             let sg = StereoSgbm::new(StereoSgbmParams {
@@ -1090,10 +1278,15 @@ mod tests {
                 mode,
                 ..Default::default()
             });
-            let a = sg.compute_with(&l, &r, false).expect("portable");
-            let b = sg.compute_with(&l, &r, true).expect("simd");
+            let a = sg.compute_with(&l, &r, Simd::None).expect("portable");
             assert!(a.valid_count() > 100, "{mode:?} {min_d} {nd}: too few valid pixels");
-            assert_eq!(a, b, "mode {mode:?} min_d {min_d} nd {nd} block {bs} p1 {p1} p2 {p2} uniq {uniq}");
+            for simd in [Simd::Avx2, Simd::Best] {
+                let b = sg.compute_with(&l, &r, simd).expect("simd");
+                assert_eq!(
+                    a, b,
+                    "{simd:?}: mode {mode:?} min_d {min_d} nd {nd} block {bs} p1 {p1} p2 {p2} uniq {uniq}"
+                );
+            }
         }
     }
 }
