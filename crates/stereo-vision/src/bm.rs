@@ -155,6 +155,11 @@ pub fn valid_disparity_roi(
     (xmax > xmin && ymax > ymin).then_some((xmin as usize, xmax as usize, ymin as usize, ymax as usize))
 }
 
+/// The image itself when it is grey, else its grey conversion.
+pub(crate) fn gray(img: &Image<u8>) -> std::borrow::Cow<'_, Image<u8>> {
+    if img.channels() == 1 { std::borrow::Cow::Borrowed(img) } else { std::borrow::Cow::Owned(img.to_gray()) }
+}
+
 /// OpenCV's x-Sobel prefilter: `clamp(Sobel_x, −cap, cap) + cap` (rows reflected at the top and
 /// bottom, the first and last column and — for odd heights — the last row set to `cap`).
 pub fn prefilter_xsobel(src: &Image<u8>, cap: i32) -> Image<u8> {
@@ -173,12 +178,15 @@ pub fn prefilter_xsobel(src: &Image<u8>, cap: i32) -> Image<u8> {
         let r2 = row(y + 1);
         let r3 = if y + 2 < h { row(y + 2) } else { r1 };
         for (dy, (a, b, c)) in [(0usize, (r0, r1, r2)), (1, (r1, r2, r3))] {
-            let out = dst.row_mut(y + dy);
-            for x in 1..w - 1 {
-                let v = (a[x + 1] as i32 - a[x - 1] as i32)
-                    + 2 * (b[x + 1] as i32 - b[x - 1] as i32)
-                    + (c[x + 1] as i32 - c[x - 1] as i32);
-                out[x] = (v.clamp(-cap, cap) + cap) as u8;
+            let out = &mut dst.row_mut(y + dy)[1..w - 1];
+            let (a0, a2) = (&a[..w - 2], &a[2..]);
+            let (b0, b2) = (&b[..w - 2], &b[2..]);
+            let (c0, c2) = (&c[..w - 2], &c[2..]);
+            for (x, o) in out.iter_mut().enumerate() {
+                let v = (a2[x] as i32 - a0[x] as i32)
+                    + 2 * (b2[x] as i32 - b0[x] as i32)
+                    + (c2[x] as i32 - c0[x] as i32);
+                *o = (v.clamp(-cap, cap) + cap) as u8;
             }
         }
         y += 2;
@@ -849,8 +857,8 @@ impl StereoBm {
                 &format!("smaller than the image's width and height ({w}x{h})"),
             ));
         }
-        let lg = left.to_gray();
-        let rg = right.to_gray();
+        let lg = gray(left);
+        let rg = gray(right);
         let lp = prefilter_xsobel(&lg, p.pre_filter_cap);
         let rp = prefilter_xsobel(&rg, p.pre_filter_cap);
         Ok(self.compute_prefiltered(&lp, &rp))

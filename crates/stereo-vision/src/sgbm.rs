@@ -860,8 +860,8 @@ impl StereoSgbm {
         if w < 3 || h < 1 {
             return Err(VisionError::param("image size", format!("{w}x{h}"), "at least 3 pixels wide"));
         }
-        let lg = left.to_gray();
-        let rg = right.to_gray();
+        let lg = crate::bm::gray(left);
+        let rg = crate::bm::gray(right);
         let min_d = p.min_disparity;
         let max_d = min_d + p.num_disparities;
         let invalid = ((min_d - 1) * DISP_SCALE) as i16;
@@ -889,6 +889,7 @@ impl StereoSgbm {
             uniqueness: p.uniqueness_ratio,
             disp12: p.disp12_max_diff.max(1),
             invalid: invalid as i32,
+            scratch: Default::default(),
         };
         match p.mode {
             SgbmMode::Sgbm | SgbmMode::ThreeWay => self.one_pass(
@@ -1101,6 +1102,8 @@ struct Selector {
     uniqueness: i32,
     disp12: i32,
     invalid: i32,
+    /// Per-row buffers of the left–right check (disp2, its cost), reused across rows.
+    scratch: std::cell::RefCell<(Vec<i32>, Vec<u16>)>,
 }
 
 impl Selector {
@@ -1132,8 +1135,12 @@ impl Selector {
 
     fn finish_row(&self, g: &Geo, picks: &[(i32, u16, i32)], row: &mut [i16]) {
         let w = g.w;
-        let mut disp2 = vec![self.invalid; w];
-        let mut disp2cost = vec![u16::MAX; w];
+        let mut scratch = self.scratch.borrow_mut();
+        let (disp2, disp2cost) = &mut *scratch;
+        disp2.clear();
+        disp2.resize(w, self.invalid);
+        disp2cost.clear();
+        disp2cost.resize(w, u16::MAX);
         // OpenCV fills disp2 while scanning x from right to left.
         for j in (0..g.width1).rev() {
             let (v, c, best) = picks[j];
