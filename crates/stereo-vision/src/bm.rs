@@ -4,7 +4,10 @@
 //! the valid region (the same prefilter, sums of absolute differences, texture and uniqueness tests,
 //! parabolic subpixel step, left–right check and speckle filter). Sums are running box sums (the cost
 //! per pixel does not depend on the block size), kept in `u16` lanes whenever
-//! `2·preFilterCap·blockSize² < 65536`, and the inner loops are compiled for AVX2 when the CPU has it.
+//! `2·preFilterCap·blockSize² < 65536`. With `u16` sums, explicit AVX-512BW (32 disparities per
+//! instruction) or AVX2 (16) kernels, chosen at run time, update each column sum incrementally, fuse
+//! it with the horizontal running sum and do the winner search, uniqueness test and subpixel step in
+//! the same sweep; the portable code is the fallback and the reference of the equality tests.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
