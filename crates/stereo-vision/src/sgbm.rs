@@ -11,13 +11,19 @@
 //!   `MODE_SGBM_3WAY` also uses these three directions but processes fixed stripes with overlaps,
 //!   so its output differs slightly near stripe borders.)
 //!
+//! The one-pass modes run explicit AVX-512BW or AVX2 kernels (chosen at run time, `u16` lanes over
+//! the disparities): per pixel the four forward paths are updated together and their sum stored
+//! once; the backward sweep adds the fifth path and picks the winner. The block cost is computed in
+//! one vectorisable pass per row, its horizontal box sum fused with the vertical update. The portable
+//! code is the fallback and the reference of the equality tests.
+//!
 //! Then winner-take-all (ties: smallest disparity), uniqueness, parabolic subpixel, the left–right
 //! check (tolerance `max(disp12_max_diff, 1)`, always on as in OpenCV), a 3×3 median and the
 //! speckle filter (`speckle_range` in pixels).
 
 use serde::{Deserialize, Serialize};
 
-use crate::bm::{DISP_SCALE, Disparity};
+use crate::bm::{DISP_SCALE, Disparity, Simd};
 use crate::error::{Result, VisionError};
 use crate::image::{Image, check_same_shape};
 use crate::postfilter::filter_speckles;
@@ -166,83 +172,95 @@ impl<'a> PixelCost<'a> {
         }
     }
 
+    #[inline(always)]
     fn row(&mut self, g: &Geo, y: usize, cost: &mut [u16]) {
         let w = g.w;
         let (l, r) = (self.left, self.right);
         let yn = if y > 0 { y - 1 } else { y };
         let ys = if y + 1 < g.h { y + 1 } else { y };
-        let tab = &self.tab;
-        let ofs = self.tab_ofs;
         let z = self.ftzero;
+        let zi = z as i32;
+        debug_assert_eq!(self.tab[self.tab_ofs as usize], z);
         // Derivative (prefiltered) and raw rows; columns 0 and w-1 hold the clip's zero level in
-        // both planes, as in OpenCV. The right rows are stored reversed.
-        let deriv = |img: &Image<u8>, x: usize| -> u8 {
+        // both planes, as in OpenCV. The right rows are stored reversed. (`clamp(v, −z, z) + z` is
+        // the clip table's value for every |v| ≤ 4·255.)
+        let deriv = |img: &Image<u8>, out: &mut [u8]| {
             let (a, b, c) = (img.row(y), img.row(yn), img.row(ys));
-            let v = (a[x + 1] as i32 - a[x - 1] as i32) * 2 + b[x + 1] as i32 - b[x - 1] as i32
-                + c[x + 1] as i32
-                - c[x - 1] as i32;
-            tab[(v + ofs) as usize]
+            out[0] = z;
+            out[w - 1] = z;
+            for (x, o) in out[1..w - 1].iter_mut().enumerate() {
+                let v = (a[x + 2] as i32 - a[x] as i32) * 2 + b[x + 2] as i32 - b[x] as i32 + c[x + 2] as i32
+                    - c[x] as i32;
+                *o = (v.clamp(-zi, zi) + zi) as u8;
+            }
         };
-        self.p1[0] = z;
-        self.p1[w - 1] = z;
+        deriv(l, &mut self.p1);
+        deriv(r, &mut self.v0[0]);
+        for (o, &v) in self.p2.iter_mut().zip(self.v0[0].iter().rev()) {
+            *o = v;
+        }
+        let (lrow, rrow) = (l.row(y), r.row(y));
+        self.r1.copy_from_slice(lrow);
+        for (o, &v) in self.r2.iter_mut().zip(rrow.iter().rev()) {
+            *o = v;
+        }
         self.r1[0] = z;
         self.r1[w - 1] = z;
-        self.p2[0] = z;
-        self.p2[w - 1] = z;
         self.r2[0] = z;
         self.r2[w - 1] = z;
-        let lrow = l.row(y);
-        let rrow = r.row(y);
-        for x in 1..w - 1 {
-            self.p1[x] = deriv(l, x);
-            self.r1[x] = lrow[x];
-            self.p2[w - 1 - x] = deriv(r, x);
-            self.r2[w - 1 - x] = rrow[x];
-        }
         // Half-sample min/max of the right rows (reversed index space).
+        let mm = |v: i32, vl: i32, vr: i32| {
+            let (vl, vr) = ((v + vl) / 2, (v + vr) / 2);
+            (vl.min(vr).min(v) as u8, vl.max(vr).max(v) as u8)
+        };
         for (c, src) in [&self.p2, &self.r2].into_iter().enumerate() {
             let (v0, v1) = (&mut self.v0[c], &mut self.v1[c]);
-            for i in 0..w {
-                let v = src[i] as i32;
-                let vl = if i > 0 { (v + src[i - 1] as i32) / 2 } else { v };
-                let vr = if i + 1 < w { (v + src[i + 1] as i32) / 2 } else { v };
-                v0[i] = vl.min(vr).min(v) as u8;
-                v1[i] = vl.max(vr).max(v) as u8;
+            (v0[0], v1[0]) = mm(src[0] as i32, src[0] as i32, src[1] as i32);
+            (v0[w - 1], v1[w - 1]) = mm(src[w - 1] as i32, src[w - 2] as i32, src[w - 1] as i32);
+            for ((o0, o1), t) in v0[1..w - 1].iter_mut().zip(&mut v1[1..w - 1]).zip(src.windows(3)) {
+                (*o0, *o1) = mm(t[1] as i32, t[0] as i32, t[2] as i32);
             }
         }
         let nd = g.nd;
-        cost.fill(0);
-        for c in 0..2 {
-            let (src1, src2) = if c == 0 { (&self.p1, &self.p2) } else { (&self.r1, &self.r2) };
-            let shift = if c == 0 { 0 } else { 2 };
-            let (v0s, v1s) = (&self.v0[c], &self.v1[c]);
-            for j in 0..g.width1 {
-                let x = g.min_x1 + j;
-                let u = src1[x] as i32;
-                let ul = if x > 0 { (u + src1[x - 1] as i32) / 2 } else { u };
-                let ur = if x + 1 < w { (u + src1[x + 1] as i32) / 2 } else { u };
-                let u0 = ul.min(ur).min(u) as u8;
-                let u1 = ul.max(ur).max(u) as u8;
-                let u = u as u8;
-                // Right pixel x - d for d = min_d + k  →  reversed index w-1-x+min_d+k.
-                let base = (w as i64 - 1 - x as i64 + g.min_d as i64) as usize;
-                let vv = &src2[base..base + nd];
-                let a0 = &v0s[base..base + nd];
-                let a1 = &v1s[base..base + nd];
-                let out = &mut cost[j * nd..(j + 1) * nd];
-                bt_kernel(u, u0, u1, vv, a0, a1, out, shift);
-            }
+        let (v0d, v1d, v0r, v1r) = (&self.v0[0], &self.v1[0], &self.v0[1], &self.v1[1]);
+        let half = |src: &[u8], x: usize| {
+            let u = src[x] as i32;
+            let ul = if x > 0 { (u + src[x - 1] as i32) / 2 } else { u };
+            let ur = if x + 1 < w { (u + src[x + 1] as i32) / 2 } else { u };
+            (u as u8, ul.min(ur).min(u) as u8, ul.max(ur).max(u) as u8)
+        };
+        for j in 0..g.width1 {
+            let x = g.min_x1 + j;
+            let (ud, ud0, ud1) = half(&self.p1, x);
+            let (ur, ur0, ur1) = half(&self.r1, x);
+            // Right pixel x - d for d = min_d + k  →  reversed index w-1-x+min_d+k.
+            let base = (w as i64 - 1 - x as i64 + g.min_d as i64) as usize;
+            let out = &mut cost[j * nd..(j + 1) * nd];
+            bt_kernel2(
+                [ud, ud0, ud1, ur, ur0, ur1],
+                [&self.p2[base..base + nd], &v0d[base..base + nd], &v1d[base..base + nd]],
+                [&self.r2[base..base + nd], &v0r[base..base + nd], &v1r[base..base + nd]],
+                out,
+            );
         }
     }
 }
 
+/// Birchfield–Tomasi cost of both planes for one left pixel: derivative + raw / 4.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn bt_kernel(u: u8, u0: u8, u1: u8, v: &[u8], v0: &[u8], v1: &[u8], out: &mut [u16], shift: u32) {
-    for (((o, &v), &v0), &v1) in out.iter_mut().zip(v).zip(v0).zip(v1) {
+fn bt_kernel2(u: [u8; 6], d: [&[u8]; 3], r: [&[u8]; 3], out: &mut [u16]) {
+    let bt = |u: u8, u0: u8, u1: u8, v: u8, v0: u8, v1: u8| {
         let c0 = u.saturating_sub(v1).max(v0.saturating_sub(u));
         let c1 = v.saturating_sub(u1).max(u0.saturating_sub(v));
-        *o += (c0.min(c1) >> shift) as u16;
+        c0.min(c1)
+    };
+    let n = out.len();
+    let (dv, d0, d1) = (&d[0][..n], &d[1][..n], &d[2][..n]);
+    let (rv, r0, r1) = (&r[0][..n], &r[1][..n], &r[2][..n]);
+    for i in 0..n {
+        let a = bt(u[0], u[1], u[2], dv[i], d0[i], d1[i]) as u16;
+        let b = (bt(u[3], u[4], u[5], rv[i], r0[i], r1[i]) >> 2) as u16;
+        out[i] = a + b;
     }
 }
 
@@ -266,13 +284,29 @@ impl<'a> BlockCost<'a> {
         Self { pc, pix: vec![0; n], hsum: vec![vec![0; n]; ring], ring, c: vec![0; n], next_y: 0 }
     }
 
-    fn compute_hsum(&mut self, g: &Geo, y: usize) {
+    /// Horizontal sums of row `y` into its ring slot; with `vsub = Some(slot)` also
+    /// `c += hsum(y) − hsum[slot]` in the same sweep.
+    #[inline(always)]
+    fn compute_hsum(&mut self, g: &Geo, y: usize, vsub: Option<usize>) {
         let nd = g.nd;
         self.pc.row(g, y, &mut self.pix);
-        let hs = &mut self.hsum[y % self.ring];
+        let slot = y % self.ring;
+        let mut hs_v = std::mem::take(&mut self.hsum[slot]);
+        let hs = &mut hs_v[..];
         let w1 = g.width1 as i64;
         let pix = &self.pix;
         let cl = |i: i64| i.clamp(0, w1 - 1) as usize;
+        let old = vsub.map(|v| &self.hsum[v][..]);
+        let cv = &mut self.c;
+        // Vertical update of cost column j right after its horizontal sum (still in L1).
+        let vert = |cv: &mut [u16], hs: &[u16], j: usize| {
+            if let Some(old) = old {
+                let r = j * nd..(j + 1) * nd;
+                for ((c, &a), &s) in cv[r.clone()].iter_mut().zip(&hs[r.clone()]).zip(&old[r]) {
+                    *c = c.wrapping_add(a).wrapping_sub(s);
+                }
+            }
+        };
         // First column.
         {
             let out = &mut hs[0..nd];
@@ -284,6 +318,7 @@ impl<'a> BlockCost<'a> {
                 }
             }
         }
+        vert(cv, hs, 0);
         for j in 1..g.width1 {
             let add = cl(j as i64 + g.sw2 as i64);
             let sub = cl(j as i64 - g.sw2 as i64 - 1);
@@ -298,11 +333,35 @@ impl<'a> BlockCost<'a> {
             {
                 *o = p.wrapping_add(a).wrapping_sub(s);
             }
+            vert(cv, hs, j);
         }
+        self.hsum[slot] = hs_v;
     }
 
-    /// Advances to row `y` (must be called for y = 0, 1, 2, … in order) and returns C(y).
-    fn next(&mut self, g: &Geo) -> &[u16] {
+    /// Advances to row `y` (must be called for y = 0, 1, 2, … in order) and returns C(y); the
+    /// loops are compiled for AVX2 when the CPU has it (and `simd`).
+    fn next(&mut self, g: &Geo, simd: bool) -> &[u16] {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd && std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is available (checked at run time).
+                unsafe { self.next_avx2(g) };
+                return &self.c;
+            }
+        }
+        let _ = simd;
+        self.next_impl(g);
+        &self.c
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn next_avx2(&mut self, g: &Geo) {
+        self.next_impl(g)
+    }
+
+    #[inline(always)]
+    fn next_impl(&mut self, g: &Geo) {
         let y = self.next_y;
         self.next_y += 1;
         let h = g.h;
@@ -311,7 +370,7 @@ impl<'a> BlockCost<'a> {
             for k in 0..=g.sh2 {
                 let kk = k.min(h - 1);
                 if k < h {
-                    self.compute_hsum(g, kk);
+                    self.compute_hsum(g, kk, None);
                 }
                 let scale = if k == 0 { g.sh2 as u16 + 1 } else { 1 };
                 let hs = &self.hsum[kk % self.ring];
@@ -321,17 +380,17 @@ impl<'a> BlockCost<'a> {
             }
         } else {
             let k = y + g.sh2;
-            if k < h {
-                self.compute_hsum(g, k);
-            }
             let add = k.min(h - 1) % self.ring;
             let sub = (y as i64 - g.sh2 as i64 - 1).max(0) as usize % self.ring;
+            if k < h {
+                self.compute_hsum(g, k, Some(sub));
+                return;
+            }
             let (ha, hsb) = (&self.hsum[add], &self.hsum[sub]);
             for ((c, &a), &s) in self.c.iter_mut().zip(ha).zip(hsb) {
                 *c = c.wrapping_add(a).wrapping_sub(s);
             }
         }
-        &self.c
     }
 }
 
@@ -397,6 +456,360 @@ unsafe fn path_step_avx2(
     path_step(c, prev, prev_min, p1, p2, out, s)
 }
 
+#[cfg(target_arch = "x86_64")]
+mod simd_x86 {
+    //! Explicit AVX2 kernel of the one-pass modes: for each pixel the horizontal path and the paths
+    //! from the row above are updated together, 16 disparities per instruction, their sum written
+    //! once; the right-to-left sweep adds the fifth path and picks the winner.
+
+    use std::arch::x86_64::*;
+
+    use super::{DISP_SCALE, Geo, PathRow, Selector};
+
+    #[inline(always)]
+    unsafe fn hmin(v: __m256i) -> u16 {
+        unsafe {
+            let m = _mm_min_epu16(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+            (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u16
+        }
+    }
+
+    /// One path step for 16 disparities: `L = C + min(prev[d], prev[d∓1] + P1, delta) − prev_min`
+    /// with `prev` pointing at the pad before the cell's `d`.
+    #[inline(always)]
+    unsafe fn step(cv: __m256i, prev: *const u16, vp1: __m256i, delta: __m256i, pm: __m256i) -> __m256i {
+        unsafe {
+            let a = _mm256_loadu_si256(prev as *const __m256i);
+            let b = _mm256_loadu_si256(prev.add(1) as *const __m256i);
+            let e = _mm256_loadu_si256(prev.add(2) as *const __m256i);
+            let v = _mm256_min_epu16(
+                _mm256_min_epu16(b, _mm256_adds_epu16(a, vp1)),
+                _mm256_min_epu16(_mm256_adds_epu16(e, vp1), delta),
+            );
+            _mm256_add_epi16(cv, _mm256_sub_epi16(v, pm))
+        }
+    }
+
+    /// Both sweeps of one row: path costs into `cur` (and `hrow`), the sums into `s` and the picks.
+    /// `DIAG` selects the 5-path mode (else the 3-path one: left, up, right).
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn row_avx2<const DIAG: bool>(
+        g: &Geo,
+        c: &[u16],
+        prev: &[PathRow],
+        cur: &mut [PathRow],
+        hrow: &mut PathRow,
+        s: &mut [u16],
+        p1: u16,
+        p2: u16,
+        sel: &Selector,
+        picks: &mut [(i32, u16, i32)],
+    ) {
+        let (nd, w1) = (g.nd, g.width1);
+        let nv = nd / 16;
+        let stride = nd + 2;
+        assert!(c.len() >= w1 * nd && s.len() >= w1 * nd && picks.len() >= w1);
+        assert!(prev.len() == 3 && cur.len() == 3);
+        for r in prev.iter().chain(cur.iter()).chain(std::iter::once(&*hrow)) {
+            assert!(r.stride == stride && r.data.len() >= (w1 + 2) * stride && r.mins.len() >= w1 + 2);
+        }
+        let vp1 = _mm256_set1_epi16(p1 as i16);
+        let bc = |m: u16| _mm256_set1_epi16(m as i16);
+        let cp = c.as_ptr();
+        let sp = s.as_mut_ptr();
+        let hp = hrow.data.as_mut_ptr();
+        let pp: [*const u16; 3] = [prev[0].data.as_ptr(), prev[1].data.as_ptr(), prev[2].data.as_ptr()];
+        let (c0, rest) = cur.split_at_mut(1);
+        let (c1, c2) = rest.split_at_mut(1);
+        let cp_out: [*mut u16; 3] =
+            [c0[0].data.as_mut_ptr(), c1[0].data.as_mut_ptr(), c2[0].data.as_mut_ptr()];
+        let mut hmin_prev = 0u16;
+        // SAFETY (whole sweep): cells i = 0 ..= w1 + 1 of every path row exist (checked above), and
+        // cost/sum cells j < w1 hold nd values.
+        for j in 0..w1 {
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                // Previous cells: horizontal j − 1, up-left j − 1, up j, up-right j + 1 (cell i = j + 1
+                // holds column j).
+                let ph = hp.add(j * stride) as *const u16;
+                let pm0 = hmin_prev;
+                let (m1, m2, m3) = (prev[0].mins[j], prev[1].mins[j + 1], prev[2].mins[j + 2]);
+                let (pa, pb, pc) =
+                    (pp[0].add(j * stride), pp[1].add((j + 1) * stride), pp[2].add((j + 2) * stride));
+                let oh = hp.add((j + 1) * stride + 1);
+                let (oa, ob, oc) = (
+                    cp_out[0].add((j + 1) * stride + 1),
+                    cp_out[1].add((j + 1) * stride + 1),
+                    cp_out[2].add((j + 1) * stride + 1),
+                );
+                let (d0, d1, d2, d3) = (
+                    bc(pm0.saturating_add(p2)),
+                    bc(m1.saturating_add(p2)),
+                    bc(m2.saturating_add(p2)),
+                    bc(m3.saturating_add(p2)),
+                );
+                let (q0, q1, q2, q3) = (bc(pm0), bc(m1), bc(m2), bc(m3));
+                let ones = _mm256_set1_epi16(-1);
+                let (mut n0, mut n1, mut n2, mut n3) = (ones, ones, ones, ones);
+                for k in 0..nv {
+                    let o = 16 * k;
+                    let cv = _mm256_loadu_si256(cj.add(o) as *const __m256i);
+                    let l0 = step(cv, ph.add(o), vp1, d0, q0);
+                    _mm256_storeu_si256(oh.add(o) as *mut __m256i, l0);
+                    n0 = _mm256_min_epu16(n0, l0);
+                    let l2 = step(cv, pb.add(o), vp1, d2, q2);
+                    _mm256_storeu_si256(ob.add(o) as *mut __m256i, l2);
+                    n2 = _mm256_min_epu16(n2, l2);
+                    let mut sum = _mm256_adds_epu16(l0, l2);
+                    if DIAG {
+                        let l1 = step(cv, pa.add(o), vp1, d1, q1);
+                        _mm256_storeu_si256(oa.add(o) as *mut __m256i, l1);
+                        n1 = _mm256_min_epu16(n1, l1);
+                        let l3 = step(cv, pc.add(o), vp1, d3, q3);
+                        _mm256_storeu_si256(oc.add(o) as *mut __m256i, l3);
+                        n3 = _mm256_min_epu16(n3, l3);
+                        sum = _mm256_adds_epu16(sum, _mm256_adds_epu16(l1, l3));
+                    }
+                    _mm256_storeu_si256(sj.add(o) as *mut __m256i, sum);
+                }
+                hmin_prev = hmin(n0);
+                c1[0].mins[j + 1] = hmin(n2);
+                if DIAG {
+                    c0[0].mins[j + 1] = hmin(n1);
+                    c2[0].mins[j + 1] = hmin(n3);
+                }
+            }
+        }
+        // Right-to-left sweep: the horizontal path from the right reuses `hrow` (cell w1 + 1 is the
+        // zero border; cell j + 2 was written one step earlier).
+        hmin_prev = 0;
+        for j in (0..w1).rev() {
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                let ph = hp.add((j + 2) * stride) as *const u16;
+                let oh = hp.add((j + 1) * stride + 1);
+                let d0 = bc(hmin_prev.saturating_add(p2));
+                let q0 = bc(hmin_prev);
+                let mut n0 = _mm256_set1_epi16(-1);
+                let mut ns = n0;
+                for k in 0..nv {
+                    let o = 16 * k;
+                    let cv = _mm256_loadu_si256(cj.add(o) as *const __m256i);
+                    let l = step(cv, ph.add(o), vp1, d0, q0);
+                    _mm256_storeu_si256(oh.add(o) as *mut __m256i, l);
+                    n0 = _mm256_min_epu16(n0, l);
+                    let sv = _mm256_adds_epu16(_mm256_loadu_si256(sj.add(o) as *const __m256i), l);
+                    _mm256_storeu_si256(sj.add(o) as *mut __m256i, sv);
+                    ns = _mm256_min_epu16(ns, sv);
+                }
+                hmin_prev = hmin(n0);
+                let sl = std::slice::from_raw_parts(sj as *const u16, nd);
+                if sel.uniqueness > 0 {
+                    picks[j] = sel.pick(sl);
+                    continue;
+                }
+                // Winner: the smallest disparity with the minimum sum.
+                let min_s = hmin(ns);
+                let vm = bc(min_s);
+                let mut best = 0usize;
+                for k in 0..nv {
+                    let v = _mm256_loadu_si256(sj.add(16 * k) as *const __m256i);
+                    let mk = _mm256_movemask_epi8(_mm256_cmpeq_epi16(v, vm)) as u32;
+                    if mk != 0 {
+                        best = 16 * k + mk.trailing_zeros() as usize / 2;
+                        break;
+                    }
+                }
+                let d = best as i32;
+                let v = if best > 0 && best + 1 < nd {
+                    let (a, b, c) = (sl[best - 1] as i32, sl[best] as i32, sl[best + 1] as i32);
+                    let denom2 = (a + c - 2 * b).max(1);
+                    d * DISP_SCALE + ((a - c) * DISP_SCALE + denom2) / (denom2 * 2)
+                } else {
+                    d * DISP_SCALE
+                };
+                picks[j] = (v, min_s, d);
+            }
+        }
+    }
+
+    // AVX-512BW versions of the above (32 disparities per instruction).
+
+    #[inline(always)]
+    unsafe fn hmin512(v: __m512i) -> u16 {
+        unsafe {
+            let v = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64::<1>(v));
+            let m = _mm_min_epu16(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+            (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u16
+        }
+    }
+
+    /// One path step for 32 disparities: `L = C + min(prev[d], prev[d∓1] + P1, delta) − prev_min`
+    /// with `prev` pointing at the pad before the cell's `d`.
+    #[inline(always)]
+    unsafe fn step512(cv: __m512i, prev: *const u16, vp1: __m512i, delta: __m512i, pm: __m512i) -> __m512i {
+        unsafe {
+            let a = _mm512_loadu_epi16(prev as *const i16);
+            let b = _mm512_loadu_epi16(prev.add(1) as *const i16);
+            let e = _mm512_loadu_epi16(prev.add(2) as *const i16);
+            let v = _mm512_min_epu16(
+                _mm512_min_epu16(b, _mm512_adds_epu16(a, vp1)),
+                _mm512_min_epu16(_mm512_adds_epu16(e, vp1), delta),
+            );
+            _mm512_add_epi16(cv, _mm512_sub_epi16(v, pm))
+        }
+    }
+
+    /// Both sweeps of one row: path costs into `cur` (and `hrow`), the sums into `s` and the picks.
+    /// `DIAG` selects the 5-path mode (else the 3-path one: left, up, right).
+    #[target_feature(enable = "avx512f,avx512bw,avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn row_avx512<const DIAG: bool>(
+        g: &Geo,
+        c: &[u16],
+        prev: &[PathRow],
+        cur: &mut [PathRow],
+        hrow: &mut PathRow,
+        s: &mut [u16],
+        p1: u16,
+        p2: u16,
+        sel: &Selector,
+        picks: &mut [(i32, u16, i32)],
+    ) {
+        let (nd, w1) = (g.nd, g.width1);
+        let nv = nd / 32;
+        let stride = nd + 2;
+        assert!(c.len() >= w1 * nd && s.len() >= w1 * nd && picks.len() >= w1);
+        assert!(prev.len() == 3 && cur.len() == 3);
+        for r in prev.iter().chain(cur.iter()).chain(std::iter::once(&*hrow)) {
+            assert!(r.stride == stride && r.data.len() >= (w1 + 2) * stride && r.mins.len() >= w1 + 2);
+        }
+        let vp1 = _mm512_set1_epi16(p1 as i16);
+        let bc = |m: u16| _mm512_set1_epi16(m as i16);
+        let cp = c.as_ptr();
+        let sp = s.as_mut_ptr();
+        let hp = hrow.data.as_mut_ptr();
+        let pp: [*const u16; 3] = [prev[0].data.as_ptr(), prev[1].data.as_ptr(), prev[2].data.as_ptr()];
+        let (c0, rest) = cur.split_at_mut(1);
+        let (c1, c2) = rest.split_at_mut(1);
+        let cp_out: [*mut u16; 3] =
+            [c0[0].data.as_mut_ptr(), c1[0].data.as_mut_ptr(), c2[0].data.as_mut_ptr()];
+        let mut hmin_prev = 0u16;
+        // SAFETY (whole sweep): cells i = 0 ..= w1 + 1 of every path row exist (checked above), and
+        // cost/sum cells j < w1 hold nd values.
+        for j in 0..w1 {
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                // Previous cells: horizontal j − 1, up-left j − 1, up j, up-right j + 1 (cell i = j + 1
+                // holds column j).
+                let ph = hp.add(j * stride) as *const u16;
+                let pm0 = hmin_prev;
+                let (m1, m2, m3) = (prev[0].mins[j], prev[1].mins[j + 1], prev[2].mins[j + 2]);
+                let (pa, pb, pc) =
+                    (pp[0].add(j * stride), pp[1].add((j + 1) * stride), pp[2].add((j + 2) * stride));
+                let oh = hp.add((j + 1) * stride + 1);
+                let (oa, ob, oc) = (
+                    cp_out[0].add((j + 1) * stride + 1),
+                    cp_out[1].add((j + 1) * stride + 1),
+                    cp_out[2].add((j + 1) * stride + 1),
+                );
+                let (d0, d1, d2, d3) = (
+                    bc(pm0.saturating_add(p2)),
+                    bc(m1.saturating_add(p2)),
+                    bc(m2.saturating_add(p2)),
+                    bc(m3.saturating_add(p2)),
+                );
+                let (q0, q1, q2, q3) = (bc(pm0), bc(m1), bc(m2), bc(m3));
+                let ones = _mm512_set1_epi16(-1);
+                let (mut n0, mut n1, mut n2, mut n3) = (ones, ones, ones, ones);
+                for k in 0..nv {
+                    let o = 32 * k;
+                    let cv = _mm512_loadu_epi16(cj.add(o) as *const i16);
+                    let l0 = step512(cv, ph.add(o), vp1, d0, q0);
+                    _mm512_storeu_epi16(oh.add(o) as *mut i16, l0);
+                    n0 = _mm512_min_epu16(n0, l0);
+                    let l2 = step512(cv, pb.add(o), vp1, d2, q2);
+                    _mm512_storeu_epi16(ob.add(o) as *mut i16, l2);
+                    n2 = _mm512_min_epu16(n2, l2);
+                    let mut sum = _mm512_adds_epu16(l0, l2);
+                    if DIAG {
+                        let l1 = step512(cv, pa.add(o), vp1, d1, q1);
+                        _mm512_storeu_epi16(oa.add(o) as *mut i16, l1);
+                        n1 = _mm512_min_epu16(n1, l1);
+                        let l3 = step512(cv, pc.add(o), vp1, d3, q3);
+                        _mm512_storeu_epi16(oc.add(o) as *mut i16, l3);
+                        n3 = _mm512_min_epu16(n3, l3);
+                        sum = _mm512_adds_epu16(sum, _mm512_adds_epu16(l1, l3));
+                    }
+                    _mm512_storeu_epi16(sj.add(o) as *mut i16, sum);
+                }
+                hmin_prev = hmin512(n0);
+                c1[0].mins[j + 1] = hmin512(n2);
+                if DIAG {
+                    c0[0].mins[j + 1] = hmin512(n1);
+                    c2[0].mins[j + 1] = hmin512(n3);
+                }
+            }
+        }
+        // Right-to-left sweep: the horizontal path from the right reuses `hrow` (cell w1 + 1 is the
+        // zero border; cell j + 2 was written one step earlier).
+        hmin_prev = 0;
+        for j in (0..w1).rev() {
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                let ph = hp.add((j + 2) * stride) as *const u16;
+                let oh = hp.add((j + 1) * stride + 1);
+                let d0 = bc(hmin_prev.saturating_add(p2));
+                let q0 = bc(hmin_prev);
+                let mut n0 = _mm512_set1_epi16(-1);
+                let mut ns = n0;
+                for k in 0..nv {
+                    let o = 32 * k;
+                    let cv = _mm512_loadu_epi16(cj.add(o) as *const i16);
+                    let l = step512(cv, ph.add(o), vp1, d0, q0);
+                    _mm512_storeu_epi16(oh.add(o) as *mut i16, l);
+                    n0 = _mm512_min_epu16(n0, l);
+                    let sv = _mm512_adds_epu16(_mm512_loadu_epi16(sj.add(o) as *const i16), l);
+                    _mm512_storeu_epi16(sj.add(o) as *mut i16, sv);
+                    ns = _mm512_min_epu16(ns, sv);
+                }
+                hmin_prev = hmin512(n0);
+                let sl = std::slice::from_raw_parts(sj as *const u16, nd);
+                if sel.uniqueness > 0 {
+                    picks[j] = sel.pick(sl);
+                    continue;
+                }
+                // Winner: the smallest disparity with the minimum sum.
+                let min_s = hmin512(ns);
+                let vm = bc(min_s);
+                let mut best = 0usize;
+                for k in 0..nv {
+                    let v = _mm512_loadu_epi16(sj.add(32 * k) as *const i16);
+                    let mk = _mm512_cmpeq_epi16_mask(v, vm);
+                    if mk != 0 {
+                        best = 32 * k + mk.trailing_zeros() as usize;
+                        break;
+                    }
+                }
+                let d = best as i32;
+                let v = if best > 0 && best + 1 < nd {
+                    let (a, b, c) = (sl[best - 1] as i32, sl[best] as i32, sl[best + 1] as i32);
+                    let denom2 = (a + c - 2 * b).max(1);
+                    d * DISP_SCALE + ((a - c) * DISP_SCALE + denom2) / (denom2 * 2)
+                } else {
+                    d * DISP_SCALE
+                };
+                picks[j] = (v, min_s, d);
+            }
+        }
+    }
+}
+
 /// Rows of path costs with padding: `rows[x]` is `[MAX, L(0..nd), MAX]`; one extra zero row on each
 /// side serves as the image border (L = 0, min 0).
 struct PathRow {
@@ -441,6 +854,11 @@ impl StereoSgbm {
 
     /// Disparity of a rectified pair (grey or RGB; RGB is converted to grey with OpenCV's weights).
     pub fn compute(&self, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
+        self.compute_with(left, right, Simd::Best)
+    }
+
+    /// As [`Self::compute`] with a choice of kernels (tests).
+    fn compute_with(&self, left: &Image<u8>, right: &Image<u8>, simd: Simd) -> Result<Disparity> {
         check_same_shape("StereoSgbm left/right images", left, right)?;
         let p = &self.params;
         p.validate()?;
@@ -448,8 +866,8 @@ impl StereoSgbm {
         if w < 3 || h < 1 {
             return Err(VisionError::param("image size", format!("{w}x{h}"), "at least 3 pixels wide"));
         }
-        let lg = left.to_gray();
-        let rg = right.to_gray();
+        let lg = crate::bm::gray(left);
+        let rg = crate::bm::gray(right);
         let min_d = p.min_disparity;
         let max_d = min_d + p.num_disparities;
         let invalid = ((min_d - 1) * DISP_SCALE) as i16;
@@ -477,6 +895,7 @@ impl StereoSgbm {
             uniqueness: p.uniqueness_ratio,
             disp12: p.disp12_max_diff.max(1),
             invalid: invalid as i32,
+            scratch: Default::default(),
         };
         match p.mode {
             SgbmMode::Sgbm | SgbmMode::ThreeWay => self.one_pass(
@@ -487,8 +906,9 @@ impl StereoSgbm {
                 &sel,
                 &mut disp.data,
                 p.mode == SgbmMode::Sgbm,
+                simd,
             ),
-            SgbmMode::Hh => self.two_pass(&g, &mut bc, p1 as u16, p2 as u16, &sel, &mut disp.data),
+            SgbmMode::Hh => self.two_pass(&g, &mut bc, p1 as u16, p2 as u16, &sel, &mut disp.data, simd),
         }
         let mut med = median3x3_i16(&disp.data, w, h);
         if p.speckle_window_size > 0 {
@@ -515,18 +935,58 @@ impl StereoSgbm {
         sel: &Selector,
         out: &mut [i16],
         diag: bool,
+        simd: Simd,
     ) {
         let (nd, w1) = (g.nd, g.width1);
         // Paths from the previous row: up-left (1), up (2), up-right (3); `prev`/`cur` swap per row.
         let mut prev: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
         let mut cur: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx512 = simd == Simd::Best
+                && nd.is_multiple_of(32)
+                && std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512bw");
+            if simd != Simd::None && nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
+                let mut hrow = PathRow::new(w1, nd);
+                let mut s = vec![0u16; w1 * nd];
+                let mut picks = vec![(i32::MAX, 0u16, 0i32); w1];
+                for y in 0..g.h {
+                    let c = bc.next(g, true);
+                    // SAFETY: AVX2 (and for `avx512` AVX-512F/BW) is available (checked at run time);
+                    // nd % 16 == 0 (nd % 32 == 0 for `avx512`).
+                    unsafe {
+                        if avx512 && diag {
+                            simd_x86::row_avx512::<true>(
+                                g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
+                            )
+                        } else if avx512 {
+                            simd_x86::row_avx512::<false>(
+                                g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
+                            )
+                        } else if diag {
+                            simd_x86::row_avx2::<true>(
+                                g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
+                            )
+                        } else {
+                            simd_x86::row_avx2::<false>(
+                                g, c, &prev, &mut cur, &mut hrow, &mut s, p1, p2, sel, &mut picks,
+                            )
+                        }
+                    }
+                    sel.finish_row(g, &picks, &mut out[y * g.w..(y + 1) * g.w]);
+                    std::mem::swap(&mut prev, &mut cur);
+                }
+                return;
+            }
+        }
         let stride = nd + 2;
         let mut horiz = vec![u16::MAX; stride];
         let mut horiz_next = vec![u16::MAX; stride];
         let mut s = vec![0u16; w1 * nd];
         let mut scratch = Vec::new();
         for y in 0..g.h {
-            let c = bc.next(g);
+            let c = bc.next(g, simd != Simd::None);
             s.fill(0);
             // Left-to-right sweep: horizontal path 0 and the paths from the row above.
             reset_cell(&mut horiz);
@@ -573,12 +1033,22 @@ impl StereoSgbm {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn two_pass(&self, g: &Geo, bc: &mut BlockCost, p1: u16, p2: u16, sel: &Selector, out: &mut [i16]) {
+    #[allow(clippy::too_many_arguments)]
+    fn two_pass(
+        &self,
+        g: &Geo,
+        bc: &mut BlockCost,
+        p1: u16,
+        p2: u16,
+        sel: &Selector,
+        out: &mut [i16],
+        simd: Simd,
+    ) {
         let (nd, w1, h) = (g.nd, g.width1, g.h);
         let n = w1 * nd;
         let mut cvol = vec![0u16; n * h];
         for y in 0..h {
-            let c = bc.next(g);
+            let c = bc.next(g, simd != Simd::None);
             cvol[y * n..(y + 1) * n].copy_from_slice(c);
         }
         let mut svol = vec![0u16; n * h];
@@ -638,6 +1108,8 @@ struct Selector {
     uniqueness: i32,
     disp12: i32,
     invalid: i32,
+    /// Per-row buffers of the left–right check (disp2, its cost), reused across rows.
+    scratch: std::cell::RefCell<(Vec<i32>, Vec<u16>)>,
 }
 
 impl Selector {
@@ -669,8 +1141,12 @@ impl Selector {
 
     fn finish_row(&self, g: &Geo, picks: &[(i32, u16, i32)], row: &mut [i16]) {
         let w = g.w;
-        let mut disp2 = vec![self.invalid; w];
-        let mut disp2cost = vec![u16::MAX; w];
+        let mut scratch = self.scratch.borrow_mut();
+        let (disp2, disp2cost) = &mut *scratch;
+        disp2.clear();
+        disp2.resize(w, self.invalid);
+        disp2cost.clear();
+        disp2cost.resize(w, u16::MAX);
         // OpenCV fills disp2 while scanning x from right to left.
         for j in (0..g.width1).rev() {
             let (v, c, best) = picks[j];
@@ -710,8 +1186,45 @@ impl Selector {
     }
 }
 
-/// 3×3 median of an i16 image with replicated borders (OpenCV's `medianBlur(…, 3)`).
+/// 3×3 median of an i16 image with replicated borders (OpenCV's `medianBlur(…, 3)`): each column
+/// triple is sorted, then the median is `med(max of the minima, med of the medians, min of the maxima)`.
 pub fn median3x3_i16(src: &[i16], w: usize, h: usize) -> Vec<i16> {
+    let mut out = vec![0i16; w * h];
+    if w == 0 || h == 0 {
+        return out;
+    }
+    let (mut lo, mut mid, mut hi) = (vec![0i16; w + 2], vec![0i16; w + 2], vec![0i16; w + 2]);
+    for y in 0..h {
+        let r0 = &src[y.saturating_sub(1) * w..][..w];
+        let r1 = &src[y * w..][..w];
+        let r2 = &src[(y + 1).min(h - 1) * w..][..w];
+        // Sorted column triples, with replicated columns at both ends (index x + 1 is column x).
+        for x in 0..w {
+            let (a, b, c) = (r0[x], r1[x], r2[x]);
+            let (mn, mx) = (a.min(b), a.max(b));
+            lo[x + 1] = mn.min(c);
+            hi[x + 1] = mx.max(c);
+            mid[x + 1] = mn.max(mx.min(c));
+        }
+        for v in [&mut lo, &mut mid, &mut hi] {
+            v[0] = v[1];
+            v[w + 1] = v[w];
+        }
+        let orow = &mut out[y * w..(y + 1) * w];
+        for x in 0..w {
+            let a = lo[x].max(lo[x + 1]).max(lo[x + 2]);
+            let c = hi[x].min(hi[x + 1]).min(hi[x + 2]);
+            let (m0, m1, m2) = (mid[x], mid[x + 1], mid[x + 2]);
+            let b = m0.min(m1).max(m0.max(m1).min(m2));
+            orow[x] = a.min(b).max(a.max(b).min(c));
+        }
+    }
+    out
+}
+
+/// Reference 3×3 median (sorting the nine values), for tests.
+#[cfg(test)]
+fn median3x3_i16_sort(src: &[i16], w: usize, h: usize) -> Vec<i16> {
     let mut out = vec![0i16; w * h];
     for y in 0..h {
         let rows = [y.saturating_sub(1), y, (y + 1).min(h - 1)];
@@ -730,4 +1243,63 @@ pub fn median3x3_i16(src: &[i16], w: usize, h: usize) -> Vec<i16> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bm::tests::textured_pair;
+
+    #[test]
+    fn median_equals_sorting_median() {
+        let mut s = 12345u64;
+        for (w, h) in [(1, 1), (1, 7), (9, 1), (2, 2), (37, 23)] {
+            let src: Vec<i16> = (0..w * h)
+                .map(|_| {
+                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((s >> 40) % 41) as i16 - 20
+                })
+                .collect();
+            assert_eq!(median3x3_i16(&src, w, h), median3x3_i16_sort(&src, w, h), "{w}x{h}");
+        }
+    }
+
+    #[test]
+    fn simd_kernels_equal_portable_kernels() {
+        let (l, r) = textured_pair(131, 37, 3);
+        let cases = [
+            (0, 64, 5, 600, 2400, 0, SgbmMode::Sgbm),
+            (0, 16, 3, 0, 0, 10, SgbmMode::Sgbm),
+            (-7, 32, 1, 8, 32, 0, SgbmMode::Sgbm),
+            (5, 48, 7, 100, 1000, 5, SgbmMode::Sgbm),
+            (0, 32, 5, 200, 800, 0, SgbmMode::ThreeWay),
+            (-3, 16, 3, 50, 60, 15, SgbmMode::ThreeWay),
+            (0, 32, 5, 200, 800, 0, SgbmMode::Hh),
+            // Sums that saturate u16: large penalties and a big block.
+            (0, 16, 11, 16000, 16000, 0, SgbmMode::Sgbm),
+            (0, 32, 11, 16000, 16000, 0, SgbmMode::Sgbm),
+            (-2, 64, 3, 10, 300, 0, SgbmMode::ThreeWay),
+        ];
+        for (min_d, nd, bs, p1, p2, uniq, mode) in cases {
+            let sg = StereoSgbm::new(StereoSgbmParams {
+                min_disparity: min_d,
+                num_disparities: nd,
+                block_size: bs,
+                p1,
+                p2,
+                uniqueness_ratio: uniq,
+                mode,
+                ..Default::default()
+            });
+            let a = sg.compute_with(&l, &r, Simd::None).expect("portable");
+            assert!(a.valid_count() > 100, "{mode:?} {min_d} {nd}: too few valid pixels");
+            for simd in [Simd::Avx2, Simd::Best] {
+                let b = sg.compute_with(&l, &r, simd).expect("simd");
+                assert_eq!(
+                    a, b,
+                    "{simd:?}: mode {mode:?} min_d {min_d} nd {nd} block {bs} p1 {p1} p2 {p2} uniq {uniq}"
+                );
+            }
+        }
+    }
 }
