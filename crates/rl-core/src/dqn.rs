@@ -185,6 +185,16 @@ pub struct TrainStats {
     pub q_mean: f32,
 }
 
+/// Mean figures of a burst of gradient steps ([`Dqn::train_burst`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BurstStats {
+    pub steps: u64,
+    /// Mean TD loss over the steps (each step's loss summed in f64).
+    pub loss: f64,
+    /// Mean of the steps' `q_mean`.
+    pub q_mean: f64,
+}
+
 /// Derive independent seeds from one (SplitMix64).
 pub fn derive_seed(seed: u64, stream: u64) -> u64 {
     crate::search::eval_seed(seed, 0x5EED, stream)
@@ -205,7 +215,29 @@ pub struct Dqn {
     obs_dim: usize,
     n_actions: usize,
     seed: u64,
+    scratch: Scratch,
+}
+
+/// Rows per target-network forward when a burst's next-state values are computed up front.
+const TARGET_CHUNK: usize = 256;
+
+/// Reused buffers of the update and of acting. They hold no state between calls (a clone or a
+/// checkpoint need not carry them); they only spare the allocations.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    /// The burst's sampled transition indices, `steps × batch_size`.
+    idx: Vec<usize>,
+    /// Those indices sorted and deduplicated, and each sampled index's position among them.
+    uniq: Vec<usize>,
+    slot: Vec<u32>,
+    /// `Q_target(s', ·)` of each unique index, `uniq.len() × n_actions`.
+    tq: Vec<f32>,
     batch: Batch,
+    x: Tensor,
+    next: Tensor,
+    grad: Tensor,
+    targets: Vec<f32>,
+    act: Tensor,
 }
 
 impl Dqn {
@@ -255,7 +287,7 @@ impl Dqn {
             obs_dim,
             n_actions,
             seed,
-            batch: Batch::default(),
+            scratch: Scratch::default(),
         })
     }
     pub fn obs_dim(&self) -> usize {
@@ -278,18 +310,26 @@ impl Dqn {
 
     /// Q-values of one input: an observation, or a `[seq_len, obs_dim]` window when recurrent.
     pub fn q_values(&mut self, input: &[f32]) -> Result<Vec<f32>, DqnError> {
-        let shape = match self.cfg.recurrent {
-            Some(r) => vec![1, r.seq_len, self.obs_dim],
-            None => vec![1, self.obs_dim],
-        };
-        let x = Tensor::new(shape, input.to_vec())?;
-        Ok(self.online.forward_ref(&x, Mode::Eval)?.data().to_vec())
+        Ok(self.q_values_ref(input)?.to_vec())
+    }
+
+    /// [`Dqn::q_values`] without allocating: the network's output buffer.
+    fn q_values_ref(&mut self, input: &[f32]) -> Result<&[f32], DqnError> {
+        let x = &mut self.scratch.act;
+        x.shape.clear();
+        x.shape.push(1);
+        if let Some(r) = self.cfg.recurrent {
+            x.shape.push(r.seq_len);
+        }
+        x.shape.push(self.obs_dim);
+        x.data.clear();
+        x.data.extend_from_slice(input);
+        Ok(self.online.forward_ref(&self.scratch.act, Mode::Eval)?.data())
     }
 
     /// The greedy action (lowest index on ties).
     pub fn greedy(&mut self, input: &[f32]) -> Result<usize, DqnError> {
-        let q = self.q_values(input)?;
-        Ok(argmax(&q))
+        Ok(argmax(self.q_values_ref(input)?))
     }
 
     /// ε-greedy: a uniformly random action with probability `eps` (SB3 draws the coin first).
@@ -333,61 +373,143 @@ impl Dqn {
 
     /// One gradient step on a replay batch.
     pub fn train_step(&mut self) -> Result<TrainStats, DqnError> {
-        let bs = self.cfg.batch_size;
-        let d = self.obs_dim;
-        let mut batch = std::mem::take(&mut self.batch);
-        let shape = match self.cfg.recurrent {
-            Some(r) => {
-                self.replay.sample_sequences(bs, r.seq_len, &mut batch);
-                vec![bs, r.seq_len, d]
-            }
-            None => {
-                self.replay.sample(bs, &mut batch);
-                vec![bs, d]
-            }
-        };
-        if batch.actions.len() != bs {
-            self.batch = batch;
+        let mut last = TrainStats { loss: f32::NAN, q_mean: f32::NAN };
+        self.burst(1, |ts| last = ts)?;
+        Ok(last)
+    }
+
+    /// `steps` gradient steps in a row (SB3's `DQN.train(gradient_steps)`), the same as as many calls
+    /// of [`Dqn::train_step`]: the target network does not change within a burst, so the batches are
+    /// drawn up front (the same stream, the same indices) and `Q_target(s', ·)` is computed once per
+    /// distinct sampled transition in large batches. Returns the mean loss and Q over the steps.
+    pub fn train_burst(&mut self, steps: u64) -> Result<BurstStats, DqnError> {
+        let (mut l, mut q) = (0.0f64, 0.0f64);
+        self.burst(steps as usize, |ts| {
+            l += ts.loss as f64;
+            q += ts.q_mean as f64;
+        })?;
+        let n = (steps as f64).max(1.0);
+        Ok(BurstStats { steps, loss: l / n, q_mean: q / n })
+    }
+
+    fn burst(&mut self, steps: usize, on_step: impl FnMut(TrainStats)) -> Result<(), DqnError> {
+        if steps == 0 {
+            return Ok(());
+        }
+        if self.replay.is_empty() {
             return Err(DqnError::Replay("train_step on an empty replay buffer".into()));
         }
-        let next = Tensor::new(shape.clone(), std::mem::take(&mut batch.next_obs))?;
-        let a = self.n_actions;
-        let next_q_target = self.target.forward_ref(&next, Mode::Eval)?.data().to_vec();
-        let next_v: Vec<f32> = if self.cfg.double {
-            let next_q_online = self.online.forward_ref(&next, Mode::Eval)?;
-            (0..bs)
-                .map(|i| {
-                    let row = &next_q_online.data()[i * a..(i + 1) * a];
-                    next_q_target[i * a + argmax(row)]
-                })
-                .collect()
-        } else {
-            (0..bs)
-                .map(|i| next_q_target[i * a..(i + 1) * a].iter().copied().fold(f32::NEG_INFINITY, f32::max))
-                .collect()
-        };
-        let gamma = self.cfg.gamma;
-        let targets: Vec<f32> =
-            (0..bs).map(|i| batch.rewards[i] + (1.0 - batch.terminated[i]) * gamma * next_v[i]).collect();
-        let x = Tensor::new(shape, std::mem::take(&mut batch.obs))?;
-        self.online.reseed_dropout(derive_seed(self.seed, 1000 + self.n_updates));
-        let q = self.online.forward_ref(&x, Mode::Train)?;
-        let q_mean =
-            batch.actions.iter().enumerate().map(|(i, &ac)| q.data()[i * a + ac]).sum::<f32>() / bs as f32;
-        let (loss, grad) = match self.cfg.loss {
-            Loss::Huber => nets::q_huber(q, &batch.actions, &targets)?,
-            Loss::Mse => nets::q_mse(q, &batch.actions, &targets)?,
-        };
-        self.online.zero_grad();
-        self.online.backward_params(&grad)?;
-        if let Some(m) = self.cfg.max_grad_norm {
-            nets::clip_grad_norm(&mut self.online, m);
-        }
-        self.opt.step(&mut self.online)?;
-        self.n_updates += 1;
-        self.batch = batch;
-        Ok(TrainStats { loss, q_mean })
+        let mut s = std::mem::take(&mut self.scratch);
+        let r = self.burst_with(&mut s, steps, on_step);
+        self.scratch = s;
+        r
     }
+
+    fn input_shape(&self, rows: usize, shape: &mut Vec<usize>) {
+        shape.clear();
+        shape.push(rows);
+        if let Some(r) = self.cfg.recurrent {
+            shape.push(r.seq_len);
+        }
+        shape.push(self.obs_dim);
+    }
+
+    fn burst_with(
+        &mut self,
+        s: &mut Scratch,
+        steps: usize,
+        mut on_step: impl FnMut(TrainStats),
+    ) -> Result<(), DqnError> {
+        let bs = self.cfg.batch_size;
+        let a = self.n_actions;
+        let seq = self.seq_len();
+        let gamma = self.cfg.gamma;
+        s.idx.clear();
+        self.replay.sample_indices(steps * bs, &mut s.idx);
+        s.uniq.clear();
+        s.uniq.extend_from_slice(&s.idx);
+        s.uniq.sort_unstable();
+        s.uniq.dedup();
+        s.slot.clear();
+        s.slot.extend(s.idx.iter().map(|i| s.uniq.binary_search(i).unwrap_or_else(|p| p) as u32));
+        // Q_target(s', ·) of every distinct sampled transition (the target is fixed for the burst).
+        s.tq.clear();
+        for chunk in s.uniq.chunks(TARGET_CHUNK) {
+            self.input_shape(chunk.len(), &mut s.next.shape);
+            s.next.data.clear();
+            self.replay.gather_next(chunk, seq, &mut s.next.data);
+            s.tq.extend_from_slice(self.target.forward_ref(&s.next, Mode::Eval)?.data());
+        }
+        for k in 0..steps {
+            let rows = &s.idx[k * bs..(k + 1) * bs];
+            let slots = &s.slot[k * bs..(k + 1) * bs];
+            self.replay.gather(rows, seq, &mut s.batch);
+            s.targets.clear();
+            if self.cfg.double {
+                self.input_shape(bs, &mut s.next.shape);
+                s.next.data.clear();
+                self.replay.gather_next(rows, seq, &mut s.next.data);
+                let qo = self.online.forward_ref(&s.next, Mode::Eval)?.data();
+                for (i, &j) in slots.iter().enumerate() {
+                    let v = s.tq[j as usize * a + argmax(&qo[i * a..(i + 1) * a])];
+                    s.targets.push(s.batch.rewards[i] + (1.0 - s.batch.terminated[i]) * gamma * v);
+                }
+            } else {
+                for (i, &j) in slots.iter().enumerate() {
+                    let j = j as usize;
+                    let v = s.tq[j * a..(j + 1) * a].iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    s.targets.push(s.batch.rewards[i] + (1.0 - s.batch.terminated[i]) * gamma * v);
+                }
+            }
+            self.input_shape(bs, &mut s.x.shape);
+            std::mem::swap(&mut s.x.data, &mut s.batch.obs);
+            self.online.reseed_dropout(derive_seed(self.seed, 1000 + self.n_updates));
+            let q = self.online.forward_ref(&s.x, Mode::Train)?;
+            let q_mean = s.batch.actions.iter().enumerate().map(|(i, &ac)| q.data()[i * a + ac]).sum::<f32>()
+                / bs as f32;
+            let loss = match self.cfg.loss {
+                Loss::Huber => nets::q_huber_into(q, &s.batch.actions, &s.targets, &mut s.grad)?,
+                Loss::Mse => nets::q_mse_into(q, &s.batch.actions, &s.targets, &mut s.grad)?,
+            };
+            self.online.zero_grad();
+            self.online.backward_params(&s.grad)?;
+            if let Some(m) = self.cfg.max_grad_norm {
+                clip_grad_norm(self.online.grads_mut(), m);
+            }
+            self.opt.step(&mut self.online)?;
+            self.n_updates += 1;
+            on_step(TrainStats { loss, q_mean });
+        }
+        Ok(())
+    }
+}
+
+/// Global-norm gradient clipping with `torch.nn.utils.clip_grad_norm_`'s (and
+/// `nets::clip_grad_norm`'s) rule: the squares are summed in f64, and when `max_norm / (norm + 1e-6)`
+/// is below 1 every gradient is scaled by it. The sum runs in 8 independent lanes so that it
+/// vectorises (a single f64 accumulator is one dependent add per value, the largest rl-core-side cost
+/// of a CartPole update). Returns the norm before clipping.
+pub fn clip_grad_norm(grads: &mut [f32], max_norm: f32) -> f32 {
+    let mut lanes = [0.0f64; 8];
+    let mut chunks = grads.chunks_exact(8);
+    for c in &mut chunks {
+        for (l, &g) in lanes.iter_mut().zip(c) {
+            *l += g as f64 * g as f64;
+        }
+    }
+    for (l, &g) in lanes.iter_mut().zip(chunks.remainder()) {
+        *l += g as f64 * g as f64;
+    }
+    let sum =
+        ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5])) + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]));
+    let norm = sum.sqrt() as f32;
+    let coef = max_norm / (norm + 1e-6);
+    if coef < 1.0 {
+        for g in grads.iter_mut() {
+            *g *= coef;
+        }
+    }
+    norm
 }
 
 /// Index of the largest value (lowest index on ties; NaN never wins).

@@ -124,28 +124,75 @@ impl ReplayBuffer {
         Ok(())
     }
 
-    fn sample_indices(&mut self, batch: usize) -> Vec<usize> {
-        (0..batch).map(|_| self.rng.random_range(0..self.len)).collect()
+    /// Append `n` uniform draws (with replacement) of stored transition indices to `out`, from the
+    /// buffer's stream: the indices [`ReplayBuffer::sample`] would use for `n` rows, so that
+    /// `sample_indices(k·b)` followed by [`ReplayBuffer::gather`] per `b` rows gives the same batches
+    /// as `k` calls of `sample(b)`. Draws nothing from an empty buffer.
+    pub fn sample_indices(&mut self, n: usize, out: &mut Vec<usize>) {
+        if self.len == 0 {
+            return;
+        }
+        out.reserve(n);
+        for _ in 0..n {
+            out.push(self.rng.random_range(0..self.len));
+        }
     }
 
-    /// A uniform batch of single transitions. Panics never; an empty buffer gives an empty batch.
-    pub fn sample(&mut self, batch: usize, out: &mut Batch) {
+    /// The batch of the transitions `idx` (each `< len()`): observations (or, with `seq_len > 1`,
+    /// the window of `seq_len` observations ending at each, as [`ReplayBuffer::sample_sequences`]),
+    /// actions, rewards and termination flags. `out.next_obs` is left empty (see
+    /// [`ReplayBuffer::gather_next`]).
+    pub fn gather(&self, idx: &[usize], seq_len: usize, out: &mut Batch) {
         out.obs.clear();
         out.next_obs.clear();
         out.actions.clear();
         out.rewards.clear();
         out.terminated.clear();
-        if self.len == 0 {
-            return;
-        }
         let d = self.obs_dim;
-        for i in self.sample_indices(batch) {
-            out.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
-            out.next_obs.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
-            out.actions.push(self.actions[i] as usize);
-            out.rewards.push(self.rewards[i]);
-            out.terminated.push(if self.flags[i] & TERMINATED != 0 { 1.0 } else { 0.0 });
+        if seq_len <= 1 {
+            out.obs.reserve(idx.len() * d);
+            for &i in idx {
+                out.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
+            }
+        } else {
+            for &i in idx {
+                self.window(i, seq_len, &mut out.obs);
+            }
         }
+        out.actions.extend(idx.iter().map(|&i| self.actions[i] as usize));
+        out.rewards.extend(idx.iter().map(|&i| self.rewards[i]));
+        out.terminated.extend(idx.iter().map(|&i| if self.flags[i] & TERMINATED != 0 { 1.0 } else { 0.0 }));
+    }
+
+    /// Append the next-state inputs of the transitions `idx` to `out`: next observations, or with
+    /// `seq_len > 1` the observation window shifted by one step (ending at the next observation).
+    pub fn gather_next(&self, idx: &[usize], seq_len: usize, out: &mut Vec<f32>) {
+        let d = self.obs_dim;
+        if seq_len <= 1 {
+            out.reserve(idx.len() * d);
+            for &i in idx {
+                out.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+            }
+        } else {
+            for &i in idx {
+                let start = out.len();
+                self.window(i, seq_len, out);
+                out.drain(start..start + d);
+                out.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+            }
+        }
+    }
+
+    /// A uniform batch of single transitions. Panics never; an empty buffer gives an empty batch.
+    pub fn sample(&mut self, batch: usize, out: &mut Batch) {
+        self.sample_with(batch, 1, out);
+    }
+
+    fn sample_with(&mut self, batch: usize, seq_len: usize, out: &mut Batch) {
+        let mut idx = Vec::with_capacity(batch);
+        self.sample_indices(batch, &mut idx);
+        self.gather(&idx, seq_len, out);
+        self.gather_next(&idx, seq_len, &mut out.next_obs);
     }
 
     /// The index of the oldest stored transition.
@@ -187,26 +234,11 @@ impl ReplayBuffer {
     /// the window of `seq_len` observations ending at it, and `next_obs` the window shifted by one
     /// step (ending at its next observation); both `[batch, seq_len, obs_dim]`.
     pub fn sample_sequences(&mut self, batch: usize, seq_len: usize, out: &mut Batch) {
-        out.obs.clear();
-        out.next_obs.clear();
-        out.actions.clear();
-        out.rewards.clear();
-        out.terminated.clear();
-        if self.len == 0 || seq_len == 0 {
+        if seq_len == 0 {
+            self.gather(&[], 1, out);
             return;
         }
-        let d = self.obs_dim;
-        let mut w = Vec::with_capacity(seq_len * d);
-        for i in self.sample_indices(batch) {
-            w.clear();
-            self.window(i, seq_len, &mut w);
-            out.obs.extend_from_slice(&w);
-            out.next_obs.extend_from_slice(&w[d..]);
-            out.next_obs.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
-            out.actions.push(self.actions[i] as usize);
-            out.rewards.push(self.rewards[i]);
-            out.terminated.push(if self.flags[i] & TERMINATED != 0 { 1.0 } else { 0.0 });
-        }
+        self.sample_with(batch, seq_len, out);
     }
 
     /// Take the buffer apart (for checkpoints).
@@ -294,10 +326,15 @@ impl History {
     /// `[seq_len, obs_dim]`, oldest first.
     pub fn window(&self) -> Vec<f32> {
         let mut v = Vec::with_capacity(self.seq_len * self.obs_dim);
-        for o in &self.buf {
-            v.extend_from_slice(o);
-        }
+        self.window_into(&mut v);
         v
+    }
+    /// [`History::window`] into a reused buffer (cleared first).
+    pub fn window_into(&self, out: &mut Vec<f32>) {
+        out.clear();
+        for o in &self.buf {
+            out.extend_from_slice(o);
+        }
     }
     /// All observations, oldest first (for checkpoints).
     pub fn frames(&self) -> Vec<Vec<f32>> {

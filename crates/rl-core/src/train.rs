@@ -244,12 +244,14 @@ where
 {
     let mut rets = Vec::with_capacity(episodes);
     let mut hist = agent.history();
+    let mut input = Vec::new();
     for k in 0..episodes {
         let obs = env.reset(Some(derive_seed(seed, 10_000 + k as u64)));
         hist.reset(&obs);
         let mut ret = 0.0;
         for _ in 0..1_000_000u64 {
-            let a = agent.greedy(&hist.window())?;
+            hist.window_into(&mut input);
+            let a = agent.greedy(&input)?;
             let s = env.step(a)?;
             ret += s.reward;
             hist.push(&s.obs);
@@ -447,12 +449,16 @@ where
     };
     let (mut sps_t, mut sps_step) = (Instant::now(), st.global_step);
     let mut stopped = false;
+    let mut input = Vec::new();
+    // The gradient-step count at the last hard target copy made by this loop: the online network
+    // only changes in training bursts, so the copies in between would copy the same weights.
+    let mut synced_at: Option<u64> = None;
     while st.global_step < run.total_steps {
-        let input = hist.window();
         let e = eps.value(st.global_step);
         let action = if st.global_step < cfg.learning_starts {
             agent.random_action()
         } else {
+            hist.window_into(&mut input);
             agent.act(&input, e)?
         };
         let s = env.step(action)?;
@@ -480,20 +486,18 @@ where
             hist.push(&st.obs);
         }
         if gs % cfg.target_update_interval == 0 {
-            agent.update_target()?;
+            let hard = cfg.tau >= 1.0;
+            if !(hard && synced_at == Some(agent.n_updates)) {
+                agent.update_target()?;
+                synced_at = hard.then_some(agent.n_updates);
+            }
         }
         if gs % cfg.train_freq == 0 && gs > cfg.learning_starts && cfg.gradient_steps > 0 {
-            let (mut l, mut q) = (0.0f64, 0.0f64);
-            for _ in 0..cfg.gradient_steps {
-                let ts = agent.train_step()?;
-                l += ts.loss as f64;
-                q += ts.q_mean as f64;
-            }
-            let n = cfg.gradient_steps as f64;
-            metrics.log(gs, "losses/td_loss", l / n)?;
-            metrics.log(gs, "losses/q_values", q / n)?;
+            let b = agent.train_burst(cfg.gradient_steps)?;
+            metrics.log(gs, "losses/td_loss", b.loss)?;
+            metrics.log(gs, "losses/q_values", b.q_mean)?;
             metrics.log(gs, "charts/epsilon", eps.value(gs))?;
-            info.td_loss = Some(l / n);
+            info.td_loss = Some(b.loss);
         }
         if run.eval_every > 0 && gs % run.eval_every == 0 {
             let (m, sd) = evaluate_greedy(agent, eval_env, run.eval_episodes, run.seed)?;

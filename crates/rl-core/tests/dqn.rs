@@ -251,3 +251,68 @@ fn same_seed_same_metrics_and_resume_reproduces_the_run() {
         let _ = std::fs::remove_dir_all(p);
     }
 }
+
+/// A burst of gradient steps (batches drawn up front, target values computed once per distinct
+/// transition) is the same as as many single steps, for plain, Double and recurrent DQN.
+#[test]
+fn train_burst_equals_single_steps() {
+    let cases = [
+        ("plain", DqnConfig { hidden: vec![32, 32], batch_size: 16, ..DqnConfig::default() }),
+        ("double_dueling", cartpole_cfg()),
+        (
+            "recurrent",
+            DqnConfig {
+                hidden: vec![8],
+                batch_size: 8,
+                recurrent: Some(Recurrent { hidden: 8, seq_len: 3 }),
+                ..DqnConfig::default()
+            },
+        ),
+    ];
+    for (label, cfg) in cases {
+        let mut a = Dqn::new(4, 2, cfg, 3).unwrap();
+        let mut env = CartPole::v1();
+        let mut obs = env.reset(Some(3));
+        for _ in 0..400 {
+            let act = a.random_action();
+            let s = env.step(act).unwrap();
+            a.remember(&obs, act, s.reward, &s.obs, s.terminated, s.done()).unwrap();
+            obs = if s.done() { env.reset(None) } else { s.obs };
+        }
+        let mut b = a.clone();
+        let burst = a.train_burst(12).unwrap();
+        let (mut l, mut q) = (0.0f64, 0.0f64);
+        for _ in 0..12 {
+            let ts = b.train_step().unwrap();
+            l += ts.loss as f64;
+            q += ts.q_mean as f64;
+        }
+        assert_eq!(a.n_updates, b.n_updates, "{label}");
+        let worst = a
+            .online
+            .params()
+            .iter()
+            .zip(b.online.params())
+            .map(|(x, y)| (x - y).abs() / y.abs().max(1e-3))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "{label}: weights differ by {worst} (relative)");
+        assert!((burst.loss - l / 12.0).abs() <= 1e-5 * (l / 12.0).abs().max(1e-3), "{label}: loss");
+        assert!((burst.q_mean - q / 12.0).abs() <= 1e-5 * (q / 12.0).abs().max(1e-3), "{label}: q");
+    }
+}
+
+/// rl-core's vectorised clipping follows `nets::clip_grad_norm` (torch's rule).
+#[test]
+fn clip_grad_norm_matches_nets() {
+    for n in [0usize, 1, 7, 8, 9, 1000, 66_818] {
+        let g: Vec<f32> = (0..n).map(|i| ((i * 7919 % 1000) as f32 - 500.0) * 1e-3).collect();
+        for max in [0.01f32, 1.0, 1e6] {
+            let (mut a, mut b) = (g.clone(), g.clone());
+            let na = rl_core::dqn::clip_grad_norm(&mut a, max);
+            let nb = nets::clip_grad_norm_slice(&mut b, max);
+            assert!((na - nb).abs() <= 1e-6 * nb.max(1e-30), "n {n}: norm {na} vs {nb}");
+            let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+            assert!(worst <= 1e-6 * max.min(1.0), "n {n} max {max}: {worst}");
+        }
+    }
+}
