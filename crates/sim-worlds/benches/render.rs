@@ -2,7 +2,7 @@
 //! (stereo pairs/s, both eyes RGB), `render/depth-84x84` (frames/s), parry vs the fast renderer on
 //! the same frame, and `env/miro-room-stereo`, `env/miro-room-depth` (steps/s, observation included).
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group};
 use glam::Vec3;
 use rl_core::Env;
 use sim_worlds::camera::{CameraModel, Intrinsics, look_at};
@@ -83,4 +83,80 @@ fn env_benches(c: &mut Criterion) {
 }
 
 criterion_group!(benches, render_benches, env_benches);
-criterion_main!(benches);
+
+/// `RENDER_PROFILE=<pairs>` renders that many 640x360 stereo pairs (and as many 160x90 pairs
+/// and 84x84 depth frames, times 10) on the calling thread and exits: a fixed amount of work for
+/// instruction counts (callgrind, `perf stat`), independent of the machine's load.
+fn profile(n: usize) {
+    let scene = Scene::builtin("miro_room").unwrap();
+    let r = Renderer::new(&scene);
+    let env = MiroEnv::new(MiroConfig::room(ObsMode::Stereo), 1).unwrap();
+    let (l, rp) = env.eye_poses(Pose2::new(3.5, 6.5, -2.0));
+    let which = std::env::var("RENDER_PROFILE_ONLY").unwrap_or_default();
+    let s = RenderSettings { noise_sigma: 2.0, noise_seed: 1, parallel: false };
+    let mut sum = 0u64;
+    for (w, h, k) in [(640u32, 360u32, n), (160, 90, 10 * n)] {
+        if !which.is_empty() && which != format!("{w}x{h}") {
+            continue;
+        }
+        let cam = CameraModel::new(
+            Intrinsics::from_hfov(w, h, 116.0).with_distortion([-0.05, 0.01, 0.0, 0.0, 0.0]),
+        );
+        let mut a = RgbImage::new(w, h);
+        let mut b = RgbImage::new(w, h);
+        let t0 = std::time::Instant::now();
+        for _ in 0..k {
+            r.render(&cam, &l, &s, Some(&mut a), None);
+            r.render(&cam, &rp, &s, Some(&mut b), None);
+            sum += a.data.iter().chain(&b.data).map(|&v| v as u64).sum::<u64>();
+        }
+        let dt = t0.elapsed().as_secs_f64();
+        let fnv = a
+            .data
+            .iter()
+            .chain(&b.data)
+            .fold(0xcbf2_9ce4_8422_2325u64, |h, &v| (h ^ v as u64).wrapping_mul(0x100_0000_01b3));
+        if let Ok(dir) = std::env::var("RENDER_PROFILE_DUMP") {
+            for (img, eye) in [(&a, "left"), (&b, "right")] {
+                let mut f = format!("P6\n{w} {h}\n255\n").into_bytes();
+                f.extend_from_slice(&img.data);
+                std::fs::write(format!("{dir}/{eye}_{w}x{h}.ppm"), f).unwrap();
+            }
+        }
+        println!("stereo {w}x{h}: {k} pairs, {:.2} pairs/s (1 thread), image hash {fnv:016x}", k as f64 / dt);
+    }
+    if which == "trace" {
+        // the ray casting alone: both eyes at 640x360, depth only
+        let cam = CameraModel::new(
+            Intrinsics::from_hfov(640, 360, 116.0).with_distortion([-0.05, 0.01, 0.0, 0.0, 0.0]),
+        );
+        let mut d = DepthImage::new(640, 360);
+        for _ in 0..n {
+            r.render(&cam, &l, &s, None, Some(&mut d));
+            r.render(&cam, &rp, &s, None, Some(&mut d));
+            sum += d.data[42 * 84 + 42].to_bits() as u64;
+        }
+    }
+    if which.is_empty() || which == "depth" {
+        let cam = CameraModel::new(Intrinsics::from_hfov(84, 84, 90.0));
+        let mut d = DepthImage::new(84, 84);
+        let s = RenderSettings { parallel: false, ..Default::default() };
+        let t0 = std::time::Instant::now();
+        for _ in 0..10 * n {
+            r.render(&cam, &l, &s, None, Some(&mut d));
+            sum += d.data[42 * 84 + 42].to_bits() as u64;
+        }
+        let dt = t0.elapsed().as_secs_f64();
+        println!("depth 84x84: {} frames, {:.0} frames/s (1 thread)", 10 * n, 10.0 * n as f64 / dt);
+    }
+    println!("checksum {sum}");
+}
+
+fn main() {
+    if let Some(n) = std::env::var("RENDER_PROFILE").ok().and_then(|v| v.parse().ok()) {
+        profile(n);
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

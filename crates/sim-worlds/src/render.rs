@@ -11,7 +11,8 @@
 //!
 //! Shading: Lambertian, `albedo · (ambient + Σ intensity · max(0, n·l))`, no shadows, linear RGB
 //! stored as 8-bit. Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
-//! uniforms per channel), keyed by (seed, pixel), so it is identical with or without threads.
+//! uniforms per sample, from a fixed table; each row reads a window of it at an offset hashed from
+//! (seed, row)), so it is identical with or without threads.
 //! Surfaces are one-sided: a camera inside a primitive does not see that primitive.
 
 use crate::camera::CameraModel;
@@ -141,6 +142,23 @@ fn hash64(mut x: u64) -> u64 {
 fn gauss_from_bits(h: u64) -> f32 {
     let s = (h & 0xffff) + ((h >> 16) & 0xffff) + ((h >> 32) & 0xffff) + ((h >> 48) & 0xffff);
     ((s as f32 / 65535.0) - 2.0) * 3.0f32.sqrt()
+}
+
+/// Length of the pixel-noise table (a power of two).
+const NOISE_LEN: usize = 1 << 16;
+
+/// A fixed table of approximately N(0, 1) samples (the same on every machine). A frame's noise
+/// takes, for each image row, a window of the table at an offset hashed from (noise seed, row):
+/// three samples a pixel, no RNG and no hashing per pixel.
+fn noise_table() -> &'static [f32; NOISE_LEN] {
+    static TABLE: std::sync::OnceLock<Box<[f32; NOISE_LEN]>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = Box::new([0f32; NOISE_LEN]);
+        for (k, v) in t.iter_mut().enumerate() {
+            *v = gauss_from_bits(hash64(0x6e01_5e7a_b1e0_0000 ^ k as u64));
+        }
+        t
+    })
 }
 
 impl Renderer {
@@ -389,7 +407,9 @@ impl Renderer {
         let w = cam.width() as usize;
         let noisy = settings.noise_sigma > 0.0;
         let key = hash64(settings.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
+        let table = noise_table();
         for r in 0..rows {
+            let noise_off = hash64(key ^ ((j0 + r) as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) as usize;
             for i in 0..w {
                 let k = r * w + i;
                 let t = tbuf[k];
@@ -422,11 +442,11 @@ impl Renderer {
                     self.background * 255.0
                 };
                 if noisy {
-                    let pix = ((j0 + r) * w + i) as u64;
+                    let q = noise_off.wrapping_add(3 * i);
                     let s = settings.noise_sigma;
-                    c.x += s * gauss_from_bits(hash64(key ^ (pix * 3)));
-                    c.y += s * gauss_from_bits(hash64(key ^ (pix * 3 + 1)));
-                    c.z += s * gauss_from_bits(hash64(key ^ (pix * 3 + 2)));
+                    c.x += s * table[q & (NOISE_LEN - 1)];
+                    c.y += s * table[q.wrapping_add(1) & (NOISE_LEN - 1)];
+                    c.z += s * table[q.wrapping_add(2) & (NOISE_LEN - 1)];
                 }
                 let o = &mut out[k * 3..k * 3 + 3];
                 o[0] = (c.x + 0.5).clamp(0.0, 255.0) as u8;

@@ -3,14 +3,23 @@
 //! Textures are solid-projected: the 2-D texture coordinates are the two world axes across the
 //! dominant axis of the surface normal (floor: x, y; walls: the horizontal axis and z), so bricks
 //! lie horizontally on walls and no UV mapping is needed. Noise uses a seeded 64 × 64 lattice
-//! (ChaCha8), so the same seed gives the same texture on every machine.
+//! (ChaCha8), so the same seed gives the same texture on every machine. The 3-octave `Noise`
+//! pattern is periodic over the lattice and baked once per seed into a 512 × 512 tile (8 texels a
+//! cell), looked up bilinearly; wood and brick are evaluated per pixel.
 
 use crate::scene::{Material, Pattern};
 use glam::{Vec2, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 
 const N: usize = 64;
+/// Baked noise texels per lattice cell, and the side of a baked tile (the lattice period).
+const BAKE_RES: usize = 8;
+const BAKE: usize = N * BAKE_RES;
+
+type Baked = Arc<[u16; BAKE * BAKE]>;
 
 /// A material prepared for fast evaluation.
 #[derive(Debug, Clone)]
@@ -20,7 +29,9 @@ pub struct TextureEval {
     kind: Kind,
     /// 1 / scale.
     inv_scale: f32,
-    lattice: Vec<f32>,
+    lattice: Box<[f32; N * N]>,
+    /// `Noise`: the periodic 3-octave noise baked once per seed (contrast applied, 0..=65535).
+    baked: Option<Baked>,
     brick: [f32; 3],
     seed_hash: u32,
 }
@@ -32,6 +43,43 @@ enum Kind {
     Noise,
     Wood,
     Brick,
+}
+
+/// `floor(x)` as an integer and as a float, without a libm call (the default x86-64 target has
+/// no SSE4.1 `roundss`). Exact: for |x| < 2^23 by truncation and correction; beyond, `x` is
+/// already an integer (or not finite) and the library floor is used.
+#[inline(always)]
+fn floor_i(x: f32) -> (i32, f32) {
+    if x.abs() < 8_388_608.0 {
+        let t = x as i32;
+        let i = t - ((t as f32) > x) as i32;
+        (i, i as f32)
+    } else {
+        let f = x.floor();
+        (f as i32, f)
+    }
+}
+
+/// `x.fract()` (`x - trunc(x)`) without a libm call; exact.
+#[inline(always)]
+fn fract(x: f32) -> f32 {
+    if x.abs() < 8_388_608.0 { x - (x as i32 as f32) } else { x - x.trunc() }
+}
+
+/// `sin(2π r)` for |r| < 2^22 by a polynomial (error below 1e-6), no libm call.
+#[inline(always)]
+fn sin_turns(r: f32) -> f32 {
+    // s in [-0.5, 0.5], then folded into [-0.25, 0.25] (sin(π - x) = sin x).
+    let mut s = r - (r + 12_582_912.0 - 12_582_912.0);
+    if s > 0.25 {
+        s = 0.5 - s;
+    } else if s < -0.25 {
+        s = -0.5 - s;
+    }
+    let x = s * std::f32::consts::TAU;
+    let x2 = x * x;
+    let p = 1.0 / 362_880.0 + x2 * (-1.0 / 39_916_800.0);
+    x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * p))))
 }
 
 #[inline]
@@ -53,42 +101,42 @@ impl TextureEval {
             Pattern::Wood { scale, seed } => (Kind::Wood, scale, seed),
             Pattern::Brick { brick_size, seed, .. } => (Kind::Brick, brick_size[0], seed),
         };
-        let lattice = if matches!(kind, Kind::Noise | Kind::Wood) {
+        let mut lattice = Box::new([0.0f32; N * N]);
+        if matches!(kind, Kind::Noise | Kind::Wood) {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            (0..N * N).map(|_| rng.random::<f32>()).collect()
-        } else {
-            Vec::new()
-        };
+            lattice.iter_mut().for_each(|v| *v = rng.random::<f32>());
+        }
         let brick = match m.pattern {
             Pattern::Brick { brick_size, mortar, .. } => [brick_size[0], brick_size[1], mortar],
             _ => [0.0; 3],
         };
+        let baked = (kind == Kind::Noise).then(|| bake_noise(seed, &lattice));
         TextureEval {
             color: m.color,
             color2: m.color2,
             kind,
             inv_scale: 1.0 / scale,
             lattice,
+            baked,
             brick,
             seed_hash: (seed as u32) ^ ((seed >> 32) as u32).wrapping_mul(0x9e37_79b9),
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn value_noise(&self, p: Vec2) -> f32 {
-        let fx = p.x.floor();
-        let fy = p.y.floor();
+        let (ix, fx) = floor_i(p.x);
+        let (iy, fy) = floor_i(p.y);
         let tx = p.x - fx;
         let ty = p.y - fy;
-        let ix = (fx as i64).rem_euclid(N as i64) as usize;
-        let iy = (fy as i64).rem_euclid(N as i64) as usize;
-        let ix1 = (ix + 1) % N;
-        let iy1 = (iy + 1) % N;
-        let l = &self.lattice;
-        let a = l[iy * N + ix];
-        let b = l[iy * N + ix1];
-        let c = l[iy1 * N + ix];
-        let d = l[iy1 * N + ix1];
+        let m = N as i32 - 1;
+        let (x0, x1) = ((ix & m) as usize, ((ix & m) as usize + 1) & (N - 1));
+        let (y0, y1) = ((iy & m) as usize * N, (((iy & m) as usize + 1) & (N - 1)) * N);
+        let l = &*self.lattice;
+        let a = l[y0 + x0];
+        let b = l[y0 + x1];
+        let c = l[y1 + x0];
+        let d = l[y1 + x1];
         let sx = tx * tx * (3.0 - 2.0 * tx);
         let sy = ty * ty * (3.0 - 2.0 * ty);
         let ab = a + (b - a) * sx;
@@ -96,15 +144,24 @@ impl TextureEval {
         ab + (cd - ab) * sy
     }
 
-    #[inline]
-    fn fbm(&self, p: Vec2) -> f32 {
-        // three octaves, weights 0.5, 0.3, 0.2; rotated lattice per octave to hide the grid.
-        let n1 = self.value_noise(p);
-        let p2 = Vec2::new(p.x * 1.6 - p.y * 1.2, p.x * 1.2 + p.y * 1.6) + Vec2::new(17.3, 5.1);
-        let n2 = self.value_noise(p2);
-        let p3 = Vec2::new(p2.x * 1.6 - p2.y * 1.2, p2.x * 1.2 + p2.y * 1.6) + Vec2::new(3.7, 29.9);
-        let n3 = self.value_noise(p3);
-        0.5 * n1 + 0.3 * n2 + 0.2 * n3
+    /// The baked noise at lattice coordinates `p` (bilinear between texels), in [0, 1].
+    #[inline(always)]
+    fn baked_noise(&self, baked: &[u16; BAKE * BAKE], p: Vec2) -> f32 {
+        let q = p * BAKE_RES as f32;
+        let (ix, fx) = floor_i(q.x);
+        let (iy, fy) = floor_i(q.y);
+        let tx = q.x - fx;
+        let ty = q.y - fy;
+        let m = BAKE as i32 - 1;
+        let (x0, x1) = ((ix & m) as usize, ((ix & m) as usize + 1) & (BAKE - 1));
+        let (y0, y1) = ((iy & m) as usize * BAKE, (((iy & m) as usize + 1) & (BAKE - 1)) * BAKE);
+        let a = baked[y0 + x0] as f32;
+        let b = baked[y0 + x1] as f32;
+        let c = baked[y1 + x0] as f32;
+        let d = baked[y1 + x1] as f32;
+        let ab = a + (b - a) * tx;
+        let cd = c + (d - c) * tx;
+        (ab + (cd - ab) * ty) * (1.0 / 65535.0)
     }
 
     /// Albedo at world point `p` with unit normal `n`.
@@ -125,40 +182,149 @@ impl TextureEval {
             Kind::Flat => self.color,
             Kind::Checker => {
                 let q = uv * self.inv_scale;
-                let s = (q.x.floor() as i64 + q.y.floor() as i64) & 1;
+                let s = (floor_i(q.x).0 as i64 + floor_i(q.y).0 as i64) & 1;
                 if s == 0 { self.color } else { self.color2 }
             }
             Kind::Noise => {
-                let t = self.fbm(uv * self.inv_scale);
-                let t = ((t - 0.5) * 2.2 + 0.5).clamp(0.0, 1.0);
+                let t = match &self.baked {
+                    Some(b) => self.baked_noise(b, uv * self.inv_scale),
+                    None => 0.5,
+                };
                 self.color.lerp(self.color2, t)
             }
             Kind::Wood => {
                 // rings along the u axis, distorted by noise; fine grain from a stretched noise.
                 let q = uv * self.inv_scale;
                 let warp = self.value_noise(Vec2::new(q.x * 0.15, q.y * 0.6)) * 2.5;
-                let r = (q.y + warp).fract();
-                let ring = (r * std::f32::consts::TAU).sin() * 0.5 + 0.5;
+                let r = fract(q.y + warp);
+                let ring = sin_turns(r) * 0.5 + 0.5;
                 let grain = self.value_noise(Vec2::new(q.x * 0.8 + 31.0, q.y * 12.0));
                 let t = (0.65 * ring + 0.35 * grain).clamp(0.0, 1.0);
                 self.color.lerp(self.color2, t)
             }
             Kind::Brick => {
                 let [bl, bh, mortar] = self.brick;
-                let row = (uv.y / bh).floor();
-                let shift = if (row as i64) & 1 == 1 { 0.5 * bl } else { 0.0 };
+                let (row_i, row) = floor_i(uv.y / bh);
+                let shift = if row_i & 1 == 1 { 0.5 * bl } else { 0.0 };
                 let x = uv.x + shift;
-                let col = (x / bl).floor();
+                let (col_i, col) = floor_i(x / bl);
                 let fx = x - col * bl;
                 let fy = uv.y - row * bh;
                 if fx < mortar || fy < mortar {
                     self.color2
                 } else {
-                    let h = hash2(col as i32, row as i32, self.seed_hash);
+                    let h = hash2(col_i, row_i, self.seed_hash);
                     let v = 0.75 + 0.5 * ((h & 0xffff) as f32 / 65535.0);
                     (self.color * v).min(Vec3::ONE)
                 }
             }
         }
+    }
+}
+
+/// Value noise on the periodic lattice (`N`-cell torus) at lattice coordinates `p`.
+fn lattice_noise(l: &[f32; N * N], p: Vec2) -> f32 {
+    let (ix, fx) = floor_i(p.x);
+    let (iy, fy) = floor_i(p.y);
+    let (tx, ty) = (p.x - fx, p.y - fy);
+    let m = N as i32 - 1;
+    let (x0, x1) = ((ix & m) as usize, ((ix & m) as usize + 1) & (N - 1));
+    let (y0, y1) = ((iy & m) as usize * N, (((iy & m) as usize + 1) & (N - 1)) * N);
+    let sx = tx * tx * (3.0 - 2.0 * tx);
+    let sy = ty * ty * (3.0 - 2.0 * ty);
+    let ab = l[y0 + x0] + (l[y0 + x1] - l[y0 + x0]) * sx;
+    let cd = l[y1 + x0] + (l[y1 + x1] - l[y1 + x0]) * sx;
+    ab + (cd - ab) * sy
+}
+
+/// Three octaves of value noise (weights 0.5, 0.3, 0.2) at lattice coordinates `p`, with the
+/// contrast stretch of the `Noise` pattern, in [0, 1]. The octaves are rotated by integer
+/// matrices (scales √5 and √17, 27° and 14°) so the sum keeps the lattice's period of `N` cells
+/// and can be baked into one tile.
+fn periodic_fbm(l: &[f32; N * N], p: Vec2) -> f32 {
+    let n1 = lattice_noise(l, p);
+    let p2 = Vec2::new(2.0 * p.x - p.y, p.x + 2.0 * p.y) + Vec2::new(17.3, 5.1);
+    let n2 = lattice_noise(l, p2);
+    let p3 = Vec2::new(4.0 * p.x - p.y, p.x + 4.0 * p.y) + Vec2::new(3.7, 29.9);
+    let n3 = lattice_noise(l, p3);
+    let t = 0.5 * n1 + 0.3 * n2 + 0.2 * n3;
+    ((t - 0.5) * 2.2 + 0.5).clamp(0.0, 1.0)
+}
+
+/// The baked tile of [`periodic_fbm`] for a lattice seed: `BAKE_RES` texels a cell, shared by
+/// every material (and renderer) with that seed.
+fn bake_noise(seed: u64, l: &[f32; N * N]) -> Baked {
+    static CACHE: Mutex<Option<HashMap<u64, Baked>>> = Mutex::new(None);
+    let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    cache
+        .get_or_insert_with(HashMap::new)
+        .entry(seed)
+        .or_insert_with(|| {
+            let inv = 1.0 / BAKE_RES as f32;
+            let v: Vec<u16> = (0..BAKE * BAKE)
+                .map(|k| {
+                    let p = Vec2::new((k % BAKE) as f32 * inv, (k / BAKE) as f32 * inv);
+                    (periodic_fbm(l, p) * 65535.0 + 0.5) as u16
+                })
+                .collect();
+            let b: Box<[u16; BAKE * BAKE]> = v.into_boxed_slice().try_into().expect("BAKE * BAKE texels");
+            Arc::from(b)
+        })
+        .clone()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_floor_fract_and_sine_match_the_library() {
+        let mut x = -70_000.0f32;
+        while x < 70_000.0 {
+            for v in [x, x + 0.5, -x, x.next_up(), x.next_down(), x * 1e-3, x * 1e-4 + 0.999_999] {
+                let (i, f) = floor_i(v);
+                assert_eq!(f, v.floor(), "{v}");
+                assert_eq!(i, v.floor() as i32, "{v}");
+                assert_eq!(fract(v), v.fract(), "{v}");
+                let r = v * 1e-3;
+                let e = (sin_turns(r) - (r * std::f32::consts::TAU).sin()).abs();
+                assert!(e < 2e-6 + r.abs() * 1e-6, "sin {r}: {e}");
+            }
+            x += 0.731;
+        }
+        for v in [1e9f32, -1e9, 3e10, -3e10, 8_388_608.0, -8_388_607.5, 0.0, -0.0, 1e-30] {
+            assert_eq!(floor_i(v).1, v.floor());
+            assert_eq!(fract(v), v.fract());
+        }
+    }
+
+    #[test]
+    fn baked_noise_is_periodic_and_follows_the_3_octave_sum() {
+        let m = Material {
+            name: "n".into(),
+            color: Vec3::ONE,
+            color2: Vec3::ZERO,
+            pattern: Pattern::Noise { scale: 0.05, seed: 7 },
+        };
+        let t = TextureEval::new(&m);
+        let b = t.baked.as_ref().unwrap();
+        let (mut err, mut n, mut lo, mut hi) = (0.0f64, 0, 1.0f32, 0.0f32);
+        for k in 0..4000 {
+            let p = Vec2::new((k as f32 * 0.6180339).fract() * 64.0, (k as f32 * 0.4142135).fract() * 64.0);
+            // the sum is periodic over the lattice
+            let d =
+                (periodic_fbm(&t.lattice, p) - periodic_fbm(&t.lattice, p + Vec2::new(64.0, -128.0))).abs();
+            assert!(d < 2e-4, "period at {p}: {d}");
+            // texel centres are exact, and in between the bilinear lookup stays near the sum
+            let c = Vec2::new((p.x * 8.0).floor() / 8.0, (p.y * 8.0).floor() / 8.0);
+            assert!((t.baked_noise(b, c) - periodic_fbm(&t.lattice, c)).abs() < 1e-4);
+            let v = t.baked_noise(b, p);
+            err += (v - periodic_fbm(&t.lattice, p)).abs() as f64;
+            n += 1;
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        assert!(err / (n as f64) < 0.02, "mean |baked - direct| {}", err / n as f64);
+        assert!(lo < 0.1 && hi > 0.9, "contrast {lo}..{hi}");
     }
 }
