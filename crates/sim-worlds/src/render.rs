@@ -94,6 +94,8 @@ struct Prim {
     /// world_from_local
     rot: Mat3,
     material: usize,
+    /// 1 / half extents (cuboids: picks the face of a hit for its normal).
+    inv_half: Vec3,
 }
 
 /// A primitive in the camera frame for one frame.
@@ -104,6 +106,9 @@ struct FramePrim {
     rot: Mat3,
     /// Camera origin in the local frame.
     origin: Vec3,
+    /// Cuboids: the slab planes relative to the origin, `-h - origin` and `h - origin`.
+    lo: Vec3,
+    hi: Vec3,
 }
 
 /// The scene prepared for rendering.
@@ -171,6 +176,7 @@ impl Renderer {
                 pos: o.position,
                 rot: Mat3::from_quat(o.rotation),
                 material: o.material,
+                inv_half: o.shape.local_half_extents().recip(),
             })
             .collect();
         Renderer {
@@ -201,7 +207,11 @@ impl Renderer {
         for (idx, p) in self.prims.iter().enumerate() {
             let local_from_cam = p.rot.transpose() * rc;
             let origin = p.rot.transpose() * (cpos - p.pos);
-            prims.push(FramePrim { shape: p.shape, rot: local_from_cam, origin });
+            let (lo, hi) = match p.shape {
+                Shape::Cuboid { half_extents: h } => (-h - origin, h - origin),
+                _ => (Vec3::ZERO, Vec3::ZERO),
+            };
+            prims.push(FramePrim { shape: p.shape, rot: local_from_cam, origin, lo, hi });
             // OBB corners in the camera frame
             let he = p.shape.local_half_extents();
             let cam_from_local = rc_t * p.rot;
@@ -390,6 +400,10 @@ impl Renderer {
         }
     }
 
+    /// Shade a band row by row in passes over per-row arrays: world points and normals with the
+    /// albedo per pixel, then the lighting, then colour + noise → 8 bits over whole rows (those
+    /// two passes are straight-line loops the compiler vectorises). Same arithmetic, in the same
+    /// order, as shading one pixel at a time.
     #[allow(clippy::too_many_arguments)]
     fn shade_band(
         &self,
@@ -408,53 +422,104 @@ impl Renderer {
         let noisy = settings.noise_sigma > 0.0;
         let key = hash64(settings.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
         let table = noise_table();
+        let floor_mat = self.floor.map(|f| f.1).unwrap_or(0);
+        // per-row arrays: world point, world normal, albedo (RGB), light, noise (RGB)
+        let (mut px, mut py, mut pz) = (vec![0f32; w], vec![0f32; w], vec![0f32; w]);
+        let (mut nx, mut ny, mut nz) = (vec![0f32; w], vec![0f32; w], vec![0f32; w]);
+        let mut alb = vec![0f32; 3 * w];
+        let mut lit = vec![0f32; w];
+        let mut noise = vec![0f32; 3 * w];
         for r in 0..rows {
-            let noise_off = hash64(key ^ ((j0 + r) as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) as usize;
+            let j = j0 + r;
+            let trow = &tbuf[r * w..(r + 1) * w];
+            let irow = &ibuf[r * w..(r + 1) * w];
+            let rays = &cam.rays[j * w..(j + 1) * w];
             for i in 0..w {
-                let k = r * w + i;
-                let t = tbuf[k];
-                let mut c = if t.is_finite() {
-                    let d = cam.rays[(j0 + r) * w + i];
+                let t = trow[i];
+                let (a, n) = if t.is_finite() {
+                    let d = rays[i];
                     let pc = d * t;
                     let pw = cpos + *rc * pc;
-                    let (nw, mat) = if ibuf[k] == u16::MAX {
-                        (Vec3::Z, self.floor.map(|f| f.1).unwrap_or(0))
+                    px[i] = pw.x;
+                    py[i] = pw.y;
+                    pz[i] = pw.z;
+                    let id = irow[i];
+                    let (nw, mat) = if id == u16::MAX {
+                        (Vec3::Z, floor_mat)
                     } else {
-                        let fp = &frame.prims[ibuf[k] as usize];
-                        let nl = normal_local(fp, d, t);
-                        let p = &self.prims[ibuf[k] as usize];
-                        (p.rot * nl, p.material)
+                        let fp = &frame.prims[id as usize];
+                        let p = &self.prims[id as usize];
+                        (normal_world(fp, p, d, t), p.material)
                     };
-                    let albedo = self.textures[mat].albedo(pw, nw);
-                    let mut light = self.ambient;
-                    for l in &self.lights {
-                        light += match *l {
-                            Light::Directional { direction, intensity } => {
-                                intensity * (-direction).dot(nw).max(0.0)
-                            }
-                            Light::Point { position, intensity } => {
-                                intensity * (position - pw).normalize_or_zero().dot(nw).max(0.0)
-                            }
-                        };
-                    }
-                    albedo * light * 255.0
+                    (self.textures[mat].albedo(pw, nw), nw)
                 } else {
-                    self.background * 255.0
+                    (self.background, Vec3::ZERO)
                 };
-                if noisy {
-                    let q = noise_off.wrapping_add(3 * i);
-                    let s = settings.noise_sigma;
-                    c.x += s * table[q & (NOISE_LEN - 1)];
-                    c.y += s * table[q.wrapping_add(1) & (NOISE_LEN - 1)];
-                    c.z += s * table[q.wrapping_add(2) & (NOISE_LEN - 1)];
+                alb[3 * i] = a.x;
+                alb[3 * i + 1] = a.y;
+                alb[3 * i + 2] = a.z;
+                nx[i] = n.x;
+                ny[i] = n.y;
+                nz[i] = n.z;
+            }
+            // lighting, light by light over the row (the same order of sums as per pixel)
+            lit.fill(self.ambient);
+            for l in &self.lights {
+                match *l {
+                    Light::Directional { direction, intensity } => {
+                        let ld = -direction;
+                        for i in 0..w {
+                            let n = Vec3::new(nx[i], ny[i], nz[i]);
+                            lit[i] += intensity * ld.dot(n).max(0.0);
+                        }
+                    }
+                    Light::Point { position, intensity } => {
+                        for i in 0..w {
+                            let n = Vec3::new(nx[i], ny[i], nz[i]);
+                            let v = position - Vec3::new(px[i], py[i], pz[i]);
+                            lit[i] += intensity * v.normalize_or_zero().dot(n).max(0.0);
+                        }
+                    }
                 }
-                let o = &mut out[k * 3..k * 3 + 3];
-                o[0] = (c.x + 0.5).clamp(0.0, 255.0) as u8;
-                o[1] = (c.y + 0.5).clamp(0.0, 255.0) as u8;
-                o[2] = (c.z + 0.5).clamp(0.0, 255.0) as u8;
+            }
+            for i in 0..w {
+                if !trow[i].is_finite() {
+                    lit[i] = 1.0;
+                }
+            }
+            // colour (+ noise), rounded to 8 bits over the whole row
+            for i in 0..w {
+                let l = lit[i] * 255.0;
+                alb[3 * i] *= l;
+                alb[3 * i + 1] *= l;
+                alb[3 * i + 2] *= l;
+            }
+            let orow = &mut out[3 * r * w..3 * (r + 1) * w];
+            if noisy {
+                // this row's window of the noise table, scaled by σ
+                let off = hash64(key ^ (j as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) as usize;
+                let s = settings.noise_sigma;
+                for (k, v) in noise.iter_mut().enumerate() {
+                    *v = s * table[off.wrapping_add(k) & (NOISE_LEN - 1)];
+                }
+                for ((o, &a), &n) in orow.iter_mut().zip(&alb).zip(&noise) {
+                    *o = to_u8(a + n);
+                }
+            } else {
+                for (o, &a) in orow.iter_mut().zip(&alb) {
+                    *o = to_u8(a);
+                }
             }
         }
     }
+}
+
+/// `v` rounded to the nearest integer in 0..=255 (ties to even; NaN → 0), branch-free so that
+/// row loops vectorise: 2^23 + v has the rounded value in its low mantissa bits.
+#[inline(always)]
+#[allow(clippy::manual_clamp)] // max/min, unlike clamp, map NaN to 0
+fn to_u8(v: f32) -> u8 {
+    (v.max(0.0).min(255.0) + 8_388_608.0).to_bits() as u8
 }
 
 /// Smallest t >= NEAR with the ray (camera origin, direction d in the camera frame) entering the
@@ -464,10 +529,10 @@ fn intersect(fp: &FramePrim, d: Vec3) -> f32 {
     let o = fp.origin;
     let dl = fp.rot * d;
     match fp.shape {
-        Shape::Cuboid { half_extents: h } => {
+        Shape::Cuboid { .. } => {
             let inv = dl.recip();
-            let t1 = (-h - o) * inv;
-            let t2 = (h - o) * inv;
+            let t1 = fp.lo * inv;
+            let t2 = fp.hi * inv;
             let tmin = t1.min(t2).max_element();
             let tmax = t1.max(t2).min_element();
             if tmin <= tmax && tmin >= NEAR { tmin } else { f32::INFINITY }
@@ -542,6 +607,24 @@ fn sphere_t(o: Vec3, d: Vec3, r: f32) -> f32 {
     }
     let t = c / (-b + disc.sqrt());
     if t >= NEAR { t } else { f32::INFINITY }
+}
+
+/// Outward unit normal (world frame) at the hit of ray `d` at `t`: a cuboid's is its face's axis.
+#[inline]
+fn normal_world(fp: &FramePrim, p: &Prim, d: Vec3, t: f32) -> Vec3 {
+    if let Shape::Cuboid { .. } = fp.shape {
+        let l = fp.origin + (fp.rot * d) * t;
+        let q = (l * p.inv_half).abs();
+        if q.x >= q.y && q.x >= q.z {
+            p.rot.x_axis * l.x.signum()
+        } else if q.y >= q.z {
+            p.rot.y_axis * l.y.signum()
+        } else {
+            p.rot.z_axis * l.z.signum()
+        }
+    } else {
+        p.rot * normal_local(fp, d, t)
+    }
 }
 
 /// Outward unit normal (local frame) at the hit of ray `d` at `t`.

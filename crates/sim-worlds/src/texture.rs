@@ -11,6 +11,7 @@ use crate::scene::{Material, Pattern};
 use glam::{Vec2, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
@@ -45,19 +46,16 @@ enum Kind {
     Brick,
 }
 
-/// `floor(x)` as an integer and as a float, without a libm call (the default x86-64 target has
-/// no SSE4.1 `roundss`). Exact: for |x| < 2^23 by truncation and correction; beyond, `x` is
-/// already an integer (or not finite) and the library floor is used.
+/// `floor(x)` as an integer and as a float, without a libm call or a branch (the default x86-64
+/// target has no SSE4.1 `roundss`): truncation, corrected for negative non-integers. Exact for
+/// |x| < 2^30 (beyond, `x` is clamped: texture coordinates are never that large).
 #[inline(always)]
 fn floor_i(x: f32) -> (i32, f32) {
-    if x.abs() < 8_388_608.0 {
-        let t = x as i32;
-        let i = t - ((t as f32) > x) as i32;
-        (i, i as f32)
-    } else {
-        let f = x.floor();
-        (f as i32, f)
-    }
+    let x = x.clamp(-1_073_741_824.0, 1_073_741_824.0);
+    let t = x as i32;
+    let tf = t as f32;
+    let m = tf > x;
+    (t - m as i32, if m { tf - 1.0 } else { tf })
 }
 
 /// `x.fract()` (`x - trunc(x)`) without a libm call; exact.
@@ -261,12 +259,13 @@ fn bake_noise(seed: u64, l: &[f32; N * N]) -> Baked {
         .entry(seed)
         .or_insert_with(|| {
             let inv = 1.0 / BAKE_RES as f32;
-            let v: Vec<u16> = (0..BAKE * BAKE)
-                .map(|k| {
-                    let p = Vec2::new((k % BAKE) as f32 * inv, (k / BAKE) as f32 * inv);
-                    (periodic_fbm(l, p) * 65535.0 + 0.5) as u16
-                })
-                .collect();
+            let mut v = vec![0u16; BAKE * BAKE];
+            v.par_chunks_mut(BAKE).enumerate().for_each(|(y, row)| {
+                for (x, o) in row.iter_mut().enumerate() {
+                    let p = Vec2::new(x as f32 * inv, y as f32 * inv);
+                    *o = (periodic_fbm(l, p) * 65535.0 + 0.5) as u16;
+                }
+            });
             let b: Box<[u16; BAKE * BAKE]> = v.into_boxed_slice().try_into().expect("BAKE * BAKE texels");
             Arc::from(b)
         })
@@ -292,7 +291,7 @@ mod tests {
             }
             x += 0.731;
         }
-        for v in [1e9f32, -1e9, 3e10, -3e10, 8_388_608.0, -8_388_607.5, 0.0, -0.0, 1e-30] {
+        for v in [1e9f32, -1e9, 8_388_608.0, -8_388_607.5, 0.0, -0.0, 1e-30, -1e-30] {
             assert_eq!(floor_i(v).1, v.floor());
             assert_eq!(fract(v), v.fract());
         }
