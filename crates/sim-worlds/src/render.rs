@@ -109,6 +109,9 @@ struct FramePrim {
     /// Cuboids: the slab planes relative to the origin, `-h - origin` and `h - origin`.
     lo: Vec3,
     hi: Vec3,
+    /// A cuboid whose local frame is the world's (`rot` = `world_from_camera`): its slab test
+    /// shares the world-frame ray and its reciprocal with every other such cuboid.
+    aligned: bool,
 }
 
 /// The scene prepared for rendering.
@@ -131,6 +134,8 @@ struct Frame<'a> {
     cands: Vec<(f32, u16)>,
     /// floor plane in camera frame: n·p = k
     floor: Option<(Vec3, f32)>,
+    /// world_from_camera rotation.
+    rc: Mat3,
 }
 
 #[inline]
@@ -147,6 +152,15 @@ fn hash64(mut x: u64) -> u64 {
 fn gauss_from_bits(h: u64) -> f32 {
     let s = (h & 0xffff) + ((h >> 16) & 0xffff) + ((h >> 32) & 0xffff) + ((h >> 48) & 0xffff);
     ((s as f32 / 65535.0) - 2.0) * 3.0f32.sqrt()
+}
+
+/// Off: use the portable code even where AVX2 is available (tests compare the two).
+static PORTABLE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn use_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && !PORTABLE_ONLY.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Length of the pixel-noise table (a power of two).
@@ -211,7 +225,8 @@ impl Renderer {
                 Shape::Cuboid { half_extents: h } => (-h - origin, h - origin),
                 _ => (Vec3::ZERO, Vec3::ZERO),
             };
-            prims.push(FramePrim { shape: p.shape, rot: local_from_cam, origin, lo, hi });
+            let aligned = matches!(p.shape, Shape::Cuboid { .. }) && p.rot == Mat3::IDENTITY;
+            prims.push(FramePrim { shape: p.shape, rot: local_from_cam, origin, lo, hi, aligned });
             // OBB corners in the camera frame
             let he = p.shape.local_half_extents();
             let cam_from_local = rc_t * p.rot;
@@ -280,7 +295,7 @@ impl Renderer {
             offsets.push(cands.len() as u32);
         }
         let floor = self.floor.map(|(h, _)| (rc_t * Vec3::Z, h - cpos.z));
-        Frame { cam, prims, offsets, cands, floor }
+        Frame { cam, prims, offsets, cands, floor, rc }
     }
 
     /// Render RGB and/or depth from a camera at `pose` (`world_from_camera`, optical frame).
@@ -307,19 +322,15 @@ impl Renderer {
         let rc = Mat3::from_quat(pose.rotation);
         let band = cam.tile as usize;
         let wu = w as usize;
+        let cpos = pose.translation;
         let job = |ty: usize, rgb_band: Option<&mut [u8]>, depth_band: Option<&mut [f32]>| {
-            let mut tbuf = vec![0f32; wu * band];
-            let mut ibuf = vec![u16::MAX; wu * band];
-            let rows = band.min(h as usize - ty * band);
-            self.trace_band(&frame, ty, rows, &mut tbuf, &mut ibuf);
-            if let Some(d) = depth_band {
-                for (k, v) in d.iter_mut().enumerate() {
-                    *v = tbuf[k];
-                }
+            #[cfg(target_arch = "x86_64")]
+            if use_avx2() {
+                // SAFETY: the CPU has AVX2 (checked at run time by `use_avx2`).
+                unsafe { self.band_avx2(&frame, &rc, cpos, ty, settings, rgb_band, depth_band) };
+                return;
             }
-            if let Some(c) = rgb_band {
-                self.shade_band(&frame, &rc, pose.translation, ty * band, rows, &tbuf, &ibuf, settings, c);
-            }
+            self.band(&frame, &rc, cpos, ty, settings, rgb_band, depth_band);
         };
         let rgb_chunks = rgb.map(|img| img.data.chunks_mut(wu * band * 3));
         let depth_chunks = depth.map(|img| img.data.chunks_mut(wu * band));
@@ -356,8 +367,59 @@ impl Renderer {
         img
     }
 
+    /// Trace and shade one band of rows (`ty`) into its slices of the outputs.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn band(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        ty: usize,
+        settings: &RenderSettings,
+        rgb_band: Option<&mut [u8]>,
+        depth_band: Option<&mut [f32]>,
+    ) {
+        let cam = frame.cam;
+        let (wu, band) = (cam.width() as usize, cam.tile as usize);
+        let mut tbuf = vec![0f32; wu * band];
+        let mut ibuf = vec![u16::MAX; wu * band];
+        let rows = band.min(cam.height() as usize - ty * band);
+        self.trace_band(frame, ty, rows, &mut tbuf, &mut ibuf);
+        if let Some(d) = depth_band {
+            for (k, v) in d.iter_mut().enumerate() {
+                *v = tbuf[k];
+            }
+        }
+        if let Some(c) = rgb_band {
+            self.shade_band(frame, rc, cpos, ty * band, rows, &tbuf, &ibuf, settings, c);
+        }
+    }
+
+    /// [`Renderer::band`] compiled for AVX2: the same operations in the same order (no FMA
+    /// contraction), so the same bits; wider vectors in the row passes, 3-operand instructions.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn band_avx2(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        ty: usize,
+        settings: &RenderSettings,
+        rgb_band: Option<&mut [u8]>,
+        depth_band: Option<&mut [f32]>,
+    ) {
+        self.band(frame, rc, cpos, ty, settings, rgb_band, depth_band)
+    }
+
     /// Depth of one ray (camera-frame direction `d` with d.z = 1 gives optical depth), and the hit
     /// primitive (`u16::MAX` for the floor).
+    #[inline(always)]
     fn trace_band(&self, frame: &Frame, ty: usize, rows: usize, tbuf: &mut [f32], ibuf: &mut [u16]) {
         let cam = frame.cam;
         let w = cam.width() as usize;
@@ -371,6 +433,8 @@ impl Renderer {
                 let j = ty * tile + r;
                 for i in x0..x1 {
                     let d = cam.rays[j * w + i];
+                    let dw = frame.rc * d;
+                    let inv_w = dw.recip();
                     let mut best = f32::INFINITY;
                     let mut id = u16::MAX;
                     if let Some((n, k)) = frame.floor {
@@ -387,7 +451,7 @@ impl Renderer {
                             break;
                         }
                         let fp = &frame.prims[pi as usize];
-                        let tt = intersect(fp, d);
+                        let tt = if fp.aligned { slab_t(fp, inv_w) } else { intersect(fp, d) };
                         if tt < best {
                             best = tt;
                             id = pi;
@@ -404,6 +468,7 @@ impl Renderer {
     /// albedo per pixel, then the lighting, then colour + noise → 8 bits over whole rows (those
     /// two passes are straight-line loops the compiler vectorises). Same arithmetic, in the same
     /// order, as shading one pixel at a time.
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn shade_band(
         &self,
@@ -522,6 +587,16 @@ fn to_u8(v: f32) -> u8 {
     (v.max(0.0).min(255.0) + 8_388_608.0).to_bits() as u8
 }
 
+/// The slab test of a cuboid with the reciprocal `inv` of the ray in its local frame.
+#[inline(always)]
+fn slab_t(fp: &FramePrim, inv: Vec3) -> f32 {
+    let t1 = fp.lo * inv;
+    let t2 = fp.hi * inv;
+    let tmin = t1.min(t2).max_element();
+    let tmax = t1.max(t2).min_element();
+    if tmin <= tmax && tmin >= NEAR { tmin } else { f32::INFINITY }
+}
+
 /// Smallest t >= NEAR with the ray (camera origin, direction d in the camera frame) entering the
 /// primitive from outside; infinity if none.
 #[inline]
@@ -529,14 +604,7 @@ fn intersect(fp: &FramePrim, d: Vec3) -> f32 {
     let o = fp.origin;
     let dl = fp.rot * d;
     match fp.shape {
-        Shape::Cuboid { .. } => {
-            let inv = dl.recip();
-            let t1 = fp.lo * inv;
-            let t2 = fp.hi * inv;
-            let tmin = t1.min(t2).max_element();
-            let tmax = t1.max(t2).min_element();
-            if tmin <= tmax && tmin >= NEAR { tmin } else { f32::INFINITY }
-        }
+        Shape::Cuboid { .. } => slab_t(fp, dl.recip()),
         Shape::Sphere { radius } => sphere_t(o, dl, radius),
         Shape::Cylinder { radius, half_height } => {
             let mut best = f32::INFINITY;
@@ -655,5 +723,36 @@ fn normal_local(fp: &FramePrim, d: Vec3, t: f32) -> Vec3 {
             let z = p.z.clamp(-half_height, half_height);
             (p - Vec3::new(0.0, 0.0, z)).normalize_or(Vec3::Z)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Intrinsics, look_at};
+
+    #[test]
+    fn avx2_and_portable_paths_give_the_same_images() {
+        let scene = Scene::builtin("miro_room").unwrap();
+        let r = Renderer::new(&scene);
+        let cam = CameraModel::new(
+            Intrinsics::from_hfov(96, 54, 116.0).with_distortion([-0.05, 0.01, 0.0, 0.0, 0.0]),
+        );
+        let s = RenderSettings { noise_sigma: 2.0, noise_seed: 5, parallel: false };
+        let mut out = Vec::new();
+        for portable in [false, true] {
+            PORTABLE_ONLY.store(portable, std::sync::atomic::Ordering::Relaxed);
+            let mut v = Vec::new();
+            for (eye, target) in [((3.5, 6.5, 0.25), (2.0, 4.0, 0.3)), ((1.0, 1.0, 1.2), (6.0, 8.0, 0.2))] {
+                let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
+                let mut rgb = RgbImage::new(96, 54);
+                let mut depth = DepthImage::new(96, 54);
+                r.render(&cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
+                v.push((rgb, depth.data.iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
+            }
+            out.push(v);
+        }
+        PORTABLE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+        assert!(out[0] == out[1], "the AVX2 build differs from the portable one");
     }
 }

@@ -163,7 +163,7 @@ impl TextureEval {
     }
 
     /// Albedo at world point `p` with unit normal `n`.
-    #[inline]
+    #[inline(always)]
     pub fn albedo(&self, p: Vec3, n: Vec3) -> Vec3 {
         if self.kind == Kind::Flat {
             return self.color;
