@@ -138,7 +138,7 @@ struct Frame<'a> {
     rc: Mat3,
 }
 
-#[inline]
+#[inline(always)]
 fn hash64(mut x: u64) -> u64 {
     x ^= x >> 33;
     x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
@@ -148,7 +148,7 @@ fn hash64(mut x: u64) -> u64 {
 }
 
 /// Approximately N(0, 1) from 64 hashed bits: Irwin–Hall of four 16-bit uniforms.
-#[inline]
+#[inline(always)]
 fn gauss_from_bits(h: u64) -> f32 {
     let s = (h & 0xffff) + ((h >> 16) & 0xffff) + ((h >> 32) & 0xffff) + ((h >> 48) & 0xffff);
     ((s as f32 / 65535.0) - 2.0) * 3.0f32.sqrt()
@@ -158,7 +158,7 @@ fn gauss_from_bits(h: u64) -> f32 {
 static PORTABLE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 #[cfg(target_arch = "x86_64")]
-#[inline]
+#[inline(always)]
 fn use_avx2() -> bool {
     std::arch::is_x86_feature_detected!("avx2") && !PORTABLE_ONLY.load(std::sync::atomic::Ordering::Relaxed)
 }
@@ -599,7 +599,7 @@ fn slab_t(fp: &FramePrim, inv: Vec3) -> f32 {
 
 /// Smallest t >= NEAR with the ray (camera origin, direction d in the camera frame) entering the
 /// primitive from outside; infinity if none.
-#[inline]
+#[inline(always)]
 fn intersect(fp: &FramePrim, d: Vec3) -> f32 {
     let o = fp.origin;
     let dl = fp.rot * d;
@@ -660,7 +660,7 @@ fn intersect(fp: &FramePrim, d: Vec3) -> f32 {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn sphere_t(o: Vec3, d: Vec3, r: f32) -> f32 {
     // |o + t d|^2 = r^2, entry root, numerically stable form
     let a = d.length_squared();
@@ -678,7 +678,7 @@ fn sphere_t(o: Vec3, d: Vec3, r: f32) -> f32 {
 }
 
 /// Outward unit normal (world frame) at the hit of ray `d` at `t`: a cuboid's is its face's axis.
-#[inline]
+#[inline(always)]
 fn normal_world(fp: &FramePrim, p: &Prim, d: Vec3, t: f32) -> Vec3 {
     if let Shape::Cuboid { .. } = fp.shape {
         let l = fp.origin + (fp.rot * d) * t;
@@ -696,7 +696,7 @@ fn normal_world(fp: &FramePrim, p: &Prim, d: Vec3, t: f32) -> Vec3 {
 }
 
 /// Outward unit normal (local frame) at the hit of ray `d` at `t`.
-#[inline]
+#[inline(always)]
 fn normal_local(fp: &FramePrim, d: Vec3, t: f32) -> Vec3 {
     let p = fp.origin + (fp.rot * d) * t;
     match fp.shape {

@@ -20,7 +20,7 @@ const N: usize = 64;
 const BAKE_RES: usize = 8;
 const BAKE: usize = N * BAKE_RES;
 
-type Baked = Arc<[u16; BAKE * BAKE]>;
+type Baked = Arc<[u8; BAKE * BAKE]>;
 
 /// A material prepared for fast evaluation.
 #[derive(Debug, Clone)]
@@ -31,7 +31,7 @@ pub struct TextureEval {
     /// 1 / scale.
     inv_scale: f32,
     lattice: Box<[f32; N * N]>,
-    /// `Noise`: the periodic 3-octave noise baked once per seed (contrast applied, 0..=65535).
+    /// `Noise`: the periodic 3-octave noise baked once per seed (contrast applied, 0..=255).
     baked: Option<Baked>,
     brick: [f32; 3],
     seed_hash: u32,
@@ -144,7 +144,7 @@ impl TextureEval {
 
     /// The baked noise at lattice coordinates `p` (bilinear between texels), in [0, 1].
     #[inline(always)]
-    fn baked_noise(&self, baked: &[u16; BAKE * BAKE], p: Vec2) -> f32 {
+    fn baked_noise(&self, baked: &[u8; BAKE * BAKE], p: Vec2) -> f32 {
         let q = p * BAKE_RES as f32;
         let (ix, fx) = floor_i(q.x);
         let (iy, fy) = floor_i(q.y);
@@ -159,7 +159,7 @@ impl TextureEval {
         let d = baked[y1 + x1] as f32;
         let ab = a + (b - a) * tx;
         let cd = c + (d - c) * tx;
-        (ab + (cd - ab) * ty) * (1.0 / 65535.0)
+        (ab + (cd - ab) * ty) * (1.0 / 255.0)
     }
 
     /// Albedo at world point `p` with unit normal `n`.
@@ -259,14 +259,14 @@ fn bake_noise(seed: u64, l: &[f32; N * N]) -> Baked {
         .entry(seed)
         .or_insert_with(|| {
             let inv = 1.0 / BAKE_RES as f32;
-            let mut v = vec![0u16; BAKE * BAKE];
+            let mut v = vec![0u8; BAKE * BAKE];
             v.par_chunks_mut(BAKE).enumerate().for_each(|(y, row)| {
                 for (x, o) in row.iter_mut().enumerate() {
                     let p = Vec2::new(x as f32 * inv, y as f32 * inv);
-                    *o = (periodic_fbm(l, p) * 65535.0 + 0.5) as u16;
+                    *o = (periodic_fbm(l, p) * 255.0 + 0.5) as u8;
                 }
             });
-            let b: Box<[u16; BAKE * BAKE]> = v.into_boxed_slice().try_into().expect("BAKE * BAKE texels");
+            let b: Box<[u8; BAKE * BAKE]> = v.into_boxed_slice().try_into().expect("BAKE * BAKE texels");
             Arc::from(b)
         })
         .clone()
@@ -316,7 +316,7 @@ mod tests {
             assert!(d < 2e-4, "period at {p}: {d}");
             // texel centres are exact, and in between the bilinear lookup stays near the sum
             let c = Vec2::new((p.x * 8.0).floor() / 8.0, (p.y * 8.0).floor() / 8.0);
-            assert!((t.baked_noise(b, c) - periodic_fbm(&t.lattice, c)).abs() < 1e-4);
+            assert!((t.baked_noise(b, c) - periodic_fbm(&t.lattice, c)).abs() <= 0.5 / 255.0 + 1e-6);
             let v = t.baked_noise(b, p);
             err += (v - periodic_fbm(&t.lattice, p)).abs() as f64;
             n += 1;
