@@ -58,13 +58,14 @@ fn floor_i(x: f32) -> (i32, f32) {
     (t - m as i32, if m { tf - 1.0 } else { tf })
 }
 
-/// `x.fract()` (`x - trunc(x)`) without a libm call; exact.
+/// `x.fract()` (`x - trunc(x)`) without a libm call or a branch; exact for |x| < 2^30.
 #[inline(always)]
 fn fract(x: f32) -> f32 {
-    if x.abs() < 8_388_608.0 { x - (x as i32 as f32) } else { x - x.trunc() }
+    x - (x.clamp(-1_073_741_824.0, 1_073_741_824.0) as i32 as f32)
 }
 
-/// `sin(2π r)` for |r| < 2^22 by a polynomial (error below 1e-6), no libm call.
+/// `sin(2π r)` for |r| < 2^22 by a degree-7 polynomial on [-π/2, π/2] (error below 2e-4, far
+/// under one 8-bit level in the wood rings), no libm call.
 #[inline(always)]
 fn sin_turns(r: f32) -> f32 {
     // s in [-0.5, 0.5], then folded into [-0.25, 0.25] (sin(π - x) = sin x).
@@ -76,8 +77,7 @@ fn sin_turns(r: f32) -> f32 {
     }
     let x = s * std::f32::consts::TAU;
     let x2 = x * x;
-    let p = 1.0 / 362_880.0 + x2 * (-1.0 / 39_916_800.0);
-    x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * p))))
+    x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0))))
 }
 
 #[inline]
@@ -287,7 +287,7 @@ mod tests {
                 assert_eq!(fract(v), v.fract(), "{v}");
                 let r = v * 1e-3;
                 let e = (sin_turns(r) - (r * std::f32::consts::TAU).sin()).abs();
-                assert!(e < 2e-6 + r.abs() * 1e-6, "sin {r}: {e}");
+                assert!(e < 2e-4 + r.abs() * 1e-6, "sin {r}: {e}");
             }
             x += 0.731;
         }
