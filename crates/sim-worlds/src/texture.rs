@@ -253,23 +253,22 @@ fn periodic_fbm(l: &[f32; N * N], p: Vec2) -> f32 {
 /// every material (and renderer) with that seed.
 fn bake_noise(seed: u64, l: &[f32; N * N]) -> Baked {
     static CACHE: Mutex<Option<HashMap<u64, Baked>>> = Mutex::new(None);
-    let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
-    cache
-        .get_or_insert_with(HashMap::new)
-        .entry(seed)
-        .or_insert_with(|| {
-            let inv = 1.0 / BAKE_RES as f32;
-            let mut v = vec![0u8; BAKE * BAKE];
-            v.par_chunks_mut(BAKE).enumerate().for_each(|(y, row)| {
-                for (x, o) in row.iter_mut().enumerate() {
-                    let p = Vec2::new(x as f32 * inv, y as f32 * inv);
-                    *o = (periodic_fbm(l, p) * 255.0 + 0.5) as u8;
-                }
-            });
-            let b: Box<[u8; BAKE * BAKE]> = v.into_boxed_slice().try_into().expect("BAKE * BAKE texels");
-            Arc::from(b)
-        })
-        .clone()
+    let lock = || CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(b) = lock().as_ref().and_then(|c| c.get(&seed)) {
+        return b.clone();
+    }
+    // Baked without holding the lock (a rayon worker waiting in the bake may run another task
+    // that wants it); two threads baking the same seed at once get the same texels.
+    let inv = 1.0 / BAKE_RES as f32;
+    let mut v = vec![0u8; BAKE * BAKE];
+    v.par_chunks_mut(BAKE).enumerate().for_each(|(y, row)| {
+        for (x, o) in row.iter_mut().enumerate() {
+            let p = Vec2::new(x as f32 * inv, y as f32 * inv);
+            *o = (periodic_fbm(l, p) * 255.0 + 0.5) as u8;
+        }
+    });
+    let b: Box<[u8; BAKE * BAKE]> = v.into_boxed_slice().try_into().expect("BAKE * BAKE texels");
+    lock().get_or_insert_with(HashMap::new).entry(seed).or_insert_with(|| Arc::from(b)).clone()
 }
 
 #[cfg(test)]
