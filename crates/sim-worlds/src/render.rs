@@ -11,7 +11,8 @@
 //!
 //! Shading: Lambertian, `albedo · (ambient + Σ intensity · max(0, n·l))`, no shadows, linear RGB
 //! stored as 8-bit. Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
-//! uniforms per channel), keyed by (seed, pixel), so it is identical with or without threads.
+//! uniforms per sample, from a fixed table; each row reads a window of it at an offset hashed from
+//! (seed, row)), so it is identical with or without threads.
 //! Surfaces are one-sided: a camera inside a primitive does not see that primitive.
 
 use crate::camera::CameraModel;
@@ -93,6 +94,8 @@ struct Prim {
     /// world_from_local
     rot: Mat3,
     material: usize,
+    /// 1 / half extents (cuboids: picks the face of a hit for its normal).
+    inv_half: Vec3,
 }
 
 /// A primitive in the camera frame for one frame.
@@ -103,6 +106,12 @@ struct FramePrim {
     rot: Mat3,
     /// Camera origin in the local frame.
     origin: Vec3,
+    /// Cuboids: the slab planes relative to the origin, `-h - origin` and `h - origin`.
+    lo: Vec3,
+    hi: Vec3,
+    /// A cuboid whose local frame is the world's (`rot` = `world_from_camera`): its slab test
+    /// shares the world-frame ray and its reciprocal with every other such cuboid.
+    aligned: bool,
 }
 
 /// The scene prepared for rendering.
@@ -125,9 +134,11 @@ struct Frame<'a> {
     cands: Vec<(f32, u16)>,
     /// floor plane in camera frame: n·p = k
     floor: Option<(Vec3, f32)>,
+    /// world_from_camera rotation.
+    rc: Mat3,
 }
 
-#[inline]
+#[inline(always)]
 fn hash64(mut x: u64) -> u64 {
     x ^= x >> 33;
     x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
@@ -137,10 +148,36 @@ fn hash64(mut x: u64) -> u64 {
 }
 
 /// Approximately N(0, 1) from 64 hashed bits: Irwin–Hall of four 16-bit uniforms.
-#[inline]
+#[inline(always)]
 fn gauss_from_bits(h: u64) -> f32 {
     let s = (h & 0xffff) + ((h >> 16) & 0xffff) + ((h >> 32) & 0xffff) + ((h >> 48) & 0xffff);
     ((s as f32 / 65535.0) - 2.0) * 3.0f32.sqrt()
+}
+
+/// Off: use the portable code even where AVX2 is available (tests compare the two).
+static PORTABLE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn use_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && !PORTABLE_ONLY.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Length of the pixel-noise table (a power of two).
+const NOISE_LEN: usize = 1 << 16;
+
+/// A fixed table of approximately N(0, 1) samples (the same on every machine). A frame's noise
+/// takes, for each image row, a window of the table at an offset hashed from (noise seed, row):
+/// three samples a pixel, no RNG and no hashing per pixel.
+fn noise_table() -> &'static [f32; NOISE_LEN] {
+    static TABLE: std::sync::OnceLock<Box<[f32; NOISE_LEN]>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = Box::new([0f32; NOISE_LEN]);
+        for (k, v) in t.iter_mut().enumerate() {
+            *v = gauss_from_bits(hash64(0x6e01_5e7a_b1e0_0000 ^ k as u64));
+        }
+        t
+    })
 }
 
 impl Renderer {
@@ -153,6 +190,7 @@ impl Renderer {
                 pos: o.position,
                 rot: Mat3::from_quat(o.rotation),
                 material: o.material,
+                inv_half: o.shape.local_half_extents().recip(),
             })
             .collect();
         Renderer {
@@ -183,7 +221,12 @@ impl Renderer {
         for (idx, p) in self.prims.iter().enumerate() {
             let local_from_cam = p.rot.transpose() * rc;
             let origin = p.rot.transpose() * (cpos - p.pos);
-            prims.push(FramePrim { shape: p.shape, rot: local_from_cam, origin });
+            let (lo, hi) = match p.shape {
+                Shape::Cuboid { half_extents: h } => (-h - origin, h - origin),
+                _ => (Vec3::ZERO, Vec3::ZERO),
+            };
+            let aligned = matches!(p.shape, Shape::Cuboid { .. }) && p.rot == Mat3::IDENTITY;
+            prims.push(FramePrim { shape: p.shape, rot: local_from_cam, origin, lo, hi, aligned });
             // OBB corners in the camera frame
             let he = p.shape.local_half_extents();
             let cam_from_local = rc_t * p.rot;
@@ -252,7 +295,7 @@ impl Renderer {
             offsets.push(cands.len() as u32);
         }
         let floor = self.floor.map(|(h, _)| (rc_t * Vec3::Z, h - cpos.z));
-        Frame { cam, prims, offsets, cands, floor }
+        Frame { cam, prims, offsets, cands, floor, rc }
     }
 
     /// Render RGB and/or depth from a camera at `pose` (`world_from_camera`, optical frame).
@@ -279,19 +322,15 @@ impl Renderer {
         let rc = Mat3::from_quat(pose.rotation);
         let band = cam.tile as usize;
         let wu = w as usize;
+        let cpos = pose.translation;
         let job = |ty: usize, rgb_band: Option<&mut [u8]>, depth_band: Option<&mut [f32]>| {
-            let mut tbuf = vec![0f32; wu * band];
-            let mut ibuf = vec![u16::MAX; wu * band];
-            let rows = band.min(h as usize - ty * band);
-            self.trace_band(&frame, ty, rows, &mut tbuf, &mut ibuf);
-            if let Some(d) = depth_band {
-                for (k, v) in d.iter_mut().enumerate() {
-                    *v = tbuf[k];
-                }
+            #[cfg(target_arch = "x86_64")]
+            if use_avx2() {
+                // SAFETY: the CPU has AVX2 (checked at run time by `use_avx2`).
+                unsafe { self.band_avx2(&frame, &rc, cpos, ty, settings, rgb_band, depth_band) };
+                return;
             }
-            if let Some(c) = rgb_band {
-                self.shade_band(&frame, &rc, pose.translation, ty * band, rows, &tbuf, &ibuf, settings, c);
-            }
+            self.band(&frame, &rc, cpos, ty, settings, rgb_band, depth_band);
         };
         let rgb_chunks = rgb.map(|img| img.data.chunks_mut(wu * band * 3));
         let depth_chunks = depth.map(|img| img.data.chunks_mut(wu * band));
@@ -328,8 +367,59 @@ impl Renderer {
         img
     }
 
+    /// Trace and shade one band of rows (`ty`) into its slices of the outputs.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn band(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        ty: usize,
+        settings: &RenderSettings,
+        rgb_band: Option<&mut [u8]>,
+        depth_band: Option<&mut [f32]>,
+    ) {
+        let cam = frame.cam;
+        let (wu, band) = (cam.width() as usize, cam.tile as usize);
+        let mut tbuf = vec![0f32; wu * band];
+        let mut ibuf = vec![u16::MAX; wu * band];
+        let rows = band.min(cam.height() as usize - ty * band);
+        self.trace_band(frame, ty, rows, &mut tbuf, &mut ibuf);
+        if let Some(d) = depth_band {
+            for (k, v) in d.iter_mut().enumerate() {
+                *v = tbuf[k];
+            }
+        }
+        if let Some(c) = rgb_band {
+            self.shade_band(frame, rc, cpos, ty * band, rows, &tbuf, &ibuf, settings, c);
+        }
+    }
+
+    /// [`Renderer::band`] compiled for AVX2: the same operations in the same order (no FMA
+    /// contraction), so the same bits; wider vectors in the row passes, 3-operand instructions.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn band_avx2(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        ty: usize,
+        settings: &RenderSettings,
+        rgb_band: Option<&mut [u8]>,
+        depth_band: Option<&mut [f32]>,
+    ) {
+        self.band(frame, rc, cpos, ty, settings, rgb_band, depth_band)
+    }
+
     /// Depth of one ray (camera-frame direction `d` with d.z = 1 gives optical depth), and the hit
     /// primitive (`u16::MAX` for the floor).
+    #[inline(always)]
     fn trace_band(&self, frame: &Frame, ty: usize, rows: usize, tbuf: &mut [f32], ibuf: &mut [u16]) {
         let cam = frame.cam;
         let w = cam.width() as usize;
@@ -343,6 +433,8 @@ impl Renderer {
                 let j = ty * tile + r;
                 for i in x0..x1 {
                     let d = cam.rays[j * w + i];
+                    let dw = frame.rc * d;
+                    let inv_w = dw.recip();
                     let mut best = f32::INFINITY;
                     let mut id = u16::MAX;
                     if let Some((n, k)) = frame.floor {
@@ -359,7 +451,7 @@ impl Renderer {
                             break;
                         }
                         let fp = &frame.prims[pi as usize];
-                        let tt = intersect(fp, d);
+                        let tt = if fp.aligned { slab_t(fp, inv_w) } else { intersect(fp, d) };
                         if tt < best {
                             best = tt;
                             id = pi;
@@ -372,6 +464,11 @@ impl Renderer {
         }
     }
 
+    /// Shade a band row by row in passes over per-row arrays: world points and normals with the
+    /// albedo per pixel, then the lighting, then colour + noise → 8 bits over whole rows (those
+    /// two passes are straight-line loops the compiler vectorises). Same arithmetic, in the same
+    /// order, as shading one pixel at a time.
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn shade_band(
         &self,
@@ -389,69 +486,125 @@ impl Renderer {
         let w = cam.width() as usize;
         let noisy = settings.noise_sigma > 0.0;
         let key = hash64(settings.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
+        let table = noise_table();
+        let floor_mat = self.floor.map(|f| f.1).unwrap_or(0);
+        // per-row arrays: world point, world normal, albedo (RGB), light, noise (RGB)
+        let (mut px, mut py, mut pz) = (vec![0f32; w], vec![0f32; w], vec![0f32; w]);
+        let (mut nx, mut ny, mut nz) = (vec![0f32; w], vec![0f32; w], vec![0f32; w]);
+        let mut alb = vec![0f32; 3 * w];
+        let mut lit = vec![0f32; w];
+        let mut noise = vec![0f32; 3 * w];
         for r in 0..rows {
+            let j = j0 + r;
+            let trow = &tbuf[r * w..(r + 1) * w];
+            let irow = &ibuf[r * w..(r + 1) * w];
+            let rays = &cam.rays[j * w..(j + 1) * w];
             for i in 0..w {
-                let k = r * w + i;
-                let t = tbuf[k];
-                let mut c = if t.is_finite() {
-                    let d = cam.rays[(j0 + r) * w + i];
+                let t = trow[i];
+                let (a, n) = if t.is_finite() {
+                    let d = rays[i];
                     let pc = d * t;
                     let pw = cpos + *rc * pc;
-                    let (nw, mat) = if ibuf[k] == u16::MAX {
-                        (Vec3::Z, self.floor.map(|f| f.1).unwrap_or(0))
+                    px[i] = pw.x;
+                    py[i] = pw.y;
+                    pz[i] = pw.z;
+                    let id = irow[i];
+                    let (nw, mat) = if id == u16::MAX {
+                        (Vec3::Z, floor_mat)
                     } else {
-                        let fp = &frame.prims[ibuf[k] as usize];
-                        let nl = normal_local(fp, d, t);
-                        let p = &self.prims[ibuf[k] as usize];
-                        (p.rot * nl, p.material)
+                        let fp = &frame.prims[id as usize];
+                        let p = &self.prims[id as usize];
+                        (normal_world(fp, p, d, t), p.material)
                     };
-                    let albedo = self.textures[mat].albedo(pw, nw);
-                    let mut light = self.ambient;
-                    for l in &self.lights {
-                        light += match *l {
-                            Light::Directional { direction, intensity } => {
-                                intensity * (-direction).dot(nw).max(0.0)
-                            }
-                            Light::Point { position, intensity } => {
-                                intensity * (position - pw).normalize_or_zero().dot(nw).max(0.0)
-                            }
-                        };
-                    }
-                    albedo * light * 255.0
+                    (self.textures[mat].albedo(pw, nw), nw)
                 } else {
-                    self.background * 255.0
+                    (self.background, Vec3::ZERO)
                 };
-                if noisy {
-                    let pix = ((j0 + r) * w + i) as u64;
-                    let s = settings.noise_sigma;
-                    c.x += s * gauss_from_bits(hash64(key ^ (pix * 3)));
-                    c.y += s * gauss_from_bits(hash64(key ^ (pix * 3 + 1)));
-                    c.z += s * gauss_from_bits(hash64(key ^ (pix * 3 + 2)));
+                alb[3 * i] = a.x;
+                alb[3 * i + 1] = a.y;
+                alb[3 * i + 2] = a.z;
+                nx[i] = n.x;
+                ny[i] = n.y;
+                nz[i] = n.z;
+            }
+            // lighting, light by light over the row (the same order of sums as per pixel)
+            lit.fill(self.ambient);
+            for l in &self.lights {
+                match *l {
+                    Light::Directional { direction, intensity } => {
+                        let ld = -direction;
+                        for i in 0..w {
+                            let n = Vec3::new(nx[i], ny[i], nz[i]);
+                            lit[i] += intensity * ld.dot(n).max(0.0);
+                        }
+                    }
+                    Light::Point { position, intensity } => {
+                        for i in 0..w {
+                            let n = Vec3::new(nx[i], ny[i], nz[i]);
+                            let v = position - Vec3::new(px[i], py[i], pz[i]);
+                            lit[i] += intensity * v.normalize_or_zero().dot(n).max(0.0);
+                        }
+                    }
                 }
-                let o = &mut out[k * 3..k * 3 + 3];
-                o[0] = (c.x + 0.5).clamp(0.0, 255.0) as u8;
-                o[1] = (c.y + 0.5).clamp(0.0, 255.0) as u8;
-                o[2] = (c.z + 0.5).clamp(0.0, 255.0) as u8;
+            }
+            for i in 0..w {
+                if !trow[i].is_finite() {
+                    lit[i] = 1.0;
+                }
+            }
+            // colour (+ noise), rounded to 8 bits over the whole row
+            for i in 0..w {
+                let l = lit[i] * 255.0;
+                alb[3 * i] *= l;
+                alb[3 * i + 1] *= l;
+                alb[3 * i + 2] *= l;
+            }
+            let orow = &mut out[3 * r * w..3 * (r + 1) * w];
+            if noisy {
+                // this row's window of the noise table, scaled by σ
+                let off = hash64(key ^ (j as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) as usize;
+                let s = settings.noise_sigma;
+                for (k, v) in noise.iter_mut().enumerate() {
+                    *v = s * table[off.wrapping_add(k) & (NOISE_LEN - 1)];
+                }
+                for ((o, &a), &n) in orow.iter_mut().zip(&alb).zip(&noise) {
+                    *o = to_u8(a + n);
+                }
+            } else {
+                for (o, &a) in orow.iter_mut().zip(&alb) {
+                    *o = to_u8(a);
+                }
             }
         }
     }
 }
 
+/// `v` rounded to the nearest integer in 0..=255 (ties to even; NaN → 0), branch-free so that
+/// row loops vectorise: 2^23 + v has the rounded value in its low mantissa bits.
+#[inline(always)]
+#[allow(clippy::manual_clamp)] // max/min, unlike clamp, map NaN to 0
+fn to_u8(v: f32) -> u8 {
+    (v.max(0.0).min(255.0) + 8_388_608.0).to_bits() as u8
+}
+
+/// The slab test of a cuboid with the reciprocal `inv` of the ray in its local frame.
+#[inline(always)]
+fn slab_t(fp: &FramePrim, inv: Vec3) -> f32 {
+    let t1 = fp.lo * inv;
+    let t2 = fp.hi * inv;
+    let tmin = t1.min(t2).max_element();
+    let tmax = t1.max(t2).min_element();
+    if tmin <= tmax && tmin >= NEAR { tmin } else { f32::INFINITY }
+}
+
 /// Smallest t >= NEAR with the ray (camera origin, direction d in the camera frame) entering the
 /// primitive from outside; infinity if none.
-#[inline]
+#[inline(always)]
 fn intersect(fp: &FramePrim, d: Vec3) -> f32 {
     let o = fp.origin;
     let dl = fp.rot * d;
     match fp.shape {
-        Shape::Cuboid { half_extents: h } => {
-            let inv = dl.recip();
-            let t1 = (-h - o) * inv;
-            let t2 = (h - o) * inv;
-            let tmin = t1.min(t2).max_element();
-            let tmax = t1.max(t2).min_element();
-            if tmin <= tmax && tmin >= NEAR { tmin } else { f32::INFINITY }
-        }
+        Shape::Cuboid { .. } => slab_t(fp, dl.recip()),
         Shape::Sphere { radius } => sphere_t(o, dl, radius),
         Shape::Cylinder { radius, half_height } => {
             let mut best = f32::INFINITY;
@@ -507,7 +660,7 @@ fn intersect(fp: &FramePrim, d: Vec3) -> f32 {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn sphere_t(o: Vec3, d: Vec3, r: f32) -> f32 {
     // |o + t d|^2 = r^2, entry root, numerically stable form
     let a = d.length_squared();
@@ -524,8 +677,26 @@ fn sphere_t(o: Vec3, d: Vec3, r: f32) -> f32 {
     if t >= NEAR { t } else { f32::INFINITY }
 }
 
+/// Outward unit normal (world frame) at the hit of ray `d` at `t`: a cuboid's is its face's axis.
+#[inline(always)]
+fn normal_world(fp: &FramePrim, p: &Prim, d: Vec3, t: f32) -> Vec3 {
+    if let Shape::Cuboid { .. } = fp.shape {
+        let l = fp.origin + (fp.rot * d) * t;
+        let q = (l * p.inv_half).abs();
+        if q.x >= q.y && q.x >= q.z {
+            p.rot.x_axis * l.x.signum()
+        } else if q.y >= q.z {
+            p.rot.y_axis * l.y.signum()
+        } else {
+            p.rot.z_axis * l.z.signum()
+        }
+    } else {
+        p.rot * normal_local(fp, d, t)
+    }
+}
+
 /// Outward unit normal (local frame) at the hit of ray `d` at `t`.
-#[inline]
+#[inline(always)]
 fn normal_local(fp: &FramePrim, d: Vec3, t: f32) -> Vec3 {
     let p = fp.origin + (fp.rot * d) * t;
     match fp.shape {
@@ -552,5 +723,36 @@ fn normal_local(fp: &FramePrim, d: Vec3, t: f32) -> Vec3 {
             let z = p.z.clamp(-half_height, half_height);
             (p - Vec3::new(0.0, 0.0, z)).normalize_or(Vec3::Z)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Intrinsics, look_at};
+
+    #[test]
+    fn avx2_and_portable_paths_give_the_same_images() {
+        let scene = Scene::builtin("miro_room").unwrap();
+        let r = Renderer::new(&scene);
+        let cam = CameraModel::new(
+            Intrinsics::from_hfov(96, 54, 116.0).with_distortion([-0.05, 0.01, 0.0, 0.0, 0.0]),
+        );
+        let s = RenderSettings { noise_sigma: 2.0, noise_seed: 5, parallel: false };
+        let mut out = Vec::new();
+        for portable in [false, true] {
+            PORTABLE_ONLY.store(portable, std::sync::atomic::Ordering::Relaxed);
+            let mut v = Vec::new();
+            for (eye, target) in [((3.5, 6.5, 0.25), (2.0, 4.0, 0.3)), ((1.0, 1.0, 1.2), (6.0, 8.0, 0.2))] {
+                let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
+                let mut rgb = RgbImage::new(96, 54);
+                let mut depth = DepthImage::new(96, 54);
+                r.render(&cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
+                v.push((rgb, depth.data.iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
+            }
+            out.push(v);
+        }
+        PORTABLE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+        assert!(out[0] == out[1], "the AVX2 build differs from the portable one");
     }
 }
