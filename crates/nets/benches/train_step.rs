@@ -100,6 +100,10 @@ fn gemm<M: Measurement>(c: &mut Criterion<M>) {
         (48, 48, 48, false),
         (64, 64, 64, false),
         (64, 256, 256, true),
+        (64, 256, 256, false),
+        (96, 64, 24, false),
+        (24, 64, 96, false),
+        (256, 256, 64, false),
         (96, 96, 96, false),
         (128, 128, 128, false),
     ];
@@ -107,7 +111,7 @@ fn gemm<M: Measurement>(c: &mut Criterion<M>) {
         let a = rand_tensor(&mut rng, &[m * k]).data;
         let bm = rand_tensor(&mut rng, &[k * n]).data;
         let mut out = vec![0.0f32; m * n];
-        for backend in [Backend::Loops, Backend::Faer] {
+        for backend in [Backend::Loops, Backend::Faer, Backend::Broadcast] {
             let id = BenchmarkId::new(
                 format!("{backend:?}"),
                 format!("{m}x{n}x{k}{}", if tb { "_nt" } else { "" }),

@@ -27,6 +27,8 @@ pub enum Backend {
     Loops,
     /// Always `faer` (sequential).
     Faer,
+    /// The unpacked broadcast kernel (AVX-512 when available); a transposed `B` is packed first.
+    Broadcast,
 }
 
 /// `C (+)= op(A) · op(B)` with the backend chosen by size; checks the slice lengths.
@@ -101,6 +103,38 @@ fn gemm_with(
         Backend::Auto => m * n * k >= FAER_MIN_WORK,
         Backend::Loops => false,
         Backend::Faer => true,
+        Backend::Broadcast => {
+            let lda = if ta { m } else { k };
+            let run = |b: &[f32], c: &mut [f32]| {
+                gemm_bc(
+                    m,
+                    n,
+                    k,
+                    Strided { data: a, ld: lda },
+                    ta,
+                    Strided { data: b, ld: n },
+                    c,
+                    n,
+                    accumulate,
+                )
+            };
+            if tb {
+                PACK.with(|cell| {
+                    let mut pack = cell.borrow_mut();
+                    pack.clear();
+                    pack.resize(k * n, 0.0);
+                    for j in 0..n {
+                        for (p, &v) in b[j * k..(j + 1) * k].iter().enumerate() {
+                            pack[p * n + j] = v;
+                        }
+                    }
+                    run(&pack, c);
+                });
+            } else {
+                run(&b[..k * n], c);
+            }
+            return;
+        }
     };
     if use_faer {
         faer_gemm(m, n, k, a, ta, b, tb, c, accumulate);
@@ -276,5 +310,426 @@ fn kernel<const TA: bool, const FMA: bool>(
             }
         }
         i += rows;
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Strided broadcast kernel: `C (+)= op(A) · B` with `B` rows contiguous (no packing).
+
+/// Which instruction set a kernel runs with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Level {
+    /// AVX-512F intrinsics (x86-64 only).
+    Avx512,
+    /// The portable code compiled for AVX2 + FMA (x86-64 only).
+    Avx2,
+    /// The portable code for the baseline target.
+    Base,
+}
+
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn has_avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// The best [`Level`] this CPU supports (AVX-512 needs F, VL, DQ and BW; `NETS_NO_AVX512` set in the
+/// environment at the first call caps it at AVX2, e.g. to compare the paths).
+#[inline]
+pub(crate) fn level() -> Level {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static NO512: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        if has_avx512() && !*NO512.get_or_init(|| std::env::var_os("NETS_NO_AVX512").is_some()) {
+            return Level::Avx512;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return Level::Avx2;
+        }
+    }
+    Level::Base
+}
+
+/// The levels this CPU can run, best first (for tests comparing them).
+#[cfg(test)]
+pub(crate) fn levels() -> Vec<Level> {
+    let mut v = Vec::new();
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx512() {
+            v.push(Level::Avx512);
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            v.push(Level::Avx2);
+        }
+    }
+    v.push(Level::Base);
+    v
+}
+
+/// One operand of [`gemm_bc`]: a row-major matrix inside a slice, with its row stride.
+#[derive(Clone, Copy)]
+pub(crate) struct Strided<'a> {
+    pub data: &'a [f32],
+    /// Distance between consecutive rows.
+    pub ld: usize,
+}
+
+/// `C[m, n] (+)= op(A) · B[k, n]`: `op(A)` is `A[m, k]` (`ta == false`, `a[i·lda + p]`) or `A[k, m]ᵀ`
+/// (`ta == true`, `a[p·lda + i]`); `B` is `b[p·ldb + j]`, `C` is `c[i·ldc + j]`. Each output is summed
+/// over `p = 0..k` in order with fused multiply-adds from zero, then stored (`accumulate == false`)
+/// or added to `C`; every [`Level`] gives bit-identical results. No packing: meant for the small and
+/// medium products of the LSTM and the Linear backward pass, where `B`'s rows are already contiguous.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_bc(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    gemm_bc_at(level(), m, n, k, a, ta, b, c, ldc, accumulate)
+}
+
+/// [`gemm_bc`] at a given [`Level`] (which the CPU must support).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_bc_at(
+    lv: Level,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    // Bounds, once: every index the kernels touch is below these.
+    let a_need = if ta { (k.max(1) - 1) * a.ld + m } else { (m - 1) * a.ld + k };
+    assert!(k == 0 || a.data.len() >= a_need, "gemm_bc: a too short");
+    assert!(k == 0 || b.data.len() >= (k - 1) * b.ld + n, "gemm_bc: b too short");
+    assert!(c.len() >= (m - 1) * ldc + n, "gemm_bc: c too short");
+    assert!(ta || a.ld >= k);
+    assert!(!ta || a.ld >= m);
+    assert!(b.ld >= n && ldc >= n);
+    match lv {
+        #[cfg(target_arch = "x86_64")]
+        Level::Avx512 => {
+            // SAFETY: the caller only passes Avx512 when the CPU has AVX-512F (see `level`); the
+            // bounds were checked above.
+            unsafe {
+                if ta {
+                    avx512::gemm::<true>(m, n, k, a.data, a.ld, b.data, b.ld, c, ldc, accumulate)
+                } else {
+                    avx512::gemm::<false>(m, n, k, a.data, a.ld, b.data, b.ld, c, ldc, accumulate)
+                }
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Level::Avx2 => {
+            // SAFETY: the caller only passes Avx2 when the CPU has AVX2 and FMA.
+            unsafe { portable_avx2(m, n, k, a, ta, b, c, ldc, accumulate) }
+        }
+        _ => portable(m, n, k, a, ta, b, c, ldc, accumulate),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn portable_avx2(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    portable(m, n, k, a, ta, b, c, ldc, accumulate)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn portable(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if ta {
+        portable_t::<true>(m, n, k, a, b, c, ldc, accumulate)
+    } else {
+        portable_t::<false>(m, n, k, a, b, c, ldc, accumulate)
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn portable_t<const TA: bool>(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    const R: usize = 4;
+    const W: usize = 16;
+    let (ad, lda, bd, ldb) = (a.data, a.ld, b.data, b.ld);
+    let at = |i: usize, p: usize| if TA { ad[p * lda + i] } else { ad[i * lda + p] };
+    let mut i0 = 0;
+    while i0 < m {
+        let rows = R.min(m - i0);
+        let mut j0 = 0;
+        while j0 < n {
+            let cols = W.min(n - j0);
+            let mut acc = [[0.0f32; W]; R];
+            if rows == R && cols == W {
+                for p in 0..k {
+                    let brow: &[f32; W] = bd[p * ldb + j0..p * ldb + j0 + W].try_into().unwrap_or(&[0.0; W]);
+                    for (r, accr) in acc.iter_mut().enumerate() {
+                        let av = at(i0 + r, p);
+                        for q in 0..W {
+                            accr[q] = av.mul_add(brow[q], accr[q]);
+                        }
+                    }
+                }
+            } else {
+                for p in 0..k {
+                    let brow = &bd[p * ldb + j0..p * ldb + j0 + cols];
+                    for (r, accr) in acc.iter_mut().enumerate().take(rows) {
+                        let av = at(i0 + r, p);
+                        for (q, &bv) in brow.iter().enumerate() {
+                            accr[q] = av.mul_add(bv, accr[q]);
+                        }
+                    }
+                }
+            }
+            for (r, accr) in acc.iter().enumerate().take(rows) {
+                let crow = &mut c[(i0 + r) * ldc + j0..(i0 + r) * ldc + j0 + cols];
+                if accumulate {
+                    for (cv, &s) in crow.iter_mut().zip(accr) {
+                        *cv += s;
+                    }
+                } else {
+                    crow.copy_from_slice(&accr[..cols]);
+                }
+            }
+            j0 += cols;
+        }
+        i0 += rows;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// Register tile of `R` rows × `V` vectors of 16 columns; the last vector is masked by `mask`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile<const TA: bool, const R: usize, const V: usize>(
+        k: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        mask: __mmask16,
+        accumulate: bool,
+    ) {
+        // SAFETY (whole function): the caller guarantees that rows `0..R` of A / C and columns
+        // `0..16·(V−1) + popcount(mask)` of B / C are in bounds; masked lanes are never touched.
+        unsafe {
+            let mut acc = [[_mm512_setzero_ps(); V]; R];
+            for p in 0..k {
+                let brow = b.add(p * ldb);
+                let mut bv = [_mm512_setzero_ps(); V];
+                for v in 0..V {
+                    bv[v] = if v + 1 == V {
+                        _mm512_maskz_loadu_ps(mask, brow.add(16 * v))
+                    } else {
+                        _mm512_loadu_ps(brow.add(16 * v))
+                    };
+                }
+                for r in 0..R {
+                    let av = _mm512_set1_ps(if TA { *a.add(p * lda + r) } else { *a.add(r * lda + p) });
+                    for v in 0..V {
+                        acc[r][v] = _mm512_fmadd_ps(av, bv[v], acc[r][v]);
+                    }
+                }
+            }
+            for r in 0..R {
+                let crow = c.add(r * ldc);
+                for v in 0..V {
+                    let m = if v + 1 == V { mask } else { 0xffff };
+                    let mut s = acc[r][v];
+                    if accumulate {
+                        s = _mm512_add_ps(_mm512_maskz_loadu_ps(m, crow.add(16 * v)), s);
+                    }
+                    _mm512_mask_storeu_ps(crow.add(16 * v), m, s);
+                }
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn rows<const TA: bool, const R: usize>(
+        n: usize,
+        k: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        accumulate: bool,
+    ) {
+        // SAFETY: as `tile`; `j0 + width <= n` for every block.
+        unsafe {
+            let mut j0 = 0;
+            while j0 < n {
+                let width = (n - j0).min(64);
+                let nv = width.div_ceil(16);
+                let last = width - 16 * (nv - 1);
+                let mask: __mmask16 = if last == 16 { 0xffff } else { (1u16 << last) - 1 };
+                let (bj, cj) = (b.add(j0), c.add(j0));
+                match nv {
+                    4 => tile::<TA, R, 4>(k, a, lda, bj, ldb, cj, ldc, mask, accumulate),
+                    3 => tile::<TA, R, 3>(k, a, lda, bj, ldb, cj, ldc, mask, accumulate),
+                    2 => tile::<TA, R, 2>(k, a, lda, bj, ldb, cj, ldc, mask, accumulate),
+                    _ => tile::<TA, R, 1>(k, a, lda, bj, ldb, cj, ldc, mask, accumulate),
+                }
+                j0 += width;
+            }
+        }
+    }
+
+    /// See [`super::gemm_bc`]; bounds are checked by the caller.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn gemm<const TA: bool>(
+        m: usize,
+        n: usize,
+        k: usize,
+        a: &[f32],
+        lda: usize,
+        b: &[f32],
+        ldb: usize,
+        c: &mut [f32],
+        ldc: usize,
+        accumulate: bool,
+    ) {
+        let (a, b, c) = (a.as_ptr(), b.as_ptr(), c.as_mut_ptr());
+        let mut i0 = 0;
+        // SAFETY: row offsets stay below `m`; `super::gemm_bc_at` checked the slice lengths.
+        unsafe {
+            while i0 < m {
+                let r = (m - i0).min(4);
+                let ai = if TA { a.add(i0) } else { a.add(i0 * lda) };
+                let ci = c.add(i0 * ldc);
+                match r {
+                    4 => rows::<TA, 4>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                    3 => rows::<TA, 3>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                    2 => rows::<TA, 2>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                    _ => rows::<TA, 1>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                }
+                i0 += r;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: &mut u64) -> f32 {
+        *seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        ((*seed >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+
+    #[test]
+    fn gemm_bc_levels_agree_bitwise_and_match_f64() {
+        let mut seed = 5u64;
+        for &(m, n, k) in
+            &[(1, 1, 1), (3, 5, 7), (4, 16, 3), (7, 64, 24), (96, 64, 24), (9, 130, 33), (5, 17, 0)]
+        {
+            for ta in [false, true] {
+                for accumulate in [false, true] {
+                    let (lda, ldb, ldc) = (if ta { m + 2 } else { k + 3 }, n + 5, n + 1);
+                    let a: Vec<f32> =
+                        (0..(if ta { k.max(1) * lda } else { m * lda })).map(|_| lcg(&mut seed)).collect();
+                    let b: Vec<f32> = (0..k.max(1) * ldb).map(|_| lcg(&mut seed)).collect();
+                    let c0: Vec<f32> = (0..m * ldc).map(|_| lcg(&mut seed)).collect();
+                    let mut want = c0.clone();
+                    for i in 0..m {
+                        for j in 0..n {
+                            let mut s = 0.0f64;
+                            for p in 0..k {
+                                let av = if ta { a[p * lda + i] } else { a[i * lda + p] };
+                                s += av as f64 * b[p * ldb + j] as f64;
+                            }
+                            let base = if accumulate { c0[i * ldc + j] as f64 } else { 0.0 };
+                            want[i * ldc + j] = (base + s) as f32;
+                        }
+                    }
+                    let mut first: Option<Vec<f32>> = None;
+                    for lv in levels() {
+                        let mut c = c0.clone();
+                        gemm_bc_at(
+                            lv,
+                            m,
+                            n,
+                            k,
+                            Strided { data: &a, ld: lda },
+                            ta,
+                            Strided { data: &b, ld: ldb },
+                            &mut c,
+                            ldc,
+                            accumulate,
+                        );
+                        for (x, y) in c.iter().zip(&want) {
+                            assert!(
+                                (x - y).abs() <= 1e-5 * (1.0 + y.abs()),
+                                "{lv:?} {m}x{n}x{k}: {x} vs {y}"
+                            );
+                        }
+                        match &first {
+                            None => first = Some(c),
+                            Some(f) => assert!(
+                                f.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()),
+                                "{lv:?} differs from the best level at {m}x{n}x{k} ta={ta}"
+                            ),
+                        }
+                    }
+                }
+            }
+        }
     }
 }

@@ -6,7 +6,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
-use crate::gemm::gemm;
+use crate::gemm::{Strided, gemm, gemm_bc};
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -684,27 +684,32 @@ impl Dueling {
 // ---------------------------------------------------------------------------------------------
 // LSTM
 
-/// Time-major working buffers of the LSTM (`T` steps, `B` batch, `H` hidden, `I` input).
+/// Feature-major working buffers of the LSTM (`T` steps, `B` batch, `H` hidden, `I` input). Every
+/// matrix has one row per feature and `T·B` columns, column `t·B + b` for step `t`, sample `b`, so
+/// each step's gate products are one unpacked GEMM and the gate arithmetic runs over contiguous
+/// batch rows.
 #[derive(Clone, Debug, Default)]
 struct LstmBuffers {
-    /// Input, time-major `[T, B, I]`.
-    xt: Vec<f32>,
-    /// Gate activations `[T, B, 4H]` (i, f, g, o after their nonlinearities).
+    /// Input `[I, T·B]`.
+    xs: Vec<f32>,
+    /// Hidden states entering each step `[H, T·B]`: block `t` holds `h_{t−1}` (block 0 zero).
+    hs: Vec<f32>,
+    /// Last hidden state `h_{T−1}`, `[H, B]`.
+    hlast: Vec<f32>,
+    /// Gate activations `[4H, T·B]` (i, f, g, o after their nonlinearities).
     gates: Vec<f32>,
-    /// Cell states `[T, B, H]`.
+    /// Cell states `[H, T·B]`.
     c: Vec<f32>,
-    /// tanh of the cell states `[T, B, H]`.
+    /// tanh of the cell states `[H, T·B]`.
     tc: Vec<f32>,
-    /// Hidden states `[T + 1, B, H]`, slot 0 the zero initial state.
-    h: Vec<f32>,
-    /// Bias sum b_ih + b_hh `[4H]` (forward); bias gradient sum (backward).
-    bsum: Vec<f32>,
-    /// Gate pre-activation gradients `[T, B, 4H]`.
-    dg: Vec<f32>,
+    /// Gate pre-activation gradients `[4H, T·B]`.
+    dz: Vec<f32>,
+    /// Hidden / cell state gradients of the current step, `[H, B]` (`dh` is reused for the bias
+    /// gradient, `[4H]`, at the end).
     dh: Vec<f32>,
     dc: Vec<f32>,
-    /// Input gradient, time-major `[T, B, I]`.
-    dxt: Vec<f32>,
+    /// Input gradient `[I, T·B]`.
+    dxs: Vec<f32>,
 }
 
 /// Single-layer LSTM, PyTorch gate order (i, f, g, o), zero initial state, BPTT over the sequence.
@@ -726,127 +731,147 @@ impl Lstm {
     fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor) {
         let (bsz, t_len, ni, h) = (x.shape[0], x.shape[1], self.input, self.hidden);
         let g4 = 4 * h;
+        let tb = t_len * bsz;
         self.bt = bsz;
         self.tt = t_len;
         let bf = &mut self.buf;
-        bf.xt.resize(t_len * bsz * ni, 0.0);
+        bf.xs.resize(ni * tb, 0.0);
         for b in 0..bsz {
             for t in 0..t_len {
-                bf.xt[(t * bsz + b) * ni..(t * bsz + b + 1) * ni]
-                    .copy_from_slice(&x.data[(b * t_len + t) * ni..(b * t_len + t + 1) * ni]);
+                for (i, &v) in x.data[(b * t_len + t) * ni..(b * t_len + t + 1) * ni].iter().enumerate() {
+                    bf.xs[i * tb + t * bsz + b] = v;
+                }
             }
         }
-        bf.bsum.resize(g4, 0.0);
-        for (k, s) in bf.bsum.iter_mut().enumerate() {
-            *s = p[self.bih + k] + p[self.bhh + k];
+        bf.gates.resize(g4 * tb, 0.0);
+        for (r, row) in bf.gates.chunks_exact_mut(tb).enumerate() {
+            row.fill(p[self.bih + r] + p[self.bhh + r]);
         }
-        bf.gates.resize(t_len * bsz * g4, 0.0);
-        for r in 0..t_len * bsz {
-            bf.gates[r * g4..(r + 1) * g4].copy_from_slice(&bf.bsum);
+        let wih = Strided { data: &p[self.wih..self.wih + g4 * ni], ld: ni };
+        let whh = Strided { data: &p[self.whh..self.whh + g4 * h], ld: h };
+        // Z [4H, TB] += W_ih [4H, I] · X [I, TB], all steps at once
+        gemm_bc(g4, tb, ni, wih, false, Strided { data: &bf.xs, ld: tb }, &mut bf.gates, tb, true);
+        bf.c.resize(h * tb, 0.0);
+        bf.tc.resize(h * tb, 0.0);
+        bf.hs.resize(h * tb, 0.0);
+        bf.hlast.resize(h * bsz, 0.0);
+        for row in bf.hs.chunks_exact_mut(tb) {
+            row[..bsz].fill(0.0);
         }
-        let wih = &p[self.wih..self.wih + g4 * ni];
-        let whh = &p[self.whh..self.whh + g4 * h];
-        gemm(t_len * bsz, g4, ni, &bf.xt, false, wih, true, &mut bf.gates, true);
-        bf.c.resize(t_len * bsz * h, 0.0);
-        bf.tc.resize(t_len * bsz * h, 0.0);
-        bf.h.resize((t_len + 1) * bsz * h, 0.0);
-        bf.h[..bsz * h].fill(0.0);
-        let bh = bsz * h;
         for t in 0..t_len {
-            let (hprev, hnext) = bf.h.split_at_mut((t + 1) * bh);
-            let hprev = &hprev[t * bh..];
-            let z = &mut bf.gates[t * bsz * g4..(t + 1) * bsz * g4];
+            let col = t * bsz;
             if t > 0 {
-                gemm(bsz, g4, h, hprev, false, whh, true, z, true);
+                // Z_t [4H, B] += W_hh [4H, H] · h_{t−1} [H, B]
+                let hprev = Strided { data: &bf.hs[col..], ld: tb };
+                gemm_bc(g4, bsz, h, whh, false, hprev, &mut bf.gates[col..], tb, true);
             }
-            let (cprev_all, ccur_all) = bf.c.split_at_mut(t * bh);
-            let c_prev = if t > 0 { Some(&cprev_all[(t - 1) * bh..]) } else { None };
-            let tc = &mut bf.tc[t * bh..(t + 1) * bh];
-            crate::simd::lstm_cell(z, c_prev, &mut ccur_all[..bh], tc, &mut hnext[..bh], h);
+            let (h_out, ldh, hcol) =
+                if t + 1 < t_len { (&mut bf.hs, tb, col + bsz) } else { (&mut bf.hlast, bsz, 0) };
+            crate::simd::lstm_step(
+                &mut bf.gates,
+                tb,
+                col,
+                bsz,
+                h,
+                &mut bf.c,
+                &mut bf.tc,
+                t > 0,
+                h_out,
+                ldh,
+                hcol,
+            );
         }
         if self.all_steps {
-            for b in 0..bsz {
-                for t in 0..t_len {
-                    y.data[(b * t_len + t) * h..(b * t_len + t + 1) * h]
-                        .copy_from_slice(&bf.h[(t + 1) * bh + b * h..(t + 1) * bh + (b + 1) * h]);
+            for t in 0..t_len {
+                for k in 0..h {
+                    let src = if t + 1 < t_len {
+                        &bf.hs[k * tb + (t + 1) * bsz..k * tb + (t + 2) * bsz]
+                    } else {
+                        &bf.hlast[k * bsz..(k + 1) * bsz]
+                    };
+                    for (b, &v) in src.iter().enumerate() {
+                        y.data[(b * t_len + t) * h + k] = v;
+                    }
                 }
             }
         } else {
-            y.data.copy_from_slice(&bf.h[t_len * bh..(t_len + 1) * bh]);
+            for k in 0..h {
+                for (b, &v) in bf.hlast[k * bsz..(k + 1) * bsz].iter().enumerate() {
+                    y.data[b * h + k] = v;
+                }
+            }
         }
     }
 
     fn backward(&mut self, p: &[f32], g: &mut [f32], gy: &Tensor, gx: Option<&mut Tensor>) {
         let (bsz, t_len, ni, h) = (self.bt, self.tt, self.input, self.hidden);
         let g4 = 4 * h;
-        let bh = bsz * h;
+        let tb = t_len * bsz;
         let bf = &mut self.buf;
-        let wih = &p[self.wih..self.wih + g4 * ni];
-        let whh = &p[self.whh..self.whh + g4 * h];
-        bf.dg.resize(t_len * bsz * g4, 0.0);
+        let wih = Strided { data: &p[self.wih..self.wih + g4 * ni], ld: ni };
+        let whh = Strided { data: &p[self.whh..self.whh + g4 * h], ld: h };
+        bf.dz.resize(g4 * tb, 0.0);
         bf.dh.clear();
-        bf.dh.resize(bh, 0.0);
+        bf.dh.resize(h * bsz, 0.0);
         bf.dc.clear();
-        bf.dc.resize(bh, 0.0);
+        bf.dc.resize(h * bsz, 0.0);
         for t in (0..t_len).rev() {
-            if self.all_steps {
+            let col = t * bsz;
+            if self.all_steps || t + 1 == t_len {
+                // dh [H, B] += gy (transposed)
                 for b in 0..bsz {
-                    let src = &gy.data[(b * t_len + t) * h..(b * t_len + t + 1) * h];
-                    for (d, &s) in bf.dh[b * h..(b + 1) * h].iter_mut().zip(src) {
-                        *d += s;
+                    let src = if self.all_steps {
+                        &gy.data[(b * t_len + t) * h..(b * t_len + t + 1) * h]
+                    } else {
+                        &gy.data[b * h..(b + 1) * h]
+                    };
+                    for (k, &v) in src.iter().enumerate() {
+                        bf.dh[k * bsz + b] += v;
                     }
                 }
-            } else if t == t_len - 1 {
-                for (d, &s) in bf.dh.iter_mut().zip(&gy.data) {
-                    *d += s;
-                }
             }
-            let gates = &bf.gates[t * bsz * g4..(t + 1) * bsz * g4];
-            let dgt = &mut bf.dg[t * bsz * g4..(t + 1) * bsz * g4];
-            let c_prev = if t > 0 { Some(&bf.c[(t - 1) * bh..t * bh]) } else { None };
-            let tc = &bf.tc[t * bh..(t + 1) * bh];
-            crate::simd::lstm_cell_backward(gates, tc, c_prev, &bf.dh, &mut bf.dc, dgt, h);
-            if t > 0 {
-                // dh_{t-1} = dG_t [B, 4H] · W_hh [4H, H]
-                gemm(bsz, h, g4, dgt, false, whh, false, &mut bf.dh, false);
-            }
-        }
-        let rows = t_len * bsz;
-        // dW_ih [4H, I] += dGᵀ [4H, TB] · xt [TB, I]; dW_hh += dG[1..]ᵀ · h[1..T]
-        gemm(g4, ni, rows, &bf.dg, true, &bf.xt, false, &mut g[self.wih..self.wih + g4 * ni], true);
-        if t_len > 1 {
-            gemm(
-                g4,
+            crate::simd::lstm_step_back(
+                &bf.gates,
+                &mut bf.dz,
+                tb,
+                col,
+                bsz,
                 h,
-                (t_len - 1) * bsz,
-                &bf.dg[bsz * g4..],
-                true,
-                &bf.h[bh..t_len * bh],
-                false,
-                &mut g[self.whh..self.whh + g4 * h],
-                true,
+                &bf.c,
+                &bf.tc,
+                t > 0,
+                &bf.dh,
+                &mut bf.dc,
             );
-        }
-        bf.bsum.clear();
-        bf.bsum.resize(g4, 0.0);
-        for dr in bf.dg.chunks_exact(g4) {
-            for (a, &v) in bf.bsum.iter_mut().zip(dr) {
-                *a += v;
+            if t > 0 {
+                // dh_{t−1} [H, B] = W_hhᵀ [H, 4H] · dZ_t [4H, B]
+                let dzt = Strided { data: &bf.dz[col..], ld: tb };
+                gemm_bc(h, bsz, g4, whh, true, dzt, &mut bf.dh, bsz, false);
             }
         }
-        for (a, &v) in g[self.bih..self.bih + g4].iter_mut().zip(&bf.bsum) {
-            *a += v;
+        // dW_ih [4H, I] += dZ [4H, TB] · Xᵀ; dW_hh [4H, H] += dZ · Hsᵀ (block 0 of Hs is zero)
+        gemm(g4, ni, tb, &bf.dz, false, &bf.xs, true, &mut g[self.wih..self.wih + g4 * ni], true);
+        if t_len > 1 {
+            gemm(g4, h, tb, &bf.dz, false, &bf.hs, true, &mut g[self.whh..self.whh + g4 * h], true);
         }
-        for (a, &v) in g[self.bhh..self.bhh + g4].iter_mut().zip(&bf.bsum) {
-            *a += v;
+        bf.dh.clear();
+        bf.dh.resize(g4, 0.0);
+        crate::simd::row_sums_add(&bf.dz, tb, tb, &mut bf.dh);
+        for (r, &s) in bf.dh.iter().enumerate() {
+            g[self.bih + r] += s;
+            g[self.bhh + r] += s;
         }
         if let Some(gx) = gx {
-            bf.dxt.resize(rows * ni, 0.0);
-            gemm(rows, ni, g4, &bf.dg, false, wih, false, &mut bf.dxt, false);
+            // dX [I, TB] = W_ihᵀ [I, 4H] · dZ [4H, TB]
+            bf.dxs.resize(ni * tb, 0.0);
+            gemm_bc(ni, tb, g4, wih, true, Strided { data: &bf.dz, ld: tb }, &mut bf.dxs, tb, false);
             for b in 0..bsz {
                 for t in 0..t_len {
-                    gx.data[(b * t_len + t) * ni..(b * t_len + t + 1) * ni]
-                        .copy_from_slice(&bf.dxt[(t * bsz + b) * ni..(t * bsz + b + 1) * ni]);
+                    for (i, o) in
+                        gx.data[(b * t_len + t) * ni..(b * t_len + t + 1) * ni].iter_mut().enumerate()
+                    {
+                        *o = bf.dxs[i * tb + t * bsz + b];
+                    }
                 }
             }
         }

@@ -2,24 +2,41 @@
 //! vectorisable `exp`, `sigmoid` and `tanh` (relative error about 1e-7, far inside the f32 tolerance
 //! of the PyTorch reference tests).
 
-/// Defines `pub(crate) fn $name(..)` whose body is compiled for AVX2+FMA (used when the CPU has
-/// them) and for the baseline target.
+use crate::gemm::Level;
+
+/// Defines `pub(crate) fn $name(..)` whose body is compiled three times — AVX-512, AVX2+FMA and the
+/// baseline target — and run at the best [`Level`] the CPU supports, and `pub(crate) fn $at(level,
+/// ..)` running it at a given level (for tests comparing them). The bodies use no fused multiply-add
+/// unless written out, so all levels give bit-identical results.
 macro_rules! multiversion {
-    ($(#[$m:meta])* fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $body:block) => {
+    ($(#[$m:meta])* fn $name:ident / $at:ident ($($arg:ident : $ty:ty),* $(,)?) $body:block) => {
         $(#[$m])*
         #[allow(clippy::too_many_arguments)]
+        #[inline]
         pub(crate) fn $name($($arg: $ty),*) {
+            $at(crate::gemm::level(), $($arg),*)
+        }
+
+        /// As the function without `_at`, at the given [`Level`] (which the CPU must support).
+        #[allow(clippy::too_many_arguments, dead_code)]
+        pub(crate) fn $at(level: Level, $($arg: $ty),*) {
             #[cfg(target_arch = "x86_64")]
             {
+                #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+                #[allow(clippy::too_many_arguments)]
+                fn fast512($($arg: $ty),*) $body
                 #[target_feature(enable = "avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
                 fn fast($($arg: $ty),*) $body
-                if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                    // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-                    unsafe { fast($($arg),*) };
-                    return;
+                match level {
+                    // SAFETY: `level` says the CPU supports AVX-512F/VL/DQ/BW (see `gemm::level`).
+                    Level::Avx512 => return unsafe { fast512($($arg),*) },
+                    // SAFETY: `level` says the CPU supports AVX2 and FMA.
+                    Level::Avx2 => return unsafe { fast($($arg),*) },
+                    Level::Base => {}
                 }
             }
+            let _ = level;
             #[allow(clippy::too_many_arguments)]
             fn base($($arg: $ty),*) $body
             base($($arg),*)
@@ -58,7 +75,7 @@ pub(crate) fn tanh_f32(x: f32) -> f32 {
 
 multiversion! {
     /// `dst[i] = tanh(src[i])`.
-    fn tanh_slice(dst: &mut [f32], src: &[f32]) {
+    fn tanh_slice / tanh_slice_at(dst: &mut [f32], src: &[f32]) {
         for (d, &s) in dst.iter_mut().zip(src) {
             *d = tanh_f32(s);
         }
@@ -66,78 +83,143 @@ multiversion! {
 }
 
 multiversion! {
-    /// One LSTM step for a batch, in place on the gate pre-activations `z` (`[B, 4H]`, gates i, f, g, o):
-    /// activates the gates, writes the cell state `c`, `tanh(c)` and the hidden state `h` (`[B, H]`).
-    /// `c_prev` is `None` for the zero initial state.
-    fn lstm_cell(z: &mut [f32], c_prev: Option<&[f32]>, c: &mut [f32], tc: &mut [f32], h_out: &mut [f32], hidden: usize) {
-        let h = hidden;
-        for (b, zr) in z.chunks_exact_mut(4 * h).enumerate() {
-            for v in &mut zr[..2 * h] {
+    /// One LSTM forward step in the feature-major layout: `gates` holds the four gate blocks (i, f, g,
+    /// o) of `hidden` rows each, row stride `ld`; this step's columns are `col..col + bsz`, already
+    /// holding the pre-activations. Activates them in place, writes the cell state and its tanh into
+    /// `c_all` / `tc_all` (`[hidden, ld]`, same columns; the previous step's cell state is read from
+    /// the `bsz` columns before when `has_prev`, else it is zero) and the hidden state into `h_out`
+    /// (row `k` at `k·ldh + hcol`).
+    fn lstm_step / lstm_step_at(
+        gates: &mut [f32],
+        ld: usize,
+        col: usize,
+        bsz: usize,
+        hidden: usize,
+        c_all: &mut [f32],
+        tc_all: &mut [f32],
+        has_prev: bool,
+        h_out: &mut [f32],
+        ldh: usize,
+        hcol: usize,
+    ) {
+        let hl = hidden * ld;
+        let (gi, rest) = gates.split_at_mut(hl);
+        let (gf, rest) = rest.split_at_mut(hl);
+        let (gg, go) = rest.split_at_mut(hl);
+        for k in 0..hidden {
+            let r = k * ld + col;
+            let zi = &mut gi[r..r + bsz];
+            let zf = &mut gf[r..r + bsz];
+            let zg = &mut gg[r..r + bsz];
+            let zo = &mut go[r..r + bsz];
+            let tc = &mut tc_all[r..r + bsz];
+            let hr = &mut h_out[k * ldh + hcol..k * ldh + hcol + bsz];
+            for v in zi.iter_mut() {
                 *v = sigmoid_f32(*v);
             }
-            for v in &mut zr[2 * h..3 * h] {
+            for v in zf.iter_mut() {
+                *v = sigmoid_f32(*v);
+            }
+            for v in zo.iter_mut() {
+                *v = sigmoid_f32(*v);
+            }
+            for v in zg.iter_mut() {
                 *v = tanh_f32(*v);
             }
-            for v in &mut zr[3 * h..] {
-                *v = sigmoid_f32(*v);
-            }
-            let (ig, rest) = zr.split_at(h);
-            let (fg, rest) = rest.split_at(h);
-            let (gg, og) = rest.split_at(h);
-            let cr = &mut c[b * h..(b + 1) * h];
-            match c_prev {
-                Some(cp) => {
-                    for k in 0..h {
-                        cr[k] = fg[k] * cp[b * h + k] + ig[k] * gg[k];
-                    }
+            let (before, from) = c_all.split_at_mut(r);
+            let c = &mut from[..bsz];
+            if has_prev {
+                let cp = &before[r - bsz..r];
+                for b in 0..bsz {
+                    c[b] = zf[b] * cp[b] + zi[b] * zg[b];
                 }
-                None => {
-                    for k in 0..h {
-                        cr[k] = ig[k] * gg[k];
-                    }
+            } else {
+                for b in 0..bsz {
+                    c[b] = zi[b] * zg[b];
                 }
             }
-            let tr = &mut tc[b * h..(b + 1) * h];
-            let hr = &mut h_out[b * h..(b + 1) * h];
-            for k in 0..h {
-                let t = tanh_f32(cr[k]);
-                tr[k] = t;
-                hr[k] = og[k] * t;
+            for b in 0..bsz {
+                let t = tanh_f32(c[b]);
+                tc[b] = t;
+                hr[b] = zo[b] * t;
             }
         }
     }
 }
 
 multiversion! {
-    /// Backward of one LSTM step: from `dh` (`[B, H]`) and the running cell gradient `dc` (updated in
-    /// place to the gradient for the previous step) writes the gate pre-activation gradients `dg`.
-    fn lstm_cell_backward(
+    /// Backward of [`lstm_step`] (same layout): from the hidden-state gradient `dh` and the running
+    /// cell gradient `dc` (both `[hidden, bsz]`; `dc` is updated in place to the gradient for the
+    /// previous step) writes the gate pre-activation gradients into `dz` (layout of `gates`).
+    fn lstm_step_back / lstm_step_back_at(
         gates: &[f32],
-        tc: &[f32],
-        c_prev: Option<&[f32]>,
+        dz: &mut [f32],
+        ld: usize,
+        col: usize,
+        bsz: usize,
+        hidden: usize,
+        c_all: &[f32],
+        tc_all: &[f32],
+        has_prev: bool,
         dh: &[f32],
         dc: &mut [f32],
-        dg: &mut [f32],
-        hidden: usize,
     ) {
-        let h = hidden;
-        for (b, (gr, dr)) in gates.chunks_exact(4 * h).zip(dg.chunks_exact_mut(4 * h)).enumerate() {
-            for k in 0..h {
-                let idx = b * h + k;
-                let (ig, fg, gg, og) = (gr[k], gr[h + k], gr[2 * h + k], gr[3 * h + k]);
-                let tcv = tc[idx];
-                let cp = match c_prev {
-                    Some(c) => c[idx],
-                    None => 0.0,
-                };
-                let dhv = dh[idx];
-                let dcv = dc[idx] + dhv * og * (1.0 - tcv * tcv);
-                dr[k] = dcv * gg * ig * (1.0 - ig);
-                dr[h + k] = dcv * cp * fg * (1.0 - fg);
-                dr[2 * h + k] = dcv * ig * (1.0 - gg * gg);
-                dr[3 * h + k] = dhv * tcv * og * (1.0 - og);
-                dc[idx] = dcv * fg;
+        let hl = hidden * ld;
+        let (di, rest) = dz.split_at_mut(hl);
+        let (df, rest) = rest.split_at_mut(hl);
+        let (dg, dout) = rest.split_at_mut(hl);
+        for k in 0..hidden {
+            let r = k * ld + col;
+            let gi = &gates[r..r + bsz];
+            let gf = &gates[hl + r..hl + r + bsz];
+            let gg = &gates[2 * hl + r..2 * hl + r + bsz];
+            let go = &gates[3 * hl + r..3 * hl + r + bsz];
+            let tc = &tc_all[r..r + bsz];
+            let cp = if has_prev { &c_all[r - bsz..r] } else { &tc_all[r..r + bsz] };
+            let dhk = &dh[k * bsz..(k + 1) * bsz];
+            let dck = &mut dc[k * bsz..(k + 1) * bsz];
+            let (dir, dfr) = (&mut di[r..r + bsz], &mut df[r..r + bsz]);
+            let (dgr, dor) = (&mut dg[r..r + bsz], &mut dout[r..r + bsz]);
+            let prev = if has_prev { 1.0 } else { 0.0 };
+            for b in 0..bsz {
+                let (i, f, g, o) = (gi[b], gf[b], gg[b], go[b]);
+                let t = tc[b];
+                let dhv = dhk[b];
+                let dcv = dck[b] + dhv * o * (1.0 - t * t);
+                dir[b] = dcv * g * i * (1.0 - i);
+                // `prev` is exactly 0 or 1: with no previous step the forget-gate gradient is zero.
+                dfr[b] = dcv * (prev * cp[b]) * f * (1.0 - f);
+                dgr[b] = dcv * i * (1.0 - g * g);
+                dor[b] = dhv * t * o * (1.0 - o);
+                dck[b] = dcv * f;
             }
+        }
+    }
+}
+
+multiversion! {
+    /// `out[r] += Σ_j m[r·ld + j]` for `j < n` (sixteen partial sums per row, then added pairwise).
+    fn row_sums_add / row_sums_add_at(m: &[f32], ld: usize, n: usize, out: &mut [f32]) {
+        for (r, o) in out.iter_mut().enumerate() {
+            let row = &m[r * ld..r * ld + n];
+            let mut lanes = [0.0f32; 16];
+            let mut chunks = row.chunks_exact(16);
+            for ch in &mut chunks {
+                for l in 0..16 {
+                    lanes[l] += ch[l];
+                }
+            }
+            for (l, &v) in chunks.remainder().iter().enumerate() {
+                lanes[l] += v;
+            }
+            let mut w = 8;
+            while w > 0 {
+                for l in 0..w {
+                    lanes[l] += lanes[l + w];
+                }
+                w /= 2;
+            }
+            *o += lanes[0];
         }
     }
 }
@@ -155,7 +237,7 @@ fn hash32(mut x: u32) -> u32 {
 multiversion! {
     /// Dropout mask for one pass keyed by `key`: element `i` is 0 when
     /// `hash32(hash32(i ^ key_lo) + key_hi) < threshold`, else `keep`.
-    fn dropout_mask(mask: &mut [f32], key: u64, threshold: u32, keep: f32) {
+    fn dropout_mask / dropout_mask_at(mask: &mut [f32], key: u64, threshold: u32, keep: f32) {
         let (lo, hi) = (key as u32, (key >> 32) as u32);
         for (i, m) in mask.iter_mut().enumerate() {
             let r = hash32(hash32(i as u32 ^ lo).wrapping_add(hi));
@@ -166,7 +248,7 @@ multiversion! {
 
 multiversion! {
     /// Adam update (PyTorch order of operations), L2 weight decay added to the gradient.
-    fn adam_update(
+    fn adam_update / adam_update_at(
         params: &mut [f32],
         grads: &[f32],
         m: &mut [f32],
@@ -199,6 +281,73 @@ multiversion! {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn lcg(seed: &mut u64) -> f32 {
+        *seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        ((*seed >> 40) as f32 / (1u64 << 24) as f32) * 8.0 - 4.0
+    }
+
+    fn vec(seed: &mut u64, n: usize) -> Vec<f32> {
+        (0..n).map(|_| lcg(seed)).collect()
+    }
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// Every multiversioned kernel gives bit-identical results at every level the CPU supports.
+    #[test]
+    fn kernels_agree_bitwise_across_levels() {
+        let mut seed = 11u64;
+        let (h, bsz, t_len) = (5, 19, 3);
+        let ld = bsz * t_len;
+        let gates0 = vec(&mut seed, 4 * h * ld);
+        let dh = vec(&mut seed, h * bsz);
+        let dc0 = vec(&mut seed, h * bsz);
+        let mut outs: Vec<Vec<Vec<u32>>> = Vec::new();
+        for lv in crate::gemm::levels() {
+            let mut o = Vec::new();
+            let mut gates = gates0.clone();
+            let (mut c, mut tc, mut hs) = (vec![0.0; h * ld], vec![0.0; h * ld], vec![0.0; h * ld]);
+            for t in 0..t_len {
+                lstm_step_at(
+                    lv,
+                    &mut gates,
+                    ld,
+                    t * bsz,
+                    bsz,
+                    h,
+                    &mut c,
+                    &mut tc,
+                    t > 0,
+                    &mut hs,
+                    ld,
+                    t * bsz,
+                );
+            }
+            let mut dz = vec![0.0; 4 * h * ld];
+            let mut dc = dc0.clone();
+            for t in (0..t_len).rev() {
+                lstm_step_back_at(lv, &gates, &mut dz, ld, t * bsz, bsz, h, &c, &tc, t > 0, &dh, &mut dc);
+            }
+            let mut sums = vec![1.0; 4 * h];
+            row_sums_add_at(lv, &dz, ld, ld - 2, &mut sums);
+            let mut th = vec![0.0; 37];
+            tanh_slice_at(lv, &mut th, &gates0[..37]);
+            let mut mask = vec![0.0; 37];
+            dropout_mask_at(lv, &mut mask, 0x1234_5678_9abc, 1 << 30, 1.25);
+            let mut p = gates0[..41].to_vec();
+            let (mut m, mut v) = (dh[..41].to_vec(), dc0[..41].iter().map(|x| x.abs()).collect::<Vec<_>>());
+            adam_update_at(lv, &mut p, &gates0[41..82], &mut m, &mut v, 0.9, 0.999, 1e-3, 1.2, 1e-8, 0.01);
+            for x in [&gates, &c, &tc, &hs, &dz, &dc, &sums, &th, &mask, &p, &m, &v] {
+                o.push(bits(x));
+            }
+            outs.push(o);
+        }
+        for o in &outs[1..] {
+            assert_eq!(o, &outs[0]);
+        }
+    }
 
     #[test]
     fn fast_functions_match_libm() {

@@ -1,0 +1,54 @@
+//! Runs many training steps (forward + MSE + backward + Adam) of one benchmark shape, for profilers
+//! (`perf record`, `valgrind --tool=callgrind`): `cargo run --release -p nets --example step_loop -- lstm 2000`.
+
+use nets::{Adam, AdamConfig, LayerSpec, Mode, Optimizer, Sequential, Tensor};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let which = args.get(1).map(String::as_str).unwrap_or("lstm");
+    let steps: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(1000);
+    let (specs, shape) = match which {
+        "mlp_small" => (LayerSpec::mlp(&[3, 10, 3]), vec![32, 3]),
+        "mlp256" => (LayerSpec::mlp(&[4, 256, 256, 2]), vec![64, 4]),
+        "cnn" => (
+            vec![
+                LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [0, 0]),
+                LayerSpec::Relu,
+                LayerSpec::MaxPool2d { kernel: [2, 2], stride: [2, 2] },
+                LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [0, 0]),
+                LayerSpec::Relu,
+                LayerSpec::conv2d(64, 64, [3, 3], [1, 1], [1, 1]),
+                LayerSpec::Relu,
+                LayerSpec::Flatten,
+                LayerSpec::linear(64 * 3 * 3, 512),
+                LayerSpec::Relu,
+                LayerSpec::linear(512, 9),
+            ],
+            vec![32, 1, 81, 80],
+        ),
+        _ => (
+            vec![LayerSpec::LstmLast { input_size: 1, hidden_size: 24 }, LayerSpec::linear(24, 4)],
+            vec![64, 8, 1],
+        ),
+    };
+    let mut net = Sequential::new(&specs, 0)?;
+    let n: usize = shape.iter().product();
+    let x = Tensor::new(shape.clone(), (0..n).map(|i| ((i * 7919) % 200) as f32 / 100.0 - 1.0).collect())?;
+    let oshape = net.output_shape(&shape)?;
+    let m: usize = oshape.iter().product();
+    let target = Tensor::new(oshape, (0..m).map(|i| ((i * 104_729) % 200) as f32 / 100.0 - 1.0).collect())?;
+    let mut opt = Adam::new(AdamConfig::default());
+    let mut grad = Tensor::default();
+    let mut loss = 0.0;
+    let t0 = std::time::Instant::now();
+    for _ in 0..steps {
+        let y = net.forward_ref(&x, Mode::Train)?;
+        loss = nets::mse_into(y, &target, &mut grad)?;
+        net.zero_grad();
+        net.backward_params(&grad)?;
+        opt.step(&mut net)?;
+    }
+    let dt = t0.elapsed().as_secs_f64() / steps as f64;
+    println!("{which}: {steps} steps, {:.2} µs/step, final loss {loss}", dt * 1e6);
+    Ok(())
+}
