@@ -101,6 +101,7 @@ fn gemm<M: Measurement>(c: &mut Criterion<M>) {
         (64, 64, 64, false),
         (64, 256, 256, true),
         (64, 256, 256, false),
+        (96, 24, 512, true),
         (96, 64, 24, false),
         (24, 64, 96, false),
         (256, 256, 64, false),
@@ -111,7 +112,7 @@ fn gemm<M: Measurement>(c: &mut Criterion<M>) {
         let a = rand_tensor(&mut rng, &[m * k]).data;
         let bm = rand_tensor(&mut rng, &[k * n]).data;
         let mut out = vec![0.0f32; m * n];
-        for backend in [Backend::Loops, Backend::Faer, Backend::Broadcast] {
+        for backend in [Backend::Faer, Backend::Broadcast, Backend::DotNt] {
             let id = BenchmarkId::new(
                 format!("{backend:?}"),
                 format!("{m}x{n}x{k}{}", if tb { "_nt" } else { "" }),

@@ -40,15 +40,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut opt = Adam::new(AdamConfig::default());
     let mut grad = Tensor::default();
     let mut loss = 0.0;
+    // Median and minimum over windows of 10 steps: the minimum is the least disturbed by other jobs.
+    let mut windows = Vec::new();
     let t0 = std::time::Instant::now();
-    for _ in 0..steps {
-        let y = net.forward_ref(&x, Mode::Train)?;
-        loss = nets::mse_into(y, &target, &mut grad)?;
-        net.zero_grad();
-        net.backward_params(&grad)?;
-        opt.step(&mut net)?;
+    for _ in 0..steps.div_ceil(10) {
+        let w0 = std::time::Instant::now();
+        for _ in 0..10 {
+            let y = net.forward_ref(&x, Mode::Train)?;
+            loss = nets::mse_into(y, &target, &mut grad)?;
+            net.zero_grad();
+            net.backward_params(&grad)?;
+            opt.step(&mut net)?;
+        }
+        windows.push(w0.elapsed().as_secs_f64() / 10.0 * 1e6);
     }
-    let dt = t0.elapsed().as_secs_f64() / steps as f64;
-    println!("{which}: {steps} steps, {:.2} µs/step, final loss {loss}", dt * 1e6);
+    let mean = t0.elapsed().as_secs_f64() / (windows.len() * 10) as f64 * 1e6;
+    windows.sort_by(f64::total_cmp);
+    println!(
+        "{which}: {} steps, µs/step min {:.2} median {:.2} mean {mean:.2}, final loss {loss}",
+        windows.len() * 10,
+        windows[0],
+        windows[windows.len() / 2]
+    );
     Ok(())
 }

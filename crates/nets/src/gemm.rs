@@ -29,6 +29,8 @@ pub enum Backend {
     Faer,
     /// The unpacked broadcast kernel (AVX-512 when available); a transposed `B` is packed first.
     Broadcast,
+    /// The dot-product kernel for `A · Bᵀ` (`ta == false`, `tb == true`); other cases as `Auto`.
+    DotNt,
 }
 
 /// `C (+)= op(A) · op(B)` with the backend chosen by size; checks the slice lengths.
@@ -103,6 +105,11 @@ fn gemm_with(
         Backend::Auto => m * n * k >= FAER_MIN_WORK,
         Backend::Loops => false,
         Backend::Faer => true,
+        Backend::DotNt if !ta && tb => {
+            gemm_nt(m, n, k, Strided { data: a, ld: k }, Strided { data: b, ld: k }, c, n, accumulate);
+            return;
+        }
+        Backend::DotNt => m * n * k >= FAER_MIN_WORK,
         Backend::Broadcast => {
             let lda = if ta { m } else { k };
             let run = |b: &[f32], c: &mut [f32]| {
@@ -630,6 +637,136 @@ mod avx512 {
         }
     }
 
+    /// Sum of the sixteen lanes: `l + 8`, `l + 4`, `l + 2`, `l + 1` (as the portable code).
+    #[inline(always)]
+    unsafe fn hsum(v: __m512) -> f32 {
+        // SAFETY: register-only operations; the caller enables AVX-512F/DQ.
+        unsafe {
+            let s8 = _mm256_add_ps(_mm512_castps512_ps256(v), _mm512_extractf32x8_ps::<1>(v));
+            let s4 = _mm_add_ps(_mm256_castps256_ps128(s8), _mm256_extractf128_ps::<1>(s8));
+            let s2 = _mm_add_ps(s4, _mm_movehl_ps(s4, s4));
+            _mm_cvtss_f32(_mm_add_ss(s2, _mm_shuffle_ps::<1>(s2, s2)))
+        }
+    }
+
+    /// `R × S` outputs of [`super::gemm_nt`].
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn nt_tile<const R: usize, const S: usize>(
+        k: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        accumulate: bool,
+    ) {
+        // SAFETY: the caller guarantees rows `0..R` of A / C, rows `0..S` of B and columns `0..k`
+        // are in bounds; the tail is read with a mask.
+        unsafe {
+            let mut acc = [[_mm512_setzero_ps(); S]; R];
+            let full = k / 16 * 16;
+            let mut p = 0;
+            while p < full {
+                let mut bv = [_mm512_setzero_ps(); S];
+                for s in 0..S {
+                    bv[s] = _mm512_loadu_ps(b.add(s * ldb + p));
+                }
+                for r in 0..R {
+                    let av = _mm512_loadu_ps(a.add(r * lda + p));
+                    for s in 0..S {
+                        acc[r][s] = _mm512_fmadd_ps(av, bv[s], acc[r][s]);
+                    }
+                }
+                p += 16;
+            }
+            if full < k {
+                let mask: __mmask16 = (1u16 << (k - full)) - 1;
+                let mut bv = [_mm512_setzero_ps(); S];
+                for s in 0..S {
+                    bv[s] = _mm512_maskz_loadu_ps(mask, b.add(s * ldb + p));
+                }
+                for r in 0..R {
+                    let av = _mm512_maskz_loadu_ps(mask, a.add(r * lda + p));
+                    for s in 0..S {
+                        acc[r][s] = _mm512_fmadd_ps(av, bv[s], acc[r][s]);
+                    }
+                }
+            }
+            for r in 0..R {
+                for s in 0..S {
+                    let v = hsum(acc[r][s]);
+                    let cp = c.add(r * ldc + s);
+                    *cp = if accumulate { *cp + v } else { v };
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn nt_rows<const R: usize>(
+        n: usize,
+        k: usize,
+        a: *const f32,
+        lda: usize,
+        b: *const f32,
+        ldb: usize,
+        c: *mut f32,
+        ldc: usize,
+        accumulate: bool,
+    ) {
+        // SAFETY: as `nt_tile`; `j0 + s <= n`.
+        unsafe {
+            let mut j0 = 0;
+            while j0 < n {
+                let s = (n - j0).min(4);
+                let (bj, cj) = (b.add(j0 * ldb), c.add(j0));
+                match s {
+                    4 => nt_tile::<R, 4>(k, a, lda, bj, ldb, cj, ldc, accumulate),
+                    3 => nt_tile::<R, 3>(k, a, lda, bj, ldb, cj, ldc, accumulate),
+                    2 => nt_tile::<R, 2>(k, a, lda, bj, ldb, cj, ldc, accumulate),
+                    _ => nt_tile::<R, 1>(k, a, lda, bj, ldb, cj, ldc, accumulate),
+                }
+                j0 += s;
+            }
+        }
+    }
+
+    /// See [`super::gemm_nt`]; bounds are checked by the caller.
+    #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn gemm_nt(
+        m: usize,
+        n: usize,
+        k: usize,
+        a: &[f32],
+        lda: usize,
+        b: &[f32],
+        ldb: usize,
+        c: &mut [f32],
+        ldc: usize,
+        accumulate: bool,
+    ) {
+        let (a, b, c) = (a.as_ptr(), b.as_ptr(), c.as_mut_ptr());
+        // SAFETY: row offsets stay below `m`; `super::gemm_nt_at` checked the slice lengths.
+        unsafe {
+            let mut i0 = 0;
+            while i0 < m {
+                let r = (m - i0).min(4);
+                let (ai, ci) = (a.add(i0 * lda), c.add(i0 * ldc));
+                match r {
+                    4 => nt_rows::<4>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                    3 => nt_rows::<3>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                    2 => nt_rows::<2>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                    _ => nt_rows::<1>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                }
+                i0 += r;
+            }
+        }
+    }
+
     /// See [`super::gemm_bc`]; bounds are checked by the caller.
     #[target_feature(enable = "avx512f")]
     #[allow(clippy::too_many_arguments)]
@@ -665,6 +802,121 @@ mod avx512 {
     }
 }
 
+// ---------------------------------------------------------------------------------------------
+// Dot-product kernel: `C (+)= A · Bᵀ` with both operands' rows running along `k` (no packing).
+
+/// `C[m, n] (+)= A[m, k] · B[n, k]ᵀ` with `A` = `a[i·lda + p]`, `B` = `b[j·ldb + p]`, `C` =
+/// `c[i·ldc + j]`. Each output is summed in sixteen lanes (lane `l` takes `p ≡ l mod 16`, in order,
+/// with fused multiply-adds from zero; lanes past `k` add `0·0`), the lanes are added pairwise
+/// (`l + 8`, `l + 4`, `l + 2`, `l + 1`), and the sum is stored or added to `C`; every [`Level`] gives
+/// bit-identical results. For `k` of a few dozen and more (Linear forward, LSTM weight gradients).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_nt(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    gemm_nt_at(level(), m, n, k, a, b, c, ldc, accumulate)
+}
+
+/// [`gemm_nt`] at a given [`Level`] (which the CPU must support).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_nt_at(
+    lv: Level,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(a.ld >= k && b.ld >= k && ldc >= n, "gemm_nt: strides");
+    assert!(a.data.len() >= (m - 1) * a.ld + k, "gemm_nt: a too short");
+    assert!(b.data.len() >= (n - 1) * b.ld + k, "gemm_nt: b too short");
+    assert!(c.len() >= (m - 1) * ldc + n, "gemm_nt: c too short");
+    match lv {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: Avx512 is only passed when the CPU has AVX-512F/DQ (see `level`); bounds checked above.
+        Level::Avx512 => unsafe { avx512::gemm_nt(m, n, k, a.data, a.ld, b.data, b.ld, c, ldc, accumulate) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: Avx2 is only passed when the CPU has AVX2 and FMA.
+        Level::Avx2 => unsafe { nt_portable_avx2(m, n, k, a, b, c, ldc, accumulate) },
+        _ => nt_portable(m, n, k, a, b, c, ldc, accumulate),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn nt_portable_avx2(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    nt_portable(m, n, k, a, b, c, ldc, accumulate)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn nt_portable(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    let full = k / 16 * 16;
+    for i in 0..m {
+        let arow = &a.data[i * a.ld..i * a.ld + k];
+        for j in 0..n {
+            let brow = &b.data[j * b.ld..j * b.ld + k];
+            let mut lanes = [0.0f32; 16];
+            for (ach, bch) in arow[..full].chunks_exact(16).zip(brow[..full].chunks_exact(16)) {
+                for l in 0..16 {
+                    lanes[l] = ach[l].mul_add(bch[l], lanes[l]);
+                }
+            }
+            if full < k {
+                for l in 0..16 {
+                    let (av, bv) = if full + l < k { (arow[full + l], brow[full + l]) } else { (0.0, 0.0) };
+                    lanes[l] = av.mul_add(bv, lanes[l]);
+                }
+            }
+            let mut w = 8;
+            while w > 0 {
+                for l in 0..w {
+                    lanes[l] += lanes[l + w];
+                }
+                w /= 2;
+            }
+            let cv = &mut c[i * ldc + j];
+            if accumulate {
+                *cv += lanes[0];
+            } else {
+                *cv = lanes[0];
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -672,6 +924,42 @@ mod tests {
     fn lcg(seed: &mut u64) -> f32 {
         *seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
         ((*seed >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+
+    #[test]
+    fn gemm_nt_levels_agree_bitwise_and_match_f64() {
+        let mut seed = 9u64;
+        for &(m, n, k) in
+            &[(1, 1, 1), (3, 5, 7), (4, 4, 16), (7, 6, 40), (96, 25, 64), (9, 13, 257), (5, 3, 0)]
+        {
+            for accumulate in [false, true] {
+                let (lda, ldb, ldc) = (k + 3, k + 1, n + 2);
+                let a: Vec<f32> = (0..m * lda).map(|_| lcg(&mut seed)).collect();
+                let b: Vec<f32> = (0..n * ldb).map(|_| lcg(&mut seed)).collect();
+                let c0: Vec<f32> = (0..m * ldc).map(|_| lcg(&mut seed)).collect();
+                let mut first: Option<Vec<f32>> = None;
+                for lv in levels() {
+                    let mut c = c0.clone();
+                    let (sa, sb) = (Strided { data: &a, ld: lda }, Strided { data: &b, ld: ldb });
+                    gemm_nt_at(lv, m, n, k, sa, sb, &mut c, ldc, accumulate);
+                    for i in 0..m {
+                        for j in 0..n {
+                            let s: f64 = (0..k).map(|p| a[i * lda + p] as f64 * b[j * ldb + p] as f64).sum();
+                            let want = s + if accumulate { c0[i * ldc + j] as f64 } else { 0.0 };
+                            let got = c[i * ldc + j] as f64;
+                            assert!((got - want).abs() <= 1e-5 * (1.0 + want.abs()), "{lv:?} {m}x{n}x{k}");
+                        }
+                    }
+                    match &first {
+                        None => first = Some(c),
+                        Some(f) => assert!(
+                            f.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()),
+                            "{lv:?} differs from the best level at {m}x{n}x{k}"
+                        ),
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -6,7 +6,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
-use crate::gemm::{Strided, gemm, gemm_bc};
+use crate::gemm::{Strided, gemm, gemm_bc, gemm_nt};
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -850,9 +850,12 @@ impl Lstm {
             }
         }
         // dW_ih [4H, I] += dZ [4H, TB] · Xᵀ; dW_hh [4H, H] += dZ · Hsᵀ (block 0 of Hs is zero)
-        gemm(g4, ni, tb, &bf.dz, false, &bf.xs, true, &mut g[self.wih..self.wih + g4 * ni], true);
+        let dz = Strided { data: &bf.dz, ld: tb };
+        let xs = Strided { data: &bf.xs, ld: tb };
+        gemm_nt(g4, ni, tb, dz, xs, &mut g[self.wih..self.wih + g4 * ni], ni, true);
         if t_len > 1 {
-            gemm(g4, h, tb, &bf.dz, false, &bf.hs, true, &mut g[self.whh..self.whh + g4 * h], true);
+            let hs = Strided { data: &bf.hs, ld: tb };
+            gemm_nt(g4, h, tb, dz, hs, &mut g[self.whh..self.whh + g4 * h], h, true);
         }
         bf.dh.clear();
         bf.dh.resize(g4, 0.0);

@@ -54,10 +54,15 @@ pub(crate) fn exp_f32(x: f32) -> f32 {
     let n = t - MAGIC;
     let ni = (t.to_bits() as i32).wrapping_sub(0x4B40_0000);
     // Cody-Waite split of ln 2
-    let r = x - n * 0.693_145_75 - n * 1.428_606_8e-6;
-    let p = 1.0
-        + r * (1.0
-            + r * (0.5 + r * (0.166_666_67 + r * (0.041_666_668 + r * (0.008_333_334 + r * 0.001_388_889)))));
+    let r = (-n).mul_add(1.428_606_8e-6, (-n).mul_add(0.693_145_75, x));
+    // Horner with fused multiply-adds (hardware FMA at the AVX levels; exact software FMA otherwise,
+    // so every level rounds alike).
+    let mut p = r.mul_add(0.001_388_889, 0.008_333_334);
+    p = r.mul_add(p, 0.041_666_668);
+    p = r.mul_add(p, 0.166_666_67);
+    p = r.mul_add(p, 0.5);
+    p = r.mul_add(p, 1.0);
+    p = r.mul_add(p, 1.0);
     p * f32::from_bits(((ni + 127) as u32) << 23)
 }
 
