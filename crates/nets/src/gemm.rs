@@ -787,10 +787,12 @@ mod avx512 {
         // SAFETY: row offsets stay below `m`; `super::gemm_bc_at` checked the slice lengths.
         unsafe {
             while i0 < m {
-                let r = (m - i0).min(4);
+                let r = (m - i0).min(6);
                 let ai = if TA { a.add(i0) } else { a.add(i0 * lda) };
                 let ci = c.add(i0 * ldc);
                 match r {
+                    6 => rows::<TA, 6>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
+                    5 => rows::<TA, 5>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
                     4 => rows::<TA, 4>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
                     3 => rows::<TA, 3>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),
                     2 => rows::<TA, 2>(n, k, ai, lda, b, ldb, ci, ldc, accumulate),

@@ -340,7 +340,9 @@ impl Linear {
         let (i, o) = (self.inputs, self.outputs);
         let rows = x.data.len() / i;
         // dW [o, i] += gyᵀ [o, rows] · x [rows, i]
-        gemm(o, i, rows, &gy.data, true, &x.data, false, &mut g[self.w..self.w + o * i], true);
+        let gys = Strided { data: &gy.data, ld: o };
+        let xs = Strided { data: &x.data, ld: i };
+        gemm_bc(o, i, rows, gys, true, xs, &mut g[self.w..self.w + o * i], i, true);
         let gb = &mut g[self.b..self.b + o];
         for r in 0..rows {
             for (a, &v) in gb.iter_mut().zip(&gy.data[r * o..(r + 1) * o]) {
@@ -349,7 +351,8 @@ impl Linear {
         }
         if let Some(gx) = gx {
             // dx [rows, i] = gy [rows, o] · W [o, i]
-            gemm(rows, i, o, &gy.data, false, &p[self.w..self.w + o * i], false, &mut gx.data, false);
+            let w = Strided { data: &p[self.w..self.w + o * i], ld: i };
+            gemm_bc(rows, i, o, gys, false, w, &mut gx.data, i, false);
         }
     }
 }
@@ -849,13 +852,15 @@ impl Lstm {
                 gemm_bc(h, bsz, g4, whh, true, dzt, &mut bf.dh, bsz, false);
             }
         }
-        // dW_ih [4H, I] += dZ [4H, TB] · Xᵀ; dW_hh [4H, H] += dZ · Hsᵀ (block 0 of Hs is zero)
+        // dW_ih [4H, I] += dZ [4H, TB] · Xᵀ; dW_hh [4H, H] += dZ · Hsᵀ
         let dz = Strided { data: &bf.dz, ld: tb };
         let xs = Strided { data: &bf.xs, ld: tb };
         gemm_nt(g4, ni, tb, dz, xs, &mut g[self.wih..self.wih + g4 * ni], ni, true);
         if t_len > 1 {
-            let hs = Strided { data: &bf.hs, ld: tb };
-            gemm_nt(g4, h, tb, dz, hs, &mut g[self.whh..self.whh + g4 * h], h, true);
+            // block 0 of Hs (the zero initial state) adds nothing: start at step 1
+            let dz1 = Strided { data: &bf.dz[bsz..], ld: tb };
+            let hs1 = Strided { data: &bf.hs[bsz..], ld: tb };
+            gemm_nt(g4, h, tb - bsz, dz1, hs1, &mut g[self.whh..self.whh + g4 * h], h, true);
         }
         bf.dh.clear();
         bf.dh.resize(g4, 0.0);
