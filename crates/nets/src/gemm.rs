@@ -1,11 +1,19 @@
-//! Row-major single-precision GEMM, `C (+)= op(A) · op(B)`: register-blocked plain loops (AVX2/FMA when
-//! the CPU has it) for small products, `faer` for large ones.
+//! Row-major single-precision GEMM, `C (+)= op(A) · op(B)`, three ways:
 //!
-//! All matrices are row-major and dense. `op(A)` is `[m, k]`: with `ta == false`, `a` holds `[m, k]`;
-//! with `ta == true`, `a` holds `[k, m]` and is used transposed. Likewise `op(B)` is `[k, n]`, stored
-//! `[k, n]` (`tb == false`) or `[n, k]` (`tb == true`). `c` holds `[m, n]`.
-//! The crossover between the two backends was measured with `cargo bench -p nets --bench train_step`
-//! (group `gemm`); see [`FAER_MIN_WORK`].
+//! - [`gemm_checked`] / `gemm`: `faer` (or, as the measured alternative, register-blocked plain loops)
+//!   on dense row-major operands with optional transposes. `op(A)` is `[m, k]`: with `ta == false`,
+//!   `a` holds `[m, k]`; with `ta == true`, `a` holds `[k, m]` and is used transposed. Likewise
+//!   `op(B)` is `[k, n]`, stored `[k, n]` (`tb == false`) or `[n, k]` (`tb == true`). `c` holds
+//!   `[m, n]`. Used by Linear forward and Conv2d.
+//! - `gemm_bc`: strided `C (+)= op(A) · B` with `B`'s rows contiguous, no packing — AVX-512 intrinsics
+//!   (6 rows × 64 columns in registers) or portable code; used by the LSTM steps and the Linear
+//!   backward pass.
+//! - `gemm_nt`: strided dot-product form `C (+)= A · Bᵀ` (both rows along `k`), for the LSTM weight
+//!   gradients.
+//!
+//! The strided kernels give bit-identical results at every instruction-set `Level` (tested), so
+//! the AVX-512 path is checked against the portable one. The crossovers were measured with
+//! `cargo bench -p nets --bench train_step` (group `gemm`); see [`FAER_MIN_WORK`].
 
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
@@ -349,10 +357,24 @@ fn has_avx512() -> bool {
 /// environment at the first call caps it at AVX2, e.g. to compare the paths).
 #[inline]
 pub(crate) fn level() -> Level {
+    use std::sync::atomic::{AtomicU8, Ordering};
+    // 0 = not yet detected, else 1 + the level's index; detection runs once (races are harmless).
+    static LEVEL: AtomicU8 = AtomicU8::new(0);
+    const ALL: [Level; 3] = [Level::Avx512, Level::Avx2, Level::Base];
+    match LEVEL.load(Ordering::Relaxed) {
+        0 => {
+            let lv = detect_level();
+            LEVEL.store(1 + ALL.iter().position(|&l| l == lv).unwrap_or(2) as u8, Ordering::Relaxed);
+            lv
+        }
+        i => ALL[(i - 1).min(2) as usize],
+    }
+}
+
+fn detect_level() -> Level {
     #[cfg(target_arch = "x86_64")]
     {
-        static NO512: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        if has_avx512() && !*NO512.get_or_init(|| std::env::var_os("NETS_NO_AVX512").is_some()) {
+        if has_avx512() && std::env::var_os("NETS_NO_AVX512").is_none() {
             return Level::Avx512;
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
@@ -513,8 +535,9 @@ fn portable_t<const TA: bool>(
         let mut j0 = 0;
         while j0 < n {
             let cols = W.min(n - j0);
-            let mut acc = [[0.0f32; W]; R];
             if rows == R && cols == W {
+                // Full tile: fixed-size accumulators the compiler keeps in vector registers.
+                let mut acc = [[0.0f32; W]; R];
                 for p in 0..k {
                     let brow: &[f32; W] = bd[p * ldb + j0..p * ldb + j0 + W].try_into().unwrap_or(&[0.0; W]);
                     for (r, accr) in acc.iter_mut().enumerate() {
@@ -524,25 +547,35 @@ fn portable_t<const TA: bool>(
                         }
                     }
                 }
-            } else {
-                for p in 0..k {
-                    let brow = &bd[p * ldb + j0..p * ldb + j0 + cols];
-                    for (r, accr) in acc.iter_mut().enumerate().take(rows) {
-                        let av = at(i0 + r, p);
-                        for (q, &bv) in brow.iter().enumerate() {
-                            accr[q] = av.mul_add(bv, accr[q]);
+                for (r, accr) in acc.iter().enumerate() {
+                    let crow: &mut [f32; W] =
+                        (&mut c[(i0 + r) * ldc + j0..(i0 + r) * ldc + j0 + W]).try_into().expect("W columns");
+                    if accumulate {
+                        for q in 0..W {
+                            crow[q] += accr[q];
                         }
+                    } else {
+                        *crow = *accr;
                     }
                 }
-            }
-            for (r, accr) in acc.iter().enumerate().take(rows) {
-                let crow = &mut c[(i0 + r) * ldc + j0..(i0 + r) * ldc + j0 + cols];
-                if accumulate {
-                    for (cv, &s) in crow.iter_mut().zip(accr) {
-                        *cv += s;
+            } else {
+                for r in 0..rows {
+                    let mut acc = [0.0f32; W];
+                    for p in 0..k {
+                        let brow = &bd[p * ldb + j0..p * ldb + j0 + cols];
+                        let av = at(i0 + r, p);
+                        for (q, &bv) in brow.iter().enumerate() {
+                            acc[q] = av.mul_add(bv, acc[q]);
+                        }
                     }
-                } else {
-                    crow.copy_from_slice(&accr[..cols]);
+                    let crow = &mut c[(i0 + r) * ldc + j0..(i0 + r) * ldc + j0 + cols];
+                    if accumulate {
+                        for (cv, &s) in crow.iter_mut().zip(&acc) {
+                            *cv += s;
+                        }
+                    } else {
+                        crow.copy_from_slice(&acc[..cols]);
+                    }
                 }
             }
             j0 += cols;

@@ -339,10 +339,17 @@ impl Linear {
     fn backward(&self, p: &[f32], g: &mut [f32], x: &Tensor, gy: &Tensor, gx: Option<&mut Tensor>) {
         let (i, o) = (self.inputs, self.outputs);
         let rows = x.data.len() / i;
+        // The unpacked AVX-512 kernel beats faer here; without AVX-512 faer's packed kernels win.
+        let unpacked = crate::gemm::level() == crate::gemm::Level::Avx512;
         // dW [o, i] += gyᵀ [o, rows] · x [rows, i]
         let gys = Strided { data: &gy.data, ld: o };
         let xs = Strided { data: &x.data, ld: i };
-        gemm_bc(o, i, rows, gys, true, xs, &mut g[self.w..self.w + o * i], i, true);
+        let gw = &mut g[self.w..self.w + o * i];
+        if unpacked {
+            gemm_bc(o, i, rows, gys, true, xs, gw, i, true);
+        } else {
+            gemm(o, i, rows, &gy.data, true, &x.data, false, gw, true);
+        }
         let gb = &mut g[self.b..self.b + o];
         for r in 0..rows {
             for (a, &v) in gb.iter_mut().zip(&gy.data[r * o..(r + 1) * o]) {
@@ -351,8 +358,12 @@ impl Linear {
         }
         if let Some(gx) = gx {
             // dx [rows, i] = gy [rows, o] · W [o, i]
-            let w = Strided { data: &p[self.w..self.w + o * i], ld: i };
-            gemm_bc(rows, i, o, gys, false, w, &mut gx.data, i, false);
+            let w = &p[self.w..self.w + o * i];
+            if unpacked {
+                gemm_bc(rows, i, o, gys, false, Strided { data: w, ld: i }, &mut gx.data, i, false);
+            } else {
+                gemm(rows, i, o, &gy.data, false, w, false, &mut gx.data, false);
+            }
         }
     }
 }
