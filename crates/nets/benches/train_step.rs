@@ -6,10 +6,13 @@
 //! the thread's CPU time (Linux `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`) instead of wall time, which is what
 //! the peer script's `--cpu` reports: robust on a machine shared with other jobs.
 //!
-//! Measured 2026-12-13 in one sitting (2-core Xeon with AVX-512, load average ~15 from other jobs,
-//! thread CPU time, medians, torch 2.15 CPU one thread): 3→10→3 1.43 µs vs 500 µs (≈350×);
-//! 5→128→3 dropout 30.0 µs vs 673 µs (≈22×); 4→256→256→2 301 µs vs 1874 µs (≈6.2×);
-//! UAV CNN 10.2 ms vs 17.6 ms (≈1.7×); LSTM 1→24→4 ×8 218 µs vs 1689 µs (≈7.7×).
+//! Measured 2026-12-13 06:07 (load average ~1.5-4, thread CPU time, medians, torch 2.15 CPU one
+//! thread): 3→10→3 1.82 µs; 5→128→3 dropout 27.4 µs; 4→256→256→2 353 µs; UAV CNN 12.9 ms;
+//! LSTM 1→24→4 ×8 228 µs. After the feature-major LSTM and the AVX-512 kernels, 07:27-07:29 in one
+//! sitting (load average 3.7-4.9; old binary run between the new ones), new vs old: 1.49 / 1.48 µs vs
+//! 1.43 µs; 20.1 / 21.6 µs vs 24.8 µs; 284 / 314 µs vs 298 µs; 9.19 / 9.11 ms vs 7.97 ms (noise: the
+//! CNN step runs the same code); LSTM 122.5 / 112.1 µs vs 209.6 µs. Torch (wall, same sitting):
+//! 0.30-0.56 ms, 0.44-0.81 ms, 1.27-1.96 ms, 16.1-20.9 ms, 1.31-1.33 ms.
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{BenchmarkId, Criterion, Throughput};

@@ -339,8 +339,10 @@ impl Linear {
     fn backward(&self, p: &[f32], g: &mut [f32], x: &Tensor, gy: &Tensor, gx: Option<&mut Tensor>) {
         let (i, o) = (self.inputs, self.outputs);
         let rows = x.data.len() / i;
-        // The unpacked AVX-512 kernel beats faer here; without AVX-512 faer's packed kernels win.
-        let unpacked = crate::gemm::level() == crate::gemm::Level::Avx512;
+        // The unpacked AVX-512 kernel beats faer while the weight matrix stays in L2 (up to 256 KiB,
+        // e.g. 256×256); for larger weights (the CNN's 576→512) and without AVX-512 faer's packed
+        // kernels win.
+        let unpacked = o * i <= 65_536 && crate::gemm::level() == crate::gemm::Level::Avx512;
         // dW [o, i] += gyᵀ [o, rows] · x [rows, i]
         let gys = Strided { data: &gy.data, ld: o };
         let xs = Strided { data: &x.data, ld: i };
