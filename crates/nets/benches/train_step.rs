@@ -10,8 +10,8 @@
 //! thread): 3→10→3 1.82 µs; 5→128→3 dropout 27.4 µs; 4→256→256→2 353 µs; UAV CNN 12.9 ms;
 //! LSTM 1→24→4 ×8 228 µs. After the feature-major LSTM and the AVX-512 kernels, 07:27-07:29 in one
 //! sitting (load average 3.7-4.9; old binary run between the new ones), new vs old: 1.49 / 1.48 µs vs
-//! 1.43 µs; 20.1 / 21.6 µs vs 24.8 µs; 284 / 314 µs vs 298 µs; 9.19 / 9.11 ms vs 7.97 ms (noise: the
-//! CNN step runs the same code); LSTM 122.5 / 112.1 µs vs 209.6 µs. Torch (wall, same sitting):
+//! 1.43 µs; 20.1 / 21.6 µs vs 24.8 µs; 284 / 314 µs vs 298 µs; 9.19 / 9.11 ms vs 7.97 ms (that build
+//! ran the CNN's 576→512 backward unpacked; back on faer, `step_loop cnn` min 7.10 ms vs 7.23 ms old); LSTM 122.5 / 112.1 µs vs 209.6 µs. Torch (wall, same sitting):
 //! 0.30-0.56 ms, 0.44-0.81 ms, 1.27-1.96 ms, 16.1-20.9 ms, 1.31-1.33 ms.
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
