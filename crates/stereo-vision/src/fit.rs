@@ -32,20 +32,7 @@ impl PixelToWorld {
     /// Least-squares fit `T = P0·P⁺` with P = [u v 1]ᵀ columns (pixels) and P0 = [x y 1]ᵀ columns
     /// (world). Needs at least 3 correspondences that are not collinear in either set.
     pub fn fit(pixels: &[DVec2], world: &[DVec2]) -> Result<Self> {
-        if pixels.len() != world.len() {
-            return Err(VisionError::param(
-                "world.len()",
-                world.len(),
-                &format!("equal to pixels.len() = {}", pixels.len()),
-            ));
-        }
-        let n = pixels.len();
-        if n < 3 {
-            return Err(VisionError::Degenerate(format!("{n} correspondences; at least 3 are needed")));
-        }
-        if pixels.iter().chain(world).any(|p| !p.is_finite()) {
-            return Err(VisionError::param("points", "non-finite", "finite coordinates"));
-        }
+        let n = check_pairs(pixels, world, 3, "a fit")?;
         let p = Mat::<f64>::from_fn(3, n, |i, j| match i {
             0 => pixels[j].x,
             1 => pixels[j].y,
@@ -92,22 +79,7 @@ impl PixelToWorld {
     /// unknowns by column-pivoted QR, and the normalisation is undone. The result is scaled to
     /// `t22 = 1`. Needs at least 4 correspondences, not all collinear.
     pub fn fit_homography(pixels: &[DVec2], world: &[DVec2]) -> Result<Self> {
-        if pixels.len() != world.len() {
-            return Err(VisionError::param(
-                "world.len()",
-                world.len(),
-                &format!("equal to pixels.len() = {}", pixels.len()),
-            ));
-        }
-        let n = pixels.len();
-        if n < 4 {
-            return Err(VisionError::Degenerate(format!(
-                "{n} correspondences; a homography needs at least 4"
-            )));
-        }
-        if pixels.iter().chain(world).any(|p| !p.is_finite()) {
-            return Err(VisionError::param("points", "non-finite", "finite coordinates"));
-        }
+        let n = check_pairs(pixels, world, 4, "a homography")?;
         let np = Normalisation::of(pixels, "pixels")?;
         let nw = Normalisation::of(world, "world points")?;
         let mut a = Mat::<f64>::zeros(2 * n, 8);
@@ -158,6 +130,25 @@ impl PixelToWorld {
         let w = t[2][0] * px.x + t[2][1] * px.y + t[2][2];
         DVec2::new(x / w, y / w)
     }
+}
+
+/// Checks that `pixels` and `world` pair up, number at least `min` and are finite; returns their count.
+fn check_pairs(pixels: &[DVec2], world: &[DVec2], min: usize, what: &str) -> Result<usize> {
+    if pixels.len() != world.len() {
+        return Err(VisionError::param(
+            "world.len()",
+            world.len(),
+            &format!("equal to pixels.len() = {}", pixels.len()),
+        ));
+    }
+    let n = pixels.len();
+    if n < min {
+        return Err(VisionError::Degenerate(format!("{n} correspondences; {what} needs at least {min}")));
+    }
+    if pixels.iter().chain(world).any(|p| !p.is_finite()) {
+        return Err(VisionError::param("points", "non-finite", "finite coordinates"));
+    }
+    Ok(n)
 }
 
 /// Hartley normalisation `q = k·(p − c)`: centroid at the origin, mean distance √2.
