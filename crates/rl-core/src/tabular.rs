@@ -211,17 +211,24 @@ pub struct SarsaConfig {
 
 impl Default for SarsaConfig {
     fn default() -> Self {
-        let b = QLearningConfig::brabo();
-        SarsaConfig {
-            alpha: b.alpha,
-            gamma: b.gamma,
-            epsilon: b.epsilon,
-            epsilon_per: b.epsilon_per,
-            episodes: b.episodes,
-            max_steps_per_episode: b.max_steps_per_episode,
-            init_q: b.init_q,
-            seed: b.seed,
-        }
+        QLearningConfig::brabo().into()
+    }
+}
+
+/// The same settings for SARSA (the two configs have the same fields; only their defaults differ).
+impl From<QLearningConfig> for SarsaConfig {
+    fn from(c: QLearningConfig) -> Self {
+        let QLearningConfig {
+            alpha,
+            gamma,
+            epsilon,
+            epsilon_per,
+            episodes,
+            max_steps_per_episode,
+            init_q,
+            seed,
+        } = c;
+        SarsaConfig { alpha, gamma, epsilon, epsilon_per, episodes, max_steps_per_episode, init_q, seed }
     }
 }
 

@@ -22,7 +22,7 @@ use rl_core::Env;
 use rl_core::dqn::{Dqn, DqnConfig, Loss, Recurrent};
 use rl_core::envs::gridworld::{GridConfig, GridWorld, Shaping};
 use rl_core::schedule::Schedule;
-use rl_core::tabular::{Identity, Per, QLearning, QLearningConfig, QTable, Sarsa, SarsaConfig};
+use rl_core::tabular::{Identity, Per, QLearning, QLearningConfig, QTable, Sarsa};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -242,35 +242,25 @@ pub fn train(
     let disc = Identity { n };
     let t0 = Instant::now();
     let tab = |q: &QTable, env: &GridWorld| greedy_path(env, hyper.steps_per_episode, |s, _| Ok(q.greedy(s)));
+    let tabular = QLearningConfig {
+        alpha: hyper.learning_rate,
+        gamma: hyper.gamma,
+        epsilon: eps_schedule(hyper.episodes),
+        epsilon_per: Per::Episode,
+        episodes: hyper.episodes,
+        max_steps_per_episode: hyper.steps_per_episode,
+        init_q: 0.0,
+        seed,
+    };
     let (path, returns, lengths) = match algo {
         Algo::QLearning => {
-            let cfg = QLearningConfig {
-                alpha: hyper.learning_rate,
-                gamma: hyper.gamma,
-                epsilon: eps_schedule(hyper.episodes),
-                epsilon_per: Per::Episode,
-                episodes: hyper.episodes,
-                max_steps_per_episode: hyper.steps_per_episode,
-                init_q: 0.0,
-                seed,
-            };
-            let mut agent = QLearning::new(n, 4, cfg);
+            let mut agent = QLearning::new(n, 4, tabular);
             let run = agent.train(&mut env, &disc).map_err(|e| anyhow::anyhow!("Q-learning: {e}"))?;
             let (r, l) = run.episodes.iter().map(|e| (e.ret as f32, e.steps as u32)).unzip();
             (tab(agent.q(), &env)?, r, l)
         }
         Algo::Sarsa => {
-            let cfg = SarsaConfig {
-                alpha: hyper.learning_rate,
-                gamma: hyper.gamma,
-                epsilon: eps_schedule(hyper.episodes),
-                epsilon_per: Per::Episode,
-                episodes: hyper.episodes,
-                max_steps_per_episode: hyper.steps_per_episode,
-                init_q: 0.0,
-                seed,
-            };
-            let mut agent = Sarsa::new(n, 4, cfg);
+            let mut agent = Sarsa::new(n, 4, tabular.into());
             let run = agent.train(&mut env, &disc).map_err(|e| anyhow::anyhow!("SARSA: {e}"))?;
             let (r, l) = run.episodes.iter().map(|e| (e.ret as f32, e.steps as u32)).unzip();
             (tab(agent.q(), &env)?, r, l)
