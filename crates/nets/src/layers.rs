@@ -265,7 +265,15 @@ impl Layer {
         }
     }
 
-    /// Accumulates parameter gradients into `g` and, when `gx` is given, writes the input gradient.
+    /// Whether [`Layer::backward`] with `store` writes (rather than adds) every one of the layer's
+    /// parameter gradients; for the other layers the caller zeroes the range first.
+    pub(crate) fn stores_grads(&self) -> bool {
+        matches!(self, Layer::Linear(_))
+    }
+
+    /// Accumulates parameter gradients into `g` (stores them instead when `store` and
+    /// [`Layer::stores_grads`]) and, when `gx` is given, writes the input gradient.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn backward(
         &mut self,
         p: &[f32],
@@ -274,9 +282,10 @@ impl Layer {
         y: &Tensor,
         gy: &Tensor,
         gx: Option<&mut Tensor>,
+        store: bool,
     ) {
         match self {
-            Layer::Linear(l) => l.backward(p, g, x, gy, gx),
+            Layer::Linear(l) => l.backward(p, g, x, gy, gx, store),
             Layer::Relu => {
                 if let Some(gx) = gx {
                     for ((o, &gyv), &yv) in gx.data.iter_mut().zip(&gy.data).zip(&y.data) {
@@ -336,7 +345,17 @@ impl Linear {
         gemm(rows, o, i, &x.data, false, &p[self.w..self.w + o * i], true, &mut y.data, true);
     }
 
-    fn backward(&self, p: &[f32], g: &mut [f32], x: &Tensor, gy: &Tensor, gx: Option<&mut Tensor>) {
+    /// `store`: write the parameter gradients instead of adding to them (the same values as adding
+    /// to zero: a sum started from +0 is never −0).
+    fn backward(
+        &self,
+        p: &[f32],
+        g: &mut [f32],
+        x: &Tensor,
+        gy: &Tensor,
+        gx: Option<&mut Tensor>,
+        store: bool,
+    ) {
         let (i, o) = (self.inputs, self.outputs);
         let rows = x.data.len() / i;
         // The unpacked AVX-512 kernel beats faer while the weight matrix stays in L2 (up to 256 KiB,
@@ -348,11 +367,14 @@ impl Linear {
         let xs = Strided { data: &x.data, ld: i };
         let gw = &mut g[self.w..self.w + o * i];
         if unpacked {
-            gemm_bc(o, i, rows, gys, true, xs, gw, i, true);
+            gemm_bc(o, i, rows, gys, true, xs, gw, i, !store);
         } else {
-            gemm(o, i, rows, &gy.data, true, &x.data, false, gw, true);
+            gemm(o, i, rows, &gy.data, true, &x.data, false, gw, !store);
         }
         let gb = &mut g[self.b..self.b + o];
+        if store {
+            gb.fill(0.0);
+        }
         for r in 0..rows {
             for (a, &v) in gb.iter_mut().zip(&gy.data[r * o..(r + 1) * o]) {
                 *a += v;

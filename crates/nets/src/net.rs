@@ -51,6 +51,8 @@ pub struct Sequential {
     /// Gradients with respect to `acts`.
     gacts: Vec<Tensor>,
     shapes: Vec<Vec<usize>>,
+    /// Each layer's range of the flat parameter vector.
+    ranges: Vec<std::ops::Range<usize>>,
     ready: bool,
 }
 
@@ -62,8 +64,11 @@ impl Sequential {
     pub fn new(specs: &[LayerSpec], seed: u64) -> Result<Self, NetError> {
         let mut alloc = ParamAlloc::default();
         let mut layers = Vec::with_capacity(specs.len());
+        let mut ranges = Vec::with_capacity(specs.len());
         for (i, s) in specs.iter().enumerate() {
+            let start = alloc.total;
             layers.push(Layer::build(i, s, &mut alloc, seed)?);
+            ranges.push(start..alloc.total);
         }
         let mut params = vec![0.0f32; alloc.total];
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -82,6 +87,7 @@ impl Sequential {
             acts: vec![Tensor::default(); n + 1],
             gacts: vec![Tensor::default(); n + 1],
             shapes: vec![Vec::new(); n + 1],
+            ranges,
             ready: false,
         })
     }
@@ -335,23 +341,30 @@ impl Sequential {
     /// [`Sequential::zero_grad`] first to start afresh) and returns the gradient with respect to the
     /// input. `grad_out` must have the output's shape.
     pub fn backward(&mut self, grad_out: &Tensor) -> Result<Tensor, NetError> {
-        self.backward_impl(grad_out, true)?;
+        self.backward_impl(grad_out, true, false)?;
         Ok(self.gacts[0].clone())
     }
 
     /// As [`Sequential::backward`] but skips the input gradient (saves the first layer's input-gradient
     /// work; what a training step needs).
     pub fn backward_params(&mut self, grad_out: &Tensor) -> Result<(), NetError> {
-        self.backward_impl(grad_out, false)
+        self.backward_impl(grad_out, false, false)
+    }
+
+    /// [`Sequential::zero_grad`] followed by [`Sequential::backward_params`], without the separate
+    /// pass over the gradients: the first contribution to each gradient is stored rather than added
+    /// to zero (the same values).
+    pub fn backward_params_replace(&mut self, grad_out: &Tensor) -> Result<(), NetError> {
+        self.backward_impl(grad_out, false, true)
     }
 
     /// As [`Sequential::backward`], returning a reference to the internal input-gradient buffer.
     pub fn backward_ref(&mut self, grad_out: &Tensor) -> Result<&Tensor, NetError> {
-        self.backward_impl(grad_out, true)?;
+        self.backward_impl(grad_out, true, false)?;
         Ok(&self.gacts[0])
     }
 
-    fn backward_impl(&mut self, grad_out: &Tensor, input_grad: bool) -> Result<(), NetError> {
+    fn backward_impl(&mut self, grad_out: &Tensor, input_grad: bool, replace: bool) -> Result<(), NetError> {
         if !self.ready {
             return Err(NetError::NoForward);
         }
@@ -374,7 +387,13 @@ impl Sequential {
             } else {
                 None
             };
-            self.layers[i].backward(&self.params, &mut self.grads, &self.acts[i], &self.acts[i + 1], gy, gx);
+            let layer = &mut self.layers[i];
+            let replace = replace && !self.ranges[i].is_empty();
+            if replace && !layer.stores_grads() {
+                self.grads[self.ranges[i].clone()].fill(0.0);
+            }
+            let store = replace && layer.stores_grads();
+            layer.backward(&self.params, &mut self.grads, &self.acts[i], &self.acts[i + 1], gy, gx, store);
         }
         Ok(())
     }

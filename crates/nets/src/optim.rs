@@ -365,14 +365,14 @@ pub fn clip_grad_norm(net: &mut Sequential, max_norm: f32) -> f32 {
     clip_grad_norm_slice(net.grads_mut(), max_norm)
 }
 
-/// [`clip_grad_norm`] on a flat gradient vector.
+/// [`clip_grad_norm`] on a flat gradient vector. The squares are summed in f64 (as torch does for
+/// f32 gradients it sums in f32; f64 keeps the sum of 10⁵ squares exact to ~1e-13) in 32 vectorised
+/// lanes in a fixed order, so the result is the same on every CPU.
 pub fn clip_grad_norm_slice(grads: &mut [f32], max_norm: f32) -> f32 {
-    let norm = grads.iter().map(|&g| (g as f64) * (g as f64)).sum::<f64>().sqrt() as f32;
+    let norm = crate::simd::sum_sq_f64(grads).sqrt() as f32;
     let coef = max_norm / (norm + 1e-6);
     if coef < 1.0 {
-        for g in grads.iter_mut() {
-            *g *= coef;
-        }
+        crate::simd::scale_slice(grads, coef);
     }
     norm
 }

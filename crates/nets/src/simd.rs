@@ -283,6 +283,51 @@ multiversion! {
     }
 }
 
+/// `Σ gᵢ²` in f64 (each square is exact in f64): 32 lanes, lane `l` summing the values at indices
+/// `≡ l (mod 32)` in order, then the lanes added pairwise (`l + 16`, `l + 8`, …, `l + 1`). The
+/// order is fixed, so every [`Level`] gives the same bits.
+pub(crate) fn sum_sq_f64(x: &[f32]) -> f64 {
+    let mut out = 0.0;
+    sum_sq_f64_into(x, &mut out);
+    out
+}
+
+multiversion! {
+    /// [`sum_sq_f64`] writing its result to `out`.
+    fn sum_sq_f64_into / sum_sq_f64_at(x: &[f32], out: &mut f64) {
+        const L: usize = 32;
+        let mut lanes = [0.0f64; L];
+        let mut chunks = x.chunks_exact(L);
+        for c in &mut chunks {
+            for l in 0..L {
+                let g = c[l] as f64;
+                lanes[l] += g * g;
+            }
+        }
+        for (l, &v) in lanes.iter_mut().zip(chunks.remainder()) {
+            let g = v as f64;
+            *l += g * g;
+        }
+        let mut w = L / 2;
+        while w > 0 {
+            for l in 0..w {
+                lanes[l] += lanes[l + w];
+            }
+            w /= 2;
+        }
+        *out = lanes[0];
+    }
+}
+
+multiversion! {
+    /// `x[i] *= s`.
+    fn scale_slice / scale_slice_at(x: &mut [f32], s: f32) {
+        for v in x.iter_mut() {
+            *v *= s;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -344,13 +389,45 @@ mod tests {
             let mut p = gates0[..41].to_vec();
             let (mut m, mut v) = (dh[..41].to_vec(), dc0[..41].iter().map(|x| x.abs()).collect::<Vec<_>>());
             adam_update_at(lv, &mut p, &gates0[41..82], &mut m, &mut v, 0.9, 0.999, 1e-3, 1.2, 1e-8, 0.01);
-            for x in [&gates, &c, &tc, &hs, &dz, &dc, &sums, &th, &mask, &p, &m, &v] {
+            let mut ss = [0.0f64; 3];
+            for (i, len) in [0usize, 37, 4 * h * ld].into_iter().enumerate() {
+                sum_sq_f64_at(lv, &gates0[..len], &mut ss[i]);
+            }
+            o.push(ss.iter().flat_map(|x| [x.to_bits() as u32, (x.to_bits() >> 32) as u32]).collect());
+            let mut sc = gates0[..37].to_vec();
+            scale_slice_at(lv, &mut sc, 0.37);
+            for x in [&gates, &c, &tc, &hs, &dz, &dc, &sums, &th, &mask, &p, &m, &v, &sc] {
                 o.push(bits(x));
             }
             outs.push(o);
         }
         for o in &outs[1..] {
             assert_eq!(o, &outs[0]);
+        }
+    }
+
+    /// The lane order of `sum_sq_f64`, written out, and a bound against a sequential f64 sum.
+    #[test]
+    fn sum_sq_f64_follows_its_lane_order() {
+        let mut seed = 5u64;
+        for n in [0usize, 1, 31, 32, 33, 100, 66_818] {
+            let x = vec(&mut seed, n);
+            let mut lanes = [0.0f64; 32];
+            for (i, &g) in x.iter().enumerate() {
+                lanes[i % 32] += g as f64 * g as f64;
+            }
+            let mut w = 16;
+            while w > 0 {
+                for l in 0..w {
+                    lanes[l] += lanes[l + w];
+                }
+                w /= 2;
+            }
+            assert_eq!(sum_sq_f64(&x).to_bits(), lanes[0].to_bits(), "n {n}");
+            let seq: f64 = x.iter().map(|&g| g as f64 * g as f64).sum();
+            let rel = (sum_sq_f64(&x) - seq).abs() / seq.max(1e-300);
+            // both orders are within n·2⁻⁵³ of the exact sum
+            assert!(rel <= n as f64 * f64::EPSILON, "n {n}: relative difference {rel:e}");
         }
     }
 

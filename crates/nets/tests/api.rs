@@ -304,3 +304,48 @@ fn errors_name_the_problem() {
     assert_eq!(spec[0], LayerSpec::conv2d(1, 2, [3, 3], [1, 1], [0, 0]));
     assert_eq!(net.output_shape(&[7, 3]).expect("shape"), vec![7, 2]);
 }
+
+/// `backward_params_replace` gives the bits of `zero_grad` + `backward_params`, for every layer kind
+/// (Linear stores its gradients; the others are zeroed first), with stale gradients left from an
+/// earlier batch.
+#[test]
+fn backward_replace_equals_zero_then_accumulate() {
+    let nets: Vec<(Vec<LayerSpec>, Vec<usize>)> = vec![
+        (LayerSpec::mlp(&[4, 256, 256, 2]), vec![64, 4]),
+        (
+            vec![
+                LayerSpec::conv2d(2, 3, [3, 3], [1, 1], [1, 1]),
+                LayerSpec::Relu,
+                LayerSpec::Flatten,
+                LayerSpec::Dropout { p: 0.25 },
+                LayerSpec::Dueling { inputs: 3 * 5 * 5, actions: 3 },
+            ],
+            vec![7, 2, 5, 5],
+        ),
+        (
+            vec![
+                LayerSpec::LstmLast { input_size: 3, hidden_size: 6 },
+                LayerSpec::Tanh,
+                LayerSpec::linear(6, 2),
+            ],
+            vec![5, 4, 3],
+        ),
+    ];
+    for (k, (specs, shape)) in nets.into_iter().enumerate() {
+        let mut a = Sequential::new(&specs, 3).expect("spec");
+        let mut b = Sequential::new(&specs, 3).expect("spec");
+        for (step, seed) in [(0u64, 10u64), (1, 11)] {
+            let x = rand_tensor(seed, &shape);
+            let ya = a.forward(&x, Mode::Train).expect("forward");
+            let yb = b.forward(&x, Mode::Train).expect("forward");
+            assert_eq!(ya.data, yb.data);
+            let gy = rand_tensor(seed + 100, &ya.shape);
+            a.zero_grad();
+            a.backward_params(&gy).expect("backward");
+            b.backward_params_replace(&gy).expect("backward");
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(a.grads()), bits(b.grads()), "net {k} step {step}");
+            assert!(a.grads().iter().any(|&g| g != 0.0), "net {k}: gradients are not all zero");
+        }
+    }
+}

@@ -471,8 +471,7 @@ impl Dqn {
                 Loss::Huber => nets::q_huber_into(q, &s.batch.actions, &s.targets, &mut s.grad)?,
                 Loss::Mse => nets::q_mse_into(q, &s.batch.actions, &s.targets, &mut s.grad)?,
             };
-            self.online.zero_grad();
-            self.online.backward_params(&s.grad)?;
+            self.online.backward_params_replace(&s.grad)?;
             if let Some(m) = self.cfg.max_grad_norm {
                 clip_grad_norm(self.online.grads_mut(), m);
             }
@@ -484,32 +483,12 @@ impl Dqn {
     }
 }
 
-/// Global-norm gradient clipping with `torch.nn.utils.clip_grad_norm_`'s (and
-/// `nets::clip_grad_norm`'s) rule: the squares are summed in f64, and when `max_norm / (norm + 1e-6)`
-/// is below 1 every gradient is scaled by it. The sum runs in 8 independent lanes so that it
-/// vectorises (a single f64 accumulator is one dependent add per value, the largest rl-core-side cost
-/// of a CartPole update). Returns the norm before clipping.
+/// Global-norm gradient clipping with `torch.nn.utils.clip_grad_norm_`'s rule: when
+/// `max_norm / (norm + 1e-6)` is below 1 every gradient is scaled by it. This is
+/// [`nets::clip_grad_norm_slice`] (squares summed in f64 in 32 vectorised lanes, a fixed order).
+/// Returns the norm before clipping.
 pub fn clip_grad_norm(grads: &mut [f32], max_norm: f32) -> f32 {
-    let mut lanes = [0.0f64; 8];
-    let mut chunks = grads.chunks_exact(8);
-    for c in &mut chunks {
-        for (l, &g) in lanes.iter_mut().zip(c) {
-            *l += g as f64 * g as f64;
-        }
-    }
-    for (l, &g) in lanes.iter_mut().zip(chunks.remainder()) {
-        *l += g as f64 * g as f64;
-    }
-    let sum =
-        ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5])) + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]));
-    let norm = sum.sqrt() as f32;
-    let coef = max_norm / (norm + 1e-6);
-    if coef < 1.0 {
-        for g in grads.iter_mut() {
-            *g *= coef;
-        }
-    }
-    norm
+    nets::clip_grad_norm_slice(grads, max_norm)
 }
 
 /// Index of the largest value (lowest index on ties; NaN never wins).

@@ -301,18 +301,22 @@ fn train_burst_equals_single_steps() {
     }
 }
 
-/// rl-core's vectorised clipping follows `nets::clip_grad_norm` (torch's rule).
+/// rl-core's clipping follows torch's rule (`clip_grad_norm_`): a sequential f64 sum of squares,
+/// scale by `max / (norm + 1e-6)` when that is below 1.
 #[test]
-fn clip_grad_norm_matches_nets() {
-    for n in [0usize, 1, 7, 8, 9, 1000, 66_818] {
+fn clip_grad_norm_follows_torch_rule() {
+    for n in [0usize, 1, 7, 8, 9, 33, 1000, 66_818] {
         let g: Vec<f32> = (0..n).map(|i| ((i * 7919 % 1000) as f32 - 500.0) * 1e-3).collect();
         for max in [0.01f32, 1.0, 1e6] {
-            let (mut a, mut b) = (g.clone(), g.clone());
+            let mut a = g.clone();
             let na = rl_core::dqn::clip_grad_norm(&mut a, max);
-            let nb = nets::clip_grad_norm_slice(&mut b, max);
-            assert!((na - nb).abs() <= 1e-6 * nb.max(1e-30), "n {n}: norm {na} vs {nb}");
-            let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
-            assert!(worst <= 1e-6 * max.min(1.0), "n {n} max {max}: {worst}");
+            let nb = g.iter().map(|&x| x as f64 * x as f64).sum::<f64>().sqrt() as f32;
+            assert_eq!(na, nb, "n {n}: norm");
+            let coef = max / (nb + 1e-6);
+            for (x, y) in a.iter().zip(&g) {
+                let want = if coef < 1.0 { y * coef } else { *y };
+                assert_eq!(x.to_bits(), want.to_bits(), "n {n} max {max}");
+            }
         }
     }
 }
