@@ -115,7 +115,7 @@ fn gemm<M: Measurement>(c: &mut Criterion<M>) {
         let a = rand_tensor(&mut rng, &[m * k]).data;
         let bm = rand_tensor(&mut rng, &[k * n]).data;
         let mut out = vec![0.0f32; m * n];
-        for backend in [Backend::Faer, Backend::Broadcast, Backend::DotNt] {
+        for backend in [Backend::Faer, Backend::Broadcast, Backend::DotNt, Backend::Packed] {
             let id = BenchmarkId::new(
                 format!("{backend:?}"),
                 format!("{m}x{n}x{k}{}", if tb { "_nt" } else { "" }),

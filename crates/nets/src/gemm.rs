@@ -39,6 +39,8 @@ pub enum Backend {
     Broadcast,
     /// The dot-product kernel for `A · Bᵀ` (`ta == false`, `tb == true`); other cases as `Auto`.
     DotNt,
+    /// The packed-panel kernel (AVX-512; the broadcast kernel at other levels).
+    Packed,
 }
 
 /// `C (+)= op(A) · op(B)` with the backend chosen by size; checks the slice lengths.
@@ -118,6 +120,16 @@ fn gemm_with(
             return;
         }
         Backend::DotNt => m * n * k >= FAER_MIN_WORK,
+        Backend::Packed => {
+            let sa = Strided { data: a, ld: if ta { m } else { k } };
+            let sb = if tb {
+                BOp::Trans(Strided { data: b, ld: k })
+            } else {
+                BOp::Rows(Strided { data: b, ld: n })
+            };
+            gemm_pk(m, n, k, sa, ta, sb, c, n, accumulate);
+            return;
+        }
         Backend::Broadcast => {
             let lda = if ta { m } else { k };
             let run = |b: &[f32], c: &mut [f32]| {
@@ -838,6 +850,312 @@ mod avx512 {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Packed-panel kernel (AVX-512): `C (+)= op(A) · op(B)` through 32-column panels of `B`.
+
+/// Operand `B` of [`gemm_pk`]: `B[k, n]` stored by rows (`b[p·ld + j]`), or stored transposed
+/// (`[n, k]`, `b[j·ld + p]`, e.g. a Linear weight `[out, in]` in `x · Wᵀ`).
+#[derive(Clone, Copy)]
+pub(crate) enum BOp<'a> {
+    Rows(Strided<'a>),
+    Trans(Strided<'a>),
+}
+
+/// Rows of a register tile of [`gemm_pk`] (× 32 columns: 24 accumulators).
+pub(crate) const PK_ROWS: usize = 12;
+
+/// Whether `Linear::forward` (`x[rows, k] · W[n, k]ᵀ`) takes [`gemm_pk`] rather than `faer`: on
+/// AVX-512, with a full tile of rows and a full panel of outputs (below that the packing does not
+/// pay), and `2 ≤ k ≤ 256`, where `faer`'s results are the same bits (tested; for larger `k` it
+/// splits the sum into blocks, for `k == 1` it rounds a rank-1 update its own way).
+pub(crate) fn pk_forward_ok(rows: usize, n: usize, k: usize) -> bool {
+    level() == Level::Avx512 && rows >= PK_ROWS && n >= 32 && (2..=256).contains(&k)
+}
+
+/// `C[m, n] (+)= op(A) · op(B)` with `op(A)` as in [`gemm_bc`]. Each output is summed over
+/// `p = 0..k` in order with fused multiply-adds from zero, then stored or added to `C` — the same
+/// bits as [`gemm_bc`] (and as `faer` where its products are one chain, `k` ≤ 256 as tested). `B` is
+/// copied 32 columns at a time into a contiguous panel (transposed when [`BOp::Trans`]) that stays in
+/// L1 while `op(A)` passes over it in 12-row stripes. Needs AVX-512: callers check
+/// [`level`]` == `[`Level::Avx512`]; at other levels this falls back to [`gemm_bc`] (packing a
+/// transposed `B` first).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_pk(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: BOp<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    gemm_pk_at(level(), m, n, k, a, ta, b, c, ldc, accumulate)
+}
+
+/// [`gemm_pk`] at a given [`Level`] (which the CPU must support).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_pk_at(
+    lv: Level,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: BOp<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let a_need = if ta { (k.max(1) - 1) * a.ld + m } else { (m - 1) * a.ld + k };
+    assert!(k == 0 || a.data.len() >= a_need, "gemm_pk: a too short");
+    assert!(ta || a.ld >= k);
+    assert!(!ta || a.ld >= m);
+    match b {
+        BOp::Rows(bs) => {
+            assert!(bs.ld >= n && (k == 0 || bs.data.len() >= (k - 1) * bs.ld + n), "gemm_pk: b too short")
+        }
+        BOp::Trans(bs) => {
+            assert!(bs.ld >= k && (k == 0 || bs.data.len() >= (n - 1) * bs.ld + k), "gemm_pk: b too short")
+        }
+    }
+    assert!(ldc >= n && c.len() >= (m - 1) * ldc + n, "gemm_pk: c too short");
+    #[cfg(target_arch = "x86_64")]
+    if lv == Level::Avx512 {
+        PANEL.with(|cell| {
+            let mut buf = cell.borrow_mut();
+            let need = k * 32 + 16;
+            if buf.len() < need {
+                buf.resize(need, 0.0);
+            }
+            // 64-byte aligned start, so every panel row is two whole cache lines.
+            let off = buf.as_ptr().align_offset(64).min(15);
+            let panel = &mut buf[off..off + k * 32];
+            let (tr, bs) = match b {
+                BOp::Rows(bs) => (false, bs),
+                BOp::Trans(bs) => (true, bs),
+            };
+            // SAFETY: the CPU has AVX-512F/BW/DQ/VL (`lv`); the bounds were checked above and the
+            // panel holds `k · 32` values.
+            unsafe {
+                if ta {
+                    pk512::gemm::<true>(m, n, k, a.data, a.ld, tr, bs.data, bs.ld, c, ldc, accumulate, panel)
+                } else {
+                    pk512::gemm::<false>(m, n, k, a.data, a.ld, tr, bs.data, bs.ld, c, ldc, accumulate, panel)
+                }
+            }
+        });
+        return;
+    }
+    match b {
+        BOp::Rows(bs) => gemm_bc_at(lv, m, n, k, a, ta, bs, c, ldc, accumulate),
+        BOp::Trans(bs) => {
+            let mut t = vec![0.0f32; k * n];
+            for j in 0..n {
+                for p in 0..k {
+                    t[p * n + j] = bs.data[j * bs.ld + p];
+                }
+            }
+            gemm_bc_at(lv, m, n, k, a, ta, Strided { data: &t, ld: n }, c, ldc, accumulate)
+        }
+    }
+}
+
+thread_local! {
+    static PANEL: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+#[cfg(target_arch = "x86_64")]
+mod pk512 {
+    use std::arch::x86_64::*;
+
+    /// `R` rows × 32 columns over a packed panel (`k` rows of 32 values); `m0`, `m1` mask the
+    /// stores of the two 16-column halves.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile<const TA: bool, const R: usize>(
+        k: usize,
+        a: *const f32,
+        lda: usize,
+        panel: *const f32,
+        c: *mut f32,
+        ldc: usize,
+        m0: __mmask16,
+        m1: __mmask16,
+        accumulate: bool,
+    ) {
+        // SAFETY (whole function): rows `0..R` of A and C are in bounds, the panel holds `32·k`
+        // values, and only the columns of C selected by `m0`/`m1` are touched.
+        unsafe {
+            let mut acc0 = [_mm512_setzero_ps(); R];
+            let mut acc1 = [_mm512_setzero_ps(); R];
+            let mut bp = panel;
+            let mut ap = a;
+            for _ in 0..k {
+                let b0 = _mm512_loadu_ps(bp);
+                let b1 = _mm512_loadu_ps(bp.add(16));
+                for r in 0..R {
+                    let av = _mm512_set1_ps(if TA { *ap.add(r) } else { *ap.add(r * lda) });
+                    acc0[r] = _mm512_fmadd_ps(av, b0, acc0[r]);
+                    acc1[r] = _mm512_fmadd_ps(av, b1, acc1[r]);
+                }
+                bp = bp.add(32);
+                ap = if TA { ap.add(lda) } else { ap.add(1) };
+            }
+            for r in 0..R {
+                let cr = c.add(r * ldc);
+                let (mut s0, mut s1) = (acc0[r], acc1[r]);
+                if accumulate {
+                    s0 = _mm512_add_ps(_mm512_maskz_loadu_ps(m0, cr), s0);
+                    s1 = _mm512_add_ps(_mm512_maskz_loadu_ps(m1, cr.add(16)), s1);
+                }
+                if m0 == 0xffff && m1 == 0xffff {
+                    _mm512_storeu_ps(cr, s0);
+                    _mm512_storeu_ps(cr.add(16), s1);
+                } else {
+                    _mm512_mask_storeu_ps(cr, m0, s0);
+                    _mm512_mask_storeu_ps(cr.add(16), m1, s1);
+                }
+            }
+        }
+    }
+
+    /// In-register transpose of a 16 × 16 block: lane `j` of `r[i]` moves to lane `i` of `r[j]`.
+    #[inline(always)]
+    unsafe fn transpose16(r: &mut [__m512; 16]) {
+        // SAFETY: register-only operations; the caller enables AVX-512F.
+        unsafe {
+            let mut t = [_mm512_setzero_ps(); 16];
+            for i in 0..8 {
+                t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+                t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+            }
+            // u[4g + c]: rows 4g..4g+4, column 4l + c in 128-bit lane l.
+            let mut u = [_mm512_setzero_ps(); 16];
+            for g in 0..4 {
+                let pd = |x: __m512| _mm512_castps_pd(x);
+                let (t0, t1, t2, t3) = (t[4 * g], t[4 * g + 1], t[4 * g + 2], t[4 * g + 3]);
+                u[4 * g] = _mm512_castpd_ps(_mm512_unpacklo_pd(pd(t0), pd(t2)));
+                u[4 * g + 1] = _mm512_castpd_ps(_mm512_unpackhi_pd(pd(t0), pd(t2)));
+                u[4 * g + 2] = _mm512_castpd_ps(_mm512_unpacklo_pd(pd(t1), pd(t3)));
+                u[4 * g + 3] = _mm512_castpd_ps(_mm512_unpackhi_pd(pd(t1), pd(t3)));
+            }
+            for c in 0..4 {
+                let v0 = _mm512_shuffle_f32x4::<0x88>(u[c], u[4 + c]);
+                let v1 = _mm512_shuffle_f32x4::<0xdd>(u[c], u[4 + c]);
+                let v2 = _mm512_shuffle_f32x4::<0x88>(u[8 + c], u[12 + c]);
+                let v3 = _mm512_shuffle_f32x4::<0xdd>(u[8 + c], u[12 + c]);
+                r[c] = _mm512_shuffle_f32x4::<0x88>(v0, v2);
+                r[c + 4] = _mm512_shuffle_f32x4::<0x88>(v1, v3);
+                r[c + 8] = _mm512_shuffle_f32x4::<0xdd>(v0, v2);
+                r[c + 12] = _mm512_shuffle_f32x4::<0xdd>(v1, v3);
+            }
+        }
+    }
+
+    /// Copies columns `j0..j0 + w` (`w` ≤ 32) of `B` into `panel[p·32 + jj]`, zeros past `w`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn pack(trans: bool, k: usize, b: *const f32, ldb: usize, j0: usize, w: usize, panel: *mut f32) {
+        // SAFETY: the caller guarantees columns `j0..j0 + w` and rows `0..k` of B are in bounds and
+        // the panel holds `32·k` values.
+        unsafe {
+            if !trans {
+                let left1 = w.saturating_sub(16);
+                let m0: __mmask16 = if w >= 16 { 0xffff } else { (1u16 << w) - 1 };
+                let m1: __mmask16 = if left1 >= 16 { 0xffff } else { (1u16 << left1) - 1 };
+                if w == 32 {
+                    for p in 0..k {
+                        let src = b.add(p * ldb + j0);
+                        let d = panel.add(p * 32);
+                        let (x0, x1) = (_mm512_loadu_ps(src), _mm512_loadu_ps(src.add(16)));
+                        _mm512_storeu_ps(d, x0);
+                        _mm512_storeu_ps(d.add(16), x1);
+                    }
+                } else {
+                    for p in 0..k {
+                        let src = b.add(p * ldb + j0);
+                        let d = panel.add(p * 32);
+                        _mm512_storeu_ps(d, _mm512_maskz_loadu_ps(m0, src));
+                        _mm512_storeu_ps(d.add(16), _mm512_maskz_loadu_ps(m1, src.add(16)));
+                    }
+                }
+                return;
+            }
+            // panel[p·32 + jj] = b[(j0 + jj)·ldb + p], by 16 × 16 blocks.
+            for half in 0..2 {
+                let rows = w.saturating_sub(16 * half).min(16);
+                let mut p0 = 0;
+                while p0 < k {
+                    let cols = (k - p0).min(16);
+                    let m: __mmask16 = if cols == 16 { 0xffff } else { (1u16 << cols) - 1 };
+                    let mut r = [_mm512_setzero_ps(); 16];
+                    for (i, ri) in r.iter_mut().enumerate().take(rows) {
+                        *ri = _mm512_maskz_loadu_ps(m, b.add((j0 + 16 * half + i) * ldb + p0));
+                    }
+                    transpose16(&mut r);
+                    for (q, rq) in r.iter().enumerate().take(cols) {
+                        _mm512_storeu_ps(panel.add((p0 + q) * 32 + 16 * half), *rq);
+                    }
+                    p0 += 16;
+                }
+            }
+        }
+    }
+
+    /// See [`super::gemm_pk`]; bounds are checked by the caller.
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn gemm<const TA: bool>(
+        m: usize,
+        n: usize,
+        k: usize,
+        a: &[f32],
+        lda: usize,
+        trans: bool,
+        b: &[f32],
+        ldb: usize,
+        c: &mut [f32],
+        ldc: usize,
+        accumulate: bool,
+        panel: &mut [f32],
+    ) {
+        let (a, b, c, pp) = (a.as_ptr(), b.as_ptr(), c.as_mut_ptr(), panel.as_mut_ptr());
+        // SAFETY: every tile lies inside `m × n`; `super::gemm_pk_at` checked the slice lengths and
+        // the panel's size.
+        unsafe {
+            let mut j0 = 0;
+            while j0 < n {
+                let w = (n - j0).min(32);
+                pack(trans, k, b, ldb, j0, w, pp);
+                let m0: __mmask16 = if w >= 16 { 0xffff } else { (1u16 << w) - 1 };
+                let m1: __mmask16 = if w >= 32 { 0xffff } else { (1u16 << w.saturating_sub(16)) - 1 };
+                let mut i0 = 0;
+                while i0 < m {
+                    let r = (m - i0).min(super::PK_ROWS);
+                    let ai = if TA { a.add(i0) } else { a.add(i0 * lda) };
+                    let ci = c.add(i0 * ldc + j0);
+                    macro_rules! go {
+                        ($($rr:literal)*) => {
+                            match r {
+                                $($rr => tile::<TA, $rr>(k, ai, lda, pp, ci, ldc, m0, m1, accumulate),)*
+                                _ => unreachable!(),
+                            }
+                        };
+                    }
+                    go!(12 11 10 9 8 7 6 5 4 3 2 1);
+                    i0 += r;
+                }
+                j0 += w;
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // Dot-product kernel: `C (+)= A · Bᵀ` with both operands' rows running along `k` (no packing).
 
 /// `C[m, n] (+)= A[m, k] · B[n, k]ᵀ` with `A` = `a[i·lda + p]`, `B` = `b[j·ldb + p]`, `C` =
@@ -1054,5 +1372,116 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The packed kernel gives the bits of the portable broadcast kernel (the same chain per output),
+    /// for both forms of `B`, every remainder of the 12 × 32 tiles, strides and accumulation.
+    #[test]
+    fn gemm_pk_equals_gemm_bc_bitwise() {
+        let mut seed = 17u64;
+        for &(m, n, k) in &[
+            (1, 1, 1),
+            (3, 5, 7),
+            (12, 32, 16),
+            (13, 33, 17),
+            (11, 31, 15),
+            (25, 64, 40),
+            (64, 256, 4),
+            (2, 256, 64),
+            (64, 47, 33),
+            (5, 17, 0),
+        ] {
+            for ta in [false, true] {
+                for trans in [false, true] {
+                    for accumulate in [false, true] {
+                        let lda = if ta { m + 2 } else { k + 3 };
+                        let a: Vec<f32> = (0..(if ta { k.max(1) * lda } else { m * lda }))
+                            .map(|_| lcg(&mut seed))
+                            .collect();
+                        let ldb = if trans { k + 1 } else { n + 5 };
+                        let b: Vec<f32> = (0..(if trans { n * ldb } else { k.max(1) * ldb }))
+                            .map(|_| lcg(&mut seed))
+                            .collect();
+                        // B in rows form for the reference
+                        let mut rows = vec![0.0f32; k.max(1) * n];
+                        for p in 0..k {
+                            for j in 0..n {
+                                rows[p * n + j] = if trans { b[j * ldb + p] } else { b[p * ldb + j] };
+                            }
+                        }
+                        let ldc = n + 1;
+                        let c0: Vec<f32> = (0..m * ldc).map(|_| lcg(&mut seed)).collect();
+                        let sa = Strided { data: &a, ld: lda };
+                        let mut want = c0.clone();
+                        gemm_bc_at(
+                            Level::Base,
+                            m,
+                            n,
+                            k,
+                            sa,
+                            ta,
+                            Strided { data: &rows, ld: n },
+                            &mut want,
+                            ldc,
+                            accumulate,
+                        );
+                        for lv in levels() {
+                            let sb = Strided { data: &b, ld: ldb };
+                            let bop = if trans { BOp::Trans(sb) } else { BOp::Rows(sb) };
+                            let mut c = c0.clone();
+                            gemm_pk_at(lv, m, n, k, sa, ta, bop, &mut c, ldc, accumulate);
+                            assert!(
+                                c.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()),
+                                "{lv:?} {m}x{n}x{k} ta={ta} trans={trans} acc={accumulate}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Where `Linear::forward` uses the packed kernel instead of `faer` (AVX-512, see
+    /// [`pk_forward_ok`]), `faer`'s product is one chain per output too: the same bits, so switching
+    /// kernels changes no training run. (`faer` treats `k == 1` as a rank-1 update with its own
+    /// rounding, which is why `k == 1` stays with it.)
+    #[test]
+    fn gemm_pk_equals_faer_on_linear_forward_shapes() {
+        if level() != Level::Avx512 {
+            return; // the switch is only made at the AVX-512 level
+        }
+        let mut seed = 23u64;
+        for &(m, n, k) in &[
+            (64, 256, 4),
+            (64, 256, 256),
+            (256, 256, 256),
+            (12, 32, 2),
+            (13, 33, 3),
+            (50, 100, 200),
+            (64, 64, 5),
+            (300, 40, 255),
+        ] {
+            assert!(pk_forward_ok(m, n, k));
+            let a: Vec<f32> = (0..m * k).map(|_| lcg(&mut seed)).collect();
+            let w: Vec<f32> = (0..n * k).map(|_| lcg(&mut seed)).collect();
+            let bias: Vec<f32> = (0..m * n).map(|_| lcg(&mut seed)).collect();
+            let mut f = bias.clone();
+            faer_gemm(m, n, k, &a, false, &w, true, &mut f, true);
+            let mut c = bias.clone();
+            gemm_pk(
+                m,
+                n,
+                k,
+                Strided { data: &a, ld: k },
+                false,
+                BOp::Trans(Strided { data: &w, ld: k }),
+                &mut c,
+                n,
+                true,
+            );
+            let differ = c.iter().zip(&f).filter(|(x, y)| x.to_bits() != y.to_bits()).count();
+            assert_eq!(differ, 0, "{m}x{n}x{k}: {differ} of {} outputs differ from faer", m * n);
+        }
+        assert!(!pk_forward_ok(64, 256, 1) && !pk_forward_ok(64, 256, 257) && !pk_forward_ok(1, 256, 256));
     }
 }

@@ -6,7 +6,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
-use crate::gemm::{Strided, gemm, gemm_bc, gemm_nt};
+use crate::gemm::{BOp, Strided, gemm, gemm_bc, gemm_nt, gemm_pk, pk_forward_ok};
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -342,7 +342,13 @@ impl Linear {
         for r in 0..rows {
             y.data[r * o..(r + 1) * o].copy_from_slice(bias);
         }
-        gemm(rows, o, i, &x.data, false, &p[self.w..self.w + o * i], true, &mut y.data, true);
+        let w = &p[self.w..self.w + o * i];
+        if pk_forward_ok(rows, o, i) {
+            let (xs, ws) = (Strided { data: &x.data, ld: i }, BOp::Trans(Strided { data: w, ld: i }));
+            gemm_pk(rows, o, i, xs, false, ws, &mut y.data, o, true);
+        } else {
+            gemm(rows, o, i, &x.data, false, w, true, &mut y.data, true);
+        }
     }
 
     /// `store`: write the parameter gradients instead of adding to them (the same values as adding
@@ -366,7 +372,11 @@ impl Linear {
         let gys = Strided { data: &gy.data, ld: o };
         let xs = Strided { data: &x.data, ld: i };
         let gw = &mut g[self.w..self.w + o * i];
-        if unpacked {
+        // The packed-panel kernel gives the same bits as `gemm_bc`, faster once a row of the
+        // result fills a 32-column panel.
+        if unpacked && i >= 32 {
+            gemm_pk(o, i, rows, gys, true, BOp::Rows(xs), gw, i, !store);
+        } else if unpacked {
             gemm_bc(o, i, rows, gys, true, xs, gw, i, !store);
         } else {
             gemm(o, i, rows, &gy.data, true, &x.data, false, gw, !store);
@@ -383,7 +393,19 @@ impl Linear {
         if let Some(gx) = gx {
             // dx [rows, i] = gy [rows, o] · W [o, i]
             let w = &p[self.w..self.w + o * i];
-            if unpacked {
+            if unpacked && i >= 32 {
+                gemm_pk(
+                    rows,
+                    i,
+                    o,
+                    gys,
+                    false,
+                    BOp::Rows(Strided { data: w, ld: i }),
+                    &mut gx.data,
+                    i,
+                    false,
+                );
+            } else if unpacked {
                 gemm_bc(rows, i, o, gys, false, Strided { data: w, ld: i }, &mut gx.data, i, false);
             } else {
                 gemm(rows, i, o, &gy.data, false, w, false, &mut gx.data, false);
