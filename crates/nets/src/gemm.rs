@@ -873,11 +873,10 @@ pub(crate) fn pk_forward_ok(rows: usize, n: usize, k: usize) -> bool {
 
 /// `C[m, n] (+)= op(A) · op(B)` with `op(A)` as in [`gemm_bc`]. Each output is summed over
 /// `p = 0..k` in order with fused multiply-adds from zero, then stored or added to `C` — the same
-/// bits as [`gemm_bc`] (and as `faer` where its products are one chain, `k` ≤ 256 as tested). `B` is
+/// bits as [`gemm_bc`] (and as `faer` where its products are one chain, see [`pk_forward_ok`]). `B` is
 /// copied 32 columns at a time into a contiguous panel (transposed when [`BOp::Trans`]) that stays in
-/// L1 while `op(A)` passes over it in 12-row stripes. Needs AVX-512: callers check
-/// [`level`]` == `[`Level::Avx512`]; at other levels this falls back to [`gemm_bc`] (packing a
-/// transposed `B` first).
+/// L1 while `op(A)` passes over it in 12-row stripes. Needs AVX-512 to be fast: at other levels it
+/// falls back to [`gemm_bc`].
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_pk(
     m: usize,
@@ -890,10 +889,23 @@ pub(crate) fn gemm_pk(
     ldc: usize,
     accumulate: bool,
 ) {
-    gemm_pk_at(level(), m, n, k, a, ta, b, c, ldc, accumulate)
+    gemm_pk_at(level(), m, n, k, a, ta, b, c, ldc, accumulate, PkIndex::default())
 }
 
-/// [`gemm_pk`] at a given [`Level`] (which the CPU must support).
+/// Index lists of [`gemm_pk_at`] for products with known zeros.
+///
+/// - `k`: the inner indices to sum over (increasing, each `< k`); the others are skipped, as if
+///   their column of `op(A)` (or row of `op(B)`) were zero. Skipping exact-zero terms gives the same
+///   values: `acc + 0·b == acc` for finite `b` (only the sign of a zero result can differ, and a
+///   non-finite `b` facing a zero is not propagated as NaN).
+/// - `c_rows`: output row `i` of the product goes to row `c_rows[i]` of `C` (other rows untouched).
+#[derive(Clone, Copy, Default)]
+pub(crate) struct PkIndex<'a> {
+    pub k: Option<&'a [u32]>,
+    pub c_rows: Option<&'a [u32]>,
+}
+
+/// [`gemm_pk`] at a given [`Level`] (which the CPU must support), with optional index lists.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_pk_at(
     lv: Level,
@@ -906,6 +918,7 @@ pub(crate) fn gemm_pk_at(
     c: &mut [f32],
     ldc: usize,
     accumulate: bool,
+    ix: PkIndex<'_>,
 ) {
     if m == 0 || n == 0 {
         return;
@@ -922,91 +935,219 @@ pub(crate) fn gemm_pk_at(
             assert!(bs.ld >= k && (k == 0 || bs.data.len() >= (n - 1) * bs.ld + k), "gemm_pk: b too short")
         }
     }
-    assert!(ldc >= n && c.len() >= (m - 1) * ldc + n, "gemm_pk: c too short");
+    if let Some(kx) = ix.k {
+        assert!(
+            kx.windows(2).all(|w| w[0] < w[1]) && kx.last().is_none_or(|&l| (l as usize) < k),
+            "gemm_pk: k index"
+        );
+    }
+    let c_rows_needed = match ix.c_rows {
+        Some(cr) => {
+            assert!(cr.len() >= m, "gemm_pk: c_rows too short");
+            cr[..m].iter().map(|&r| r as usize + 1).max().unwrap_or(0)
+        }
+        None => m,
+    };
+    assert!(ldc >= n && c.len() >= (c_rows_needed - 1) * ldc + n, "gemm_pk: c too short");
     #[cfg(target_arch = "x86_64")]
     if lv == Level::Avx512 {
+        let kk = ix.k.map_or(k, |kx| kx.len());
         PANEL.with(|cell| {
-            let mut buf = cell.borrow_mut();
-            let need = k * 32 + 16;
+            let mut bufs = cell.borrow_mut();
+            let (buf, map) = &mut *bufs;
+            let need = kk * 32 + 16;
             if buf.len() < need {
                 buf.resize(need, 0.0);
             }
             // 64-byte aligned start, so every panel row is two whole cache lines.
             let off = buf.as_ptr().align_offset(64).min(15);
-            let panel = &mut buf[off..off + k * 32];
+            let panel = &mut buf[off..off + kk * 32];
+            // For a transposed B with a k index: each source index's panel row (or u32::MAX).
+            let kmap: Option<&[u32]> = match (b, ix.k) {
+                (BOp::Trans(_), Some(kx)) => {
+                    map.clear();
+                    map.resize(k, u32::MAX);
+                    for (q, &p) in kx.iter().enumerate() {
+                        map[p as usize] = q as u32;
+                    }
+                    Some(&map[..])
+                }
+                _ => None,
+            };
             let (tr, bs) = match b {
                 BOp::Rows(bs) => (false, bs),
                 BOp::Trans(bs) => (true, bs),
             };
-            // SAFETY: the CPU has AVX-512F/BW/DQ/VL (`lv`); the bounds were checked above and the
-            // panel holds `k · 32` values.
+            let g = pk512::Gemm {
+                m,
+                n,
+                k,
+                a: a.data.as_ptr(),
+                lda: a.ld,
+                trans: tr,
+                b: bs.data.as_ptr(),
+                ldb: bs.ld,
+                c: c.as_mut_ptr(),
+                ldc,
+                accumulate,
+                kidx: ix.k.map_or(std::ptr::null(), |x| x.as_ptr()),
+                kk,
+                kmap: kmap.map_or(std::ptr::null(), |x| x.as_ptr()),
+                c_rows: ix.c_rows.map_or(std::ptr::null(), |x| x.as_ptr()),
+                panel: panel.as_mut_ptr(),
+            };
+            // SAFETY: the CPU has AVX-512F/BW/DQ/VL (`lv`); the bounds and index lists were checked
+            // above and the panel holds `kk · 32` values.
             unsafe {
-                if ta {
-                    pk512::gemm::<true>(m, n, k, a.data, a.ld, tr, bs.data, bs.ld, c, ldc, accumulate, panel)
-                } else {
-                    pk512::gemm::<false>(m, n, k, a.data, a.ld, tr, bs.data, bs.ld, c, ldc, accumulate, panel)
+                match (ta, ix.k.is_some()) {
+                    (true, true) => pk512::gemm::<true, true>(&g),
+                    (true, false) => pk512::gemm::<true, false>(&g),
+                    (false, true) => pk512::gemm::<false, true>(&g),
+                    (false, false) => pk512::gemm::<false, false>(&g),
                 }
             }
         });
         return;
     }
-    match b {
-        BOp::Rows(bs) => gemm_bc_at(lv, m, n, k, a, ta, bs, c, ldc, accumulate),
-        BOp::Trans(bs) => {
-            let mut t = vec![0.0f32; k * n];
-            for j in 0..n {
-                for p in 0..k {
-                    t[p * n + j] = bs.data[j * bs.ld + p];
-                }
-            }
-            gemm_bc_at(lv, m, n, k, a, ta, Strided { data: &t, ld: n }, c, ldc, accumulate)
+    // Other levels: the broadcast kernel on compacted copies (the same sums in the same order).
+    let kx: Vec<usize> = ix.k.map_or_else(|| (0..k).collect(), |x| x.iter().map(|&p| p as usize).collect());
+    let kk = kx.len();
+    let mut ac = vec![0.0f32; m * kk];
+    for i in 0..m {
+        for (q, &p) in kx.iter().enumerate() {
+            ac[i * kk + q] = if ta { a.data[p * a.ld + i] } else { a.data[i * a.ld + p] };
+        }
+    }
+    let mut bc = vec![0.0f32; kk * n];
+    for (q, &p) in kx.iter().enumerate() {
+        for j in 0..n {
+            bc[q * n + j] = match b {
+                BOp::Rows(bs) => bs.data[p * bs.ld + j],
+                BOp::Trans(bs) => bs.data[j * bs.ld + p],
+            };
+        }
+    }
+    let mut out = vec![0.0f32; m * n];
+    gemm_bc_at(
+        lv,
+        m,
+        n,
+        kk,
+        Strided { data: &ac, ld: kk.max(1) },
+        false,
+        Strided { data: &bc, ld: n },
+        &mut out,
+        n,
+        false,
+    );
+    for i in 0..m {
+        let row = ix.c_rows.map_or(i, |cr| cr[i] as usize);
+        for j in 0..n {
+            let cv = &mut c[row * ldc + j];
+            *cv = if accumulate { *cv + out[i * n + j] } else { out[i * n + j] };
         }
     }
 }
 
 thread_local! {
-    static PANEL: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+    /// The panel of `gemm_pk` and its index map.
+    static PANEL: RefCell<(Vec<f32>, Vec<u32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// Appends to `out` the indices of the columns of `x[rows, cols]` (row stride `cols`) holding a
+/// value other than ±0 (NaN counts as non-zero).
+pub(crate) fn nonzero_columns(x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
+    out.clear();
+    // OR of the bit patterns without the sign bit, column by column over the rows.
+    NZ_SCRATCH.with(|cell| {
+        let mut acc = cell.borrow_mut();
+        acc.clear();
+        acc.resize(cols, 0);
+        for r in 0..rows {
+            for (a, &v) in acc.iter_mut().zip(&x[r * cols..(r + 1) * cols]) {
+                *a |= v.to_bits() & 0x7fff_ffff;
+            }
+        }
+        out.extend(acc.iter().enumerate().filter(|(_, a)| **a != 0).map(|(j, _)| j as u32));
+    });
+}
+
+thread_local! {
+    static NZ_SCRATCH: RefCell<Vec<u32>> = const { RefCell::new(Vec::new()) };
 }
 
 #[cfg(target_arch = "x86_64")]
 mod pk512 {
     use std::arch::x86_64::*;
 
-    /// `R` rows × 32 columns over a packed panel (`k` rows of 32 values); `m0`, `m1` mask the
-    /// stores of the two 16-column halves.
+    /// One product of [`super::gemm_pk_at`], as raw parts (bounds checked by the caller).
+    pub(super) struct Gemm {
+        pub m: usize,
+        pub n: usize,
+        pub k: usize,
+        pub a: *const f32,
+        pub lda: usize,
+        pub trans: bool,
+        pub b: *const f32,
+        pub ldb: usize,
+        pub c: *mut f32,
+        pub ldc: usize,
+        pub accumulate: bool,
+        /// `kk` inner indices, or null for `0..k` (then `kk == k`).
+        pub kidx: *const u32,
+        pub kk: usize,
+        /// For a transposed `B` with `kidx`: source index → panel row (`u32::MAX`: skipped).
+        pub kmap: *const u32,
+        /// Output row → row of `C`, or null for the identity.
+        pub c_rows: *const u32,
+        pub panel: *mut f32,
+    }
+
+    /// `R` rows × 32 columns over a packed panel (`kk` rows of 32 values); `m0`, `m1` mask the
+    /// stores of the two 16-column halves. With `KI`, step `q` reads `A` at inner index `kidx[q]`.
+    /// `crow` (null: rows `0..R` of `c`) gives each output row's row of `c`.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const TA: bool, const R: usize>(
-        k: usize,
+    unsafe fn tile<const TA: bool, const KI: bool, const R: usize>(
+        kk: usize,
         a: *const f32,
         lda: usize,
+        kidx: *const u32,
         panel: *const f32,
         c: *mut f32,
         ldc: usize,
+        crow: *const u32,
         m0: __mmask16,
         m1: __mmask16,
         accumulate: bool,
     ) {
-        // SAFETY (whole function): rows `0..R` of A and C are in bounds, the panel holds `32·k`
-        // values, and only the columns of C selected by `m0`/`m1` are touched.
+        // SAFETY (whole function): rows `0..R` of A and C are in bounds, `kidx` holds `kk` indices
+        // inside A, the panel holds `32·kk` values, and only the columns of C selected by `m0`/`m1`
+        // are touched.
         unsafe {
             let mut acc0 = [_mm512_setzero_ps(); R];
             let mut acc1 = [_mm512_setzero_ps(); R];
             let mut bp = panel;
             let mut ap = a;
-            for _ in 0..k {
+            for q in 0..kk {
                 let b0 = _mm512_loadu_ps(bp);
                 let b1 = _mm512_loadu_ps(bp.add(16));
+                if KI {
+                    let p = *kidx.add(q) as usize;
+                    ap = if TA { a.add(p * lda) } else { a.add(p) };
+                }
                 for r in 0..R {
                     let av = _mm512_set1_ps(if TA { *ap.add(r) } else { *ap.add(r * lda) });
                     acc0[r] = _mm512_fmadd_ps(av, b0, acc0[r]);
                     acc1[r] = _mm512_fmadd_ps(av, b1, acc1[r]);
                 }
                 bp = bp.add(32);
-                ap = if TA { ap.add(lda) } else { ap.add(1) };
+                if !KI {
+                    ap = if TA { ap.add(lda) } else { ap.add(1) };
+                }
             }
             for r in 0..R {
-                let cr = c.add(r * ldc);
+                let cr = if crow.is_null() { c.add(r * ldc) } else { c.add(*crow.add(r) as usize * ldc) };
                 let (mut s0, mut s1) = (acc0[r], acc1[r]);
                 if accumulate {
                     s0 = _mm512_add_ps(_mm512_maskz_loadu_ps(m0, cr), s0);
@@ -1056,49 +1197,62 @@ mod pk512 {
         }
     }
 
-    /// Copies columns `j0..j0 + w` (`w` ≤ 32) of `B` into `panel[p·32 + jj]`, zeros past `w`.
+    /// Copies columns `j0..j0 + w` (`w` ≤ 32) of `B` into `panel[q·32 + jj]`, zeros past `w`; panel
+    /// row `q` is source row `kidx[q]` (or `q`), for a transposed `B` the rows `kmap` selects.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn pack(trans: bool, k: usize, b: *const f32, ldb: usize, j0: usize, w: usize, panel: *mut f32) {
-        // SAFETY: the caller guarantees columns `j0..j0 + w` and rows `0..k` of B are in bounds and
-        // the panel holds `32·k` values.
+    unsafe fn pack(g: &Gemm, j0: usize, w: usize) {
+        // SAFETY: the caller guarantees columns `j0..j0 + w` and the selected rows of B are in
+        // bounds and the panel holds `32·kk` values.
         unsafe {
-            if !trans {
+            let (b, ldb, panel) = (g.b, g.ldb, g.panel);
+            if !g.trans {
                 let left1 = w.saturating_sub(16);
                 let m0: __mmask16 = if w >= 16 { 0xffff } else { (1u16 << w) - 1 };
                 let m1: __mmask16 = if left1 >= 16 { 0xffff } else { (1u16 << left1) - 1 };
-                if w == 32 {
-                    for p in 0..k {
-                        let src = b.add(p * ldb + j0);
-                        let d = panel.add(p * 32);
+                for q in 0..g.kk {
+                    let p = if g.kidx.is_null() { q } else { *g.kidx.add(q) as usize };
+                    let src = b.add(p * ldb + j0);
+                    let d = panel.add(q * 32);
+                    if w == 32 {
                         let (x0, x1) = (_mm512_loadu_ps(src), _mm512_loadu_ps(src.add(16)));
                         _mm512_storeu_ps(d, x0);
                         _mm512_storeu_ps(d.add(16), x1);
-                    }
-                } else {
-                    for p in 0..k {
-                        let src = b.add(p * ldb + j0);
-                        let d = panel.add(p * 32);
+                    } else {
                         _mm512_storeu_ps(d, _mm512_maskz_loadu_ps(m0, src));
                         _mm512_storeu_ps(d.add(16), _mm512_maskz_loadu_ps(m1, src.add(16)));
                     }
                 }
                 return;
             }
-            // panel[p·32 + jj] = b[(j0 + jj)·ldb + p], by 16 × 16 blocks.
+            // panel[row(p)·32 + jj] = b[(j0 + jj)·ldb + p], by 16 × 16 blocks.
             for half in 0..2 {
                 let rows = w.saturating_sub(16 * half).min(16);
                 let mut p0 = 0;
-                while p0 < k {
-                    let cols = (k - p0).min(16);
-                    let m: __mmask16 = if cols == 16 { 0xffff } else { (1u16 << cols) - 1 };
-                    let mut r = [_mm512_setzero_ps(); 16];
-                    for (i, ri) in r.iter_mut().enumerate().take(rows) {
-                        *ri = _mm512_maskz_loadu_ps(m, b.add((j0 + 16 * half + i) * ldb + p0));
+                while p0 < g.k {
+                    let cols = (g.k - p0).min(16);
+                    let mut sel: u32 = if cols == 16 { 0xffff } else { (1u32 << cols) - 1 };
+                    if !g.kmap.is_null() {
+                        sel = 0;
+                        for q in 0..cols {
+                            if *g.kmap.add(p0 + q) != u32::MAX {
+                                sel |= 1 << q;
+                            }
+                        }
                     }
-                    transpose16(&mut r);
-                    for (q, rq) in r.iter().enumerate().take(cols) {
-                        _mm512_storeu_ps(panel.add((p0 + q) * 32 + 16 * half), *rq);
+                    if sel != 0 {
+                        let m: __mmask16 = if cols == 16 { 0xffff } else { (1u16 << cols) - 1 };
+                        let mut r = [_mm512_setzero_ps(); 16];
+                        for (i, ri) in r.iter_mut().enumerate().take(rows) {
+                            *ri = _mm512_maskz_loadu_ps(m, b.add((j0 + 16 * half + i) * ldb + p0));
+                        }
+                        transpose16(&mut r);
+                        for (q, rq) in r.iter().enumerate().take(cols) {
+                            if sel & (1 << q) != 0 {
+                                let row =
+                                    if g.kmap.is_null() { p0 + q } else { *g.kmap.add(p0 + q) as usize };
+                                _mm512_storeu_ps(panel.add(row * 32 + 16 * half), *rq);
+                            }
+                        }
                     }
                     p0 += 16;
                 }
@@ -1106,42 +1260,32 @@ mod pk512 {
         }
     }
 
-    /// See [`super::gemm_pk`]; bounds are checked by the caller.
+    /// See [`super::gemm_pk_at`]; bounds are checked by the caller.
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
-    #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn gemm<const TA: bool>(
-        m: usize,
-        n: usize,
-        k: usize,
-        a: &[f32],
-        lda: usize,
-        trans: bool,
-        b: &[f32],
-        ldb: usize,
-        c: &mut [f32],
-        ldc: usize,
-        accumulate: bool,
-        panel: &mut [f32],
-    ) {
-        let (a, b, c, pp) = (a.as_ptr(), b.as_ptr(), c.as_mut_ptr(), panel.as_mut_ptr());
-        // SAFETY: every tile lies inside `m × n`; `super::gemm_pk_at` checked the slice lengths and
-        // the panel's size.
+    pub(super) unsafe fn gemm<const TA: bool, const KI: bool>(g: &Gemm) {
+        // SAFETY: every tile lies inside `m × n` (rows mapped through `c_rows`); the caller checked
+        // the slice lengths, the index lists and the panel's size.
         unsafe {
             let mut j0 = 0;
-            while j0 < n {
-                let w = (n - j0).min(32);
-                pack(trans, k, b, ldb, j0, w, pp);
+            while j0 < g.n {
+                let w = (g.n - j0).min(32);
+                pack(g, j0, w);
                 let m0: __mmask16 = if w >= 16 { 0xffff } else { (1u16 << w) - 1 };
                 let m1: __mmask16 = if w >= 32 { 0xffff } else { (1u16 << w.saturating_sub(16)) - 1 };
                 let mut i0 = 0;
-                while i0 < m {
-                    let r = (m - i0).min(super::PK_ROWS);
-                    let ai = if TA { a.add(i0) } else { a.add(i0 * lda) };
-                    let ci = c.add(i0 * ldc + j0);
+                while i0 < g.m {
+                    let r = (g.m - i0).min(super::PK_ROWS);
+                    let ai = if TA { g.a.add(i0) } else { g.a.add(i0 * g.lda) };
+                    let (ci, crow) = if g.c_rows.is_null() {
+                        (g.c.add(i0 * g.ldc + j0), std::ptr::null())
+                    } else {
+                        (g.c.add(j0), g.c_rows.add(i0))
+                    };
+                    let (kk, lda, kidx, pp, ldc, acc) = (g.kk, g.lda, g.kidx, g.panel, g.ldc, g.accumulate);
                     macro_rules! go {
                         ($($rr:literal)*) => {
                             match r {
-                                $($rr => tile::<TA, $rr>(k, ai, lda, pp, ci, ldc, m0, m1, accumulate),)*
+                                $($rr => tile::<TA, KI, $rr>(kk, ai, lda, kidx, pp, ci, ldc, crow, m0, m1, acc),)*
                                 _ => unreachable!(),
                             }
                         };
@@ -1429,7 +1573,88 @@ mod tests {
                             let sb = Strided { data: &b, ld: ldb };
                             let bop = if trans { BOp::Trans(sb) } else { BOp::Rows(sb) };
                             let mut c = c0.clone();
-                            gemm_pk_at(lv, m, n, k, sa, ta, bop, &mut c, ldc, accumulate);
+                            gemm_pk_at(lv, m, n, k, sa, ta, bop, &mut c, ldc, accumulate, PkIndex::default());
+                            assert!(
+                                c.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()),
+                                "{lv:?} {m}x{n}x{k} ta={ta} trans={trans} acc={accumulate}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// With a k index over data whose skipped terms are zero, and with mapped output rows, the
+    /// packed kernel gives the bits of the dense broadcast kernel; `nonzero_columns` finds the
+    /// columns to keep.
+    #[test]
+    fn gemm_pk_index_lists_equal_dense_bitwise() {
+        let mut seed = 31u64;
+        for &(m, n, k) in &[(12, 32, 16), (13, 33, 40), (64, 256, 64), (7, 50, 33), (25, 64, 1)] {
+            for ta in [false, true] {
+                for trans in [false, true] {
+                    for accumulate in [false, true] {
+                        // every third inner index (and index 1) is zero in op(A)
+                        let dead = |p: usize| p.is_multiple_of(3) || p == 1;
+                        let lda = if ta { m + 2 } else { k + 3 };
+                        let mut a: Vec<f32> =
+                            (0..(if ta { k * lda } else { m * lda })).map(|_| lcg(&mut seed)).collect();
+                        for i in 0..m {
+                            for p in (0..k).filter(|&p| dead(p)) {
+                                a[if ta { p * lda + i } else { i * lda + p }] = 0.0;
+                            }
+                        }
+                        let ldb = if trans { k + 1 } else { n + 5 };
+                        let b: Vec<f32> =
+                            (0..(if trans { n * ldb } else { k * ldb })).map(|_| lcg(&mut seed)).collect();
+                        let mut rows = vec![0.0f32; k * n];
+                        for p in 0..k {
+                            for j in 0..n {
+                                rows[p * n + j] = if trans { b[j * ldb + p] } else { b[p * ldb + j] };
+                            }
+                        }
+                        // output row i goes to C row 2i + 1
+                        let c_rows: Vec<u32> = (0..m as u32).map(|i| 2 * i + 1).collect();
+                        let ldc = n + 1;
+                        let c0: Vec<f32> = (0..(2 * m + 1) * ldc).map(|_| lcg(&mut seed)).collect();
+                        let sa = Strided { data: &a, ld: lda };
+                        let mut dense = vec![0.0f32; m * n];
+                        gemm_bc_at(
+                            Level::Base,
+                            m,
+                            n,
+                            k,
+                            sa,
+                            ta,
+                            Strided { data: &rows, ld: n },
+                            &mut dense,
+                            n,
+                            false,
+                        );
+                        let mut want = c0.clone();
+                        for i in 0..m {
+                            for j in 0..n {
+                                let cv = &mut want[(2 * i + 1) * ldc + j];
+                                *cv = if accumulate { *cv + dense[i * n + j] } else { dense[i * n + j] };
+                            }
+                        }
+                        // the kept indices, as nonzero_columns finds them in op(A) laid out [m, k]
+                        let mut opa = vec![0.0f32; m * k];
+                        for i in 0..m {
+                            for p in 0..k {
+                                opa[i * k + p] = if ta { a[p * lda + i] } else { a[i * lda + p] };
+                            }
+                        }
+                        let mut kx = Vec::new();
+                        nonzero_columns(&opa, m, k, &mut kx);
+                        assert_eq!(kx, (0..k as u32).filter(|&p| !dead(p as usize)).collect::<Vec<_>>());
+                        for lv in levels() {
+                            let sb = Strided { data: &b, ld: ldb };
+                            let bop = if trans { BOp::Trans(sb) } else { BOp::Rows(sb) };
+                            let mut c = c0.clone();
+                            let ix = PkIndex { k: Some(&kx), c_rows: Some(&c_rows) };
+                            gemm_pk_at(lv, m, n, k, sa, ta, bop, &mut c, ldc, accumulate, ix);
                             assert!(
                                 c.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()),
                                 "{lv:?} {m}x{n}x{k} ta={ta} trans={trans} acc={accumulate}"

@@ -6,7 +6,9 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
-use crate::gemm::{BOp, Strided, gemm, gemm_bc, gemm_nt, gemm_pk, pk_forward_ok};
+use crate::gemm::{
+    BOp, Level, PkIndex, Strided, gemm, gemm_bc, gemm_nt, gemm_pk_at, level, nonzero_columns, pk_forward_ok,
+};
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -335,6 +337,8 @@ pub(crate) struct Linear {
 }
 
 impl Linear {
+    /// `y[rows, o] = x[rows, i] · Wᵀ + b`. On the packed AVX-512 path, inputs that are zero in
+    /// every row (ReLU units inactive for the whole batch) are left out of the sums: the same values.
     fn forward(&self, p: &[f32], x: &Tensor, y: &mut Tensor) {
         let (i, o) = (self.inputs, self.outputs);
         let rows = x.data.len() / i;
@@ -345,14 +349,26 @@ impl Linear {
         let w = &p[self.w..self.w + o * i];
         if pk_forward_ok(rows, o, i) {
             let (xs, ws) = (Strided { data: &x.data, ld: i }, BOp::Trans(Strided { data: w, ld: i }));
-            gemm_pk(rows, o, i, xs, false, ws, &mut y.data, o, true);
+            SPARSE.with(|cell| {
+                let (kx, _) = &mut *cell.borrow_mut();
+                nonzero_columns(&x.data, rows, i, kx);
+                let ix = if worth_skipping(kx.len(), i) {
+                    PkIndex { k: Some(kx), c_rows: None }
+                } else {
+                    PkIndex::default()
+                };
+                gemm_pk_at(level(), rows, o, i, xs, false, ws, &mut y.data, o, true, ix);
+            });
         } else {
             gemm(rows, o, i, &x.data, false, w, true, &mut y.data, true);
         }
     }
 
     /// `store`: write the parameter gradients instead of adding to them (the same values as adding
-    /// to zero: a sum started from +0 is never −0).
+    /// to zero: a sum started from +0 is never −0). On the packed AVX-512 path, outputs whose
+    /// gradient is zero in every row (ReLU units inactive for the whole batch) are left out: their
+    /// weight-gradient rows are +0 (or unchanged when accumulating) and they drop out of the input
+    /// gradient's sums — the same values.
     fn backward(
         &self,
         p: &[f32],
@@ -366,21 +382,39 @@ impl Linear {
         let rows = x.data.len() / i;
         // The unpacked AVX-512 kernel beats faer while the weight matrix stays in L2 (up to 256 KiB,
         // e.g. 256×256); for larger weights (the CNN's 576→512) and without AVX-512 faer's packed
-        // kernels win.
-        let unpacked = o * i <= 65_536 && crate::gemm::level() == crate::gemm::Level::Avx512;
+        // kernels win. The packed-panel kernel gives the same bits as `gemm_bc`, faster once a row
+        // of the result fills a 32-column panel.
+        let unpacked = o * i <= 65_536 && level() == Level::Avx512;
+        if unpacked && i >= 32 {
+            SPARSE.with(|cell| {
+                let (ox, gyc) = &mut *cell.borrow_mut();
+                self.backward_packed(p, g, x, gy, gx, store, ox, gyc)
+            });
+            return;
+        }
         // dW [o, i] += gyᵀ [o, rows] · x [rows, i]
         let gys = Strided { data: &gy.data, ld: o };
         let xs = Strided { data: &x.data, ld: i };
         let gw = &mut g[self.w..self.w + o * i];
-        // The packed-panel kernel gives the same bits as `gemm_bc`, faster once a row of the
-        // result fills a 32-column panel.
-        if unpacked && i >= 32 {
-            gemm_pk(o, i, rows, gys, true, BOp::Rows(xs), gw, i, !store);
-        } else if unpacked {
+        if unpacked {
             gemm_bc(o, i, rows, gys, true, xs, gw, i, !store);
         } else {
             gemm(o, i, rows, &gy.data, true, &x.data, false, gw, !store);
         }
+        self.bias_grad(g, gy, rows, store);
+        if let Some(gx) = gx {
+            // dx [rows, i] = gy [rows, o] · W [o, i]
+            let w = &p[self.w..self.w + o * i];
+            if unpacked {
+                gemm_bc(rows, i, o, gys, false, Strided { data: w, ld: i }, &mut gx.data, i, false);
+            } else {
+                gemm(rows, i, o, &gy.data, false, w, false, &mut gx.data, false);
+            }
+        }
+    }
+
+    fn bias_grad(&self, g: &mut [f32], gy: &Tensor, rows: usize, store: bool) {
+        let o = self.outputs;
         let gb = &mut g[self.b..self.b + o];
         if store {
             gb.fill(0.0);
@@ -390,28 +424,83 @@ impl Linear {
                 *a += v;
             }
         }
-        if let Some(gx) = gx {
-            // dx [rows, i] = gy [rows, o] · W [o, i]
-            let w = &p[self.w..self.w + o * i];
-            if unpacked && i >= 32 {
-                gemm_pk(
-                    rows,
-                    i,
-                    o,
-                    gys,
-                    false,
-                    BOp::Rows(Strided { data: w, ld: i }),
-                    &mut gx.data,
-                    i,
-                    false,
-                );
-            } else if unpacked {
-                gemm_bc(rows, i, o, gys, false, Strided { data: w, ld: i }, &mut gx.data, i, false);
-            } else {
-                gemm(rows, i, o, &gy.data, false, w, false, &mut gx.data, false);
+    }
+
+    /// The backward pass through [`gemm_pk_at`], leaving out the outputs with zero gradient.
+    #[allow(clippy::too_many_arguments)]
+    fn backward_packed(
+        &self,
+        p: &[f32],
+        g: &mut [f32],
+        x: &Tensor,
+        gy: &Tensor,
+        gx: Option<&mut Tensor>,
+        store: bool,
+        ox: &mut Vec<u32>,
+        gyc: &mut Vec<f32>,
+    ) {
+        let (i, o) = (self.inputs, self.outputs);
+        let rows = x.data.len() / i;
+        let lv = level();
+        let gys = Strided { data: &gy.data, ld: o };
+        let xs = Strided { data: &x.data, ld: i };
+        nonzero_columns(&gy.data, rows, o, ox);
+        let sparse = worth_skipping(ox.len(), o);
+        let gw = &mut g[self.w..self.w + o * i];
+        if sparse {
+            let kk = ox.len();
+            if store {
+                let mut next = 0;
+                for &r in ox.iter() {
+                    gw[next * i..r as usize * i].fill(0.0);
+                    next = r as usize + 1;
+                }
+                gw[next * i..].fill(0.0);
             }
+            // gyc [rows, kk]: the gradient's non-zero columns
+            gyc.clear();
+            gyc.resize(rows * kk, 0.0);
+            for r in 0..rows {
+                let src = &gy.data[r * o..(r + 1) * o];
+                for (d, &c) in gyc[r * kk..(r + 1) * kk].iter_mut().zip(ox.iter()) {
+                    *d = src[c as usize];
+                }
+            }
+            // dW[ox[q], :] (+)= Σ_r gyc[r, q] · x[r, :]
+            let gs = Strided { data: gyc, ld: kk.max(1) };
+            let ix = PkIndex { k: None, c_rows: Some(ox) };
+            gemm_pk_at(lv, kk, i, rows, gs, true, BOp::Rows(xs), gw, i, !store, ix);
+        } else {
+            gemm_pk_at(lv, o, i, rows, gys, true, BOp::Rows(xs), gw, i, !store, PkIndex::default());
+        }
+        self.bias_grad(g, gy, rows, store);
+        if let Some(gx) = gx {
+            // dx [rows, i] = gy [rows, o] · W [o, i], over the outputs with non-zero gradient
+            let ws = BOp::Rows(Strided { data: &p[self.w..self.w + o * i], ld: i });
+            let ix = PkIndex { k: sparse.then_some(&ox[..]), c_rows: None };
+            gemm_pk_at(lv, rows, i, o, gys, false, ws, &mut gx.data, i, false, ix);
         }
     }
+}
+
+/// Whether leaving out the zero columns pays: a sixteenth or more of them zero.
+fn worth_skipping(kept: usize, total: usize) -> bool {
+    #[cfg(test)]
+    if NO_SKIP.get() {
+        return false;
+    }
+    kept * 16 <= total * 15
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Tests: take the dense paths.
+    static NO_SKIP: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+thread_local! {
+    /// Index list and compacted gradient of the Linear layer's sparse paths.
+    static SPARSE: std::cell::RefCell<(Vec<u32>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -940,5 +1029,59 @@ impl Lstm {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod sparse_tests {
+    use super::NO_SKIP;
+    use crate::{LayerSpec, Mode, Sequential, Tensor};
+
+    /// The Linear paths that leave out inactive units give the bits of the dense paths: outputs,
+    /// gradients (stored and accumulated) and input gradients, with many units inactive for the
+    /// whole batch in both hidden layers.
+    #[test]
+    fn skipping_inactive_units_changes_no_bits() {
+        let specs = LayerSpec::mlp(&[4, 256, 256, 2]);
+        let mut net = Sequential::new(&specs, 7).expect("spec");
+        // switch off units: layer 0 every fourth, layer 2 two of every three
+        let mut params = net.params().to_vec();
+        for info in net.param_infos().to_vec() {
+            let dead: Box<dyn Fn(usize) -> bool> = match info.name.as_str() {
+                "0.bias" => Box::new(|u| u % 4 == 1),
+                "2.bias" => Box::new(|u| u % 3 != 0),
+                _ => continue,
+            };
+            for u in 0..info.len {
+                if dead(u) {
+                    params[info.offset + u] = -50.0;
+                }
+            }
+        }
+        net.params_mut().copy_from_slice(&params);
+        let x = Tensor::new(vec![64, 4], (0..256).map(|v| ((v * 37 % 101) as f32 / 50.0) - 1.0).collect())
+            .expect("x");
+        let gy = Tensor::new(vec![64, 2], (0..128).map(|v| ((v * 53 % 97) as f32 / 48.0) - 1.0).collect())
+            .expect("gy");
+        let mut runs = Vec::new();
+        for no_skip in [false, true] {
+            NO_SKIP.set(no_skip);
+            let mut n = net.clone();
+            let y = n.forward(&x, Mode::Train).expect("forward").data;
+            n.backward_params_replace(&gy).expect("backward");
+            let g1 = n.grads().to_vec();
+            n.backward_params(&gy).expect("backward");
+            let g2 = n.grads().to_vec();
+            let gx = n.backward(&gy).expect("backward").data;
+            runs.push((y, g1, g2, gx));
+        }
+        NO_SKIP.set(false);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (a, b) = (&runs[0], &runs[1]);
+        assert_eq!(bits(&a.0), bits(&b.0), "outputs");
+        assert_eq!(bits(&a.1), bits(&b.1), "stored gradients");
+        assert_eq!(bits(&a.2), bits(&b.2), "accumulated gradients");
+        assert_eq!(bits(&a.3), bits(&b.3), "input gradients");
+        assert!(a.1.iter().filter(|&&g| g != 0.0).count() > 10_000, "the test has live units");
     }
 }
