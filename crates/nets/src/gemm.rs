@@ -892,17 +892,21 @@ pub(crate) fn gemm_pk(
     gemm_pk_at(level(), m, n, k, a, ta, b, c, ldc, accumulate, PkIndex::default())
 }
 
-/// Index lists of [`gemm_pk_at`] for products with known zeros.
+/// Options of [`gemm_pk_at`] for products with known zeros and fused bias.
 ///
-/// - `k`: the inner indices to sum over (increasing, each `< k`); the others are skipped, as if
-///   their column of `op(A)` (or row of `op(B)`) were zero. Skipping exact-zero terms gives the same
+/// - `b_k`: inner indices of `op(B)` (increasing, each `< k`): step `q` of every sum multiplies
+///   `op(A)[i, q]` by `op(B)[b_k[q], j]`, so `op(A)` has `b_k.len()` inner columns — the other
+///   inner indices are left out, as if they were zero. Leaving out exact-zero terms gives the same
 ///   values: `acc + 0·b == acc` for finite `b` (only the sign of a zero result can differ, and a
 ///   non-finite `b` facing a zero is not propagated as NaN).
 /// - `c_rows`: output row `i` of the product goes to row `c_rows[i]` of `C` (other rows untouched).
+/// - `bias`: `C[i, j] = bias[j] + sum` (with `accumulate == false`): the bits of filling `C` with
+///   the bias and accumulating, without the pass over `C`.
 #[derive(Clone, Copy, Default)]
 pub(crate) struct PkIndex<'a> {
-    pub k: Option<&'a [u32]>,
+    pub b_k: Option<&'a [u32]>,
     pub c_rows: Option<&'a [u32]>,
+    pub bias: Option<&'a [f32]>,
 }
 
 /// [`gemm_pk`] at a given [`Level`] (which the CPU must support), with optional index lists.
@@ -923,10 +927,15 @@ pub(crate) fn gemm_pk_at(
     if m == 0 || n == 0 {
         return;
     }
-    let a_need = if ta { (k.max(1) - 1) * a.ld + m } else { (m - 1) * a.ld + k };
-    assert!(k == 0 || a.data.len() >= a_need, "gemm_pk: a too short");
-    assert!(ta || a.ld >= k);
+    // inner steps: op(A)'s inner dimension
+    let kk = ix.b_k.map_or(k, |x| x.len());
+    let a_need = if ta { (kk.max(1) - 1) * a.ld + m } else { (m - 1) * a.ld + kk };
+    assert!(kk == 0 || a.data.len() >= a_need, "gemm_pk: a too short");
+    assert!(ta || a.ld >= kk);
     assert!(!ta || a.ld >= m);
+    if let Some(bias) = ix.bias {
+        assert!(bias.len() >= n && !accumulate, "gemm_pk: bias");
+    }
     match b {
         BOp::Rows(bs) => {
             assert!(bs.ld >= n && (k == 0 || bs.data.len() >= (k - 1) * bs.ld + n), "gemm_pk: b too short")
@@ -935,7 +944,7 @@ pub(crate) fn gemm_pk_at(
             assert!(bs.ld >= k && (k == 0 || bs.data.len() >= (n - 1) * bs.ld + k), "gemm_pk: b too short")
         }
     }
-    if let Some(kx) = ix.k {
+    if let Some(kx) = ix.b_k {
         assert!(
             kx.windows(2).all(|w| w[0] < w[1]) && kx.last().is_none_or(|&l| (l as usize) < k),
             "gemm_pk: k index"
@@ -951,7 +960,6 @@ pub(crate) fn gemm_pk_at(
     assert!(ldc >= n && c.len() >= (c_rows_needed - 1) * ldc + n, "gemm_pk: c too short");
     #[cfg(target_arch = "x86_64")]
     if lv == Level::Avx512 {
-        let kk = ix.k.map_or(k, |kx| kx.len());
         PANEL.with(|cell| {
             let mut bufs = cell.borrow_mut();
             let (buf, map) = &mut *bufs;
@@ -963,7 +971,7 @@ pub(crate) fn gemm_pk_at(
             let off = buf.as_ptr().align_offset(64).min(15);
             let panel = &mut buf[off..off + kk * 32];
             // For a transposed B with a k index: each source index's panel row (or u32::MAX).
-            let kmap: Option<&[u32]> = match (b, ix.k) {
+            let kmap: Option<&[u32]> = match (b, ix.b_k) {
                 (BOp::Trans(_), Some(kx)) => {
                     map.clear();
                     map.resize(k, u32::MAX);
@@ -990,34 +998,21 @@ pub(crate) fn gemm_pk_at(
                 c: c.as_mut_ptr(),
                 ldc,
                 accumulate,
-                kidx: ix.k.map_or(std::ptr::null(), |x| x.as_ptr()),
+                kidx: ix.b_k.map_or(std::ptr::null(), |x| x.as_ptr()),
                 kk,
                 kmap: kmap.map_or(std::ptr::null(), |x| x.as_ptr()),
                 c_rows: ix.c_rows.map_or(std::ptr::null(), |x| x.as_ptr()),
+                bias: ix.bias.map_or(std::ptr::null(), |x| x.as_ptr()),
                 panel: panel.as_mut_ptr(),
             };
             // SAFETY: the CPU has AVX-512F/BW/DQ/VL (`lv`); the bounds and index lists were checked
             // above and the panel holds `kk · 32` values.
-            unsafe {
-                match (ta, ix.k.is_some()) {
-                    (true, true) => pk512::gemm::<true, true>(&g),
-                    (true, false) => pk512::gemm::<true, false>(&g),
-                    (false, true) => pk512::gemm::<false, true>(&g),
-                    (false, false) => pk512::gemm::<false, false>(&g),
-                }
-            }
+            unsafe { if ta { pk512::gemm::<true>(&g) } else { pk512::gemm::<false>(&g) } }
         });
         return;
     }
-    // Other levels: the broadcast kernel on compacted copies (the same sums in the same order).
-    let kx: Vec<usize> = ix.k.map_or_else(|| (0..k).collect(), |x| x.iter().map(|&p| p as usize).collect());
-    let kk = kx.len();
-    let mut ac = vec![0.0f32; m * kk];
-    for i in 0..m {
-        for (q, &p) in kx.iter().enumerate() {
-            ac[i * kk + q] = if ta { a.data[p * a.ld + i] } else { a.data[i * a.ld + p] };
-        }
-    }
+    // Other levels: the broadcast kernel on a compacted copy of B (the same sums in the same order).
+    let kx: Vec<usize> = ix.b_k.map_or_else(|| (0..k).collect(), |x| x.iter().map(|&p| p as usize).collect());
     let mut bc = vec![0.0f32; kk * n];
     for (q, &p) in kx.iter().enumerate() {
         for j in 0..n {
@@ -1028,23 +1023,17 @@ pub(crate) fn gemm_pk_at(
         }
     }
     let mut out = vec![0.0f32; m * n];
-    gemm_bc_at(
-        lv,
-        m,
-        n,
-        kk,
-        Strided { data: &ac, ld: kk.max(1) },
-        false,
-        Strided { data: &bc, ld: n },
-        &mut out,
-        n,
-        false,
-    );
+    gemm_bc_at(lv, m, n, kk, a, ta, Strided { data: &bc, ld: n }, &mut out, n, false);
     for i in 0..m {
         let row = ix.c_rows.map_or(i, |cr| cr[i] as usize);
         for j in 0..n {
             let cv = &mut c[row * ldc + j];
-            *cv = if accumulate { *cv + out[i * n + j] } else { out[i * n + j] };
+            let v = out[i * n + j];
+            *cv = match ix.bias {
+                Some(bias) => bias[j] + v,
+                None if accumulate => *cv + v,
+                None => v,
+            };
         }
     }
 }
@@ -1100,56 +1089,60 @@ mod pk512 {
         pub kmap: *const u32,
         /// Output row → row of `C`, or null for the identity.
         pub c_rows: *const u32,
+        /// `n` values added to every output row instead of `C`, or null.
+        pub bias: *const f32,
         pub panel: *mut f32,
     }
 
     /// `R` rows × 32 columns over a packed panel (`kk` rows of 32 values); `m0`, `m1` mask the
-    /// stores of the two 16-column halves. With `KI`, step `q` reads `A` at inner index `kidx[q]`.
-    /// `crow` (null: rows `0..R` of `c`) gives each output row's row of `c`.
+    /// stores of the two 16-column halves. `crow` (null: rows `0..R` of `c`) gives each output
+    /// row's row of `c`; `bias` (null: none) the 32 values added instead of `C`.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const TA: bool, const KI: bool, const R: usize>(
+    unsafe fn tile<const TA: bool, const R: usize>(
         kk: usize,
         a: *const f32,
         lda: usize,
-        kidx: *const u32,
         panel: *const f32,
         c: *mut f32,
         ldc: usize,
         crow: *const u32,
+        bias: *const f32,
         m0: __mmask16,
         m1: __mmask16,
         accumulate: bool,
     ) {
-        // SAFETY (whole function): rows `0..R` of A and C are in bounds, `kidx` holds `kk` indices
-        // inside A, the panel holds `32·kk` values, and only the columns of C selected by `m0`/`m1`
-        // are touched.
+        // SAFETY (whole function): rows `0..R` and `kk` inner steps of A are in bounds, the panel
+        // holds `32·kk` values, `bias` (if not null) 32 masked values, and only the columns of C
+        // selected by `m0`/`m1` are touched.
         unsafe {
             let mut acc0 = [_mm512_setzero_ps(); R];
             let mut acc1 = [_mm512_setzero_ps(); R];
             let mut bp = panel;
             let mut ap = a;
-            for q in 0..kk {
+            for _ in 0..kk {
                 let b0 = _mm512_loadu_ps(bp);
                 let b1 = _mm512_loadu_ps(bp.add(16));
-                if KI {
-                    let p = *kidx.add(q) as usize;
-                    ap = if TA { a.add(p * lda) } else { a.add(p) };
-                }
                 for r in 0..R {
                     let av = _mm512_set1_ps(if TA { *ap.add(r) } else { *ap.add(r * lda) });
                     acc0[r] = _mm512_fmadd_ps(av, b0, acc0[r]);
                     acc1[r] = _mm512_fmadd_ps(av, b1, acc1[r]);
                 }
                 bp = bp.add(32);
-                if !KI {
-                    ap = if TA { ap.add(lda) } else { ap.add(1) };
-                }
+                ap = if TA { ap.add(lda) } else { ap.add(1) };
             }
+            let (bias0, bias1) = if bias.is_null() {
+                (_mm512_setzero_ps(), _mm512_setzero_ps())
+            } else {
+                (_mm512_maskz_loadu_ps(m0, bias), _mm512_maskz_loadu_ps(m1, bias.add(16)))
+            };
             for r in 0..R {
                 let cr = if crow.is_null() { c.add(r * ldc) } else { c.add(*crow.add(r) as usize * ldc) };
                 let (mut s0, mut s1) = (acc0[r], acc1[r]);
-                if accumulate {
+                if !bias.is_null() {
+                    s0 = _mm512_add_ps(bias0, s0);
+                    s1 = _mm512_add_ps(bias1, s1);
+                } else if accumulate {
                     s0 = _mm512_add_ps(_mm512_maskz_loadu_ps(m0, cr), s0);
                     s1 = _mm512_add_ps(_mm512_maskz_loadu_ps(m1, cr.add(16)), s1);
                 }
@@ -1262,7 +1255,7 @@ mod pk512 {
 
     /// See [`super::gemm_pk_at`]; bounds are checked by the caller.
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw")]
-    pub(super) unsafe fn gemm<const TA: bool, const KI: bool>(g: &Gemm) {
+    pub(super) unsafe fn gemm<const TA: bool>(g: &Gemm) {
         // SAFETY: every tile lies inside `m × n` (rows mapped through `c_rows`); the caller checked
         // the slice lengths, the index lists and the panel's size.
         unsafe {
@@ -1272,6 +1265,7 @@ mod pk512 {
                 pack(g, j0, w);
                 let m0: __mmask16 = if w >= 16 { 0xffff } else { (1u16 << w) - 1 };
                 let m1: __mmask16 = if w >= 32 { 0xffff } else { (1u16 << w.saturating_sub(16)) - 1 };
+                let bias = if g.bias.is_null() { g.bias } else { g.bias.add(j0) };
                 let mut i0 = 0;
                 while i0 < g.m {
                     let r = (g.m - i0).min(super::PK_ROWS);
@@ -1281,11 +1275,11 @@ mod pk512 {
                     } else {
                         (g.c.add(j0), g.c_rows.add(i0))
                     };
-                    let (kk, lda, kidx, pp, ldc, acc) = (g.kk, g.lda, g.kidx, g.panel, g.ldc, g.accumulate);
+                    let (kk, lda, pp, ldc, acc) = (g.kk, g.lda, g.panel, g.ldc, g.accumulate);
                     macro_rules! go {
                         ($($rr:literal)*) => {
                             match r {
-                                $($rr => tile::<TA, KI, $rr>(kk, ai, lda, kidx, pp, ci, ldc, crow, m0, m1, acc),)*
+                                $($rr => tile::<TA, $rr>(kk, ai, lda, pp, ci, ldc, crow, bias, m0, m1, acc),)*
                                 _ => unreachable!(),
                             }
                         };
@@ -1649,16 +1643,39 @@ mod tests {
                         let mut kx = Vec::new();
                         nonzero_columns(&opa, m, k, &mut kx);
                         assert_eq!(kx, (0..k as u32).filter(|&p| !dead(p as usize)).collect::<Vec<_>>());
+                        // op(A) compacted to the kept inner indices, stored as `ta` says
+                        let kk = kx.len();
+                        let ldac = if ta { m } else { kk.max(1) };
+                        let mut ac = vec![0.0f32; (if ta { kk } else { m }) * ldac + 1];
+                        for i in 0..m {
+                            for (q, &p) in kx.iter().enumerate() {
+                                ac[if ta { q * ldac + i } else { i * ldac + q }] = opa[i * k + p as usize];
+                            }
+                        }
                         for lv in levels() {
                             let sb = Strided { data: &b, ld: ldb };
                             let bop = if trans { BOp::Trans(sb) } else { BOp::Rows(sb) };
                             let mut c = c0.clone();
-                            let ix = PkIndex { k: Some(&kx), c_rows: Some(&c_rows) };
-                            gemm_pk_at(lv, m, n, k, sa, ta, bop, &mut c, ldc, accumulate, ix);
+                            let ix = PkIndex { b_k: Some(&kx), c_rows: Some(&c_rows), bias: None };
+                            let sac = Strided { data: &ac, ld: ldac };
+                            gemm_pk_at(lv, m, n, k, sac, ta, bop, &mut c, ldc, accumulate, ix);
                             assert!(
                                 c.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()),
                                 "{lv:?} {m}x{n}x{k} ta={ta} trans={trans} acc={accumulate}"
                             );
+                            if !accumulate {
+                                // a fused bias gives the bits of bias-filled C plus the product
+                                let bias: Vec<f32> = (0..n).map(|j| j as f32 * 0.25 - 3.0).collect();
+                                let mut c2 = c0.clone();
+                                let ix = PkIndex { b_k: Some(&kx), c_rows: None, bias: Some(&bias) };
+                                gemm_pk_at(lv, m, n, k, sac, ta, bop, &mut c2, ldc, false, ix);
+                                for i in 0..m {
+                                    for j in 0..n {
+                                        let w = bias[j] + dense[i * n + j];
+                                        assert_eq!(c2[i * ldc + j].to_bits(), w.to_bits(), "{lv:?} bias");
+                                    }
+                                }
+                            }
                         }
                     }
                 }

@@ -343,23 +343,29 @@ impl Linear {
         let (i, o) = (self.inputs, self.outputs);
         let rows = x.data.len() / i;
         let bias = &p[self.b..self.b + o];
-        for r in 0..rows {
-            y.data[r * o..(r + 1) * o].copy_from_slice(bias);
-        }
         let w = &p[self.w..self.w + o * i];
         if pk_forward_ok(rows, o, i) {
-            let (xs, ws) = (Strided { data: &x.data, ld: i }, BOp::Trans(Strided { data: w, ld: i }));
+            let ws = BOp::Trans(Strided { data: w, ld: i });
             SPARSE.with(|cell| {
-                let (kx, _) = &mut *cell.borrow_mut();
+                let (kx, xc) = &mut *cell.borrow_mut();
                 nonzero_columns(&x.data, rows, i, kx);
-                let ix = if worth_skipping(kx.len(), i) {
-                    PkIndex { k: Some(kx), c_rows: None }
+                let mut ix = PkIndex { b_k: None, c_rows: None, bias: Some(bias) };
+                if worth_skipping(kx.len(), i) {
+                    // x's non-zero columns, compacted
+                    let kk = kx.len();
+                    gather_columns(&x.data, rows, i, kx, xc);
+                    ix.b_k = Some(kx);
+                    let xs = Strided { data: xc, ld: kk.max(1) };
+                    gemm_pk_at(level(), rows, o, i, xs, false, ws, &mut y.data, o, false, ix);
                 } else {
-                    PkIndex::default()
-                };
-                gemm_pk_at(level(), rows, o, i, xs, false, ws, &mut y.data, o, true, ix);
+                    let xs = Strided { data: &x.data, ld: i };
+                    gemm_pk_at(level(), rows, o, i, xs, false, ws, &mut y.data, o, false, ix);
+                }
             });
         } else {
+            for r in 0..rows {
+                y.data[r * o..(r + 1) * o].copy_from_slice(bias);
+            }
             gemm(rows, o, i, &x.data, false, w, true, &mut y.data, true);
         }
     }
@@ -458,17 +464,10 @@ impl Linear {
                 gw[next * i..].fill(0.0);
             }
             // gyc [rows, kk]: the gradient's non-zero columns
-            gyc.clear();
-            gyc.resize(rows * kk, 0.0);
-            for r in 0..rows {
-                let src = &gy.data[r * o..(r + 1) * o];
-                for (d, &c) in gyc[r * kk..(r + 1) * kk].iter_mut().zip(ox.iter()) {
-                    *d = src[c as usize];
-                }
-            }
+            gather_columns(&gy.data, rows, o, ox, gyc);
             // dW[ox[q], :] (+)= Σ_r gyc[r, q] · x[r, :]
             let gs = Strided { data: gyc, ld: kk.max(1) };
-            let ix = PkIndex { k: None, c_rows: Some(ox) };
+            let ix = PkIndex { b_k: None, c_rows: Some(ox), bias: None };
             gemm_pk_at(lv, kk, i, rows, gs, true, BOp::Rows(xs), gw, i, !store, ix);
         } else {
             gemm_pk_at(lv, o, i, rows, gys, true, BOp::Rows(xs), gw, i, !store, PkIndex::default());
@@ -477,19 +476,36 @@ impl Linear {
         if let Some(gx) = gx {
             // dx [rows, i] = gy [rows, o] · W [o, i], over the outputs with non-zero gradient
             let ws = BOp::Rows(Strided { data: &p[self.w..self.w + o * i], ld: i });
-            let ix = PkIndex { k: sparse.then_some(&ox[..]), c_rows: None };
-            gemm_pk_at(lv, rows, i, o, gys, false, ws, &mut gx.data, i, false, ix);
+            if sparse {
+                let gs = Strided { data: gyc, ld: ox.len().max(1) };
+                let ix = PkIndex { b_k: Some(ox), c_rows: None, bias: None };
+                gemm_pk_at(lv, rows, i, o, gs, false, ws, &mut gx.data, i, false, ix);
+            } else {
+                gemm_pk_at(lv, rows, i, o, gys, false, ws, &mut gx.data, i, false, PkIndex::default());
+            }
         }
     }
 }
 
+/// `out[rows, cols.len()]` = the columns `cols` of `x[rows, ld]`.
+fn gather_columns(x: &[f32], rows: usize, ld: usize, cols: &[u32], out: &mut Vec<f32>) {
+    out.clear();
+    out.reserve(rows * cols.len());
+    for r in 0..rows {
+        let src = &x[r * ld..(r + 1) * ld];
+        out.extend(cols.iter().map(|&c| src[c as usize]));
+    }
+}
+
 /// Whether leaving out the zero columns pays: a sixteenth or more of them zero.
+/// `NETS_NO_SKIP` set in the environment at the first call turns the skipping off (to compare).
 fn worth_skipping(kept: usize, total: usize) -> bool {
     #[cfg(test)]
     if NO_SKIP.get() {
         return false;
     }
-    kept * 16 <= total * 15
+    static OFF: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    kept * 16 <= total * 15 && !*OFF.get_or_init(|| std::env::var_os("NETS_NO_SKIP").is_some())
 }
 
 #[cfg(test)]
