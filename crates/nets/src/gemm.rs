@@ -1043,31 +1043,100 @@ thread_local! {
     static PANEL: RefCell<(Vec<f32>, Vec<u32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
 }
 
-/// Appends to `out` the indices of the columns of `x[rows, cols]` (row stride `cols`) holding a
+/// Writes to `out` the indices of the columns of `x[rows, cols]` (row stride `cols`) holding a
 /// value other than ±0 (NaN counts as non-zero).
 pub(crate) fn nonzero_columns(x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
     out.clear();
+    assert!(x.len() >= rows * cols, "nonzero_columns: x too short");
+    #[cfg(target_arch = "x86_64")]
+    if level() == Level::Avx512 {
+        // SAFETY: the CPU has AVX-512F (`level`); `x` holds `rows · cols` values (checked).
+        unsafe { pk512::nonzero_columns(x.as_ptr(), rows, cols, out) };
+        return;
+    }
     // OR of the bit patterns without the sign bit, column by column over the rows.
-    NZ_SCRATCH.with(|cell| {
-        let mut acc = cell.borrow_mut();
-        acc.clear();
-        acc.resize(cols, 0);
-        for r in 0..rows {
-            for (a, &v) in acc.iter_mut().zip(&x[r * cols..(r + 1) * cols]) {
-                *a |= v.to_bits() & 0x7fff_ffff;
-            }
+    let mut acc = vec![0u32; cols];
+    for r in 0..rows {
+        for (a, &v) in acc.iter_mut().zip(&x[r * cols..(r + 1) * cols]) {
+            *a |= v.to_bits() & 0x7fff_ffff;
         }
-        out.extend(acc.iter().enumerate().filter(|(_, a)| **a != 0).map(|(j, _)| j as u32));
-    });
+    }
+    out.extend(acc.iter().enumerate().filter(|(_, a)| **a != 0).map(|(j, _)| j as u32));
 }
 
-thread_local! {
-    static NZ_SCRATCH: RefCell<Vec<u32>> = const { RefCell::new(Vec::new()) };
+/// `out[rows, cols.len()]` = the columns `cols` (each `< ld`) of `x[rows, ld]`.
+pub(crate) fn gather_columns(x: &[f32], rows: usize, ld: usize, cols: &[u32], out: &mut Vec<f32>) {
+    assert!(x.len() >= rows * ld && cols.iter().all(|&c| (c as usize) < ld), "gather_columns: bounds");
+    out.clear();
+    #[cfg(target_arch = "x86_64")]
+    if level() == Level::Avx512 {
+        out.reserve(rows * cols.len());
+        // SAFETY: the CPU has AVX-512F; every index is inside `x` (checked) and `out` has room for
+        // `rows · cols.len()` values, which are all written before the length is set.
+        unsafe {
+            pk512::gather_columns(x.as_ptr(), rows, ld, cols, out.as_mut_ptr());
+            out.set_len(rows * cols.len());
+        }
+        return;
+    }
+    out.reserve(rows * cols.len());
+    for r in 0..rows {
+        let src = &x[r * ld..(r + 1) * ld];
+        out.extend(cols.iter().map(|&c| src[c as usize]));
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod pk512 {
     use std::arch::x86_64::*;
+
+    /// See [`super::nonzero_columns`]; `x` holds `rows · cols` values.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn nonzero_columns(x: *const f32, rows: usize, cols: usize, out: &mut Vec<u32>) {
+        // SAFETY: every load stays inside row `r` of `x` (masked at the end of a row).
+        unsafe {
+            let abs = _mm512_set1_epi32(0x7fff_ffff);
+            let mut j0 = 0;
+            while j0 < cols {
+                let w = (cols - j0).min(16);
+                let m: __mmask16 = if w == 16 { 0xffff } else { (1u16 << w) - 1 };
+                let mut acc = _mm512_setzero_si512();
+                for r in 0..rows {
+                    let v = _mm512_maskz_loadu_epi32(m, x.add(r * cols + j0) as *const i32);
+                    acc = _mm512_or_si512(acc, _mm512_and_si512(v, abs));
+                }
+                let mut nz = _mm512_test_epi32_mask(acc, acc) as u32;
+                while nz != 0 {
+                    out.push(j0 as u32 + nz.trailing_zeros());
+                    nz &= nz - 1;
+                }
+                j0 += 16;
+            }
+        }
+    }
+
+    /// See [`super::gather_columns`]; bounds are checked by the caller.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn gather_columns(x: *const f32, rows: usize, ld: usize, cols: &[u32], out: *mut f32) {
+        // SAFETY: every index in `cols` is below `ld`, so each gather reads inside row `r`; `out`
+        // holds `rows · cols.len()` values.
+        unsafe {
+            let kk = cols.len();
+            for r in 0..rows {
+                let row = x.add(r * ld);
+                let dst = out.add(r * kk);
+                let mut q = 0;
+                while q < kk {
+                    let w = (kk - q).min(16);
+                    let m: __mmask16 = if w == 16 { 0xffff } else { (1u16 << w) - 1 };
+                    let idx = _mm512_maskz_loadu_epi32(m, cols.as_ptr().add(q) as *const i32);
+                    let v = _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), m, idx, row);
+                    _mm512_mask_storeu_ps(dst.add(q), m, v);
+                    q += 16;
+                }
+            }
+        }
+    }
 
     /// One product of [`super::gemm_pk_at`], as raw parts (bounds checked by the caller).
     pub(super) struct Gemm {

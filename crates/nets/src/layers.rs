@@ -7,7 +7,8 @@
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
 use crate::gemm::{
-    BOp, Level, PkIndex, Strided, gemm, gemm_bc, gemm_nt, gemm_pk_at, level, nonzero_columns, pk_forward_ok,
+    BOp, Level, PkIndex, Strided, gather_columns, gemm, gemm_bc, gemm_nt, gemm_pk_at, level, nonzero_columns,
+    pk_forward_ok,
 };
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
@@ -252,11 +253,7 @@ impl Layer {
     pub(crate) fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor, mode: Mode) {
         match self {
             Layer::Linear(l) => l.forward(p, x, y),
-            Layer::Relu => {
-                for (o, &i) in y.data.iter_mut().zip(&x.data) {
-                    *o = i.max(0.0);
-                }
-            }
+            Layer::Relu => crate::simd::relu_slice(&mut y.data, &x.data),
             Layer::Tanh => crate::simd::tanh_slice(&mut y.data, &x.data),
             Layer::Flatten => y.data.copy_from_slice(&x.data),
             Layer::Conv2d(c) => c.forward(p, x, y),
@@ -290,9 +287,7 @@ impl Layer {
             Layer::Linear(l) => l.backward(p, g, x, gy, gx, store),
             Layer::Relu => {
                 if let Some(gx) = gx {
-                    for ((o, &gyv), &yv) in gx.data.iter_mut().zip(&gy.data).zip(&y.data) {
-                        *o = if yv > 0.0 { gyv } else { 0.0 };
-                    }
+                    crate::simd::relu_back_slice(&mut gx.data, &gy.data, &y.data);
                 }
             }
             Layer::Tanh => {
@@ -425,11 +420,7 @@ impl Linear {
         if store {
             gb.fill(0.0);
         }
-        for r in 0..rows {
-            for (a, &v) in gb.iter_mut().zip(&gy.data[r * o..(r + 1) * o]) {
-                *a += v;
-            }
-        }
+        crate::simd::add_rows(gb, &gy.data[..rows * o]);
     }
 
     /// The backward pass through [`gemm_pk_at`], leaving out the outputs with zero gradient.
@@ -484,16 +475,6 @@ impl Linear {
                 gemm_pk_at(lv, rows, i, o, gys, false, ws, &mut gx.data, i, false, PkIndex::default());
             }
         }
-    }
-}
-
-/// `out[rows, cols.len()]` = the columns `cols` of `x[rows, ld]`.
-fn gather_columns(x: &[f32], rows: usize, ld: usize, cols: &[u32], out: &mut Vec<f32>) {
-    out.clear();
-    out.reserve(rows * cols.len());
-    for r in 0..rows {
-        let src = &x[r * ld..(r + 1) * ld];
-        out.extend(cols.iter().map(|&c| src[c as usize]));
     }
 }
 

@@ -328,6 +328,39 @@ multiversion! {
     }
 }
 
+multiversion! {
+    /// `dst[i] = max(src[i], 0)` (Rust's `f32::max`: a NaN input gives 0).
+    fn relu_slice / relu_slice_at(dst: &mut [f32], src: &[f32]) {
+        for (o, &i) in dst.iter_mut().zip(src) {
+            *o = i.max(0.0);
+        }
+    }
+}
+
+multiversion! {
+    /// ReLU backward: `gx[i] = gy[i]` where `y[i] > 0`, else 0.
+    fn relu_back_slice / relu_back_slice_at(gx: &mut [f32], gy: &[f32], y: &[f32]) {
+        for ((o, &g), &v) in gx.iter_mut().zip(gy).zip(y) {
+            *o = if v > 0.0 { g } else { 0.0 };
+        }
+    }
+}
+
+multiversion! {
+    /// `acc[j] += x[r·n + j]` for every row `r` of `x` (`n = acc.len()`), rows in order.
+    fn add_rows / add_rows_at(acc: &mut [f32], x: &[f32]) {
+        let n = acc.len();
+        if n == 0 {
+            return;
+        }
+        for row in x.chunks_exact(n) {
+            for (a, &v) in acc.iter_mut().zip(row) {
+                *a += v;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -396,6 +429,15 @@ mod tests {
             o.push(ss.iter().flat_map(|x| [x.to_bits() as u32, (x.to_bits() >> 32) as u32]).collect());
             let mut sc = gates0[..37].to_vec();
             scale_slice_at(lv, &mut sc, 0.37);
+            let mut rl = vec![0.0; 37];
+            relu_slice_at(lv, &mut rl, &gates0[..37]);
+            let mut rb = vec![0.0; 37];
+            relu_back_slice_at(lv, &mut rb, &dh[..37], &gates0[37..74]);
+            let mut ar = gates0[..5].to_vec();
+            add_rows_at(lv, &mut ar, &gates0[5..40]);
+            o.push(bits(&rl));
+            o.push(bits(&rb));
+            o.push(bits(&ar));
             for x in [&gates, &c, &tc, &hs, &dz, &dc, &sums, &th, &mask, &p, &m, &v, &sc] {
                 o.push(bits(x));
             }
