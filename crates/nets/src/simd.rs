@@ -265,8 +265,10 @@ multiversion! {
         eps: f32,
         wd: f32,
     ) {
-        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(m.iter_mut()).zip(v.iter_mut()) {
-            let g = g + wd * *p;
+        // One element, PyTorch's order of operations.
+        #[inline(always)]
+        #[allow(clippy::too_many_arguments)]
+        fn one(p: &mut f32, g: f32, m: &mut f32, v: &mut f32, b1: f32, b2: f32, step_size: f32, inv_bc2_sqrt: f32, eps: f32) {
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
             let denom = v.sqrt() * inv_bc2_sqrt + eps;
@@ -279,6 +281,41 @@ multiversion! {
             if *v < f32::MIN_POSITIVE {
                 *v = 0.0;
             }
+        }
+        // Where the gradient (with decay) and the first moment are both zero — units inactive
+        // for long — the step is exactly `m = +0`, `p` unchanged, `v = b2·v` (flushed): the same
+        // bits without the square root and the division. Taken for whole runs of 16 elements.
+        const L: usize = 16;
+        let n = params.len().min(grads.len()).min(m.len()).min(v.len());
+        let full = n / L * L;
+        let mut i = 0;
+        while i < full {
+            let p: &mut [f32; L] = (&mut params[i..i + L]).try_into().expect("L values");
+            let g: &[f32; L] = grads[i..i + L].try_into().expect("L values");
+            let mm: &mut [f32; L] = (&mut m[i..i + L]).try_into().expect("L values");
+            let vv: &mut [f32; L] = (&mut v[i..i + L]).try_into().expect("L values");
+            let mut gd = [0.0f32; L];
+            let mut loud = 0u32;
+            for l in 0..L {
+                gd[l] = g[l] + wd * p[l];
+                loud |= ((gd[l] != 0.0) | (mm[l] != 0.0)) as u32;
+            }
+            if loud == 0 {
+                for x in vv.iter_mut() {
+                    let y = b2 * *x;
+                    *x = if y < f32::MIN_POSITIVE { 0.0 } else { y };
+                }
+                *mm = [0.0; L];
+            } else {
+                for l in 0..L {
+                    one(&mut p[l], gd[l], &mut mm[l], &mut vv[l], b1, b2, step_size, inv_bc2_sqrt, eps);
+                }
+            }
+            i += L;
+        }
+        for j in full..n {
+            let g = grads[j] + wd * params[j];
+            one(&mut params[j], g, &mut m[j], &mut v[j], b1, b2, step_size, inv_bc2_sqrt, eps);
         }
     }
 }
@@ -445,6 +482,51 @@ mod tests {
         }
         for o in &outs[1..] {
             assert_eq!(o, &outs[0]);
+        }
+    }
+
+    /// Adam's shortcut for runs of zero gradient and zero first moment gives the bits of the plain
+    /// per-element update (written out here), at every level, with and without weight decay.
+    #[test]
+    fn adam_quiet_runs_match_the_plain_update() {
+        let mut seed = 3u64;
+        let n = 16 * 9 + 5;
+        for wd in [0.0f32, 0.01] {
+            let p0 = vec(&mut seed, n);
+            let mut g0 = vec(&mut seed, n);
+            let mut m0 = vec(&mut seed, n);
+            let v0: Vec<f32> = vec(&mut seed, n).iter().map(|x| x.abs() * 1e-3).collect();
+            for i in 0..n {
+                // quiet runs: chunks 1, 3, 4 (all zero), chunk 6 zero but one m; the tail zero
+                let c = i / 16;
+                if [1, 3, 4, 6].contains(&c) || c >= 9 {
+                    g0[i] = if i % 2 == 0 { 0.0 } else { -0.0 };
+                    m0[i] = 0.0;
+                }
+            }
+            m0[6 * 16 + 3] = 1e-3;
+            let (b1, b2, step, c, eps) = (0.9f32, 0.999f32, 1e-3f32, 1.3f32, 1e-8f32);
+            let (mut pw, mut mw, mut vw) = (p0.clone(), m0.clone(), v0.clone());
+            for i in 0..n {
+                let g = g0[i] + wd * pw[i];
+                mw[i] = b1 * mw[i] + (1.0 - b1) * g;
+                vw[i] = b2 * vw[i] + (1.0 - b2) * g * g;
+                let denom = vw[i].sqrt() * c + eps;
+                pw[i] -= step * mw[i] / denom;
+                if mw[i].abs() < f32::MIN_POSITIVE {
+                    mw[i] = 0.0;
+                }
+                if vw[i] < f32::MIN_POSITIVE {
+                    vw[i] = 0.0;
+                }
+            }
+            for lv in crate::gemm::levels() {
+                let (mut p, mut m, mut v) = (p0.clone(), m0.clone(), v0.clone());
+                adam_update_at(lv, &mut p, &g0, &mut m, &mut v, b1, b2, step, c, eps, wd);
+                assert_eq!(bits(&p), bits(&pw), "{lv:?} wd {wd}: params");
+                assert_eq!(bits(&m), bits(&mw), "{lv:?} wd {wd}: m");
+                assert_eq!(bits(&v), bits(&vw), "{lv:?} wd {wd}: v");
+            }
         }
     }
 
