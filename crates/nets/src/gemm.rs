@@ -864,19 +864,24 @@ pub(crate) enum BOp<'a> {
 pub(crate) const PK_ROWS: usize = 12;
 
 /// Whether `Linear::forward` (`x[rows, k] · W[n, k]ᵀ`) takes [`gemm_pk`] rather than `faer`: on
-/// AVX-512, with a full tile of rows and a full panel of outputs (below that the packing does not
+/// AVX-512 or AVX2, with a full tile of rows and a full panel of outputs (below that the packing does not
 /// pay), and `2 ≤ k ≤ 256`, where `faer`'s results are the same bits (tested; for larger `k` it
 /// splits the sum into blocks, for `k == 1` it rounds a rank-1 update its own way).
 pub(crate) fn pk_forward_ok(rows: usize, n: usize, k: usize) -> bool {
-    level() == Level::Avx512 && rows >= PK_ROWS && n >= 32 && (2..=256).contains(&k)
+    pk_fast() && rows >= PK_ROWS && n >= 32 && (2..=256).contains(&k)
+}
+
+/// Whether [`gemm_pk`] has a vector form at this CPU's [`Level`] (AVX-512 or AVX2 + FMA).
+pub(crate) fn pk_fast() -> bool {
+    matches!(level(), Level::Avx512 | Level::Avx2)
 }
 
 /// `C[m, n] (+)= op(A) · op(B)` with `op(A)` as in [`gemm_bc`]. Each output is summed over
 /// `p = 0..k` in order with fused multiply-adds from zero, then stored or added to `C` — the same
 /// bits as [`gemm_bc`] (and as `faer` where its products are one chain, see [`pk_forward_ok`]). `B` is
 /// copied 32 columns at a time into a contiguous panel (transposed when [`BOp::Trans`]) that stays in
-/// L1 while `op(A)` passes over it in 12-row stripes. Needs AVX-512 to be fast: at other levels it
-/// falls back to [`gemm_bc`].
+/// L1 while `op(A)` passes over it in 12-row stripes (AVX2: 16 columns, 6-row stripes). Needs
+/// AVX-512 or AVX2 to be fast: at the base level it falls back to [`gemm_bc`].
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn gemm_pk(
     m: usize,
@@ -1011,6 +1016,58 @@ pub(crate) fn gemm_pk_at(
         });
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if lv == Level::Avx2 {
+        PANEL.with(|cell| {
+            let mut bufs = cell.borrow_mut();
+            let (buf, map) = &mut *bufs;
+            let need = kk * 16 + 8;
+            if buf.len() < need {
+                buf.resize(need, 0.0);
+            }
+            // 32-byte aligned start: every panel row is one aligned pair of 8-lane vectors.
+            let off = buf.as_ptr().align_offset(32).min(7);
+            let panel = &mut buf[off..off + kk * 16];
+            let kmap: Option<&[u32]> = match (b, ix.b_k) {
+                (BOp::Trans(_), Some(kx)) => {
+                    map.clear();
+                    map.resize(k, u32::MAX);
+                    for (q, &p) in kx.iter().enumerate() {
+                        map[p as usize] = q as u32;
+                    }
+                    Some(&map[..])
+                }
+                _ => None,
+            };
+            let (tr, bs) = match b {
+                BOp::Rows(bs) => (false, bs),
+                BOp::Trans(bs) => (true, bs),
+            };
+            let g = pk256::Gemm {
+                m,
+                n,
+                k,
+                a: a.data.as_ptr(),
+                lda: a.ld,
+                trans: tr,
+                b: bs.data.as_ptr(),
+                ldb: bs.ld,
+                c: c.as_mut_ptr(),
+                ldc,
+                accumulate,
+                kidx: ix.b_k.map_or(std::ptr::null(), |x| x.as_ptr()),
+                kk,
+                kmap: kmap.map_or(std::ptr::null(), |x| x.as_ptr()),
+                c_rows: ix.c_rows.map_or(std::ptr::null(), |x| x.as_ptr()),
+                bias: ix.bias.map_or(std::ptr::null(), |x| x.as_ptr()),
+                panel: panel.as_mut_ptr(),
+            };
+            // SAFETY: the CPU has AVX2 and FMA (`lv`); the bounds and index lists were checked
+            // above and the panel holds `kk · 16` values.
+            unsafe { if ta { pk256::gemm::<true>(&g) } else { pk256::gemm::<false>(&g) } }
+        });
+        return;
+    }
     // Other levels: the broadcast kernel on a compacted copy of B (the same sums in the same order).
     let kx: Vec<usize> = ix.b_k.map_or_else(|| (0..k).collect(), |x| x.iter().map(|&p| p as usize).collect());
     let mut bc = vec![0.0f32; kk * n];
@@ -1054,14 +1111,38 @@ pub(crate) fn nonzero_columns(x: &[f32], rows: usize, cols: usize, out: &mut Vec
         unsafe { pk512::nonzero_columns(x.as_ptr(), rows, cols, out) };
         return;
     }
-    // OR of the bit patterns without the sign bit, column by column over the rows.
-    let mut acc = vec![0u32; cols];
-    for r in 0..rows {
-        for (a, &v) in acc.iter_mut().zip(&x[r * cols..(r + 1) * cols]) {
-            *a |= v.to_bits() & 0x7fff_ffff;
-        }
+    #[cfg(target_arch = "x86_64")]
+    if level() == Level::Avx2 {
+        // SAFETY: the CPU has AVX2 (`level`).
+        unsafe { nonzero_columns_avx2(x, rows, cols, out) };
+        return;
     }
-    out.extend(acc.iter().enumerate().filter(|(_, a)| **a != 0).map(|(j, _)| j as u32));
+    nonzero_columns_portable(x, rows, cols, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn nonzero_columns_avx2(x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
+    nonzero_columns_portable(x, rows, cols, out)
+}
+
+/// OR of the bit patterns without the sign bit, 16 columns at a time over the rows.
+#[inline(always)]
+fn nonzero_columns_portable(x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
+    const L: usize = 16;
+    let mut j0 = 0;
+    while j0 < cols {
+        let w = (cols - j0).min(L);
+        let mut acc = [0u32; L];
+        for r in 0..rows {
+            let row = &x[r * cols + j0..r * cols + j0 + w];
+            for (a, &v) in acc.iter_mut().zip(row) {
+                *a |= v.to_bits() & 0x7fff_ffff;
+            }
+        }
+        out.extend(acc[..w].iter().enumerate().filter(|(_, a)| **a != 0).map(|(j, _)| (j0 + j) as u32));
+        j0 += L;
+    }
 }
 
 /// `out[rows, cols.len()]` = the columns `cols` (each `< ld`) of `x[rows, ld]`.
@@ -1354,6 +1435,268 @@ mod pk512 {
                         };
                     }
                     go!(12 11 10 9 8 7 6 5 4 3 2 1);
+                    i0 += r;
+                }
+                j0 += w;
+            }
+        }
+    }
+}
+
+/// The AVX2 + FMA form of the packed kernel: 6 × 16 register tiles (12 accumulators of 8 lanes)
+/// over 16-column panels, each output the same chain as at the other levels.
+#[cfg(target_arch = "x86_64")]
+mod pk256 {
+    use std::arch::x86_64::*;
+
+    /// Panel width (columns of `B` per panel).
+    const PW: usize = 16;
+    /// Rows of a register tile.
+    const TR: usize = 6;
+
+    /// One product of [`super::gemm_pk_at`], as raw parts (bounds checked by the caller); the
+    /// fields mean what they mean in the AVX-512 form.
+    pub(super) struct Gemm {
+        pub m: usize,
+        pub n: usize,
+        pub k: usize,
+        pub a: *const f32,
+        pub lda: usize,
+        pub trans: bool,
+        pub b: *const f32,
+        pub ldb: usize,
+        pub c: *mut f32,
+        pub ldc: usize,
+        pub accumulate: bool,
+        pub kidx: *const u32,
+        pub kk: usize,
+        pub kmap: *const u32,
+        pub c_rows: *const u32,
+        pub bias: *const f32,
+        pub panel: *mut f32,
+    }
+
+    /// `R` rows × `w` (≤ 16) columns over a packed panel (`kk` rows of 16 values, zero past `w`).
+    /// `crow` (null: rows `0..R` of `c`) gives each output row's row of `c`; `bias` (null: none)
+    /// the `w` values added instead of `C`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile<const TA: bool, const R: usize>(
+        kk: usize,
+        a: *const f32,
+        lda: usize,
+        panel: *const f32,
+        c: *mut f32,
+        ldc: usize,
+        crow: *const u32,
+        bias: *const f32,
+        w: usize,
+        accumulate: bool,
+    ) {
+        // SAFETY (whole function): rows `0..R` and `kk` inner steps of A are in bounds, the panel
+        // holds `16·kk` values, `bias` (if not null) `w` values, and only columns `0..w` of C are
+        // touched.
+        unsafe {
+            let mut acc0 = [_mm256_setzero_ps(); R];
+            let mut acc1 = [_mm256_setzero_ps(); R];
+            let mut bp = panel;
+            let mut ap = a;
+            for _ in 0..kk {
+                let b0 = _mm256_load_ps(bp);
+                let b1 = _mm256_load_ps(bp.add(8));
+                for r in 0..R {
+                    let av = _mm256_broadcast_ss(&*(if TA { ap.add(r) } else { ap.add(r * lda) }));
+                    acc0[r] = _mm256_fmadd_ps(av, b0, acc0[r]);
+                    acc1[r] = _mm256_fmadd_ps(av, b1, acc1[r]);
+                }
+                bp = bp.add(PW);
+                ap = if TA { ap.add(lda) } else { ap.add(1) };
+            }
+            let full = w == PW;
+            let mut tmp = [0.0f32; PW];
+            let (bias0, bias1) = if bias.is_null() {
+                (_mm256_setzero_ps(), _mm256_setzero_ps())
+            } else if full {
+                (_mm256_loadu_ps(bias), _mm256_loadu_ps(bias.add(8)))
+            } else {
+                std::ptr::copy_nonoverlapping(bias, tmp.as_mut_ptr(), w);
+                (_mm256_loadu_ps(tmp.as_ptr()), _mm256_loadu_ps(tmp.as_ptr().add(8)))
+            };
+            for r in 0..R {
+                let cr = if crow.is_null() { c.add(r * ldc) } else { c.add(*crow.add(r) as usize * ldc) };
+                let (mut s0, mut s1) = (acc0[r], acc1[r]);
+                if !bias.is_null() {
+                    s0 = _mm256_add_ps(bias0, s0);
+                    s1 = _mm256_add_ps(bias1, s1);
+                } else if accumulate {
+                    if full {
+                        s0 = _mm256_add_ps(_mm256_loadu_ps(cr), s0);
+                        s1 = _mm256_add_ps(_mm256_loadu_ps(cr.add(8)), s1);
+                    } else {
+                        std::ptr::copy_nonoverlapping(cr, tmp.as_mut_ptr(), w);
+                        s0 = _mm256_add_ps(_mm256_loadu_ps(tmp.as_ptr()), s0);
+                        s1 = _mm256_add_ps(_mm256_loadu_ps(tmp.as_ptr().add(8)), s1);
+                    }
+                }
+                if full {
+                    _mm256_storeu_ps(cr, s0);
+                    _mm256_storeu_ps(cr.add(8), s1);
+                } else {
+                    _mm256_storeu_ps(tmp.as_mut_ptr(), s0);
+                    _mm256_storeu_ps(tmp.as_mut_ptr().add(8), s1);
+                    std::ptr::copy_nonoverlapping(tmp.as_ptr(), cr, w);
+                }
+            }
+        }
+    }
+
+    /// In-register transpose of an 8 × 8 block: lane `j` of `r[i]` moves to lane `i` of `r[j]`.
+    #[inline(always)]
+    unsafe fn transpose8(r: &mut [__m256; 8]) {
+        // SAFETY: register-only operations; the caller enables AVX2.
+        unsafe {
+            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+            let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+            let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+            let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+            let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+            let s0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let s1 = _mm256_shuffle_ps::<0xee>(t0, t2);
+            let s2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let s3 = _mm256_shuffle_ps::<0xee>(t1, t3);
+            let s4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let s5 = _mm256_shuffle_ps::<0xee>(t4, t6);
+            let s6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let s7 = _mm256_shuffle_ps::<0xee>(t5, t7);
+            r[0] = _mm256_permute2f128_ps::<0x20>(s0, s4);
+            r[1] = _mm256_permute2f128_ps::<0x20>(s1, s5);
+            r[2] = _mm256_permute2f128_ps::<0x20>(s2, s6);
+            r[3] = _mm256_permute2f128_ps::<0x20>(s3, s7);
+            r[4] = _mm256_permute2f128_ps::<0x31>(s0, s4);
+            r[5] = _mm256_permute2f128_ps::<0x31>(s1, s5);
+            r[6] = _mm256_permute2f128_ps::<0x31>(s2, s6);
+            r[7] = _mm256_permute2f128_ps::<0x31>(s3, s7);
+        }
+    }
+
+    /// Copies columns `j0..j0 + w` (`w` ≤ 16) of `B` into `panel[q·16 + jj]`, zeros past `w`; panel
+    /// row `q` is source row `kidx[q]` (or `q`), for a transposed `B` the rows `kmap` selects.
+    #[inline(always)]
+    unsafe fn pack(g: &Gemm, j0: usize, w: usize) {
+        // SAFETY: the caller guarantees columns `j0..j0 + w` and the selected rows of B are in
+        // bounds and the panel holds `16·kk` values.
+        unsafe {
+            let (b, ldb, panel) = (g.b, g.ldb, g.panel);
+            if !g.trans {
+                for q in 0..g.kk {
+                    let p = if g.kidx.is_null() { q } else { *g.kidx.add(q) as usize };
+                    let src = b.add(p * ldb + j0);
+                    let d = panel.add(q * PW);
+                    if w == PW {
+                        _mm256_store_ps(d, _mm256_loadu_ps(src));
+                        _mm256_store_ps(d.add(8), _mm256_loadu_ps(src.add(8)));
+                    } else {
+                        for jj in 0..PW {
+                            *d.add(jj) = if jj < w { *src.add(jj) } else { 0.0 };
+                        }
+                    }
+                }
+                return;
+            }
+            // panel[row(p)·16 + jj] = b[(j0 + jj)·ldb + p]: whole 8 × 8 blocks in registers, the
+            // edges element by element.
+            let row_of = |p: usize| if g.kmap.is_null() { p } else { *g.kmap.add(p) as usize };
+            if w < PW {
+                for q in 0..g.kk {
+                    let d = panel.add(q * PW);
+                    for jj in w..PW {
+                        *d.add(jj) = 0.0;
+                    }
+                }
+            }
+            for half in 0..2 {
+                let rows = w.saturating_sub(8 * half).min(8);
+                if rows == 0 {
+                    continue;
+                }
+                let mut p0 = 0;
+                while p0 < g.k {
+                    let cols = (g.k - p0).min(8);
+                    let mut sel: u32 = (1u32 << cols) - 1;
+                    if !g.kmap.is_null() {
+                        sel = 0;
+                        for q in 0..cols {
+                            if *g.kmap.add(p0 + q) != u32::MAX {
+                                sel |= 1 << q;
+                            }
+                        }
+                    }
+                    if sel != 0 {
+                        if rows == 8 && cols == 8 {
+                            let mut r = [_mm256_setzero_ps(); 8];
+                            for (i, ri) in r.iter_mut().enumerate() {
+                                *ri = _mm256_loadu_ps(b.add((j0 + 8 * half + i) * ldb + p0));
+                            }
+                            transpose8(&mut r);
+                            for (q, rq) in r.iter().enumerate() {
+                                if sel & (1 << q) != 0 {
+                                    _mm256_store_ps(panel.add(row_of(p0 + q) * PW + 8 * half), *rq);
+                                }
+                            }
+                        } else {
+                            for q in 0..cols {
+                                if sel & (1 << q) != 0 {
+                                    let d = panel.add(row_of(p0 + q) * PW + 8 * half);
+                                    for i in 0..8 {
+                                        *d.add(i) = if i < rows {
+                                            *b.add((j0 + 8 * half + i) * ldb + p0 + q)
+                                        } else {
+                                            0.0
+                                        };
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    p0 += 8;
+                }
+            }
+        }
+    }
+
+    /// See [`super::gemm_pk_at`]; bounds are checked by the caller.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn gemm<const TA: bool>(g: &Gemm) {
+        // SAFETY: every tile lies inside `m × n` (rows mapped through `c_rows`); the caller checked
+        // the slice lengths, the index lists and the panel's size (32-byte aligned).
+        unsafe {
+            let mut j0 = 0;
+            while j0 < g.n {
+                let w = (g.n - j0).min(PW);
+                pack(g, j0, w);
+                let bias = if g.bias.is_null() { g.bias } else { g.bias.add(j0) };
+                let mut i0 = 0;
+                while i0 < g.m {
+                    let r = (g.m - i0).min(TR);
+                    let ai = if TA { g.a.add(i0) } else { g.a.add(i0 * g.lda) };
+                    let (ci, crow) = if g.c_rows.is_null() {
+                        (g.c.add(i0 * g.ldc + j0), std::ptr::null())
+                    } else {
+                        (g.c.add(j0), g.c_rows.add(i0))
+                    };
+                    let (kk, lda, pp, ldc, acc) = (g.kk, g.lda, g.panel, g.ldc, g.accumulate);
+                    macro_rules! go {
+                        ($($rr:literal)*) => {
+                            match r {
+                                $($rr => tile::<TA, $rr>(kk, ai, lda, pp, ci, ldc, crow, bias, w, acc),)*
+                                _ => unreachable!(),
+                            }
+                        };
+                    }
+                    go!(6 5 4 3 2 1);
                     i0 += r;
                 }
                 j0 += w;
@@ -1752,14 +2095,14 @@ mod tests {
         }
     }
 
-    /// Where `Linear::forward` uses the packed kernel instead of `faer` (AVX-512, see
+    /// Where `Linear::forward` uses the packed kernel instead of `faer` (AVX-512 or AVX2, see
     /// [`pk_forward_ok`]), `faer`'s product is one chain per output too: the same bits, so switching
     /// kernels changes no training run. (`faer` treats `k == 1` as a rank-1 update with its own
     /// rounding, which is why `k == 1` stays with it.)
     #[test]
     fn gemm_pk_equals_faer_on_linear_forward_shapes() {
-        if level() != Level::Avx512 {
-            return; // the switch is only made at the AVX-512 level
+        if !pk_fast() {
+            return; // the switch is only made at the AVX-512 and AVX2 levels
         }
         let mut seed = 23u64;
         for &(m, n, k) in &[

@@ -8,7 +8,7 @@
 
 use crate::gemm::{
     BOp, Level, PkIndex, Strided, gather_columns, gemm, gemm_bc, gemm_nt, gemm_pk_at, level, nonzero_columns,
-    pk_forward_ok,
+    pk_fast, pk_forward_ok,
 };
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
@@ -332,7 +332,7 @@ pub(crate) struct Linear {
 }
 
 impl Linear {
-    /// `y[rows, o] = x[rows, i] · Wᵀ + b`. On the packed AVX-512 path, inputs that are zero in
+    /// `y[rows, o] = x[rows, i] · Wᵀ + b`. On the packed path (AVX-512 or AVX2), inputs that are zero in
     /// every row (ReLU units inactive for the whole batch) are left out of the sums: the same values.
     fn forward(&self, p: &[f32], x: &Tensor, y: &mut Tensor) {
         let (i, o) = (self.inputs, self.outputs);
@@ -383,10 +383,11 @@ impl Linear {
         let rows = x.data.len() / i;
         // The unpacked AVX-512 kernel beats faer while the weight matrix stays in L2 (up to 256 KiB,
         // e.g. 256×256); for larger weights (the CNN's 576→512) and without AVX-512 faer's packed
-        // kernels win. The packed-panel kernel gives the same bits as `gemm_bc`, faster once a row
-        // of the result fills a 32-column panel.
-        let unpacked = o * i <= 65_536 && level() == Level::Avx512;
-        if unpacked && i >= 32 {
+        // kernels win. The packed-panel kernel (AVX-512 or AVX2) gives the same bits as `gemm_bc`
+        // and faer, faster once a row of the result fills a panel.
+        let small = o * i <= 65_536;
+        let unpacked = small && level() == Level::Avx512;
+        if small && i >= 32 && pk_fast() {
             SPARSE.with(|cell| {
                 let (ox, gyc) = &mut *cell.borrow_mut();
                 self.backward_packed(p, g, x, gy, gx, store, ox, gyc)
