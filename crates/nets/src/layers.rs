@@ -339,7 +339,7 @@ impl Linear {
         let rows = x.data.len() / i;
         let bias = &p[self.b..self.b + o];
         let w = &p[self.w..self.w + o * i];
-        if pk_forward_ok(rows, o, i) {
+        let done = if pk_forward_ok(rows, o, i) {
             let ws = BOp::Trans(Strided { data: w, ld: i });
             SPARSE.with(|cell| {
                 let (kx, xc) = &mut *cell.borrow_mut();
@@ -352,12 +352,19 @@ impl Linear {
                     ix.b_k = Some(kx);
                     let xs = Strided { data: xc, ld: kk.max(1) };
                     gemm_pk_at(level(), rows, o, i, xs, false, ws, &mut y.data, o, false, ix);
-                } else {
+                    return true;
+                }
+                if level() == Level::Avx512 {
                     let xs = Strided { data: &x.data, ld: i };
                     gemm_pk_at(level(), rows, o, i, xs, false, ws, &mut y.data, o, false, ix);
+                    return true;
                 }
-            });
+                false // dense at AVX2: faer's kernels are faster there, with the same bits
+            })
         } else {
+            false
+        };
+        if !done {
             for r in 0..rows {
                 y.data[r * o..(r + 1) * o].copy_from_slice(bias);
             }
@@ -461,8 +468,11 @@ impl Linear {
             let gs = Strided { data: gyc, ld: kk.max(1) };
             let ix = PkIndex { b_k: None, c_rows: Some(ox), bias: None };
             gemm_pk_at(lv, kk, i, rows, gs, true, BOp::Rows(xs), gw, i, !store, ix);
-        } else {
+        } else if lv == Level::Avx512 {
             gemm_pk_at(lv, o, i, rows, gys, true, BOp::Rows(xs), gw, i, !store, PkIndex::default());
+        } else {
+            // dense at AVX2: faer, the same bits
+            gemm(o, i, rows, &gy.data, true, &x.data, false, gw, !store);
         }
         self.bias_grad(g, gy, rows, store);
         if let Some(gx) = gx {
@@ -472,8 +482,10 @@ impl Linear {
                 let gs = Strided { data: gyc, ld: ox.len().max(1) };
                 let ix = PkIndex { b_k: Some(ox), c_rows: None, bias: None };
                 gemm_pk_at(lv, rows, i, o, gs, false, ws, &mut gx.data, i, false, ix);
-            } else {
+            } else if lv == Level::Avx512 {
                 gemm_pk_at(lv, rows, i, o, gys, false, ws, &mut gx.data, i, false, PkIndex::default());
+            } else {
+                gemm(rows, i, o, &gy.data, false, &p[self.w..self.w + o * i], false, &mut gx.data, false);
             }
         }
     }
