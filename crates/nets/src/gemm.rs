@@ -964,17 +964,19 @@ pub(crate) fn gemm_pk_at(
     };
     assert!(ldc >= n && c.len() >= (c_rows_needed - 1) * ldc + n, "gemm_pk: c too short");
     #[cfg(target_arch = "x86_64")]
-    if lv == Level::Avx512 {
+    if matches!(lv, Level::Avx512 | Level::Avx2) {
+        // Panel width: 32 columns (two 16-lane vectors) at AVX-512, 16 (two 8-lane) at AVX2; the
+        // panel starts at a vector-width boundary so every row is whole aligned vectors.
+        let (pw, align) = if lv == Level::Avx512 { (32, 64) } else { (16, 32) };
         PANEL.with(|cell| {
             let mut bufs = cell.borrow_mut();
             let (buf, map) = &mut *bufs;
-            let need = kk * 32 + 16;
+            let need = kk * pw + align / 4;
             if buf.len() < need {
                 buf.resize(need, 0.0);
             }
-            // 64-byte aligned start, so every panel row is two whole cache lines.
-            let off = buf.as_ptr().align_offset(64).min(15);
-            let panel = &mut buf[off..off + kk * 32];
+            let off = buf.as_ptr().align_offset(align).min(align / 4 - 1);
+            let panel = &mut buf[off..off + kk * pw];
             // For a transposed B with a k index: each source index's panel row (or u32::MAX).
             let kmap: Option<&[u32]> = match (b, ix.b_k) {
                 (BOp::Trans(_), Some(kx)) => {
@@ -991,7 +993,7 @@ pub(crate) fn gemm_pk_at(
                 BOp::Rows(bs) => (false, bs),
                 BOp::Trans(bs) => (true, bs),
             };
-            let g = pk512::Gemm {
+            let g = PkRaw {
                 m,
                 n,
                 k,
@@ -1010,61 +1012,17 @@ pub(crate) fn gemm_pk_at(
                 bias: ix.bias.map_or(std::ptr::null(), |x| x.as_ptr()),
                 panel: panel.as_mut_ptr(),
             };
-            // SAFETY: the CPU has AVX-512F/BW/DQ/VL (`lv`); the bounds and index lists were checked
-            // above and the panel holds `kk · 32` values.
-            unsafe { if ta { pk512::gemm::<true>(&g) } else { pk512::gemm::<false>(&g) } }
-        });
-        return;
-    }
-    #[cfg(target_arch = "x86_64")]
-    if lv == Level::Avx2 {
-        PANEL.with(|cell| {
-            let mut bufs = cell.borrow_mut();
-            let (buf, map) = &mut *bufs;
-            let need = kk * 16 + 8;
-            if buf.len() < need {
-                buf.resize(need, 0.0);
-            }
-            // 32-byte aligned start: every panel row is one aligned pair of 8-lane vectors.
-            let off = buf.as_ptr().align_offset(32).min(7);
-            let panel = &mut buf[off..off + kk * 16];
-            let kmap: Option<&[u32]> = match (b, ix.b_k) {
-                (BOp::Trans(_), Some(kx)) => {
-                    map.clear();
-                    map.resize(k, u32::MAX);
-                    for (q, &p) in kx.iter().enumerate() {
-                        map[p as usize] = q as u32;
-                    }
-                    Some(&map[..])
+            // SAFETY: the CPU has the level's features (`lv`: AVX-512F/BW/DQ/VL, or AVX2 + FMA);
+            // the bounds and index lists were checked above and the panel holds `kk · pw` values,
+            // aligned as the kernel loads them.
+            unsafe {
+                match (lv, ta) {
+                    (Level::Avx512, true) => pk512::gemm::<true>(&g),
+                    (Level::Avx512, false) => pk512::gemm::<false>(&g),
+                    (_, true) => pk256::gemm::<true>(&g),
+                    (_, false) => pk256::gemm::<false>(&g),
                 }
-                _ => None,
-            };
-            let (tr, bs) = match b {
-                BOp::Rows(bs) => (false, bs),
-                BOp::Trans(bs) => (true, bs),
-            };
-            let g = pk256::Gemm {
-                m,
-                n,
-                k,
-                a: a.data.as_ptr(),
-                lda: a.ld,
-                trans: tr,
-                b: bs.data.as_ptr(),
-                ldb: bs.ld,
-                c: c.as_mut_ptr(),
-                ldc,
-                accumulate,
-                kidx: ix.b_k.map_or(std::ptr::null(), |x| x.as_ptr()),
-                kk,
-                kmap: kmap.map_or(std::ptr::null(), |x| x.as_ptr()),
-                c_rows: ix.c_rows.map_or(std::ptr::null(), |x| x.as_ptr()),
-                bias: ix.bias.map_or(std::ptr::null(), |x| x.as_ptr()),
-                panel: panel.as_mut_ptr(),
-            };
-            // SAFETY: the CPU has AVX2 and FMA (`lv`); the bounds and index lists were checked
-            // above and the panel holds `kk · 16` values.
-            unsafe { if ta { pk256::gemm::<true>(&g) } else { pk256::gemm::<false>(&g) } }
+            }
         });
         return;
     }
@@ -1093,6 +1051,33 @@ pub(crate) fn gemm_pk_at(
             };
         }
     }
+}
+
+/// One product of [`gemm_pk_at`], as raw parts for the vector kernels (bounds checked by the caller).
+#[cfg(target_arch = "x86_64")]
+struct PkRaw {
+    m: usize,
+    n: usize,
+    k: usize,
+    a: *const f32,
+    lda: usize,
+    trans: bool,
+    b: *const f32,
+    ldb: usize,
+    c: *mut f32,
+    ldc: usize,
+    accumulate: bool,
+    /// `kk` inner indices, or null for `0..k` (then `kk == k`).
+    kidx: *const u32,
+    kk: usize,
+    /// For a transposed `B` with `kidx`: source index → panel row (`u32::MAX`: skipped).
+    kmap: *const u32,
+    /// Output row → row of `C`, or null for the identity.
+    c_rows: *const u32,
+    /// `n` values added to every output row instead of `C`, or null.
+    bias: *const f32,
+    /// `kk` rows of one panel's width.
+    panel: *mut f32,
 }
 
 thread_local! {
@@ -1219,30 +1204,7 @@ mod pk512 {
         }
     }
 
-    /// One product of [`super::gemm_pk_at`], as raw parts (bounds checked by the caller).
-    pub(super) struct Gemm {
-        pub m: usize,
-        pub n: usize,
-        pub k: usize,
-        pub a: *const f32,
-        pub lda: usize,
-        pub trans: bool,
-        pub b: *const f32,
-        pub ldb: usize,
-        pub c: *mut f32,
-        pub ldc: usize,
-        pub accumulate: bool,
-        /// `kk` inner indices, or null for `0..k` (then `kk == k`).
-        pub kidx: *const u32,
-        pub kk: usize,
-        /// For a transposed `B` with `kidx`: source index → panel row (`u32::MAX`: skipped).
-        pub kmap: *const u32,
-        /// Output row → row of `C`, or null for the identity.
-        pub c_rows: *const u32,
-        /// `n` values added to every output row instead of `C`, or null.
-        pub bias: *const f32,
-        pub panel: *mut f32,
-    }
+    use super::PkRaw as Gemm;
 
     /// `R` rows × 32 columns over a packed panel (`kk` rows of 32 values); `m0`, `m1` mask the
     /// stores of the two 16-column halves. `crow` (null: rows `0..R` of `c`) gives each output
@@ -1454,27 +1416,7 @@ mod pk256 {
     /// Rows of a register tile.
     const TR: usize = 6;
 
-    /// One product of [`super::gemm_pk_at`], as raw parts (bounds checked by the caller); the
-    /// fields mean what they mean in the AVX-512 form.
-    pub(super) struct Gemm {
-        pub m: usize,
-        pub n: usize,
-        pub k: usize,
-        pub a: *const f32,
-        pub lda: usize,
-        pub trans: bool,
-        pub b: *const f32,
-        pub ldb: usize,
-        pub c: *mut f32,
-        pub ldc: usize,
-        pub accumulate: bool,
-        pub kidx: *const u32,
-        pub kk: usize,
-        pub kmap: *const u32,
-        pub c_rows: *const u32,
-        pub bias: *const f32,
-        pub panel: *mut f32,
-    }
+    use super::PkRaw as Gemm;
 
     /// `R` rows × `w` (≤ 16) columns over a packed panel (`kk` rows of 16 values, zero past `w`).
     /// `crow` (null: rows `0..R` of `c`) gives each output row's row of `c`; `bias` (null: none)
