@@ -345,7 +345,7 @@ impl Linear {
                 let (kx, xc) = &mut *cell.borrow_mut();
                 nonzero_columns(&x.data, rows, i, kx);
                 let mut ix = PkIndex { b_k: None, c_rows: None, bias: Some(bias) };
-                if worth_skipping(kx.len(), i) {
+                if worth_skipping(kx.len(), i, true) {
                     // x's non-zero columns, compacted
                     let kk = kx.len();
                     gather_columns(&x.data, rows, i, kx, xc);
@@ -450,7 +450,7 @@ impl Linear {
         let gys = Strided { data: &gy.data, ld: o };
         let xs = Strided { data: &x.data, ld: i };
         nonzero_columns(&gy.data, rows, o, ox);
-        let sparse = worth_skipping(ox.len(), o);
+        let sparse = worth_skipping(ox.len(), o, false);
         let gw = &mut g[self.w..self.w + o * i];
         if sparse {
             let kk = ox.len();
@@ -491,15 +491,24 @@ impl Linear {
     }
 }
 
-/// Whether leaving out the zero columns pays: a sixteenth or more of them zero.
+/// Whether leaving out the zero columns pays. At AVX-512 the packed kernel is at least as fast as the
+/// dense path, so a sixteenth or more of them zero is enough. At AVX2 the dense products go to faer,
+/// ~10–20 % faster per multiply-add there than the packed kernel (64 × 256 × 256, AMD Zen 3): the
+/// forward product (`x · Wᵀ`) breaks even with about a quarter of its inputs zero, the backward ones
+/// with about an eighth of the outputs, so those are the thresholds (`forward` says which).
 /// `NETS_NO_SKIP` set in the environment at the first call turns the skipping off (to compare).
-fn worth_skipping(kept: usize, total: usize) -> bool {
+fn worth_skipping(kept: usize, total: usize, forward: bool) -> bool {
     #[cfg(test)]
     if NO_SKIP.get() {
         return false;
     }
     static OFF: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    kept * 16 <= total * 15 && !*OFF.get_or_init(|| std::env::var_os("NETS_NO_SKIP").is_some())
+    let pays = match (level(), forward) {
+        (Level::Avx512, _) => kept * 16 <= total * 15,
+        (_, true) => kept * 10 <= total * 7,
+        (_, false) => kept * 8 <= total * 7,
+    };
+    pays && !*OFF.get_or_init(|| std::env::var_os("NETS_NO_SKIP").is_some())
 }
 
 #[cfg(test)]
@@ -1054,11 +1063,12 @@ mod sparse_tests {
     fn skipping_inactive_units_changes_no_bits() {
         let specs = LayerSpec::mlp(&[4, 256, 256, 2]);
         let mut net = Sequential::new(&specs, 7).expect("spec");
-        // switch off units: layer 0 every fourth, layer 2 two of every three
+        // switch off units: layer 0 every third, layer 2 two of every three (both past the skipping
+        // thresholds of every level)
         let mut params = net.params().to_vec();
         for info in net.param_infos().to_vec() {
             let dead: Box<dyn Fn(usize) -> bool> = match info.name.as_str() {
-                "0.bias" => Box::new(|u| u % 4 == 1),
+                "0.bias" => Box::new(|u| u % 3 == 1),
                 "2.bias" => Box::new(|u| u % 3 != 0),
                 _ => continue,
             };
