@@ -373,7 +373,7 @@ impl Linear {
     }
 
     /// `store`: write the parameter gradients instead of adding to them (the same values as adding
-    /// to zero: a sum started from +0 is never −0). On the packed AVX-512 path, outputs whose
+    /// to zero: a sum started from +0 is never −0). On the packed path (AVX-512 or AVX2), outputs whose
     /// gradient is zero in every row (ReLU units inactive for the whole batch) are left out: their
     /// weight-gradient rows are +0 (or unchanged when accumulating) and they drop out of the input
     /// gradient's sums — the same values.
