@@ -863,10 +863,11 @@ pub(crate) enum BOp<'a> {
 /// Rows of a register tile of [`gemm_pk`] (× 32 columns: 24 accumulators).
 pub(crate) const PK_ROWS: usize = 12;
 
-/// Whether `Linear::forward` (`x[rows, k] · W[n, k]ᵀ`) takes [`gemm_pk`] rather than `faer`: on
-/// AVX-512 or AVX2, with a full tile of rows and a full panel of outputs (below that the packing does not
-/// pay), and `2 ≤ k ≤ 256`, where `faer`'s results are the same bits (tested; for larger `k` it
-/// splits the sum into blocks, for `k == 1` it rounds a rank-1 update its own way).
+/// Whether `Linear::forward` (`x[rows, k] · W[n, k]ᵀ`) may take [`gemm_pk`] rather than `faer`
+/// (always at AVX-512; at AVX2 only when it leaves out inactive inputs): on AVX-512 or AVX2, with
+/// at least 12 rows and 32 outputs (below that the packing does not pay), and `2 ≤ k ≤ 256`, where
+/// `faer`'s results are the same bits (tested; for larger `k` it splits the sum into blocks, for
+/// `k == 1` it rounds a rank-1 update its own way).
 pub(crate) fn pk_forward_ok(rows: usize, n: usize, k: usize) -> bool {
     pk_fast() && rows >= PK_ROWS && n >= 32 && (2..=256).contains(&k)
 }
@@ -1096,38 +1097,7 @@ pub(crate) fn nonzero_columns(x: &[f32], rows: usize, cols: usize, out: &mut Vec
         unsafe { pk512::nonzero_columns(x.as_ptr(), rows, cols, out) };
         return;
     }
-    #[cfg(target_arch = "x86_64")]
-    if level() == Level::Avx2 {
-        // SAFETY: the CPU has AVX2 (`level`).
-        unsafe { nonzero_columns_avx2(x, rows, cols, out) };
-        return;
-    }
-    nonzero_columns_portable(x, rows, cols, out);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn nonzero_columns_avx2(x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
-    nonzero_columns_portable(x, rows, cols, out)
-}
-
-/// OR of the bit patterns without the sign bit, 16 columns at a time over the rows.
-#[inline(always)]
-fn nonzero_columns_portable(x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
-    const L: usize = 16;
-    let mut j0 = 0;
-    while j0 < cols {
-        let w = (cols - j0).min(L);
-        let mut acc = [0u32; L];
-        for r in 0..rows {
-            let row = &x[r * cols + j0..r * cols + j0 + w];
-            for (a, &v) in acc.iter_mut().zip(row) {
-                *a |= v.to_bits() & 0x7fff_ffff;
-            }
-        }
-        out.extend(acc[..w].iter().enumerate().filter(|(_, a)| **a != 0).map(|(j, _)| (j0 + j) as u32));
-        j0 += L;
-    }
+    crate::simd::nonzero_columns_scan(x, rows, cols, out);
 }
 
 /// `out[rows, cols.len()]` = the columns `cols` (each `< ld`) of `x[rows, ld]`.
@@ -1997,6 +1967,11 @@ mod tests {
                         let mut kx = Vec::new();
                         nonzero_columns(&opa, m, k, &mut kx);
                         assert_eq!(kx, (0..k as u32).filter(|&p| !dead(p as usize)).collect::<Vec<_>>());
+                        for lv in levels() {
+                            let mut scan = Vec::new();
+                            crate::simd::nonzero_columns_scan_at(lv, &opa, m, k, &mut scan);
+                            assert_eq!(scan, kx, "{lv:?}: portable scan");
+                        }
                         // op(A) compacted to the kept inner indices, stored as `ta` says
                         let kk = kx.len();
                         let ldac = if ta { m } else { kk.max(1) };

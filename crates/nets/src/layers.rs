@@ -339,9 +339,9 @@ impl Linear {
         let rows = x.data.len() / i;
         let bias = &p[self.b..self.b + o];
         let w = &p[self.w..self.w + o * i];
-        let done = if pk_forward_ok(rows, o, i) {
-            let ws = BOp::Trans(Strided { data: w, ld: i });
-            SPARSE.with(|cell| {
+        let ws = BOp::Trans(Strided { data: w, ld: i });
+        let done = pk_forward_ok(rows, o, i)
+            && SPARSE.with(|cell| {
                 let (kx, xc) = &mut *cell.borrow_mut();
                 nonzero_columns(&x.data, rows, i, kx);
                 let mut ix = PkIndex { b_k: None, c_rows: None, bias: Some(bias) };
@@ -360,10 +360,7 @@ impl Linear {
                     return true;
                 }
                 false // dense at AVX2: faer's kernels are faster there, with the same bits
-            })
-        } else {
-            false
-        };
+            });
         if !done {
             for r in 0..rows {
                 y.data[r * o..(r + 1) * o].copy_from_slice(bias);

@@ -384,6 +384,28 @@ multiversion! {
 }
 
 multiversion! {
+    /// Appends to `out` the indices of the columns of `x[rows, cols]` (row stride `cols`) holding a
+    /// value other than ±0 (NaN counts): the OR of the bit patterns without the sign bit, 16
+    /// columns at a time over the rows.
+    fn nonzero_columns_scan / nonzero_columns_scan_at(x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
+        const L: usize = 16;
+        let mut j0 = 0;
+        while j0 < cols {
+            let w = (cols - j0).min(L);
+            let mut acc = [0u32; L];
+            for r in 0..rows {
+                let row = &x[r * cols + j0..r * cols + j0 + w];
+                for (a, &v) in acc.iter_mut().zip(row) {
+                    *a |= v.to_bits() & 0x7fff_ffff;
+                }
+            }
+            out.extend(acc[..w].iter().enumerate().filter(|(_, a)| **a != 0).map(|(j, _)| (j0 + j) as u32));
+            j0 += L;
+        }
+    }
+}
+
+multiversion! {
     /// `acc[j] += x[r·n + j]` for every row `r` of `x` (`n = acc.len()`), rows in order.
     fn add_rows / add_rows_at(acc: &mut [f32], x: &[f32]) {
         let n = acc.len();
