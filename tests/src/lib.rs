@@ -13,8 +13,18 @@ pub struct Rule {
     pub why: &'static str,
 }
 
-const OURS: &[&str] =
-    &["nets", "rl-core", "stereo-vision", "robots", "sim-worlds", "bench", "xtask", "integration-tests"];
+const OURS: &[&str] = &[
+    "simd",
+    "nets",
+    "rl-core",
+    "stereo-vision",
+    "robots",
+    "sim-worlds",
+    "experiments",
+    "bench",
+    "xtask",
+    "integration-tests",
+];
 
 /// The rules of docs/ARCHITECTURE.md ("Invariants").
 pub const RULES: &[Rule] = &[
@@ -25,6 +35,7 @@ pub const RULES: &[Rule] = &[
             "stereo-vision",
             "robots",
             "sim-worlds",
+            "experiments",
             "bench",
             "xtask",
             "integration-tests",
@@ -41,6 +52,7 @@ pub const RULES: &[Rule] = &[
             "rl-core",
             "robots",
             "sim-worlds",
+            "experiments",
             "bench",
             "xtask",
             "integration-tests",
@@ -57,6 +69,7 @@ pub const RULES: &[Rule] = &[
             "rl-core",
             "stereo-vision",
             "sim-worlds",
+            "experiments",
             "bench",
             "xtask",
             "integration-tests",
@@ -70,6 +83,7 @@ pub const RULES: &[Rule] = &[
             "stereo-vision",
             "robots",
             "sim-worlds",
+            "experiments",
             "bench",
             "xtask",
             "integration-tests",
@@ -81,8 +95,18 @@ pub const RULES: &[Rule] = &[
     },
     Rule {
         krate: "sim-worlds",
-        forbidden: &["bench", "xtask", "integration-tests"],
+        forbidden: &["experiments", "bench", "xtask", "integration-tests"],
         why: "sim-worlds is a library below the experiment runners",
+    },
+    Rule {
+        krate: "bench",
+        forbidden: &["experiments", "xtask", "integration-tests", "rapier3d", "parry3d", "glam", "urdf-rs"],
+        why: "bench holds benchmarks and perf only: no study (experiments) and no geometry crate of its own",
+    },
+    Rule {
+        krate: "experiments",
+        forbidden: &["bench", "xtask", "integration-tests"],
+        why: "experiments is the top library; benchmarks and tasks sit beside it, not below",
     },
     Rule {
         krate: "xtask",
@@ -92,6 +116,7 @@ pub const RULES: &[Rule] = &[
             "stereo-vision",
             "robots",
             "sim-worlds",
+            "experiments",
             "bench",
             "rapier3d",
             "parry3d",
@@ -100,6 +125,13 @@ pub const RULES: &[Rule] = &[
         why: "xtask stays light: heavy work runs in release binaries it launches",
     },
 ];
+
+/// Crates that must have no normal dependency at all (the SIMD leaf).
+pub const LEAVES: &[&str] = &["simd"];
+
+/// The only crates (besides tests) that may depend on `sim-worlds`: the studies, and the
+/// benchmarks of its hot paths.
+pub const SIM_WORLDS_USERS: &[&str] = &["experiments", "bench", "integration-tests"];
 
 /// Check `cargo metadata --format-version 1` JSON against [`RULES`]; returns one line per breach.
 /// Dev-dependencies are exempt (a crate's tests may use a sibling), normal and build ones are not.
@@ -110,25 +142,32 @@ pub fn check_dependency_rules(metadata: &Value) -> Result<Vec<String>, String> {
     let mut seen = Vec::new();
     for p in packages {
         let name = p.get("name").and_then(Value::as_str).ok_or("package without `name`")?;
-        let Some(rule) = RULES.iter().find(|r| r.krate == name) else {
-            continue;
-        };
-        seen.push(name);
         let deps = p.get("dependencies").and_then(Value::as_array).ok_or("package without `dependencies`")?;
-        for d in deps {
+        let normal = deps.iter().filter(|d| d.get("kind").and_then(Value::as_str) != Some("dev"));
+        for d in normal {
             let dep = d.get("name").and_then(Value::as_str).unwrap_or("?");
-            let kind = d.get("kind").and_then(Value::as_str);
-            if kind == Some("dev") {
-                continue;
+            if LEAVES.contains(&name) {
+                breaches.push(format!("{name} depends on {dep}: {name} is a leaf with no dependencies"));
             }
-            if rule.forbidden.contains(&dep) {
+            if dep == "sim-worlds" && !SIM_WORLDS_USERS.contains(&name) {
+                breaches.push(format!(
+                    "{name} depends on sim-worlds: only {} may (study presets live in experiments)",
+                    SIM_WORLDS_USERS.join(", ")
+                ));
+            }
+            if let Some(rule) = RULES.iter().find(|r| r.krate == name)
+                && rule.forbidden.contains(&dep)
+            {
                 breaches.push(format!("{name} depends on {dep}: {}", rule.why));
             }
         }
+        if RULES.iter().any(|r| r.krate == name) || LEAVES.contains(&name) {
+            seen.push(name);
+        }
     }
-    for r in RULES {
-        if !seen.contains(&r.krate) {
-            breaches.push(format!("crate {} not found in cargo metadata", r.krate));
+    for k in RULES.iter().map(|r| r.krate).chain(LEAVES.iter().copied()) {
+        if !seen.contains(&k) {
+            breaches.push(format!("crate {k} not found in cargo metadata"));
         }
     }
     Ok(breaches)

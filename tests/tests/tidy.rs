@@ -55,11 +55,14 @@ fn workspace_keeps_the_dependency_rules() {
 fn dependency_checker_catches_a_violation() {
     let pkg = |name: &str, deps: &[(&str, Option<&str>)]| json!({"name": name, "dependencies": deps.iter().map(|(d, k)| json!({"name": d, "kind": k})).collect::<Vec<_>>()});
     let all_ok = [
-        pkg("nets", &[("faer", None)]),
-        pkg("stereo-vision", &[]),
+        pkg("nets", &[("faer", None), ("simd", None)]),
+        pkg("stereo-vision", &[("simd", None)]),
         pkg("robots", &[("glam", None)]),
         pkg("rl-core", &[("nets", None), ("sim-worlds", Some("dev"))]),
-        pkg("sim-worlds", &[("rl-core", None), ("rapier3d", None)]),
+        pkg("sim-worlds", &[("rl-core", None), ("parry3d", None)]),
+        pkg("experiments", &[("sim-worlds", None), ("rl-core", None)]),
+        pkg("bench", &[("sim-worlds", None), ("criterion", Some("dev"))]),
+        pkg("simd", &[]),
         pkg("xtask", &[("anyhow", None)]),
     ];
     let meta = json!({ "packages": all_ok });
@@ -73,7 +76,17 @@ fn dependency_checker_catches_a_violation() {
     assert!(breaches.iter().any(|b| b.starts_with("rl-core depends on rapier3d")));
     assert!(breaches.iter().any(|b| b.starts_with("stereo-vision depends on robots")));
 
+    // bench with a geometry crate, a leaf with a dependency, a library on sim-worlds.
+    let mut bad = all_ok.to_vec();
+    bad[6] = pkg("bench", &[("sim-worlds", None), ("parry3d", None)]);
+    bad[7] = pkg("simd", &[("rayon", None)]);
+    bad[2] = pkg("robots", &[("sim-worlds", None)]);
+    let breaches = check_dependency_rules(&json!({ "packages": bad })).unwrap();
+    assert!(breaches.iter().any(|b| b.starts_with("bench depends on parry3d")), "{breaches:?}");
+    assert!(breaches.iter().any(|b| b.starts_with("simd depends on rayon")), "{breaches:?}");
+    assert!(breaches.iter().any(|b| b.starts_with("robots depends on sim-worlds: only")), "{breaches:?}");
+
     // A metadata file missing one of our crates is itself a breach, not a silent pass.
-    let missing = check_dependency_rules(&json!({ "packages": all_ok[..5].to_vec() })).unwrap();
+    let missing = check_dependency_rules(&json!({ "packages": all_ok[..8].to_vec() })).unwrap();
     assert_eq!(missing, vec!["crate xtask not found in cargo metadata".to_string()]);
 }

@@ -1,20 +1,17 @@
 //! `cargo xtask`: the workspace's task runner (experiments, training runs, perf, ci).
 //!
 //! It stays light: it parses the task, then launches the release `runner` binary of the
-//! `bench` crate (or `.ci/run`) which does the heavy work.
+//! `experiments` crate (`experiment`, `train`), the `perf` binary of `bench`, or `.ci/run`, which
+//! do the heavy work.
 
 use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 use std::process::{Command, ExitCode};
 
-/// The experiments of `../shared/spec/EXPERIMENTS.md`, in the order they are built.
-const EXPERIMENTS: &[(&str, &str)] = &[
-    ("q-vs-dqn", "MiRo, stereo vision, tabular Q-learning vs DQN (000)"),
-    ("brabo", "TAL BRABO arm, camera-built grid world, Q/SARSA/DQN/DDQN, GA and PSO (002)"),
-    ("simnav", "corridor and generic maps, CNN Double Dueling DQN (001)"),
-    ("robobo", "IR avoidance, foraging, predator and prey (003)"),
-    ("uav", "3-D obstacle course, DQN vs Dueling vs DRQN (004)"),
-];
+/// The experiments: the same list the runner dispatches on (one file, compiled into both).
+#[allow(dead_code)]
+#[path = "../../crates/experiments/src/registry_table.rs"]
+mod registry;
 
 const TASKS: &[(&str, &str)] = &[
     ("experiment <name> [--quick|--full] [--seeds N] [--out DIR]", "reproduce a study"),
@@ -36,8 +33,8 @@ fn print_list() {
         println!("  {t:<90} {what}");
     }
     println!("\nexperiments:");
-    for (name, what) in EXPERIMENTS {
-        println!("  {name:<10} {what}");
+    for e in registry::EXPERIMENTS {
+        println!("  {:<10} {:<8} {}", e.name, e.status.as_str(), e.summary);
     }
 }
 
@@ -49,16 +46,27 @@ fn workspace_root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("."))
 }
 
-/// Build and run the release `runner` binary with `args`, returning its exit status.
-fn run_runner(args: &[String]) -> Result<ExitCode> {
+/// Build and run the release binary `bin` of `package` with `args`, returning its exit status.
+/// A binary killed by a signal is said so (not just "exit 1").
+fn run_release(package: &str, bin: &str, args: &[String]) -> Result<ExitCode> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let status = Command::new(cargo)
         .current_dir(workspace_root())
-        .args(["run", "--quiet", "--release", "-p", "bench", "--bin", "runner", "--"])
+        .args(["run", "--quiet", "--release", "-p", package, "--bin", bin, "--"])
         .args(args)
         .status()
-        .context("launching the release runner through cargo")?;
-    Ok(if status.success() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+        .with_context(|| format!("launching the release `{bin}` binary of `{package}` through cargo"))?;
+    if status.success() {
+        return Ok(ExitCode::SUCCESS);
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        if let Some(sig) = status.signal() {
+            eprintln!("xtask: `{bin}` was killed by signal {sig}");
+        }
+    }
+    Ok(ExitCode::FAILURE)
 }
 
 fn main() -> Result<ExitCode> {
@@ -73,13 +81,13 @@ fn main() -> Result<ExitCode> {
                 print_list();
                 bail!("`cargo xtask experiment` needs an experiment name");
             };
-            if !EXPERIMENTS.iter().any(|(n, _)| n == name) {
-                let names: Vec<_> = EXPERIMENTS.iter().map(|(n, _)| *n).collect();
-                bail!("unknown experiment `{name}`; expected one of {}", names.join(", "));
+            if registry::find(name).is_none() {
+                bail!("unknown experiment `{name}`; expected one of {}", registry::names());
             }
-            run_runner(&args)
+            run_release("experiments", "runner", &args)
         }
-        Some("train") | Some("perf") => run_runner(&args),
+        Some("train") => run_release("experiments", "runner", &args),
+        Some("perf") => run_release("bench", "perf", &args),
         Some("ci") => {
             let status = Command::new("bash")
                 .arg(workspace_root().join(".ci/run"))

@@ -1,11 +1,6 @@
-//! Experiment runners shared by the `runner` binary and the criterion benchmarks.
+//! Benchmarks and speed figures: the `perf` binary behind `cargo xtask perf` (headline figures,
+//! peers, machine peaks), and the work items shared by the criterion and instruction-count benches.
 //!
-//! - [`results`]: result folders, run ids, atomic writes, `config.json` provenance.
-//! - [`stats`]: means, 95 % intervals over seeds, slopes through the origin.
-//! - [`plot`]: PNG line charts with an embedded font (no system font needed).
+//! Nothing here runs a study: the experiments live in `crates/experiments`.
 
-pub mod experiments;
 pub mod perf;
-pub mod plot;
-pub mod results;
-pub mod stats;

@@ -26,6 +26,8 @@ pub mod world;
 pub use camera::{CameraModel, Intrinsics, look_at};
 pub use error::SimError;
 pub use miro::{MiroConfig, MiroEnv, ObsMode};
+/// A rigid 3-D pose (parry's isometry): the pose type of cameras, links and bodies.
+pub use parry3d::math::Pose as Pose3;
 pub use render::{DepthImage, RenderSettings, Renderer, RgbImage};
 pub use scene::{Scene, SceneError};
 pub use world::{Body, Pose2, World};

@@ -473,7 +473,7 @@ pub fn run(quick: bool, peers: bool, only: &[String]) -> Result<()> {
     } else {
         dir.join(format!("only-{}.jsonl", only.join("-")))
     };
-    crate::results::write_atomic(&path, text.as_bytes())?;
+    rl_core::checkpoint::write_atomic(&path, text.as_bytes())?;
     let mut out = std::io::stdout().lock();
     out.write_all(text.as_bytes()).context("writing to stdout")?;
     eprintln!("perf: {} figures written to {}", figs.len(), path.display());

@@ -56,7 +56,7 @@ pub fn python(dir: &Path) -> Result<PathBuf> {
     if !st.success() {
         bail!("pip install -r {} failed ({st})", req_path.display());
     }
-    crate::results::write_atomic(&stamp, req.as_bytes())?;
+    rl_core::checkpoint::write_atomic(&stamp, req.as_bytes())?;
     Ok(py)
 }
 
@@ -127,7 +127,7 @@ pub fn run_all(
     // PyTorch train steps on the same shapes
     if !shapes.is_empty() {
         let shapes_path = dir.join("nets_shapes.json");
-        crate::results::write_json(&shapes_path, &shapes)?;
+        rl_core::checkpoint::write_atomic(&shapes_path, serde_json::to_string_pretty(&shapes)?.as_bytes())?;
         let mut args = vec![shapes_path.display().to_string()];
         args.extend(q.iter().cloned());
         let torch = format!("pytorch-{}", v("torch"));

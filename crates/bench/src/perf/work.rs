@@ -389,8 +389,8 @@ impl MiroSteps {
 /// Renders of the MiRo room from the eye poses at a fixed robot pose (as sim-worlds' bench).
 pub struct RenderWork {
     renderer: Renderer,
-    left: parry3d::math::Pose,
-    right: parry3d::math::Pose,
+    left: sim_worlds::Pose3,
+    right: sim_worlds::Pose3,
 }
 
 impl RenderWork {

@@ -1,47 +1,19 @@
-//! `cargo xtask experiment q-vs-dqn`: the MiRo stereo-vision study (paper 000, EXPERIMENTS.md)
-//! end to end on the embedded simulator.
-//!
-//! Tabular Q-learning (216 000 states) and DQN (3 → 10 → 3) learn obstacle avoidance in
-//! `miro-room` from stereo (default) or ground-truth depth observations (`--obs stereo|depth|both`),
-//! several seeds in parallel (one job per observation pipeline, learner and seed, each on one
-//! thread, so results do not depend on the thread count). Each trained policy is then tested
-//! greedily in the room and in the unseen 3 × 3 m arena.
-//!
-//! Headline, the paper's way: reward per step = least-squares slope through the origin of the
-//! cumulative total reward vs cumulative training steps (sampled every `curve_every` steps), per
-//! seed, then mean ± 95 % Student-t interval over seeds.
-//!
-//! Output folder (`--out`, default `results/q-vs-dqn/<run-id>/`):
-//! - `summary.json`: `obs`, `results.q_learning` / `results.dqn` (`reward_per_step.mean/ci95`,
-//!   `test.room` / `test.arena` with `collisions_per_1000_steps` and `coverage` as means over seeds),
-//!   `claims`. With `--obs both` the top level is the stereo run (the paper's setting) and
-//!   `by_obs.stereo` / `by_obs.depth` hold each pipeline in the same layout.
-//! - `config.json`: the whole [`config::Plan`], the seeds, `git describe`.
-//! - `jobs/<obs>/<learner>_seed<k>.json`: each finished job, written atomically; a rerun with the
-//!   same `--out` reuses a job whose configuration fingerprint matches (resume after interruption).
-//! - CSV curves, `report.md`, PNG figures (see [`figures`]).
-//!
-//! Hidden flag `--tiny`: a debug-build-friendly size for the end-to-end test.
+//! The study end to end: plan the jobs, run (or reuse) them in parallel, then write the summary,
+//! CSV curves, figures and `report.md`.
 
-mod config;
-mod figures;
-mod job;
-mod summary;
-
-pub use config::{Learner, Plan, SceneKind};
-pub use job::JobResult;
-
-use super::ExperimentOptions;
+use super::config::{Learner, Plan, obs_key};
+use super::figures;
+use super::job::{self, JobResult};
+use super::report::{ObsSummary, report_md, text_table};
+use crate::ExperimentOptions;
 use crate::results::{git_describe, now_stamp, write_atomic, write_json};
 use anyhow::{Context, Result, anyhow};
-use config::obs_key;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 use sim_worlds::miro::ObsMode;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
-use summary::{ObsSummary, markdown_table, text_table};
 
 const NAME: &str = "q-vs-dqn";
 
@@ -190,7 +162,7 @@ pub fn run(opts: &ExperimentOptions) -> Result<()> {
     summary["wall_s"] = json!(wall_s);
     summary["jobs_reused"] = json!(reused);
     summary["git_describe"] = json!(git);
-    summary["paper"] = json!({"reward_per_step": {"dqn": summary::PAPER_DQN, "q_learning": summary::PAPER_Q},
+    summary["paper"] = json!({"reward_per_step": {"dqn": super::report::PAPER_DQN, "q_learning": super::report::PAPER_Q},
         "test_collisions": 0});
     summary["figures"] =
         json!(figs.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy()).collect::<Vec<_>>());
@@ -237,7 +209,7 @@ fn write_csvs(out: &Path, jobs: &[JobResult]) -> Result<()> {
         );
         for j in &js {
             let l = j.learner.key();
-            for (x, y) in summary::curve_steps(&j.train).iter().zip(&j.train.cum_reward) {
+            for (x, y) in super::report::curve_steps(&j.train).iter().zip(&j.train.cum_reward) {
                 curves += &format!("{l},{},{x},{y}\n", j.seed);
             }
             for (n, e) in j.train.episodes.iter().enumerate() {
@@ -278,80 +250,4 @@ fn write_csvs(out: &Path, jobs: &[JobResult]) -> Result<()> {
         write_atomic(&out.join(format!("test_{k}.csv")), test.as_bytes())?;
     }
     Ok(())
-}
-
-fn report_md(plan: &Plan, sums: &[ObsSummary], figs: &[PathBuf], wall_s: f64, git: &str) -> String {
-    let mut s = format!(
-        "# q-vs-dqn: Q-learning vs DQN for stereo-vision obstacle avoidance (paper 000)\n\n\
-         Size `{}`, {} seeds ({:?}), {} training steps per learner and seed in `miro-room`, images {}×{}; \
-         greedy tests: {} episode(s) of up to {} steps per scene; wall time {:.1} s; `git describe` {}.\n\n\
-         Reward per step is computed the paper's way: the least-squares slope through the origin of cumulative \
-         total reward vs cumulative training steps (sampled every {} steps), per seed, then mean ± 95 % \
-         Student-t interval over seeds. The paper reports one run per learner (DQN 3100/9486 = 0.327, \
-         Q-learning 2940/11750 = 0.25) and no interval.\n\n",
-        plan.size,
-        plan.seeds.len(),
-        plan.seeds,
-        plan.train_steps,
-        plan.room.width,
-        plan.room.height,
-        plan.eval_episodes,
-        plan.eval_steps,
-        wall_s,
-        git,
-        plan.curve_every,
-    );
-    if sums.len() > 1 {
-        s += "With `--obs both`, `summary.json`'s top level is the stereo run (the paper's setting); \
-              `by_obs.stereo` and `by_obs.depth` hold both pipelines in the same layout.\n\n";
-    }
-    for o in sums {
-        s += &format!("## {} observations\n\n", obs_key(o.obs));
-        s += &markdown_table(&o.rows);
-        s += &format!(
-            "\nTraining: reward per step over the first tenth {} and the last tenth {} (Q-learning), \
-             {} → {} (DQN); total reward / total steps {} (Q-learning), {} (DQN); training collisions per \
-             1000 steps {} (Q-learning), {} (DQN); forward share in training {} (Q-learning), {} (DQN). \
-             Distinct Q-table states observed in training: {} (Q-learning run), {} (DQN run) of 216 000; \
-             share of observations with all three cells in the nearest bin (< 1.45 m): {} / {}.\n\n",
-            o.q.first_tenth.show(3),
-            o.q.last_tenth.show(3),
-            o.dqn.first_tenth.show(3),
-            o.dqn.last_tenth.show(3),
-            o.q.overall_ratio.show(3),
-            o.dqn.overall_ratio.show(3),
-            o.q.train_collisions_per_1000.show(2),
-            o.dqn.train_collisions_per_1000.show(2),
-            o.q.train_forward_share.show(3),
-            o.dqn.train_forward_share.show(3),
-            o.q.states_visited.show(0),
-            o.dqn.states_visited.show(0),
-            o.q.near_share.show(3),
-            o.dqn.near_share.show(3),
-        );
-    }
-    s += "## Why our numbers differ from the paper's\n\n\
-          - The absolute level of reward per step depends on how often the robot collides and how much it \
-          turns, which depends on the room (our 7 × 9 m room is walls plus boxes and cylinders, not the \
-          paper's Gazebo furniture), the start poses and the length of training. An always-forward robot \
-          in an open room earns close to 2 per step; turning in place earns 0.3 per step. The paper's \
-          0.25–0.33 lies between, i.e. its robots turned a great deal or collided often during ~10 000 \
-          steps of ε = 0.1 training.\n\
-          - The Q table has 216 000 states; a few thousand to a few tens of thousands of steps visit only \
-          a small share of them, and an unvisited state's greedy action is the first (turn left), so the \
-          tabular policy spins wherever it has not learnt. DQN generalises over the 3 inputs, and sees \
-          distances below 1.4 m (negative inputs) that the table folds into its first bin.\n\
-          - The paper ran one training per learner; we report several seeds with an interval, so a \
-          difference the paper saw in one run may or may not be significant here.\n\n";
-    s += "## Figures\n\n";
-    for f in figs {
-        if let Some(n) = f.file_name() {
-            s += &format!("- `{}`\n", n.to_string_lossy());
-        }
-    }
-    s += "\nRoutes (`fig13_*`): the first seed's greedy test episodes over the floor plan (grey: \
-          obstacles; green dot: start; red cross: collision; one colour per episode). `fig4_*`: left and \
-          right eye (top), block-matching disparity of the rectified pair (middle), the stereo depth of the \
-          cells' crop beside the ground-truth depth (bottom; 0–5 m).\n";
-    s
 }

@@ -1,9 +1,22 @@
-//! The experiments of EXPERIMENTS.md, one module each, all driven through [`ExperimentOptions`].
+//! The five studies the workspace reproduces, one module each with the same layout, all driven
+//! through [`ExperimentOptions`] and listed once in [`registry`].
+//!
+//! Each study's parameters, our decisions where its paper is silent, and what reproducing it means
+//! are in `docs/studies/<name>.md`. Study presets (the paper's settings) live here and nowhere else:
+//! the libraries keep neutral, documented defaults.
+//!
+//! - [`results`]: result folders, run ids, atomic writes, `config.json` provenance.
+//! - [`stats`]: means, 95 % intervals over seeds, slopes through the origin.
+//! - [`plot`]: PNG line charts with an embedded font (no system font needed).
 
 use std::path::PathBuf;
 
 pub mod brabo;
+pub mod plot;
 pub mod q_vs_dqn;
+pub mod registry;
+pub mod results;
+pub mod stats;
 
 /// The three sizes every experiment offers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -2,7 +2,10 @@
 //! the path in robot coordinates (Fig. 15), and the camera image with its detections. Line charts
 //! (convergence, speed profile, joint velocities, tuning) go through `crate::plot`.
 
+use super::config::*;
 use super::robot::grid_to_robot_mm;
+use super::run::same_hyper;
+use super::*;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use sim_worlds::RgbImage;
@@ -184,5 +187,216 @@ pub fn camera_image(path: &Path, img: &RgbImage, marks: &[(f64, f64)]) -> Result
         root.present().map_err(e(path))?;
     }
     std::fs::rename(&tmp, path).map_err(|err| anyhow!("renaming plot to {}: {err}", path.display()))?;
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn write_figures(
+    out: &Path,
+    cfg: &BraboConfig,
+    layout: &GridConfig,
+    vis: &vision::VisionReport,
+    paper_img: &sim_worlds::RgbImage,
+    runs: &[(usize, RunResult)],
+    layout_runs: &[(String, GridConfig, RunResult)],
+    arm: &robot::ArmRun,
+    arm_path: &[(usize, usize)],
+    tuning: &BTreeMap<&str, (SearchResult, Option<RunResult>)>,
+) -> Result<()> {
+    let seed0 = |algo: Algo, reward: Reward, h: &Hyper| -> Option<&RunResult> {
+        runs.iter()
+            .find(|(s, r)| *s == 0 && r.algo == algo && r.reward == reward && same_hyper(&r.hyper, h))
+            .map(|(_, r)| r)
+    };
+    let panel = |title: String, g: &GridConfig, path: Vec<(usize, usize)>| figures::GridPanel {
+        title,
+        rows: g.rows,
+        cols: g.cols,
+        start: g.start,
+        goal: g.goal,
+        obstacles: g.obstacles.clone(),
+        path,
+    };
+    // Camera image with the centroids the pipeline found.
+    let mut marks = Vec::new();
+    for class in [vision::Class::Start, vision::Class::Goal, vision::Class::Obstacle] {
+        marks.extend(vision::segment(paper_img, class, &cfg.vision)?.iter().map(|b| b.centroid));
+    }
+    figures::camera_image(&out.join("camera.png"), paper_img, &marks)?;
+    let _ = vis;
+    // Greedy paths of the four learners (Fig. 12/13 style), both rewards.
+    for reward in Reward::ALL {
+        let panels: Vec<figures::GridPanel> = Algo::ALL
+            .iter()
+            .filter_map(|&a| {
+                let r = seed0(a, reward, &cfg.centre(a))?;
+                Some(panel(
+                    format!("{} ({} reward): {:.2} mm", a.label(), reward.key(), r.path_length_mm),
+                    layout,
+                    r.path.clone(),
+                ))
+            })
+            .collect();
+        figures::grid_paths(&out.join(format!("grid_paths_{}.png", reward.key())), &panels, 2)?;
+    }
+    // Steps-per-episode sweep (Fig. 12) for the paper reward.
+    let mut panels = Vec::new();
+    for a in Algo::ALL {
+        for &s in &cfg.study.steps_per_episode {
+            let mut h = if a.is_deep() { cfg.study.centre_deep } else { cfg.study.centre_tabular };
+            h.steps_per_episode = s;
+            if a.is_deep() {
+                h = cfg.scale_deep(h);
+            }
+            if let Some(r) = seed0(a, Reward::Paper, &h) {
+                panels.push(panel(
+                    format!("{} steps {s}: {:.2} mm", a.label(), r.path_length_mm),
+                    layout,
+                    r.path.clone(),
+                ));
+            }
+        }
+    }
+    if !panels.is_empty() {
+        figures::grid_paths(&out.join("grid_paths_steps.png"), &panels, 3)?;
+    }
+    // Layouts (Fig. 14).
+    if !layout_runs.is_empty() {
+        let panels: Vec<figures::GridPanel> = layout_runs
+            .iter()
+            .map(|(n, g, r)| {
+                panel(format!("{} {n}: {:.2} mm", r.algo.label(), r.path_length_mm), g, r.path.clone())
+            })
+            .collect();
+        figures::grid_paths(&out.join("layouts.png"), &panels, 3)?;
+    }
+    // Robot coordinates (Fig. 15).
+    figures::robot_path(
+        &out.join("robot_path.png"),
+        "greedy path in robot coordinates (eq. 11)",
+        &panel(String::new(), layout, arm_path.to_vec()),
+    )?;
+    for (k, (n, g, r)) in layout_runs.iter().enumerate() {
+        figures::robot_path(
+            &out.join(format!("robot_path_layout{}.png", k + 1)),
+            &format!("{} {n}", r.algo.label()),
+            &panel(String::new(), g, r.path.clone()),
+        )?;
+    }
+    // Speed profile and joint velocities (Fig. 17).
+    let speed = Series {
+        label: "tool speed".into(),
+        points: arm.t.iter().zip(&arm.speed_mm_s).map(|(t, v)| (*t, *v)).collect(),
+        color: PALETTE[0],
+        style: Style::Line,
+    };
+    line_chart(
+        &out.join("speed_profile.png"),
+        "speed profile along the path",
+        "t (s)",
+        "speed (mm/s)",
+        &[speed],
+        (800, 450),
+    )?;
+    let joints: Vec<Series> = (0..arm.qd.first().map_or(0, Vec::len))
+        .map(|j| Series {
+            label: format!("joint {}", j + 1),
+            points: arm.t.iter().zip(&arm.qd).map(|(t, q)| (*t, q[j])).collect(),
+            color: PALETTE[j % PALETTE.len()],
+            style: Style::Line,
+        })
+        .collect();
+    line_chart(&out.join("joint_velocities.png"), "joint velocities", "t (s)", "rad/s", &joints, (800, 450))?;
+    // Convergence (Fig. 10): moving average (10) of the episode return over the first 500 episodes.
+    let ma = |v: &[f32], k: usize, n: usize| -> Vec<(f64, f64)> {
+        let mut out = Vec::new();
+        let mut acc = 0.0f64;
+        for (i, x) in v.iter().take(n).enumerate() {
+            acc += *x as f64;
+            if i >= k {
+                acc -= v[i - k] as f64;
+            }
+            out.push((i as f64 + 1.0, acc / (i + 1).min(k) as f64));
+        }
+        out
+    };
+    for reward in Reward::ALL {
+        let series: Vec<Series> = Algo::ALL
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &a)| {
+                let r = seed0(a, reward, &cfg.centre(a))?;
+                Some(Series {
+                    label: a.label().into(),
+                    points: ma(&r.returns, 10, 500),
+                    color: PALETTE[i],
+                    style: Style::Line,
+                })
+            })
+            .collect();
+        if !series.is_empty() {
+            line_chart(
+                &out.join(format!("convergence_{}.png", reward.key())),
+                &format!("episode return, first 500 episodes ({} reward, moving average 10)", reward.key()),
+                "episode",
+                "return",
+                &series,
+                (900, 500),
+            )?;
+        }
+    }
+    // Convergence by learning rate (Fig. 11).
+    for a in Algo::ALL {
+        let lrs = if a.is_deep() { &cfg.study.learning_rate_deep } else { &cfg.study.learning_rate_tabular };
+        let series: Vec<Series> = lrs
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &lr)| {
+                let mut h = if a.is_deep() { cfg.study.centre_deep } else { cfg.study.centre_tabular };
+                h.learning_rate = lr;
+                if a.is_deep() {
+                    h = cfg.scale_deep(h);
+                }
+                let r = seed0(a, Reward::Paper, &h)?;
+                Some(Series {
+                    label: format!("lr {lr}"),
+                    points: ma(&r.returns, 10, 500),
+                    color: PALETTE[i],
+                    style: Style::Line,
+                })
+            })
+            .collect();
+        if !series.is_empty() {
+            line_chart(
+                &out.join(format!("convergence_lr_{}.png", a.key())),
+                &format!("{}: episode return by learning rate (moving average 10)", a.label()),
+                "episode",
+                "return",
+                &series,
+                (900, 500),
+            )?;
+        }
+    }
+    // Tuning histories.
+    let series: Vec<Series> = tuning
+        .iter()
+        .enumerate()
+        .map(|(i, (w, (res, _)))| Series {
+            label: w.to_uppercase(),
+            points: res.history.iter().enumerate().map(|(k, v)| (k as f64, v.min(20_000.0))).collect(),
+            color: PALETTE[i],
+            style: Style::Line,
+        })
+        .collect();
+    if !series.is_empty() {
+        line_chart(
+            &out.join("tuning.png"),
+            "best objective so far (path mm + miss penalty)",
+            "generation / iteration",
+            "objective",
+            &series,
+            (800, 450),
+        )?;
+    }
     Ok(())
 }

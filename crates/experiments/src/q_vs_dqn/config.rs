@@ -1,7 +1,7 @@
 //! The experiment's plan: every parameter of a run (sizes, seeds, environments, learners), parsed
 //! from [`ExperimentOptions`] and written to `config.json`.
 
-use crate::experiments::{ExperimentOptions, Size};
+use crate::{ExperimentOptions, Size};
 use anyhow::{Context, Result, bail};
 use rl_core::dqn::DqnConfig;
 use rl_core::tabular::QLearningConfig;

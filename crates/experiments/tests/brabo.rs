@@ -2,12 +2,12 @@
 //! learners, GA and PSO, the arm; checks the recovered cells, eq. 11's start point and the
 //! summary keys of INTERFACES.md.
 
-use bench::experiments::{ExperimentOptions, Size, brabo};
+use experiments::{ExperimentOptions, Size, brabo};
 use serde_json::Value;
 
 #[test]
 fn tiny_brabo_end_to_end() {
-    let dir = std::env::temp_dir().join(format!("bench-brabo-tiny-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("experiments-brabo-tiny-{}", std::process::id()));
     let opts = ExperimentOptions {
         size: Size::Quick,
         seeds: None,
@@ -89,7 +89,7 @@ fn tiny_brabo_end_to_end() {
 #[test]
 #[ignore]
 fn deep_step_cost_probe() {
-    use bench::experiments::brabo::learners::{self, Algo, DeepConfig, Hyper, Reward};
+    use experiments::brabo::learners::{self, Algo, DeepConfig, Hyper, Reward};
     use rl_core::envs::gridworld::GridConfig;
     for (seq, bs) in [(1usize, 64usize), (2, 64), (4, 64)] {
         let deep = DeepConfig { seq_len: seq, batch_size: bs, ..DeepConfig::default() };

@@ -4,7 +4,7 @@
 //! same `--out` resumes: it reuses finished seeds and recomputes a deleted one bit for bit on a
 //! different number of threads.
 
-use bench::experiments::{ExperimentOptions, Size, q_vs_dqn};
+use experiments::{ExperimentOptions, Size, q_vs_dqn};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 

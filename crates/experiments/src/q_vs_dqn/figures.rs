@@ -3,7 +3,7 @@
 
 use super::config::{Learner, Plan, SceneKind, obs_key};
 use super::job::JobResult;
-use super::summary::{ObsSummary, PAPER_DQN, PAPER_Q, curve_steps};
+use super::report::{ObsSummary, PAPER_DQN, PAPER_Q, curve_steps};
 use crate::plot::{PALETTE, Series, Style, line_chart};
 use anyhow::{Context, Result};
 use rl_core::Env;

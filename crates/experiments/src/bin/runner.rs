@@ -1,8 +1,8 @@
-//! The release binary that `cargo xtask experiment|train|perf` launches for the heavy work.
+//! The release binary that `cargo xtask experiment|train` launches for the heavy work.
 
 use anyhow::{Context, Result, bail};
-use bench::experiments::{self, ExperimentOptions, Size};
 use clap::{Args, Parser, Subcommand};
+use experiments::{ExperimentOptions, Size};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -14,18 +14,16 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Task {
-    /// Reproduce one study (see EXPERIMENTS.md).
+    /// Reproduce one study (see docs/studies/).
     Experiment(ExperimentArgs),
     /// One training run of one algorithm on one environment.
     Train(TrainArgs),
-    /// The headline speed figures.
-    Perf(PerfArgs),
 }
 
 /// Flags shared by every experiment.
 #[derive(Args, Debug, Clone)]
 pub struct ExperimentArgs {
-    /// Experiment name: q-vs-dqn, brabo, simnav, robobo, uav.
+    /// Experiment name (see `cargo xtask list`).
     name: String,
     /// Smallest size (minutes; used by tests and CI smoke runs).
     #[arg(long, conflicts_with = "full")]
@@ -58,17 +56,6 @@ struct TrainArgs {
     steps: Option<u64>,
     #[arg(long)]
     out: Option<PathBuf>,
-}
-
-#[derive(Args, Debug, Clone)]
-struct PerfArgs {
-    #[arg(long)]
-    quick: bool,
-    #[arg(long)]
-    peers: bool,
-    /// Only these groups of figures (comma-separated: nets, rl, env, render, stereo, robots, dqn).
-    #[arg(long, value_delimiter = ',')]
-    only: Vec<String>,
 }
 
 fn main() -> Result<()> {
@@ -110,19 +97,9 @@ fn main() -> Result<()> {
                 Size::Default
             };
             let opts = ExperimentOptions { size, seeds: a.seeds, out: a.out, rest: a.rest, progress: true };
-            match a.name.as_str() {
-                "q-vs-dqn" => experiments::q_vs_dqn::run(&opts),
-                "brabo" => experiments::brabo::run(&opts),
-                "simnav" | "robobo" | "uav" => {
-                    bail!("experiment `{}` is not implemented yet (planned); nothing was run", a.name)
-                }
-                other => {
-                    bail!("unknown experiment `{other}`; expected q-vs-dqn, brabo, simnav, robobo or uav")
-                }
-            }
+            experiments::registry::run(&a.name, &opts)
         }
         Task::Train(t) => train(t),
-        Task::Perf(p) => bench::perf::run(p.quick, p.peers, &p.only),
     }
 }
 
@@ -144,7 +121,7 @@ fn train(t: TrainArgs) -> Result<()> {
     }
     cfg.progress = true;
     let out = t.out.unwrap_or_else(|| {
-        bench::results::workspace_root().join("results/train").join(bench::results::run_name(
+        experiments::results::workspace_root().join("results/train").join(experiments::results::run_name(
             cfg.env.as_str(),
             cfg.algo.as_str(),
             cfg.seed,
