@@ -1,5 +1,5 @@
 //! The five studies the workspace reproduces, one module each with the same layout, all driven
-//! through [`ExperimentOptions`] and listed once in [`registry`].
+//! through its own clap arguments (flattening [`RunArgs`]) and listed once in [`registry`].
 //!
 //! Each study's parameters, our decisions where its paper is silent, and what reproducing it means
 //! are in `docs/studies/<name>.md`. Study presets (the paper's settings) live here and nowhere else:
@@ -18,10 +18,12 @@ pub mod registry;
 pub mod results;
 pub mod stats;
 
-/// The three sizes every experiment offers.
+/// The sizes every experiment offers (`tiny` is hidden: the end-to-end tests' size).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Size {
+    /// Seconds in a debug build; the end-to-end tests' size (`--tiny`, hidden).
+    Tiny,
     /// Minutes on 2 cores; used by tests and CI smoke runs.
     Quick,
     /// About ten minutes or less on 2 cores.
@@ -33,6 +35,7 @@ pub enum Size {
 impl Size {
     pub fn as_str(self) -> &'static str {
         match self {
+            Size::Tiny => "tiny",
             Size::Quick => "quick",
             Size::Default => "default",
             Size::Full => "full",
@@ -40,29 +43,70 @@ impl Size {
     }
 }
 
-/// What `cargo xtask experiment <name> …` passes to an experiment.
-#[derive(Debug, Clone)]
-pub struct ExperimentOptions {
-    pub size: Size,
-    /// `--seeds N`; `None` means the size's default.
-    pub seeds: Option<usize>,
-    /// `--out DIR`; `None` means `results/<name>/<run-id>/`.
+/// The flags every experiment takes (flattened into each study's own arguments).
+#[derive(clap::Args, Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunArgs {
+    /// Smallest size (minutes on 2 cores; tests and CI smoke runs).
+    #[arg(long, conflicts_with_all = ["full", "tiny"])]
+    pub quick: bool,
+    /// The paper's scale.
+    #[arg(long, conflicts_with = "tiny")]
+    pub full: bool,
+    /// Seconds in a debug build (the end-to-end tests' size).
+    #[arg(long, hide = true)]
+    pub tiny: bool,
+    /// Number of seeds (default: the size's).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    pub seeds: Option<u64>,
+    /// Output folder (default `results/<experiment>/<experiment>__<size>__<time>/`).
+    #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Experiment-specific flags (e.g. `--obs depth`), parsed by the experiment itself.
-    pub rest: Vec<String>,
-    /// Show progress bars (off in tests).
-    pub progress: bool,
+    /// No progress bars (tests, logs).
+    #[arg(long)]
+    pub no_progress: bool,
 }
 
-impl ExperimentOptions {
+impl RunArgs {
+    /// The size the flags ask for.
+    pub fn size(&self) -> Size {
+        if self.tiny {
+            Size::Tiny
+        } else if self.quick {
+            Size::Quick
+        } else if self.full {
+            Size::Full
+        } else {
+            Size::Default
+        }
+    }
+
+    /// Whether to draw progress bars.
+    pub fn progress(&self) -> bool {
+        !self.no_progress
+    }
+
     /// The output folder: `--out`, or `results/<name>/<name>__<size>__<time>/` under the workspace.
     pub fn out_dir(&self, name: &str) -> PathBuf {
         self.out.clone().unwrap_or_else(|| {
             crate::results::workspace_root().join("results").join(name).join(format!(
                 "{name}__{}__{}",
-                self.size.as_str(),
+                self.size().as_str(),
                 crate::results::now_stamp()
             ))
         })
     }
+}
+
+/// Parse a study's arguments (`argv` without the experiment's name) with clap; errors and
+/// `--help` come back as a [`clap::Error`] inside the `anyhow::Error` (the runner prints and exits).
+pub fn parse_args<A: clap::Args>(name: &str, argv: &[String]) -> anyhow::Result<A> {
+    use clap::{CommandFactory, FromArgMatches, Parser};
+    #[derive(Parser)]
+    struct Cli<A: clap::Args> {
+        #[command(flatten)]
+        args: A,
+    }
+    let cmd = Cli::<A>::command().name(name.to_string()).bin_name(format!("cargo xtask experiment {name}"));
+    let m = cmd.try_get_matches_from(std::iter::once(name.to_string()).chain(argv.iter().cloned()))?;
+    Ok(Cli::<A>::from_arg_matches(&m)?.args)
 }

@@ -2,20 +2,17 @@
 //! learners, GA and PSO, the arm; checks the recovered cells, eq. 11's start point and the
 //! summary keys of INTERFACES.md.
 
-use experiments::{ExperimentOptions, Size, brabo};
+use experiments::{RunArgs, brabo};
 use serde_json::Value;
 
 #[test]
 fn tiny_brabo_end_to_end() {
     let dir = std::env::temp_dir().join(format!("experiments-brabo-tiny-{}", std::process::id()));
-    let opts = ExperimentOptions {
-        size: Size::Quick,
-        seeds: None,
-        out: Some(dir.clone()),
-        rest: vec!["--tiny".into()],
-        progress: false,
+    let args = brabo::Args {
+        run: RunArgs { tiny: true, out: Some(dir.clone()), no_progress: true, ..RunArgs::default() },
+        ..brabo::Args::default()
     };
-    brabo::run(&opts).expect("the tiny brabo run succeeds");
+    brabo::run(&args).expect("the tiny brabo run succeeds");
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
     let s: Value = serde_json::from_str(&text).expect("summary.json is JSON");
 

@@ -4,17 +4,16 @@
 //! same `--out` resumes: it reuses finished seeds and recomputes a deleted one bit for bit on a
 //! different number of threads.
 
-use experiments::{ExperimentOptions, Size, q_vs_dqn};
+use experiments::{RunArgs, q_vs_dqn};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-fn opts(out: &Path, threads: usize) -> ExperimentOptions {
-    ExperimentOptions {
-        size: Size::Quick,
-        seeds: None,
-        out: Some(out.to_path_buf()),
-        rest: ["--tiny", "--obs", "depth", "--threads", &threads.to_string()].map(String::from).to_vec(),
-        progress: false,
+fn opts(out: &Path, threads: u64) -> q_vs_dqn::Args {
+    q_vs_dqn::Args {
+        run: RunArgs { tiny: true, out: Some(out.to_path_buf()), no_progress: true, ..RunArgs::default() },
+        obs: q_vs_dqn::ObsChoice::Depth,
+        threads,
+        ..q_vs_dqn::Args::default()
     }
 }
 

@@ -1,8 +1,7 @@
 //! The release binary that `cargo xtask experiment|train` launches for the heavy work.
 
-use anyhow::{Context, Result, bail};
+use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
-use experiments::{ExperimentOptions, Size};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -20,26 +19,14 @@ enum Task {
     Train(TrainArgs),
 }
 
-/// Flags shared by every experiment.
+/// `experiment <name> [flags]`: the flags are the study's own (`--help` after the name lists them).
 #[derive(Args, Debug, Clone)]
 pub struct ExperimentArgs {
     /// Experiment name (see `cargo xtask list`).
     name: String,
-    /// Smallest size (minutes; used by tests and CI smoke runs).
-    #[arg(long, conflicts_with = "full")]
-    quick: bool,
-    /// The paper's scale.
-    #[arg(long)]
-    full: bool,
-    /// Number of seeds (default depends on the size).
-    #[arg(long)]
-    seeds: Option<usize>,
-    /// Output folder (default results/<name>/<run-id>/).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Experiment-specific flags, passed through (e.g. `--obs depth`).
+    /// The experiment's flags, parsed by the experiment (e.g. `--quick --obs depth`).
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-    rest: Vec<String>,
+    args: Vec<String>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -67,38 +54,16 @@ fn main() -> Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.task {
-        Task::Experiment(a) => {
-            // The shared flags may also come after an experiment flag (clap then hands them over
-            // in `rest`): take them out so every experiment sees them in one place.
-            let mut a = a;
-            let mut rest = Vec::new();
-            let mut it = std::mem::take(&mut a.rest).into_iter();
-            while let Some(arg) = it.next() {
-                match arg.as_str() {
-                    "--quick" => a.quick = true,
-                    "--full" => a.full = true,
-                    "--out" => a.out = Some(it.next().map(PathBuf::from).context("--out needs a folder")?),
-                    "--seeds" => {
-                        let v = it.next().context("--seeds needs a number")?;
-                        a.seeds = Some(v.parse().with_context(|| format!("--seeds {v}: expected a count"))?);
-                    }
-                    _ => rest.push(arg),
+        Task::Experiment(a) => match experiments::registry::run(&a.name, &a.args) {
+            Err(e) if e.downcast_ref::<clap::Error>().is_some() => {
+                // `--help`, or flags the study's parser refused: clap prints and picks the exit code.
+                if let Some(ce) = e.downcast_ref::<clap::Error>() {
+                    ce.exit()
                 }
+                Err(e)
             }
-            a.rest = rest;
-            if a.quick && a.full {
-                bail!("--quick and --full exclude each other");
-            }
-            let size = if a.quick {
-                Size::Quick
-            } else if a.full {
-                Size::Full
-            } else {
-                Size::Default
-            };
-            let opts = ExperimentOptions { size, seeds: a.seeds, out: a.out, rest: a.rest, progress: true };
-            experiments::registry::run(&a.name, &opts)
-        }
+            r => r,
+        },
         Task::Train(t) => train(t),
     }
 }

@@ -2,6 +2,60 @@
 //! (`--quick`, default, `--full`) and the experiment-specific flags.
 
 use super::*;
+use crate::RunArgs;
+
+/// The pixel → grid map fitted to the calibration points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitChoice {
+    /// The paper's eq. A7, `T = P0·P⁺`.
+    Affine,
+    /// A homography (stereo-vision's normalised DLT).
+    Projective,
+}
+
+/// A positive, finite number (for scale factors).
+fn positive_finite(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && v > 0.0 && v <= 100.0 {
+        Ok(v)
+    } else {
+        Err(format!("`{s}`: expected a finite number in (0, 100]"))
+    }
+}
+
+/// The arguments of one run of `brabo` (`cargo xtask experiment brabo --help`). A value left out
+/// takes the size's preset ([`BraboConfig::for_size`]); the resolved [`BraboConfig`] is written to
+/// `config.json`.
+#[derive(clap::Args, Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct Args {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Skip the GA/PSO tuning.
+    #[arg(long)]
+    pub no_tuning: bool,
+    /// Train only the centre configuration, not the Table A4 one-at-a-time study.
+    #[arg(long)]
+    pub no_sweep: bool,
+    /// The pixel → grid map (default: projective).
+    #[arg(long, value_enum)]
+    pub fit: Option<FitChoice>,
+    /// Multiply the deep learners' episodes by this (1 = the paper's; default: the size's).
+    #[arg(long, value_parser = positive_finite)]
+    pub deep_episode_scale: Option<f64>,
+    /// The LSTM learners' sequence length (states in one input window).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=300))]
+    pub seq_len: Option<u64>,
+    /// Train the deep learners every N agent steps.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    pub train_freq: Option<u64>,
+    /// GA population and generations.
+    #[arg(long, num_args = 2, value_names = ["POP", "GENS"], value_parser = clap::value_parser!(u64).range(2..=10_000))]
+    pub ga: Option<Vec<u64>>,
+    /// PSO swarm size and iterations.
+    #[arg(long, num_args = 2, value_names = ["SWARM", "ITERS"], value_parser = clap::value_parser!(u64).range(2..=10_000))]
+    pub pso: Option<Vec<u64>>,
+}
 
 /// The study's one-at-a-time values (Table A4).
 #[derive(Debug, Clone, Serialize)]
@@ -134,39 +188,40 @@ impl BraboConfig {
         Ok(c)
     }
 
-    /// Apply the experiment's own `rest` flags.
-    pub(crate) fn apply_rest(&mut self, rest: &[String]) -> Result<()> {
-        let mut it = rest.iter();
-        while let Some(flag) = it.next() {
-            match flag.as_str() {
-                "--tiny" => {}
-                "--fit" => {
-                    self.vision.fit = match it.next().map(String::as_str) {
-                        Some("affine") => vision::FitModel::Affine,
-                        Some("projective") => vision::FitModel::Projective,
-                        v => bail!("brabo: --fit expects affine or projective, got {v:?}"),
-                    }
-                }
-                "--no-tuning" => self.tuning.enabled = false,
-                "--no-sweep" => self.study.sweep = false,
-                "--deep-episode-scale" => self.study.deep_episode_scale = next_num(&mut it, flag)?,
-                "--seq-len" => self.deep.seq_len = next_num(&mut it, flag)? as usize,
-                "--train-freq" => self.deep.train_freq = next_num(&mut it, flag)? as u64,
-                "--ga" => {
-                    self.tuning.ga.population = next_num(&mut it, flag)? as usize;
-                    self.tuning.ga.generations = next_num(&mut it, "--ga generations")? as usize;
-                }
-                "--pso" => {
-                    self.tuning.pso.swarm = next_num(&mut it, flag)? as usize;
-                    self.tuning.pso.iterations = next_num(&mut it, "--pso iterations")? as usize;
-                }
-                other => bail!(
-                    "brabo: unknown flag `{other}`; known: --tiny, --no-tuning, --no-sweep, \
-                     --fit affine|projective, --deep-episode-scale X, --seq-len N, --train-freq N, --ga POP GENS, --pso SWARM ITERS"
-                ),
-            }
+    /// The configuration for `args`: the size's preset, then every value the arguments set.
+    pub fn from_args(args: &Args) -> Result<Self> {
+        let mut c = BraboConfig::for_size(args.run.size().as_str())?;
+        if let Some(n) = args.run.seeds {
+            c.seeds = (0..n).collect();
         }
-        Ok(())
+        if let Some(fit) = args.fit {
+            c.vision.fit = match fit {
+                FitChoice::Affine => vision::FitModel::Affine,
+                FitChoice::Projective => vision::FitModel::Projective,
+            };
+        }
+        if args.no_tuning {
+            c.tuning.enabled = false;
+        }
+        if args.no_sweep {
+            c.study.sweep = false;
+        }
+        if let Some(x) = args.deep_episode_scale {
+            c.study.deep_episode_scale = x;
+        }
+        if let Some(n) = args.seq_len {
+            c.deep.seq_len = n as usize;
+        }
+        if let Some(n) = args.train_freq {
+            c.deep.train_freq = n;
+        }
+        if let Some(v) = &args.ga {
+            (c.tuning.ga.population, c.tuning.ga.generations) = (v[0] as usize, v[1] as usize);
+        }
+        if let Some(v) = &args.pso {
+            (c.tuning.pso.swarm, c.tuning.pso.iterations) = (v[0] as usize, v[1] as usize);
+        }
+        Ok(c)
     }
 
     /// The centre of `algo`'s study, with the deep episode scale applied.
@@ -208,21 +263,5 @@ impl BraboConfig {
             }
         }
         v
-    }
-}
-
-pub(crate) fn next_num(it: &mut std::slice::Iter<'_, String>, name: &str) -> Result<f64> {
-    let v = it.next().with_context(|| format!("brabo: {name} needs a value"))?;
-    v.parse::<f64>().with_context(|| format!("brabo: {name} expects a number, got `{v}`"))
-}
-
-pub(crate) fn size_name(opts: &ExperimentOptions) -> &'static str {
-    if opts.rest.iter().any(|f| f == "--tiny") {
-        return "tiny";
-    }
-    match opts.size {
-        Size::Quick => "quick",
-        Size::Default => "default",
-        Size::Full => "full",
     }
 }

@@ -46,12 +46,11 @@ pub mod robot;
 pub mod run;
 pub mod vision;
 
-pub use config::{BraboConfig, StudyConfig, TuningConfig};
+pub use config::{Args, BraboConfig, FitChoice, StudyConfig, TuningConfig};
 pub use run::run;
 
 use crate::plot::{PALETTE, Series, Style, line_chart};
 use crate::results::{git_describe, write_atomic, write_json};
-use crate::{ExperimentOptions, Size};
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use learners::{Algo, DeepConfig, Hyper, Reward, RunResult};

@@ -28,8 +28,8 @@ pub(crate) struct Job {
     seed_idx: usize,
 }
 
-pub(crate) fn bar(opts: &ExperimentOptions, len: u64, what: &str) -> ProgressBar {
-    if !opts.progress {
+pub(crate) fn bar(progress: bool, len: u64, what: &str) -> ProgressBar {
+    if !progress {
         return ProgressBar::hidden();
     }
     let b = ProgressBar::new(len);
@@ -57,18 +57,12 @@ pub(crate) fn grid_from_layout(l: &BraboLayout, rows: usize, cols: usize) -> Gri
 }
 
 /// Run the experiment.
-pub fn run(opts: &ExperimentOptions) -> Result<()> {
+pub fn run(args: &Args) -> Result<()> {
     let t_all = Instant::now();
-    let size = size_name(opts);
-    let mut cfg = BraboConfig::for_size(size)?;
-    cfg.apply_rest(&opts.rest)?;
-    if let Some(n) = opts.seeds {
-        if n == 0 {
-            bail!("brabo: --seeds must be at least 1");
-        }
-        cfg.seeds = (0..n as u64).collect();
-    }
-    let out = opts.out_dir("brabo");
+    let size = args.run.size().as_str();
+    let mut cfg = BraboConfig::from_args(args)?;
+    let progress = args.run.progress();
+    let out = args.run.out_dir("brabo");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let threads = rayon::current_num_threads();
     eprintln!(
@@ -134,7 +128,7 @@ pub fn run(opts: &ExperimentOptions) -> Result<()> {
         (j.hyper.episodes * j.hyper.steps_per_episode) as f64 * if j.algo.is_deep() { 1000.0 } else { 1.0 }
     };
     jobs.sort_by(|a, b| cost(b).total_cmp(&cost(a)));
-    let pb = bar(opts, jobs.len() as u64, "study");
+    let pb = bar(progress, jobs.len() as u64, "study");
     let results: Vec<Result<RunResult>> = jobs
         .par_iter()
         .map(|j| {
@@ -180,7 +174,7 @@ pub fn run(opts: &ExperimentOptions) -> Result<()> {
             picked.extend(found);
         }
         let h = cfg.centre(cfg.layouts_algo);
-        let pb = bar(opts, picked.len() as u64, "layouts");
+        let pb = bar(progress, picked.len() as u64, "layouts");
         let res: Vec<Result<RunResult>> = picked
             .par_iter()
             .enumerate()
@@ -227,7 +221,7 @@ pub fn run(opts: &ExperimentOptions) -> Result<()> {
                 "ga" => tc.ga.population * (tc.ga.generations + 1),
                 _ => tc.pso.swarm * (tc.pso.iterations + 1),
             };
-            let pb = bar(opts, evals as u64, which);
+            let pb = bar(progress, evals as u64, which);
             let log: Mutex<Vec<(Vec<f64>, f64, RunResult)>> = Mutex::new(Vec::new());
             let f = |x: &[f64], s: u64| -> f64 {
                 let h = hyper(x[0].max(1.0) as u64, x[1].max(1.0) as u64, x[2], x[3]);
@@ -520,7 +514,7 @@ pub fn run(opts: &ExperimentOptions) -> Result<()> {
         "seeds": cfg.seeds,
         "git_describe": git_describe(),
         "threads": threads,
-        "rest": opts.rest,
+        "args": args,
         "scene": "assets/scenes/brabo_workspace.toml",
         "robot_urdf": "assets/robots/tal_brabo.urdf",
     });

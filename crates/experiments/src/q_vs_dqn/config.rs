@@ -1,8 +1,8 @@
 //! The experiment's plan: every parameter of a run (sizes, seeds, environments, learners), parsed
-//! from [`ExperimentOptions`] and written to `config.json`.
+//! from the run's [`Args`] (clap) and written to `config.json`.
 
-use crate::{ExperimentOptions, Size};
-use anyhow::{Context, Result, bail};
+use crate::RunArgs;
+use anyhow::{Result, bail};
 use rl_core::dqn::DqnConfig;
 use rl_core::tabular::QLearningConfig;
 use serde::{Deserialize, Serialize};
@@ -103,13 +103,52 @@ pub struct Plan {
     pub threads: usize,
 }
 
-/// The flags `q-vs-dqn` understands after the shared ones.
-pub const USAGE: &str = "q-vs-dqn flags: --obs stereo|depth|both (default stereo), --steps N (training steps per \
-                         learner and seed), --eval-episodes N, --eval-steps N, --threads N (0 = one per core)";
+/// Which observation pipelines to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObsChoice {
+    /// Render both eyes, undistort, rectify, block-match, reproject (the paper's pipeline).
+    #[default]
+    Stereo,
+    /// The ground-truth depth camera (what the pipeline would give with a perfect matcher).
+    Depth,
+    /// Both, one after the other; the summary's top level is the stereo run.
+    Both,
+}
 
-fn parse_num<T: std::str::FromStr>(flag: &str, v: Option<&String>) -> Result<T> {
-    let Some(v) = v else { bail!("{flag} needs a value; {USAGE}") };
-    v.parse::<T>().ok().with_context(|| format!("{flag} {v}: expected a non-negative integer; {USAGE}"))
+impl ObsChoice {
+    /// The pipelines this choice runs.
+    pub fn modes(self) -> Vec<ObsMode> {
+        match self {
+            ObsChoice::Stereo => vec![ObsMode::Stereo],
+            ObsChoice::Depth => vec![ObsMode::Depth],
+            ObsChoice::Both => vec![ObsMode::Stereo, ObsMode::Depth],
+        }
+    }
+}
+
+/// The arguments of one run of `q-vs-dqn` (`cargo xtask experiment q-vs-dqn --help`). A value left
+/// out takes the size's preset ([`Plan::for_size`]); the whole resolved [`Plan`] is written to
+/// `config.json`.
+#[derive(clap::Args, Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Args {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Observation pipelines.
+    #[arg(long, value_enum, default_value_t = ObsChoice::Stereo)]
+    pub obs: ObsChoice,
+    /// Training steps per learner and seed (default: the size's).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(100..=100_000_000))]
+    pub steps: Option<u64>,
+    /// Greedy test episodes per scene and policy (default: the size's).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    pub eval_episodes: Option<u64>,
+    /// Length of a test episode in steps (default: the size's).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub eval_steps: Option<u64>,
+    /// Worker threads for the jobs (0 = one per core). Results do not depend on it.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1024))]
+    pub threads: u64,
 }
 
 impl Plan {
@@ -156,79 +195,24 @@ impl Plan {
         })
     }
 
-    /// The plan for `opts`: the size's defaults, then `--seeds` and the experiment's own flags.
-    pub fn from_options(opts: &ExperimentOptions) -> Result<Plan> {
-        let tiny = opts.rest.iter().any(|a| a == "--tiny");
-        let late = |f: &str| opts.rest.iter().any(|a| a == f);
-        let size = if tiny {
-            "tiny"
-        } else if late("--quick") {
-            "quick"
-        } else if late("--full") {
-            "full"
-        } else {
-            match opts.size {
-                Size::Quick => "quick",
-                Size::Default => "default",
-                Size::Full => "full",
-            }
-        };
-        let mut plan = Plan::for_size(size)?;
-        if let Some(n) = opts.seeds {
-            if n == 0 {
-                bail!("--seeds 0: expected at least 1 seed");
-            }
-            plan.seeds = (0..n as u64).collect();
+    /// The plan for `args`: the size's preset, then every value the arguments set.
+    pub fn from_args(args: &Args) -> Result<Plan> {
+        let mut plan = Plan::for_size(args.run.size().as_str())?;
+        plan.obs = args.obs.modes();
+        if let Some(n) = args.run.seeds {
+            plan.seeds = (0..n).collect();
         }
-        let mut it = opts.rest.iter();
-        while let Some(flag) = it.next() {
-            match flag.as_str() {
-                "--tiny" | "--quick" | "--full" => {}
-                "--obs" => {
-                    let v = it.next().map(String::as_str);
-                    plan.obs = match v {
-                        Some("stereo") => vec![ObsMode::Stereo],
-                        Some("depth") => vec![ObsMode::Depth],
-                        Some("both") => vec![ObsMode::Stereo, ObsMode::Depth],
-                        other => {
-                            bail!("--obs {}: expected stereo, depth or both", other.unwrap_or("<missing>"))
-                        }
-                    }
-                }
-                "--steps" => {
-                    plan.train_steps = parse_num("--steps", it.next())?;
-                    if plan.train_steps < 100 {
-                        bail!("--steps {}: expected at least 100 training steps", plan.train_steps);
-                    }
-                    plan.curve_every = (plan.train_steps / 200).max(10);
-                }
-                "--eval-episodes" => {
-                    plan.eval_episodes = parse_num("--eval-episodes", it.next())?;
-                    if plan.eval_episodes == 0 {
-                        bail!("--eval-episodes 0: expected at least 1");
-                    }
-                }
-                "--eval-steps" => {
-                    plan.eval_steps = parse_num("--eval-steps", it.next())?;
-                    if plan.eval_steps == 0 {
-                        bail!("--eval-steps 0: expected at least 1");
-                    }
-                }
-                "--threads" => plan.threads = parse_num("--threads", it.next())?,
-                // shared flags that the runner passes through when they follow an experiment flag
-                "--seeds" => {
-                    let n: u64 = parse_num("--seeds", it.next())?;
-                    if n == 0 {
-                        bail!("--seeds 0: expected at least 1 seed");
-                    }
-                    plan.seeds = (0..n).collect();
-                }
-                "--out" => {
-                    it.next();
-                }
-                other => bail!("unknown flag `{other}`; {USAGE}"),
-            }
+        if let Some(n) = args.steps {
+            plan.train_steps = n;
+            plan.curve_every = (n / 200).max(10);
         }
+        if let Some(n) = args.eval_episodes {
+            plan.eval_episodes = n as usize;
+        }
+        if let Some(n) = args.eval_steps {
+            plan.eval_steps = n as usize;
+        }
+        plan.threads = args.threads as usize;
         Ok(plan)
     }
 

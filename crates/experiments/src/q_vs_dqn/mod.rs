@@ -29,6 +29,6 @@ mod job;
 mod report;
 mod run;
 
-pub use config::{Learner, Plan, SceneKind};
+pub use config::{Args, Learner, ObsChoice, Plan, SceneKind};
 pub use job::JobResult;
 pub use run::run;

@@ -1,11 +1,10 @@
 //! The study end to end: plan the jobs, run (or reuse) them in parallel, then write the summary,
 //! CSV curves, figures and `report.md`.
 
-use super::config::{Learner, Plan, obs_key};
+use super::config::{Args, Learner, Plan, obs_key};
 use super::figures;
 use super::job::{self, JobResult};
 use super::report::{ObsSummary, report_md, text_table};
-use crate::ExperimentOptions;
 use crate::results::{git_describe, now_stamp, write_atomic, write_json};
 use anyhow::{Context, Result, anyhow};
 use rayon::prelude::*;
@@ -35,12 +34,10 @@ fn load_finished(path: &Path, fingerprint: &Value) -> Option<JobResult> {
 }
 
 /// Run the experiment.
-pub fn run(opts: &ExperimentOptions) -> Result<()> {
+pub fn run(args: &Args) -> Result<()> {
     let t0 = Instant::now();
-    let plan = Plan::from_options(opts)?;
-    // `--out` after an experiment flag reaches us in `rest`
-    let late_out = opts.rest.iter().position(|a| a == "--out").and_then(|i| opts.rest.get(i + 1));
-    let out = late_out.map(PathBuf::from).unwrap_or_else(|| opts.out_dir(NAME));
+    let plan = Plan::from_args(args)?;
+    let out = args.run.out_dir(NAME);
     std::fs::create_dir_all(&out).with_context(|| format!("creating the output folder {}", out.display()))?;
     let git = git_describe();
     write_json(
@@ -53,6 +50,7 @@ pub fn run(opts: &ExperimentOptions) -> Result<()> {
             "started_utc": now_stamp(),
             "threads": if plan.threads > 0 { plan.threads } else { rayon::current_num_threads() },
             "command": std::env::args().collect::<Vec<_>>(),
+            "args": args,
             "plan": plan,
         }),
     )?;
@@ -89,7 +87,7 @@ pub fn run(opts: &ExperimentOptions) -> Result<()> {
     let finished = AtomicBool::new(false);
     let total = todo.len() as u64 * job::job_steps(&plan);
     let results: Vec<(usize, Result<JobResult>)> = std::thread::scope(|scope| {
-        if opts.progress && total > 0 {
+        if args.run.progress() && total > 0 {
             let (progress, finished) = (&progress, &finished);
             scope.spawn(move || {
                 let bar = indicatif::ProgressBar::new(total);
