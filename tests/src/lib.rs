@@ -215,3 +215,224 @@ pub fn files_missing_module_doc(root: &Path) -> Vec<PathBuf> {
         .filter(|p| std::fs::read_to_string(p).map(|t| !has_module_doc(&t)).unwrap_or(true))
         .collect()
 }
+
+/// Every file git tracks below `root` (paths relative to it), or every file when `root` is not a
+/// git checkout (the tests' scratch folders).
+pub fn tracked_files(root: &Path) -> Vec<PathBuf> {
+    let out = std::process::Command::new("git").args(["ls-files", "-z"]).current_dir(root).output();
+    match out {
+        Ok(o) if o.status.success() && !o.stdout.is_empty() => o
+            .stdout
+            .split(|&b| b == 0)
+            .filter(|p| !p.is_empty())
+            .map(|p| PathBuf::from(String::from_utf8_lossy(p).into_owned()))
+            .collect(),
+        _ => {
+            let mut v: Vec<PathBuf> = Vec::new();
+            let mut stack = vec![root.to_path_buf()];
+            while let Some(dir) = stack.pop() {
+                let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+                for e in entries.flatten() {
+                    let p = e.path();
+                    if p.is_dir() {
+                        stack.push(p);
+                    } else if let Ok(rel) = p.strip_prefix(root) {
+                        v.push(rel.to_path_buf());
+                    }
+                }
+            }
+            v.sort();
+            v
+        }
+    }
+}
+
+/// Text files whose contents the citation and naming checks read (sources, docs, scripts, configs).
+fn is_checked_text(p: &Path) -> bool {
+    let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = p.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
+    matches!(ext.as_str(), "rs" | "md" | "py" | "toml" | "sh" | "txt") || name == "run" || name == "regress"
+}
+
+/// Lines that cite a file outside the repository: the steering folder beside the clone
+/// (`../shared/…`), its spec and seed files, or a seed's file name. `(path, line number, line)`.
+pub fn outside_citations(root: &Path) -> Vec<(PathBuf, usize, String)> {
+    let mut hits = Vec::new();
+    for rel in tracked_files(root) {
+        if !is_checked_text(&rel) || rel.starts_with("tests/src") || rel.starts_with("tests/tests") {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(root.join(&rel)) else { continue };
+        for (i, line) in text.lines().enumerate() {
+            if cites_outside(line) {
+                hits.push((rel.clone(), i + 1, line.trim().to_string()));
+            }
+        }
+    }
+    hits
+}
+
+/// Whether one line cites something outside the repository (see [`outside_citations`]).
+pub fn cites_outside(line: &str) -> bool {
+    if line.contains("../shared") || line.contains("shared/spec") || line.contains("shared/seeds") {
+        return true;
+    }
+    if line.contains("EXPERIMENTS.md") {
+        return true;
+    }
+    // A seed file name: three digits, an underscore, sixteen hex digits.
+    let b = line.as_bytes();
+    b.windows(20).any(|w| {
+        w[..3].iter().all(u8::is_ascii_digit) && w[3] == b'_' && w[4..].iter().all(u8::is_ascii_hexdigit)
+    })
+}
+
+/// Lines that name the issue that made them (`issue #12`, `(#12)`): names say what a thing is.
+pub fn issue_references(root: &Path) -> Vec<(PathBuf, usize, String)> {
+    let mut hits = Vec::new();
+    for rel in tracked_files(root) {
+        if !is_checked_text(&rel) || rel.starts_with("tests/src") || rel.starts_with("tests/tests") {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(root.join(&rel)) else { continue };
+        for (i, line) in text.lines().enumerate() {
+            if names_an_issue(line) {
+                hits.push((rel.clone(), i + 1, line.trim().to_string()));
+            }
+        }
+    }
+    hits
+}
+
+/// Whether a line names an issue number (`issue #12`, `issues #3`, `(#12)`).
+pub fn names_an_issue(line: &str) -> bool {
+    let l = line.to_ascii_lowercase();
+    let digit_after = |s: &str, pat: &str| {
+        s.match_indices(pat).any(|(i, _)| s[i + pat.len()..].chars().next().is_some_and(|c| c.is_ascii_digit()))
+    };
+    digit_after(&l, "issue #") || digit_after(&l, "issues #") || digit_after(&l, "(#")
+}
+
+/// `unsafe` blocks without a `// SAFETY:` comment on the same line or in the comment lines just
+/// above (attributes and other comment lines may stand between). `(path, line number)`.
+pub fn unsafe_without_safety(root: &Path) -> Vec<(PathBuf, usize)> {
+    let mut hits = Vec::new();
+    for path in rust_files(root) {
+        let Ok(text) = std::fs::read_to_string(&path) else { continue };
+        for n in unsafe_blocks_without_safety(&text) {
+            hits.push((path.clone(), n));
+        }
+    }
+    hits
+}
+
+/// Line numbers (1-based) of `unsafe {` blocks in `text` that no `SAFETY:` comment justifies.
+/// `unsafe fn`, `unsafe impl` and `unsafe extern` are declarations, not blocks.
+pub fn unsafe_blocks_without_safety(text: &str) -> Vec<usize> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        let code = line.split("//").next().unwrap_or("");
+        let is_block = code.match_indices("unsafe").any(|(k, _)| {
+            let before_ok = k == 0 || !code.as_bytes()[k - 1].is_ascii_alphanumeric() && code.as_bytes()[k - 1] != b'_';
+            let rest = code[k + "unsafe".len()..].trim_start();
+            before_ok && rest.starts_with('{')
+        });
+        if !is_block || line.contains("SAFETY:") {
+            continue;
+        }
+        // Walk up over comment lines, attributes, and the lines of the same statement.
+        let mut ok = false;
+        let mut j = i;
+        let mut steps = 0;
+        while j > 0 && steps < 12 {
+            j -= 1;
+            steps += 1;
+            let t = lines[j].trim();
+            if t.contains("SAFETY:") {
+                ok = true;
+                break;
+            }
+            let continues = t.starts_with("//")
+                || t.starts_with("#[")
+                || t.ends_with('(')
+                || t.ends_with(',')
+                || t.ends_with('=')
+                || t.ends_with("=>")
+                || t.ends_with('{') && !t.ends_with(") {") && !t.starts_with("fn ") && !t.contains(" fn ")
+                || t.is_empty();
+            if !continues {
+                break;
+            }
+        }
+        if !ok {
+            out.push(i + 1);
+        }
+    }
+    out
+}
+
+/// Library crates (and the functions) that hold a study preset: a `fn <study>() -> Self`
+/// constructor (e.g. `DqnConfig::miro()`), which belongs in `crates/experiments`.
+pub const STUDY_NAMES: &[&str] = &["miro", "brabo", "q_vs_dqn", "simnav", "robobo", "uav"];
+
+/// The libraries that must hold no study preset.
+pub const LIBRARIES: &[&str] = &["crates/nets", "crates/rl-core", "crates/stereo-vision", "crates/robots", "crates/sim-worlds"];
+
+/// `(path, line number, line)` of study presets in the libraries below `root`.
+pub fn study_presets_in_libraries(root: &Path) -> Vec<(PathBuf, usize, String)> {
+    let mut hits = Vec::new();
+    for lib in LIBRARIES {
+        for path in rust_files(&root.join(lib)) {
+            let Ok(text) = std::fs::read_to_string(&path) else { continue };
+            for (i, line) in text.lines().enumerate() {
+                if is_study_preset(line) {
+                    hits.push((path.clone(), i + 1, line.trim().to_string()));
+                }
+            }
+        }
+    }
+    hits
+}
+
+/// Whether a line declares a study preset constructor `fn <study>() -> Self`.
+pub fn is_study_preset(line: &str) -> bool {
+    let t = line.trim_start();
+    let t = t.strip_prefix("pub ").unwrap_or(t);
+    let t = t.strip_prefix("pub(crate) ").unwrap_or(t);
+    let Some(rest) = t.strip_prefix("fn ") else { return false };
+    STUDY_NAMES.iter().any(|s| {
+        rest.strip_prefix(s).is_some_and(|r| {
+            let r = r.trim_start();
+            r.starts_with("()") && r.contains("-> Self")
+        })
+    })
+}
+
+/// The rows of the README's experiment table: `(name, first word of the status)`, read from the
+/// table whose header starts with `| experiment |`.
+pub fn readme_experiment_rows(readme: &str) -> Vec<(String, String)> {
+    let mut rows = Vec::new();
+    let mut in_table = false;
+    for line in readme.lines() {
+        let t = line.trim();
+        if t.starts_with("| experiment |") {
+            in_table = true;
+            continue;
+        }
+        if !in_table {
+            continue;
+        }
+        if !t.starts_with('|') {
+            break;
+        }
+        let cells: Vec<&str> = t.trim_matches('|').split('|').map(str::trim).collect();
+        if cells.iter().all(|c| c.chars().all(|ch| ch == '-' || ch == ':')) {
+            continue;
+        }
+        let name = cells.first().map(|c| c.trim_matches('`').to_string()).unwrap_or_default();
+        let status = cells.last().and_then(|c| c.split_whitespace().next()).unwrap_or("").to_string();
+        rows.push((name, status.trim_matches(|c: char| !c.is_alphanumeric()).to_string()));
+    }
+    rows
+}

@@ -1,6 +1,12 @@
-//! Tidy: every module opens with `//!`, and crates keep the dependency rules.
+//! Tidy: every module opens with `//!`, crates keep the dependency rules, every `unsafe` block says
+//! why it is sound, study presets live only in `experiments`, the repository cites nothing outside
+//! itself, and the README's experiment table is the registry's.
 
-use integration_tests::{check_dependency_rules, files_missing_module_doc, has_module_doc, our_crates};
+use integration_tests::{
+    check_dependency_rules, cites_outside, files_missing_module_doc, has_module_doc, is_study_preset, issue_references,
+    names_an_issue, our_crates, outside_citations, readme_experiment_rows, study_presets_in_libraries,
+    unsafe_blocks_without_safety, unsafe_without_safety,
+};
 use serde_json::json;
 use std::path::Path;
 use std::process::Command;
@@ -89,4 +95,92 @@ fn dependency_checker_catches_a_violation() {
     // A metadata file missing one of our crates is itself a breach, not a silent pass.
     let missing = check_dependency_rules(&json!({ "packages": all_ok[..8].to_vec() })).unwrap();
     assert_eq!(missing, vec!["crate xtask not found in cargo metadata".to_string()]);
+}
+
+fn show(hits: &[(std::path::PathBuf, usize, String)]) -> String {
+    hits.iter().map(|(p, n, l)| format!("{}:{n}: {l}", p.display())).collect::<Vec<_>>().join("\n")
+}
+
+#[test]
+fn every_unsafe_block_has_a_safety_comment() {
+    let hits = unsafe_without_safety(root());
+    let list: Vec<String> = hits.iter().map(|(p, n)| format!("{}:{n}", p.display())).collect();
+    assert!(list.is_empty(), "unsafe blocks without a `// SAFETY:` comment:\n{}", list.join("\n"));
+}
+
+#[test]
+fn safety_checker_catches_a_bare_unsafe_block() {
+    let good = "fn f(p: *const u8) -> u8 {\n    // SAFETY: the caller passes a valid pointer.\n    unsafe { *p }\n}\n";
+    let bad = "fn f(p: *const u8) -> u8 {\n    let x = 1;\n    unsafe { *p }\n}\n";
+    let decl = "unsafe fn g() {}\nunsafe impl Send for X {}\n";
+    assert_eq!(unsafe_blocks_without_safety(good), Vec::<usize>::new());
+    assert_eq!(unsafe_blocks_without_safety(bad), vec![3]);
+    assert_eq!(unsafe_blocks_without_safety(decl), Vec::<usize>::new());
+}
+
+#[test]
+fn every_crate_takes_the_workspace_lints() {
+    let text = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    for lint in ["unsafe_op_in_unsafe_fn = \"deny\"", "undocumented_unsafe_blocks = \"deny\""] {
+        assert!(text.contains(lint), "the root Cargo.toml's [workspace.lints] lacks `{lint}`");
+    }
+    let mut missing = Vec::new();
+    for dir in ["crates/simd", "crates/nets", "crates/rl-core", "crates/stereo-vision", "crates/robots",
+        "crates/sim-worlds", "crates/experiments", "crates/bench", "xtask", "tests"]
+    {
+        let t = std::fs::read_to_string(root().join(dir).join("Cargo.toml")).unwrap();
+        if !t.contains("[lints]\nworkspace = true") {
+            missing.push(dir);
+        }
+    }
+    assert!(missing.is_empty(), "crates without `[lints] workspace = true`: {missing:?}");
+}
+
+#[test]
+fn study_presets_live_only_in_experiments() {
+    let hits = study_presets_in_libraries(root());
+    assert!(hits.is_empty(), "study presets in a library (move them to crates/experiments):\n{}", show(&hits));
+}
+
+#[test]
+fn preset_checker_catches_a_preset() {
+    assert!(is_study_preset("    pub fn miro() -> Self {"));
+    assert!(is_study_preset("pub fn brabo() -> Self"));
+    assert!(!is_study_preset("pub fn miro() -> Result<Robot, Error> {"));
+    assert!(!is_study_preset("pub fn room(obs: ObsMode) -> Self {"));
+}
+
+#[test]
+fn the_repository_cites_nothing_outside_itself() {
+    let hits = outside_citations(root());
+    assert!(hits.is_empty(), "citations of files outside the repository:\n{}", show(&hits));
+}
+
+#[test]
+fn citation_checker_catches_outside_paths() {
+    assert!(cites_outside("see ../shared/spec/EXPERIMENTS.md"));
+    assert!(cites_outside("the paper (000_7f1cf274032464ba.txt)"));
+    assert!(!cites_outside("see docs/studies/q-vs-dqn.md and docs/INTERFACES.md"));
+}
+
+#[test]
+fn names_say_what_a_thing_is_not_which_issue_made_it() {
+    let hits = issue_references(root());
+    assert!(hits.is_empty(), "lines naming an issue:\n{}", show(&hits));
+    assert!(names_an_issue("# instruction counts (issue #10)"));
+    assert!(names_an_issue("fixed in (#7)"));
+    assert!(!names_an_issue("the #1 reason; issue a warning"));
+}
+
+#[test]
+fn the_readme_table_is_the_registry() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let rows = readme_experiment_rows(&readme);
+    let want: Vec<(String, String)> = experiments::registry::EXPERIMENTS
+        .iter()
+        .map(|e| (e.name.to_string(), e.status.as_str().to_string()))
+        .collect();
+    assert_eq!(rows, want, "README's experiment table (name, first word of status) vs the registry");
+    let table = "| experiment | study | status |\n|---|---|---|\n| `a` | x | runs end to end |\n| `b` | y | planned |\n\nafter";
+    assert_eq!(readme_experiment_rows(table), vec![("a".into(), "runs".into()), ("b".into(), "planned".into())]);
 }
