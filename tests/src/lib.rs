@@ -308,7 +308,8 @@ pub fn issue_references(root: &Path) -> Vec<(PathBuf, usize, String)> {
 pub fn names_an_issue(line: &str) -> bool {
     let l = line.to_ascii_lowercase();
     let digit_after = |s: &str, pat: &str| {
-        s.match_indices(pat).any(|(i, _)| s[i + pat.len()..].chars().next().is_some_and(|c| c.is_ascii_digit()))
+        s.match_indices(pat)
+            .any(|(i, _)| s[i + pat.len()..].chars().next().is_some_and(|c| c.is_ascii_digit()))
     };
     digit_after(&l, "issue #") || digit_after(&l, "issues #") || digit_after(&l, "(#")
 }
@@ -334,7 +335,8 @@ pub fn unsafe_blocks_without_safety(text: &str) -> Vec<usize> {
     for (i, line) in lines.iter().enumerate() {
         let code = line.split("//").next().unwrap_or("");
         let is_block = code.match_indices("unsafe").any(|(k, _)| {
-            let before_ok = k == 0 || !code.as_bytes()[k - 1].is_ascii_alphanumeric() && code.as_bytes()[k - 1] != b'_';
+            let before_ok =
+                k == 0 || !code.as_bytes()[k - 1].is_ascii_alphanumeric() && code.as_bytes()[k - 1] != b'_';
             let rest = code[k + "unsafe".len()..].trim_start();
             before_ok && rest.starts_with('{')
         });
@@ -377,7 +379,8 @@ pub fn unsafe_blocks_without_safety(text: &str) -> Vec<usize> {
 pub const STUDY_NAMES: &[&str] = &["miro", "brabo", "q_vs_dqn", "simnav", "robobo", "uav"];
 
 /// The libraries that must hold no study preset.
-pub const LIBRARIES: &[&str] = &["crates/nets", "crates/rl-core", "crates/stereo-vision", "crates/robots", "crates/sim-worlds"];
+pub const LIBRARIES: &[&str] =
+    &["crates/nets", "crates/rl-core", "crates/stereo-vision", "crates/robots", "crates/sim-worlds"];
 
 /// `(path, line number, line)` of study presets in the libraries below `root`.
 pub fn study_presets_in_libraries(root: &Path) -> Vec<(PathBuf, usize, String)> {
@@ -426,7 +429,9 @@ pub fn readme_experiment_rows(readme: &str) -> Vec<(String, String)> {
         if !t.starts_with('|') {
             break;
         }
-        let cells: Vec<&str> = t.trim_matches('|').split('|').map(str::trim).collect();
+        // `\|` inside a cell is an escaped bar, not a column break.
+        let unescaped = t.replace("\\|", "/");
+        let cells: Vec<&str> = unescaped.trim_matches('|').split('|').map(str::trim).collect();
         if cells.iter().all(|c| c.chars().all(|ch| ch == '-' || ch == ':')) {
             continue;
         }

@@ -3,9 +3,9 @@
 //! itself, and the README's experiment table is the registry's.
 
 use integration_tests::{
-    check_dependency_rules, cites_outside, files_missing_module_doc, has_module_doc, is_study_preset, issue_references,
-    names_an_issue, our_crates, outside_citations, readme_experiment_rows, study_presets_in_libraries,
-    unsafe_blocks_without_safety, unsafe_without_safety,
+    check_dependency_rules, cites_outside, files_missing_module_doc, has_module_doc, is_study_preset,
+    issue_references, names_an_issue, our_crates, outside_citations, readme_experiment_rows,
+    study_presets_in_libraries, unsafe_blocks_without_safety, unsafe_without_safety,
 };
 use serde_json::json;
 use std::path::Path;
@@ -125,9 +125,18 @@ fn every_crate_takes_the_workspace_lints() {
         assert!(text.contains(lint), "the root Cargo.toml's [workspace.lints] lacks `{lint}`");
     }
     let mut missing = Vec::new();
-    for dir in ["crates/simd", "crates/nets", "crates/rl-core", "crates/stereo-vision", "crates/robots",
-        "crates/sim-worlds", "crates/experiments", "crates/bench", "xtask", "tests"]
-    {
+    for dir in [
+        "crates/simd",
+        "crates/nets",
+        "crates/rl-core",
+        "crates/stereo-vision",
+        "crates/robots",
+        "crates/sim-worlds",
+        "crates/experiments",
+        "crates/bench",
+        "xtask",
+        "tests",
+    ] {
         let t = std::fs::read_to_string(root().join(dir).join("Cargo.toml")).unwrap();
         if !t.contains("[lints]\nworkspace = true") {
             missing.push(dir);
@@ -139,7 +148,11 @@ fn every_crate_takes_the_workspace_lints() {
 #[test]
 fn study_presets_live_only_in_experiments() {
     let hits = study_presets_in_libraries(root());
-    assert!(hits.is_empty(), "study presets in a library (move them to crates/experiments):\n{}", show(&hits));
+    assert!(
+        hits.is_empty(),
+        "study presets in a library (move them to crates/experiments):\n{}",
+        show(&hits)
+    );
 }
 
 #[test]
@@ -181,6 +194,9 @@ fn the_readme_table_is_the_registry() {
         .map(|e| (e.name.to_string(), e.status.as_str().to_string()))
         .collect();
     assert_eq!(rows, want, "README's experiment table (name, first word of status) vs the registry");
-    let table = "| experiment | study | status |\n|---|---|---|\n| `a` | x | runs end to end |\n| `b` | y | planned |\n\nafter";
-    assert_eq!(readme_experiment_rows(table), vec![("a".into(), "runs".into()), ("b".into(), "planned".into())]);
+    let table = "| experiment | study | status |\n|---|---|---|\n| `a` | x | runs end to end (`--obs a\\|b`) |\n| `b` | y | planned |\n\nafter";
+    assert_eq!(
+        readme_experiment_rows(table),
+        vec![("a".into(), "runs".into()), ("b".into(), "planned".into())]
+    );
 }

@@ -1,5 +1,5 @@
 """Peer of `cargo xtask perf --peers`: OpenCV StereoBM / StereoSGBM on the image pairs that perf writes
-as PNG, one thread (cv2.setNumThreads(1)), with the parameters of issue #6's benchmark: 64 disparities,
+as PNG, one thread (cv2.setNumThreads(1)), with the parameters of the stereo benchmark: 64 disparities,
 BM block 15 (OpenCV defaults otherwise), SGBM MODE_SGBM block 5 P1 = 8*3*25 P2 = 32*3*25.
 Prints one JSON line per (algo, pair): {"algo", "name", "width", "height", "median_ms", "valid"}.
 

@@ -1,5 +1,5 @@
-"""Peer of `cargo xtask perf --peers` for clones without `../shared/peers/` (perf prefers that file when
-it exists): Stable-Baselines3 DQN on Gymnasium CartPole-v1 with the RL-Zoo settings of INTERFACES.md,
+"""Peer of `cargo xtask perf --peers`: Stable-Baselines3 DQN on Gymnasium CartPole-v1 with the RL-Zoo
+settings of docs/INTERFACES.md,
 one thread. Prints one JSON line: peer, seed, steps, train_s, steps_per_s, eval_mean, eval_std.
 
 usage: sb3_cartpole_dqn.py [seed] [steps]

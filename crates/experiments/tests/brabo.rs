@@ -1,6 +1,6 @@
 //! End-to-end run of the brabo experiment at its hidden `--tiny` size: camera → cells, the four
 //! learners, GA and PSO, the arm; checks the recovered cells, eq. 11's start point and the
-//! summary keys of INTERFACES.md.
+//! summary keys of docs/INTERFACES.md.
 
 use experiments::{RunArgs, brabo};
 use serde_json::Value;

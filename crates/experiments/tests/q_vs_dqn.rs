@@ -1,5 +1,5 @@
 //! End to end: `q-vs-dqn` on its hidden `--tiny` size with ground-truth depth observations. Checks
-//! the summary's keys (INTERFACES.md), that every output file is written, that DQN's
+//! the summary's keys (docs/INTERFACES.md), that every output file is written, that DQN's
 //! reward per step improves from the first tenth of training to the last, and that a rerun with the
 //! same `--out` resumes: it reuses finished seeds and recomputes a deleted one bit for bit on a
 //! different number of threads.

@@ -1,4 +1,4 @@
-//! URDF kinematic trees, forward and inverse kinematics and motion models (issue #5).
+//! URDF kinematic trees, forward and inverse kinematics and motion models.
 //!
 //! - [`Robot`] is a kinematic tree loaded from URDF ([`Robot::from_urdf_file`], [`Robot::from_urdf_str`]);
 //!   [`Robot::forward_kinematics`] gives every URDF link frame in the root link's frame as a

@@ -1,4 +1,4 @@
-//! `cargo xtask perf [--quick] [--peers]`: the headline speed figures (issue #10).
+//! `cargo xtask perf [--quick] [--peers]`: the headline speed figures.
 //!
 //! Every figure is measured in-process on a deterministic workload of [`work`] (the same workloads
 //! the criterion benches of `crates/bench/benches/` and the instruction-count kernels of

@@ -8,8 +8,7 @@
 //!
 //! Peers: `crates/bench/peers/torch_train_step.py` (the nets shapes, handed over as JSON in the
 //! `nets` LayerSpec format), `crates/bench/peers/opencv_stereo.py` (the stereo pairs, written as
-//! PNG), and SB3 DQN on CartPole (`../shared/peers/sb3_cartpole_dqn.py` when it exists, else
-//! `crates/bench/peers/sb3_cartpole_dqn.py`, the same settings).
+//! PNG), and SB3 DQN on CartPole (`crates/bench/peers/sb3_cartpole_dqn.py`, the RL-Zoo settings).
 
 use super::Figure;
 use super::work::{NetShape, StereoWork};
@@ -163,8 +162,7 @@ pub fn run_all(
 
     // SB3 DQN on CartPole, same settings, same number of steps
     if let Some((dqn_steps, dqn_name)) = dqn {
-        let shared = super::workspace_root().join("../shared/peers/sb3_cartpole_dqn.py");
-        let script = if shared.exists() { shared } else { peers_dir().join("sb3_cartpole_dqn.py") };
+        let script = peers_dir().join("sb3_cartpole_dqn.py");
         let line = json_lines(&py, &script, &["0".into(), dqn_steps.to_string()])?.remove(0);
         let f = find(figs, dqn_name)?;
         f.set_peer(&format!("sb3-{}", v("sb3")), num(&line, "train_s", "sb3 peer")?);

@@ -1,5 +1,5 @@
-//! `cargo xtask experiment brabo`: the TAL BRABO camera-to-arm study of seed 002
-//! (002_473b06e0ecfe874c.txt) end to end.
+//! `cargo xtask experiment brabo`: the TAL BRABO camera-to-arm study end to end
+//! (`docs/studies/brabo.md`).
 //!
 //! 1. Vision ([`vision`]): the `brabo-workspace` overhead camera (tilted 26°) renders the table top
 //!    with noise; the paper's colour segmentation (channel − grey, 3 × 3 median, thresholds 0.05 /
@@ -7,7 +7,7 @@
 //!    the paper's layout and of random layouts with 2, 3 and 4 obstacles (`vision.cells_correct` of
 //!    `vision.cells_total`). The learners train on the layout the camera recovered.
 //! 2. The grid world of the paper (7 × 10, N/S/E/W, +10 goal, +5 closer, −1 obstacle, +1 jump; the
-//!    decisions of EXPERIMENTS.md, rl-core's `GridWorld`) with the paper's reward and with a
+//!    decisions of `docs/studies/brabo.md`, rl-core's `GridWorld`) with the paper's reward and with a
 //!    potential-based "closer" term; both are reported.
 //! 3. Four learners ([`learners`]) and the Table A4 one-at-a-time study around (5000 episodes, 300
 //!    steps, learning rate 1, γ 0.99) over several seeds, beside the paper's Tables A4, 2, 3, 4.

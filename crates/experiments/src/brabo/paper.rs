@@ -1,4 +1,4 @@
-//! The paper's published numbers (seed 002_473b06e0ecfe874c.txt), by table, for the paper-vs-ours
+//! The paper's published numbers (`docs/studies/brabo.md`), by table, for the paper-vs-ours
 //! tables of the report. Nothing here is computed; every value is copied from the text.
 
 /// One row of Table A4: (algorithm, parameter, value, path length mm, average reward, average steps,

@@ -114,7 +114,7 @@ pub(crate) fn report_md(
     let _ = writeln!(s, "# brabo — TAL BRABO camera → grid world → Q / SARSA / DQN / Double DQN → arm\n");
     let _ = writeln!(
         s,
-        "Size `{}`, seeds {:?}, git `{}`, wall {:.1} s on {} thread(s). Paper: 002_473b06e0ecfe874c.txt. \
+        "Size `{}`, seeds {:?}, git `{}`, wall {:.1} s on {} thread(s). Study: docs/studies/brabo.md. \
          Means over seeds; `goal` is the fraction of seeds whose greedy path reaches the goal.\n",
         cfg.size,
         cfg.seeds,

@@ -1,4 +1,4 @@
-//! `cargo xtask experiment q-vs-dqn`: the MiRo stereo-vision study (paper 000, EXPERIMENTS.md)
+//! `cargo xtask experiment q-vs-dqn`: the MiRo stereo-vision study (`docs/studies/q-vs-dqn.md`)
 //! end to end on the embedded simulator.
 //!
 //! Tabular Q-learning (216 000 states) and DQN (3 → 10 → 3) learn obstacle avoidance in

@@ -393,7 +393,7 @@ pub fn markdown_table(rows: &[Row]) -> String {
 
 pub fn report_md(plan: &Plan, sums: &[ObsSummary], figs: &[PathBuf], wall_s: f64, git: &str) -> String {
     let mut s = format!(
-        "# q-vs-dqn: Q-learning vs DQN for stereo-vision obstacle avoidance (paper 000)\n\n\
+        "# q-vs-dqn: Q-learning vs DQN for stereo-vision obstacle avoidance (docs/studies/q-vs-dqn.md)\n\n\
          Size `{}`, {} seeds ({:?}), {} training steps per learner and seed in `miro-room`, images {}×{}; \
          greedy tests: {} episode(s) of up to {} steps per scene; wall time {:.1} s; `git describe` {}.\n\n\
          Reward per step is computed the paper's way: the least-squares slope through the origin of cumulative \
