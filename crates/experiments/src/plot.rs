@@ -73,9 +73,9 @@ pub fn line_chart(
     }
     let pad = ((y1 - y0).abs() * 0.05).max(1e-9);
     let (y0, y1) = (y0 - pad, y1 + pad);
-    let tmp = path.with_extension("tmp.png");
+    let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
         root.fill(&WHITE).map_err(|e| anyhow!("plot {}: {e}", path.display()))?;
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 22))
@@ -116,8 +116,16 @@ pub fn line_chart(
             .map_err(|e| anyhow!("plot {}: {e}", path.display()))?;
         root.present().map_err(|e| anyhow!("plot {}: {e}", path.display()))?;
     }
-    std::fs::rename(&tmp, path).map_err(|e| anyhow!("renaming plot to {}: {e}", path.display()))?;
+    write_rgb_png(path, size, buf)?;
     Ok(())
+}
+
+/// Write an RGB8 buffer of `size` (as plotters' bitmap backend fills it) to `path` as PNG, atomically.
+pub fn write_rgb_png(path: &Path, size: (u32, u32), buf: Vec<u8>) -> Result<()> {
+    let img = stereo_vision::Image::from_vec(size.0 as usize, size.1 as usize, 3, buf)
+        .map_err(|e| anyhow!("plot {}: {e}", path.display()))?;
+    stereo_vision::image::write_png_u8(&img, path)
+        .map_err(|e| anyhow!("writing plot {}: {e}", path.display()))
 }
 
 #[cfg(test)]

@@ -38,9 +38,10 @@ pub fn grid_paths(path: &Path, panels: &[GridPanel], per_row: usize) -> Result<(
     let per_row = per_row.max(1);
     let n_rows = panels.len().div_ceil(per_row).max(1);
     let (pw, ph) = (420u32, 330u32);
-    let tmp = path.with_extension("tmp.png");
+    let size = (pw * per_row as u32, ph * n_rows as u32);
+    let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
-        let root = BitMapBackend::new(&tmp, (pw * per_row as u32, ph * n_rows as u32)).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
         root.fill(&WHITE).map_err(e(path))?;
         let areas = root.split_evenly((n_rows, per_row));
         for (p, area) in panels.iter().zip(areas) {
@@ -86,7 +87,7 @@ pub fn grid_paths(path: &Path, panels: &[GridPanel], per_row: usize) -> Result<(
         }
         root.present().map_err(e(path))?;
     }
-    std::fs::rename(&tmp, path).map_err(|err| anyhow!("renaming plot to {}: {err}", path.display()))?;
+    crate::plot::write_rgb_png(path, size, buf)?;
     Ok(())
 }
 
@@ -114,9 +115,10 @@ pub fn robot_path(path: &Path, title: &str, p: &GridPanel) -> Result<()> {
     let (y0, y1) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), q| (a.min(q.1), b.max(q.1)));
     let span = (x1 - x0).max(y1 - y0) + 10.0;
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let tmp = path.with_extension("tmp.png");
+    let size = (640, 640);
+    let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
-        let root = BitMapBackend::new(&tmp, (640, 640)).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
         root.fill(&WHITE).map_err(e(path))?;
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 18))
@@ -162,15 +164,16 @@ pub fn robot_path(path: &Path, title: &str, p: &GridPanel) -> Result<()> {
             .map_err(e(path))?;
         root.present().map_err(e(path))?;
     }
-    std::fs::rename(&tmp, path).map_err(|err| anyhow!("renaming plot to {}: {err}", path.display()))?;
+    crate::plot::write_rgb_png(path, size, buf)?;
     Ok(())
 }
 
 /// The rendered camera image with a cross on each detected centroid.
 pub fn camera_image(path: &Path, img: &RgbImage, marks: &[(f64, f64)]) -> Result<()> {
-    let tmp = path.with_extension("tmp.png");
+    let size = (img.width, img.height);
+    let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
-        let root = BitMapBackend::new(&tmp, (img.width, img.height)).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
         for v in 0..img.height {
             for u in 0..img.width {
                 let [r, g, b] = img.pixel(u, v);
@@ -186,7 +189,7 @@ pub fn camera_image(path: &Path, img: &RgbImage, marks: &[(f64, f64)]) -> Result
         }
         root.present().map_err(e(path))?;
     }
-    std::fs::rename(&tmp, path).map_err(|err| anyhow!("renaming plot to {}: {err}", path.display()))?;
+    crate::plot::write_rgb_png(path, size, buf)?;
     Ok(())
 }
 
