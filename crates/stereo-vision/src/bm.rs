@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Result, VisionError};
 use crate::image::{Image, check_same_shape};
 use crate::postfilter::{filter_speckles, validate_disparity_row};
+use simd::Level;
 
 /// Fixed-point scale of [`Disparity`] (OpenCV's `StereoMatcher::DISP_SCALE`).
 pub const DISP_SCALE: i32 = 16;
@@ -269,7 +270,9 @@ struct BmCtx<'a> {
     want_cost: bool,
 }
 
-/// One band of rows `[y0, y1)`: fixed-point disparities (full width) and costs.
+/// One band of rows `[y0, y1)`: fixed-point disparities (full width) and costs. Portable code;
+/// [`bm_band_at`] also runs it compiled for AVX2.
+#[inline(always)]
 fn bm_band<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
     let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
@@ -281,426 +284,258 @@ fn bm_band<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     let mut sad = vec![A::default(); nd];
     // Initial vertical sums over rows y0 - sw2 ..= y0 + sw2 - 1 (the loop adds the last row).
     for yy in (y0 - sw2)..(y0 + sw2) {
-        add_row::<A>(ctx, yy, None, &mut colsum, &mut texcol);
+        add_row_impl::<A>(ctx, yy, None, &mut colsum, &mut texcol);
     }
     for y in y0..y1 {
         let old = if y > y0 { Some(y - sw2 - 1) } else { None };
-        add_row::<A>(ctx, y + sw2, old, &mut colsum, &mut texcol);
+        add_row_impl::<A>(ctx, y + sw2, old, &mut colsum, &mut texcol);
         let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
         let crow = if ctx.want_cost { &mut costs[(y - y0) * w..(y - y0 + 1) * w] } else { &mut [][..] };
-        match_row::<A>(ctx, &colsum, &texcol, &mut sad, orow, crow);
+        match_row_impl::<A>(ctx, &colsum, &texcol, &mut sad, orow, crow);
     }
     (out, costs)
 }
 
-/// [`bm_band`] with `u16` sums: the explicit AVX2 kernel when the CPU has it (and `simd`), else the
-/// portable one.
-fn bm_band_u16(ctx: &BmCtx, y0: usize, y1: usize, simd: Simd) -> (Vec<i16>, Vec<u32>) {
+/// [`bm_band`] compiled for the baseline target: what [`simd::Level::Portable`] runs.
+fn bm_band_portable<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+    bm_band::<A>(ctx, y0, y1)
+}
+
+/// [`bm_band`] compiled for AVX2 (the same operations; the compiler vectorises the loops).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn bm_band_avx2<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+    bm_band::<A>(ctx, y0, y1)
+}
+
+/// One band at `level` (capped by what the CPU supports): [`bm_band`] compiled for AVX2 from
+/// [`simd::Level::Avx2`] up, else [`bm_band_portable`], which has no target features.
+fn bm_band_at<A: Acc>(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+    #[cfg(target_arch = "x86_64")]
+    if level >= Level::Avx2 && Level::Avx2.supported() {
+        // SAFETY: `supported()` checked AVX2.
+        return unsafe { bm_band_avx2::<A>(ctx, y0, y1) };
+    }
+    let _ = level;
+    bm_band_portable::<A>(ctx, y0, y1)
+}
+
+/// One band with `u16` sums (the caller checked that every sum stays below 65536) at `level`:
+/// the explicit AVX-512BW kernel (32 disparities per instruction, `nd % 32 == 0`) or AVX2 kernel
+/// (16, `nd % 16 == 0`), else [`bm_band_at`].
+fn bm_band_u16_at(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     #[cfg(target_arch = "x86_64")]
     {
-        if simd == Simd::Best
-            && ctx.nd.is_multiple_of(32)
-            && std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-            && std::arch::is_x86_feature_detected!("avx2")
-        {
-            // SAFETY: AVX-512F/BW and AVX2 are available (checked at run time).
+        if level >= Level::Avx512 && Level::Avx512.supported() && ctx.nd.is_multiple_of(32) {
+            // SAFETY: `supported()` checked AVX-512F/BW and AVX2; nd % 32 == 0; sums below 65536
+            // (the caller's contract).
             return unsafe { simd_x86::bm_band_u16_avx512(ctx, y0, y1) };
         }
-        if simd != Simd::None && ctx.nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked at run time).
+        if level >= Level::Avx2 && Level::Avx2.supported() && ctx.nd.is_multiple_of(16) {
+            // SAFETY: `supported()` checked AVX2; nd % 16 == 0; sums below 65536 (as above).
             return unsafe { simd_x86::bm_band_u16_avx2(ctx, y0, y1) };
         }
     }
-    let _ = simd;
-    bm_band::<u16>(ctx, y0, y1)
-}
-
-/// Which explicit SIMD kernels may run (tests compare them with the portable code).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Simd {
-    /// Portable code only.
-    None,
-    /// At most AVX2.
-    #[cfg_attr(not(test), allow(dead_code))]
-    Avx2,
-    /// The widest the CPU has (AVX-512BW, else AVX2).
-    Best,
+    bm_band_at::<u16>(level, ctx, y0, y1)
 }
 
 #[cfg(target_arch = "x86_64")]
 mod simd_x86 {
-    //! Explicit AVX2 kernel of the `u16` block matcher: the vertical column sums are updated
-    //! incrementally for 16 disparities per instruction and fused with the horizontal running sum,
-    //! winner search (largest disparity among equal costs), uniqueness test and subpixel step.
-
-    use std::arch::x86_64::*;
+    //! Explicit kernels of the `u16` block matcher, one body for AVX2 (16 disparities per
+    //! instruction) and AVX-512BW (32): the vertical column sums are updated incrementally and
+    //! fused with the horizontal running sum, winner search (largest disparity among equal costs),
+    //! uniqueness test and subpixel step.
 
     use super::{BmCtx, DISP_SCALE, add_row_impl};
+    use crate::lanes::{Avx2, Avx512, Lanes, near_mask};
 
-    /// Bit mask (two bits per `u16` lane, as `movemask_epi8` gives) of the lanes `k − 1 ..= k + 1`
-    /// inside the 16-lane chunk starting at lane `base`.
+    /// One band of rows `[y0, y1)` (see `bm_band`) with `L::N` disparities per instruction.
+    ///
+    /// # Safety
+    /// The CPU must have `L`'s features; `ctx.nd` must be a multiple of `L::N` and every sum below
+    /// 65536.
     #[inline(always)]
-    fn near_mask(k: usize, base: usize) -> u32 {
-        let sh = 2 * (k as i64 - 1 - base as i64);
-        let m: u64 = if sh >= 0 {
-            if sh < 64 { 0x3F << sh } else { 0 }
-        } else if -sh < 64 {
-            0x3F >> (-sh)
-        } else {
-            0
-        };
-        m as u32
+    unsafe fn bm_band_u16_lanes<L: Lanes>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+        let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
+        let nl = L::N;
+        let nv = nd / nl;
+        debug_assert!(nd.is_multiple_of(nl) && nv > 0, "nd {nd} not a multiple of {nl}");
+        debug_assert!(y0 >= sw2 && y1 + sw2 <= ctx.h && y0 <= y1, "band {y0}..{y1} outside the image");
+        debug_assert_eq!(ctx.lcol.len(), ctx.rstart.len());
+        let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
+        let mut out = vec![invalid; (y1 - y0) * w];
+        let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
+        let ncols = ctx.lcol.len();
+        let mut colsum = vec![0u16; ncols * nd];
+        let mut texcol = vec![0u32; ncols];
+        let mut sad = vec![0u16; nd];
+        for (&lc, &rs) in ctx.lcol.iter().zip(&ctx.rstart) {
+            assert!(lc < w && rs + nd <= w, "cost column outside the row");
+        }
+        debug_assert!(ctx.cx1 + 2 * sw2 < ncols + ctx.cx0, "window outside the cost columns");
+        // Initial vertical sums over rows y0 - sw2 ..= y0 + sw2 - 1; the row loop adds the last one.
+        for yy in (y0 - sw2)..(y0 + sw2) {
+            add_row_impl::<u16>(ctx, yy, None, &mut colsum, &mut texcol);
+        }
+        let thr = ctx.texture_threshold;
+        let uniq = ctx.uniqueness;
+        let lut = &ctx.tex_tab;
+        // SAFETY: the CPU has `L`'s features (the caller's contract). Every cost column j < ncols
+        // holds nd = nv·N sums and its right-image run rs .. rs + nd lies inside the row (both
+        // checked above), `sad` holds nd values, and the columns jn, jo of output column x are
+        // below ncols (checked above); so every N-lane load and store is in bounds.
+        unsafe {
+            for y in y0..y1 {
+                let ynew = y + sw2;
+                // The first row of the band only adds; later rows also subtract row y - sw2 - 1.
+                let yold = if y > y0 { y - sw2 - 1 } else { ynew };
+                let sub = y > y0;
+                let ln = &ctx.left[ynew * w..(ynew + 1) * w];
+                let rn = &ctx.right_rev[ynew * w..(ynew + 1) * w];
+                let lo = &ctx.left[yold * w..(yold + 1) * w];
+                let ro = &ctx.right_rev[yold * w..(yold + 1) * w];
+                let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
+                let mut crow =
+                    if ctx.want_cost { Some(&mut costs[(y - y0) * w..(y - y0 + 1) * w]) } else { None };
+                let cs = colsum.as_mut_ptr();
+                let sp = sad.as_mut_ptr();
+                let zero = L::zero_u8();
+                // Updates cost column j to this row and returns a pointer to it.
+                let update = |j: usize, texcol: &mut [u32]| -> *const u16 {
+                    let (lc, rs) = (ctx.lcol[j], ctx.rstart[j]);
+                    let (lvn, lvo) = (ln[lc], lo[lc]);
+                    // j < ncols (indexing `ctx.lcol` checked it), and rs + nd <= w was checked above.
+                    {
+                        let col = cs.add(j * nd);
+                        let bn = L::splat_u8(lvn);
+                        let bo = if sub { L::splat_u8(lvo) } else { zero };
+                        let (pn, po) = (rn.as_ptr().add(rs), ro.as_ptr().add(rs));
+                        for c in 0..nv {
+                            let a = L::load_u8(pn.add(nl * c));
+                            let da = L::absdiff_u8(a, bn);
+                            let v = L::load(col.add(nl * c));
+                            let mut v = L::add(v, L::widen(da));
+                            if sub {
+                                let b = L::load_u8(po.add(nl * c));
+                                let db = L::absdiff_u8(b, bo);
+                                v = L::sub(v, L::widen(db));
+                            }
+                            L::store(col.add(nl * c), v);
+                        }
+                        let t = &mut texcol[j];
+                        *t += lut[lvn as usize] as u32;
+                        if sub {
+                            *t -= lut[lvo as usize] as u32;
+                        }
+                        col
+                    }
+                };
+                // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
+                for c in 0..nv {
+                    L::store(sp.add(nl * c), L::zero());
+                }
+                let mut tsum = 0u32;
+                for j in 0..=2 * sw2 {
+                    let col = update(j, &mut texcol);
+                    for c in 0..nv {
+                        let s = L::load(sp.add(nl * c));
+                        let v = L::load(col.add(nl * c));
+                        L::store(sp.add(nl * c), L::add(s, v));
+                    }
+                    tsum += texcol[j];
+                }
+                for x in ctx.cx0..ctx.cx1 {
+                    let jn = x - ctx.cx0 + 2 * sw2 + 1;
+                    let jo = jn - 2 * sw2 - 1;
+                    let cn = update(jn, &mut texcol);
+                    let co = cs.add(jo * nd) as *const u16;
+                    let mut vmin = L::splat(u16::MAX);
+                    for c in 0..nv {
+                        let s = L::load(sp.add(nl * c));
+                        let a = L::load(cn.add(nl * c));
+                        let b = L::load(co.add(nl * c));
+                        let s = L::sub(L::add(s, a), b);
+                        L::store(sp.add(nl * c), s);
+                        vmin = L::min(vmin, s);
+                    }
+                    tsum = tsum + texcol[jn] - texcol[jo];
+                    if tsum < thr {
+                        continue;
+                    }
+                    let minsad = L::hmin(vmin) as u32;
+                    let vm = L::splat(minsad as u16);
+                    // Largest disparity with the minimum cost (OpenCV keeps the first strict minimum
+                    // scanning from the largest disparity down).
+                    let mut k = 0usize;
+                    for c in (0..nv).rev() {
+                        let s = L::load(sp.add(nl * c));
+                        let mk = L::eq_mask(s, vm);
+                        if mk != 0 {
+                            k = nl * c + (31 - mk.leading_zeros() as usize) / L::MASK_BITS;
+                            break;
+                        }
+                    }
+                    if uniq > 0 {
+                        let thresh = (minsad + minsad * uniq / 100).min(65535);
+                        let vt = L::splat(thresh as u16);
+                        let mut reject = false;
+                        for c in 0..nv {
+                            let s = L::load(sp.add(nl * c));
+                            let mk = L::le_mask(s, vt) & !near_mask::<L>(k, nl * c);
+                            if mk != 0 {
+                                reject = true;
+                                break;
+                            }
+                        }
+                        if reject {
+                            continue;
+                        }
+                    }
+                    let base = ctx.min_d + k as i32;
+                    let v = if k > 0 && k + 1 < nd {
+                        let p = *sp.add(k - 1) as i32;
+                        let n = *sp.add(k + 1) as i32;
+                        let d = p + n - 2 * minsad as i32 + (p - n).abs();
+                        (base * 256 + if d != 0 { (p - n) * 256 / d } else { 0 } + 15) >> 4
+                    } else {
+                        (base * 256 + 15) >> 4
+                    };
+                    orow[x] = v as i16;
+                    if let Some(cr) = crow.as_deref_mut() {
+                        cr[x] = minsad;
+                    }
+                }
+            }
+        }
+        (out, costs)
     }
 
-    /// One band of rows `[y0, y1)` (see `bm_band`); requires `ctx.nd.is_multiple_of(16)` and sums below 65536.
+    /// [`bm_band_u16_lanes`] with AVX2 (16 disparities per instruction).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `ctx.nd.is_multiple_of(16)` and every sum below 65536.
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn bm_band_u16_avx2(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
-        let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
-        let nv = nd / 16;
-        let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
-        let mut out = vec![invalid; (y1 - y0) * w];
-        let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
-        let ncols = ctx.lcol.len();
-        let mut colsum = vec![0u16; ncols * nd];
-        let mut texcol = vec![0u32; ncols];
-        let mut sad = vec![0u16; nd];
-        for (&lc, &rs) in ctx.lcol.iter().zip(&ctx.rstart) {
-            assert!(lc < w && rs + nd <= w, "cost column outside the row");
-        }
-        // Initial vertical sums over rows y0 - sw2 ..= y0 + sw2 - 1; the row loop adds the last one.
-        for yy in (y0 - sw2)..(y0 + sw2) {
-            add_row_impl::<u16>(ctx, yy, None, &mut colsum, &mut texcol);
-        }
-        let thr = ctx.texture_threshold;
-        let uniq = ctx.uniqueness;
-        let lut = &ctx.tex_tab;
-        // SAFETY: every cost column j < ncols holds nd sums, its right-image run rs .. rs + nd lies
-        // inside the row (checked above), and `sad` holds nd values.
-        unsafe {
-            for y in y0..y1 {
-                let ynew = y + sw2;
-                // The first row of the band only adds; later rows also subtract row y - sw2 - 1.
-                let yold = if y > y0 { y - sw2 - 1 } else { ynew };
-                let sub = y > y0;
-                let ln = &ctx.left[ynew * w..(ynew + 1) * w];
-                let rn = &ctx.right_rev[ynew * w..(ynew + 1) * w];
-                let lo = &ctx.left[yold * w..(yold + 1) * w];
-                let ro = &ctx.right_rev[yold * w..(yold + 1) * w];
-                let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
-                let mut crow =
-                    if ctx.want_cost { Some(&mut costs[(y - y0) * w..(y - y0 + 1) * w]) } else { None };
-                let cs = colsum.as_mut_ptr();
-                let sp = sad.as_mut_ptr();
-                let zero = _mm_setzero_si128();
-                // Updates cost column j to this row and returns a pointer to it.
-                let update = |j: usize, texcol: &mut [u32]| -> *const u16 {
-                    let (lc, rs) = (ctx.lcol[j], ctx.rstart[j]);
-                    let (lvn, lvo) = (ln[lc], lo[lc]);
-                    // SAFETY: j < ncols, and rs + nd <= w was checked above.
-                    {
-                        let col = cs.add(j * nd);
-                        let bn = _mm_set1_epi8(lvn as i8);
-                        let bo = if sub { _mm_set1_epi8(lvo as i8) } else { zero };
-                        let (pn, po) = (rn.as_ptr().add(rs), ro.as_ptr().add(rs));
-                        for c in 0..nv {
-                            let a = _mm_loadu_si128(pn.add(16 * c) as *const __m128i);
-                            let da = _mm_or_si128(_mm_subs_epu8(a, bn), _mm_subs_epu8(bn, a));
-                            let v = _mm256_loadu_si256(col.add(16 * c) as *const __m256i);
-                            let mut v = _mm256_add_epi16(v, _mm256_cvtepu8_epi16(da));
-                            if sub {
-                                let b = _mm_loadu_si128(po.add(16 * c) as *const __m128i);
-                                let db = _mm_or_si128(_mm_subs_epu8(b, bo), _mm_subs_epu8(bo, b));
-                                v = _mm256_sub_epi16(v, _mm256_cvtepu8_epi16(db));
-                            }
-                            _mm256_storeu_si256(col.add(16 * c) as *mut __m256i, v);
-                        }
-                        let t = &mut texcol[j];
-                        *t += lut[lvn as usize] as u32;
-                        if sub {
-                            *t -= lut[lvo as usize] as u32;
-                        }
-                        col
-                    }
-                };
-                // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
-                for c in 0..nv {
-                    _mm256_storeu_si256(sp.add(16 * c) as *mut __m256i, _mm256_setzero_si256());
-                }
-                let mut tsum = 0u32;
-                for j in 0..=2 * sw2 {
-                    let col = update(j, &mut texcol);
-                    for c in 0..nv {
-                        let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
-                        let v = _mm256_loadu_si256(col.add(16 * c) as *const __m256i);
-                        _mm256_storeu_si256(sp.add(16 * c) as *mut __m256i, _mm256_add_epi16(s, v));
-                    }
-                    tsum += texcol[j];
-                }
-                for x in ctx.cx0..ctx.cx1 {
-                    let jn = x - ctx.cx0 + 2 * sw2 + 1;
-                    let jo = jn - 2 * sw2 - 1;
-                    let cn = update(jn, &mut texcol);
-                    let co = cs.add(jo * nd) as *const u16;
-                    let mut vmin = _mm256_set1_epi16(-1);
-                    for c in 0..nv {
-                        let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
-                        let a = _mm256_loadu_si256(cn.add(16 * c) as *const __m256i);
-                        let b = _mm256_loadu_si256(co.add(16 * c) as *const __m256i);
-                        let s = _mm256_sub_epi16(_mm256_add_epi16(s, a), b);
-                        _mm256_storeu_si256(sp.add(16 * c) as *mut __m256i, s);
-                        vmin = _mm256_min_epu16(vmin, s);
-                    }
-                    tsum = tsum + texcol[jn] - texcol[jo];
-                    if tsum < thr {
-                        continue;
-                    }
-                    let m = _mm_min_epu16(_mm256_castsi256_si128(vmin), _mm256_extracti128_si256::<1>(vmin));
-                    let minsad = (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u32;
-                    let vm = _mm256_set1_epi16(minsad as u16 as i16);
-                    // Largest disparity with the minimum cost (OpenCV keeps the first strict minimum
-                    // scanning from the largest disparity down).
-                    let mut k = 0usize;
-                    for c in (0..nv).rev() {
-                        let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
-                        let mk = _mm256_movemask_epi8(_mm256_cmpeq_epi16(s, vm)) as u32;
-                        if mk != 0 {
-                            k = 16 * c + (31 - mk.leading_zeros() as usize) / 2;
-                            break;
-                        }
-                    }
-                    if uniq > 0 {
-                        let thresh = (minsad + minsad * uniq / 100).min(65535);
-                        let vt = _mm256_set1_epi16(thresh as u16 as i16);
-                        let mut reject = false;
-                        for c in 0..nv {
-                            let s = _mm256_loadu_si256(sp.add(16 * c) as *const __m256i);
-                            let below = _mm256_cmpeq_epi16(_mm256_min_epu16(s, vt), s);
-                            let mk = _mm256_movemask_epi8(below) as u32 & !near_mask(k, 16 * c);
-                            if mk != 0 {
-                                reject = true;
-                                break;
-                            }
-                        }
-                        if reject {
-                            continue;
-                        }
-                    }
-                    let base = ctx.min_d + k as i32;
-                    let v = if k > 0 && k + 1 < nd {
-                        let p = *sp.add(k - 1) as i32;
-                        let n = *sp.add(k + 1) as i32;
-                        let d = p + n - 2 * minsad as i32 + (p - n).abs();
-                        (base * 256 + if d != 0 { (p - n) * 256 / d } else { 0 } + 15) >> 4
-                    } else {
-                        (base * 256 + 15) >> 4
-                    };
-                    orow[x] = v as i16;
-                    if let Some(cr) = crow.as_deref_mut() {
-                        cr[x] = minsad;
-                    }
-                }
-            }
-        }
-        (out, costs)
+        // SAFETY: AVX2 is enabled here and the caller guarantees the rest.
+        unsafe { bm_band_u16_lanes::<Avx2>(ctx, y0, y1) }
     }
 
-    /// Bit mask (one bit per lane) of the lanes `k − 1 ..= k + 1` inside the 32-lane chunk
-    /// starting at lane `base`.
-    #[inline(always)]
-    fn near_mask1(k: usize, base: usize) -> u32 {
-        let sh = k as i64 - 1 - base as i64;
-        let m: u64 = if sh >= 0 {
-            if sh < 64 { 0x7 << sh } else { 0 }
-        } else if -sh < 64 {
-            0x7 >> (-sh)
-        } else {
-            0
-        };
-        m as u32
-    }
-
-    /// As [`bm_band_u16_avx2`] with 32 disparities per AVX-512BW instruction; requires
-    /// `ctx.nd.is_multiple_of(32)`.
+    /// [`bm_band_u16_lanes`] with AVX-512BW (32 disparities per instruction).
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F/BW and AVX2; `ctx.nd.is_multiple_of(32)` and every sum
+    /// below 65536.
     #[target_feature(enable = "avx512f,avx512bw,avx2")]
     pub(super) unsafe fn bm_band_u16_avx512(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
-        let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
-        let nv = nd / 32;
-        let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
-        let mut out = vec![invalid; (y1 - y0) * w];
-        let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
-        let ncols = ctx.lcol.len();
-        let mut colsum = vec![0u16; ncols * nd];
-        let mut texcol = vec![0u32; ncols];
-        let mut sad = vec![0u16; nd];
-        for (&lc, &rs) in ctx.lcol.iter().zip(&ctx.rstart) {
-            assert!(lc < w && rs + nd <= w, "cost column outside the row");
-        }
-        // Initial vertical sums over rows y0 - sw2 ..= y0 + sw2 - 1; the row loop adds the last one.
-        for yy in (y0 - sw2)..(y0 + sw2) {
-            add_row_impl::<u16>(ctx, yy, None, &mut colsum, &mut texcol);
-        }
-        let thr = ctx.texture_threshold;
-        let uniq = ctx.uniqueness;
-        let lut = &ctx.tex_tab;
-        // SAFETY: every cost column j < ncols holds nd sums, its right-image run rs .. rs + nd lies
-        // inside the row (checked above), and `sad` holds nd values.
-        unsafe {
-            for y in y0..y1 {
-                let ynew = y + sw2;
-                // The first row of the band only adds; later rows also subtract row y - sw2 - 1.
-                let yold = if y > y0 { y - sw2 - 1 } else { ynew };
-                let sub = y > y0;
-                let ln = &ctx.left[ynew * w..(ynew + 1) * w];
-                let rn = &ctx.right_rev[ynew * w..(ynew + 1) * w];
-                let lo = &ctx.left[yold * w..(yold + 1) * w];
-                let ro = &ctx.right_rev[yold * w..(yold + 1) * w];
-                let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
-                let mut crow =
-                    if ctx.want_cost { Some(&mut costs[(y - y0) * w..(y - y0 + 1) * w]) } else { None };
-                let cs = colsum.as_mut_ptr();
-                let sp = sad.as_mut_ptr();
-                let zero = _mm256_setzero_si256();
-                // Updates cost column j to this row and returns a pointer to it.
-                let update = |j: usize, texcol: &mut [u32]| -> *const u16 {
-                    let (lc, rs) = (ctx.lcol[j], ctx.rstart[j]);
-                    let (lvn, lvo) = (ln[lc], lo[lc]);
-                    // SAFETY: j < ncols, and rs + nd <= w was checked above.
-                    {
-                        let col = cs.add(j * nd);
-                        let bn = _mm256_set1_epi8(lvn as i8);
-                        let bo = if sub { _mm256_set1_epi8(lvo as i8) } else { zero };
-                        let (pn, po) = (rn.as_ptr().add(rs), ro.as_ptr().add(rs));
-                        for c in 0..nv {
-                            let a = _mm256_loadu_si256(pn.add(32 * c) as *const __m256i);
-                            let da = _mm256_or_si256(_mm256_subs_epu8(a, bn), _mm256_subs_epu8(bn, a));
-                            let v = _mm512_loadu_epi16(col.add(32 * c) as *const i16);
-                            let mut v = _mm512_add_epi16(v, _mm512_cvtepu8_epi16(da));
-                            if sub {
-                                let b = _mm256_loadu_si256(po.add(32 * c) as *const __m256i);
-                                let db = _mm256_or_si256(_mm256_subs_epu8(b, bo), _mm256_subs_epu8(bo, b));
-                                v = _mm512_sub_epi16(v, _mm512_cvtepu8_epi16(db));
-                            }
-                            _mm512_storeu_epi16(col.add(32 * c) as *mut i16, v);
-                        }
-                        let t = &mut texcol[j];
-                        *t += lut[lvn as usize] as u32;
-                        if sub {
-                            *t -= lut[lvo as usize] as u32;
-                        }
-                        col
-                    }
-                };
-                // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
-                for c in 0..nv {
-                    _mm512_storeu_epi16(sp.add(32 * c) as *mut i16, _mm512_setzero_si512());
-                }
-                let mut tsum = 0u32;
-                for j in 0..=2 * sw2 {
-                    let col = update(j, &mut texcol);
-                    for c in 0..nv {
-                        let s = _mm512_loadu_epi16(sp.add(32 * c) as *const i16);
-                        let v = _mm512_loadu_epi16(col.add(32 * c) as *const i16);
-                        _mm512_storeu_epi16(sp.add(32 * c) as *mut i16, _mm512_add_epi16(s, v));
-                    }
-                    tsum += texcol[j];
-                }
-                for x in ctx.cx0..ctx.cx1 {
-                    let jn = x - ctx.cx0 + 2 * sw2 + 1;
-                    let jo = jn - 2 * sw2 - 1;
-                    let cn = update(jn, &mut texcol);
-                    let co = cs.add(jo * nd) as *const u16;
-                    let mut vmin = _mm512_set1_epi16(-1);
-                    for c in 0..nv {
-                        let s = _mm512_loadu_epi16(sp.add(32 * c) as *const i16);
-                        let a = _mm512_loadu_epi16(cn.add(32 * c) as *const i16);
-                        let b = _mm512_loadu_epi16(co.add(32 * c) as *const i16);
-                        let s = _mm512_sub_epi16(_mm512_add_epi16(s, a), b);
-                        _mm512_storeu_epi16(sp.add(32 * c) as *mut i16, s);
-                        vmin = _mm512_min_epu16(vmin, s);
-                    }
-                    tsum = tsum + texcol[jn] - texcol[jo];
-                    if tsum < thr {
-                        continue;
-                    }
-                    let vmin =
-                        _mm256_min_epu16(_mm512_castsi512_si256(vmin), _mm512_extracti64x4_epi64::<1>(vmin));
-                    let m = _mm_min_epu16(_mm256_castsi256_si128(vmin), _mm256_extracti128_si256::<1>(vmin));
-                    let minsad = (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u32;
-                    let vm = _mm512_set1_epi16(minsad as u16 as i16);
-                    // Largest disparity with the minimum cost (OpenCV keeps the first strict minimum
-                    // scanning from the largest disparity down).
-                    let mut k = 0usize;
-                    for c in (0..nv).rev() {
-                        let s = _mm512_loadu_epi16(sp.add(32 * c) as *const i16);
-                        let mk = _mm512_cmpeq_epi16_mask(s, vm);
-                        if mk != 0 {
-                            k = 32 * c + 31 - mk.leading_zeros() as usize;
-                            break;
-                        }
-                    }
-                    if uniq > 0 {
-                        let thresh = (minsad + minsad * uniq / 100).min(65535);
-                        let vt = _mm512_set1_epi16(thresh as u16 as i16);
-                        let mut reject = false;
-                        for c in 0..nv {
-                            let s = _mm512_loadu_epi16(sp.add(32 * c) as *const i16);
-                            let mk = _mm512_cmple_epu16_mask(s, vt) & !near_mask1(k, 32 * c);
-                            if mk != 0 {
-                                reject = true;
-                                break;
-                            }
-                        }
-                        if reject {
-                            continue;
-                        }
-                    }
-                    let base = ctx.min_d + k as i32;
-                    let v = if k > 0 && k + 1 < nd {
-                        let p = *sp.add(k - 1) as i32;
-                        let n = *sp.add(k + 1) as i32;
-                        let d = p + n - 2 * minsad as i32 + (p - n).abs();
-                        (base * 256 + if d != 0 { (p - n) * 256 / d } else { 0 } + 15) >> 4
-                    } else {
-                        (base * 256 + 15) >> 4
-                    };
-                    orow[x] = v as i16;
-                    if let Some(cr) = crow.as_deref_mut() {
-                        cr[x] = minsad;
-                    }
-                }
-            }
-        }
-        (out, costs)
+        // SAFETY: AVX-512F/BW and AVX2 are enabled here and the caller guarantees the rest.
+        unsafe { bm_band_u16_lanes::<Avx512>(ctx, y0, y1) }
     }
 }
 
 /// Adds the absolute differences of row `ynew` to the vertical sums and subtracts row `yold`'s.
-#[inline(always)]
-fn add_row<A: Acc>(ctx: &BmCtx, ynew: usize, yold: Option<usize>, colsum: &mut [A], texcol: &mut [u32]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked at run time).
-            unsafe { add_row_avx2::<A>(ctx, ynew, yold, colsum, texcol) };
-            return;
-        }
-    }
-    add_row_impl::<A>(ctx, ynew, yold, colsum, texcol)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn add_row_avx2<A: Acc>(
-    ctx: &BmCtx,
-    ynew: usize,
-    yold: Option<usize>,
-    colsum: &mut [A],
-    texcol: &mut [u32],
-) {
-    add_row_impl::<A>(ctx, ynew, yold, colsum, texcol)
-}
-
 #[inline(always)]
 fn add_row_impl<A: Acc>(ctx: &BmCtx, ynew: usize, yold: Option<usize>, colsum: &mut [A], texcol: &mut [u32]) {
     let (w, nd) = (ctx.w, ctx.nd);
@@ -732,39 +567,6 @@ fn add_row_impl<A: Acc>(ctx: &BmCtx, ynew: usize, yold: Option<usize>, colsum: &
             }
         }
     }
-}
-
-#[inline(always)]
-fn match_row<A: Acc>(
-    ctx: &BmCtx,
-    colsum: &[A],
-    texcol: &[u32],
-    sad: &mut [A],
-    orow: &mut [i16],
-    crow: &mut [u32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked at run time).
-            unsafe { match_row_avx2::<A>(ctx, colsum, texcol, sad, orow, crow) };
-            return;
-        }
-    }
-    match_row_impl::<A>(ctx, colsum, texcol, sad, orow, crow)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn match_row_avx2<A: Acc>(
-    ctx: &BmCtx,
-    colsum: &[A],
-    texcol: &[u32],
-    sad: &mut [A],
-    orow: &mut [i16],
-    crow: &mut [u32],
-) {
-    match_row_impl::<A>(ctx, colsum, texcol, sad, orow, crow)
 }
 
 /// Horizontal running sums, winner-take-all, texture, uniqueness and subpixel for one row.
@@ -849,6 +651,12 @@ impl StereoBm {
 
     /// Disparity of a rectified pair (grey or RGB; RGB is converted with OpenCV's weights).
     pub fn compute(&self, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
+        self.compute_at(simd::level(), left, right)
+    }
+
+    /// As [`Self::compute`] with the kernels of `level` (the widest the CPU supports up to it):
+    /// [`Level::Portable`] runs no vector code. Every level gives the same bits.
+    pub fn compute_at(&self, level: Level, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
         check_same_shape("StereoBm left/right images", left, right)?;
         let p = &self.params;
         p.validate()?;
@@ -864,16 +672,11 @@ impl StereoBm {
         let rg = gray(right);
         let lp = prefilter_xsobel(&lg, p.pre_filter_cap);
         let rp = prefilter_xsobel(&rg, p.pre_filter_cap);
-        Ok(self.compute_prefiltered(&lp, &rp))
+        Ok(self.compute_prefiltered_at(level, &lp, &rp))
     }
 
-    /// Matching on already prefiltered images (sizes checked by the caller).
-    fn compute_prefiltered(&self, lp: &Image<u8>, rp: &Image<u8>) -> Disparity {
-        self.compute_prefiltered_with(lp, rp, Simd::Best)
-    }
-
-    /// As [`Self::compute_prefiltered`] with a choice of kernels (tests).
-    fn compute_prefiltered_with(&self, lp: &Image<u8>, rp: &Image<u8>, simd: Simd) -> Disparity {
+    /// Matching on already prefiltered images (sizes checked by the caller) at `level`.
+    fn compute_prefiltered_at(&self, level: Level, lp: &Image<u8>, rp: &Image<u8>) -> Disparity {
         let p = &self.params;
         let (w, h) = lp.size();
         let nd = p.num_disparities as usize;
@@ -933,7 +736,11 @@ impl StereoBm {
         let bands: Vec<(usize, usize)> =
             (0..nb).map(|b| (ry0 + rows * b / nb, ry0 + rows * (b + 1) / nb)).collect();
         let run = |&(a, b): &(usize, usize)| {
-            let (mut d, c) = if use_u16 { bm_band_u16(&ctx, a, b, simd) } else { bm_band::<u32>(&ctx, a, b) };
+            let (mut d, c) = if use_u16 {
+                bm_band_u16_at(level, &ctx, a, b)
+            } else {
+                bm_band_at::<u32>(level, &ctx, a, b)
+            };
             if p.disp12_max_diff >= 0 {
                 let mut buf = Vec::new();
                 for (drow, crow) in d.chunks_exact_mut(w).zip(c.chunks_exact(w)) {
@@ -989,43 +796,183 @@ pub(crate) mod tests {
         (l, r)
     }
 
+    /// A pair of unrelated noise images: every cost is large (sums near the `u16` limit).
+    fn unrelated_pair(w: usize, h: usize) -> (Image<u8>, Image<u8>) {
+        let (l, _) = textured_pair(w, h, 101);
+        let (r, _) = textured_pair(w, h, 202);
+        (l, r)
+    }
+
+    /// (min_d, nd, block, texture, uniqueness, disp12, speckle window, speckle range, cap).
+    type Case = (i32, i32, i32, i32, i32, i32, i32, i32, i32);
+
+    fn params(c: Case, threads: usize) -> StereoBmParams {
+        let (min_d, nd, bs, tex, uniq, d12, sws, sr, cap) = c;
+        StereoBmParams {
+            min_disparity: min_d,
+            num_disparities: nd,
+            block_size: bs,
+            pre_filter_cap: cap,
+            texture_threshold: tex,
+            uniqueness_ratio: uniq,
+            speckle_window_size: sws,
+            speckle_range: sr,
+            disp12_max_diff: d12,
+            threads,
+        }
+    }
+
+    /// Cases on the textured pair: u16 sums at every width (nd multiple of 16 and of 32), the
+    /// `u32` sums (2·63·23² ≥ 65536), and the post-filters (left–right check, speckles).
+    const TEXTURED: [Case; 11] = [
+        (0, 64, 15, 10, 15, -1, 0, 0, 31),
+        (0, 16, 5, 0, 0, -1, 0, 0, 31),
+        (-5, 32, 9, 100, 15, 1, 0, 0, 31),
+        (7, 48, 21, 10, 5, 0, 0, 0, 31),
+        (-40, 32, 7, 30, 50, 2, 0, 0, 31),
+        (0, 16, 11, 0, 100, -1, 0, 0, 31),
+        (3, 96, 13, 5, 10, -1, 0, 0, 31),
+        (-20, 64, 5, 0, 25, 0, 0, 0, 31),
+        (0, 32, 23, 10, 15, 1, 0, 0, 63),
+        (0, 64, 9, 10, 15, 1, 40, 16, 31),
+        (-8, 32, 7, 0, 0, -1, 100, 32, 40),
+    ];
+
+    /// Cases on the unrelated pair, with sums close to 65535 (2·31·31² = 59582). The last one's
+    /// uniqueness thresholds exceed 65535 (the kernels clamp them); it rejects nearly every pixel,
+    /// so it is exempt from the valid-pixel count.
+    const UNRELATED: [Case; 4] = [
+        (0, 32, 31, 0, 0, -1, 0, 0, 31),
+        (0, 64, 31, 0, 0, 0, 0, 0, 31),
+        (-4, 16, 29, 0, 0, 1, 50, 16, 31),
+        (0, 32, 31, 0, 30, -1, 0, 0, 31),
+    ];
+
+    /// Whether a case must leave many valid pixels (all but the high-uniqueness unrelated one).
+    fn expect_valid(case: &Case) -> bool {
+        *case != UNRELATED[3]
+    }
+
     #[test]
-    fn simd_kernel_equals_portable_kernel() {
-        let (l, r) = textured_pair(173, 61, 7);
-        let lp = prefilter_xsobel(&l, 31);
-        let rp = prefilter_xsobel(&r, 31);
-        let cases = [
-            (0, 64, 15, 10, 15, -1),
-            (0, 16, 5, 0, 0, -1),
-            (-5, 32, 9, 100, 15, 1),
-            (7, 48, 21, 10, 5, 0),
-            (-40, 32, 7, 30, 50, 2),
-            (0, 16, 11, 0, 100, -1),
-            (3, 96, 13, 5, 10, -1),
-            (-20, 64, 5, 0, 25, 0),
-        ];
-        for (min_d, nd, bs, tex, uniq, d12) in cases {
+    fn every_level_equals_the_portable_code() {
+        let textured = textured_pair(173, 61, 7);
+        let unrelated = unrelated_pair(117, 47);
+        let all = TEXTURED.iter().map(|c| (c, &textured)).chain(UNRELATED.iter().map(|c| (c, &unrelated)));
+        for (&case, (l, r)) in all {
             for threads in [1, 3] {
-                let bm = StereoBm::new(StereoBmParams {
-                    min_disparity: min_d,
-                    num_disparities: nd,
-                    block_size: bs,
-                    texture_threshold: tex,
-                    uniqueness_ratio: uniq,
-                    disp12_max_diff: d12,
-                    threads,
-                    ..Default::default()
-                });
-                let a = bm.compute_prefiltered_with(&lp, &rp, Simd::None);
-                assert!(a.valid_count() > 100, "case {min_d} {nd} {bs}: too few valid pixels");
-                for simd in [Simd::Avx2, Simd::Best] {
-                    let b = bm.compute_prefiltered_with(&lp, &rp, simd);
-                    assert_eq!(
-                        a, b,
-                        "{simd:?}: min_d {min_d} nd {nd} block {bs} tex {tex} uniq {uniq} d12 {d12}"
+                let bm = StereoBm::new(params(case, threads));
+                let a = bm.compute_at(Level::Portable, l, r).expect("portable");
+                if expect_valid(&case) {
+                    assert!(
+                        a.valid_count() > 50,
+                        "case {case:?}: too few valid pixels ({})",
+                        a.valid_count()
                     );
                 }
+                for lv in simd::levels() {
+                    let b = bm.compute_at(lv, l, r).expect("level");
+                    assert_eq!(a, b, "level {lv}: case {case:?}, {threads} threads");
+                }
+                assert_eq!(bm.compute(l, r).expect("default level"), a, "case {case:?}");
             }
+        }
+    }
+
+    /// A direct implementation of OpenCV's StereoBM (the sum of absolute differences of every
+    /// block recomputed per pixel and disparity in `u32`, no running sums, no vectors), sharing
+    /// only the prefilter and the post-filters with the matcher.
+    fn reference_bm(p: &StereoBmParams, l: &Image<u8>, r: &Image<u8>) -> Disparity {
+        let lp = prefilter_xsobel(l, p.pre_filter_cap);
+        let rp = prefilter_xsobel(r, p.pre_filter_cap);
+        let (w, h) = l.size();
+        let (wi, nd, min_d) = (w as i64, p.num_disparities as i64, p.min_disparity);
+        let invalid = ((min_d - 1) * DISP_SCALE) as i16;
+        let mut data = vec![invalid; w * h];
+        let mut cost = vec![u32::MAX; w * h];
+        let lofs = (nd - 1 + min_d as i64).max(0);
+        let rofs = -(nd - 1 + min_d as i64).min(0);
+        let width1 = wi - rofs - nd + 1;
+        let roi = valid_disparity_roi(w, h, min_d, p.num_disparities, p.block_size);
+        let Some((rx0, rx1, ry0, ry1)) = roi.filter(|_| lofs < wi && rofs < wi && width1 >= 1) else {
+            return Disparity { width: w, height: h, data, min_disparity: min_d };
+        };
+        let sw2 = (p.block_size / 2) as i64;
+        let cap = p.pre_filter_cap as i64;
+        // OpenCV clamps the columns: left x → clamp(x, 0, w − 1); right for disparity index k →
+        // clamp(x − lofs, −rofs, w − nd − rofs) + rofs + nd − 1 − k.
+        let lcol = |x: i64| x.clamp(0, wi - 1) as usize;
+        let rcol = |x: i64, k: i64| ((x - lofs).clamp(-rofs, wi - nd - rofs) + rofs + nd - 1 - k) as usize;
+        for y in ry0..ry1 {
+            for x in lofs..(lofs + width1).min(wi) {
+                let mut sad = vec![0u32; nd as usize];
+                let mut tex = 0u32;
+                for yy in y - sw2 as usize..=y + sw2 as usize {
+                    for xx in x - sw2..=x + sw2 {
+                        let lv = lp.row(yy)[lcol(xx)] as i64;
+                        tex += (lv - cap).unsigned_abs() as u32;
+                        for (k, s) in sad.iter_mut().enumerate() {
+                            *s += (lv - rp.row(yy)[rcol(xx, k as i64)] as i64).unsigned_abs() as u32;
+                        }
+                    }
+                }
+                if tex < p.texture_threshold as u32 {
+                    continue;
+                }
+                let minsad = *sad.iter().min().unwrap();
+                // Ties: the largest disparity.
+                let k = sad.iter().rposition(|&v| v == minsad).unwrap();
+                let thresh = minsad as u64 + minsad as u64 * p.uniqueness_ratio as u64 / 100;
+                if p.uniqueness_ratio > 0
+                    && sad.iter().enumerate().any(|(d, &v)| v as u64 <= thresh && d.abs_diff(k) > 1)
+                {
+                    continue;
+                }
+                let base = min_d + k as i32;
+                let v = if k > 0 && k + 1 < nd as usize {
+                    let (a, b) = (sad[k - 1] as i32, sad[k + 1] as i32);
+                    let d = a + b - 2 * minsad as i32 + (a - b).abs();
+                    (base * 256 + if d != 0 { (a - b) * 256 / d } else { 0 } + 15) >> 4
+                } else {
+                    (base * 256 + 15) >> 4
+                };
+                data[y * w + x as usize] = v as i16;
+                cost[y * w + x as usize] = minsad;
+            }
+        }
+        if p.disp12_max_diff >= 0 {
+            let mut buf = Vec::new();
+            for (drow, crow) in data.chunks_exact_mut(w).zip(cost.chunks_exact(w)).take(ry1).skip(ry0) {
+                validate_disparity_row(drow, crow, min_d, p.num_disparities, p.disp12_max_diff, &mut buf);
+            }
+        }
+        for drow in data.chunks_exact_mut(w).take(ry1).skip(ry0) {
+            drow[..rx0].fill(invalid);
+            drow[rx1..].fill(invalid);
+        }
+        if p.speckle_window_size > 0 && p.speckle_range >= 0 {
+            filter_speckles(&mut data, w, h, invalid, p.speckle_window_size as usize, p.speckle_range);
+        }
+        Disparity { width: w, height: h, data, min_disparity: min_d }
+    }
+
+    #[test]
+    fn portable_code_equals_a_direct_reference() {
+        let textured = textured_pair(131, 37, 11);
+        let unrelated = unrelated_pair(120, 41);
+        let picks = [0, 2, 4, 8, 9, 10];
+        let all =
+            picks.iter().map(|&i| (TEXTURED[i], &textured)).chain(UNRELATED.iter().map(|&c| (c, &unrelated)));
+        for (case, (l, r)) in all {
+            let p = params(case, 1);
+            if p.block_size as usize >= l.width().min(l.height()) {
+                continue;
+            }
+            let got = StereoBm::new(p).compute_at(Level::Portable, l, r).expect("portable");
+            let want = reference_bm(&p, l, r);
+            if expect_valid(&case) {
+                assert!(want.valid_count() > 20, "case {case:?}: too few valid ({})", want.valid_count());
+            }
+            assert_eq!(got, want, "case {case:?}");
         }
     }
 }

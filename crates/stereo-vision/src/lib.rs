@@ -1,4 +1,4 @@
-//! Camera models, rectification, stereo matching and colour segmentation (issue #6).
+//! Camera models, rectification, stereo matching and colour segmentation.
 //!
 //! - [`image`]: owned u8/u16/i16/f32 images, PNG and PFM (Middlebury) I/O.
 //! - [`camera`]: pinhole + Brown–Conrady cameras; project, unproject, undistort.
@@ -18,6 +18,8 @@ pub mod depth;
 pub mod error;
 pub mod fit;
 pub mod image;
+#[cfg(target_arch = "x86_64")]
+mod lanes;
 pub mod postfilter;
 pub mod rectify;
 pub mod rig;

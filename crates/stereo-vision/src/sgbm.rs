@@ -23,7 +23,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::bm::{DISP_SCALE, Disparity, Simd};
+use simd::Level;
+
+use crate::bm::{DISP_SCALE, Disparity};
 use crate::error::{Result, VisionError};
 use crate::image::{Image, check_same_shape};
 use crate::postfilter::filter_speckles;
@@ -339,21 +341,24 @@ impl<'a> BlockCost<'a> {
     }
 
     /// Advances to row `y` (must be called for y = 0, 1, 2, … in order) and returns C(y); the
-    /// loops are compiled for AVX2 when the CPU has it (and `simd`).
-    fn next(&mut self, g: &Geo, simd: bool) -> &[u16] {
+    /// loops are compiled for AVX2 from [`Level::Avx2`] up (the baseline build at
+    /// [`Level::Portable`]).
+    fn next(&mut self, g: &Geo, level: Level) -> &[u16] {
         #[cfg(target_arch = "x86_64")]
-        {
-            if simd && std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: AVX2 is available (checked at run time).
-                unsafe { self.next_avx2(g) };
-                return &self.c;
-            }
+        if level >= Level::Avx2 && Level::Avx2.supported() {
+            // SAFETY: `supported()` checked AVX2.
+            unsafe { self.next_avx2(g) };
+            return &self.c;
         }
-        let _ = simd;
+        let _ = level;
         self.next_impl(g);
         &self.c
     }
 
+    /// [`Self::next_impl`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn next_avx2(&mut self, g: &Geo) {
@@ -422,8 +427,12 @@ fn path_step(
     m
 }
 
+/// [`path_step`] at `level`: compiled for AVX2 from [`Level::Avx2`] up (the compiler vectorises
+/// the loop), the baseline build at [`Level::Portable`].
 #[inline(always)]
-fn path_step_dispatch(
+#[allow(clippy::too_many_arguments)]
+fn path_step_at(
+    level: Level,
     c: &[u16],
     prev: &[u16],
     prev_min: u16,
@@ -433,15 +442,18 @@ fn path_step_dispatch(
     s: &mut [u16],
 ) -> u16 {
     #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked at run time).
-            return unsafe { path_step_avx2(c, prev, prev_min, p1, p2, out, s) };
-        }
+    if level >= Level::Avx2 && Level::Avx2.supported() {
+        // SAFETY: `supported()` checked AVX2.
+        return unsafe { path_step_avx2(c, prev, prev_min, p1, p2, out, s) };
     }
+    let _ = level;
     path_step(c, prev, prev_min, p1, p2, out, s)
 }
 
+/// [`path_step`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn path_step_avx2(
@@ -458,40 +470,192 @@ unsafe fn path_step_avx2(
 
 #[cfg(target_arch = "x86_64")]
 mod simd_x86 {
-    //! Explicit AVX2 kernel of the one-pass modes: for each pixel the horizontal path and the paths
-    //! from the row above are updated together, 16 disparities per instruction, their sum written
-    //! once; the right-to-left sweep adds the fifth path and picks the winner.
-
-    use std::arch::x86_64::*;
+    //! Explicit kernel of the one-pass modes, one body for AVX2 (16 disparities per instruction)
+    //! and AVX-512BW (32): for each pixel the horizontal path and the paths from the row above are
+    //! updated together, their sum written once; the right-to-left sweep adds the fifth path and
+    //! picks the winner.
 
     use super::{DISP_SCALE, Geo, PathRow, Selector};
+    use crate::lanes::{Avx2, Avx512, Lanes};
 
+    /// One path step for `L::N` disparities: `L = C + min(prev[d], prev[d∓1] + P1, delta) −
+    /// prev_min` with `prev` pointing at the pad before the cell's `d`.
+    ///
+    /// # Safety
+    /// `L`'s features; `prev` valid for `L::N + 2` values.
     #[inline(always)]
-    unsafe fn hmin(v: __m256i) -> u16 {
+    unsafe fn step<L: Lanes>(cv: L::V, prev: *const u16, vp1: L::V, delta: L::V, pm: L::V) -> L::V {
+        // SAFETY: the caller's contract (features, and `prev .. prev + N + 2` readable).
         unsafe {
-            let m = _mm_min_epu16(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
-            (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u16
-        }
-    }
-
-    /// One path step for 16 disparities: `L = C + min(prev[d], prev[d∓1] + P1, delta) − prev_min`
-    /// with `prev` pointing at the pad before the cell's `d`.
-    #[inline(always)]
-    unsafe fn step(cv: __m256i, prev: *const u16, vp1: __m256i, delta: __m256i, pm: __m256i) -> __m256i {
-        unsafe {
-            let a = _mm256_loadu_si256(prev as *const __m256i);
-            let b = _mm256_loadu_si256(prev.add(1) as *const __m256i);
-            let e = _mm256_loadu_si256(prev.add(2) as *const __m256i);
-            let v = _mm256_min_epu16(
-                _mm256_min_epu16(b, _mm256_adds_epu16(a, vp1)),
-                _mm256_min_epu16(_mm256_adds_epu16(e, vp1), delta),
-            );
-            _mm256_add_epi16(cv, _mm256_sub_epi16(v, pm))
+            let a = L::load(prev);
+            let b = L::load(prev.add(1));
+            let e = L::load(prev.add(2));
+            let v = L::min(L::min(b, L::adds(a, vp1)), L::min(L::adds(e, vp1), delta));
+            L::add(cv, L::sub(v, pm))
         }
     }
 
     /// Both sweeps of one row: path costs into `cur` (and `hrow`), the sums into `s` and the picks.
     /// `DIAG` selects the 5-path mode (else the 3-path one: left, up, right).
+    ///
+    /// # Safety
+    /// `L`'s features; `g.nd` a multiple of `L::N`. (The slice sizes are checked here.)
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn row_lanes<L: Lanes, const DIAG: bool>(
+        g: &Geo,
+        c: &[u16],
+        prev: &[PathRow],
+        cur: &mut [PathRow],
+        hrow: &mut PathRow,
+        s: &mut [u16],
+        p1: u16,
+        p2: u16,
+        sel: &Selector,
+        picks: &mut [(i32, u16, i32)],
+    ) {
+        let (nd, w1) = (g.nd, g.width1);
+        let nl = L::N;
+        let nv = nd / nl;
+        debug_assert!(nd.is_multiple_of(nl) && nv > 0, "nd {nd} not a multiple of {nl}");
+        let stride = nd + 2;
+        assert!(c.len() >= w1 * nd && s.len() >= w1 * nd && picks.len() >= w1);
+        assert!(prev.len() == 3 && cur.len() == 3);
+        for r in prev.iter().chain(cur.iter()).chain(std::iter::once(&*hrow)) {
+            assert!(r.stride == stride && r.data.len() >= (w1 + 2) * stride && r.mins.len() >= w1 + 2);
+        }
+        // SAFETY: the caller guarantees `L`'s features; these only fill registers.
+        let (vp1, ones) = unsafe { (L::splat(p1), L::splat(u16::MAX)) };
+        let bc = |m: u16| {
+            // SAFETY: as above.
+            unsafe { L::splat(m) }
+        };
+        let cp = c.as_ptr();
+        let sp = s.as_mut_ptr();
+        let hp = hrow.data.as_mut_ptr();
+        let pp: [*const u16; 3] = [prev[0].data.as_ptr(), prev[1].data.as_ptr(), prev[2].data.as_ptr()];
+        let (c0, rest) = cur.split_at_mut(1);
+        let (c1, c2) = rest.split_at_mut(1);
+        let cp_out: [*mut u16; 3] =
+            [c0[0].data.as_mut_ptr(), c1[0].data.as_mut_ptr(), c2[0].data.as_mut_ptr()];
+        let mut hmin_prev = 0u16;
+        for j in 0..w1 {
+            // SAFETY: `L`'s features (the caller's contract). Cells i = 0 ..= w1 + 1 of every path
+            // row hold stride = nd + 2 values (checked above), so the reads at cells j, j + 1,
+            // j + 2 (N + 2 values from offset o ≤ nd − N) and the writes of N values at offset
+            // 1 + o of cell j + 1 stay inside; cost and sum cells j < w1 hold nd = nv·N values.
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                // Previous cells: horizontal j − 1, up-left j − 1, up j, up-right j + 1 (cell i = j + 1
+                // holds column j).
+                let ph = hp.add(j * stride) as *const u16;
+                let pm0 = hmin_prev;
+                let (m1, m2, m3) = (prev[0].mins[j], prev[1].mins[j + 1], prev[2].mins[j + 2]);
+                let (pa, pb, pc) =
+                    (pp[0].add(j * stride), pp[1].add((j + 1) * stride), pp[2].add((j + 2) * stride));
+                let oh = hp.add((j + 1) * stride + 1);
+                let (oa, ob, oc) = (
+                    cp_out[0].add((j + 1) * stride + 1),
+                    cp_out[1].add((j + 1) * stride + 1),
+                    cp_out[2].add((j + 1) * stride + 1),
+                );
+                let (d0, d1, d2, d3) = (
+                    bc(pm0.saturating_add(p2)),
+                    bc(m1.saturating_add(p2)),
+                    bc(m2.saturating_add(p2)),
+                    bc(m3.saturating_add(p2)),
+                );
+                let (q0, q1, q2, q3) = (bc(pm0), bc(m1), bc(m2), bc(m3));
+                let (mut n0, mut n1, mut n2, mut n3) = (ones, ones, ones, ones);
+                for k in 0..nv {
+                    let o = nl * k;
+                    let cv = L::load(cj.add(o));
+                    let l0 = step::<L>(cv, ph.add(o), vp1, d0, q0);
+                    L::store(oh.add(o), l0);
+                    n0 = L::min(n0, l0);
+                    let l2 = step::<L>(cv, pb.add(o), vp1, d2, q2);
+                    L::store(ob.add(o), l2);
+                    n2 = L::min(n2, l2);
+                    let mut sum = L::adds(l0, l2);
+                    if DIAG {
+                        let l1 = step::<L>(cv, pa.add(o), vp1, d1, q1);
+                        L::store(oa.add(o), l1);
+                        n1 = L::min(n1, l1);
+                        let l3 = step::<L>(cv, pc.add(o), vp1, d3, q3);
+                        L::store(oc.add(o), l3);
+                        n3 = L::min(n3, l3);
+                        sum = L::adds(sum, L::adds(l1, l3));
+                    }
+                    L::store(sj.add(o), sum);
+                }
+                hmin_prev = L::hmin(n0);
+                c1[0].mins[j + 1] = L::hmin(n2);
+                if DIAG {
+                    c0[0].mins[j + 1] = L::hmin(n1);
+                    c2[0].mins[j + 1] = L::hmin(n3);
+                }
+            }
+        }
+        // Right-to-left sweep: the horizontal path from the right reuses `hrow` (cell w1 + 1 is the
+        // zero border; cell j + 2 was written one step earlier).
+        hmin_prev = 0;
+        for j in (0..w1).rev() {
+            // SAFETY: as in the first sweep (cells j + 1, j + 2 ≤ w1 + 1; cost and sum cell j < w1).
+            unsafe {
+                let cj = cp.add(j * nd);
+                let sj = sp.add(j * nd);
+                let ph = hp.add((j + 2) * stride) as *const u16;
+                let oh = hp.add((j + 1) * stride + 1);
+                let d0 = bc(hmin_prev.saturating_add(p2));
+                let q0 = bc(hmin_prev);
+                let mut n0 = ones;
+                let mut ns = n0;
+                for k in 0..nv {
+                    let o = nl * k;
+                    let cv = L::load(cj.add(o));
+                    let l = step::<L>(cv, ph.add(o), vp1, d0, q0);
+                    L::store(oh.add(o), l);
+                    n0 = L::min(n0, l);
+                    let sv = L::adds(L::load(sj.add(o)), l);
+                    L::store(sj.add(o), sv);
+                    ns = L::min(ns, sv);
+                }
+                hmin_prev = L::hmin(n0);
+                let sl = std::slice::from_raw_parts(sj as *const u16, nd);
+                if sel.uniqueness > 0 {
+                    picks[j] = sel.pick(sl);
+                    continue;
+                }
+                // Winner: the smallest disparity with the minimum sum.
+                let min_s = L::hmin(ns);
+                let vm = bc(min_s);
+                let mut best = 0usize;
+                for k in 0..nv {
+                    let v = L::load(sj.add(nl * k));
+                    let mk = L::eq_mask(v, vm);
+                    if mk != 0 {
+                        best = nl * k + mk.trailing_zeros() as usize / L::MASK_BITS;
+                        break;
+                    }
+                }
+                let d = best as i32;
+                let v = if best > 0 && best + 1 < nd {
+                    let (a, b, c) = (sl[best - 1] as i32, sl[best] as i32, sl[best + 1] as i32);
+                    let denom2 = (a + c - 2 * b).max(1);
+                    d * DISP_SCALE + ((a - c) * DISP_SCALE + denom2) / (denom2 * 2)
+                } else {
+                    d * DISP_SCALE
+                };
+                picks[j] = (v, min_s, d);
+            }
+        }
+    }
+
+    /// [`row_lanes`] with AVX2 (16 disparities per instruction).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `g.nd % 16 == 0`.
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn row_avx2<const DIAG: bool>(
@@ -506,165 +670,14 @@ mod simd_x86 {
         sel: &Selector,
         picks: &mut [(i32, u16, i32)],
     ) {
-        let (nd, w1) = (g.nd, g.width1);
-        let nv = nd / 16;
-        let stride = nd + 2;
-        assert!(c.len() >= w1 * nd && s.len() >= w1 * nd && picks.len() >= w1);
-        assert!(prev.len() == 3 && cur.len() == 3);
-        for r in prev.iter().chain(cur.iter()).chain(std::iter::once(&*hrow)) {
-            assert!(r.stride == stride && r.data.len() >= (w1 + 2) * stride && r.mins.len() >= w1 + 2);
-        }
-        let vp1 = _mm256_set1_epi16(p1 as i16);
-        let bc = |m: u16| _mm256_set1_epi16(m as i16);
-        let cp = c.as_ptr();
-        let sp = s.as_mut_ptr();
-        let hp = hrow.data.as_mut_ptr();
-        let pp: [*const u16; 3] = [prev[0].data.as_ptr(), prev[1].data.as_ptr(), prev[2].data.as_ptr()];
-        let (c0, rest) = cur.split_at_mut(1);
-        let (c1, c2) = rest.split_at_mut(1);
-        let cp_out: [*mut u16; 3] =
-            [c0[0].data.as_mut_ptr(), c1[0].data.as_mut_ptr(), c2[0].data.as_mut_ptr()];
-        let mut hmin_prev = 0u16;
-        // SAFETY (whole sweep): cells i = 0 ..= w1 + 1 of every path row exist (checked above), and
-        // cost/sum cells j < w1 hold nd values.
-        for j in 0..w1 {
-            unsafe {
-                let cj = cp.add(j * nd);
-                let sj = sp.add(j * nd);
-                // Previous cells: horizontal j − 1, up-left j − 1, up j, up-right j + 1 (cell i = j + 1
-                // holds column j).
-                let ph = hp.add(j * stride) as *const u16;
-                let pm0 = hmin_prev;
-                let (m1, m2, m3) = (prev[0].mins[j], prev[1].mins[j + 1], prev[2].mins[j + 2]);
-                let (pa, pb, pc) =
-                    (pp[0].add(j * stride), pp[1].add((j + 1) * stride), pp[2].add((j + 2) * stride));
-                let oh = hp.add((j + 1) * stride + 1);
-                let (oa, ob, oc) = (
-                    cp_out[0].add((j + 1) * stride + 1),
-                    cp_out[1].add((j + 1) * stride + 1),
-                    cp_out[2].add((j + 1) * stride + 1),
-                );
-                let (d0, d1, d2, d3) = (
-                    bc(pm0.saturating_add(p2)),
-                    bc(m1.saturating_add(p2)),
-                    bc(m2.saturating_add(p2)),
-                    bc(m3.saturating_add(p2)),
-                );
-                let (q0, q1, q2, q3) = (bc(pm0), bc(m1), bc(m2), bc(m3));
-                let ones = _mm256_set1_epi16(-1);
-                let (mut n0, mut n1, mut n2, mut n3) = (ones, ones, ones, ones);
-                for k in 0..nv {
-                    let o = 16 * k;
-                    let cv = _mm256_loadu_si256(cj.add(o) as *const __m256i);
-                    let l0 = step(cv, ph.add(o), vp1, d0, q0);
-                    _mm256_storeu_si256(oh.add(o) as *mut __m256i, l0);
-                    n0 = _mm256_min_epu16(n0, l0);
-                    let l2 = step(cv, pb.add(o), vp1, d2, q2);
-                    _mm256_storeu_si256(ob.add(o) as *mut __m256i, l2);
-                    n2 = _mm256_min_epu16(n2, l2);
-                    let mut sum = _mm256_adds_epu16(l0, l2);
-                    if DIAG {
-                        let l1 = step(cv, pa.add(o), vp1, d1, q1);
-                        _mm256_storeu_si256(oa.add(o) as *mut __m256i, l1);
-                        n1 = _mm256_min_epu16(n1, l1);
-                        let l3 = step(cv, pc.add(o), vp1, d3, q3);
-                        _mm256_storeu_si256(oc.add(o) as *mut __m256i, l3);
-                        n3 = _mm256_min_epu16(n3, l3);
-                        sum = _mm256_adds_epu16(sum, _mm256_adds_epu16(l1, l3));
-                    }
-                    _mm256_storeu_si256(sj.add(o) as *mut __m256i, sum);
-                }
-                hmin_prev = hmin(n0);
-                c1[0].mins[j + 1] = hmin(n2);
-                if DIAG {
-                    c0[0].mins[j + 1] = hmin(n1);
-                    c2[0].mins[j + 1] = hmin(n3);
-                }
-            }
-        }
-        // Right-to-left sweep: the horizontal path from the right reuses `hrow` (cell w1 + 1 is the
-        // zero border; cell j + 2 was written one step earlier).
-        hmin_prev = 0;
-        for j in (0..w1).rev() {
-            unsafe {
-                let cj = cp.add(j * nd);
-                let sj = sp.add(j * nd);
-                let ph = hp.add((j + 2) * stride) as *const u16;
-                let oh = hp.add((j + 1) * stride + 1);
-                let d0 = bc(hmin_prev.saturating_add(p2));
-                let q0 = bc(hmin_prev);
-                let mut n0 = _mm256_set1_epi16(-1);
-                let mut ns = n0;
-                for k in 0..nv {
-                    let o = 16 * k;
-                    let cv = _mm256_loadu_si256(cj.add(o) as *const __m256i);
-                    let l = step(cv, ph.add(o), vp1, d0, q0);
-                    _mm256_storeu_si256(oh.add(o) as *mut __m256i, l);
-                    n0 = _mm256_min_epu16(n0, l);
-                    let sv = _mm256_adds_epu16(_mm256_loadu_si256(sj.add(o) as *const __m256i), l);
-                    _mm256_storeu_si256(sj.add(o) as *mut __m256i, sv);
-                    ns = _mm256_min_epu16(ns, sv);
-                }
-                hmin_prev = hmin(n0);
-                let sl = std::slice::from_raw_parts(sj as *const u16, nd);
-                if sel.uniqueness > 0 {
-                    picks[j] = sel.pick(sl);
-                    continue;
-                }
-                // Winner: the smallest disparity with the minimum sum.
-                let min_s = hmin(ns);
-                let vm = bc(min_s);
-                let mut best = 0usize;
-                for k in 0..nv {
-                    let v = _mm256_loadu_si256(sj.add(16 * k) as *const __m256i);
-                    let mk = _mm256_movemask_epi8(_mm256_cmpeq_epi16(v, vm)) as u32;
-                    if mk != 0 {
-                        best = 16 * k + mk.trailing_zeros() as usize / 2;
-                        break;
-                    }
-                }
-                let d = best as i32;
-                let v = if best > 0 && best + 1 < nd {
-                    let (a, b, c) = (sl[best - 1] as i32, sl[best] as i32, sl[best + 1] as i32);
-                    let denom2 = (a + c - 2 * b).max(1);
-                    d * DISP_SCALE + ((a - c) * DISP_SCALE + denom2) / (denom2 * 2)
-                } else {
-                    d * DISP_SCALE
-                };
-                picks[j] = (v, min_s, d);
-            }
-        }
+        // SAFETY: AVX2 is enabled here; the caller guarantees nd % 16 == 0.
+        unsafe { row_lanes::<Avx2, DIAG>(g, c, prev, cur, hrow, s, p1, p2, sel, picks) }
     }
 
-    // AVX-512BW versions of the above (32 disparities per instruction).
-
-    #[inline(always)]
-    unsafe fn hmin512(v: __m512i) -> u16 {
-        unsafe {
-            let v = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64::<1>(v));
-            let m = _mm_min_epu16(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
-            (_mm_cvtsi128_si32(_mm_minpos_epu16(m)) & 0xFFFF) as u16
-        }
-    }
-
-    /// One path step for 32 disparities: `L = C + min(prev[d], prev[d∓1] + P1, delta) − prev_min`
-    /// with `prev` pointing at the pad before the cell's `d`.
-    #[inline(always)]
-    unsafe fn step512(cv: __m512i, prev: *const u16, vp1: __m512i, delta: __m512i, pm: __m512i) -> __m512i {
-        unsafe {
-            let a = _mm512_loadu_epi16(prev as *const i16);
-            let b = _mm512_loadu_epi16(prev.add(1) as *const i16);
-            let e = _mm512_loadu_epi16(prev.add(2) as *const i16);
-            let v = _mm512_min_epu16(
-                _mm512_min_epu16(b, _mm512_adds_epu16(a, vp1)),
-                _mm512_min_epu16(_mm512_adds_epu16(e, vp1), delta),
-            );
-            _mm512_add_epi16(cv, _mm512_sub_epi16(v, pm))
-        }
-    }
-
-    /// Both sweeps of one row: path costs into `cur` (and `hrow`), the sums into `s` and the picks.
-    /// `DIAG` selects the 5-path mode (else the 3-path one: left, up, right).
+    /// [`row_lanes`] with AVX-512BW (32 disparities per instruction).
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F/BW and AVX2; `g.nd % 32 == 0`.
     #[target_feature(enable = "avx512f,avx512bw,avx2")]
     #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn row_avx512<const DIAG: bool>(
@@ -679,134 +692,8 @@ mod simd_x86 {
         sel: &Selector,
         picks: &mut [(i32, u16, i32)],
     ) {
-        let (nd, w1) = (g.nd, g.width1);
-        let nv = nd / 32;
-        let stride = nd + 2;
-        assert!(c.len() >= w1 * nd && s.len() >= w1 * nd && picks.len() >= w1);
-        assert!(prev.len() == 3 && cur.len() == 3);
-        for r in prev.iter().chain(cur.iter()).chain(std::iter::once(&*hrow)) {
-            assert!(r.stride == stride && r.data.len() >= (w1 + 2) * stride && r.mins.len() >= w1 + 2);
-        }
-        let vp1 = _mm512_set1_epi16(p1 as i16);
-        let bc = |m: u16| _mm512_set1_epi16(m as i16);
-        let cp = c.as_ptr();
-        let sp = s.as_mut_ptr();
-        let hp = hrow.data.as_mut_ptr();
-        let pp: [*const u16; 3] = [prev[0].data.as_ptr(), prev[1].data.as_ptr(), prev[2].data.as_ptr()];
-        let (c0, rest) = cur.split_at_mut(1);
-        let (c1, c2) = rest.split_at_mut(1);
-        let cp_out: [*mut u16; 3] =
-            [c0[0].data.as_mut_ptr(), c1[0].data.as_mut_ptr(), c2[0].data.as_mut_ptr()];
-        let mut hmin_prev = 0u16;
-        // SAFETY (whole sweep): cells i = 0 ..= w1 + 1 of every path row exist (checked above), and
-        // cost/sum cells j < w1 hold nd values.
-        for j in 0..w1 {
-            unsafe {
-                let cj = cp.add(j * nd);
-                let sj = sp.add(j * nd);
-                // Previous cells: horizontal j − 1, up-left j − 1, up j, up-right j + 1 (cell i = j + 1
-                // holds column j).
-                let ph = hp.add(j * stride) as *const u16;
-                let pm0 = hmin_prev;
-                let (m1, m2, m3) = (prev[0].mins[j], prev[1].mins[j + 1], prev[2].mins[j + 2]);
-                let (pa, pb, pc) =
-                    (pp[0].add(j * stride), pp[1].add((j + 1) * stride), pp[2].add((j + 2) * stride));
-                let oh = hp.add((j + 1) * stride + 1);
-                let (oa, ob, oc) = (
-                    cp_out[0].add((j + 1) * stride + 1),
-                    cp_out[1].add((j + 1) * stride + 1),
-                    cp_out[2].add((j + 1) * stride + 1),
-                );
-                let (d0, d1, d2, d3) = (
-                    bc(pm0.saturating_add(p2)),
-                    bc(m1.saturating_add(p2)),
-                    bc(m2.saturating_add(p2)),
-                    bc(m3.saturating_add(p2)),
-                );
-                let (q0, q1, q2, q3) = (bc(pm0), bc(m1), bc(m2), bc(m3));
-                let ones = _mm512_set1_epi16(-1);
-                let (mut n0, mut n1, mut n2, mut n3) = (ones, ones, ones, ones);
-                for k in 0..nv {
-                    let o = 32 * k;
-                    let cv = _mm512_loadu_epi16(cj.add(o) as *const i16);
-                    let l0 = step512(cv, ph.add(o), vp1, d0, q0);
-                    _mm512_storeu_epi16(oh.add(o) as *mut i16, l0);
-                    n0 = _mm512_min_epu16(n0, l0);
-                    let l2 = step512(cv, pb.add(o), vp1, d2, q2);
-                    _mm512_storeu_epi16(ob.add(o) as *mut i16, l2);
-                    n2 = _mm512_min_epu16(n2, l2);
-                    let mut sum = _mm512_adds_epu16(l0, l2);
-                    if DIAG {
-                        let l1 = step512(cv, pa.add(o), vp1, d1, q1);
-                        _mm512_storeu_epi16(oa.add(o) as *mut i16, l1);
-                        n1 = _mm512_min_epu16(n1, l1);
-                        let l3 = step512(cv, pc.add(o), vp1, d3, q3);
-                        _mm512_storeu_epi16(oc.add(o) as *mut i16, l3);
-                        n3 = _mm512_min_epu16(n3, l3);
-                        sum = _mm512_adds_epu16(sum, _mm512_adds_epu16(l1, l3));
-                    }
-                    _mm512_storeu_epi16(sj.add(o) as *mut i16, sum);
-                }
-                hmin_prev = hmin512(n0);
-                c1[0].mins[j + 1] = hmin512(n2);
-                if DIAG {
-                    c0[0].mins[j + 1] = hmin512(n1);
-                    c2[0].mins[j + 1] = hmin512(n3);
-                }
-            }
-        }
-        // Right-to-left sweep: the horizontal path from the right reuses `hrow` (cell w1 + 1 is the
-        // zero border; cell j + 2 was written one step earlier).
-        hmin_prev = 0;
-        for j in (0..w1).rev() {
-            unsafe {
-                let cj = cp.add(j * nd);
-                let sj = sp.add(j * nd);
-                let ph = hp.add((j + 2) * stride) as *const u16;
-                let oh = hp.add((j + 1) * stride + 1);
-                let d0 = bc(hmin_prev.saturating_add(p2));
-                let q0 = bc(hmin_prev);
-                let mut n0 = _mm512_set1_epi16(-1);
-                let mut ns = n0;
-                for k in 0..nv {
-                    let o = 32 * k;
-                    let cv = _mm512_loadu_epi16(cj.add(o) as *const i16);
-                    let l = step512(cv, ph.add(o), vp1, d0, q0);
-                    _mm512_storeu_epi16(oh.add(o) as *mut i16, l);
-                    n0 = _mm512_min_epu16(n0, l);
-                    let sv = _mm512_adds_epu16(_mm512_loadu_epi16(sj.add(o) as *const i16), l);
-                    _mm512_storeu_epi16(sj.add(o) as *mut i16, sv);
-                    ns = _mm512_min_epu16(ns, sv);
-                }
-                hmin_prev = hmin512(n0);
-                let sl = std::slice::from_raw_parts(sj as *const u16, nd);
-                if sel.uniqueness > 0 {
-                    picks[j] = sel.pick(sl);
-                    continue;
-                }
-                // Winner: the smallest disparity with the minimum sum.
-                let min_s = hmin512(ns);
-                let vm = bc(min_s);
-                let mut best = 0usize;
-                for k in 0..nv {
-                    let v = _mm512_loadu_epi16(sj.add(32 * k) as *const i16);
-                    let mk = _mm512_cmpeq_epi16_mask(v, vm);
-                    if mk != 0 {
-                        best = 32 * k + mk.trailing_zeros() as usize;
-                        break;
-                    }
-                }
-                let d = best as i32;
-                let v = if best > 0 && best + 1 < nd {
-                    let (a, b, c) = (sl[best - 1] as i32, sl[best] as i32, sl[best + 1] as i32);
-                    let denom2 = (a + c - 2 * b).max(1);
-                    d * DISP_SCALE + ((a - c) * DISP_SCALE + denom2) / (denom2 * 2)
-                } else {
-                    d * DISP_SCALE
-                };
-                picks[j] = (v, min_s, d);
-            }
-        }
+        // SAFETY: AVX-512F/BW and AVX2 are enabled here; the caller guarantees nd % 32 == 0.
+        unsafe { row_lanes::<Avx512, DIAG>(g, c, prev, cur, hrow, s, p1, p2, sel, picks) }
     }
 }
 
@@ -854,11 +741,12 @@ impl StereoSgbm {
 
     /// Disparity of a rectified pair (grey or RGB; RGB is converted to grey with OpenCV's weights).
     pub fn compute(&self, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
-        self.compute_with(left, right, Simd::Best)
+        self.compute_at(simd::level(), left, right)
     }
 
-    /// As [`Self::compute`] with a choice of kernels (tests).
-    fn compute_with(&self, left: &Image<u8>, right: &Image<u8>, simd: Simd) -> Result<Disparity> {
+    /// As [`Self::compute`] with the kernels of `level` (the widest the CPU supports up to it):
+    /// [`Level::Portable`] runs no vector code. Every level gives the same bits.
+    pub fn compute_at(&self, level: Level, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
         check_same_shape("StereoSgbm left/right images", left, right)?;
         let p = &self.params;
         p.validate()?;
@@ -906,9 +794,9 @@ impl StereoSgbm {
                 &sel,
                 &mut disp.data,
                 p.mode == SgbmMode::Sgbm,
-                simd,
+                level,
             ),
-            SgbmMode::Hh => self.two_pass(&g, &mut bc, p1 as u16, p2 as u16, &sel, &mut disp.data, simd),
+            SgbmMode::Hh => self.two_pass(&g, &mut bc, p1 as u16, p2 as u16, &sel, &mut disp.data, level),
         }
         let mut med = median3x3_i16(&disp.data, w, h);
         if p.speckle_window_size > 0 {
@@ -935,7 +823,7 @@ impl StereoSgbm {
         sel: &Selector,
         out: &mut [i16],
         diag: bool,
-        simd: Simd,
+        level: Level,
     ) {
         let (nd, w1) = (g.nd, g.width1);
         // Paths from the previous row: up-left (1), up (2), up-right (3); `prev`/`cur` swap per row.
@@ -943,18 +831,15 @@ impl StereoSgbm {
         let mut cur: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
         #[cfg(target_arch = "x86_64")]
         {
-            let avx512 = simd == Simd::Best
-                && nd.is_multiple_of(32)
-                && std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512bw");
-            if simd != Simd::None && nd.is_multiple_of(16) && std::arch::is_x86_feature_detected!("avx2") {
+            let avx512 = level >= Level::Avx512 && Level::Avx512.supported() && nd.is_multiple_of(32);
+            if level >= Level::Avx2 && Level::Avx2.supported() && nd.is_multiple_of(16) {
                 let mut hrow = PathRow::new(w1, nd);
                 let mut s = vec![0u16; w1 * nd];
                 let mut picks = vec![(i32::MAX, 0u16, 0i32); w1];
                 for y in 0..g.h {
-                    let c = bc.next(g, true);
-                    // SAFETY: AVX2 (and for `avx512` AVX-512F/BW) is available (checked at run time);
-                    // nd % 16 == 0 (nd % 32 == 0 for `avx512`).
+                    let c = bc.next(g, level);
+                    // SAFETY: `supported()` checked AVX2 (and for `avx512` AVX-512F/BW); nd % 16 == 0
+                    // (nd % 32 == 0 for `avx512`).
                     unsafe {
                         if avx512 && diag {
                             simd_x86::row_avx512::<true>(
@@ -986,7 +871,7 @@ impl StereoSgbm {
         let mut s = vec![0u16; w1 * nd];
         let mut scratch = Vec::new();
         for y in 0..g.h {
-            let c = bc.next(g, simd != Simd::None);
+            let c = bc.next(g, level);
             s.fill(0);
             // Left-to-right sweep: horizontal path 0 and the paths from the row above.
             reset_cell(&mut horiz);
@@ -996,7 +881,7 @@ impl StereoSgbm {
                 let sj = &mut s[j * nd..(j + 1) * nd];
                 horiz_next[0] = u16::MAX;
                 horiz_next[stride - 1] = u16::MAX;
-                let m0 = path_step_dispatch(cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
+                let m0 = path_step_at(level, cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
                 std::mem::swap(&mut horiz, &mut horiz_next);
                 hmin = m0;
                 let ji = j as i64;
@@ -1005,7 +890,7 @@ impl StereoSgbm {
                     let (pr, cr) = (&prev[k], &mut cur[k]);
                     let i = j + 1;
                     let cell = &mut cr.data[i * stride..(i + 1) * stride];
-                    let m = path_step_dispatch(cj, pr.cell(ji + dx), pr.min(ji + dx), p1, p2, cell, sj);
+                    let m = path_step_at(level, cj, pr.cell(ji + dx), pr.min(ji + dx), p1, p2, cell, sj);
                     cr.mins[i] = m;
                 }
             }
@@ -1021,7 +906,7 @@ impl StereoSgbm {
                 let sj = &mut s[j * nd..(j + 1) * nd];
                 horiz_next[0] = u16::MAX;
                 horiz_next[stride - 1] = u16::MAX;
-                let m4 = path_step_dispatch(cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
+                let m4 = path_step_at(level, cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
                 std::mem::swap(&mut horiz, &mut horiz_next);
                 hmin = m4;
                 picks[j] = sel.pick(sj);
@@ -1033,7 +918,6 @@ impl StereoSgbm {
     }
 
     #[allow(clippy::too_many_arguments)]
-    #[allow(clippy::too_many_arguments)]
     fn two_pass(
         &self,
         g: &Geo,
@@ -1042,13 +926,13 @@ impl StereoSgbm {
         p2: u16,
         sel: &Selector,
         out: &mut [i16],
-        simd: Simd,
+        level: Level,
     ) {
         let (nd, w1, h) = (g.nd, g.width1, g.h);
         let n = w1 * nd;
         let mut cvol = vec![0u16; n * h];
         for y in 0..h {
-            let c = bc.next(g, simd != Simd::None);
+            let c = bc.next(g, level);
             cvol[y * n..(y + 1) * n].copy_from_slice(c);
         }
         let mut svol = vec![0u16; n * h];
@@ -1070,7 +954,7 @@ impl StereoSgbm {
                     let sj = &mut s[j * nd..(j + 1) * nd];
                     horiz_next[0] = u16::MAX;
                     horiz_next[stride - 1] = u16::MAX;
-                    let m0 = path_step_dispatch(cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
+                    let m0 = path_step_at(level, cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
                     std::mem::swap(&mut horiz, &mut horiz_next);
                     hmin = m0;
                     let ji = j as i64;
@@ -1078,7 +962,7 @@ impl StereoSgbm {
                         let (pr, cr) = (&prev[k], &mut cur[k]);
                         let i = j + 1;
                         let cell = &mut cr.data[i * stride..(i + 1) * stride];
-                        let m = path_step_dispatch(cj, pr.cell(ji + dx), pr.min(ji + dx), p1, p2, cell, sj);
+                        let m = path_step_at(level, cj, pr.cell(ji + dx), pr.min(ji + dx), p1, p2, cell, sj);
                         cr.mins[i] = m;
                     }
                 }
@@ -1264,42 +1148,178 @@ mod tests {
         }
     }
 
+    /// (min_d, nd, block, P1, P2, uniqueness, speckle window, speckle range, mode).
+    type Case = (i32, i32, i32, i32, i32, i32, i32, i32, SgbmMode);
+
+    /// Every mode, nd multiples of 16 and of 32, uniqueness on and off, the speckle filter, and
+    /// sums that saturate `u16` (large penalties and a big block).
+    const CASES: [Case; 14] = [
+        (0, 64, 5, 600, 2400, 0, 0, 0, SgbmMode::Sgbm),
+        (0, 16, 3, 0, 0, 10, 0, 0, SgbmMode::Sgbm),
+        (-7, 32, 1, 8, 32, 0, 0, 0, SgbmMode::Sgbm),
+        (5, 48, 7, 100, 1000, 5, 0, 0, SgbmMode::Sgbm),
+        (0, 32, 5, 200, 800, 0, 0, 0, SgbmMode::ThreeWay),
+        (-3, 16, 3, 50, 60, 15, 0, 0, SgbmMode::ThreeWay),
+        (0, 32, 5, 200, 800, 0, 0, 0, SgbmMode::Hh),
+        (2, 16, 3, 40, 400, 10, 0, 0, SgbmMode::Hh),
+        (0, 16, 11, 16000, 16000, 0, 0, 0, SgbmMode::Sgbm),
+        (0, 32, 11, 16000, 16000, 0, 0, 0, SgbmMode::Sgbm),
+        (0, 32, 11, 16000, 16000, 0, 0, 0, SgbmMode::Hh),
+        (0, 32, 11, 16000, 16000, 5, 0, 0, SgbmMode::ThreeWay),
+        (-2, 64, 3, 10, 300, 0, 0, 0, SgbmMode::ThreeWay),
+        (0, 64, 5, 200, 800, 5, 30, 2, SgbmMode::Sgbm),
+    ];
+
+    fn matcher(c: Case) -> StereoSgbm {
+        let (min_d, nd, bs, p1, p2, uniq, sws, sr, mode) = c;
+        StereoSgbm::new(StereoSgbmParams {
+            min_disparity: min_d,
+            num_disparities: nd,
+            block_size: bs,
+            p1,
+            p2,
+            uniqueness_ratio: uniq,
+            speckle_window_size: sws,
+            speckle_range: sr,
+            mode,
+            ..Default::default()
+        })
+    }
+
     #[test]
-    fn simd_kernels_equal_portable_kernels() {
+    fn every_level_equals_the_portable_code() {
         let (l, r) = textured_pair(131, 37, 3);
-        let cases = [
-            (0, 64, 5, 600, 2400, 0, SgbmMode::Sgbm),
-            (0, 16, 3, 0, 0, 10, SgbmMode::Sgbm),
-            (-7, 32, 1, 8, 32, 0, SgbmMode::Sgbm),
-            (5, 48, 7, 100, 1000, 5, SgbmMode::Sgbm),
-            (0, 32, 5, 200, 800, 0, SgbmMode::ThreeWay),
-            (-3, 16, 3, 50, 60, 15, SgbmMode::ThreeWay),
-            (0, 32, 5, 200, 800, 0, SgbmMode::Hh),
-            // Sums that saturate u16: large penalties and a big block.
-            (0, 16, 11, 16000, 16000, 0, SgbmMode::Sgbm),
-            (0, 32, 11, 16000, 16000, 0, SgbmMode::Sgbm),
-            (-2, 64, 3, 10, 300, 0, SgbmMode::ThreeWay),
-        ];
-        for (min_d, nd, bs, p1, p2, uniq, mode) in cases {
-            let sg = StereoSgbm::new(StereoSgbmParams {
-                min_disparity: min_d,
-                num_disparities: nd,
-                block_size: bs,
-                p1,
-                p2,
-                uniqueness_ratio: uniq,
-                mode,
-                ..Default::default()
-            });
-            let a = sg.compute_with(&l, &r, Simd::None).expect("portable");
-            assert!(a.valid_count() > 100, "{mode:?} {min_d} {nd}: too few valid pixels");
-            for simd in [Simd::Avx2, Simd::Best] {
-                let b = sg.compute_with(&l, &r, simd).expect("simd");
-                assert_eq!(
-                    a, b,
-                    "{simd:?}: mode {mode:?} min_d {min_d} nd {nd} block {bs} p1 {p1} p2 {p2} uniq {uniq}"
-                );
+        for case in CASES {
+            let sg = matcher(case);
+            let a = sg.compute_at(Level::Portable, &l, &r).expect("portable");
+            assert!(a.valid_count() > 100, "{case:?}: too few valid pixels ({})", a.valid_count());
+            for lv in simd::levels() {
+                let b = sg.compute_at(lv, &l, &r).expect("level");
+                assert_eq!(a, b, "level {lv}: {case:?}");
             }
+            assert_eq!(sg.compute(&l, &r).expect("default level"), a, "{case:?}");
+        }
+    }
+
+    /// A direct SGBM: the block cost summed explicitly over each window (replicated borders) into a
+    /// full volume, then each path direction aggregated over the whole volume on its own and the
+    /// paths summed with `u16` saturation. It shares with the matcher only the pixel cost (BT), the
+    /// selection and the post-filters.
+    fn reference_sgbm(sg: &StereoSgbm, l: &Image<u8>, r: &Image<u8>) -> Disparity {
+        let p = &sg.params;
+        let (w, h) = l.size();
+        let min_d = p.min_disparity;
+        let invalid = ((min_d - 1) * DISP_SCALE) as i16;
+        let min_x1 = (min_d + p.num_disparities).max(0) as usize;
+        let max_x1 = (w as i64 + min_d.min(0) as i64) as usize;
+        let nd = p.num_disparities as usize;
+        let sw = (p.block_size / 2) as i64;
+        let g = Geo { w, h, nd, min_d, min_x1, width1: max_x1 - min_x1, sw2: sw as usize, sh2: sw as usize };
+        let w1 = g.width1;
+        let p1 = if p.p1 > 0 { p.p1 } else { 2 } as u16;
+        let p2 = (if p.p2 > 0 { p.p2 } else { 5 }).max(p1 as i32 + 1) as u16;
+        let mut pc = PixelCost::new(l, r, p.pre_filter_cap);
+        let mut pix = vec![0u16; h * w1 * nd];
+        for y in 0..h {
+            pc.row(&g, y, &mut pix[y * w1 * nd..(y + 1) * w1 * nd]);
+        }
+        let at = |y: usize, j: usize, d: usize| (y * w1 + j) * nd + d;
+        let mut cost = vec![0u16; h * w1 * nd];
+        for y in 0..h {
+            for j in 0..w1 {
+                for d in 0..nd {
+                    let mut c = 0u16;
+                    for yy in y as i64 - sw..=y as i64 + sw {
+                        for jj in j as i64 - sw..=j as i64 + sw {
+                            let (yy, jj) =
+                                (yy.clamp(0, h as i64 - 1) as usize, jj.clamp(0, w1 as i64 - 1) as usize);
+                            c = c.wrapping_add(pix[at(yy, jj, d)]);
+                        }
+                    }
+                    cost[at(y, j, d)] = c;
+                }
+            }
+        }
+        // Offsets of the previous pixel of each path.
+        let dirs: &[(i64, i64)] = match p.mode {
+            SgbmMode::Sgbm => &[(-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0)],
+            SgbmMode::ThreeWay => &[(-1, 0), (0, -1), (1, 0)],
+            SgbmMode::Hh => &[(-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0), (-1, 1), (0, 1), (1, 1)],
+        };
+        let mut sum = vec![0u16; h * w1 * nd];
+        let mut lr = vec![0u16; h * w1 * nd];
+        let mut lmin = vec![0u16; h * w1];
+        for &(dx, dy) in dirs {
+            let ys: Vec<usize> = if dy <= 0 { (0..h).collect() } else { (0..h).rev().collect() };
+            let js: Vec<usize> = if dx <= 0 { (0..w1).collect() } else { (0..w1).rev().collect() };
+            for &y in &ys {
+                for &j in &js {
+                    let (py, pj) = (y as i64 + dy, j as i64 + dx);
+                    let inside = (0..h as i64).contains(&py) && (0..w1 as i64).contains(&pj);
+                    // Outside the image: L = 0 for every disparity, min 0.
+                    let prev = |d: i64| -> u16 {
+                        if d < 0 || d >= nd as i64 {
+                            u16::MAX
+                        } else if inside {
+                            lr[at(py as usize, pj as usize, d as usize)]
+                        } else {
+                            0
+                        }
+                    };
+                    let pmin = if inside { lmin[py as usize * w1 + pj as usize] } else { 0 };
+                    let mut m = u16::MAX;
+                    let mut cell = vec![0u16; nd];
+                    for (d, o) in cell.iter_mut().enumerate() {
+                        let di = d as i64;
+                        let v = prev(di)
+                            .min(prev(di - 1).saturating_add(p1))
+                            .min(prev(di + 1).saturating_add(p1))
+                            .min(pmin.saturating_add(p2));
+                        *o = cost[at(y, j, d)].wrapping_add(v - pmin);
+                        m = m.min(*o);
+                    }
+                    for (d, &v) in cell.iter().enumerate() {
+                        lr[at(y, j, d)] = v;
+                        sum[at(y, j, d)] = sum[at(y, j, d)].saturating_add(v);
+                    }
+                    lmin[y * w1 + j] = m;
+                }
+            }
+        }
+        let sel = Selector {
+            uniqueness: p.uniqueness_ratio,
+            disp12: p.disp12_max_diff.max(1),
+            invalid: invalid as i32,
+            scratch: Default::default(),
+        };
+        let mut data = vec![invalid; w * h];
+        for y in 0..h {
+            let picks: Vec<_> = (0..w1).map(|j| sel.pick(&sum[at(y, j, 0)..at(y, j, 0) + nd])).collect();
+            sel.finish_row(&g, &picks, &mut data[y * w..(y + 1) * w]);
+        }
+        let mut med = median3x3_i16(&data, w, h);
+        if p.speckle_window_size > 0 {
+            filter_speckles(
+                &mut med,
+                w,
+                h,
+                invalid,
+                p.speckle_window_size as usize,
+                DISP_SCALE * p.speckle_range,
+            );
+        }
+        Disparity { width: w, height: h, data: med, min_disparity: min_d }
+    }
+
+    #[test]
+    fn portable_code_equals_a_direct_reference() {
+        let (l, r) = textured_pair(97, 29, 5);
+        for case in CASES {
+            let sg = matcher(case);
+            let want = reference_sgbm(&sg, &l, &r);
+            assert!(want.valid_count() > 50, "{case:?}: too few valid pixels ({})", want.valid_count());
+            let got = sg.compute_at(Level::Portable, &l, &r).expect("portable");
+            assert_eq!(got, want, "{case:?}");
         }
     }
 }
