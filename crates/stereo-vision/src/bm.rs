@@ -352,6 +352,68 @@ mod simd_x86 {
     use super::{BmCtx, DISP_SCALE, add_row_impl};
     use crate::lanes::{Avx2, Avx512, Lanes, near_mask};
 
+    /// The rows one output row of a band reads: the entering row `n` and (with `sub`) the leaving
+    /// row `o` of the left and the reversed right image.
+    struct Rows<'r> {
+        ln: &'r [u8],
+        lo: &'r [u8],
+        rn: &'r [u8],
+        ro: &'r [u8],
+        sub: bool,
+    }
+
+    /// Updates cost column `j` to the current row (adds the entering row's absolute differences,
+    /// subtracts the leaving row's) and returns a pointer to its `nd` sums.
+    ///
+    /// # Safety
+    /// `L`'s features; `cs` points at `ctx.lcol.len() · nd` sums, `nd` is a multiple of `L::N`,
+    /// and `ctx.rstart[j] + nd` is at most the row length (`j` itself is bounds-checked).
+    #[inline(always)]
+    unsafe fn update_col<L: Lanes>(
+        ctx: &BmCtx,
+        rows: &Rows,
+        cs: *mut u16,
+        j: usize,
+        texcol: &mut [u32],
+    ) -> *const u16 {
+        let (nd, nl) = (ctx.nd, L::N);
+        let nv = nd / nl;
+        let (lc, rs) = (ctx.lcol[j], ctx.rstart[j]);
+        let (lvn, lvo) = (rows.ln[lc], rows.lo[lc]);
+        let sub = rows.sub;
+        debug_assert!(rs + nd <= rows.rn.len() && rs + nd <= rows.ro.len());
+        // SAFETY: the caller's contract: `L`'s features; column j < ncols (indexing `ctx.lcol`
+        // checked it) holds nd = nv·N sums at `cs + j·nd`, and both right-row runs rs .. rs + nd
+        // are inside their rows.
+        let col = unsafe {
+            let col = cs.add(j * nd);
+            let zero = L::zero_u8();
+            let bn = L::splat_u8(lvn);
+            let bo = if sub { L::splat_u8(lvo) } else { zero };
+            let (pn, po) = (rows.rn.as_ptr().add(rs), rows.ro.as_ptr().add(rs));
+            for c in 0..nv {
+                let a = L::load_u8(pn.add(nl * c));
+                let da = L::absdiff_u8(a, bn);
+                let v = L::load(col.add(nl * c));
+                let mut v = L::add(v, L::widen(da));
+                if sub {
+                    let b = L::load_u8(po.add(nl * c));
+                    let db = L::absdiff_u8(b, bo);
+                    v = L::sub(v, L::widen(db));
+                }
+                L::store(col.add(nl * c), v);
+            }
+            col
+        };
+        let lut = &ctx.tex_tab;
+        let t = &mut texcol[j];
+        *t += lut[lvn as usize] as u32;
+        if sub {
+            *t -= lut[lvo as usize] as u32;
+        }
+        col
+    }
+
     /// One band of rows `[y0, y1)` (see `bm_band`) with `L::N` disparities per instruction.
     ///
     /// # Safety
@@ -382,7 +444,6 @@ mod simd_x86 {
         }
         let thr = ctx.texture_threshold;
         let uniq = ctx.uniqueness;
-        let lut = &ctx.tex_tab;
         // SAFETY: the CPU has `L`'s features (the caller's contract). Every cost column j < ncols
         // holds nd = nv·N sums and its right-image run rs .. rs + nd lies inside the row (both
         // checked above), `sad` holds nd values, and the columns jn, jo of output column x are
@@ -402,44 +463,14 @@ mod simd_x86 {
                     if ctx.want_cost { Some(&mut costs[(y - y0) * w..(y - y0 + 1) * w]) } else { None };
                 let cs = colsum.as_mut_ptr();
                 let sp = sad.as_mut_ptr();
-                let zero = L::zero_u8();
-                // Updates cost column j to this row and returns a pointer to it.
-                let update = |j: usize, texcol: &mut [u32]| -> *const u16 {
-                    let (lc, rs) = (ctx.lcol[j], ctx.rstart[j]);
-                    let (lvn, lvo) = (ln[lc], lo[lc]);
-                    // j < ncols (indexing `ctx.lcol` checked it), and rs + nd <= w was checked above.
-                    {
-                        let col = cs.add(j * nd);
-                        let bn = L::splat_u8(lvn);
-                        let bo = if sub { L::splat_u8(lvo) } else { zero };
-                        let (pn, po) = (rn.as_ptr().add(rs), ro.as_ptr().add(rs));
-                        for c in 0..nv {
-                            let a = L::load_u8(pn.add(nl * c));
-                            let da = L::absdiff_u8(a, bn);
-                            let v = L::load(col.add(nl * c));
-                            let mut v = L::add(v, L::widen(da));
-                            if sub {
-                                let b = L::load_u8(po.add(nl * c));
-                                let db = L::absdiff_u8(b, bo);
-                                v = L::sub(v, L::widen(db));
-                            }
-                            L::store(col.add(nl * c), v);
-                        }
-                        let t = &mut texcol[j];
-                        *t += lut[lvn as usize] as u32;
-                        if sub {
-                            *t -= lut[lvo as usize] as u32;
-                        }
-                        col
-                    }
-                };
+                let rows = Rows { ln, lo, rn, ro, sub };
                 // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
                 for c in 0..nv {
                     L::store(sp.add(nl * c), L::zero());
                 }
                 let mut tsum = 0u32;
                 for j in 0..=2 * sw2 {
-                    let col = update(j, &mut texcol);
+                    let col = update_col::<L>(ctx, &rows, cs, j, &mut texcol);
                     for c in 0..nv {
                         let s = L::load(sp.add(nl * c));
                         let v = L::load(col.add(nl * c));
@@ -450,7 +481,7 @@ mod simd_x86 {
                 for x in ctx.cx0..ctx.cx1 {
                     let jn = x - ctx.cx0 + 2 * sw2 + 1;
                     let jo = jn - 2 * sw2 - 1;
-                    let cn = update(jn, &mut texcol);
+                    let cn = update_col::<L>(ctx, &rows, cs, jn, &mut texcol);
                     let co = cs.add(jo * nd) as *const u16;
                     let mut vmin = L::splat(u16::MAX);
                     for c in 0..nv {

@@ -526,10 +526,6 @@ mod simd_x86 {
         }
         // SAFETY: the caller guarantees `L`'s features; these only fill registers.
         let (vp1, ones) = unsafe { (L::splat(p1), L::splat(u16::MAX)) };
-        let bc = |m: u16| {
-            // SAFETY: as above.
-            unsafe { L::splat(m) }
-        };
         let cp = c.as_ptr();
         let sp = s.as_mut_ptr();
         let hp = hrow.data.as_mut_ptr();
@@ -561,12 +557,12 @@ mod simd_x86 {
                     cp_out[2].add((j + 1) * stride + 1),
                 );
                 let (d0, d1, d2, d3) = (
-                    bc(pm0.saturating_add(p2)),
-                    bc(m1.saturating_add(p2)),
-                    bc(m2.saturating_add(p2)),
-                    bc(m3.saturating_add(p2)),
+                    L::splat(pm0.saturating_add(p2)),
+                    L::splat(m1.saturating_add(p2)),
+                    L::splat(m2.saturating_add(p2)),
+                    L::splat(m3.saturating_add(p2)),
                 );
-                let (q0, q1, q2, q3) = (bc(pm0), bc(m1), bc(m2), bc(m3));
+                let (q0, q1, q2, q3) = (L::splat(pm0), L::splat(m1), L::splat(m2), L::splat(m3));
                 let (mut n0, mut n1, mut n2, mut n3) = (ones, ones, ones, ones);
                 for k in 0..nv {
                     let o = nl * k;
@@ -607,8 +603,8 @@ mod simd_x86 {
                 let sj = sp.add(j * nd);
                 let ph = hp.add((j + 2) * stride) as *const u16;
                 let oh = hp.add((j + 1) * stride + 1);
-                let d0 = bc(hmin_prev.saturating_add(p2));
-                let q0 = bc(hmin_prev);
+                let d0 = L::splat(hmin_prev.saturating_add(p2));
+                let q0 = L::splat(hmin_prev);
                 let mut n0 = ones;
                 let mut ns = n0;
                 for k in 0..nv {
@@ -629,7 +625,7 @@ mod simd_x86 {
                 }
                 // Winner: the smallest disparity with the minimum sum.
                 let min_s = L::hmin(ns);
-                let vm = bc(min_s);
+                let vm = L::splat(min_s);
                 let mut best = 0usize;
                 for k in 0..nv {
                     let v = L::load(sj.add(nl * k));
@@ -935,40 +931,7 @@ impl StereoSgbm {
             let c = bc.next(g, level);
             cvol[y * n..(y + 1) * n].copy_from_slice(c);
         }
-        let mut svol = vec![0u16; n * h];
-        let stride = nd + 2;
-        for pass in 0..2 {
-            let mut prev: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
-            let mut cur: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
-            let mut horiz = vec![u16::MAX; stride];
-            let mut horiz_next = vec![u16::MAX; stride];
-            let ys: Vec<usize> = if pass == 0 { (0..h).collect() } else { (0..h).rev().collect() };
-            for &y in &ys {
-                let c = &cvol[y * n..(y + 1) * n];
-                let s = &mut svol[y * n..(y + 1) * n];
-                reset_cell(&mut horiz);
-                let mut hmin = 0u16;
-                let js: Vec<usize> = if pass == 0 { (0..w1).collect() } else { (0..w1).rev().collect() };
-                for &j in &js {
-                    let cj = &c[j * nd..(j + 1) * nd];
-                    let sj = &mut s[j * nd..(j + 1) * nd];
-                    horiz_next[0] = u16::MAX;
-                    horiz_next[stride - 1] = u16::MAX;
-                    let m0 = path_step_at(level, cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
-                    std::mem::swap(&mut horiz, &mut horiz_next);
-                    hmin = m0;
-                    let ji = j as i64;
-                    for (k, dx) in [(0usize, -1i64), (1, 0), (2, 1)] {
-                        let (pr, cr) = (&prev[k], &mut cur[k]);
-                        let i = j + 1;
-                        let cell = &mut cr.data[i * stride..(i + 1) * stride];
-                        let m = path_step_at(level, cj, pr.cell(ji + dx), pr.min(ji + dx), p1, p2, cell, sj);
-                        cr.mins[i] = m;
-                    }
-                }
-                std::mem::swap(&mut prev, &mut cur);
-            }
-        }
+        let svol = aggregate_hh_at(level, g, &cvol, p1, p2);
         let mut picks = vec![(i32::MAX, 0u16, 0i32); w1];
         for y in 0..h {
             let s = &svol[y * n..(y + 1) * n];
@@ -978,6 +941,75 @@ impl StereoSgbm {
             sel.finish_row(g, &picks, &mut out[y * g.w..(y + 1) * g.w]);
         }
     }
+}
+
+/// The 8-path sums of the whole cost volume `cvol` (rows of `width1 · nd`): a top-to-bottom pass
+/// (left, up-left, up, up-right) and a bottom-to-top one (right and the three from below).
+#[inline(always)]
+fn aggregate_hh(g: &Geo, cvol: &[u16], p1: u16, p2: u16) -> Vec<u16> {
+    let (nd, w1, h) = (g.nd, g.width1, g.h);
+    let n = w1 * nd;
+    let mut svol = vec![0u16; n * h];
+    let stride = nd + 2;
+    for pass in 0..2 {
+        let mut prev: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
+        let mut cur: Vec<PathRow> = (0..3).map(|_| PathRow::new(w1, nd)).collect();
+        let mut horiz = vec![u16::MAX; stride];
+        let mut horiz_next = vec![u16::MAX; stride];
+        let ys: Vec<usize> = if pass == 0 { (0..h).collect() } else { (0..h).rev().collect() };
+        for &y in &ys {
+            let c = &cvol[y * n..(y + 1) * n];
+            let s = &mut svol[y * n..(y + 1) * n];
+            reset_cell(&mut horiz);
+            let mut hmin = 0u16;
+            let js: Vec<usize> = if pass == 0 { (0..w1).collect() } else { (0..w1).rev().collect() };
+            for &j in &js {
+                let cj = &c[j * nd..(j + 1) * nd];
+                let sj = &mut s[j * nd..(j + 1) * nd];
+                horiz_next[0] = u16::MAX;
+                horiz_next[stride - 1] = u16::MAX;
+                let m0 = path_step(cj, &horiz, hmin, p1, p2, &mut horiz_next, sj);
+                std::mem::swap(&mut horiz, &mut horiz_next);
+                hmin = m0;
+                let ji = j as i64;
+                for (k, dx) in [(0usize, -1i64), (1, 0), (2, 1)] {
+                    let (pr, cr) = (&prev[k], &mut cur[k]);
+                    let i = j + 1;
+                    let cell = &mut cr.data[i * stride..(i + 1) * stride];
+                    let m = path_step(cj, pr.cell(ji + dx), pr.min(ji + dx), p1, p2, cell, sj);
+                    cr.mins[i] = m;
+                }
+            }
+            std::mem::swap(&mut prev, &mut cur);
+        }
+    }
+    svol
+}
+
+/// [`aggregate_hh`] compiled for the baseline target: what [`Level::Portable`] runs.
+fn aggregate_hh_portable(g: &Geo, cvol: &[u16], p1: u16, p2: u16) -> Vec<u16> {
+    aggregate_hh(g, cvol, p1, p2)
+}
+
+/// [`aggregate_hh`] compiled for AVX2 (the compiler vectorises the path steps).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn aggregate_hh_avx2(g: &Geo, cvol: &[u16], p1: u16, p2: u16) -> Vec<u16> {
+    aggregate_hh(g, cvol, p1, p2)
+}
+
+/// [`aggregate_hh`] at `level`: the AVX2 build from [`Level::Avx2`] up, else the portable one.
+fn aggregate_hh_at(level: Level, g: &Geo, cvol: &[u16], p1: u16, p2: u16) -> Vec<u16> {
+    #[cfg(target_arch = "x86_64")]
+    if level >= Level::Avx2 && Level::Avx2.supported() {
+        // SAFETY: `supported()` checked AVX2.
+        return unsafe { aggregate_hh_avx2(g, cvol, p1, p2) };
+    }
+    let _ = level;
+    aggregate_hh_portable(g, cvol, p1, p2)
 }
 
 fn reset_cell(cell: &mut [u16]) {
