@@ -154,15 +154,6 @@ fn gauss_from_bits(h: u64) -> f32 {
     ((s as f32 / 65535.0) - 2.0) * 3.0f32.sqrt()
 }
 
-/// Off: use the portable code even where AVX2 is available (tests compare the two).
-static PORTABLE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn use_avx2() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && !PORTABLE_ONLY.load(std::sync::atomic::Ordering::Relaxed)
-}
-
 /// Length of the pixel-noise table (a power of two).
 const NOISE_LEN: usize = 1 << 16;
 
@@ -304,6 +295,21 @@ impl Renderer {
         cam: &CameraModel,
         pose: &Pose,
         settings: &RenderSettings,
+        rgb: Option<&mut RgbImage>,
+        depth: Option<&mut DepthImage>,
+    ) {
+        self.render_at(simd::level(), cam, pose, settings, rgb, depth)
+    }
+
+    /// As [`Renderer::render`] with the bands compiled for `level` (AVX2 from
+    /// [`simd::Level::Avx2`] up when the CPU has it, else the portable build); every level gives
+    /// the same bits.
+    pub fn render_at(
+        &self,
+        level: simd::Level,
+        cam: &CameraModel,
+        pose: &Pose,
+        settings: &RenderSettings,
         mut rgb: Option<&mut RgbImage>,
         mut depth: Option<&mut DepthImage>,
     ) {
@@ -325,8 +331,8 @@ impl Renderer {
         let cpos = pose.translation;
         let job = |ty: usize, rgb_band: Option<&mut [u8]>, depth_band: Option<&mut [f32]>| {
             #[cfg(target_arch = "x86_64")]
-            if use_avx2() {
-                // SAFETY: the CPU has AVX2 (checked at run time by `use_avx2`).
+            if level >= simd::Level::Avx2 && simd::Level::Avx2.supported() {
+                // SAFETY: `supported()` checked that the CPU has AVX2 (and FMA).
                 unsafe { self.band_avx2(&frame, &rc, cpos, ty, settings, rgb_band, depth_band) };
                 return;
             }
@@ -732,7 +738,7 @@ mod tests {
     use crate::camera::{Intrinsics, look_at};
 
     #[test]
-    fn avx2_and_portable_paths_give_the_same_images() {
+    fn every_level_gives_the_portable_images() {
         let scene = Scene::builtin("miro_room").unwrap();
         let r = Renderer::new(&scene);
         let cam = CameraModel::new(
@@ -740,19 +746,21 @@ mod tests {
         );
         let s = RenderSettings { noise_sigma: 2.0, noise_seed: 5, parallel: false };
         let mut out = Vec::new();
-        for portable in [false, true] {
-            PORTABLE_ONLY.store(portable, std::sync::atomic::Ordering::Relaxed);
+        let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
+        for &level in &levels {
             let mut v = Vec::new();
             for (eye, target) in [((3.5, 6.5, 0.25), (2.0, 4.0, 0.3)), ((1.0, 1.0, 1.2), (6.0, 8.0, 0.2))] {
                 let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
                 let mut rgb = RgbImage::new(96, 54);
                 let mut depth = DepthImage::new(96, 54);
-                r.render(&cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
+                r.render_at(level, &cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
                 v.push((rgb, depth.data.iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
             }
             out.push(v);
         }
-        PORTABLE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
-        assert!(out[0] == out[1], "the AVX2 build differs from the portable one");
+        assert!(out[0].iter().any(|(rgb, _)| rgb.data.iter().any(|&c| c > 0)), "blank images");
+        for (level, o) in levels.iter().zip(&out).skip(1) {
+            assert!(*o == out[0], "level {level} differs from the portable build");
+        }
     }
 }
