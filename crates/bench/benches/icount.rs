@@ -123,9 +123,14 @@ fn read_count(path: &Path) -> Result<u64> {
 fn cpu_class() -> String {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // Valgrind emulates no AVX-512, so a CPU with it runs the AVX2 paths under valgrind too:
+        // ask whether AVX2 is supported rather than comparing `simd::detected()` with `Avx2`.
+        if simd::Level::Avx2.supported() {
             return "x86_64-avx2".into();
         }
+        // Plain AVX (without AVX2/FMA) is no `simd::Level`, so it keeps its own check: our kernels
+        // run portable code there, but glibc's memory/string functions (and dependencies with
+        // their own dispatch) pick AVX variants, which changes the instruction counts.
         if std::arch::is_x86_feature_detected!("avx") {
             return "x86_64-avx".into();
         }

@@ -156,15 +156,20 @@ fn fma_gflops(iters: u64) -> (f64, f64, usize) {
                 flops / t.elapsed().as_secs_f64() / 1e9
             })
         };
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked above).
+        // The hardware's peak, so the detected level, not `simd::level()` (the override caps
+        // kernels, not what the core can do). The 512-bit loop needs only AVX-512F; requiring the
+        // workspace's AVX-512 level (F/VL/DQ/BW) only sends AVX-512F-only CPUs (Xeon Phi) to the
+        // AVX2 loop.
+        let detected = ::simd::detected();
+        if detected >= ::simd::Level::Avx512 {
+            // SAFETY: `detected()` found AVX-512F (with VL/DQ/BW, AVX2 and FMA).
             let s =
                 time(&|| unsafe { simd::fma512_ps(black_box(iters)) } as f64, (iters * 12 * 16 * 2) as f64);
             let d = time(&|| unsafe { simd::fma512_pd(black_box(iters)) }, (iters * 12 * 8 * 2) as f64);
             return (s, d, 16);
         }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports AVX2 and FMA (checked above).
+        if detected >= ::simd::Level::Avx2 {
+            // SAFETY: `detected()` found AVX2 and FMA.
             let s =
                 time(&|| unsafe { simd::fma256_ps(black_box(iters)) } as f64, (iters * 12 * 8 * 2) as f64);
             let d = time(&|| unsafe { simd::fma256_pd(black_box(iters)) }, (iters * 12 * 4 * 2) as f64);
@@ -211,8 +216,8 @@ mod tests {
         }
         assert!((super::scalar_fma(100) - 12.0 * x).abs() < 1e-4);
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: feature checked.
+        if ::simd::Level::Avx2.supported() {
+            // SAFETY: `supported()` checked AVX2 and FMA.
             let v = unsafe { super::simd::fma256_ps(100) };
             assert!((v - 8.0 * 12.0 * x).abs() < 1e-3, "{v}");
         }
