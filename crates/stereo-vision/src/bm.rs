@@ -5,9 +5,12 @@
 //! parabolic subpixel step, left–right check and speckle filter). Sums are running box sums (the cost
 //! per pixel does not depend on the block size), kept in `u16` lanes whenever
 //! `2·preFilterCap·blockSize² < 65536`. With `u16` sums, explicit AVX-512BW (32 disparities per
-//! instruction) or AVX2 (16) kernels, chosen at run time, update each column sum incrementally, fuse
-//! it with the horizontal running sum and do the winner search, uniqueness test and subpixel step in
-//! the same sweep; the portable code is the fallback and the reference of the equality tests.
+//! instruction) or AVX2 (16) kernels — one body over `crate::lanes` — update each column sum
+//! incrementally, fuse it with the horizontal running sum and do the winner search, uniqueness test
+//! and subpixel step in the same sweep. The kernels follow a [`simd::Level`]:
+//! [`StereoBm::compute`] uses [`simd::level()`], [`StereoBm::compute_at`] a given one; at
+//! [`Level::Portable`] only functions without target features run. The portable code is the
+//! reference of the equality tests, and is itself tested against a direct implementation.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

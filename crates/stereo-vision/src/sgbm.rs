@@ -11,11 +11,14 @@
 //!   `MODE_SGBM_3WAY` also uses these three directions but processes fixed stripes with overlaps,
 //!   so its output differs slightly near stripe borders.)
 //!
-//! The one-pass modes run explicit AVX-512BW or AVX2 kernels (chosen at run time, `u16` lanes over
-//! the disparities): per pixel the four forward paths are updated together and their sum stored
-//! once; the backward sweep adds the fifth path and picks the winner. The block cost is computed in
-//! one vectorisable pass per row, its horizontal box sum fused with the vertical update. The portable
-//! code is the fallback and the reference of the equality tests.
+//! The one-pass modes run explicit AVX-512BW or AVX2 kernels (one body over `crate::lanes`, `u16`
+//! lanes over the disparities): per pixel the four forward paths are updated together and their sum
+//! stored once; the backward sweep adds the fifth path and picks the winner. The block cost is
+//! computed in one vectorisable pass per row, its horizontal box sum fused with the vertical update.
+//! Every kernel choice follows a [`simd::Level`]: [`StereoSgbm::compute`] uses [`simd::level()`],
+//! [`StereoSgbm::compute_at`] a given one; at [`Level::Portable`] only functions without target
+//! features run. The portable code is the reference of the equality tests, and is itself tested
+//! against a direct implementation (full volume, one path at a time).
 //!
 //! Then winner-take-all (ties: smallest disparity), uniqueness, parabolic subpixel, the left–right
 //! check (tolerance `max(disp12_max_diff, 1)`, always on as in OpenCV), a 3×3 median and the
