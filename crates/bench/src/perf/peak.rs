@@ -111,6 +111,7 @@ mod simd {
         for v in a {
             s = _mm256_add_ps(s, v);
         }
+        // SAFETY: `out` holds 8 f32, exactly one unaligned 256-bit store.
         unsafe { _mm256_storeu_ps(out.as_mut_ptr(), s) };
         out.iter().sum()
     }
@@ -130,6 +131,7 @@ mod simd {
         for v in a {
             s = _mm256_add_pd(s, v);
         }
+        // SAFETY: `out` holds 4 f64, exactly one unaligned 256-bit store.
         unsafe { _mm256_storeu_pd(out.as_mut_ptr(), s) };
         out.iter().sum()
     }
@@ -162,16 +164,22 @@ fn fma_gflops(iters: u64) -> (f64, f64, usize) {
         // AVX2 loop.
         let detected = ::simd::detected();
         if detected >= ::simd::Level::Avx512 {
-            // SAFETY: `detected()` found AVX-512F (with VL/DQ/BW, AVX2 and FMA).
-            let s =
-                time(&|| unsafe { simd::fma512_ps(black_box(iters)) } as f64, (iters * 12 * 16 * 2) as f64);
+            let s = time(
+                // SAFETY: `detected()` found AVX-512F (with VL/DQ/BW, AVX2 and FMA).
+                &|| unsafe { simd::fma512_ps(black_box(iters)) } as f64,
+                (iters * 12 * 16 * 2) as f64,
+            );
+            // SAFETY: as above.
             let d = time(&|| unsafe { simd::fma512_pd(black_box(iters)) }, (iters * 12 * 8 * 2) as f64);
             return (s, d, 16);
         }
         if detected >= ::simd::Level::Avx2 {
-            // SAFETY: `detected()` found AVX2 and FMA.
-            let s =
-                time(&|| unsafe { simd::fma256_ps(black_box(iters)) } as f64, (iters * 12 * 8 * 2) as f64);
+            let s = time(
+                // SAFETY: `detected()` found AVX2 and FMA.
+                &|| unsafe { simd::fma256_ps(black_box(iters)) } as f64,
+                (iters * 12 * 8 * 2) as f64,
+            );
+            // SAFETY: as above.
             let d = time(&|| unsafe { simd::fma256_pd(black_box(iters)) }, (iters * 12 * 4 * 2) as f64);
             return (s, d, 8);
         }
