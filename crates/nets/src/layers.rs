@@ -6,10 +6,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
-use crate::gemm::{
-    BOp, Level, PkIndex, Strided, gather_columns, gemm, gemm_bc, gemm_nt, gemm_pk_at, level, nonzero_columns,
-    pk_fast, pk_forward_ok,
-};
+use crate::gemm::{Strided, choose, gemm, gemm_bc, gemm_nt};
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -253,8 +250,8 @@ impl Layer {
     pub(crate) fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor, mode: Mode) {
         match self {
             Layer::Linear(l) => l.forward(p, x, y),
-            Layer::Relu => crate::simd::relu_slice(&mut y.data, &x.data),
-            Layer::Tanh => crate::simd::tanh_slice(&mut y.data, &x.data),
+            Layer::Relu => crate::elementwise::relu_slice(&mut y.data, &x.data),
+            Layer::Tanh => crate::elementwise::tanh_slice(&mut y.data, &x.data),
             Layer::Flatten => y.data.copy_from_slice(&x.data),
             Layer::Conv2d(c) => c.forward(p, x, y),
             Layer::MaxPool2d(m) => m.forward(x, y),
@@ -287,7 +284,7 @@ impl Layer {
             Layer::Linear(l) => l.backward(p, g, x, gy, gx, store),
             Layer::Relu => {
                 if let Some(gx) = gx {
-                    crate::simd::relu_back_slice(&mut gx.data, &gy.data, &y.data);
+                    crate::elementwise::relu_back_slice(&mut gx.data, &gy.data, &y.data);
                 }
             }
             Layer::Tanh => {
@@ -332,48 +329,23 @@ pub(crate) struct Linear {
 }
 
 impl Linear {
-    /// `y[rows, o] = x[rows, i] · Wᵀ + b`. On the packed path (AVX-512 or AVX2), inputs that are zero in
-    /// every row (ReLU units inactive for the whole batch) are left out of the sums: the same values.
+    /// `y[rows, outputs] = x[rows, inputs] · Wᵀ + b`, with `W[outputs, inputs]` and `b[outputs]` in
+    /// `p` (PyTorch's layout) and `rows` = all leading dimensions of `x` together. The product goes
+    /// to the kernel [`choose::linear_forward`] picks (the same bits whichever it is); nothing is
+    /// saved for backward (it needs only `x`, which the network keeps).
     fn forward(&self, p: &[f32], x: &Tensor, y: &mut Tensor) {
         let (i, o) = (self.inputs, self.outputs);
         let rows = x.data.len() / i;
-        let bias = &p[self.b..self.b + o];
         let w = &p[self.w..self.w + o * i];
-        let ws = BOp::Trans(Strided { data: w, ld: i });
-        let done = pk_forward_ok(rows, o, i)
-            && SPARSE.with(|cell| {
-                let (kx, xc) = &mut *cell.borrow_mut();
-                nonzero_columns(&x.data, rows, i, kx);
-                let mut ix = PkIndex { b_k: None, c_rows: None, bias: Some(bias) };
-                if worth_skipping(kx.len(), i, true) {
-                    // x's non-zero columns, compacted
-                    let kk = kx.len();
-                    gather_columns(&x.data, rows, i, kx, xc);
-                    ix.b_k = Some(kx);
-                    let xs = Strided { data: xc, ld: kk.max(1) };
-                    gemm_pk_at(level(), rows, o, i, xs, false, ws, &mut y.data, o, false, ix);
-                    return true;
-                }
-                if level() == Level::Avx512 {
-                    let xs = Strided { data: &x.data, ld: i };
-                    gemm_pk_at(level(), rows, o, i, xs, false, ws, &mut y.data, o, false, ix);
-                    return true;
-                }
-                false // dense at AVX2: faer's kernels are faster there, with the same bits
-            });
-        if !done {
-            for r in 0..rows {
-                y.data[r * o..(r + 1) * o].copy_from_slice(bias);
-            }
-            gemm(rows, o, i, &x.data, false, w, true, &mut y.data, true);
-        }
+        let bias = &p[self.b..self.b + o];
+        choose::linear_forward(rows, i, o, &x.data, w, bias, &mut y.data);
     }
 
+    /// From `gy[rows, outputs]` and the forward input `x[rows, inputs]`: `dW[outputs, inputs] =
+    /// gyᵀ · x`, `db[outputs] = Σ_rows gy` and, when `gx` is given, `dx[rows, inputs] = gy · W`.
     /// `store`: write the parameter gradients instead of adding to them (the same values as adding
-    /// to zero: a sum started from +0 is never −0). On the packed path (AVX-512 or AVX2), outputs whose
-    /// gradient is zero in every row (ReLU units inactive for the whole batch) are left out: their
-    /// weight-gradient rows are +0 (or unchanged when accumulating) and they drop out of the input
-    /// gradient's sums — the same values.
+    /// to zero: a sum started from +0 is never −0). The products go to the kernels
+    /// [`choose::linear_backward`] picks (the same bits whichever they are).
     fn backward(
         &self,
         p: &[f32],
@@ -385,38 +357,10 @@ impl Linear {
     ) {
         let (i, o) = (self.inputs, self.outputs);
         let rows = x.data.len() / i;
-        // The unpacked AVX-512 kernel beats faer while the weight matrix stays in L2 (up to 256 KiB,
-        // e.g. 256×256); for larger weights (the CNN's 576→512) and without AVX-512 faer's packed
-        // kernels win. The packed-panel kernel (AVX-512 or AVX2) gives the same bits as `gemm_bc`
-        // and faer, faster once a row of the result fills a panel.
-        let small = o * i <= 65_536;
-        let unpacked = small && level() == Level::Avx512;
-        if small && i >= 32 && pk_fast() {
-            SPARSE.with(|cell| {
-                let (ox, gyc) = &mut *cell.borrow_mut();
-                self.backward_packed(p, g, x, gy, gx, store, ox, gyc)
-            });
-            return;
-        }
-        // dW [o, i] += gyᵀ [o, rows] · x [rows, i]
-        let gys = Strided { data: &gy.data, ld: o };
-        let xs = Strided { data: &x.data, ld: i };
+        let w = &p[self.w..self.w + o * i];
         let gw = &mut g[self.w..self.w + o * i];
-        if unpacked {
-            gemm_bc(o, i, rows, gys, true, xs, gw, i, !store);
-        } else {
-            gemm(o, i, rows, &gy.data, true, &x.data, false, gw, !store);
-        }
+        choose::linear_backward(rows, i, o, &x.data, w, &gy.data, gw, gx.map(|t| &mut t.data[..]), store);
         self.bias_grad(g, gy, rows, store);
-        if let Some(gx) = gx {
-            // dx [rows, i] = gy [rows, o] · W [o, i]
-            let w = &p[self.w..self.w + o * i];
-            if unpacked {
-                gemm_bc(rows, i, o, gys, false, Strided { data: w, ld: i }, &mut gx.data, i, false);
-            } else {
-                gemm(rows, i, o, &gy.data, false, w, false, &mut gx.data, false);
-            }
-        }
     }
 
     fn bias_grad(&self, g: &mut [f32], gy: &Tensor, rows: usize, store: bool) {
@@ -425,98 +369,8 @@ impl Linear {
         if store {
             gb.fill(0.0);
         }
-        crate::simd::add_rows(gb, &gy.data[..rows * o]);
+        crate::elementwise::add_rows(gb, &gy.data[..rows * o]);
     }
-
-    /// The backward pass through [`gemm_pk_at`], leaving out the outputs with zero gradient.
-    #[allow(clippy::too_many_arguments)]
-    fn backward_packed(
-        &self,
-        p: &[f32],
-        g: &mut [f32],
-        x: &Tensor,
-        gy: &Tensor,
-        gx: Option<&mut Tensor>,
-        store: bool,
-        ox: &mut Vec<u32>,
-        gyc: &mut Vec<f32>,
-    ) {
-        let (i, o) = (self.inputs, self.outputs);
-        let rows = x.data.len() / i;
-        let lv = level();
-        let gys = Strided { data: &gy.data, ld: o };
-        let xs = Strided { data: &x.data, ld: i };
-        nonzero_columns(&gy.data, rows, o, ox);
-        let sparse = worth_skipping(ox.len(), o, false);
-        let gw = &mut g[self.w..self.w + o * i];
-        if sparse {
-            let kk = ox.len();
-            if store {
-                let mut next = 0;
-                for &r in ox.iter() {
-                    gw[next * i..r as usize * i].fill(0.0);
-                    next = r as usize + 1;
-                }
-                gw[next * i..].fill(0.0);
-            }
-            // gyc [rows, kk]: the gradient's non-zero columns
-            gather_columns(&gy.data, rows, o, ox, gyc);
-            // dW[ox[q], :] (+)= Σ_r gyc[r, q] · x[r, :]
-            let gs = Strided { data: gyc, ld: kk.max(1) };
-            let ix = PkIndex { b_k: None, c_rows: Some(ox), bias: None };
-            gemm_pk_at(lv, kk, i, rows, gs, true, BOp::Rows(xs), gw, i, !store, ix);
-        } else if lv == Level::Avx512 {
-            gemm_pk_at(lv, o, i, rows, gys, true, BOp::Rows(xs), gw, i, !store, PkIndex::default());
-        } else {
-            // dense at AVX2: faer, the same bits
-            gemm(o, i, rows, &gy.data, true, &x.data, false, gw, !store);
-        }
-        self.bias_grad(g, gy, rows, store);
-        if let Some(gx) = gx {
-            // dx [rows, i] = gy [rows, o] · W [o, i], over the outputs with non-zero gradient
-            let ws = BOp::Rows(Strided { data: &p[self.w..self.w + o * i], ld: i });
-            if sparse {
-                let gs = Strided { data: gyc, ld: ox.len().max(1) };
-                let ix = PkIndex { b_k: Some(ox), c_rows: None, bias: None };
-                gemm_pk_at(lv, rows, i, o, gs, false, ws, &mut gx.data, i, false, ix);
-            } else if lv == Level::Avx512 {
-                gemm_pk_at(lv, rows, i, o, gys, false, ws, &mut gx.data, i, false, PkIndex::default());
-            } else {
-                gemm(rows, i, o, &gy.data, false, &p[self.w..self.w + o * i], false, &mut gx.data, false);
-            }
-        }
-    }
-}
-
-/// Whether leaving out the zero columns pays. At AVX-512 the packed kernel is at least as fast as the
-/// dense path, so a sixteenth or more of them zero is enough. At AVX2 the dense products go to faer,
-/// ~10–20 % faster per multiply-add there than the packed kernel (64 × 256 × 256, AMD Zen 3): the
-/// forward product (`x · Wᵀ`) breaks even with about a quarter of its inputs zero, the backward ones
-/// with about an eighth of the outputs, so those are the thresholds (`forward` says which).
-/// `NETS_NO_SKIP` set in the environment at the first call turns the skipping off (to compare).
-fn worth_skipping(kept: usize, total: usize, forward: bool) -> bool {
-    #[cfg(test)]
-    if NO_SKIP.get() {
-        return false;
-    }
-    static OFF: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let pays = match (level(), forward) {
-        (Level::Avx512, _) => kept * 16 <= total * 15,
-        (_, true) => kept * 10 <= total * 7,
-        (_, false) => kept * 8 <= total * 7,
-    };
-    pays && !*OFF.get_or_init(|| std::env::var_os("NETS_NO_SKIP").is_some())
-}
-
-#[cfg(test)]
-thread_local! {
-    /// Tests: take the dense paths.
-    static NO_SKIP: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-thread_local! {
-    /// Index list and compacted gradient of the Linear layer's sparse paths.
-    static SPARSE: std::cell::RefCell<(Vec<u32>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -755,7 +609,7 @@ impl Dropout {
         let key = self.rng.next_u64();
         let threshold = (self.p as f64 * 4_294_967_296.0).min(u32::MAX as f64) as u32;
         self.mask.resize(x.data.len(), 0.0);
-        crate::simd::dropout_mask(&mut self.mask, key, threshold, keep);
+        crate::elementwise::dropout_mask(&mut self.mask, key, threshold, keep);
         for ((o, &i), &m) in y.data.iter_mut().zip(&x.data).zip(&self.mask) {
             *o = i * m;
         }
@@ -932,7 +786,7 @@ impl Lstm {
             }
             let (h_out, ldh, hcol) =
                 if t + 1 < t_len { (&mut bf.hs, tb, col + bsz) } else { (&mut bf.hlast, bsz, 0) };
-            crate::simd::lstm_step(
+            crate::elementwise::lstm_step(
                 &mut bf.gates,
                 tb,
                 col,
@@ -995,7 +849,7 @@ impl Lstm {
                     }
                 }
             }
-            crate::simd::lstm_step_back(
+            crate::elementwise::lstm_step_back(
                 &bf.gates,
                 &mut bf.dz,
                 tb,
@@ -1026,7 +880,7 @@ impl Lstm {
         }
         bf.dh.clear();
         bf.dh.resize(g4, 0.0);
-        crate::simd::row_sums_add(&bf.dz, tb, tb, &mut bf.dh);
+        crate::elementwise::row_sums_add(&bf.dz, tb, tb, &mut bf.dh);
         for (r, &s) in bf.dh.iter().enumerate() {
             g[self.bih + r] += s;
             g[self.bhh + r] += s;
@@ -1045,60 +899,5 @@ impl Lstm {
                 }
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod sparse_tests {
-    use super::NO_SKIP;
-    use crate::{LayerSpec, Mode, Sequential, Tensor};
-
-    /// The Linear paths that leave out inactive units give the bits of the dense paths: outputs,
-    /// gradients (stored and accumulated) and input gradients, with many units inactive for the
-    /// whole batch in both hidden layers.
-    #[test]
-    fn skipping_inactive_units_changes_no_bits() {
-        let specs = LayerSpec::mlp(&[4, 256, 256, 2]);
-        let mut net = Sequential::new(&specs, 7).expect("spec");
-        // switch off units: layer 0 every third, layer 2 two of every three (both past the skipping
-        // thresholds of every level)
-        let mut params = net.params().to_vec();
-        for info in net.param_infos().to_vec() {
-            let dead: Box<dyn Fn(usize) -> bool> = match info.name.as_str() {
-                "0.bias" => Box::new(|u| u % 3 == 1),
-                "2.bias" => Box::new(|u| u % 3 != 0),
-                _ => continue,
-            };
-            for u in 0..info.len {
-                if dead(u) {
-                    params[info.offset + u] = -50.0;
-                }
-            }
-        }
-        net.params_mut().copy_from_slice(&params);
-        let x = Tensor::new(vec![64, 4], (0..256).map(|v| ((v * 37 % 101) as f32 / 50.0) - 1.0).collect())
-            .expect("x");
-        let gy = Tensor::new(vec![64, 2], (0..128).map(|v| ((v * 53 % 97) as f32 / 48.0) - 1.0).collect())
-            .expect("gy");
-        let mut runs = Vec::new();
-        for no_skip in [false, true] {
-            NO_SKIP.set(no_skip);
-            let mut n = net.clone();
-            let y = n.forward(&x, Mode::Train).expect("forward").data;
-            n.backward_params_replace(&gy).expect("backward");
-            let g1 = n.grads().to_vec();
-            n.backward_params(&gy).expect("backward");
-            let g2 = n.grads().to_vec();
-            let gx = n.backward(&gy).expect("backward").data;
-            runs.push((y, g1, g2, gx));
-        }
-        NO_SKIP.set(false);
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let (a, b) = (&runs[0], &runs[1]);
-        assert_eq!(bits(&a.0), bits(&b.0), "outputs");
-        assert_eq!(bits(&a.1), bits(&b.1), "stored gradients");
-        assert_eq!(bits(&a.2), bits(&b.2), "accumulated gradients");
-        assert_eq!(bits(&a.3), bits(&b.3), "input gradients");
-        assert!(a.1.iter().filter(|&&g| g != 0.0).count() > 10_000, "the test has live units");
     }
 }

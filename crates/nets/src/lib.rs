@@ -14,6 +14,7 @@
 //! assert!(loss.is_finite());
 //! ```
 
+mod elementwise;
 mod error;
 pub mod gemm;
 mod io;
@@ -21,7 +22,6 @@ mod layers;
 mod loss;
 mod net;
 mod optim;
-mod simd;
 mod spec;
 mod tensor;
 

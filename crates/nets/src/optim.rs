@@ -271,7 +271,7 @@ impl Optimizer for Adam {
         let step_size = (c.lr as f64 / bc1) as f32;
         let inv_bc2_sqrt = (1.0 / bc2.sqrt()) as f32;
         let (eps, wd) = (c.eps, c.weight_decay);
-        crate::simd::adam_update(
+        crate::elementwise::adam_update(
             params,
             grads,
             &mut self.exp_avg,
@@ -369,10 +369,10 @@ pub fn clip_grad_norm(net: &mut Sequential, max_norm: f32) -> f32 {
 /// f32 gradients it sums in f32; f64 keeps the sum of 10⁵ squares exact to ~1e-13) in 32 vectorised
 /// lanes in a fixed order, so the result is the same on every CPU.
 pub fn clip_grad_norm_slice(grads: &mut [f32], max_norm: f32) -> f32 {
-    let norm = crate::simd::sum_sq_f64(grads).sqrt() as f32;
+    let norm = crate::elementwise::sum_sq_f64(grads).sqrt() as f32;
     let coef = max_norm / (norm + 1e-6);
     if coef < 1.0 {
-        crate::simd::scale_slice(grads, coef);
+        crate::elementwise::scale_slice(grads, coef);
     }
     norm
 }

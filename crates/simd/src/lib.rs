@@ -127,7 +127,9 @@ fn detect_with_override() -> Level {
         Ok(v) => match Level::parse(&v) {
             Some(cap) => best.min(cap),
             None => {
-                eprintln!("{OVERRIDE_VAR}={v:?} names no level (expected portable, avx2 or avx512); using {best}");
+                eprintln!(
+                    "{OVERRIDE_VAR}={v:?} names no level (expected portable, avx2 or avx512); using {best}"
+                );
                 best
             }
         },

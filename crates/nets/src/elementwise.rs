@@ -1,48 +1,8 @@
-//! Element-wise kernels compiled twice — baseline x86-64 and AVX2+FMA, picked at run time — and fast
-//! vectorisable `exp`, `sigmoid` and `tanh` (relative error about 1e-7, far inside the f32 tolerance
-//! of the PyTorch reference tests).
-
-use crate::gemm::Level;
-
-/// Defines `pub(crate) fn $name(..)` whose body is compiled three times — AVX-512, AVX2+FMA and the
-/// baseline target — and run at the best [`Level`] the CPU supports, and `pub(crate) fn $at(level,
-/// ..)` running it at a given level (for tests comparing them). The bodies use no fused multiply-add
-/// unless written out, so all levels give bit-identical results.
-macro_rules! multiversion {
-    ($(#[$m:meta])* fn $name:ident / $at:ident ($($arg:ident : $ty:ty),* $(,)?) $body:block) => {
-        $(#[$m])*
-        #[allow(clippy::too_many_arguments)]
-        #[inline]
-        pub(crate) fn $name($($arg: $ty),*) {
-            $at(crate::gemm::level(), $($arg),*)
-        }
-
-        /// As the function without `_at`, at the given [`Level`] (which the CPU must support).
-        #[allow(clippy::too_many_arguments, dead_code)]
-        pub(crate) fn $at(level: Level, $($arg: $ty),*) {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
-                #[allow(clippy::too_many_arguments)]
-                fn fast512($($arg: $ty),*) $body
-                #[target_feature(enable = "avx2,fma")]
-                #[allow(clippy::too_many_arguments)]
-                fn fast($($arg: $ty),*) $body
-                match level {
-                    // SAFETY: `level` says the CPU supports AVX-512F/VL/DQ/BW (see `gemm::level`).
-                    Level::Avx512 => return unsafe { fast512($($arg),*) },
-                    // SAFETY: `level` says the CPU supports AVX2 and FMA.
-                    Level::Avx2 => return unsafe { fast($($arg),*) },
-                    Level::Base => {}
-                }
-            }
-            let _ = level;
-            #[allow(clippy::too_many_arguments)]
-            fn base($($arg: $ty),*) $body
-            base($($arg),*)
-        }
-    };
-}
+//! Element-wise kernels (activations, the LSTM steps, reductions, dropout masks, the Adam update),
+//! each compiled for every [`simd::Level`] by [`simd::multiversion!`] and run at [`simd::level()`],
+//! and fast vectorisable `exp`, `sigmoid` and `tanh` (relative error about 1e-7, far inside the f32
+//! tolerance of the PyTorch reference tests). Every level gives the same bits (tested against the
+//! portable level).
 
 /// `e^x` for f32 by range reduction `x = n·ln2 + r` and a degree-6 polynomial; inputs clamped to
 /// ±87 (results stay finite and normal).
@@ -78,23 +38,23 @@ pub(crate) fn tanh_f32(x: f32) -> f32 {
     1.0 - 2.0 / (exp_f32(2.0 * x) + 1.0)
 }
 
-multiversion! {
+simd::multiversion! {
     /// `dst[i] = tanh(src[i])`.
-    fn tanh_slice / tanh_slice_at(dst: &mut [f32], src: &[f32]) {
+    pub(crate) fn tanh_slice / tanh_slice_at(dst: &mut [f32], src: &[f32]) {
         for (d, &s) in dst.iter_mut().zip(src) {
             *d = tanh_f32(s);
         }
     }
 }
 
-multiversion! {
+simd::multiversion! {
     /// One LSTM forward step in the feature-major layout: `gates` holds the four gate blocks (i, f, g,
     /// o) of `hidden` rows each, row stride `ld`; this step's columns are `col..col + bsz`, already
     /// holding the pre-activations. Activates them in place, writes the cell state and its tanh into
     /// `c_all` / `tc_all` (`[hidden, ld]`, same columns; the previous step's cell state is read from
     /// the `bsz` columns before when `has_prev`, else it is zero) and the hidden state into `h_out`
     /// (row `k` at `k·ldh + hcol`).
-    fn lstm_step / lstm_step_at(
+    pub(crate) fn lstm_step / lstm_step_at(
         gates: &mut [f32],
         ld: usize,
         col: usize,
@@ -152,11 +112,11 @@ multiversion! {
     }
 }
 
-multiversion! {
+simd::multiversion! {
     /// Backward of [`lstm_step`] (same layout): from the hidden-state gradient `dh` and the running
     /// cell gradient `dc` (both `[hidden, bsz]`; `dc` is updated in place to the gradient for the
     /// previous step) writes the gate pre-activation gradients into `dz` (layout of `gates`).
-    fn lstm_step_back / lstm_step_back_at(
+    pub(crate) fn lstm_step_back / lstm_step_back_at(
         gates: &[f32],
         dz: &mut [f32],
         ld: usize,
@@ -202,9 +162,9 @@ multiversion! {
     }
 }
 
-multiversion! {
+simd::multiversion! {
     /// `out[r] += Σ_j m[r·ld + j]` for `j < n` (sixteen partial sums per row, then added pairwise).
-    fn row_sums_add / row_sums_add_at(m: &[f32], ld: usize, n: usize, out: &mut [f32]) {
+    pub(crate) fn row_sums_add / row_sums_add_at(m: &[f32], ld: usize, n: usize, out: &mut [f32]) {
         for (r, o) in out.iter_mut().enumerate() {
             let row = &m[r * ld..r * ld + n];
             let mut lanes = [0.0f32; 16];
@@ -239,10 +199,10 @@ fn hash32(mut x: u32) -> u32 {
     x ^ (x >> 16)
 }
 
-multiversion! {
+simd::multiversion! {
     /// Dropout mask for one pass keyed by `key`: element `i` is 0 when
     /// `hash32(hash32(i ^ key_lo) + key_hi) < threshold`, else `keep`.
-    fn dropout_mask / dropout_mask_at(mask: &mut [f32], key: u64, threshold: u32, keep: f32) {
+    pub(crate) fn dropout_mask / dropout_mask_at(mask: &mut [f32], key: u64, threshold: u32, keep: f32) {
         let (lo, hi) = (key as u32, (key >> 32) as u32);
         for (i, m) in mask.iter_mut().enumerate() {
             let r = hash32(hash32(i as u32 ^ lo).wrapping_add(hi));
@@ -251,9 +211,9 @@ multiversion! {
     }
 }
 
-multiversion! {
+simd::multiversion! {
     /// Adam update (PyTorch order of operations), L2 weight decay added to the gradient.
-    fn adam_update / adam_update_at(
+    pub(crate) fn adam_update / adam_update_at(
         params: &mut [f32],
         grads: &[f32],
         m: &mut [f32],
@@ -322,16 +282,16 @@ multiversion! {
 
 /// `Σ gᵢ²` in f64 (each square is exact in f64): 32 lanes, lane `l` summing the values at indices
 /// `≡ l (mod 32)` in order, then the lanes added pairwise (`l + 16`, `l + 8`, …, `l + 1`). The
-/// order is fixed, so every [`Level`] gives the same bits.
+/// order is fixed, so every [`simd::Level`] gives the same bits.
 pub(crate) fn sum_sq_f64(x: &[f32]) -> f64 {
     let mut out = 0.0;
     sum_sq_f64_into(x, &mut out);
     out
 }
 
-multiversion! {
+simd::multiversion! {
     /// [`sum_sq_f64`] writing its result to `out`.
-    fn sum_sq_f64_into / sum_sq_f64_at(x: &[f32], out: &mut f64) {
+    pub(crate) fn sum_sq_f64_into / sum_sq_f64_at(x: &[f32], out: &mut f64) {
         const L: usize = 32;
         let mut lanes = [0.0f64; L];
         let mut chunks = x.chunks_exact(L);
@@ -356,58 +316,36 @@ multiversion! {
     }
 }
 
-multiversion! {
+simd::multiversion! {
     /// `x[i] *= s`.
-    fn scale_slice / scale_slice_at(x: &mut [f32], s: f32) {
+    pub(crate) fn scale_slice / scale_slice_at(x: &mut [f32], s: f32) {
         for v in x.iter_mut() {
             *v *= s;
         }
     }
 }
 
-multiversion! {
+simd::multiversion! {
     /// `dst[i] = max(src[i], 0)` (Rust's `f32::max`: a NaN input gives 0).
-    fn relu_slice / relu_slice_at(dst: &mut [f32], src: &[f32]) {
+    pub(crate) fn relu_slice / relu_slice_at(dst: &mut [f32], src: &[f32]) {
         for (o, &i) in dst.iter_mut().zip(src) {
             *o = i.max(0.0);
         }
     }
 }
 
-multiversion! {
+simd::multiversion! {
     /// ReLU backward: `gx[i] = gy[i]` where `y[i] > 0`, else 0.
-    fn relu_back_slice / relu_back_slice_at(gx: &mut [f32], gy: &[f32], y: &[f32]) {
+    pub(crate) fn relu_back_slice / relu_back_slice_at(gx: &mut [f32], gy: &[f32], y: &[f32]) {
         for ((o, &g), &v) in gx.iter_mut().zip(gy).zip(y) {
             *o = if v > 0.0 { g } else { 0.0 };
         }
     }
 }
 
-multiversion! {
-    /// Appends to `out` the indices of the columns of `x[rows, cols]` (row stride `cols`) holding a
-    /// value other than ±0 (NaN counts): the OR of the bit patterns without the sign bit, 16
-    /// columns at a time over the rows.
-    fn nonzero_columns_scan / nonzero_columns_scan_at(x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
-        const L: usize = 16;
-        let mut j0 = 0;
-        while j0 < cols {
-            let w = (cols - j0).min(L);
-            let mut acc = [0u32; L];
-            for r in 0..rows {
-                let row = &x[r * cols + j0..r * cols + j0 + w];
-                for (a, &v) in acc.iter_mut().zip(row) {
-                    *a |= v.to_bits() & 0x7fff_ffff;
-                }
-            }
-            out.extend(acc[..w].iter().enumerate().filter(|(_, a)| **a != 0).map(|(j, _)| (j0 + j) as u32));
-            j0 += L;
-        }
-    }
-}
-
-multiversion! {
+simd::multiversion! {
     /// `acc[j] += x[r·n + j]` for every row `r` of `x` (`n = acc.len()`), rows in order.
-    fn add_rows / add_rows_at(acc: &mut [f32], x: &[f32]) {
+    pub(crate) fn add_rows / add_rows_at(acc: &mut [f32], x: &[f32]) {
         let n = acc.len();
         if n == 0 {
             return;
@@ -423,6 +361,7 @@ multiversion! {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use simd::Level;
 
     fn lcg(seed: &mut u64) -> f32 {
         *seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
@@ -447,7 +386,9 @@ mod tests {
         let dh = vec(&mut seed, h * bsz);
         let dc0 = vec(&mut seed, h * bsz);
         let mut outs: Vec<Vec<Vec<u32>>> = Vec::new();
-        for lv in crate::gemm::levels() {
+        // the portable level first: the reference every level of this CPU must match
+        let levels: Vec<Level> = std::iter::once(Level::Portable).chain(simd::levels()).collect();
+        for &lv in &levels {
             let mut o = Vec::new();
             let mut gates = gates0.clone();
             let (mut c, mut tc, mut hs) = (vec![0.0; h * ld], vec![0.0; h * ld], vec![0.0; h * ld]);
@@ -502,8 +443,8 @@ mod tests {
             }
             outs.push(o);
         }
-        for o in &outs[1..] {
-            assert_eq!(o, &outs[0]);
+        for (o, lv) in outs[1..].iter().zip(&levels[1..]) {
+            assert_eq!(o, &outs[0], "{lv} differs from the portable level");
         }
     }
 
@@ -542,7 +483,7 @@ mod tests {
                     vw[i] = 0.0;
                 }
             }
-            for lv in crate::gemm::levels() {
+            for lv in simd::levels() {
                 let (mut p, mut m, mut v) = (p0.clone(), m0.clone(), v0.clone());
                 adam_update_at(lv, &mut p, &g0, &mut m, &mut v, b1, b2, step, c, eps, wd);
                 assert_eq!(bits(&p), bits(&pw), "{lv:?} wd {wd}: params");

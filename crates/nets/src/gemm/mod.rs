@@ -1,0 +1,249 @@
+//! Row-major single-precision GEMM, `C (+)= op(A) · op(B)`, and the choice of kernel per product.
+//!
+//! - [`gemm_checked`] / `gemm` (this file): `faer` (or, as the measured alternative, the
+//!   register-blocked plain loops of `loops`) on dense row-major operands with optional transposes.
+//!   `op(A)` is `[m, k]`: with `ta == false`, `a` holds `[m, k]`; with `ta == true`, `a` holds
+//!   `[k, m]` and is used transposed. Likewise `op(B)` is `[k, n]`, stored `[k, n]` (`tb == false`)
+//!   or `[n, k]` (`tb == true`). `c` holds `[m, n]`. Used by Conv2d, Dueling and the dense Linear
+//!   products.
+//! - `bc`: strided `C (+)= op(A) · B` with `B`'s rows contiguous, no packing — AVX-512 intrinsics
+//!   (6 rows × 64 columns in registers) or portable code; used by the LSTM steps and the Linear
+//!   backward pass.
+//! - `nt`: strided dot-product form `C (+)= A · Bᵀ` (both rows along `k`), for the LSTM weight
+//!   gradients.
+//! - `pk`: packed panels of `B` (AVX-512 or AVX2, one body for both widths, `pk_avx512` /
+//!   `pk_avx2` holding what differs), with index lists to leave out known zeros.
+//! - `columns`: the non-zero columns of a matrix and their gather (the zeros `pk` leaves out).
+//! - `choose`: which of these a Linear layer's products take (thresholds measured once).
+//!
+//! Every kernel runs at [`simd::level()`] or, through its `_at(level, ..)` entry, at a given level;
+//! a level the CPU lacks runs the portable code. The strided kernels give bit-identical results at
+//! every level (tested against the portable level). The crossovers were measured with
+//! `cargo bench -p nets --bench train_step` (group `gemm`); see [`FAER_MIN_WORK`].
+
+#![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
+
+mod bc;
+pub(crate) mod choose;
+mod columns;
+mod loops;
+mod nt;
+mod pk;
+#[cfg(target_arch = "x86_64")]
+mod pk_avx2;
+#[cfg(target_arch = "x86_64")]
+mod pk_avx512;
+
+pub(crate) use bc::gemm_bc;
+pub(crate) use nt::gemm_nt;
+pub(crate) use pk::gemm_pk;
+
+use crate::NetError;
+use std::cell::RefCell;
+
+/// One operand of the strided kernels: a row-major matrix inside a slice, with its row stride.
+#[derive(Clone, Copy)]
+pub(crate) struct Strided<'a> {
+    pub data: &'a [f32],
+    /// Distance between consecutive rows.
+    pub ld: usize,
+}
+
+/// Operand `B` of `gemm_pk`: `B[k, n]` stored by rows (`b[p·ld + j]`), or stored transposed
+/// (`[n, k]`, `b[j·ld + p]`, e.g. a Linear weight `[out, in]` in `x · Wᵀ`).
+#[derive(Clone, Copy)]
+pub(crate) enum BOp<'a> {
+    Rows(Strided<'a>),
+    Trans(Strided<'a>),
+}
+
+/// Products with `m·n·k` at or above this use `faer`; smaller ones use the plain loops. Measured
+/// (thread CPU time, `NETS_BENCH_CPU=1 cargo bench -p nets --bench train_step -- gemm`): `faer` was
+/// faster at every size tried, from 32×10×3 (0.14 µs vs 0.78 µs) to 128³ (36 µs vs 65 µs), so every
+/// product goes to `faer`; the loops stay as the measured alternative and as a cross-check in tests.
+pub const FAER_MIN_WORK: usize = 1;
+
+/// Which implementation [`gemm_with`] uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// Plain loops below [`FAER_MIN_WORK`], `faer` at and above.
+    Auto,
+    /// Always the plain loops.
+    Loops,
+    /// Always `faer` (sequential).
+    Faer,
+    /// The unpacked broadcast kernel (AVX-512 when available); a transposed `B` is packed first.
+    Broadcast,
+    /// The dot-product kernel for `A · Bᵀ` (`ta == false`, `tb == true`); other cases as `Auto`.
+    DotNt,
+    /// The packed-panel kernel (AVX-512 or AVX2; the broadcast kernel at the portable level).
+    Packed,
+}
+
+/// `C (+)= op(A) · op(B)` with the backend chosen by size; checks the slice lengths.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_checked(
+    backend: Backend,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    ta: bool,
+    b: &[f32],
+    tb: bool,
+    c: &mut [f32],
+    accumulate: bool,
+) -> Result<(), NetError> {
+    let check = |what: &str, got: usize, want: usize| {
+        if got < want {
+            Err(NetError::InvalidArgument(format!("gemm: {what} has {got} values, needs {want}")))
+        } else {
+            Ok(())
+        }
+    };
+    check("a", a.len(), m * k)?;
+    check("b", b.len(), k * n)?;
+    check("c", c.len(), m * n)?;
+    gemm_with(backend, m, n, k, a, ta, b, tb, c, accumulate);
+    Ok(())
+}
+
+/// `C (+)= op(A) · op(B)`, backend chosen by size. Slices must be long enough (internal use; the
+/// lengths are checked by the slicing).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub(crate) fn gemm(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    ta: bool,
+    b: &[f32],
+    tb: bool,
+    c: &mut [f32],
+    accumulate: bool,
+) {
+    gemm_with(Backend::Auto, m, n, k, a, ta, b, tb, c, accumulate)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn gemm_with(
+    backend: Backend,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    ta: bool,
+    b: &[f32],
+    tb: bool,
+    c: &mut [f32],
+    accumulate: bool,
+) {
+    let c = &mut c[..m * n];
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            c.fill(0.0);
+        }
+        return;
+    }
+    let use_faer = match backend {
+        Backend::Auto => m * n * k >= FAER_MIN_WORK,
+        Backend::Loops => false,
+        Backend::Faer => true,
+        Backend::DotNt if !ta && tb => {
+            gemm_nt(m, n, k, Strided { data: a, ld: k }, Strided { data: b, ld: k }, c, n, accumulate);
+            return;
+        }
+        Backend::DotNt => m * n * k >= FAER_MIN_WORK,
+        Backend::Packed => {
+            let sa = Strided { data: a, ld: if ta { m } else { k } };
+            let sb = if tb {
+                BOp::Trans(Strided { data: b, ld: k })
+            } else {
+                BOp::Rows(Strided { data: b, ld: n })
+            };
+            gemm_pk(m, n, k, sa, ta, sb, c, n, accumulate);
+            return;
+        }
+        Backend::Broadcast => {
+            let lda = if ta { m } else { k };
+            let run = |b: &[f32], c: &mut [f32]| {
+                gemm_bc(
+                    m,
+                    n,
+                    k,
+                    Strided { data: a, ld: lda },
+                    ta,
+                    Strided { data: b, ld: n },
+                    c,
+                    n,
+                    accumulate,
+                )
+            };
+            if tb {
+                PACK.with(|cell| {
+                    let mut pack = cell.borrow_mut();
+                    pack.clear();
+                    pack.resize(k * n, 0.0);
+                    for j in 0..n {
+                        for (p, &v) in b[j * k..(j + 1) * k].iter().enumerate() {
+                            pack[p * n + j] = v;
+                        }
+                    }
+                    run(&pack, c);
+                });
+            } else {
+                run(&b[..k * n], c);
+            }
+            return;
+        }
+    };
+    if use_faer {
+        faer_gemm(m, n, k, a, ta, b, tb, c, accumulate);
+    } else {
+        loops::gemm(m, n, k, a, ta, b, tb, c, accumulate);
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn faer_gemm(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    ta: bool,
+    b: &[f32],
+    tb: bool,
+    c: &mut [f32],
+    accumulate: bool,
+) {
+    use faer::{Accum, MatMut, MatRef, Par};
+    let a_ref: MatRef<'_, f32> = if ta {
+        MatRef::from_row_major_slice(&a[..m * k], k, m).transpose()
+    } else {
+        MatRef::from_row_major_slice(&a[..m * k], m, k)
+    };
+    let b_ref: MatRef<'_, f32> = if tb {
+        MatRef::from_row_major_slice(&b[..k * n], n, k).transpose()
+    } else {
+        MatRef::from_row_major_slice(&b[..k * n], k, n)
+    };
+    let c_mut = MatMut::from_row_major_slice_mut(c, m, n);
+    let beta = if accumulate { Accum::Add } else { Accum::Replace };
+    faer::linalg::matmul::matmul(c_mut, beta, a_ref, b_ref, 1.0f32, Par::Seq);
+}
+
+thread_local! {
+    /// `B` transposed into rows, for the backends that need it (`Broadcast`, the plain loops).
+    static PACK: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A pseudo-random value in `[-1, 1)` (tests).
+#[cfg(test)]
+pub(crate) fn lcg(seed: &mut u64) -> f32 {
+    *seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+    ((*seed >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+}
