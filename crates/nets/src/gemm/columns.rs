@@ -13,7 +13,9 @@ pub(crate) fn nonzero_columns(x: &[f32], rows: usize, cols: usize, out: &mut Vec
     nonzero_columns_at(simd::level(), x, rows, cols, out)
 }
 
-/// [`nonzero_columns`] at level `lv` (the portable scan if the CPU lacks it).
+/// Writes to `out` the indices of the columns of `x[rows, cols]` (row stride `cols`) holding a
+/// value other than ±0 (NaN counts as non-zero), at level `lv` (the portable scan if the CPU lacks
+/// it).
 pub(crate) fn nonzero_columns_at(lv: Level, x: &[f32], rows: usize, cols: usize, out: &mut Vec<u32>) {
     out.clear();
     assert!(x.len() >= rows * cols, "nonzero_columns: x too short");

@@ -17,7 +17,8 @@
 //! - `choose`: which of these a Linear layer's products take (thresholds measured once).
 //!
 //! Every kernel runs at [`simd::level()`] or, through its `_at(level, ..)` entry, at a given level;
-//! a level the CPU lacks runs the portable code. The strided kernels give bit-identical results at
+//! a level the CPU lacks runs the portable code. `VISION_AVOID_SIMD=avx2` (or `portable`) caps
+//! [`simd::level()`] for the whole process, e.g. to compare the AVX-512 and AVX2 paths. The strided kernels give bit-identical results at
 //! every level (tested against the portable level). The crossovers were measured with
 //! `cargo bench -p nets --bench train_step` (group `gemm`); see [`FAER_MIN_WORK`].
 
@@ -63,7 +64,7 @@ pub(crate) enum BOp<'a> {
 /// product goes to `faer`; the loops stay as the measured alternative and as a cross-check in tests.
 pub const FAER_MIN_WORK: usize = 1;
 
-/// Which implementation [`gemm_with`] uses.
+/// Which implementation [`gemm_checked`] uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Backend {
     /// Plain loops below [`FAER_MIN_WORK`], `faer` at and above.

@@ -18,7 +18,7 @@ use simd::Level;
 use std::cell::RefCell;
 
 /// Rows of an AVX-512 register tile of [`gemm_pk`] (× 32 columns: 24 accumulators), and the fewest
-/// rows for which [`pk_forward_ok`] takes the kernel.
+/// rows for which [`pk_forward_ok_at`] takes the kernel.
 pub(crate) const PK_ROWS: usize = 12;
 
 /// Whether `Linear::forward` (`x[rows, k] · W[n, k]ᵀ`) may take [`gemm_pk`] rather than `faer` at
@@ -51,7 +51,7 @@ pub(crate) fn pk_fast_at(lv: Level) -> bool {
 
 /// `C[m, n] (+)= op(A) · op(B)` with `op(A)` as in `gemm_bc`. Each output is summed over
 /// `p = 0..k` in order with fused multiply-adds from zero, then stored or added to `C` — the same
-/// bits as `gemm_bc` (and as `faer` where its products are one chain, see [`pk_forward_ok`]). `B` is
+/// bits as `gemm_bc` (and as `faer` where its products are one chain, see [`pk_forward_ok_at`]). `B` is
 /// copied 32 columns at a time into a contiguous panel (transposed when [`BOp::Trans`]) that stays in
 /// L1 while `op(A)` passes over it in 12-row stripes (AVX2: 16 columns, 6-row stripes). Needs
 /// AVX-512 or AVX2 to be fast: at the portable level it falls back to `gemm_bc`.
