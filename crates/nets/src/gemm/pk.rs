@@ -22,25 +22,12 @@ use std::cell::RefCell;
 pub(crate) const PK_ROWS: usize = 12;
 
 /// Whether `Linear::forward` (`x[rows, k] · W[n, k]ᵀ`) may take [`gemm_pk`] rather than `faer` at
-/// [`simd::level()`]; see [`pk_forward_ok_at`].
-#[cfg(test)]
-pub(crate) fn pk_forward_ok(rows: usize, n: usize, k: usize) -> bool {
-    pk_forward_ok_at(simd::level(), rows, n, k)
-}
-
-/// Whether `Linear::forward` (`x[rows, k] · W[n, k]ᵀ`) may take [`gemm_pk`] rather than `faer` at
 /// level `lv` (always at AVX-512; at AVX2 only when it leaves out inactive inputs): on AVX-512 or
 /// AVX2, with at least 12 rows and 32 outputs (below that the packing does not pay), and
 /// `2 ≤ k ≤ 256`, where `faer`'s results are the same bits (tested; for larger `k` it splits the
 /// sum into blocks, for `k == 1` it rounds a rank-1 update its own way).
 pub(crate) fn pk_forward_ok_at(lv: Level, rows: usize, n: usize, k: usize) -> bool {
     pk_fast_at(lv) && rows >= PK_ROWS && n >= 32 && (2..=256).contains(&k)
-}
-
-/// Whether [`gemm_pk`] has a vector form at [`simd::level()`].
-#[cfg(test)]
-pub(crate) fn pk_fast() -> bool {
-    pk_fast_at(simd::level())
 }
 
 /// Whether [`gemm_pk`] has a vector form at level `lv` on this CPU (AVX-512 or AVX2 + FMA, and the
@@ -631,14 +618,13 @@ mod tests {
     }
 
     /// Where `Linear::forward` uses the packed kernel instead of `faer` (AVX-512 or AVX2, see
-    /// [`pk_forward_ok`]), `faer`'s product is one chain per output too: the same bits, so switching
+    /// [`pk_forward_ok_at`]), `faer`'s product is one chain per output too: the same bits, so switching
     /// kernels changes no training run. (`faer` treats `k == 1` as a rank-1 update with its own
     /// rounding, which is why `k == 1` stays with it.)
     #[test]
     fn gemm_pk_equals_faer_on_linear_forward_shapes() {
-        if !pk_fast() {
-            return; // the switch is only made at the AVX-512 and AVX2 levels
-        }
+        // the switch is only made at the AVX-512 and AVX2 levels: each of them this CPU has (faer
+        // runs fused multiply-adds there too)
         let mut seed = 23u64;
         for &(m, n, k) in &[
             (64, 256, 4),
@@ -650,27 +636,30 @@ mod tests {
             (64, 64, 5),
             (300, 40, 255),
         ] {
-            assert!(pk_forward_ok(m, n, k));
             let a: Vec<f32> = (0..m * k).map(|_| lcg(&mut seed)).collect();
             let w: Vec<f32> = (0..n * k).map(|_| lcg(&mut seed)).collect();
             let bias: Vec<f32> = (0..m * n).map(|_| lcg(&mut seed)).collect();
             let mut f = bias.clone();
             faer_gemm(m, n, k, &a, false, &w, true, &mut f, true);
-            let mut c = bias.clone();
-            gemm_pk(
-                m,
-                n,
-                k,
-                Strided { data: &a, ld: k },
-                false,
-                BOp::Trans(Strided { data: &w, ld: k }),
-                &mut c,
-                n,
-                true,
-            );
-            let differ = c.iter().zip(&f).filter(|(x, y)| x.to_bits() != y.to_bits()).count();
-            assert_eq!(differ, 0, "{m}x{n}x{k}: {differ} of {} outputs differ from faer", m * n);
+            for lv in simd::levels() {
+                assert_eq!(pk_forward_ok_at(lv, m, n, k), pk_fast_at(lv), "{lv} {m}x{n}x{k}");
+                if !pk_fast_at(lv) {
+                    continue;
+                }
+                let mut c = bias.clone();
+                let (sa, sb) = (Strided { data: &a, ld: k }, BOp::Trans(Strided { data: &w, ld: k }));
+                gemm_pk_at(lv, m, n, k, sa, false, sb, &mut c, n, true, PkIndex::default());
+                let differ = c.iter().zip(&f).filter(|(x, y)| x.to_bits() != y.to_bits()).count();
+                assert_eq!(differ, 0, "{lv} {m}x{n}x{k}: {differ} of {} outputs differ from faer", m * n);
+            }
         }
-        assert!(!pk_forward_ok(64, 256, 1) && !pk_forward_ok(64, 256, 257) && !pk_forward_ok(1, 256, 256));
+        for lv in simd::levels() {
+            assert!(
+                !pk_forward_ok_at(lv, 64, 256, 1)
+                    && !pk_forward_ok_at(lv, 64, 256, 257)
+                    && !pk_forward_ok_at(lv, 1, 256, 256)
+            );
+        }
+        assert!(!pk_fast_at(Level::Portable));
     }
 }
