@@ -254,9 +254,9 @@ fn is_checked_text(p: &Path) -> bool {
     matches!(ext.as_str(), "rs" | "md" | "py" | "toml" | "sh" | "txt") || name == "run" || name == "regress"
 }
 
-/// Lines that cite a file outside the repository: the steering folder beside the clone
-/// (`../shared/…`), its spec and seed files, or a seed's file name. `(path, line number, line)`.
-pub fn outside_citations(root: &Path) -> Vec<(PathBuf, usize, String)> {
+/// `(path, line number, line)` of every line of the checked text files git tracks below `root`
+/// (the tidy checker's own sources aside, since they spell the patterns out) for which `hit` holds.
+pub fn matching_lines(root: &Path, hit: impl Fn(&str) -> bool) -> Vec<(PathBuf, usize, String)> {
     let mut hits = Vec::new();
     for rel in tracked_files(root) {
         if !is_checked_text(&rel) || rel.starts_with("tests/src") || rel.starts_with("tests/tests") {
@@ -264,12 +264,18 @@ pub fn outside_citations(root: &Path) -> Vec<(PathBuf, usize, String)> {
         }
         let Ok(text) = std::fs::read_to_string(root.join(&rel)) else { continue };
         for (i, line) in text.lines().enumerate() {
-            if cites_outside(line) {
+            if hit(line) {
                 hits.push((rel.clone(), i + 1, line.trim().to_string()));
             }
         }
     }
     hits
+}
+
+/// Lines that cite a file outside the repository: the steering folder beside the clone
+/// (`../shared/…`), its spec and seed files, or a seed's file name.
+pub fn outside_citations(root: &Path) -> Vec<(PathBuf, usize, String)> {
+    matching_lines(root, cites_outside)
 }
 
 /// Whether one line cites something outside the repository (see [`outside_citations`]).
@@ -289,19 +295,7 @@ pub fn cites_outside(line: &str) -> bool {
 
 /// Lines that name the issue that made them (`issue #12`, `(#12)`): names say what a thing is.
 pub fn issue_references(root: &Path) -> Vec<(PathBuf, usize, String)> {
-    let mut hits = Vec::new();
-    for rel in tracked_files(root) {
-        if !is_checked_text(&rel) || rel.starts_with("tests/src") || rel.starts_with("tests/tests") {
-            continue;
-        }
-        let Ok(text) = std::fs::read_to_string(root.join(&rel)) else { continue };
-        for (i, line) in text.lines().enumerate() {
-            if names_an_issue(line) {
-                hits.push((rel.clone(), i + 1, line.trim().to_string()));
-            }
-        }
-    }
-    hits
+    matching_lines(root, names_an_issue)
 }
 
 /// Whether a line names an issue number (`issue #12`, `issues #3`, `(#12)`).

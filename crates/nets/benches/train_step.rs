@@ -1,5 +1,5 @@
 //! Criterion benchmark: one training step (forward + MSE loss + backward + Adam) per batch for the
-//! five network shapes of issue #3, and the GEMM backends (plain loops vs faer) by size.
+//! five benchmark network shapes (`bench::perf::work::NetShape`), and the GEMM backends (plain loops vs faer) by size.
 //!
 //! Peer: `crates/nets/tools/torch_train_step.py` times the same five steps with PyTorch on one CPU
 //! thread. Run: `cargo bench -p nets --bench train_step`. With `NETS_BENCH_CPU=1` the measurement is

@@ -1,8 +1,7 @@
-//! Reference test: every `*.json` case in `NETS_REFERENCE_DIR` (default `tests/fixtures`, the crate's
-//! copy of `../shared/fixtures/nets`) is replayed and compared at f32 tolerance.
+//! Reference test: every `*.json` case in `NETS_REFERENCE_DIR` (default `tests/fixtures`) is replayed
+//! and compared at f32 tolerance.
 //!
-//! The cases were computed with PyTorch in float64 by the project's shared fixture set (format and
-//! provenance in `../shared/fixtures/README.md`; the crate keeps a verbatim copy). Network cases check the output, the
+//! The cases were computed with PyTorch in float64 (format in `tests/fixtures/README.md`). Network cases check the output, the
 //! loss, every parameter gradient and the input gradient; optimiser cases check the parameters after
 //! every step.
 

@@ -1,5 +1,5 @@
 //! Disparity → depth (Z = f·T/d) and 3-D points, and the MiRo study's 3-cell depth state
-//! (EXPERIMENTS.md, q-vs-dqn: mean distance per column cell, quantised 140…440 cm in steps of 5).
+//! (`docs/studies/q-vs-dqn.md`: mean distance per column cell, quantised 140…440 cm in steps of 5).
 
 use serde::{Deserialize, Serialize};
 
