@@ -18,6 +18,7 @@ pub mod quadrotor;
 pub mod trajectory;
 pub mod urdf;
 
+pub use drive::Pose2;
 pub use error::{Result, RobotError};
 pub use ik::{IkOptions, IkSolution, IkTarget};
 pub use model::{

@@ -4,8 +4,9 @@
 use anyhow::Context;
 use rl_core::Env;
 use sim_worlds::miro::{FORWARD, LEFT, MiroConfig, MiroEnv, ObsMode, RIGHT};
-use sim_worlds::record::{Route, plot_routes, write_depth_png, write_disparity_png, write_rgb_png};
-use sim_worlds::render::RgbImage;
+use sim_worlds::record::{
+    PlottedRoute, plot_routes, write_depth_png, write_disparity_png, write_png, write_rgb_png,
+};
 use std::path::PathBuf;
 
 fn main() -> anyhow::Result<()> {
@@ -25,15 +26,11 @@ fn main() -> anyhow::Result<()> {
     write_rgb_png(&out.join("right.png"), &cap.right)?;
     if let Some((l, r)) = &cap.rectified {
         for (name, img) in [("rect_left.png", l), ("rect_right.png", r)] {
-            let rgb: Vec<u8> = img.data().iter().flat_map(|v| [*v, *v, *v]).collect();
-            write_rgb_png(
-                &out.join(name),
-                &RgbImage { width: img.width() as u32, height: img.height() as u32, data: rgb },
-            )?;
+            write_png(&out.join(name), img)?;
         }
     }
     if let Some(d) = &cap.disparity {
-        write_disparity_png(&out.join("disparity.png"), d.width() as u32, d.height() as u32, d.data())?;
+        write_disparity_png(&out.join("disparity.png"), d)?;
     }
     write_depth_png(&out.join("true_depth.png"), &cap.true_depth, 5.0)?;
     println!("obs (m) {:?}, state {}, cells {:?}", cap.obs, env.state_index(&cap.obs), env.cell_columns());
@@ -50,11 +47,11 @@ fn main() -> anyhow::Result<()> {
             break;
         }
     }
-    let t = env.trajectory().clone();
+    let t = env.route().clone();
     plot_routes(
         &out.join("route.png"),
         env.world(),
-        &[Route { trajectory: &t, color: [30, 60, 200] }],
+        &[PlottedRoute { route: &t, color: [30, 60, 200] }],
         60.0,
     )?;
     println!("{} steps, {} collisions, written to {}", t.records.len() - 1, t.collisions(), out.display());

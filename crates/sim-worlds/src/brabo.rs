@@ -8,12 +8,13 @@
 //! the grid, the camera and the paper's own layout as objects tagged `start`/`goal`/`obstacle`;
 //! [`BraboWorkspace::scene_for`] replaces the tagged blocks by a new layout.
 
-use crate::camera::{CameraModel, Intrinsics, look_at};
+use crate::camera::{CameraModel, look_at, pinhole};
 use crate::error::SimError;
 use crate::render::{RenderSettings, Renderer, RgbImage};
 use crate::scene::{Grid, Object, Scene, Shape};
 use glam::{Quat, Vec3};
 use parry3d::math::Pose;
+use stereo_vision::Camera;
 
 /// Start, goal and obstacle cells, 1-based (row, col).
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -110,15 +111,15 @@ impl BraboWorkspace {
                 _ => None,
             })
             .unwrap_or(0.014);
-        let mut intr = Intrinsics::from_hfov(spec.width, spec.height, spec.hfov_deg as f64);
-        intr.distortion = spec.distortion;
+        let camera =
+            pinhole(spec.width as usize, spec.height as usize, spec.hfov_deg as f64, spec.distortion)?;
         let camera_pose = look_at(spec.position, spec.look_at, spec.up);
         let mut base = scene.clone();
         base.objects.retain(|o| o.tag.is_none());
         Ok(BraboWorkspace {
             base,
             grid,
-            camera: CameraModel::new(intr),
+            camera: CameraModel::new(camera),
             camera_pose,
             block_size,
             noise_sigma: spec.noise_sigma,
@@ -130,8 +131,9 @@ impl BraboWorkspace {
     pub fn grid(&self) -> &Grid {
         &self.grid
     }
-    pub fn intrinsics(&self) -> &Intrinsics {
-        &self.camera.intrinsics
+    /// The overhead camera (intrinsics, distortion, image size).
+    pub fn camera(&self) -> &Camera {
+        self.camera.camera()
     }
     /// `world_from_camera` (optical frame) of the overhead camera.
     pub fn camera_pose(&self) -> &Pose {
@@ -146,7 +148,7 @@ impl BraboWorkspace {
     /// Pixel coordinates (with distortion) of a world point; `None` behind the camera.
     pub fn project(&self, p: Vec3) -> Option<(f64, f64)> {
         let pc = self.camera_pose.inverse_transform_point(p);
-        self.camera.intrinsics.project(pc)
+        self.camera().project(pc.as_dvec3()).map(|px| (px.x, px.y))
     }
 
     /// Pixel of the centre of a cell on the table plane.
@@ -206,7 +208,7 @@ impl BraboWorkspace {
         if self.salt_pepper > 0.0 {
             let thr = (self.salt_pepper.clamp(0.0, 1.0) as f64 * u32::MAX as f64) as u64;
             let key = hash64(seed ^ 0x5a17_9e99_e400_0000);
-            for (k, px) in img.data.chunks_exact_mut(3).enumerate() {
+            for (k, px) in img.data_mut().chunks_exact_mut(3).enumerate() {
                 let h = hash64(key ^ k as u64);
                 if (h & 0xffff_ffff) < thr {
                     let v = if (h >> 32) & 1 == 0 { 0 } else { 255 };

@@ -1,15 +1,19 @@
-//! Scenes, sensors, the renderer and the task environments built on them (issue #7).
+//! Scenes, sensors, the renderer and the task environments built on them.
+//!
+//! One vocabulary with the rest of the workspace: cameras are [`stereo_vision::Camera`]s, images
+//! are [`stereo_vision::Image`]s, planar poses are [`robots::Pose2`], rigid poses are [`Pose3`].
 //!
 //! - [`scene`]: TOML scene files (primitives, materials, lights, spawn regions, cameras, grids).
 //! - [`texture`]: procedural materials (checker, noise, wood, brick).
-//! - [`camera`]: pinhole + Brown–Conrady cameras and their ray tables.
+//! - [`camera`]: camera frames and poses, and the renderer's per-camera ray tables.
 //! - [`render`]: the fast tile-binned analytic ray caster (RGB + depth).
 //! - [`world`]: parry shapes, collision queries and sweeps, the parry reference renderer.
 //! - [`robot_body`]: URDF collision geometry and link poses as parry shapes and poses.
+//! - [`sensors`]: the [`Sensor`] trait and its sensors: RGB, depth and stereo cameras, laser range
+//!   rows, IR proximity rays, column cells.
 //! - [`miro`]: the MiRo environment (`miro-room`, `miro-arena`), stereo or depth observations.
 //! - [`brabo`]: the BRABO table-top workspace camera images and grid geometry.
-//! - [`sensors`]: laser range rows and IR proximity rays.
-//! - [`record`]: trajectories, coverage, route plots and image dumps.
+//! - [`record`]: driven routes, coverage, route plots and image dumps.
 
 pub mod brabo;
 pub mod camera;
@@ -23,11 +27,14 @@ pub mod sensors;
 pub mod texture;
 pub mod world;
 
-pub use camera::{CameraModel, Intrinsics, look_at};
+pub use camera::{CameraModel, look_at, pinhole};
 pub use error::SimError;
 pub use miro::{MiroConfig, MiroEnv, ObsMode};
 /// A rigid 3-D pose (parry's isometry): the pose type of cameras, links and bodies.
 pub use parry3d::math::Pose as Pose3;
+pub use record::Route;
 pub use render::{DepthImage, RenderSettings, Renderer, RgbImage};
+pub use robots::Pose2;
 pub use scene::{Scene, SceneError};
-pub use world::{Body, Pose2, World};
+pub use sensors::{Sensor, Surroundings};
+pub use world::{Body, World};

@@ -15,29 +15,38 @@
 //!   nearest bin). [`MiroEnv::state_index`] quantises them as the paper: centimetres, 140…440 in
 //!   steps of 5, 60 bins a cell, 216 000 states. For a network input, [`normalise`] maps
 //!   140…440 cm to 0…1.
-//! - `ObsMode::Stereo`: both eyes rendered (RGB, lens distortion, pixel noise) → stereo-vision
-//!   undistort + rectify + StereoBM → Z = f·T/d. `ObsMode::Depth`: ground-truth depth rendered from
-//!   the same rectified left camera (no distortion, no noise).
+//! - Sensor: a [`ColumnCells`] over a depth source chosen once from the config's [`ObsMode`]:
+//!   `stereo` is a [`StereoCamera`] (both eyes rendered with lens distortion and pixel noise →
+//!   stereo-vision undistort + rectify + StereoBM → Z = f·T/d); `depth` is a [`DepthCamera`] at the
+//!   same rectified left view (ground truth, no distortion, no noise).
+//! - Poses: [`robots::Pose2`], kept at f32 precision after every step and by [`MiroEnv::set_pose`]
+//!   (the sweep and the contact pose are computed in parry's f32), so an episode is the same bit for
+//!   bit whatever precision a caller's pose had.
 //! - Cameras: the eye optical frames come from `miro.urdf` forward kinematics at the configured
 //!   neck pose. The paper's 120° × 62° field is not a pinhole pair; we use a pinhole of
 //!   `hfov_deg` = 116° horizontally (square pixels, so 84° vertically at 16:9), chosen so that the
 //!   two eyes turned 27° outward overlap by 116 − 54 = 62°, "a little over 60°" as the paper says.
 
-use crate::camera::{CameraModel, Intrinsics};
+use crate::camera::pinhole;
 use crate::error::SimError;
-use crate::record::{StepRecord, Trajectory};
-use crate::render::{DepthImage, RenderSettings, Renderer, RgbImage};
+use crate::record::{Route, StepRecord};
+use crate::render::{DepthImage, Renderer, RgbImage};
 use crate::robot_body::{collision_body, pose_from_affine};
 use crate::scene::Scene;
-use crate::world::{Body, Pose2, World};
-use glam::{DAffine3, DMat3, DVec3, Mat3, Quat};
+use crate::sensors::{
+    ColumnCells, DepthCamera, RgbCamera, Sensor, StereoCamera, Surroundings, overlap_columns,
+};
+use crate::world::{self, Body, World};
+use glam::DAffine3;
 use parry3d::math::Pose;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rl_core::{Env, EnvError, Space, Step};
+use robots::Pose2;
 use robots::assets::miro_names;
+use std::sync::Arc;
 use stereo_vision::depth::CellQuantiser;
-use stereo_vision::{Camera, Distortion, Image, StereoBm, StereoBmParams, StereoRig};
+use stereo_vision::{Distortion, Image, StereoBm, StereoBmParams, StereoRig};
 
 /// Action indices.
 pub const LEFT: usize = 0;
@@ -47,7 +56,8 @@ pub const FORWARD: usize = 2;
 /// Largest distance reported in an observation (m).
 pub const MAX_DISTANCE_M: f32 = 20.0;
 
-/// How observations are computed.
+/// Which depth source the environment's sensor is built on (config and summary key `obs`:
+/// `"stereo"` or `"depth"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ObsMode {
@@ -202,8 +212,12 @@ pub struct Capture {
     pub depth: Image<f32>,
     /// Ground-truth depth of the same crop.
     pub true_depth: DepthImage,
+    /// The 3 cell means (m), as the observation.
     pub obs: Vec<f32>,
 }
+
+/// A depth source of the cells (stereo rig or depth camera), shared with the env's figure helpers.
+type DepthSource = Arc<dyn Sensor<Output = Image<f32>> + Send + Sync>;
 
 /// The MiRo environment.
 pub struct MiroEnv {
@@ -211,24 +225,18 @@ pub struct MiroEnv {
     world: World,
     renderer: Renderer,
     body: Body,
-    /// base_link → optical frames (constant for the neck pose).
-    base_from_left: Pose,
-    base_from_right: Pose,
-    eye: CameraModel,
-    rig: StereoRig,
-    bm: StereoBm,
-    /// Rectified left camera restricted to the cell columns, and rect_from_base pose.
-    crop_cam: CameraModel,
-    crop_u0: usize,
-    crop_u1: usize,
-    base_from_rect: Pose,
-    quantiser: CellQuantiser,
+    /// The eyes, their rig and matcher (for the stereo sensor, the eye poses and figures).
+    stereo: Arc<StereoCamera>,
+    /// Ground-truth depth of the cells' crop of the rectified left view.
+    truth: Arc<DepthCamera>,
+    /// The observation: 3 column-cell means of the configured depth source.
+    sensor: ColumnCells<DepthSource>,
     rng: ChaCha8Rng,
     pose: Pose2,
     steps: usize,
     live: bool,
     last_obs: Vec<f32>,
-    trajectory: Trajectory,
+    route: Route,
     episode: u64,
 }
 
@@ -238,8 +246,9 @@ impl std::fmt::Debug for MiroEnv {
     }
 }
 
-fn mat3_f32(m: &DMat3) -> Mat3 {
-    m.as_mat3()
+/// `p` rounded to f32 precision (the precision of the sweep's geometry).
+fn at_f32(p: Pose2) -> Pose2 {
+    Pose2::new(p.x as f32 as f64, p.y as f32 as f64, p.yaw as f32 as f64)
 }
 
 impl MiroEnv {
@@ -276,16 +285,13 @@ impl MiroEnv {
         let a_left: DAffine3 = robot.link_pose(&q, miro_names::CAMERA_LEFT_OPTICAL)?;
         let a_right: DAffine3 = robot.link_pose(&q, miro_names::CAMERA_RIGHT_OPTICAL)?;
 
-        let intr = Intrinsics::from_hfov(config.width, config.height, config.hfov_deg)
-            .with_distortion(config.distortion);
-        let eye = CameraModel::new(intr);
-        let sv_cam = Camera::new(
-            stereo_vision::Intrinsics { fx: intr.fx, fy: intr.fy, cx: intr.cx, cy: intr.cy },
-            Distortion::from_array(config.distortion),
+        let eye = pinhole(
             config.width as usize,
             config.height as usize,
+            config.hfov_deg,
+            Distortion::from_array(config.distortion),
         )?;
-        let rig = StereoRig::from_poses(sv_cam, sv_cam, a_left, a_right, &Default::default())?;
+        let rig = StereoRig::from_poses(eye, eye, a_left, a_right, &Default::default())?;
         let f = rig.focal();
         let baseline = rig.baseline();
         let block = if config.bm_block_size > 0 {
@@ -309,39 +315,10 @@ impl MiroEnv {
         });
         bm.params.validate()?;
 
-        // The rectified left camera and the columns both eyes see (tested at 30, 50 and 70 % height).
-        let p1 = rig.rect.p1;
-        let (rw, rh) = rig.rect.size;
-        let (rfx, rfy, rcx, rcy) = (p1[0][0], p1[1][1], p1[0][2], p1[1][2]);
-        let r1 = rig.rect.r1; // p_rect = R1 · p_left
-        let r2 = rig.rect.r2;
-        let in_image = |cam: &Camera, p: DVec3| -> bool {
-            cam.project(p).is_some_and(|px| {
-                px.x >= 0.0
-                    && px.y >= 0.0
-                    && px.x <= (cam.width - 1) as f64
-                    && px.y <= (cam.height - 1) as f64
-            })
-        };
-        let mut u0 = None;
-        let mut u1 = 0usize;
-        for u in 0..rw {
-            let ok = [0.3, 0.5, 0.7].iter().all(|fr| {
-                let v = fr * (rh as f64 - 1.0);
-                let d = DVec3::new((u as f64 - rcx) / rfx, (v - rcy) / rfy, 1.0);
-                in_image(&rig.left, r1.transpose() * d) && in_image(&rig.right, r2.transpose() * d)
-            });
-            if ok {
-                if u0.is_none() {
-                    u0 = Some(u);
-                }
-                u1 = u + 1;
-            }
-        }
-        let crop_u0 = u0.ok_or_else(|| {
+        // The columns of the rectified left view both eyes see: the cells cover them.
+        let (crop_u0, crop_u1) = overlap_columns(&rig).ok_or_else(|| {
             SimError::config("hfov_deg", config.hfov_deg, "a field of view where the eyes overlap")
         })?;
-        let crop_u1 = u1;
         if crop_u1 - crop_u0 < 3 {
             return Err(SimError::config(
                 "width",
@@ -349,40 +326,28 @@ impl MiroEnv {
                 "enough pixels for 3 cells in the eyes' overlap",
             ));
         }
-        let crop_intr = Intrinsics {
-            width: (crop_u1 - crop_u0) as u32,
-            height: rh as u32,
-            fx: rfx,
-            fy: rfy,
-            cx: rcx - crop_u0 as f64,
-            cy: rcy,
-            distortion: None,
+        let parallel = config.parallel_render;
+        let eye_at = |a: &DAffine3| RgbCamera::new(eye, pose_from_affine(a), config.noise_sigma, parallel);
+        let stereo =
+            Arc::new(StereoCamera::new(eye_at(&a_left), eye_at(&a_right), rig, bm, (crop_u0, crop_u1))?);
+        let (rect_cam, base_from_rect) = stereo.rectified_view()?;
+        let truth = Arc::new(DepthCamera::new(rect_cam, base_from_rect, parallel));
+        let source: DepthSource = match config.obs {
+            ObsMode::Stereo => stereo.clone(),
+            ObsMode::Depth => truth.clone(),
         };
-        let base_from_left = pose_from_affine(&a_left);
-        let base_from_right = pose_from_affine(&a_right);
-        let r1f = mat3_f32(&r1);
-        let base_from_rect = Pose::from_parts(
-            base_from_left.translation,
-            (base_from_left.rotation * Quat::from_mat3(&r1f.transpose())).normalize(),
-        );
+        let sensor = ColumnCells { source, quantiser: CellQuantiser::default(), max_m: MAX_DISTANCE_M };
         let world = World::new(scene.clone());
         let renderer = Renderer::new(&scene);
         let env = MiroEnv {
-            trajectory: Trajectory::new(&scene.name),
+            route: Route::new(&scene.name),
             config,
             world,
             renderer,
             body,
-            base_from_left,
-            base_from_right,
-            eye,
-            rig,
-            bm,
-            crop_cam: CameraModel::new(crop_intr),
-            crop_u0,
-            crop_u1,
-            base_from_rect,
-            quantiser: CellQuantiser::default(),
+            stereo,
+            truth,
+            sensor,
             rng: ChaCha8Rng::seed_from_u64(seed),
             pose: Pose2::default(),
             steps: 0,
@@ -412,7 +377,7 @@ impl MiroEnv {
             } else {
                 region.yaw[0]
             };
-            let p = Pose2::new(x, y, yaw);
+            let p = Pose2::new(x as f64, y as f64, yaw as f64);
             if self.world.body_clearance(&self.body, p, 0.0, 1.0) >= self.config.start_clearance {
                 return Ok(p);
             }
@@ -434,7 +399,15 @@ impl MiroEnv {
     }
     /// The stereo rig (eye cameras, rectification).
     pub fn rig(&self) -> &StereoRig {
-        &self.rig
+        self.stereo.rig()
+    }
+    /// The stereo sensor (eyes, rig, matcher, reported columns).
+    pub fn stereo(&self) -> &StereoCamera {
+        &self.stereo
+    }
+    /// The ground-truth depth camera of the cells' crop.
+    pub fn depth_camera(&self) -> &DepthCamera {
+        &self.truth
     }
     /// Current planar pose.
     pub fn pose(&self) -> Pose2 {
@@ -444,103 +417,84 @@ impl MiroEnv {
     pub fn steps(&self) -> usize {
         self.steps
     }
-    /// The recorded trajectory of the current (or last) episode.
-    pub fn trajectory(&self) -> &Trajectory {
-        &self.trajectory
+    /// The recorded route of the current (or last) episode.
+    pub fn route(&self) -> &Route {
+        &self.route
     }
     /// The column range `[u0, u1)` of the rectified left image that the cells cover.
     pub fn cell_columns(&self) -> (usize, usize) {
-        (self.crop_u0, self.crop_u1)
+        self.stereo.columns()
     }
     /// The quantiser (140…440 cm, step 5, 3 cells).
     pub fn quantiser(&self) -> &CellQuantiser {
-        &self.quantiser
+        &self.sensor.quantiser
     }
     /// Number of Q-table states (216 000).
     pub fn num_states(&self) -> usize {
-        self.quantiser.num_states()
+        self.quantiser().num_states()
     }
 
     /// The Q-table index of an observation (3 mean distances in metres; 0 = no valid pixel, which
     /// falls in the nearest bin).
     pub fn state_index(&self, obs: &[f32]) -> usize {
-        let q = &self.quantiser;
+        let q = self.quantiser();
         obs.iter().take(q.cells).fold(0usize, |acc, &d| acc * q.bins + q.bin(d as f64 * 100.0))
     }
 
     /// Eye optical poses in the world at planar pose `p` (left, right).
     pub fn eye_poses(&self, p: Pose2) -> (Pose, Pose) {
-        let base = p.to_pose(0.0);
-        (base * self.base_from_left, base * self.base_from_right)
+        let base = world::base_pose(&p, 0.0);
+        (self.stereo.left.pose(&base), self.stereo.right.pose(&base))
     }
 
-    /// Place the robot (for figures and tests; a live episode continues from there).
+    /// Place the robot (for figures and tests; a live episode continues from there). The pose is
+    /// kept at f32 precision, as every pose of an episode.
     pub fn set_pose(&mut self, p: Pose2) {
-        self.pose = p;
+        self.pose = at_f32(p);
+    }
+
+    fn base(&self) -> Pose {
+        world::base_pose(&self.pose, 0.0)
+    }
+
+    fn surroundings(&self, noise_seed: u64) -> Surroundings<'_> {
+        Surroundings { world: &self.world, renderer: &self.renderer, noise_seed }
     }
 
     /// Render both eyes at the current pose.
     pub fn render_eyes(&self, noise_seed: u64) -> (RgbImage, RgbImage) {
-        let (l, r) = self.eye_poses(self.pose);
-        let s = RenderSettings {
-            noise_sigma: self.config.noise_sigma,
-            noise_seed,
-            parallel: self.config.parallel_render,
-        };
-        let s2 = RenderSettings { noise_seed: noise_seed ^ 0x9e37_79b9_7f4a_7c15, ..s };
-        (self.renderer.render_rgb(&self.eye, &l, &s), self.renderer.render_rgb(&self.eye, &r, &s2))
+        self.stereo.render_eyes(&self.renderer, &self.base(), noise_seed)
     }
 
     /// Ground-truth depth of the cell crop of the rectified left camera at the current pose.
     pub fn true_depth(&self) -> DepthImage {
-        let pose = self.pose.to_pose(0.0) * self.base_from_rect;
-        self.renderer.render_depth(&self.crop_cam, &pose, self.config.parallel_render)
-    }
-
-    fn obs_from_depth(&self, depth: &Image<f32>) -> Vec<f32> {
-        match self.quantiser.cell_means(depth) {
-            Ok(means) => means
-                .iter()
-                .map(|m| m.map(|v| (v as f32).clamp(0.0, MAX_DISTANCE_M)).unwrap_or(0.0))
-                .collect(),
-            Err(_) => vec![0.0; 3],
-        }
-    }
-
-    fn crop(&self, img: &Image<f32>) -> Image<f32> {
-        let (u0, u1) = (self.crop_u0, self.crop_u1);
-        Image::from_fn(u1 - u0, img.height(), |x, y| img.get(x + u0, y, 0))
+        let t = &self.truth;
+        self.renderer.render_depth(&t.model, &t.pose(&self.base()), t.parallel)
     }
 
     /// Observe at the current pose, returning every intermediate image.
     pub fn capture(&self, noise_seed: u64) -> Result<Capture, SimError> {
-        let (left, right) = self.render_eyes(noise_seed);
+        let at = self.surroundings(noise_seed);
+        let base = self.base();
         let true_depth = self.true_depth();
-        let to_img = |i: &RgbImage| Image::from_vec(i.width as usize, i.height as usize, 3, i.data.clone());
         match self.config.obs {
             ObsMode::Stereo => {
-                let pair = self.rig.rectify(&to_img(&left)?, &to_img(&right)?)?;
-                let disp = pair.disparity_bm(&self.bm)?;
-                let depth = self.crop(&self.rig.depth(&disp));
-                let obs = self.obs_from_depth(&depth);
+                let c = self.stereo.capture(&at, &base)?;
+                let obs = self.sensor.means(&c.depth);
                 Ok(Capture {
-                    left,
-                    right,
-                    rectified: Some((pair.left, pair.right)),
-                    disparity: Some(disp.to_f32()),
-                    depth,
+                    left: c.left,
+                    right: c.right,
+                    rectified: Some((c.rectified.left, c.rectified.right)),
+                    disparity: Some(c.disparity),
+                    depth: c.depth,
                     true_depth,
                     obs,
                 })
             }
             ObsMode::Depth => {
-                let depth = Image::from_vec(
-                    true_depth.width as usize,
-                    true_depth.height as usize,
-                    1,
-                    true_depth.data.clone(),
-                )?;
-                let obs = self.obs_from_depth(&depth);
+                let (left, right) = self.render_eyes(noise_seed);
+                let obs = self.sensor.means(&true_depth);
+                let depth = true_depth.clone();
                 Ok(Capture { left, right, rectified: None, disparity: None, depth, true_depth, obs })
             }
         }
@@ -548,26 +502,12 @@ impl MiroEnv {
 
     fn observe(&mut self) -> Result<Vec<f32>, SimError> {
         let noise_seed = self.rng.random::<u64>();
-        match self.config.obs {
-            ObsMode::Stereo => {
-                let (left, right) = self.render_eyes(noise_seed);
-                let l = Image::from_vec(left.width as usize, left.height as usize, 3, left.data)?;
-                let r = Image::from_vec(right.width as usize, right.height as usize, 3, right.data)?;
-                let disp = self.rig.disparity_bm(&l, &r, &self.bm)?;
-                let depth = self.crop(&self.rig.depth(&disp));
-                Ok(self.obs_from_depth(&depth))
-            }
-            ObsMode::Depth => {
-                let d = self.true_depth();
-                let img = Image::from_vec(d.width as usize, d.height as usize, 1, d.data)?;
-                Ok(self.obs_from_depth(&img))
-            }
-        }
+        self.sensor.sense(&self.surroundings(noise_seed), &self.base())
     }
 
     fn record(&mut self, action: Option<usize>, reward: f64, collided: bool) {
         if self.config.record {
-            self.trajectory.records.push(StepRecord {
+            self.route.records.push(StepRecord {
                 step: self.steps,
                 pose: self.pose,
                 action,
@@ -604,14 +544,14 @@ impl Env for MiroEnv {
         // new() proved a start pose exists; fall back to the region centre only if sampling fails.
         self.pose = self.sample_start(&mut rng).unwrap_or_else(|_| {
             let r = self.world.scene.spawn("robot").map(|s| s.rect);
-            r.map(|r| Pose2::new(0.5 * (r.min.x + r.max.x), 0.5 * (r.min.y + r.max.y), 0.0))
+            r.map(|r| Pose2::new((0.5 * (r.min.x + r.max.x)) as f64, (0.5 * (r.min.y + r.max.y)) as f64, 0.0))
                 .unwrap_or_default()
         });
         self.rng = rng;
         self.steps = 0;
         self.live = true;
         self.episode += 1;
-        self.trajectory = Trajectory::new(&self.world.scene.name);
+        self.route = Route::new(&self.world.scene.name);
         self.record(None, 0.0, false);
         let obs = self.observe_or_zero();
         self.last_obs = obs.clone();
@@ -631,28 +571,18 @@ impl Env for MiroEnv {
                 return Err(EnvError::BadAction { action: format!("{action}"), space: "Discrete(3)".into() });
             }
         };
-        let from = robots::drive::Pose2::new(self.pose.x as f64, self.pose.y as f64, self.pose.yaw as f64);
+        let from = self.pose;
         let to = robots::drive::integrate(from, v, w, c.control_period);
         // unwrapped target yaw so that the sweep turns the short way the robot actually turns
-        let to2 = Pose2::new(to.x as f32, to.y as f32, (from.yaw + w * c.control_period) as f32);
-        let hit = self.world.sweep_body(&self.body, self.pose, to2, 0.0);
-        let (reward, terminated) = match hit {
-            Some((s, _)) => {
-                let p = self.pose;
-                self.pose = Pose2::new(
-                    p.x + (to2.x - p.x) * s,
-                    p.y + (to2.y - p.y) * s,
-                    p.yaw + (to2.yaw - p.yaw) * s,
-                );
-                (c.reward_collision, true)
-            }
-            None => {
-                self.pose = Pose2::new(to.x as f32, to.y as f32, to.yaw as f32);
-                (reward, false)
-            }
+        let to2 = at_f32(Pose2::new(to.x, to.y, from.yaw + w * c.control_period));
+        let hit = self.world.sweep_body(&self.body, from, to2, 0.0);
+        let (pose, reward, terminated) = match hit {
+            Some((s, _)) => (world::interpolate(&from, &to2, s), c.reward_collision, true),
+            None => (at_f32(to), reward, false),
         };
+        self.pose = pose;
         // keep yaw wrapped
-        self.pose.yaw = robots::drive::wrap_angle(self.pose.yaw as f64) as f32;
+        self.pose.yaw = robots::drive::wrap_angle(self.pose.yaw) as f32 as f64;
         self.steps += 1;
         let truncated = !terminated && self.steps >= self.config.max_steps;
         self.record(Some(action), reward, terminated);

@@ -1,14 +1,18 @@
-//! Recording and figures: per-step trajectories, coverage of the free floor, floor-plan route
-//! plots, and image dumps (camera frames, depth, disparity) as PNG, written atomically.
+//! Recording and figures: the route a robot drove (per-step poses, actions, rewards), coverage of
+//! the free floor, floor-plan route plots, and image dumps (camera frames, depth, disparity) as
+//! PNG through stereo-vision's image I/O, written atomically.
 
 use crate::error::SimError;
 use crate::render::{DepthImage, RgbImage};
 use crate::scene::Shape;
-use crate::world::{Body, Pose2, World};
+use crate::world::{Body, World};
 use glam::{Mat3, Vec2, Vec3};
+use robots::Pose2;
 use std::path::Path;
+use stereo_vision::Image;
 
-/// One step of an episode (`action` is `None` for the start pose written by `reset`).
+/// One step of an episode (`action` is `None` for the start pose written by `reset`); `pose` is
+/// the base's planar pose after the step (m, rad).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepRecord {
     pub step: usize,
@@ -18,19 +22,26 @@ pub struct StepRecord {
     pub collided: bool,
 }
 
-/// The records of one episode in one scene.
+/// The position of a planar pose on the floor plan (m, f32 like the geometry).
+fn position(p: &Pose2) -> Vec2 {
+    Vec2::new(p.x as f32, p.y as f32)
+}
+
+/// The route a ground robot drove in one episode in one scene: its step records, start first.
+/// (A timed joint-space trajectory is `robots::trajectory::Trajectory`.)
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
-pub struct Trajectory {
+pub struct Route {
     pub scene: String,
     pub records: Vec<StepRecord>,
 }
 
-impl Trajectory {
+impl Route {
     pub fn new(scene: &str) -> Self {
-        Trajectory { scene: scene.to_string(), records: Vec::new() }
+        Route { scene: scene.to_string(), records: Vec::new() }
     }
+    /// Base positions on the floor (m), start first.
     pub fn positions(&self) -> Vec<Vec2> {
-        self.records.iter().map(|r| r.pose.position()).collect()
+        self.records.iter().map(|r| position(&r.pose)).collect()
     }
     pub fn collisions(&self) -> usize {
         self.records.iter().filter(|r| r.collided).count()
@@ -39,15 +50,17 @@ impl Trajectory {
         self.records.iter().map(|r| r.reward).sum()
     }
     /// CSV with a header: `step,x,y,yaw,action,reward,collided` (action −1 for the start row).
+    /// Poses are written at f32 precision, the precision of the simulation's geometry (MiRo
+    /// keeps its poses at f32, so nothing is lost).
     pub fn to_csv(&self) -> String {
         let mut s = String::from("step,x,y,yaw,action,reward,collided\n");
         for r in &self.records {
             s += &format!(
                 "{},{},{},{},{},{},{}\n",
                 r.step,
-                r.pose.x,
-                r.pose.y,
-                r.pose.yaw,
+                r.pose.x as f32,
+                r.pose.y as f32,
+                r.pose.yaw as f32,
                 r.action.map(|a| a as i64).unwrap_or(-1),
                 r.reward,
                 r.collided as u8
@@ -84,7 +97,7 @@ impl CoverageGrid {
                 let c = b.min + Vec2::new((i as f32 + 0.5) * cell, (j as f32 + 0.5) * cell);
                 free[j * nx + i] = (0..8).any(|k| {
                     let yaw = k as f32 * std::f32::consts::FRAC_PI_4;
-                    !world.body_collides(body, Pose2::new(c.x, c.y, yaw), 0.0)
+                    !world.body_collides(body, Pose2::new(c.x as f64, c.y as f64, yaw as f64), 0.0)
                 });
             }
         }
@@ -106,9 +119,10 @@ impl CoverageGrid {
         }
     }
 
-    pub fn visit_trajectory(&mut self, t: &Trajectory) {
-        for r in &t.records {
-            self.visit(r.pose.position());
+    /// Marks the cells of every recorded base position of a route.
+    pub fn visit_route(&mut self, route: &Route) {
+        for r in &route.records {
+            self.visit(position(&r.pose));
         }
     }
 
@@ -144,26 +158,20 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
     std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
 }
 
-/// Encode 8-bit RGB (3 channels) or grey (1 channel) pixels as PNG.
-pub fn encode_png(width: u32, height: u32, channels: u8, data: &[u8]) -> Result<Vec<u8>, SimError> {
-    let err = |m: String| SimError::Io { path: "<png>".into(), message: m };
-    if data.len() != (width * height * channels as u32) as usize {
-        return Err(err(format!("{} bytes for {width}x{height}x{channels}", data.len())));
-    }
-    let mut out = Vec::new();
+/// Write an 8-bit grey or RGB image as PNG (stereo-vision's writer, atomic), creating the folder.
+pub fn write_png(path: &Path, img: &Image<u8>) -> Result<(), SimError> {
+    if let Some(dir) = path.parent()
+        && !dir.as_os_str().is_empty()
     {
-        let mut enc = png::Encoder::new(&mut out, width, height);
-        enc.set_color(if channels == 3 { png::ColorType::Rgb } else { png::ColorType::Grayscale });
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().map_err(|e| err(e.to_string()))?;
-        w.write_image_data(data).map_err(|e| err(e.to_string()))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| SimError::Io { path: dir.display().to_string(), message: e.to_string() })?;
     }
-    Ok(out)
+    Ok(stereo_vision::write_png_u8(img, path)?)
 }
 
 /// Write an RGB frame as PNG.
 pub fn write_rgb_png(path: &Path, img: &RgbImage) -> Result<(), SimError> {
-    write_atomic(path, &encode_png(img.width, img.height, 3, &img.data)?)
+    write_png(path, img)
 }
 
 /// Colour map (a perceptual-ish "turbo"-like ramp) for t in [0, 1].
@@ -184,45 +192,42 @@ pub fn colormap(t: f32) -> [u8; 3] {
     [c.x as u8, c.y as u8, c.z as u8]
 }
 
-/// Colour-map a float image (NaN / inf / outside → black) with values in [lo, hi].
-pub fn colorize(width: u32, height: u32, data: &[f32], lo: f32, hi: f32) -> Vec<u8> {
-    let mut out = Vec::with_capacity(data.len() * 3);
-    for &v in data {
+/// Colour-map the first channel of a float image with values in [lo, hi] (NaN / inf → black)
+/// to an RGB image of the same size.
+pub fn colorize(img: &Image<f32>, lo: f32, hi: f32) -> RgbImage {
+    let (w, h) = img.size();
+    let mut out = Image::new(w, h, 3);
+    let c = img.channels();
+    for (px, v) in out.data_mut().chunks_exact_mut(3).zip(img.data().iter().step_by(c)) {
         if v.is_finite() && hi > lo {
-            out.extend_from_slice(&colormap((v - lo) / (hi - lo)));
-        } else {
-            out.extend_from_slice(&[0, 0, 0]);
+            px.copy_from_slice(&colormap((v - lo) / (hi - lo)));
         }
     }
-    debug_assert_eq!(out.len(), (width * height * 3) as usize);
     out
 }
 
 /// Write a depth image (m) as a colour-mapped PNG, near = dark blue, `max_m` and beyond = dark red.
 pub fn write_depth_png(path: &Path, depth: &DepthImage, max_m: f32) -> Result<(), SimError> {
-    let px = colorize(depth.width, depth.height, &depth.data, 0.0, max_m);
-    write_atomic(path, &encode_png(depth.width, depth.height, 3, &px)?)
+    write_png(path, &colorize(depth, 0.0, max_m))
 }
 
 /// Write a disparity image (pixels, NaN invalid) as a colour-mapped PNG scaled to its own maximum.
-pub fn write_disparity_png(path: &Path, width: u32, height: u32, disp: &[f32]) -> Result<(), SimError> {
-    let hi = disp.iter().copied().filter(|v| v.is_finite()).fold(0.0f32, f32::max).max(1.0);
-    let px = colorize(width, height, disp, 0.0, hi);
-    write_atomic(path, &encode_png(width, height, 3, &px)?)
+pub fn write_disparity_png(path: &Path, disp: &Image<f32>) -> Result<(), SimError> {
+    let hi = disp.data().iter().copied().filter(|v| v.is_finite()).fold(0.0f32, f32::max).max(1.0);
+    write_png(path, &colorize(disp, 0.0, hi))
 }
 
 /// A simple RGB canvas for floor plans.
 struct Canvas {
-    w: u32,
-    h: u32,
-    px: Vec<u8>,
+    img: RgbImage,
 }
 
 impl Canvas {
     fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as u32) < self.w && (y as u32) < self.h {
-            let k = ((y as u32 * self.w + x as u32) * 3) as usize;
-            self.px[k..k + 3].copy_from_slice(&c);
+        let (w, h) = self.img.size();
+        if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+            let k = (y as usize * w + x as usize) * 3;
+            self.img.data_mut()[k..k + 3].copy_from_slice(&c);
         }
     }
     fn disc(&mut self, x: f32, y: f32, r: f32, c: [u8; 3]) {
@@ -244,15 +249,20 @@ impl Canvas {
     }
 }
 
-/// A route to draw: the trajectory and its colour.
-pub struct Route<'a> {
-    pub trajectory: &'a Trajectory,
+/// A route to draw and its colour.
+pub struct PlottedRoute<'a> {
+    pub route: &'a Route,
     pub color: [u8; 3],
 }
 
 /// Floor-plan route plot (Fig. 13 style): footprints of obstacles reaching below 1 m in grey, each route as a polyline
 /// with a green start dot and a red cross at each collision; `px_per_m` pixels a metre.
-pub fn plot_routes(path: &Path, world: &World, routes: &[Route], px_per_m: f32) -> Result<(), SimError> {
+pub fn plot_routes(
+    path: &Path,
+    world: &World,
+    routes: &[PlottedRoute],
+    px_per_m: f32,
+) -> Result<(), SimError> {
     let b = world.scene.bounds;
     let margin = 0.2;
     let w = ((b.size().x + 2.0 * margin) * px_per_m).ceil() as u32;
@@ -264,7 +274,7 @@ pub fn plot_routes(path: &Path, world: &World, routes: &[Route], px_per_m: f32) 
             "a scale giving a plot of 1..10000 pixels a side",
         ));
     }
-    let mut cv = Canvas { w, h, px: vec![255; (w * h * 3) as usize] };
+    let mut cv = Canvas { img: Image::filled(w as usize, h as usize, 3, 255) };
     // world → pixel (y up in the plot)
     let to_px = |p: Vec2| Vec2::new((p.x - b.min.x + margin) * px_per_m, (b.max.y + margin - p.y) * px_per_m);
     let from_px =
@@ -297,18 +307,18 @@ pub fn plot_routes(path: &Path, world: &World, routes: &[Route], px_per_m: f32) 
         }
     }
     for r in routes {
-        let pts: Vec<Vec2> = r.trajectory.positions().into_iter().map(to_px).collect();
+        let pts: Vec<Vec2> = r.route.positions().into_iter().map(to_px).collect();
         for s in pts.windows(2) {
             cv.line(s[0], s[1], 2.0, r.color);
         }
         if let Some(p) = pts.first() {
             cv.disc(p.x, p.y, 5.0, [20, 160, 40]);
         }
-        for rec in r.trajectory.records.iter().filter(|r| r.collided) {
-            let p = to_px(rec.pose.position());
+        for rec in r.route.records.iter().filter(|r| r.collided) {
+            let p = to_px(position(&rec.pose));
             cv.line(p - Vec2::splat(6.0), p + Vec2::splat(6.0), 2.5, [220, 20, 20]);
             cv.line(p + Vec2::new(-6.0, 6.0), p + Vec2::new(6.0, -6.0), 2.5, [220, 20, 20]);
         }
     }
-    write_atomic(path, &encode_png(w, h, 3, &cv.px)?)
+    write_png(path, &cv.img)
 }

@@ -21,6 +21,7 @@ use crate::texture::TextureEval;
 use glam::{Mat3, Vec3};
 use parry3d::math::Pose;
 use rayon::prelude::*;
+use stereo_vision::Image;
 
 /// One band of rows: its index and its slices of the outputs.
 type Band<'a> = (usize, Option<&'a mut [u8]>, Option<&'a mut [f32]>);
@@ -28,46 +29,21 @@ type Band<'a> = (usize, Option<&'a mut [u8]>, Option<&'a mut [f32]>);
 /// Nearest depth rendered (m).
 pub const NEAR: f32 = 1e-3;
 
-/// An 8-bit RGB image, row-major, 3 bytes a pixel.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RgbImage {
-    pub width: u32,
-    pub height: u32,
-    pub data: Vec<u8>,
+/// An 8-bit RGB image ([`Image<u8>`] with 3 channels): row-major, 3 bytes a pixel, linear RGB.
+pub type RgbImage = Image<u8>;
+
+/// Optical-axis depth Z in metres ([`Image<f32>`] with 1 channel), row-major;
+/// `f32::INFINITY` where nothing is hit.
+pub type DepthImage = Image<f32>;
+
+/// A black `width` × `height` RGB image.
+pub fn rgb_image(width: usize, height: usize) -> RgbImage {
+    Image::new(width, height, 3)
 }
 
-impl RgbImage {
-    pub fn new(width: u32, height: u32) -> Self {
-        RgbImage { width, height, data: vec![0; (width * height * 3) as usize] }
-    }
-    pub fn pixel(&self, i: u32, j: u32) -> [u8; 3] {
-        let k = ((j * self.width + i) * 3) as usize;
-        [self.data[k], self.data[k + 1], self.data[k + 2]]
-    }
-    /// Luma (BT.601) as a grey image.
-    pub fn to_gray(&self) -> Vec<u8> {
-        self.data
-            .chunks_exact(3)
-            .map(|p| ((p[0] as u32 * 299 + p[1] as u32 * 587 + p[2] as u32 * 114 + 500) / 1000) as u8)
-            .collect()
-    }
-}
-
-/// Optical-axis depth Z in metres, row-major; `f32::INFINITY` where nothing is hit.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DepthImage {
-    pub width: u32,
-    pub height: u32,
-    pub data: Vec<f32>,
-}
-
-impl DepthImage {
-    pub fn new(width: u32, height: u32) -> Self {
-        DepthImage { width, height, data: vec![f32::INFINITY; (width * height) as usize] }
-    }
-    pub fn at(&self, i: u32, j: u32) -> f32 {
-        self.data[(j * self.width + i) as usize]
-    }
+/// A `width` × `height` depth image with nothing hit (+∞ everywhere).
+pub fn depth_image(width: usize, height: usize) -> DepthImage {
+    Image::filled(width, height, 1, f32::INFINITY)
 }
 
 /// Per-frame options.
@@ -309,19 +285,19 @@ impl Renderer {
     ) {
         let (w, h) = (cam.width(), cam.height());
         if let Some(img) = rgb.as_deref_mut()
-            && (img.width != w || img.height != h)
+            && (img.size() != (w, h) || img.channels() != 3)
         {
-            *img = RgbImage::new(w, h);
+            *img = rgb_image(w, h);
         }
         if let Some(img) = depth.as_deref_mut()
-            && (img.width != w || img.height != h)
+            && (img.size() != (w, h) || img.channels() != 1)
         {
-            *img = DepthImage::new(w, h);
+            *img = depth_image(w, h);
         }
         let frame = self.prepare(cam, pose);
         let rc = Mat3::from_quat(pose.rotation);
         let band = cam.tile as usize;
-        let wu = w as usize;
+        let wu = w;
         let cpos = pose.translation;
         let job = |ty: usize, rgb_band: Option<&mut [u8]>, depth_band: Option<&mut [f32]>| {
             #[cfg(target_arch = "x86_64")]
@@ -332,8 +308,8 @@ impl Renderer {
             }
             self.band(&frame, &rc, cpos, ty, settings, rgb_band, depth_band);
         };
-        let rgb_chunks = rgb.map(|img| img.data.chunks_mut(wu * band * 3));
-        let depth_chunks = depth.map(|img| img.data.chunks_mut(wu * band));
+        let rgb_chunks = rgb.map(|img| img.data_mut().chunks_mut(wu * band * 3));
+        let depth_chunks = depth.map(|img| img.data_mut().chunks_mut(wu * band));
         let nb = cam.tiles_y as usize;
         let mut rc_v: Vec<Option<&mut [u8]>> = match rgb_chunks {
             Some(c) => c.map(Some).collect(),
@@ -354,14 +330,14 @@ impl Renderer {
 
     /// Convenience: a new RGB image.
     pub fn render_rgb(&self, cam: &CameraModel, pose: &Pose, settings: &RenderSettings) -> RgbImage {
-        let mut img = RgbImage::new(cam.width(), cam.height());
+        let mut img = rgb_image(cam.width(), cam.height());
         self.render(cam, pose, settings, Some(&mut img), None);
         img
     }
 
     /// Convenience: a new depth image (Z along the optical axis, m).
     pub fn render_depth(&self, cam: &CameraModel, pose: &Pose, parallel: bool) -> DepthImage {
-        let mut img = DepthImage::new(cam.width(), cam.height());
+        let mut img = depth_image(cam.width(), cam.height());
         let s = RenderSettings { parallel, ..Default::default() };
         self.render(cam, pose, &s, None, Some(&mut img));
         img
@@ -381,10 +357,10 @@ impl Renderer {
         depth_band: Option<&mut [f32]>,
     ) {
         let cam = frame.cam;
-        let (wu, band) = (cam.width() as usize, cam.tile as usize);
+        let (wu, band) = (cam.width(), cam.tile as usize);
         let mut tbuf = vec![0f32; wu * band];
         let mut ibuf = vec![u16::MAX; wu * band];
-        let rows = band.min(cam.height() as usize - ty * band);
+        let rows = band.min(cam.height() - ty * band);
         self.trace_band(frame, ty, rows, &mut tbuf, &mut ibuf);
         if let Some(d) = depth_band {
             for (k, v) in d.iter_mut().enumerate() {
@@ -422,7 +398,7 @@ impl Renderer {
     #[inline(always)]
     fn trace_band(&self, frame: &Frame, ty: usize, rows: usize, tbuf: &mut [f32], ibuf: &mut [u16]) {
         let cam = frame.cam;
-        let w = cam.width() as usize;
+        let w = cam.width();
         let tile = cam.tile as usize;
         for tx in 0..cam.tiles_x as usize {
             let t = ty * cam.tiles_x as usize + tx;
@@ -483,7 +459,7 @@ impl Renderer {
         out: &mut [u8],
     ) {
         let cam = frame.cam;
-        let w = cam.width() as usize;
+        let w = cam.width();
         let noisy = settings.noise_sigma > 0.0;
         let key = hash64(settings.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
         let table = noise_table();
@@ -729,14 +705,15 @@ fn normal_local(fp: &FramePrim, d: Vec3, t: f32) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::{Intrinsics, look_at};
+    use crate::camera::{look_at, pinhole};
+    use stereo_vision::Distortion;
 
     #[test]
     fn avx2_and_portable_paths_give_the_same_images() {
         let scene = Scene::builtin("miro_room").unwrap();
         let r = Renderer::new(&scene);
         let cam = CameraModel::new(
-            Intrinsics::from_hfov(96, 54, 116.0).with_distortion([-0.05, 0.01, 0.0, 0.0, 0.0]),
+            pinhole(96, 54, 116.0, Distortion::from_array([-0.05, 0.01, 0.0, 0.0, 0.0])).unwrap(),
         );
         let s = RenderSettings { noise_sigma: 2.0, noise_seed: 5, parallel: false };
         let mut out = Vec::new();
@@ -745,10 +722,10 @@ mod tests {
             let mut v = Vec::new();
             for (eye, target) in [((3.5, 6.5, 0.25), (2.0, 4.0, 0.3)), ((1.0, 1.0, 1.2), (6.0, 8.0, 0.2))] {
                 let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
-                let mut rgb = RgbImage::new(96, 54);
-                let mut depth = DepthImage::new(96, 54);
+                let mut rgb = rgb_image(96, 54);
+                let mut depth = depth_image(96, 54);
                 r.render(&cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
-                v.push((rgb, depth.data.iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
+                v.push((rgb, depth.data().iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
             }
             out.push(v);
         }

@@ -41,6 +41,7 @@
 use glam::{EulerRot, Quat, Vec2, Vec3};
 use serde::Deserialize;
 use std::path::Path;
+use stereo_vision::Distortion;
 
 /// A scene file could not be read or is not valid. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -280,8 +281,9 @@ pub struct CameraSpec {
     pub width: u32,
     pub height: u32,
     pub hfov_deg: f32,
-    /// Brown–Conrady (k1, k2, p1, p2, k3), OpenCV order.
-    pub distortion: Option<[f64; 5]>,
+    /// Brown–Conrady lens distortion (file: `distortion = [k1, k2, p1, p2, k3]`, OpenCV order;
+    /// none when absent).
+    pub distortion: Distortion,
     pub noise_sigma: f32,
 }
 
@@ -666,7 +668,7 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
             width: c.width,
             height: c.height,
             hfov_deg: c.hfov_deg,
-            distortion: c.distortion,
+            distortion: c.distortion.map(Distortion::from_array).unwrap_or(Distortion::NONE),
             noise_sigma,
         });
     }

@@ -1,16 +1,300 @@
-//! Range sensors by parry ray casts: a laser range row (N beams in a fan) and IR proximity sensors
-//! (short single beams with a saturating response). Mount poses are in the robot base frame (e.g.
-//! from `robots` FK of a URDF link, via [`crate::robot_body::pose_from_affine`]); beams point along
-//! the mount's +x, fanned about its +z.
+//! Sensors: a [`Sensor`] turns the world seen from a robot base pose into an observation.
+//!
+//! Every sensor is mounted on the robot base: its `mount` is `base_from_sensor` (e.g. from
+//! `robots` forward kinematics of a URDF link, via [`crate::robot_body::pose_from_affine`]), and
+//! [`Sensor::sense`] takes `world_from_base`. Cameras use the OpenCV optical frame (x right, y
+//! down, z forward); range beams point along the mount's +x, fanned about its +z.
+//!
+//! | sensor | output |
+//! |---|---|
+//! | [`RgbCamera`] | [`RgbImage`]: `width × height × 3` u8, linear RGB, lens distortion and pixel noise as configured |
+//! | [`DepthCamera`] | [`DepthImage`]: `width × height × 1` f32, optical-axis depth Z (m), +∞ where nothing is hit |
+//! | [`StereoCamera`] | `Image<f32>`: `(u1 − u0) × rect height × 1`, Z = f·T/d (m) of the rectified left view's columns `[u0, u1)`, NaN where the match is invalid |
+//! | [`RangeSensor`] | `Vec<f32>`: one range (m) per beam, in `[render::NEAR, max_range]`, `max_range` when nothing is hit |
+//! | [`IrSensor`] | `Vec<f32>`: one response per beam in `[0, 1]` ([`ir_response`]) |
+//! | [`ColumnCells`] | `Vec<f32>`: the mean valid depth (m) of each column cell of a depth sensor's image, clamped to `[0, max]`, 0 when a cell has no valid pixel |
+//!
+//! Sensors are immutable (`&self`): the randomness of a frame (pixel noise) comes from
+//! [`Surroundings::noise_seed`], so that an environment keeps its own random stream.
 
+use crate::camera::CameraModel;
+use crate::error::SimError;
+use crate::render::{DepthImage, RenderSettings, Renderer, RgbImage};
 use crate::world::World;
-use glam::{Quat, Vec3};
+use glam::{DVec3, Quat, Vec3};
 use parry3d::math::Pose;
+use std::sync::Arc;
+use stereo_vision::depth::CellQuantiser;
+use stereo_vision::{Camera, Distortion, Image, Intrinsics, RectifiedPair, StereoBm, StereoRig};
 
-/// A set of rays from one mount.
+/// What sensors see: the world's geometry (ray casts), its renderer (images) and the frame's key
+/// for pixel noise.
+#[derive(Clone, Copy)]
+pub struct Surroundings<'a> {
+    pub world: &'a World,
+    pub renderer: &'a Renderer,
+    /// Key of this frame's pixel noise (a new one per frame gives fresh noise).
+    pub noise_seed: u64,
+}
+
+/// A sensor: the observation of the world from a robot base at `base` (`world_from_base`).
+pub trait Sensor {
+    /// The observation (see the module table for units and shapes).
+    type Output;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<Self::Output, SimError>;
+}
+
+impl<S: Sensor + ?Sized> Sensor for Arc<S> {
+    type Output = S::Output;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<S::Output, SimError> {
+        (**self).sense(at, base)
+    }
+}
+
+impl<S: Sensor + ?Sized> Sensor for Box<S> {
+    type Output = S::Output;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<S::Output, SimError> {
+        (**self).sense(at, base)
+    }
+}
+
+/// A colour camera: renders an 8-bit RGB image through its lens.
+#[derive(Debug, Clone)]
+pub struct RgbCamera {
+    pub model: CameraModel,
+    /// `base_from_optical`.
+    pub mount: Pose,
+    /// Pixel noise σ (8-bit levels, 0 = none).
+    pub noise_sigma: f32,
+    /// Split rendering rows over rayon threads.
+    pub parallel: bool,
+}
+
+impl RgbCamera {
+    pub fn new(camera: Camera, mount: Pose, noise_sigma: f32, parallel: bool) -> Self {
+        RgbCamera { model: CameraModel::new(camera), mount, noise_sigma, parallel }
+    }
+    /// `world_from_optical` for the base at `base`.
+    pub fn pose(&self, base: &Pose) -> Pose {
+        *base * self.mount
+    }
+    /// The image with noise keyed by `noise_seed`.
+    pub fn render(&self, renderer: &Renderer, base: &Pose, noise_seed: u64) -> RgbImage {
+        let s = RenderSettings { noise_sigma: self.noise_sigma, noise_seed, parallel: self.parallel };
+        renderer.render_rgb(&self.model, &self.pose(base), &s)
+    }
+}
+
+impl Sensor for RgbCamera {
+    type Output = RgbImage;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<RgbImage, SimError> {
+        Ok(self.render(at.renderer, base, at.noise_seed))
+    }
+}
+
+/// A depth camera: renders ground-truth optical-axis depth.
+#[derive(Debug, Clone)]
+pub struct DepthCamera {
+    pub model: CameraModel,
+    /// `base_from_optical`.
+    pub mount: Pose,
+    /// Split rendering rows over rayon threads.
+    pub parallel: bool,
+}
+
+impl DepthCamera {
+    pub fn new(camera: Camera, mount: Pose, parallel: bool) -> Self {
+        DepthCamera { model: CameraModel::new(camera), mount, parallel }
+    }
+    /// `world_from_optical` for the base at `base`.
+    pub fn pose(&self, base: &Pose) -> Pose {
+        *base * self.mount
+    }
+}
+
+impl Sensor for DepthCamera {
+    type Output = DepthImage;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<DepthImage, SimError> {
+        Ok(at.renderer.render_depth(&self.model, &self.pose(base), self.parallel))
+    }
+}
+
+/// Noise key of the right eye, derived from the frame's key.
+const RIGHT_EYE_KEY: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// A stereo rig: both eyes rendered (RGB, lens distortion, pixel noise), then stereo-vision's
+/// undistort, rectify and StereoBM, then Z = f·T/d, restricted to the columns `[u0, u1)` of the
+/// rectified left view that both eyes see.
+#[derive(Debug, Clone)]
+pub struct StereoCamera {
+    pub left: RgbCamera,
+    pub right: RgbCamera,
+    rig: StereoRig,
+    bm: StereoBm,
+    columns: (usize, usize),
+}
+
+/// Every intermediate image of one stereo observation (for figures and debugging).
+#[derive(Debug, Clone)]
+pub struct StereoCapture {
+    pub left: RgbImage,
+    pub right: RgbImage,
+    /// Rectified grey pair.
+    pub rectified: RectifiedPair,
+    /// Disparity in pixels (NaN invalid), rectified left frame, full width.
+    pub disparity: Image<f32>,
+    /// The sensor's output: depth (m) of the columns `[u0, u1)`.
+    pub depth: Image<f32>,
+}
+
+/// The columns `[u0, u1)` of the rectified left image whose rays both eyes see at 30, 50 and 70 %
+/// of the image height; `None` when the eyes share no column.
+pub fn overlap_columns(rig: &StereoRig) -> Option<(usize, usize)> {
+    let p1 = rig.rect.p1;
+    let (rw, rh) = rig.rect.size;
+    let (rfx, rfy, rcx, rcy) = (p1[0][0], p1[1][1], p1[0][2], p1[1][2]);
+    let (r1, r2) = (rig.rect.r1, rig.rect.r2); // p_rect = R1 · p_left
+    let in_image = |cam: &Camera, p: DVec3| -> bool {
+        cam.project(p).is_some_and(|px| {
+            px.x >= 0.0 && px.y >= 0.0 && px.x <= (cam.width - 1) as f64 && px.y <= (cam.height - 1) as f64
+        })
+    };
+    let mut u0 = None;
+    let mut u1 = 0usize;
+    for u in 0..rw {
+        let ok = [0.3, 0.5, 0.7].iter().all(|fr| {
+            let v = fr * (rh as f64 - 1.0);
+            let d = DVec3::new((u as f64 - rcx) / rfx, (v - rcy) / rfy, 1.0);
+            in_image(&rig.left, r1.transpose() * d) && in_image(&rig.right, r2.transpose() * d)
+        });
+        if ok {
+            if u0.is_none() {
+                u0 = Some(u);
+            }
+            u1 = u + 1;
+        }
+    }
+    u0.map(|u0| (u0, u1))
+}
+
+impl StereoCamera {
+    /// A stereo sensor from its two eyes (mounts `base_from_optical`), the rig built from the same
+    /// cameras and mounts, a matcher, and the rectified columns `[u0, u1)` it reports.
+    pub fn new(
+        left: RgbCamera,
+        right: RgbCamera,
+        rig: StereoRig,
+        bm: StereoBm,
+        columns: (usize, usize),
+    ) -> Result<Self, SimError> {
+        let (w, _) = rig.rect.size;
+        if columns.0 >= columns.1 || columns.1 > w {
+            return Err(SimError::config(
+                "stereo columns",
+                format!("[{}, {})", columns.0, columns.1),
+                &format!("a non-empty column range within the rectified width {w}"),
+            ));
+        }
+        bm.params.validate()?;
+        Ok(StereoCamera { left, right, rig, bm, columns })
+    }
+    /// The rig (eye cameras, rectification).
+    pub fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+    /// The matcher.
+    pub fn bm(&self) -> &StereoBm {
+        &self.bm
+    }
+    /// The reported columns `[u0, u1)` of the rectified left view.
+    pub fn columns(&self) -> (usize, usize) {
+        self.columns
+    }
+
+    /// The rectified left camera restricted to the reported columns (no distortion) and its mount
+    /// `base_from_rectified`: a [`DepthCamera`] there sees, pixel for pixel, the ground truth of
+    /// this sensor's output.
+    pub fn rectified_view(&self) -> Result<(Camera, Pose), SimError> {
+        let p1 = self.rig.rect.p1;
+        let (_, rh) = self.rig.rect.size;
+        let (u0, u1) = self.columns;
+        let k = Intrinsics { fx: p1[0][0], fy: p1[1][1], cx: p1[0][2] - u0 as f64, cy: p1[1][2] };
+        let cam = Camera::new(k, Distortion::NONE, u1 - u0, rh)?;
+        let r1 = self.rig.rect.r1.as_mat3();
+        let mount = Pose::from_parts(
+            self.left.mount.translation,
+            (self.left.mount.rotation * Quat::from_mat3(&r1.transpose())).normalize(),
+        );
+        Ok((cam, mount))
+    }
+
+    /// Both eyes' images; the right eye's noise key is derived from `noise_seed`.
+    pub fn render_eyes(&self, renderer: &Renderer, base: &Pose, noise_seed: u64) -> (RgbImage, RgbImage) {
+        (
+            self.left.render(renderer, base, noise_seed),
+            self.right.render(renderer, base, noise_seed ^ RIGHT_EYE_KEY),
+        )
+    }
+
+    fn crop(&self, img: &Image<f32>) -> Image<f32> {
+        let (u0, u1) = self.columns;
+        Image::from_fn(u1 - u0, img.height(), |x, y| img.get(x + u0, y, 0))
+    }
+
+    /// One observation with every intermediate image.
+    pub fn capture(&self, at: &Surroundings, base: &Pose) -> Result<StereoCapture, SimError> {
+        let (left, right) = self.render_eyes(at.renderer, base, at.noise_seed);
+        let rectified = self.rig.rectify(&left, &right)?;
+        let disp = rectified.disparity_bm(&self.bm)?;
+        let depth = self.crop(&self.rig.depth(&disp));
+        Ok(StereoCapture { left, right, rectified, disparity: disp.to_f32(), depth })
+    }
+}
+
+impl Sensor for StereoCamera {
+    type Output = Image<f32>;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<Image<f32>, SimError> {
+        let (l, r) = self.render_eyes(at.renderer, base, at.noise_seed);
+        let disp = self.rig.disparity_bm(&l, &r, &self.bm)?;
+        Ok(self.crop(&self.rig.depth(&disp)))
+    }
+}
+
+/// Reduces a depth sensor's image to the mean valid depth of each of `quantiser.cells` column
+/// cells (a pixel is valid when finite and positive), clamped to `[0, max_m]`; a cell with no
+/// valid pixel reads 0.
+#[derive(Debug, Clone)]
+pub struct ColumnCells<S> {
+    pub source: S,
+    pub quantiser: CellQuantiser,
+    /// Largest distance reported (m).
+    pub max_m: f32,
+}
+
+impl<S: Sensor<Output = Image<f32>>> ColumnCells<S> {
+    /// The cell means of a depth image (metres).
+    pub fn means(&self, depth: &Image<f32>) -> Vec<f32> {
+        match self.quantiser.cell_means(depth) {
+            Ok(means) => {
+                means.iter().map(|m| m.map(|v| (v as f32).clamp(0.0, self.max_m)).unwrap_or(0.0)).collect()
+            }
+            Err(_) => vec![0.0; self.quantiser.cells],
+        }
+    }
+}
+
+impl<S: Sensor<Output = Image<f32>>> Sensor for ColumnCells<S> {
+    type Output = Vec<f32>;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<Vec<f32>, SimError> {
+        Ok(self.means(&self.source.sense(at, base)?))
+    }
+}
+
+/// A set of rays from one mount, by parry ray casts against the obstacles and the floor: a laser
+/// range row (N beams in a fan) or an IR proximity beam.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RangeSensor {
-    /// base_from_sensor.
+    /// `base_from_sensor`.
     pub mount: Pose,
     /// Unit beam directions in the sensor frame.
     pub beams: Vec<Vec3>,
@@ -19,7 +303,8 @@ pub struct RangeSensor {
 }
 
 impl RangeSensor {
-    /// `n` beams spread evenly over `fov_deg` about the mount's +z (n = 1: straight ahead).
+    /// `n` beams spread evenly over `fov_deg` about the mount's +z (n = 1: straight ahead), from
+    /// −fov/2 (right) to +fov/2 (left).
     pub fn laser_row(mount: Pose, n: usize, fov_deg: f32, max_range: f32) -> Self {
         let n = n.max(1);
         let fov = fov_deg.to_radians();
@@ -37,7 +322,7 @@ impl RangeSensor {
         RangeSensor { mount, beams: vec![Vec3::X], max_range }
     }
 
-    /// Ranges (m) along each beam for the robot base at `base` (world_from_base).
+    /// Ranges (m) along each beam for the robot base at `base` (`world_from_base`).
     pub fn ranges(&self, world: &World, base: &Pose) -> Vec<f32> {
         let s = *base * self.mount;
         self.beams
@@ -53,6 +338,13 @@ impl RangeSensor {
     }
 }
 
+impl Sensor for RangeSensor {
+    type Output = Vec<f32>;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<Vec<f32>, SimError> {
+        Ok(self.ranges(at.world, base))
+    }
+}
+
 /// IR response of a range: 1 at or inside `saturation` m, falling as (saturation / d)² beyond it,
 /// 0 at or beyond `max_range`.
 pub fn ir_response(d: f32, saturation: f32, max_range: f32) -> f32 {
@@ -62,5 +354,26 @@ pub fn ir_response(d: f32, saturation: f32, max_range: f32) -> f32 {
         1.0
     } else {
         (saturation / d).powi(2)
+    }
+}
+
+/// IR proximity sensors: the [`ir_response`] of each beam's range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IrSensor {
+    pub beams: RangeSensor,
+    /// Range (m) at and inside which the response saturates at 1.
+    pub saturation: f32,
+}
+
+impl Sensor for IrSensor {
+    type Output = Vec<f32>;
+    fn sense(&self, at: &Surroundings, base: &Pose) -> Result<Vec<f32>, SimError> {
+        let m = self.beams.max_range;
+        Ok(self
+            .beams
+            .ranges(at.world, base)
+            .into_iter()
+            .map(|d| ir_response(d, self.saturation, m))
+            .collect())
     }
 }

@@ -7,7 +7,7 @@
 //! obstacle for ground robots; it takes part in ray casts only.
 
 use crate::camera::CameraModel;
-use crate::render::{DepthImage, NEAR};
+use crate::render::{DepthImage, NEAR, depth_image};
 use crate::scene::{Scene, Shape as SceneShape};
 use glam::{Quat, Vec2, Vec3};
 use parry3d::bounding_volume::Aabb;
@@ -15,30 +15,27 @@ use parry3d::math::Pose;
 use parry3d::query::{self, Ray, RayCast};
 use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, HalfSpace, Shape, SharedShape};
 use rayon::prelude::*;
+use robots::Pose2;
 
 /// Distance (m) at or below which two shapes are in contact (parry's GJK/EPA distances are good
 /// to a few 1e-5 m on curved shapes, so 0.1 mm is the resolution we promise).
 pub const CONTACT_TOLERANCE: f32 = 1e-4;
 
-/// A planar pose of a ground robot: position on the floor and heading (rad, from +x towards +y).
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
-pub struct Pose2 {
-    pub x: f32,
-    pub y: f32,
-    pub yaw: f32,
+/// The 3-D pose of a ground robot's base at planar pose `p` with the base at height `z`
+/// (`world_from_base`; parry's geometry is f32, so the pose is rounded to f32).
+pub fn base_pose(p: &Pose2, z: f32) -> Pose {
+    Pose::from_parts(Vec3::new(p.x as f32, p.y as f32, z), Quat::from_rotation_z(p.yaw as f32))
 }
 
-impl Pose2 {
-    pub fn new(x: f32, y: f32, yaw: f32) -> Self {
-        Pose2 { x, y, yaw }
-    }
-    /// The 3-D pose at floor height `z`.
-    pub fn to_pose(&self, z: f32) -> Pose {
-        Pose::from_parts(Vec3::new(self.x, self.y, z), Quat::from_rotation_z(self.yaw))
-    }
-    pub fn position(&self) -> Vec2 {
-        Vec2::new(self.x, self.y)
-    }
+/// The pose a fraction `s` along the motion from `from` to `to`: position and yaw interpolated
+/// linearly (exact for a straight drive or a turn in place). Computed in f32, the precision of the
+/// sweep's geometry, so the result is the pose the sweep tested.
+pub fn interpolate(from: &Pose2, to: &Pose2, s: f32) -> Pose2 {
+    let lerp = |a: f64, b: f64| {
+        let (a, b) = (a as f32, b as f32);
+        (a + (b - a) * s) as f64
+    };
+    Pose2::new(lerp(from.x, to.x), lerp(from.y, to.y), lerp(from.yaw, to.yaw))
 }
 
 /// A rigid body shape carried by a robot: `shape` at `offset` in the robot's base frame.
@@ -171,13 +168,13 @@ impl World {
 
     /// Whether a robot body at planar pose `at` (base at floor height `z`) is in contact.
     pub fn body_collides(&self, body: &Body, at: Pose2, z: f32) -> bool {
-        let pose = at.to_pose(z) * body.offset;
+        let pose = base_pose(&at, z) * body.offset;
         self.collides(body.shape.as_ref(), &pose)
     }
 
     /// Clearance of a body at a planar pose (capped at `cutoff`).
     pub fn body_clearance(&self, body: &Body, at: Pose2, z: f32, cutoff: f32) -> f32 {
-        let pose = at.to_pose(z) * body.offset;
+        let pose = base_pose(&at, z) * body.offset;
         self.distance(body.shape.as_ref(), &pose, cutoff).0
     }
 
@@ -185,19 +182,16 @@ impl World {
     /// straight drive or a turn in place) by conservative advancement. Returns the fraction of the
     /// motion at first contact and the obstacle, or `None` if the whole motion is free.
     pub fn sweep_body(&self, body: &Body, from: Pose2, to: Pose2, z: f32) -> Option<(f32, usize)> {
-        let dxy = (to.position() - from.position()).length();
-        let dyaw = (to.yaw - from.yaw).abs();
+        // the motion's bound in f32, as the geometry
+        let (fx, fy, fyaw) = (from.x as f32, from.y as f32, from.yaw as f32);
+        let (tx, ty, tyaw) = (to.x as f32, to.y as f32, to.yaw as f32);
+        let dxy = (Vec2::new(tx, ty) - Vec2::new(fx, fy)).length();
+        let dyaw = (tyaw - fyaw).abs();
         let bound = dxy + dyaw * body.reach; // max displacement of any body point over the motion
-        let at = |s: f32| {
-            Pose2::new(
-                from.x + (to.x - from.x) * s,
-                from.y + (to.y - from.y) * s,
-                from.yaw + (to.yaw - from.yaw) * s,
-            )
-        };
+        let at = |s: f32| interpolate(&from, &to, s);
         let mut s = 0.0f32;
         for _ in 0..10_000 {
-            let pose = at(s).to_pose(z) * body.offset;
+            let pose = base_pose(&at(s), z) * body.offset;
             let (d, which) = self.distance(body.shape.as_ref(), &pose, bound + 1.0);
             if d <= CONTACT_TOLERANCE {
                 return Some((s, which.unwrap_or(0)));
@@ -245,10 +239,10 @@ impl World {
     /// The reference depth image by parry ray casts (one per pixel, every shape): optical depth Z.
     pub fn reference_depth(&self, cam: &CameraModel, pose: &Pose) -> DepthImage {
         let (w, h) = (cam.width(), cam.height());
-        let mut img = DepthImage::new(w, h);
-        img.data.par_chunks_mut(w as usize).enumerate().for_each(|(j, row)| {
+        let mut img = depth_image(w, h);
+        img.data_mut().par_chunks_mut(w).enumerate().for_each(|(j, row)| {
             for (i, v) in row.iter_mut().enumerate() {
-                let d = pose.rotation * cam.ray(i as u32, j as u32);
+                let d = pose.rotation * cam.ray(i, j);
                 *v = self.cast_ray(pose.translation, d, 1e4).map(|(t, _)| t).unwrap_or(f32::INFINITY);
             }
         });

@@ -4,8 +4,9 @@
 use glam::Vec3;
 use parry3d::math::Pose;
 use parry3d::shape::{Cuboid, SharedShape};
+use sim_worlds::Pose2;
 use sim_worlds::scene::Scene;
-use sim_worlds::world::{Body, Pose2, World};
+use sim_worlds::world::{Body, World};
 
 /// One 1 × 1 × 1 m box centred at (2, 0, 0.5), one vertical cylinder (r = 0.25) at (0, 3).
 fn world() -> World {
@@ -45,9 +46,9 @@ fn touching_grazing_inside_against_a_box() {
     assert!(w.body_collides(&b, Pose2::new(1.45, 0.2, 1.0), 0.0), "overlapping");
     assert!(w.body_collides(&b, Pose2::new(2.0, 0.0, 0.0), 0.0), "fully inside");
     // grazing the corner (1.5, 0.5): centre 0.1 + 1 mm away diagonally
-    let d = (0.1f32 + 0.001) / 2f32.sqrt();
+    let d = (0.1f64 + 0.001) / 2f64.sqrt();
     assert!(!w.body_collides(&b, Pose2::new(1.5 - d, 0.5 + d, 0.0), 0.0), "grazing a corner");
-    let d = 0.1f32 / 2f32.sqrt() - 0.001;
+    let d = 0.1f64 / 2f64.sqrt() - 0.001;
     assert!(w.body_collides(&b, Pose2::new(1.5 - d, 0.5 + d, 0.0), 0.0), "clipping a corner");
     // clearance is the gap
     let c = w.body_clearance(&b, Pose2::new(1.2, 0.0, 0.0), 0.0, 5.0);
@@ -109,7 +110,5 @@ fn turning_in_place_hits_at_the_analytic_angle() {
     );
     // turning the other way also hits (symmetric), a small turn that stops short does not
     assert!(w.sweep_body(&body, Pose2::new(cx, 0.0, 0.0), Pose2::new(cx, 0.0, -0.5), 0.0).is_some());
-    assert!(
-        w.sweep_body(&body, Pose2::new(cx, 0.0, 0.0), Pose2::new(cx, 0.0, 0.9 * theta as f32), 0.0).is_none()
-    );
+    assert!(w.sweep_body(&body, Pose2::new(cx, 0.0, 0.0), Pose2::new(cx, 0.0, 0.9 * theta), 0.0).is_none());
 }

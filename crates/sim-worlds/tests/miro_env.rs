@@ -2,8 +2,8 @@
 //! termination, truncation), determinism, and stereo observations against ground-truth depth.
 
 use rl_core::{CheckConfig, Env, EnvError, check_env};
+use sim_worlds::Pose2;
 use sim_worlds::miro::{FORWARD, LEFT, MiroConfig, MiroEnv, ObsMode, RIGHT};
-use sim_worlds::world::Pose2;
 
 fn small(mut c: MiroConfig) -> MiroConfig {
     c.width = 96;
@@ -53,7 +53,7 @@ fn driving_into_a_wall_terminates_with_minus_ten_at_the_contact() {
     let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Depth)), 1).unwrap();
     env.reset(Some(1));
     // facing the west wall (x = 0) from x = 0.5
-    env.set_pose(Pose2::new(0.5, 4.5, std::f32::consts::PI));
+    env.set_pose(Pose2::new(0.5, 4.5, std::f64::consts::PI));
     let mut last = None;
     for _ in 0..20 {
         let s = env.step(FORWARD).unwrap();
@@ -69,7 +69,7 @@ fn driving_into_a_wall_terminates_with_minus_ten_at_the_contact() {
     let c = env.world().body_clearance(env.body(), env.pose(), 0.0, 1.0);
     assert!(c <= 1e-4, "stopped at the contact pose, clearance {c}");
     assert!(matches!(env.step(FORWARD), Err(EnvError::NeedsReset)));
-    let t = env.trajectory();
+    let t = env.route();
     assert_eq!(t.collisions(), 1);
     assert!(t.records.last().unwrap().collided);
 }
@@ -139,7 +139,7 @@ fn stereo_distances_follow_the_true_depth() {
     };
     let cap = env.capture(5).unwrap();
     let (w, h) = (cap.depth.width(), cap.depth.height());
-    assert_eq!((w as u32, h as u32), (cap.true_depth.width, cap.true_depth.height));
+    assert_eq!((w, h), cap.true_depth.size());
     // pixel by pixel where block matching found a disparity
     let mut n = 0;
     let mut good = 0;
@@ -147,7 +147,7 @@ fn stereo_distances_follow_the_true_depth() {
     for y in 0..h {
         for x in 0..w {
             let s = cap.depth.get(x, y, 0);
-            let t = cap.true_depth.at(x as u32, y as u32);
+            let t = cap.true_depth.get(x, y, 0);
             if s.is_finite() && s > 0.0 && t.is_finite() {
                 n += 1;
                 if (s - t).abs() / t < 0.1 {

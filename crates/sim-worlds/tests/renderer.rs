@@ -3,10 +3,11 @@
 
 use glam::Vec3;
 use parry3d::math::Pose;
-use sim_worlds::camera::{CameraModel, Intrinsics, look_at};
+use sim_worlds::camera::{CameraModel, look_at, pinhole};
 use sim_worlds::render::{RenderSettings, Renderer};
 use sim_worlds::scene::{Scene, Shape};
 use sim_worlds::world::World;
+use stereo_vision::Distortion;
 
 const PRIMITIVES: &str = r#"
 ambient = 0.4
@@ -72,7 +73,7 @@ fn compare(world: &World, cam: &CameraModel, pose: &Pose, label: &str) -> usize 
     let mut both = 0;
     let mut mask_diff = 0;
     let mut loose = 0;
-    for (k, (a, b)) in fast.data.iter().zip(&reference.data).enumerate() {
+    for (k, (a, b)) in fast.data().iter().zip(reference.data()).enumerate() {
         match (a.is_finite(), b.is_finite()) {
             // grazing floor hits kilometres away carry f32 rounding of the plane equation
             (true, true) if b.max(*a) > 100.0 => {}
@@ -80,7 +81,7 @@ fn compare(world: &World, cam: &CameraModel, pose: &Pose, label: &str) -> usize 
                 both += 1;
                 let rel = (a - b).abs() / b.abs().max(1e-6);
                 if rel > 1e-4 {
-                    let d = pose.rotation * cam.ray(k as u32 % w, k as u32 / w);
+                    let d = pose.rotation * cam.ray(k % w, k / w);
                     let hit = world.cast_ray(pose.translation, d, 1e4).and_then(|h| h.1);
                     let curved = hit.is_some_and(|i| {
                         matches!(world.scene.objects[i].shape, Shape::Cylinder { .. } | Shape::Capsule { .. })
@@ -96,7 +97,7 @@ fn compare(world: &World, cam: &CameraModel, pose: &Pose, label: &str) -> usize 
             _ => mask_diff += 1,
         }
     }
-    let n = fast.data.len();
+    let n = fast.data().len();
     assert!(loose * 200 <= n, "{label}: {loose} of {n} pixels beyond 1e-4");
     // hit/miss may differ only on a silhouette pixel whose ray grazes an edge in f32
     assert!(mask_diff * 1000 <= n, "{label}: {mask_diff} of {n} pixels hit in one renderer only");
@@ -106,9 +107,9 @@ fn compare(world: &World, cam: &CameraModel, pose: &Pose, label: &str) -> usize 
 #[test]
 fn every_primitive_matches_parry() {
     let world = World::new(Scene::from_toml_str(PRIMITIVES, "primitives.toml").unwrap());
-    let plain = CameraModel::new(Intrinsics::from_hfov(96, 64, 90.0));
+    let plain = CameraModel::new(pinhole(96, 64, 90.0, Distortion::NONE).unwrap());
     let warped = CameraModel::new(
-        Intrinsics::from_hfov(96, 64, 100.0).with_distortion([-0.25, 0.06, 0.002, -0.001, 0.0]),
+        pinhole(96, 64, 100.0, Distortion::from_array([-0.25, 0.06, 0.002, -0.001, 0.0])).unwrap(),
     );
     let views = [
         look_at(Vec3::new(0.0, 0.0, 0.6), Vec3::new(2.0, 0.0, 0.4), Vec3::Z),
@@ -125,8 +126,9 @@ fn every_primitive_matches_parry() {
 #[test]
 fn the_miro_room_matches_parry() {
     let world = World::new(Scene::builtin("miro_room").unwrap());
-    let cam =
-        CameraModel::new(Intrinsics::from_hfov(80, 45, 116.0).with_distortion([-0.05, 0.01, 0.0, 0.0, 0.0]));
+    let cam = CameraModel::new(
+        pinhole(80, 45, 116.0, Distortion::from_array([-0.05, 0.01, 0.0, 0.0, 0.0])).unwrap(),
+    );
     for (eye, target) in [
         (Vec3::new(3.5, 4.5, 0.25), Vec3::new(2.2, 4.6, 0.3)),
         (Vec3::new(1.0, 1.0, 0.25), Vec3::new(6.0, 8.0, 0.25)),
@@ -141,7 +143,7 @@ fn the_miro_room_matches_parry() {
 fn threads_and_noise_are_deterministic() {
     let scene = Scene::builtin("miro_arena").unwrap();
     let r = Renderer::new(&scene);
-    let cam = CameraModel::new(Intrinsics::from_hfov(64, 48, 90.0));
+    let cam = CameraModel::new(pinhole(64, 48, 90.0, Distortion::NONE).unwrap());
     let pose = look_at(Vec3::new(0.4, 0.4, 0.25), Vec3::new(2.0, 2.0, 0.2), Vec3::Z);
     let s = RenderSettings { noise_sigma: 3.0, noise_seed: 42, parallel: true };
     let a = r.render_rgb(&cam, &pose, &s);
@@ -151,12 +153,12 @@ fn threads_and_noise_are_deterministic() {
     assert_ne!(a, c, "a new noise seed gives new noise");
     let clean = r.render_rgb(&cam, &pose, &RenderSettings { noise_sigma: 0.0, ..s });
     // the noise has about the asked σ
-    let n = a.data.len() as f64;
+    let n = a.data().len() as f64;
     let var: f64 =
-        a.data.iter().zip(&clean.data).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>() / n;
+        a.data().iter().zip(clean.data()).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>() / n;
     assert!((var.sqrt() - 3.0).abs() < 0.3, "noise σ {}", var.sqrt());
     // textures give contrast: the clean image is not flat
-    let g = clean.to_gray();
+    let g = clean.to_gray().into_vec();
     let mean = g.iter().map(|v| *v as f64).sum::<f64>() / g.len() as f64;
     let sd = (g.iter().map(|v| (*v as f64 - mean).powi(2)).sum::<f64>() / g.len() as f64).sqrt();
     assert!(sd > 10.0, "grey level spread {sd}");
@@ -178,10 +180,10 @@ position = [2.05, 0.0, 0.0]
 material = "m"
 "#;
     let scene = Scene::from_toml_str(text, "wall.toml").unwrap();
-    let cam = CameraModel::new(Intrinsics::from_hfov(32, 24, 100.0));
+    let cam = CameraModel::new(pinhole(32, 24, 100.0, Distortion::NONE).unwrap());
     let pose = look_at(Vec3::ZERO, Vec3::X, Vec3::Z);
     let d = Renderer::new(&scene).render_depth(&cam, &pose, false);
-    for v in &d.data {
+    for v in d.data() {
         assert!((v - 2.0).abs() < 1e-5, "depth {v}");
     }
 }

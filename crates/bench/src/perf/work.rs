@@ -14,13 +14,13 @@ use rl_core::tabular::{Identity, QLearning, QLearningConfig};
 use rl_core::wrappers::TimeLimit;
 use rl_core::{Env, Schedule};
 use robots::{IkOptions, IkTarget, Robot};
-use sim_worlds::camera::{CameraModel, Intrinsics};
+use sim_worlds::Pose2;
+use sim_worlds::camera::{CameraModel, pinhole};
 use sim_worlds::miro::{FORWARD, LEFT, MiroConfig, MiroEnv, ObsMode};
-use sim_worlds::render::{DepthImage, RenderSettings, Renderer, RgbImage};
+use sim_worlds::render::{DepthImage, RenderSettings, Renderer, RgbImage, depth_image, rgb_image};
 use sim_worlds::scene::Scene;
-use sim_worlds::world::Pose2;
 use stereo_vision::sgbm::{SgbmMode, StereoSgbm, StereoSgbmParams};
-use stereo_vision::{Disparity, Image, StereoBm, StereoBmParams};
+use stereo_vision::{Disparity, Distortion, Image, StereoBm, StereoBmParams};
 
 /// A tiny deterministic generator (SplitMix64) for inputs; the workloads need no `rand` stream.
 #[derive(Debug, Clone)]
@@ -404,16 +404,19 @@ impl RenderWork {
     }
 
     /// A stereo pair of RGB eye images `w`×`h` (116° hfov, distortion, noise σ 2).
+    ///
+    /// # Panics
+    /// If `w` or `h` is 0.
     pub fn stereo(&self, w: u32, h: u32, parallel: bool) -> StereoRender<'_> {
-        let cam = CameraModel::new(
-            Intrinsics::from_hfov(w, h, 116.0).with_distortion([-0.05, 0.01, 0.0, 0.0, 0.0]),
-        );
+        let (w, h) = (w as usize, h as usize);
+        let dist = Distortion::from_array([-0.05, 0.01, 0.0, 0.0, 0.0]);
+        let cam = CameraModel::new(pinhole(w, h, 116.0, dist).expect("a 116° eye of non-zero size"));
         StereoRender {
             work: self,
             cam,
             settings: RenderSettings { noise_sigma: 2.0, noise_seed: 1, parallel },
-            a: RgbImage::new(w, h),
-            b: RgbImage::new(w, h),
+            a: rgb_image(w, h),
+            b: rgb_image(w, h),
         }
     }
 
@@ -421,9 +424,9 @@ impl RenderWork {
     pub fn depth84(&self) -> Depth84<'_> {
         Depth84 {
             work: self,
-            cam: CameraModel::new(Intrinsics::from_hfov(84, 84, 90.0)),
-            a: DepthImage::new(84, 84),
-            b: DepthImage::new(84, 84),
+            cam: CameraModel::new(pinhole(84, 84, 90.0, Distortion::NONE).expect("a valid 84x84 camera")),
+            a: depth_image(84, 84),
+            b: depth_image(84, 84),
         }
     }
 }
@@ -443,7 +446,7 @@ impl StereoRender<'_> {
         let w = self.work;
         w.renderer.render(&self.cam, &w.left, &self.settings, Some(&mut self.a), None);
         w.renderer.render(&self.cam, &w.right, &self.settings, Some(&mut self.b), None);
-        self.a.pixel(0, 0)[0] ^ self.b.pixel(0, 0)[0]
+        self.a.get(0, 0, 0) ^ self.b.get(0, 0, 0)
     }
 }
 
@@ -461,7 +464,7 @@ impl Depth84<'_> {
         let w = self.work;
         let s = RenderSettings { parallel: false, ..Default::default() };
         w.renderer.render(&self.cam, &w.left, &s, None, Some(&mut self.a));
-        self.a.at(42, 42)
+        self.a.get(42, 42, 0)
     }
     /// Two frames, one per rayon thread.
     pub fn two(&mut self) -> f32 {
@@ -472,7 +475,7 @@ impl Depth84<'_> {
             || w.renderer.render(cam, &w.left, &s, None, Some(a)),
             || w.renderer.render(cam, &w.right, &s, None, Some(b)),
         );
-        self.a.at(42, 42) + self.b.at(42, 42)
+        self.a.get(42, 42, 0) + self.b.get(42, 42, 0)
     }
 }
 

@@ -170,10 +170,10 @@ pub fn robot_path(path: &Path, title: &str, p: &GridPanel) -> Result<()> {
 pub fn camera_image(path: &Path, img: &RgbImage, marks: &[(f64, f64)]) -> Result<()> {
     let tmp = path.with_extension("tmp.png");
     {
-        let root = BitMapBackend::new(&tmp, (img.width, img.height)).into_drawing_area();
-        for v in 0..img.height {
-            for u in 0..img.width {
-                let [r, g, b] = img.pixel(u, v);
+        let root = BitMapBackend::new(&tmp, (img.width() as u32, img.height() as u32)).into_drawing_area();
+        for v in 0..img.height() {
+            for u in 0..img.width() {
+                let (r, g, b) = (img.get(u, v, 0), img.get(u, v, 1), img.get(u, v, 2));
                 root.draw_pixel((u as i32, v as i32), &RGBColor(r, g, b)).map_err(e(path))?;
             }
         }

@@ -17,7 +17,6 @@ use anyhow::{Result, bail};
 use serde::Serialize;
 use sim_worlds::RgbImage;
 use sim_worlds::brabo::{BraboLayout, BraboWorkspace};
-use stereo_vision::Image;
 use stereo_vision::colour;
 pub use stereo_vision::fit::FitModel;
 use stereo_vision::fit::PixelToWorld;
@@ -114,8 +113,7 @@ pub fn segment_with(
         Class::Goal => (0, cfg.threshold_red),
         Class::Obstacle => (1, cfg.threshold_green),
     };
-    let rgb = Image::from_vec(img.width as usize, img.height as usize, 3, img.data.clone())?;
-    let diff = colour::median_blur(&colour::channel_minus_gray(&rgb, ch)?, cfg.median.max(1) | 1)?;
+    let diff = colour::median_blur(&colour::channel_minus_gray(img, ch)?, cfg.median.max(1) | 1)?;
     let mask = colour::threshold_fraction(&diff, t)?;
     let comps = colour::connected_components(&mask, colour::Connectivity::Eight)?;
     let w = comps.labels.width();
@@ -492,7 +490,7 @@ pub fn evaluate(ws: &BraboWorkspace, cfg: &VisionConfig, seed: u64) -> Result<(V
         noise_sigma: ws.noise_sigma as f64,
         salt_pepper: ws.salt_pepper as f64,
     };
-    Ok((report, paper_img.unwrap_or_else(|| RgbImage::new(1, 1))))
+    Ok((report, paper_img.unwrap_or_else(|| sim_worlds::render::rgb_image(1, 1))))
 }
 
 #[cfg(test)]

@@ -7,9 +7,10 @@ use super::report::{ObsSummary, PAPER_DQN, PAPER_Q, curve_steps};
 use crate::plot::{PALETTE, Series, Style, line_chart};
 use anyhow::{Context, Result};
 use rl_core::Env;
+use sim_worlds::RgbImage;
 use sim_worlds::World;
 use sim_worlds::miro::{MiroEnv, ObsMode};
-use sim_worlds::record::{Route, colorize, encode_png, plot_routes, write_atomic, write_disparity_png};
+use sim_worlds::record::{PlottedRoute, colorize, plot_routes, write_disparity_png, write_png};
 use sim_worlds::scene::{Object, Shape};
 use std::path::{Path, PathBuf};
 
@@ -172,11 +173,11 @@ pub fn routes(dir: &Path, plan: &Plan, jobs: &[JobResult], obs: ObsMode) -> Resu
             };
             let Some(t) = j.test.iter().find(|t| t.scene == sc) else { continue };
             let colors = [[31, 119, 180], [214, 39, 40], [148, 103, 189], [44, 160, 44], [255, 127, 14]];
-            let rs: Vec<Route> = t
+            let rs: Vec<PlottedRoute> = t
                 .routes
                 .iter()
                 .enumerate()
-                .map(|(k, tr)| Route { trajectory: tr, color: colors[k % colors.len()] })
+                .map(|(k, r)| PlottedRoute { route: r, color: colors[k % colors.len()] })
                 .collect();
             let path = dir.join(format!("fig13_routes_{}_{}_{}.png", obs_key(obs), l.key(), sc.key()));
             let px = if sc == SceneKind::Arena { 160.0 } else { 80.0 };
@@ -187,11 +188,11 @@ pub fn routes(dir: &Path, plan: &Plan, jobs: &[JobResult], obs: ObsMode) -> Resu
     Ok(out)
 }
 
-/// Paste an RGB image into a canvas at (x0, y0).
-fn paste(canvas: &mut [u8], cw: usize, x0: usize, y0: usize, w: usize, h: usize, px: &[u8]) {
-    for y in 0..h {
-        let dst = ((y0 + y) * cw + x0) * 3;
-        canvas[dst..dst + w * 3].copy_from_slice(&px[y * w * 3..(y + 1) * w * 3]);
+/// Paste an RGB image into an RGB canvas at (x0, y0).
+fn paste(canvas: &mut RgbImage, x0: usize, y0: usize, img: &RgbImage) {
+    let w = img.width();
+    for y in 0..img.height() {
+        canvas.row_mut(y0 + y)[x0 * 3..(x0 + w) * 3].copy_from_slice(img.row(y));
     }
 }
 
@@ -208,27 +209,26 @@ pub fn disparity(dir: &Path, plan: &Plan) -> Result<(PathBuf, PathBuf)> {
     let disp = cap.disparity.context("stereo capture without a disparity image")?;
     let (dw, dh) = (disp.width(), disp.height());
     let alone = dir.join("fig4_disparity.png");
-    write_disparity_png(&alone, dw as u32, dh as u32, disp.data())?;
-    let (ew, eh) = (cap.left.width as usize, cap.left.height as usize);
-    let (cw_, ch_) = (cap.depth.width(), cap.depth.height());
+    write_disparity_png(&alone, &disp)?;
+    let (ew, eh) = cap.left.size();
+    let (cw_, ch_) = cap.depth.size();
     let max_m = 5.0;
-    let stereo_depth = colorize(cw_ as u32, ch_ as u32, cap.depth.data(), 0.0, max_m);
-    let true_depth = colorize(cap.true_depth.width, cap.true_depth.height, &cap.true_depth.data, 0.0, max_m);
+    let stereo_depth = colorize(&cap.depth, 0.0, max_m);
+    let true_depth = colorize(&cap.true_depth, 0.0, max_m);
     let gap = 8;
     let w = (2 * ew + gap).max(dw).max(2 * cw_ + gap);
     let h = eh + gap + dh + gap + ch_;
-    let mut canvas = vec![255u8; w * h * 3];
-    paste(&mut canvas, w, 0, 0, ew, eh, &cap.left.data);
-    paste(&mut canvas, w, ew + gap, 0, ew, eh, &cap.right.data);
+    let mut canvas = RgbImage::filled(w, h, 3, 255);
+    paste(&mut canvas, 0, 0, &cap.left);
+    paste(&mut canvas, ew + gap, 0, &cap.right);
     let hi = disp.data().iter().copied().filter(|v| v.is_finite()).fold(0.0f32, f32::max).max(1.0);
-    paste(&mut canvas, w, 0, eh + gap, dw, dh, &colorize(dw as u32, dh as u32, disp.data(), 0.0, hi));
+    paste(&mut canvas, 0, eh + gap, &colorize(&disp, 0.0, hi));
     let y2 = eh + gap + dh + gap;
-    paste(&mut canvas, w, 0, y2, cw_, ch_, &stereo_depth);
-    let (tw, th) = (cap.true_depth.width as usize, cap.true_depth.height as usize);
-    if tw == cw_ && th == ch_ {
-        paste(&mut canvas, w, cw_ + gap, y2, tw, th, &true_depth);
+    paste(&mut canvas, 0, y2, &stereo_depth);
+    if cap.true_depth.size() == (cw_, ch_) {
+        paste(&mut canvas, cw_ + gap, y2, &true_depth);
     }
     let montage = dir.join("fig4_eyes_disparity_depth.png");
-    write_atomic(&montage, &encode_png(w as u32, h as u32, 3, &canvas)?)?;
+    write_png(&montage, &canvas)?;
     Ok((montage, alone))
 }

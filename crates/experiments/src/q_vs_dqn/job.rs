@@ -9,7 +9,7 @@ use rl_core::tabular::{Discretiser, QLearning, QTable};
 use rl_core::{Env, EnvError, Space, Step};
 use serde::{Deserialize, Serialize};
 use sim_worlds::miro::{FORWARD, MiroEnv, ObsMode, normalise};
-use sim_worlds::record::{CoverageGrid, Trajectory};
+use sim_worlds::record::{CoverageGrid, Route};
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
@@ -82,7 +82,7 @@ pub struct SceneTest {
     pub forward_share: f64,
     pub mean_return: f64,
     /// The recorded routes (kept for the first seed only, for the route figures).
-    pub routes: Vec<Trajectory>,
+    pub routes: Vec<Route>,
 }
 
 /// Everything one job produces; written to its own file as soon as it finishes.
@@ -322,10 +322,10 @@ pub fn test_policy(
             }
         }
         grid.clear();
-        grid.visit_trajectory(env.trajectory());
+        grid.visit_route(env.route());
         coverage += grid.coverage();
         if keep_routes {
-            routes.push(env.trajectory().clone());
+            routes.push(env.route().clone());
         }
     }
     Ok(SceneTest {
