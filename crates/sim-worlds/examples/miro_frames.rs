@@ -4,9 +4,7 @@
 use anyhow::Context;
 use rl_core::Env;
 use sim_worlds::miro::{FORWARD, LEFT, MiroConfig, MiroEnv, ObsMode, RIGHT};
-use sim_worlds::record::{
-    PlottedRoute, plot_routes, write_depth_png, write_disparity_png, write_png, write_rgb_png,
-};
+use sim_worlds::record::{PlottedRoute, plot_routes, write_depth_png, write_disparity_png, write_png};
 use std::path::PathBuf;
 
 fn main() -> anyhow::Result<()> {
@@ -22,8 +20,8 @@ fn main() -> anyhow::Result<()> {
     let mut env = MiroEnv::new(cfg, 1)?;
     env.reset(Some(1));
     let cap = env.capture(7)?;
-    write_rgb_png(&out.join("left.png"), &cap.left)?;
-    write_rgb_png(&out.join("right.png"), &cap.right)?;
+    write_png(&out.join("left.png"), &cap.left)?;
+    write_png(&out.join("right.png"), &cap.right)?;
     if let Some((l, r)) = &cap.rectified {
         for (name, img) in [("rect_left.png", l), ("rect_right.png", r)] {
             write_png(&out.join(name), img)?;

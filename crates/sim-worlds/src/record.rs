@@ -169,11 +169,6 @@ pub fn write_png(path: &Path, img: &Image<u8>) -> Result<(), SimError> {
     Ok(stereo_vision::write_png_u8(img, path)?)
 }
 
-/// Write an RGB frame as PNG.
-pub fn write_rgb_png(path: &Path, img: &RgbImage) -> Result<(), SimError> {
-    write_png(path, img)
-}
-
 /// Colour map (a perceptual-ish "turbo"-like ramp) for t in [0, 1].
 pub fn colormap(t: f32) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0);

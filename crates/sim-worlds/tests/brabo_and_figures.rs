@@ -5,7 +5,7 @@ use rl_core::Env;
 use sim_worlds::brabo::{BraboLayout, BraboWorkspace};
 use sim_worlds::miro::{FORWARD, LEFT, MiroConfig, MiroEnv, ObsMode};
 use sim_worlds::record::{
-    CoverageGrid, PlottedRoute, plot_routes, write_depth_png, write_disparity_png, write_rgb_png,
+    CoverageGrid, PlottedRoute, plot_routes, write_depth_png, write_disparity_png, write_png,
 };
 
 fn pixel(img: &sim_worlds::RgbImage, x: f64, y: f64) -> [u8; 3] {
@@ -90,7 +90,7 @@ fn routes_frames_and_coverage() {
     plot_routes(&route, env.world(), &[PlottedRoute { route: &t, color: [30, 60, 200] }], 100.0).unwrap();
     assert_eq!(decode(&route), (340, 340));
     let cap = env.capture(1).unwrap();
-    write_rgb_png(&dir.join("left.png"), &cap.left).unwrap();
+    write_png(&dir.join("left.png"), &cap.left).unwrap();
     write_depth_png(&dir.join("depth.png"), &cap.true_depth, 4.0).unwrap();
     let d = cap.disparity.unwrap();
     write_disparity_png(&dir.join("disp.png"), &d).unwrap();
