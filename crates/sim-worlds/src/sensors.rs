@@ -59,6 +59,9 @@ impl<S: Sensor + ?Sized> Sensor for Box<S> {
 }
 
 /// A colour camera: renders an 8-bit RGB image through its lens.
+///
+/// Output: [`RgbImage`], `width × height × 3` u8, linear RGB, with the camera's distortion and
+/// Gaussian-like pixel noise of σ `noise_sigma` levels keyed by the frame's noise seed.
 #[derive(Debug, Clone)]
 pub struct RgbCamera {
     pub model: CameraModel,
@@ -93,6 +96,9 @@ impl Sensor for RgbCamera {
 }
 
 /// A depth camera: renders ground-truth optical-axis depth.
+///
+/// Output: [`DepthImage`], `width × height × 1` f32, depth Z along the optical axis (m, not the
+/// ray length), +∞ where nothing is hit; no noise.
 #[derive(Debug, Clone)]
 pub struct DepthCamera {
     pub model: CameraModel,
@@ -125,6 +131,10 @@ const RIGHT_EYE_KEY: u64 = 0x9e37_79b9_7f4a_7c15;
 /// A stereo rig: both eyes rendered (RGB, lens distortion, pixel noise), then stereo-vision's
 /// undistort, rectify and StereoBM, then Z = f·T/d, restricted to the columns `[u0, u1)` of the
 /// rectified left view that both eyes see.
+///
+/// Output: `Image<f32>`, `(u1 − u0) × rectified height × 1`, Z (m) in the rectified left frame,
+/// NaN where block matching gives no valid disparity. [`StereoCamera::rectified_view`] is the
+/// camera whose ground-truth depth matches it pixel for pixel.
 #[derive(Debug, Clone)]
 pub struct StereoCamera {
     pub left: RgbCamera,
@@ -263,6 +273,8 @@ impl Sensor for StereoCamera {
 /// Reduces a depth sensor's image to the mean valid depth of each of `quantiser.cells` column
 /// cells (a pixel is valid when finite and positive), clamped to `[0, max_m]`; a cell with no
 /// valid pixel reads 0.
+///
+/// Output: `Vec<f32>` of `quantiser.cells` means (m), left cell first.
 #[derive(Debug, Clone)]
 pub struct ColumnCells<S> {
     pub source: S,
@@ -292,6 +304,9 @@ impl<S: Sensor<Output = Image<f32>>> Sensor for ColumnCells<S> {
 
 /// A set of rays from one mount, by parry ray casts against the obstacles and the floor: a laser
 /// range row (N beams in a fan) or an IR proximity beam.
+///
+/// Output: `Vec<f32>`, one range (m) per beam in `beams` order, the first hit of a solid obstacle
+/// or the floor at least [`crate::render::NEAR`] away, `max_range` when nothing is nearer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RangeSensor {
     /// `base_from_sensor`.
@@ -358,6 +373,8 @@ pub fn ir_response(d: f32, saturation: f32, max_range: f32) -> f32 {
 }
 
 /// IR proximity sensors: the [`ir_response`] of each beam's range.
+///
+/// Output: `Vec<f32>`, one response in `[0, 1]` per beam (1 = saturated, 0 = nothing in range).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IrSensor {
     pub beams: RangeSensor,
