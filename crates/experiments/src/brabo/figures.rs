@@ -170,13 +170,13 @@ pub fn robot_path(path: &Path, title: &str, p: &GridPanel) -> Result<()> {
 
 /// The rendered camera image with a cross on each detected centroid.
 pub fn camera_image(path: &Path, img: &RgbImage, marks: &[(f64, f64)]) -> Result<()> {
-    let size = (img.width, img.height);
+    let size = (img.width() as u32, img.height() as u32);
     let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
-        for v in 0..img.height {
-            for u in 0..img.width {
-                let [r, g, b] = img.pixel(u, v);
+        for v in 0..img.height() {
+            for u in 0..img.width() {
+                let (r, g, b) = (img.get(u, v, 0), img.get(u, v, 1), img.get(u, v, 2));
                 root.draw_pixel((u as i32, v as i32), &RGBColor(r, g, b)).map_err(e(path))?;
             }
         }
