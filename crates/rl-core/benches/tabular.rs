@@ -1,8 +1,10 @@
-//! Tabular Q-learning on the BRABO grid world: environment steps per second on one core.
+//! Tabular Q-learning on the BRABO grid world through the training loop: environment steps per
+//! second on one core.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rl_core::envs::{GridConfig, GridWorld};
-use rl_core::tabular::{Identity, QLearning, QLearningConfig};
+use rl_core::tabular::{Identity, Tabular, TabularConfig};
+use rl_core::train::{Budget, Plan, train};
 use rl_core::{Env, Schedule};
 use std::hint::black_box;
 
@@ -10,24 +12,24 @@ const STEPS: u64 = 1_000_000;
 
 fn bench(c: &mut Criterion) {
     let mut env = GridWorld::new(GridConfig::brabo()).expect("brabo grid");
-    let disc = Identity { n: env.n_states() };
-    let cfg = QLearningConfig {
+    let cfg = TabularConfig {
         alpha: 0.5,
         gamma: 0.99,
         epsilon: Schedule::constant(0.1),
         max_steps_per_episode: 300,
-        ..QLearningConfig::default()
+        ..TabularConfig::default()
     };
-    let mut agent = QLearning::new(env.n_states(), env.action_space().n().unwrap_or(4), cfg);
+    let n_actions = env.action_space().n().unwrap_or(4);
+    let mut agent = Tabular::new(Identity { n: env.n_states() }, n_actions, cfg.clone());
+    let plan = Plan {
+        budget: Budget::Steps { total: STEPS, max_episode_steps: Some(cfg.max_steps_per_episode) },
+        explore: cfg.explore(),
+        reset_seed: None,
+    };
     let mut g = c.benchmark_group("tabular");
     g.throughput(Throughput::Elements(STEPS));
     g.bench_function("q_learning_grid_1M_steps", |b| {
-        b.iter(|| {
-            let start = agent.total_steps();
-            while agent.total_steps() - start < STEPS {
-                black_box(agent.train_episode(&mut env, &disc).expect("valid actions"));
-            }
-        })
+        b.iter(|| black_box(train(&mut agent, &mut env, &plan, &mut []).expect("valid actions")))
     });
     g.finish();
 }

@@ -29,12 +29,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mut agent = Dqn::new(4, 2, DqnConfig::default(), 0)?;
     let mut env = CartPole::v1();
-    let mut obs = env.reset(Some(0));
+    let mut obs = env.reset(Some(0))?;
     for _ in 0..3000 {
         let a = agent.random_action();
         let s = env.step(a)?;
         agent.remember(&obs, a, s.reward, &s.obs, s.terminated, s.done())?;
-        obs = if s.done() { env.reset(None) } else { s.obs };
+        obs = if s.done() { env.reset(None)? } else { s.obs };
     }
     let params0 = named(&agent.online);
     let mut bursts = Vec::new();

@@ -26,12 +26,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mut agent = Dqn::new(4, 2, DqnConfig::default(), 0)?;
     let mut env = CartPole::v1();
-    let mut obs = env.reset(Some(0));
+    let mut obs = env.reset(Some(0))?;
     for _ in 0..20_000 {
         let a = agent.random_action();
         let s = env.step(a)?;
         agent.remember(&obs, a, s.reward, &s.obs, s.terminated, s.done())?;
-        obs = if s.done() { env.reset(None) } else { s.obs };
+        obs = if s.done() { env.reset(None)? } else { s.obs };
     }
     // Fixed work for `perf stat` (CPU time and instructions are robust on a loaded machine):
     // DQN_PROFILE=bursts runs 20 bursts of 128 steps, DQN_PROFILE=steps the same 2560 single steps.
@@ -74,7 +74,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for i in 0..reps {
         let x = [0.01 * i as f32, 0.1, -0.02, 0.3];
         let t = Instant::now();
-        std::hint::black_box(agent.greedy(&x)?);
+        std::hint::black_box(agent.greedy_action(&x)?);
         t_greedy.push(t.elapsed().as_secs_f64() * 1e6);
     }
     let mut t_sample = Vec::with_capacity(reps);

@@ -12,18 +12,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let eps = cfg.epsilon_schedule(total);
     let mut agent = Dqn::new(4, 2, cfg.clone(), seed)?;
     let mut env = CartPole::v1();
-    let mut obs = env.reset(Some(seed));
+    let mut obs = env.reset(Some(seed))?;
     let mut idx = Vec::new();
     let mut batch = Batch::default();
     for gs in 1..=total {
         let a = if gs <= cfg.learning_starts {
             agent.random_action()
         } else {
-            agent.act(&obs, eps.value(gs - 1))?
+            agent.epsilon_greedy(&obs, eps.value(gs - 1))?
         };
         let s = env.step(a)?;
         agent.remember(&obs, a, s.reward, &s.obs, s.terminated, s.done())?;
-        obs = if s.done() { env.reset(None) } else { s.obs };
+        obs = if s.done() { env.reset(None)? } else { s.obs };
         if gs % cfg.target_update_interval == 0 {
             agent.update_target()?;
         }

@@ -118,6 +118,8 @@ pub enum CheckError {
     BadActionAccepted { action: String, space: String, got: String },
     #[error("the env refused a valid action: {0}")]
     Refused(EnvError),
+    #[error("reset() failed: {0}")]
+    ResetFailed(EnvError),
     #[error("could not sample an action of {0} for this action type")]
     CannotSample(String),
 }
@@ -166,7 +168,7 @@ where
 {
     let os = env.observation_space();
     let asp = env.action_space();
-    let first = env.reset(seed);
+    let first = env.reset(seed).map_err(CheckError::ResetFailed)?;
     if !first.in_space(&os) {
         return Err(CheckError::ObsOutsideSpace {
             obs: format!("{first:?}"),
@@ -285,7 +287,7 @@ where
 
     // A bad action is an error, not a panic.
     if let Some(bad) = E::Action::invalid(&asp) {
-        env.reset(Some(cfg.seed));
+        env.reset(Some(cfg.seed)).map_err(CheckError::ResetFailed)?;
         match env.step(bad.clone()) {
             Err(EnvError::BadAction { .. }) => {}
             other => {

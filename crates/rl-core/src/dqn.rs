@@ -8,11 +8,14 @@
 //! 4. Huber (smooth L1, β 1) or MSE between `Q_online(s, a)` and `y`, mean over the batch;
 //! 5. gradients clipped to global norm `max_grad_norm`, one optimiser step.
 //!
-//! The schedule around it (when to act randomly, train, and update the target) lives in
-//! [`crate::train`], with SB3's `learning_starts`, `train_freq`, `gradient_steps`,
-//! `target_update_interval` semantics.
+//! The schedule around it (when to act randomly, train, and update the target) is the agent's
+//! own config, applied in its [`Agent::observe`] (SB3's `learning_starts`, `train_freq`,
+//! `gradient_steps`, `target_update_interval` semantics by default); [`crate::train::train`]
+//! drives it like any other agent.
 
-use crate::replay::{Batch, History, ReplayBuffer};
+use crate::agent::{Agent, AgentError, Phase, TrainStats as StepStats, Transition};
+use crate::checkpoint::{self, CheckpointError, Sections};
+use crate::replay::{Batch, History, ReplayBuffer, ReplayParts};
 use crate::schedule::Schedule;
 use nets::{
     AdamConfig, AnyOptimizer, LayerSpec, Mode, NetError, Optimizer, OptimizerConfig, Sequential, Tensor,
@@ -20,6 +23,7 @@ use nets::{
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// The TD loss.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -38,6 +42,17 @@ pub struct Recurrent {
     pub hidden: usize,
     /// Steps per training sequence and per acting window.
     pub seq_len: usize,
+}
+
+/// What `target_update_interval` counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// Environment steps, checked before training on the same step (SB3).
+    #[default]
+    EnvSteps,
+    /// Gradient steps, right after the gradient step (MATLAB's per-step target smoothing).
+    GradientSteps,
 }
 
 /// DQN's settings. `Default` is RL-Zoo's CartPole-v1 DQN (INTERFACES.md): Adam 2.3e-3, batch 64,
@@ -65,12 +80,17 @@ pub struct DqnConfig {
     /// Steps of uniformly random actions before learning; training starts once the step count
     /// exceeds it (SB3).
     pub learning_starts: u64,
+    /// Steps of uniformly random actions when they differ from `learning_starts` (`Some(0)`:
+    /// ε-greedy from the first step).
+    pub random_steps: Option<u64>,
     /// Train every `train_freq` environment steps...
     pub train_freq: u64,
     /// ...with this many gradient steps.
     pub gradient_steps: u64,
-    /// Update the target network every this many environment steps (SB3 counts env steps).
+    /// Update the target network every this many environment steps (SB3 counts env steps) or
+    /// gradient steps, as `target_update_clock` says.
     pub target_update_interval: u64,
+    pub target_update_clock: Clock,
     /// Polyak factor of the target update: 1 = hard copy.
     pub tau: f32,
     pub loss: Loss,
@@ -97,9 +117,11 @@ impl Default for DqnConfig {
             batch_size: 64,
             buffer_size: 100_000,
             learning_starts: 1000,
+            random_steps: None,
             train_freq: 256,
             gradient_steps: 128,
             target_update_interval: 10,
+            target_update_clock: Clock::EnvSteps,
             tau: 1.0,
             loss: Loss::Huber,
             max_grad_norm: Some(10.0),
@@ -212,6 +234,14 @@ pub struct Dqn {
     pub rng: ChaCha8Rng,
     /// Gradient steps taken.
     pub n_updates: u64,
+    /// Environment steps observed.
+    pub steps: u64,
+    /// Acting windows of the training and of the evaluation episodes.
+    train_hist: History,
+    eval_hist: History,
+    /// The gradient-step count at the last hard target copy (a copy in between copies the same).
+    synced_at: Option<u64>,
+    input: Vec<f32>,
     obs_dim: usize,
     n_actions: usize,
     seed: u64,
@@ -276,6 +306,7 @@ impl Dqn {
         }
         let mut target = online.clone();
         target.copy_from(&online)?;
+        let seq_len = cfg.recurrent.map_or(1, |r| r.seq_len);
         Ok(Dqn {
             opt: AnyOptimizer::new(&cfg.optimizer),
             replay: ReplayBuffer::new(cfg.buffer_size, obs_dim, derive_seed(seed, 2)),
@@ -284,6 +315,11 @@ impl Dqn {
             online,
             target,
             n_updates: 0,
+            steps: 0,
+            train_hist: History::new(seq_len, obs_dim),
+            eval_hist: History::new(seq_len, obs_dim),
+            synced_at: None,
+            input: Vec::new(),
             obs_dim,
             n_actions,
             seed,
@@ -327,17 +363,17 @@ impl Dqn {
         Ok(self.online.forward_ref(&self.scratch.act, Mode::Eval)?.data())
     }
 
-    /// The greedy action (lowest index on ties).
-    pub fn greedy(&mut self, input: &[f32]) -> Result<usize, DqnError> {
+    /// The greedy action for a network input (lowest index on ties).
+    pub fn greedy_action(&mut self, input: &[f32]) -> Result<usize, DqnError> {
         Ok(argmax(self.q_values_ref(input)?))
     }
 
     /// ε-greedy: a uniformly random action with probability `eps` (SB3 draws the coin first).
-    pub fn act(&mut self, input: &[f32], eps: f64) -> Result<usize, DqnError> {
+    pub fn epsilon_greedy(&mut self, input: &[f32], eps: f64) -> Result<usize, DqnError> {
         if self.rng.random::<f64>() < eps {
             Ok(self.rng.random_range(0..self.n_actions))
         } else {
-            self.greedy(input)
+            self.greedy_action(input)
         }
     }
 
@@ -479,6 +515,161 @@ impl Dqn {
             self.n_updates += 1;
             on_step(TrainStats { loss, q_mean });
         }
+        Ok(())
+    }
+}
+
+impl Dqn {
+    /// Steps of uniformly random actions before ε-greedy acting.
+    pub fn random_steps(&self) -> u64 {
+        self.cfg.random_steps.unwrap_or(self.cfg.learning_starts)
+    }
+
+    /// The target update counted in environment steps: a hard copy is skipped when the online
+    /// network has not changed since the last copy (it would copy the same weights).
+    fn env_step_target_update(&mut self) -> Result<(), DqnError> {
+        let hard = self.cfg.tau >= 1.0;
+        if !(hard && self.synced_at == Some(self.n_updates)) {
+            self.update_target()?;
+            self.synced_at = hard.then_some(self.n_updates);
+        }
+        Ok(())
+    }
+}
+
+/// SB3's `DQN.learn` schedule, per observed environment step `n`: store the transition; when
+/// `target_update_clock` is `EnvSteps`, update the target every `target_update_interval` steps;
+/// every `train_freq` steps once `n > learning_starts`, run `gradient_steps` gradient steps (as
+/// one [`Dqn::train_burst`], or one by one with a target update every `target_update_interval`
+/// gradient steps when the clock is `GradientSteps`). Acting is uniformly random for the first
+/// [`Dqn::random_steps`] steps, then ε-greedy on the window of the episode's last observations.
+impl Agent<Vec<f32>> for Dqn {
+    fn begin_episode(&mut self, phase: Phase) {
+        match phase {
+            Phase::Train => self.train_hist.clear(),
+            Phase::Eval => self.eval_hist.clear(),
+        }
+    }
+    fn act(&mut self, obs: &Vec<f32>, explore: f64) -> Result<usize, AgentError> {
+        self.train_hist.push(obs);
+        if self.steps < self.random_steps() {
+            return Ok(self.random_action());
+        }
+        let mut input = std::mem::take(&mut self.input);
+        self.train_hist.window_into(&mut input);
+        let a = self.epsilon_greedy(&input, explore);
+        self.input = input;
+        Ok(a?)
+    }
+    fn greedy(&mut self, obs: &Vec<f32>) -> Result<usize, AgentError> {
+        self.eval_hist.push(obs);
+        let mut input = std::mem::take(&mut self.input);
+        self.eval_hist.window_into(&mut input);
+        let a = self.greedy_action(&input);
+        self.input = input;
+        Ok(a?)
+    }
+    fn observe(&mut self, t: &Transition<'_, Vec<f32>>) -> Result<Option<StepStats>, AgentError> {
+        self.remember(t.obs, t.action, t.reward, t.next_obs, t.terminated, t.done())?;
+        self.steps += 1;
+        let n = self.steps;
+        let c = &self.cfg;
+        let (interval, per_env_step) = (c.target_update_interval, c.target_update_clock == Clock::EnvSteps);
+        let train_now = n.is_multiple_of(c.train_freq) && n > c.learning_starts && c.gradient_steps > 0;
+        let k = c.gradient_steps;
+        if per_env_step && n.is_multiple_of(interval) {
+            self.env_step_target_update()?;
+        }
+        if !train_now {
+            return Ok(None);
+        }
+        if per_env_step {
+            let b = self.train_burst(k)?;
+            return Ok(Some(StepStats { gradient_steps: k, loss: b.loss, q_mean: b.q_mean }));
+        }
+        let (mut l, mut q) = (0.0f64, 0.0f64);
+        for _ in 0..k {
+            let s = self.train_step()?;
+            (l, q) = (l + s.loss as f64, q + s.q_mean as f64);
+            if self.n_updates.is_multiple_of(interval) {
+                self.update_target()?;
+            }
+        }
+        Ok(Some(StepStats { gradient_steps: k, loss: l / k as f64, q_mean: q / k as f64 }))
+    }
+    fn updates(&self) -> u64 {
+        self.n_updates
+    }
+    fn save(&self, s: &mut Sections) -> Result<(), AgentError> {
+        let meta = serde_json::json!({"n_updates": self.n_updates, "steps": self.steps});
+        s.put("dqn.meta", meta.to_string().into_bytes());
+        s.put("online", checkpoint::f32_bytes(self.online.params()));
+        s.put("target", checkpoint::f32_bytes(self.target.params()));
+        let opt = serde_json::to_vec(&self.opt).map_err(|e| AgentError::Other(format!("optimizer: {e}")))?;
+        s.put("optimizer", opt);
+        s.put("rng.agent", checkpoint::rng_bytes(&self.rng));
+        let rp = self.replay.to_parts();
+        let rmeta =
+            serde_json::json!({"capacity": rp.capacity, "obs_dim": rp.obs_dim, "pos": rp.pos, "len": rp.len});
+        s.put("replay.meta", rmeta.to_string().into_bytes());
+        s.put("replay.obs", checkpoint::f32_bytes(&rp.obs));
+        s.put("replay.next_obs", checkpoint::f32_bytes(&rp.next_obs));
+        s.put("replay.actions", checkpoint::u32_bytes(&rp.actions));
+        s.put("replay.rewards", checkpoint::f32_bytes(&rp.rewards));
+        s.put("replay.flags", rp.flags);
+        s.put("rng.replay", checkpoint::rng_bytes(&rp.rng));
+        s.put("history", checkpoint::f32_bytes(&self.train_hist.frames().concat()));
+        Ok(())
+    }
+    fn load(&mut self, s: &Sections, path: &Path) -> Result<(), AgentError> {
+        let bad = |msg: String| CheckpointError::Malformed { path: path.to_path_buf(), msg };
+        let meta: serde_json::Value =
+            serde_json::from_slice(s.get(path, "dqn.meta")?).map_err(|e| bad(format!("dqn.meta: {e}")))?;
+        let num = |k: &str| meta[k].as_u64().ok_or_else(|| bad(format!("dqn.meta.{k} is missing")));
+        let f32s = |name: &str| -> Result<Vec<f32>, CheckpointError> {
+            checkpoint::bytes_f32(s.get(path, name)?).ok_or_else(|| bad(format!("{name}: length")))
+        };
+        let online = f32s("online")?;
+        let target = f32s("target")?;
+        if online.len() != self.online.param_count() || target.len() != self.target.param_count() {
+            return Err(CheckpointError::Mismatch {
+                path: path.to_path_buf(),
+                msg: format!(
+                    "{} weights stored, the network has {}",
+                    online.len(),
+                    self.online.param_count()
+                ),
+            }
+            .into());
+        }
+        self.online.params_mut().copy_from_slice(&online);
+        self.target.params_mut().copy_from_slice(&target);
+        self.opt =
+            serde_json::from_slice(s.get(path, "optimizer")?).map_err(|e| bad(format!("optimizer: {e}")))?;
+        self.rng = checkpoint::bytes_rng(s.get(path, "rng.agent")?).ok_or_else(|| bad("rng.agent".into()))?;
+        let rmeta: serde_json::Value = serde_json::from_slice(s.get(path, "replay.meta")?)
+            .map_err(|e| bad(format!("replay.meta: {e}")))?;
+        let rn =
+            |k: &str| rmeta[k].as_u64().map(|v| v as usize).ok_or_else(|| bad(format!("replay.meta.{k}")));
+        let parts = ReplayParts {
+            capacity: rn("capacity")?,
+            obs_dim: rn("obs_dim")?,
+            pos: rn("pos")?,
+            len: rn("len")?,
+            obs: f32s("replay.obs")?,
+            next_obs: f32s("replay.next_obs")?,
+            actions: checkpoint::bytes_u32(s.get(path, "replay.actions")?)
+                .ok_or_else(|| bad("replay.actions".into()))?,
+            rewards: f32s("replay.rewards")?,
+            flags: s.get(path, "replay.flags")?.to_vec(),
+            rng: checkpoint::bytes_rng(s.get(path, "rng.replay")?).ok_or_else(|| bad("rng.replay".into()))?,
+        };
+        self.replay = ReplayBuffer::from_parts(parts).map_err(bad)?;
+        self.n_updates = num("n_updates")?;
+        self.steps = num("steps")?;
+        self.synced_at = None;
+        let frames = f32s("history")?;
+        self.train_hist.set_frames(frames.chunks(self.obs_dim).map(<[f32]>::to_vec).collect());
         Ok(())
     }
 }

@@ -1,7 +1,7 @@
 //! The environment contract, with Gymnasium's semantics.
 //!
 //! `reset(seed)` starts an episode (a `Some(seed)` reseeds the environment's random stream, `None`
-//! continues it); `step(action)` returns the next observation, the reward, and whether the episode
+//! continues it) or reports why it cannot; `step(action)` returns the next observation, the reward, and whether the episode
 //! *terminated* (a true end: do not bootstrap) or was *truncated* (a time limit: bootstrap).
 
 use crate::space::Space;
@@ -42,8 +42,9 @@ pub trait Env {
 
     fn observation_space(&self) -> Space;
     fn action_space(&self) -> Space;
-    /// Start an episode. `Some(seed)` reseeds every random stream of the environment.
-    fn reset(&mut self, seed: Option<u64>) -> Self::Obs;
+    /// Start an episode. `Some(seed)` reseeds every random stream of the environment. An
+    /// environment that cannot produce its first observation (a failed render) says why.
+    fn reset(&mut self, seed: Option<u64>) -> Result<Self::Obs, EnvError>;
     /// Advance one step. A bad action, or a step without a live episode, is an error.
     fn step(&mut self, action: Self::Action) -> Result<Step<Self::Obs>, EnvError>;
 

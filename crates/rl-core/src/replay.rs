@@ -315,6 +315,11 @@ impl History {
             self.buf.push_back(obs.to_vec());
         }
     }
+    /// Forget the episode: the next [`History::push`] starts a new one.
+    pub fn clear(&mut self) {
+        self.buf.clear();
+    }
+    /// Append an observation (the first of an episode fills the window).
     pub fn push(&mut self, obs: &[f32]) {
         if self.buf.is_empty() {
             self.reset(obs);

@@ -3,6 +3,14 @@
 
 use serde::{Deserialize, Serialize};
 
+/// What a schedule counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Per {
+    Episode,
+    Step,
+}
+
 /// A value as a function of a counter `t` (steps or episodes, as the user decides).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]

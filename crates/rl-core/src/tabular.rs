@@ -1,17 +1,23 @@
-//! Tabular Q-learning and SARSA over a state [`Discretiser`].
+//! Tabular Q-learning and SARSA over a state [`Discretiser`]: one agent type, [`Tabular`], with
+//! the update rule in its [`TabularConfig`].
 //!
-//! Both agents are ε-greedy over a [`QTable`] of f64 (ties go to the lowest action index), with ε from
-//! a [`Schedule`] counted in episodes or in steps. Episodes end on termination (no bootstrap) or after
-//! `max_steps_per_episode` steps (a truncation: the update bootstraps).
+//! The agent is ε-greedy over a [`QTable`] of f64 (ties go to the lowest action index), with ε from
+//! the loop's schedule (counted in episodes or in steps, [`TabularConfig::explore`]). Episodes end on
+//! termination (no bootstrap) or by a truncation (the update bootstraps).
 //!
 //! Q-learning: `Q(s,a) += α (r + γ (1 − term) max_a' Q(s',a') − Q(s,a))`.
-//! SARSA: `Q(s,a) += α (r + γ (1 − term) Q(s',a') − Q(s,a))` with `a'` the next action taken.
+//! SARSA: `Q(s,a) += α (r + γ (1 − term) Q(s',a') − Q(s,a))` with `a'` the next action taken:
+//! `observe` draws it and the next `act` returns it (see [`Tabular`]).
 
-use crate::env::{Env, EnvError};
+use crate::agent::{Agent, AgentError, Phase, TrainStats, Transition};
+use crate::checkpoint::{self, CheckpointError, Sections};
+pub use crate::schedule::Per;
 use crate::schedule::Schedule;
+use crate::train::{Budget, Explore};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// Maps observations to state indices `0..n_states()`.
 pub trait Discretiser<O> {
@@ -132,19 +138,25 @@ impl QTable {
     }
 }
 
-/// What ε counts.
+/// Which target the update uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Per {
-    Episode,
-    Step,
+pub enum UpdateRule {
+    /// Off-policy: `r + γ max_a' Q(s', a')`.
+    QLearning,
+    /// On-policy: `r + γ Q(s', a')` with `a'` the action taken next.
+    Sarsa,
 }
 
-/// Q-learning's settings. `Default` is the q-vs-dqn study's (α 0.1, γ 0.9, constant ε 0.1, episodes of
-/// at most 1000 steps); [`QLearningConfig::brabo`] is the BRABO study's centre point.
+/// A tabular agent's settings (both rules). `Default` is the q-vs-dqn study's Q-learning (α 0.1,
+/// γ 0.9, constant ε 0.1 per step, episodes of at most 1000 steps); [`TabularConfig::brabo`] is the
+/// BRABO study's centre point. `epsilon`/`epsilon_per`, `episodes` and `max_steps_per_episode` are
+/// the run's schedule: [`TabularConfig::explore`] and [`TabularConfig::budget`] hand them to
+/// [`crate::train::train`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct QLearningConfig {
+pub struct TabularConfig {
+    pub rule: UpdateRule,
     /// Learning rate α.
     pub alpha: f64,
     /// Discount γ.
@@ -153,19 +165,23 @@ pub struct QLearningConfig {
     pub epsilon: Schedule,
     /// Whether `epsilon` counts episodes or steps.
     pub epsilon_per: Per,
-    /// Episodes `train` runs.
+    /// Episodes of an episode-budget run.
     pub episodes: u64,
     /// Truncation length of an episode.
     pub max_steps_per_episode: u64,
     /// Initial Q value.
     pub init_q: f64,
-    /// Seed of the exploration stream (the env is reset with `seed + episode` on the first episode).
+    /// Seed of the exploration stream (callers also reset the env with it on the first episode).
     pub seed: u64,
 }
 
-impl Default for QLearningConfig {
+/// The name the studies use for a Q-learning config.
+pub type QLearningConfig = TabularConfig;
+
+impl Default for TabularConfig {
     fn default() -> Self {
-        QLearningConfig {
+        TabularConfig {
+            rule: UpdateRule::QLearning,
             alpha: 0.1,
             gamma: 0.9,
             epsilon: Schedule::constant(0.1),
@@ -178,10 +194,11 @@ impl Default for QLearningConfig {
     }
 }
 
-impl QLearningConfig {
+impl TabularConfig {
     /// BRABO: 5000 episodes of 300 steps, α 1, γ 0.99, ε linear 1 → 0.01 over the episodes.
     pub fn brabo() -> Self {
-        QLearningConfig {
+        TabularConfig {
+            rule: UpdateRule::QLearning,
             alpha: 1.0,
             gamma: 0.99,
             epsilon: Schedule::linear(1.0, 0.01, 5000),
@@ -192,263 +209,126 @@ impl QLearningConfig {
             seed: 0,
         }
     }
-}
-
-/// SARSA's settings. `Default` is the BRABO study's centre point (5000 episodes of 300 steps, α 1,
-/// γ 0.99, ε linear 1 → 0.01 over the episodes), the only study that uses SARSA.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SarsaConfig {
-    pub alpha: f64,
-    pub gamma: f64,
-    pub epsilon: Schedule,
-    pub epsilon_per: Per,
-    pub episodes: u64,
-    pub max_steps_per_episode: u64,
-    pub init_q: f64,
-    pub seed: u64,
-}
-
-impl Default for SarsaConfig {
-    fn default() -> Self {
-        QLearningConfig::brabo().into()
+    /// The ε schedule with what it counts.
+    pub fn explore(&self) -> Explore {
+        Explore { schedule: self.epsilon, per: self.epsilon_per }
+    }
+    /// `episodes` episodes of at most `max_steps_per_episode` steps.
+    pub fn budget(&self) -> Budget {
+        Budget::Episodes { episodes: self.episodes, max_episode_steps: self.max_steps_per_episode }
     }
 }
 
-/// The same settings for SARSA (the two configs have the same fields; only their defaults differ).
-impl From<QLearningConfig> for SarsaConfig {
-    fn from(c: QLearningConfig) -> Self {
-        let QLearningConfig {
-            alpha,
-            gamma,
-            epsilon,
-            epsilon_per,
-            episodes,
-            max_steps_per_episode,
-            init_q,
-            seed,
-        } = c;
-        SarsaConfig { alpha, gamma, epsilon, epsilon_per, episodes, max_steps_per_episode, init_q, seed }
-    }
-}
-
-/// One episode's figures.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeStats {
-    pub ret: f64,
-    pub steps: u64,
-    pub terminated: bool,
-}
-
-/// A finished training.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TabularRun {
-    pub episodes: Vec<EpisodeStats>,
-    pub total_steps: u64,
-}
-
-/// Shared counters and the ε-greedy rule.
+/// Tabular Q-learning or SARSA (by [`TabularConfig::rule`]) over the states of a [`Discretiser`].
+///
+/// SARSA's next action: `observe` draws `a'` ε-greedily for `s'` with [`Transition::explore`]
+/// (before updating `Q(s, a)`, from the same stream, also on the episode's last step), bootstraps
+/// from `Q(s', a')`, and keeps `(s', a')` pending; the next `act` on state `s'` returns `a'`, so the
+/// action the target used is the action taken. `begin_episode` drops a pending action.
 #[derive(Debug, Clone)]
-struct Explorer {
+pub struct Tabular<D> {
+    pub cfg: TabularConfig,
+    pub disc: D,
+    q: QTable,
     rng: ChaCha8Rng,
-    steps: u64,
-    episodes: u64,
+    /// SARSA: the next state and the action drawn for it.
+    pending: Option<(usize, usize)>,
 }
 
-impl Explorer {
-    #[inline]
-    fn eps(&self, s: &Schedule, per: Per) -> f64 {
-        s.value(match per {
-            Per::Episode => self.episodes,
-            Per::Step => self.steps,
-        })
+impl<D> Tabular<D> {
+    /// A table of `disc.n_states() × n_actions` values `cfg.init_q`; the stream is seeded `cfg.seed`.
+    pub fn new<O>(disc: D, n_actions: usize, cfg: TabularConfig) -> Self
+    where
+        D: Discretiser<O>,
+    {
+        Tabular {
+            q: QTable::new(disc.n_states(), n_actions, cfg.init_q),
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            cfg,
+            disc,
+            pending: None,
+        }
     }
+    /// The table learnt so far.
+    pub fn q(&self) -> &QTable {
+        &self.q
+    }
+
+    /// ε-greedy for state `s` (no draw at all when ε is 0).
     #[inline]
-    fn act(&mut self, q: &QTable, s: usize, eps: f64) -> usize {
+    fn explore(&mut self, s: usize, eps: f64) -> usize {
         if eps > 0.0 && self.rng.random::<f64>() < eps {
-            self.rng.random_range(0..q.n_actions)
+            self.rng.random_range(0..self.q.n_actions)
         } else {
-            q.greedy(s)
+            self.q.greedy(s)
         }
     }
-}
 
-macro_rules! common_agent_api {
-    () => {
-        /// The table learnt so far.
-        pub fn q(&self) -> &QTable {
-            &self.q
-        }
-        /// Total environment steps taken in training.
-        pub fn total_steps(&self) -> u64 {
-            self.ex.steps
-        }
-        /// Episodes finished in training.
-        pub fn episodes_done(&self) -> u64 {
-            self.ex.episodes
-        }
-        /// The current ε.
-        pub fn epsilon(&self) -> f64 {
-            self.ex.eps(&self.cfg.epsilon, self.cfg.epsilon_per)
-        }
-        /// ε-greedy action for state `s` with the current ε.
-        pub fn act(&mut self, s: usize) -> usize {
-            let e = self.epsilon();
-            self.ex.act(&self.q, s, e)
-        }
-        /// Run `cfg.episodes` training episodes.
-        pub fn train<E, D>(&mut self, env: &mut E, disc: &D) -> Result<TabularRun, EnvError>
-        where
-            E: Env<Action = usize>,
-            D: Discretiser<E::Obs>,
-        {
-            let mut episodes = Vec::with_capacity(self.cfg.episodes as usize);
-            let start = self.ex.steps;
-            for _ in 0..self.cfg.episodes {
-                episodes.push(self.train_episode(env, disc)?);
-            }
-            Ok(TabularRun { episodes, total_steps: self.ex.steps - start })
-        }
-    };
-}
-
-/// Tabular Q-learning.
-#[derive(Debug, Clone)]
-pub struct QLearning {
-    pub cfg: QLearningConfig,
-    q: QTable,
-    ex: Explorer,
-}
-
-impl QLearning {
-    pub fn new(n_states: usize, n_actions: usize, cfg: QLearningConfig) -> Self {
-        let ex = Explorer { rng: ChaCha8Rng::seed_from_u64(cfg.seed), steps: 0, episodes: 0 };
-        QLearning { q: QTable::new(n_states, n_actions, cfg.init_q), cfg, ex }
-    }
-    common_agent_api!();
-
-    /// One Q-learning update; returns the TD error.
+    /// One update of `Q(s, a)` toward `target`; returns the TD error.
     #[inline]
-    pub fn update(&mut self, s: usize, a: usize, r: f64, s2: usize, terminated: bool) -> f64 {
-        let target = if terminated { r } else { r + self.cfg.gamma * self.q.max(s2) };
+    fn update(&mut self, s: usize, a: usize, target: f64) -> f64 {
         let i = s * self.q.n_actions + a;
         let td = target - self.q.q[i];
         self.q.q[i] += self.cfg.alpha * td;
         td
     }
+}
 
-    /// One training episode.
-    pub fn train_episode<E, D>(&mut self, env: &mut E, disc: &D) -> Result<EpisodeStats, EnvError>
-    where
-        E: Env<Action = usize>,
-        D: Discretiser<E::Obs>,
-    {
-        let seed = (self.ex.episodes == 0).then_some(self.cfg.seed);
-        let mut s = disc.index(&env.reset(seed));
-        let eps_ep = self.epsilon();
-        let mut st = EpisodeStats { ret: 0.0, steps: 0, terminated: false };
-        while st.steps < self.cfg.max_steps_per_episode {
-            let eps = if self.cfg.epsilon_per == Per::Episode { eps_ep } else { self.epsilon() };
-            let a = self.ex.act(&self.q, s, eps);
-            let step = env.step(a)?;
-            let s2 = disc.index(&step.obs);
-            self.update(s, a, step.reward, s2, step.terminated);
-            self.ex.steps += 1;
-            st.steps += 1;
-            st.ret += step.reward;
-            s = s2;
-            if step.done() {
-                st.terminated = step.terminated;
-                break;
+impl<O, D: Discretiser<O>> Agent<O> for Tabular<D> {
+    fn begin_episode(&mut self, phase: Phase) {
+        if phase == Phase::Train {
+            self.pending = None;
+        }
+    }
+    fn act(&mut self, obs: &O, explore: f64) -> Result<usize, AgentError> {
+        let s = self.disc.index(obs);
+        match self.pending.take() {
+            Some((ps, a)) if ps == s => Ok(a),
+            _ => Ok(self.explore(s, explore)),
+        }
+    }
+    fn greedy(&mut self, obs: &O) -> Result<usize, AgentError> {
+        Ok(self.q.greedy(self.disc.index(obs)))
+    }
+    fn observe(&mut self, t: &Transition<'_, O>) -> Result<Option<TrainStats>, AgentError> {
+        let (s, s2) = (self.disc.index(t.obs), self.disc.index(t.next_obs));
+        let next = match self.cfg.rule {
+            UpdateRule::QLearning => self.q.max(s2),
+            UpdateRule::Sarsa => {
+                let a2 = self.explore(s2, t.explore);
+                self.pending = Some((s2, a2));
+                self.q.get(s2, a2)
             }
-        }
-        self.ex.episodes += 1;
-        Ok(st)
+        };
+        let target = if t.terminated { t.reward } else { t.reward + self.cfg.gamma * next };
+        self.update(s, t.action, target);
+        Ok(None)
     }
-}
-
-/// Tabular SARSA.
-#[derive(Debug, Clone)]
-pub struct Sarsa {
-    pub cfg: SarsaConfig,
-    q: QTable,
-    ex: Explorer,
-}
-
-impl Sarsa {
-    pub fn new(n_states: usize, n_actions: usize, cfg: SarsaConfig) -> Self {
-        let ex = Explorer { rng: ChaCha8Rng::seed_from_u64(cfg.seed), steps: 0, episodes: 0 };
-        Sarsa { q: QTable::new(n_states, n_actions, cfg.init_q), cfg, ex }
+    fn save(&self, out: &mut Sections) -> Result<(), AgentError> {
+        out.put("tabular.q", self.q.q.iter().flat_map(|v| v.to_bits().to_le_bytes()).collect());
+        out.put("tabular.rng", checkpoint::rng_bytes(&self.rng));
+        let p = self.pending.map_or([u64::MAX; 2], |(s, a)| [s as u64, a as u64]);
+        out.put("tabular.pending", p.iter().flat_map(|v| v.to_le_bytes()).collect());
+        Ok(())
     }
-    common_agent_api!();
-
-    /// One SARSA update with the next action `a2`; returns the TD error.
-    #[inline]
-    pub fn update(&mut self, s: usize, a: usize, r: f64, s2: usize, a2: usize, terminated: bool) -> f64 {
-        let target = if terminated { r } else { r + self.cfg.gamma * self.q.get(s2, a2) };
-        let i = s * self.q.n_actions + a;
-        let td = target - self.q.q[i];
-        self.q.q[i] += self.cfg.alpha * td;
-        td
-    }
-
-    /// One training episode.
-    pub fn train_episode<E, D>(&mut self, env: &mut E, disc: &D) -> Result<EpisodeStats, EnvError>
-    where
-        E: Env<Action = usize>,
-        D: Discretiser<E::Obs>,
-    {
-        let seed = (self.ex.episodes == 0).then_some(self.cfg.seed);
-        let mut s = disc.index(&env.reset(seed));
-        let eps_ep = self.epsilon();
-        let per_step = self.cfg.epsilon_per == Per::Step;
-        let mut a = self.ex.act(&self.q, s, eps_ep);
-        let mut st = EpisodeStats { ret: 0.0, steps: 0, terminated: false };
-        while st.steps < self.cfg.max_steps_per_episode {
-            let step = env.step(a)?;
-            let s2 = disc.index(&step.obs);
-            self.ex.steps += 1;
-            let eps = if per_step { self.epsilon() } else { eps_ep };
-            let a2 = self.ex.act(&self.q, s2, eps);
-            self.update(s, a, step.reward, s2, a2, step.terminated);
-            st.steps += 1;
-            st.ret += step.reward;
-            s = s2;
-            a = a2;
-            if step.done() {
-                st.terminated = step.terminated;
-                break;
+    fn load(&mut self, from: &Sections, path: &Path) -> Result<(), AgentError> {
+        let bad = |msg: &str| CheckpointError::Malformed { path: path.to_path_buf(), msg: msg.into() };
+        let q = from.get(path, "tabular.q")?;
+        if q.len() != self.q.q.len() * 8 {
+            return Err(CheckpointError::Mismatch {
+                path: path.to_path_buf(),
+                msg: format!("{} Q bytes stored, the table has {} values", q.len(), self.q.q.len()),
             }
+            .into());
         }
-        self.ex.episodes += 1;
-        Ok(st)
-    }
-}
-
-/// Follow the greedy policy of `q` from a reset for at most `max_steps`; returns the visited state
-/// indices (the reset state first), the return, and whether the episode terminated.
-pub fn greedy_rollout<E, D>(
-    env: &mut E,
-    disc: &D,
-    q: &QTable,
-    seed: Option<u64>,
-    max_steps: usize,
-) -> Result<(Vec<usize>, f64, bool), EnvError>
-where
-    E: Env<Action = usize>,
-    D: Discretiser<E::Obs>,
-{
-    let mut s = disc.index(&env.reset(seed));
-    let mut path = vec![s];
-    let mut ret = 0.0;
-    for _ in 0..max_steps {
-        let step = env.step(q.greedy(s))?;
-        s = disc.index(&step.obs);
-        path.push(s);
-        ret += step.reward;
-        if step.done() {
-            return Ok((path, ret, step.terminated));
+        for (v, c) in self.q.q.iter_mut().zip(q.chunks_exact(8)) {
+            *v = f64::from_bits(u64::from_le_bytes(c.try_into().map_err(|_| bad("tabular.q"))?));
         }
+        self.rng = checkpoint::bytes_rng(from.get(path, "tabular.rng")?).ok_or_else(|| bad("tabular.rng"))?;
+        let mut r = checkpoint::Reader::new(from.get(path, "tabular.pending")?);
+        let (s, a) =
+            (r.u64().ok_or_else(|| bad("tabular.pending"))?, r.u64().ok_or_else(|| bad("tabular.pending"))?);
+        self.pending = (s != u64::MAX).then_some((s as usize, a as usize));
+        Ok(())
     }
-    Ok((path, ret, false))
 }

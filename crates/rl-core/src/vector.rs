@@ -43,7 +43,7 @@ struct One<O> {
 fn step_one<E: Env>(env: &mut E, autoreset: &mut bool, action: E::Action) -> Result<One<E::Obs>, EnvError> {
     if *autoreset {
         *autoreset = false;
-        let obs = env.reset(None);
+        let obs = env.reset(None)?;
         return Ok(One { obs, reward: 0.0, terminated: false, truncated: false });
     }
     let s = env.step(action)?;
@@ -79,7 +79,7 @@ where
     }
 
     /// Reset every sub-env; sub-env `i` gets `seed + i` when a seed is given.
-    pub fn reset(&mut self, seed: Option<u64>) -> Vec<E::Obs> {
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<E::Obs>, EnvError> {
         self.started = true;
         self.autoreset.iter_mut().for_each(|a| *a = false);
         let sd = |i: usize| seed.map(|s| s.wrapping_add(i as u64));

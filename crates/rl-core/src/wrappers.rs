@@ -49,10 +49,11 @@ impl<E: Env> Env for TimeLimit<E> {
     fn action_space(&self) -> Space {
         self.env.action_space()
     }
-    fn reset(&mut self, seed: Option<u64>) -> Self::Obs {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Self::Obs, EnvError> {
+        let obs = self.env.reset(seed)?;
         self.elapsed = 0;
         self.live = true;
-        self.env.reset(seed)
+        Ok(obs)
     }
     fn step(&mut self, action: Self::Action) -> Result<Step<Self::Obs>, EnvError> {
         if !self.live {
@@ -136,13 +137,13 @@ impl<E: Env<Obs = Vec<f32>>> Env for FrameStack<E> {
     fn action_space(&self) -> Space {
         self.env.action_space()
     }
-    fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
-        let first = self.env.reset(seed);
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, EnvError> {
+        let first = self.env.reset(seed)?;
         self.frames.clear();
         for _ in 0..self.k {
             self.frames.push_back(first.clone());
         }
-        self.stacked()
+        Ok(self.stacked())
     }
     fn step(&mut self, action: Self::Action) -> Result<Step<Vec<f32>>, EnvError> {
         if self.frames.is_empty() {
@@ -241,9 +242,9 @@ impl<E: Env<Obs = usize>> Env for DiscreteObs<E> {
     fn action_space(&self) -> Space {
         self.env.action_space()
     }
-    fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
-        let o = self.env.reset(seed);
-        self.encode(o)
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, EnvError> {
+        let o = self.env.reset(seed)?;
+        Ok(self.encode(o))
     }
     fn step(&mut self, action: Self::Action) -> Result<Step<Vec<f32>>, EnvError> {
         let s = self.env.step(action)?;

@@ -1,14 +1,17 @@
 //! DQN (plain, Double, Dueling, recurrent) learns a small grid task; replay sequences; same seed →
-//! identical metrics; resuming from a mid-run checkpoint reproduces the uninterrupted run; damaged
-//! checkpoints are refused with a clear error.
+//! identical metrics; resuming from a mid-run checkpoint (the checkpoint callback) reproduces the
+//! uninterrupted run; damaged checkpoints are refused with a clear error; `evaluate` equals
+//! stepping by hand.
 
+use rl_core::agent::{Agent, Phase};
+use rl_core::callbacks::{Checkpointer, EvalEvery, MetricsWriter, Recorder, StopAt, load_run};
 use rl_core::checkpoint::CheckpointError;
 use rl_core::dqn::{Dqn, DqnConfig, Loss, Recurrent};
 use rl_core::envs::{CartPole, GridConfig, GridWorld, Shaping};
 use rl_core::replay::{Batch, ReplayBuffer};
-use rl_core::train::{RunConfig, StopAt, TrainError, evaluate_greedy, train_dqn};
+use rl_core::train::{Budget, Explore, Plan, RunSummary, TrainError, evaluate, train_from};
 use rl_core::{DiscreteEncoding, DiscreteObs, Env, Schedule, TimeLimit};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 type Grid = DiscreteObs<TimeLimit<GridWorld>>;
 
@@ -48,35 +51,86 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-fn quiet(steps: u64, seed: u64) -> RunConfig {
-    RunConfig { total_steps: steps, seed, progress: false, final_eval_episodes: 1, ..RunConfig::default() }
+/// How a test run is driven.
+#[derive(Debug, Clone)]
+struct Run {
+    steps: u64,
+    seed: u64,
+    eval_every: u64,
+    eval_episodes: usize,
+    checkpoint_every: u64,
+}
+
+fn quiet(steps: u64, seed: u64) -> Run {
+    Run { steps, seed, eval_every: 0, eval_episodes: 5, checkpoint_every: 0 }
+}
+
+/// A DQN run through the one loop with the metrics recorder (periodic evaluation on `eval`), a
+/// checkpoint callback and a stop at `stop`, optionally resumed from `resume`; then the final
+/// one-episode evaluation's mean return (NaN when stopped).
+fn run_dqn<E>(
+    agent: &mut Dqn,
+    env: &mut E,
+    eval: E,
+    run: &Run,
+    out: &Path,
+    resume: Option<&Path>,
+    stop: u64,
+) -> Result<(RunSummary, f64), TrainError>
+where
+    E: Env<Obs = Vec<f32>, Action = usize>,
+{
+    let fingerprint = format!("{}|{run:?}", serde_json::to_string(&agent.cfg).unwrap());
+    let plan = Plan {
+        budget: Budget::steps(run.steps),
+        explore: Explore::per_step(agent.cfg.epsilon_schedule(run.steps)),
+        reset_seed: Some(run.seed),
+    };
+    let (start, metrics) = match resume {
+        Some(p) => {
+            let r = load_run(p, agent, env, &fingerprint)?;
+            let m = MetricsWriter::open_resumed(out, r.counters.global_step)?;
+            (Some(r), m)
+        }
+        None => (None, MetricsWriter::open(out)?),
+    };
+    let ev = EvalEvery { env: eval, every: run.eval_every, episodes: run.eval_episodes, seed: run.seed };
+    let mut rec = Recorder::new(metrics, Some(ev), start.as_ref().map_or(0, |r| r.counters.global_step));
+    rec.flush_every = run.checkpoint_every;
+    let mut ckpt =
+        Checkpointer { path: out.join("checkpoint.bin"), every: run.checkpoint_every, fingerprint };
+    let mut stop = StopAt(stop);
+    let r = train_from(agent, env, &plan, &mut [&mut rec, &mut ckpt, &mut stop], start)?;
+    let ret = match (r.stopped, rec.eval.as_mut()) {
+        (false, Some(ev)) => evaluate(agent, &mut ev.env, 1, run.seed.wrapping_add(1))?.mean_std().0,
+        _ => f64::NAN,
+    };
+    Ok((r, ret))
 }
 
 fn learns(cfg: DqnConfig, steps: u64, label: &str) {
-    let (mut env, mut eval) = (small_grid(), small_grid());
+    let (mut env, eval) = (small_grid(), small_grid());
     let mut agent = Dqn::new(12, 4, cfg, 1).unwrap();
     let out = tmp(label);
-    let r = train_dqn(&mut agent, &mut env, &mut eval, &quiet(steps, 1), &out, None, &mut |_: &_| {
-        rl_core::train::Control::Continue
-    })
-    .unwrap();
+    let (r, eval_return) =
+        run_dqn(&mut agent, &mut env, eval, &quiet(steps, 1), &out, None, u64::MAX).unwrap();
     assert_eq!(r.steps, steps);
     // Greedy rollout: the shortest path (5 steps), so the return is 5 * 5 (potential) + 10 (goal).
     let mut g = small_grid();
-    let mut h = agent.history();
-    h.reset(&g.reset(None));
+    let mut obs = g.reset(None).unwrap();
+    agent.begin_episode(Phase::Eval);
     let mut n = 0;
     loop {
-        let s = g.step(agent.greedy(&h.window()).unwrap()).unwrap();
+        let s = g.step(agent.greedy(&obs).unwrap()).unwrap();
         n += 1;
-        h.push(&s.obs);
+        obs = s.obs.clone();
         if s.done() {
             assert!(s.terminated, "{label}: greedy policy did not reach the goal");
             break;
         }
     }
     assert_eq!(n, g.inner().inner().shortest_path_len().unwrap(), "{label}");
-    assert_eq!(r.eval_mean_return, 35.0, "{label}");
+    assert_eq!(eval_return, 35.0, "{label}");
     let _ = std::fs::remove_dir_all(out);
 }
 
@@ -160,21 +214,16 @@ fn cartpole_cfg() -> DqnConfig {
     }
 }
 
-fn cartpole_run(
-    out: &std::path::Path,
-    run: &RunConfig,
-    resume: Option<&std::path::Path>,
-    stop: u64,
-) -> (Vec<f32>, bool) {
-    let (mut env, mut eval) = (CartPole::v1(), CartPole::v1());
+fn cartpole_run(out: &Path, run: &Run, resume: Option<&Path>, stop: u64) -> (Vec<f32>, bool) {
+    let (mut env, eval) = (CartPole::v1(), CartPole::v1());
     let mut agent = Dqn::new(4, 2, cartpole_cfg(), 9).unwrap();
-    let r = train_dqn(&mut agent, &mut env, &mut eval, run, out, resume, &mut StopAt(stop)).unwrap();
+    let (r, _) = run_dqn(&mut agent, &mut env, eval, run, out, resume, stop).unwrap();
     (agent.online.params().to_vec(), r.stopped)
 }
 
 #[test]
 fn same_seed_same_metrics_and_resume_reproduces_the_run() {
-    let run = RunConfig { eval_every: 500, eval_episodes: 2, checkpoint_every: 700, ..quiet(1500, 4) };
+    let run = Run { eval_every: 500, eval_episodes: 2, checkpoint_every: 700, ..quiet(1500, 4) };
     let (a, b, c) = (tmp("a"), tmp("b"), tmp("c"));
     let (wa, _) = cartpole_run(&a, &run, None, u64::MAX);
     let (wb, _) = cartpole_run(&b, &run, None, u64::MAX);
@@ -202,7 +251,7 @@ fn same_seed_same_metrics_and_resume_reproduces_the_run() {
 
     // A different seed gives different metrics.
     let d = tmp("d");
-    cartpole_run(&d, &RunConfig { seed: 5, ..run.clone() }, None, u64::MAX);
+    cartpole_run(&d, &Run { seed: 5, ..run.clone() }, None, u64::MAX);
     assert_ne!(std::fs::read(d.join("metrics.jsonl")).unwrap(), ma);
 
     // Damaged checkpoints are refused with a clear error.
@@ -213,43 +262,75 @@ fn same_seed_same_metrics_and_resume_reproduces_the_run() {
     std::fs::write(kept.join("flipped.bin"), &flipped).unwrap();
     std::fs::write(kept.join("short.bin"), &bytes[..bytes.len() - 100]).unwrap();
     std::fs::write(kept.join("junk.bin"), b"not a checkpoint at all").unwrap();
-    let err = |f: &str| {
-        let (mut env, mut eval) = (CartPole::v1(), CartPole::v1());
-        let mut agent = Dqn::new(4, 2, cartpole_cfg(), 9).unwrap();
-        let e =
-            train_dqn(&mut agent, &mut env, &mut eval, &run, &tmp("e"), Some(&kept.join(f)), &mut StopAt(0));
-        e.unwrap_err()
+    let attempt = |cfg: DqnConfig, f: &str| {
+        let (mut env, eval) = (CartPole::v1(), CartPole::v1());
+        let mut agent = Dqn::new(4, 2, cfg, 9).unwrap();
+        run_dqn(&mut agent, &mut env, eval, &run, &tmp("e"), Some(&kept.join(f)), 0).unwrap_err()
     };
-    let e = err("flipped.bin");
+    let e = attempt(cartpole_cfg(), "flipped.bin");
     assert!(matches!(e, TrainError::Checkpoint(CheckpointError::Corrupted { .. })), "{e}");
     assert!(e.to_string().contains("corrupted checkpoint"), "{e}");
-    let e = err("short.bin");
+    let e = attempt(cartpole_cfg(), "short.bin");
     assert!(matches!(e, TrainError::Checkpoint(CheckpointError::Truncated { .. })), "{e}");
     assert!(e.to_string().contains("truncated") && e.to_string().contains("short.bin"), "{e}");
-    assert!(matches!(err("junk.bin"), TrainError::Checkpoint(CheckpointError::BadMagic { .. })));
+    assert!(matches!(
+        attempt(cartpole_cfg(), "junk.bin"),
+        TrainError::Checkpoint(CheckpointError::BadMagic { .. })
+    ));
     // A checkpoint of another configuration is refused too.
-    let (mut env, mut eval) = (CartPole::v1(), CartPole::v1());
-    let mut other = Dqn::new(4, 2, DqnConfig { gamma: 0.5, ..cartpole_cfg() }, 9).unwrap();
-    let e = train_dqn(
-        &mut other,
-        &mut env,
-        &mut eval,
-        &run,
-        &tmp("f"),
-        Some(&kept.join("at700.bin")),
-        &mut StopAt(0),
-    )
-    .unwrap_err();
+    let e = attempt(DqnConfig { gamma: 0.5, ..cartpole_cfg() }, "at700.bin");
     assert!(matches!(e, TrainError::Checkpoint(CheckpointError::Mismatch { .. })), "{e}");
 
-    // evaluate_greedy is deterministic for a fixed agent.
+    // evaluate is deterministic for a fixed agent.
     let mut agent = Dqn::new(4, 2, cartpole_cfg(), 9).unwrap();
     let mut e1 = CartPole::v1();
-    let x = evaluate_greedy(&mut agent, &mut e1, 3, 1).unwrap();
-    assert_eq!(x, evaluate_greedy(&mut agent, &mut e1, 3, 1).unwrap());
+    let x = evaluate(&mut agent, &mut e1, 3, 1).unwrap();
+    assert_eq!(x, evaluate(&mut agent, &mut e1, 3, 1).unwrap());
     for p in [a, b, c, d, kept] {
         let _ = std::fs::remove_dir_all(p);
     }
+}
+
+/// `evaluate` gives the returns and lengths of greedy episodes stepped by hand with the same
+/// seeds, also for a recurrent agent (whose window the evaluation builds from each episode's
+/// observations) and in the middle of a training episode (whose window it leaves alone).
+#[test]
+fn evaluate_equals_stepping_by_hand() {
+    let cfg =
+        DqnConfig { hidden: vec![8], recurrent: Some(Recurrent { hidden: 8, seq_len: 3 }), ..cartpole_cfg() };
+    let mut agent = Dqn::new(4, 2, cfg, 5).unwrap();
+    let mut env = CartPole::v1();
+    // a training episode under way: its acting window must survive the evaluation
+    let o = env.reset(Some(1)).unwrap();
+    agent.begin_episode(Phase::Train);
+    let _ = agent.act(&o, 0.0).unwrap();
+    let before = agent.clone();
+    let got = evaluate(&mut agent, &mut CartPole::v1(), 4, 7).unwrap();
+    let mut by_hand = (Vec::new(), Vec::new());
+    let mut e = CartPole::v1();
+    for k in 0..4u64 {
+        let mut obs = e.reset(Some(rl_core::dqn::derive_seed(7, 10_000 + k))).unwrap();
+        let mut window = agent.history();
+        let (mut ret, mut len) = (0.0, 0u64);
+        loop {
+            window.push(&obs);
+            let s = e.step(agent.greedy_action(&window.window()).unwrap()).unwrap();
+            ret += s.reward;
+            len += 1;
+            obs = s.obs.clone();
+            if s.done() {
+                break;
+            }
+        }
+        by_hand.0.push(ret);
+        by_hand.1.push(len);
+    }
+    assert_eq!(got.returns, by_hand.0);
+    assert_eq!(got.lengths, by_hand.1);
+    let (mut x, mut y) = (rl_core::checkpoint::Sections::default(), rl_core::checkpoint::Sections::default());
+    agent.save(&mut x).unwrap();
+    before.save(&mut y).unwrap();
+    assert_eq!(x.map["history"], y.map["history"], "the training window is untouched");
 }
 
 /// A burst of gradient steps (batches drawn up front, target values computed once per distinct
@@ -272,12 +353,12 @@ fn train_burst_equals_single_steps() {
     for (label, cfg) in cases {
         let mut a = Dqn::new(4, 2, cfg, 3).unwrap();
         let mut env = CartPole::v1();
-        let mut obs = env.reset(Some(3));
+        let mut obs = env.reset(Some(3)).unwrap();
         for _ in 0..400 {
             let act = a.random_action();
             let s = env.step(act).unwrap();
             a.remember(&obs, act, s.reward, &s.obs, s.terminated, s.done()).unwrap();
-            obs = if s.done() { env.reset(None) } else { s.obs };
+            obs = if s.done() { env.reset(None).unwrap() } else { s.obs };
         }
         let mut b = a.clone();
         let burst = a.train_burst(12).unwrap();

@@ -56,13 +56,13 @@ impl Env for Toy {
     fn action_space(&self) -> Space {
         Space::Discrete(2)
     }
-    fn reset(&mut self, _seed: Option<u64>) -> Vec<f32> {
+    fn reset(&mut self, _seed: Option<u64>) -> Result<Vec<f32>, EnvError> {
         self.t = 0;
         self.live = true;
         if self.flaw == Flaw::NonDeterministic {
             self.salt = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed) % 2;
         }
-        vec![0.0]
+        Ok(vec![0.0])
     }
     fn step(&mut self, a: usize) -> Result<Step<Vec<f32>>, EnvError> {
         if a >= 2 && self.flaw != Flaw::AcceptsBadAction {
@@ -97,7 +97,7 @@ fn checker_catches_each_flaw() {
 #[test]
 fn time_limit_truncates_cartpole_at_500() {
     let mut env = CartPole::v1();
-    env.reset(Some(3));
+    env.reset(Some(3)).unwrap();
     // Balance with a simple controller so that the limit, not a fall, ends the episode.
     let mut obs = env.inner().obs();
     let mut n = 0;
@@ -113,14 +113,14 @@ fn time_limit_truncates_cartpole_at_500() {
     }
     assert_eq!(n, MAX_EPISODE_STEPS);
     assert_eq!(env.step(0), Err(EnvError::NeedsReset));
-    env.reset(None);
+    env.reset(None).unwrap();
     assert_eq!(env.step(2), Err(EnvError::BadAction { action: "2".into(), space: "Discrete(2)".into() }));
 }
 
 #[test]
 fn frame_stack_keeps_the_last_k_oldest_first() {
     let mut env = FrameStack::new(CartPole::new(), 3);
-    let o0 = env.reset(Some(1));
+    let o0 = env.reset(Some(1)).unwrap();
     assert_eq!(o0.len(), 12);
     assert_eq!(&o0[0..4], &o0[4..8]);
     assert_eq!(&o0[0..4], &o0[8..12]);
@@ -143,7 +143,7 @@ fn vector_env_next_step_autoreset_sequential_equals_rayon() {
     let run = |exec| {
         let envs: Vec<_> = (0..3).map(|_| TimeLimit::new(CartPole::new(), 7)).collect();
         let mut v = VecEnv::new(envs, exec).unwrap();
-        let first = v.reset(Some(10));
+        let first = v.reset(Some(10)).unwrap();
         let mut log = vec![(first, vec![0.0; 3], vec![false; 3], vec![false; 3])];
         for t in 0..20 {
             let s = v.step((0..3).map(|i| (i + t) % 2).collect()).unwrap();
@@ -155,7 +155,7 @@ fn vector_env_next_step_autoreset_sequential_equals_rayon() {
     assert_eq!(seq, run(Exec::Rayon));
     // Sub-env i is seeded with 10 + i, like a single env.
     let mut single = CartPole::new();
-    assert_eq!(seq[0].0[2], single.reset(Some(12)));
+    assert_eq!(seq[0].0[2], single.reset(Some(12)).unwrap());
     // Step 7 truncates everyone (limit 7); step 8 is the reset step: reward 0, flags false, reset obs.
     for i in 0..3 {
         assert!(seq[7].3[i], "env {i} truncated at step 7");
@@ -170,7 +170,7 @@ fn vector_env_next_step_autoreset_sequential_equals_rayon() {
 fn brabo_grid_rewards() {
     let mut g = GridWorld::new(GridConfig::brabo()).unwrap();
     assert_eq!(g.n_states(), 70);
-    assert_eq!(g.reset(None), 0);
+    assert_eq!(g.reset(None).unwrap(), 0);
     let (n, s, e, w) = (0, 1, 2, 3);
     // Leaving the grid: stay, -1.
     assert_eq!(g.transition(0, n), Some((0, -1.0, false)));

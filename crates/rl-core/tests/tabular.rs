@@ -1,19 +1,49 @@
-//! Q-learning and SARSA find the shortest path on the BRABO 7 × 10 grid with obstacles (2,3), (4,8).
+//! Q-learning and SARSA (one [`Tabular`] type) find the shortest path on the BRABO 7 × 10 grid
+//! with obstacles (2,3), (4,8); through the one loop they equal the update formulas written out by
+//! hand, bit for bit.
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rl_core::Schedule;
+use rl_core::agent::Transition;
 use rl_core::envs::gridworld::{GridConfig, GridWorld, Shaping};
-use rl_core::tabular::{
-    Discretiser, Identity, Per, QLearning, QLearningConfig, Sarsa, SarsaConfig, UniformBins, greedy_rollout,
+use rl_core::tabular::{Discretiser, Identity, Per, QTable, Tabular, TabularConfig, UniformBins, UpdateRule};
+use rl_core::train::{
+    Control, EvalHook, EvalPlan, EvalSeeds, Plan, RunSummary, TrainError, evaluate_with, train,
 };
+use rl_core::{Env, Step};
 
 fn grid(shaping: Shaping) -> GridWorld {
     GridWorld::new(GridConfig { shaping, ..GridConfig::brabo() }).unwrap()
 }
 
-fn check_path(env: &mut GridWorld, q: &rl_core::tabular::QTable, label: &str) {
-    let disc = Identity { n: env.n_states() };
+fn train_tab(env: &mut GridWorld, cfg: TabularConfig) -> (Tabular<Identity>, RunSummary) {
+    let mut agent = Tabular::new(Identity { n: env.n_states() }, 4, cfg.clone());
+    let plan = Plan { budget: cfg.budget(), explore: cfg.explore(), reset_seed: Some(cfg.seed) };
+    let r = train(&mut agent, env, &plan, &mut []).unwrap();
+    (agent, r)
+}
+
+/// Records the greedy path (states after each step).
+struct Path(Vec<usize>);
+impl EvalHook<GridWorld> for Path {
+    fn on_step(&mut self, _env: &GridWorld, t: &Transition<'_, usize>) -> Result<Control, TrainError> {
+        self.0.push(*t.next_obs);
+        Ok(Control::Continue)
+    }
+}
+
+/// The greedy path from the start (at most 100 steps) and whether it reached the goal.
+fn greedy_path(env: &mut GridWorld, agent: &mut Tabular<Identity>) -> (Vec<usize>, bool) {
+    let mut p = Path(vec![env.start_index()]);
+    let plan = EvalPlan { seeds: EvalSeeds::Continue(1), max_steps: 100 };
+    let r = evaluate_with(agent, env, &plan, &mut p).unwrap();
+    (p.0, r.terminated[0])
+}
+
+fn check_path(env: &mut GridWorld, agent: &mut Tabular<Identity>, label: &str) {
     let best = env.shortest_path_len().unwrap();
-    let (path, _ret, reached) = greedy_rollout(env, &disc, q, None, 100).unwrap();
+    let (path, reached) = greedy_path(env, agent);
     assert!(reached, "{label}: greedy path does not reach the goal: {path:?}");
     assert_eq!(
         path.len() - 1,
@@ -32,7 +62,7 @@ fn q_learning_finds_the_shortest_path() {
         (Shaping::Closer, 0.5, 3),
     ] {
         let mut env = grid(shaping);
-        let cfg = QLearningConfig {
+        let cfg = TabularConfig {
             alpha: 0.5,
             gamma,
             epsilon: Schedule::linear(1.0, 0.01, 1500),
@@ -40,13 +70,11 @@ fn q_learning_finds_the_shortest_path() {
             episodes: 2000,
             max_steps_per_episode: 100,
             seed,
-            ..QLearningConfig::default()
+            ..TabularConfig::default()
         };
-        let mut agent = QLearning::new(env.n_states(), 4, cfg);
-        let run = agent.train(&mut env, &Identity { n: 70 }).unwrap();
-        assert_eq!(run.episodes.len(), 2000);
-        assert_eq!(run.total_steps, run.episodes.iter().map(|e| e.steps).sum::<u64>());
-        check_path(&mut env, agent.q(), &format!("q-learning {shaping:?}"));
+        let (mut agent, run) = train_tab(&mut env, cfg);
+        assert_eq!(run.episodes, 2000);
+        check_path(&mut env, &mut agent, &format!("q-learning {shaping:?}"));
     }
 }
 
@@ -54,18 +82,19 @@ fn q_learning_finds_the_shortest_path() {
 fn sarsa_finds_the_shortest_path() {
     for seed in [1, 2, 5] {
         let mut env = grid(Shaping::Potential { gamma: 1.0 });
-        let cfg = SarsaConfig {
+        let cfg = TabularConfig {
+            rule: UpdateRule::Sarsa,
             alpha: 0.5,
             gamma: 0.9,
             epsilon: Schedule::linear(1.0, 0.0, 2500),
+            epsilon_per: Per::Episode,
             episodes: 3000,
             max_steps_per_episode: 100,
             seed,
-            ..SarsaConfig::default()
+            ..TabularConfig::default()
         };
-        let mut agent = Sarsa::new(env.n_states(), 4, cfg);
-        agent.train(&mut env, &Identity { n: 70 }).unwrap();
-        check_path(&mut env, agent.q(), &format!("sarsa seed {seed}"));
+        let (mut agent, _) = train_tab(&mut env, cfg);
+        check_path(&mut env, &mut agent, &format!("sarsa seed {seed}"));
     }
 }
 
@@ -75,7 +104,7 @@ fn the_papers_closer_reward_is_farmed_with_gamma_099() {
     // more than the goal, so greedy Q-learning never ends the episode: the reason for the potential
     // variant.
     let mut env = grid(Shaping::Closer);
-    let cfg = QLearningConfig {
+    let cfg = TabularConfig {
         alpha: 0.5,
         gamma: 0.99,
         epsilon: Schedule::linear(1.0, 0.01, 1500),
@@ -83,26 +112,121 @@ fn the_papers_closer_reward_is_farmed_with_gamma_099() {
         episodes: 2000,
         max_steps_per_episode: 100,
         seed: 3,
-        ..QLearningConfig::default()
+        ..TabularConfig::default()
     };
-    let mut agent = QLearning::new(70, 4, cfg);
-    agent.train(&mut env, &Identity { n: 70 }).unwrap();
-    let (_, _, reached) = greedy_rollout(&mut env, &Identity { n: 70 }, agent.q(), None, 100).unwrap();
-    assert!(!reached);
+    let (mut agent, _) = train_tab(&mut env, cfg);
+    assert!(!greedy_path(&mut env, &mut agent).1);
+}
+
+/// The two updates as the textbook writes them (and as rl-core's former separate Q-learning and
+/// SARSA agents ran them): one episode at a time, ε-greedy from one ChaCha8 stream (coin first, no
+/// draw at ε 0), SARSA drawing `a'` before its update, also on an episode's last step.
+fn reference(env: &mut GridWorld, cfg: &TabularConfig) -> (QTable, Vec<(f64, u64)>) {
+    let mut q = QTable::new(env.n_states(), 4, cfg.init_q);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let pick = |rng: &mut ChaCha8Rng, q: &QTable, s: usize, eps: f64| {
+        if eps > 0.0 && rng.random::<f64>() < eps { rng.random_range(0..4) } else { q.greedy(s) }
+    };
+    let eps =
+        |ep: u64, steps: u64| cfg.epsilon.value(if cfg.epsilon_per == Per::Episode { ep } else { steps });
+    let (mut steps, mut episodes) = (0u64, Vec::new());
+    for ep in 0..cfg.episodes {
+        let mut s = env.reset(if ep == 0 { Some(cfg.seed) } else { None }).unwrap();
+        // SARSA picks its first action at the reset, Q-learning at the top of each step
+        let mut next_a = (cfg.rule == UpdateRule::Sarsa).then(|| pick(&mut rng, &q, s, eps(ep, steps)));
+        let (mut ret, mut len) = (0.0, 0u64);
+        while len < cfg.max_steps_per_episode {
+            let a = next_a.take().unwrap_or_else(|| pick(&mut rng, &q, s, eps(ep, steps)));
+            let Step { obs: s2, reward: r, terminated, truncated } = env.step(a).unwrap();
+            steps += 1;
+            len += 1;
+            ret += r;
+            let (next, a2) = match cfg.rule {
+                UpdateRule::QLearning => (q.max(s2), None),
+                UpdateRule::Sarsa => {
+                    let a2 = pick(&mut rng, &q, s2, eps(ep, steps));
+                    (q.get(s2, a2), Some(a2))
+                }
+            };
+            let target = if terminated { r } else { r + cfg.gamma * next };
+            let i = s * 4 + a;
+            q.q[i] += cfg.alpha * (target - q.q[i]);
+            if terminated || truncated {
+                break;
+            }
+            s = s2;
+            next_a = a2;
+        }
+        episodes.push((ret, len));
+    }
+    (q, episodes)
+}
+
+/// Each training episode's return and length.
+#[derive(Default)]
+struct Episodes(Vec<(f64, u64)>);
+impl rl_core::train::Callback<usize> for Episodes {
+    fn on_episode_end(
+        &mut self,
+        _cx: &mut rl_core::train::Ctx<'_, usize>,
+        ep: &rl_core::train::EpisodeEnd,
+    ) -> Result<(), TrainError> {
+        self.0.push((ep.ret, ep.len));
+        Ok(())
+    }
+}
+
+#[test]
+fn one_type_equals_the_hand_written_updates_bit_for_bit() {
+    let small = GridConfig {
+        rows: 4,
+        cols: 5,
+        start: (1, 1),
+        goal: (4, 5),
+        obstacles: vec![(2, 2), (3, 4)],
+        shaping: Shaping::Closer,
+        ..GridConfig::brabo()
+    };
+    for rule in [UpdateRule::QLearning, UpdateRule::Sarsa] {
+        for (epsilon, per) in [
+            (Schedule::linear(1.0, 0.05, 150), Per::Episode),
+            (Schedule::linear(1.0, 0.0, 3000), Per::Step),
+            (Schedule::constant(0.0), Per::Step),
+        ] {
+            let cfg = TabularConfig {
+                rule,
+                alpha: 0.3,
+                gamma: 0.95,
+                epsilon,
+                epsilon_per: per,
+                episodes: 200,
+                max_steps_per_episode: 40,
+                init_q: 0.25,
+                seed: 11,
+            };
+            let (want_q, want_eps) = reference(&mut GridWorld::new(small.clone()).unwrap(), &cfg);
+            let mut env = GridWorld::new(small.clone()).unwrap();
+            let mut agent = Tabular::new(Identity { n: env.n_states() }, 4, cfg.clone());
+            let plan = Plan { budget: cfg.budget(), explore: cfg.explore(), reset_seed: Some(cfg.seed) };
+            let mut eps = Episodes::default();
+            train(&mut agent, &mut env, &plan, &mut [&mut eps]).unwrap();
+            let label = format!("{rule:?} {per:?} {epsilon:?}");
+            assert_eq!(eps.0, want_eps, "{label}: episodes");
+            let bits = |q: &QTable| q.q.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(agent.q()), bits(&want_q), "{label}: Q table");
+        }
+    }
 }
 
 #[test]
 fn same_seed_same_table_and_epsilon_schedules() {
-    let train = |seed| {
+    let train_q = |seed| {
         let mut env = grid(Shaping::Closer);
-        let cfg =
-            QLearningConfig { episodes: 50, max_steps_per_episode: 50, seed, ..QLearningConfig::default() };
-        let mut a = QLearning::new(70, 4, cfg);
-        a.train(&mut env, &Identity { n: 70 }).unwrap();
-        a.q().clone()
+        let cfg = TabularConfig { episodes: 50, max_steps_per_episode: 50, seed, ..TabularConfig::default() };
+        train_tab(&mut env, cfg).0.q().clone()
     };
-    assert_eq!(train(1), train(1));
-    assert_ne!(train(1), train(2));
+    assert_eq!(train_q(1), train_q(1));
+    assert_ne!(train_q(1), train_q(2));
 
     assert_eq!(Schedule::constant(0.1).value(1_000_000), 0.1);
     let l = Schedule::linear(1.0, 0.04, 8000);

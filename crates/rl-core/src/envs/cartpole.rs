@@ -99,7 +99,7 @@ impl Env for CartPole {
     fn action_space(&self) -> Space {
         Space::Discrete(2)
     }
-    fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, EnvError> {
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
@@ -107,7 +107,7 @@ impl Env for CartPole {
             *v = self.rng.random_range(-0.05..0.05);
         }
         self.live = true;
-        self.obs()
+        Ok(self.obs())
     }
     fn step(&mut self, action: usize) -> Result<Step<Vec<f32>>, EnvError> {
         if action > 1 {

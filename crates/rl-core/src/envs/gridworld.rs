@@ -271,10 +271,10 @@ impl Env for GridWorld {
     fn action_space(&self) -> Space {
         Space::Discrete(4)
     }
-    fn reset(&mut self, _seed: Option<u64>) -> usize {
+    fn reset(&mut self, _seed: Option<u64>) -> Result<usize, EnvError> {
         self.pos = self.start;
         self.live = true;
-        self.pos as usize
+        Ok(self.pos as usize)
     }
     #[inline]
     fn step(&mut self, action: usize) -> Result<Step<usize>, EnvError> {

@@ -1,11 +1,11 @@
 //! DQN on CartPole-v1 with RL-Zoo's settings for several seeds; prints one JSON line per seed and a
 //! final line with the count of seeds whose greedy evaluation mean (20 episodes) reaches 475.
 //!
-//! `cargo run --release -p rl-core --example train_cartpole -- [--seeds 0,1,2,3,4] [--steps 50000]
+//! `cargo run --release -p experiments --example train_cartpole -- [--seeds 0,1,2,3,4] [--steps 50000]
 //! [--out DIR]`
 
 use anyhow::Context;
-use rl_core::train::{TrainConfig, run_training};
+use experiments::train::{TrainConfig, run_training};
 use std::path::PathBuf;
 
 fn main() -> anyhow::Result<()> {
