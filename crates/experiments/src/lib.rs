@@ -17,6 +17,7 @@ pub mod q_vs_dqn;
 pub mod registry;
 pub mod results;
 pub mod stats;
+pub mod train;
 
 /// The three sizes every experiment offers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -66,14 +66,14 @@ fn env_benches(c: &mut Criterion) {
     g.throughput(Throughput::Elements(1));
     for (name, obs) in [("miro-room-stereo", ObsMode::Stereo), ("miro-room-depth", ObsMode::Depth)] {
         let mut env = MiroEnv::new(MiroConfig::room(obs), 1).unwrap();
-        env.reset(Some(1));
+        env.reset(Some(1)).unwrap();
         let mut k = 0usize;
         g.bench_function(name, |bch| {
             bch.iter(|| {
                 k += 1;
                 let s = env.step(if k.is_multiple_of(5) { LEFT } else { FORWARD }).unwrap();
                 if s.done() {
-                    env.reset(None);
+                    env.reset(None).unwrap();
                 }
                 black_box(s.reward)
             })

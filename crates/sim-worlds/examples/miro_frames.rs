@@ -19,7 +19,7 @@ fn main() -> anyhow::Result<()> {
         cfg.height = h.parse().context("HEIGHT")?;
     }
     let mut env = MiroEnv::new(cfg, 1)?;
-    env.reset(Some(1));
+    env.reset(Some(1))?;
     let cap = env.capture(7)?;
     write_rgb_png(&out.join("left.png"), &cap.left)?;
     write_rgb_png(&out.join("right.png"), &cap.right)?;

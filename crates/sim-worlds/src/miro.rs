@@ -576,12 +576,6 @@ impl MiroEnv {
             });
         }
     }
-
-    fn observe_or_zero(&mut self) -> Vec<f32> {
-        // The rendering/stereo chain cannot fail for a validated configuration; keep the contract
-        // of `reset` (no Result) without panicking if it ever does.
-        self.observe().unwrap_or_else(|_| vec![0.0; 3])
-    }
 }
 
 impl Env for MiroEnv {
@@ -596,7 +590,7 @@ impl Env for MiroEnv {
         Space::Discrete(3)
     }
 
-    fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, EnvError> {
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
@@ -613,9 +607,9 @@ impl Env for MiroEnv {
         self.episode += 1;
         self.trajectory = Trajectory::new(&self.world.scene.name);
         self.record(None, 0.0, false);
-        let obs = self.observe_or_zero();
+        let obs = self.observe().map_err(|e| EnvError::Other(format!("MiRo reset: {e}")))?;
         self.last_obs = obs.clone();
-        obs
+        Ok(obs)
     }
 
     fn step(&mut self, action: usize) -> Result<Step<Vec<f32>>, EnvError> {

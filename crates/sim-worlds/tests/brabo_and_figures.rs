@@ -73,7 +73,7 @@ fn routes_frames_and_coverage() {
     cfg.width = 96;
     cfg.height = 54;
     let mut env = MiroEnv::new(cfg, 2).unwrap();
-    env.reset(Some(3));
+    env.reset(Some(3)).unwrap();
     for k in 0..10 {
         if env.step(if k % 3 == 2 { LEFT } else { FORWARD }).unwrap().done() {
             break;

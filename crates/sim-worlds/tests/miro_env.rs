@@ -31,7 +31,7 @@ fn env_checker_room_and_arena_both_modes() {
 #[test]
 fn actions_move_as_specified_and_pay_the_paper_rewards() {
     let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Depth)), 1).unwrap();
-    env.reset(Some(9));
+    env.reset(Some(9)).unwrap();
     env.set_pose(Pose2::new(3.5, 6.8, 0.0)); // open floor between the table and the sofa
     let s = env.step(FORWARD).unwrap();
     assert_eq!(s.reward, 2.0);
@@ -51,7 +51,7 @@ fn actions_move_as_specified_and_pay_the_paper_rewards() {
 #[test]
 fn driving_into_a_wall_terminates_with_minus_ten_at_the_contact() {
     let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Depth)), 1).unwrap();
-    env.reset(Some(1));
+    env.reset(Some(1)).unwrap();
     // facing the west wall (x = 0) from x = 0.5
     env.set_pose(Pose2::new(0.5, 4.5, std::f32::consts::PI));
     let mut last = None;
@@ -79,7 +79,7 @@ fn truncation_after_max_steps_is_not_termination() {
     let mut cfg = small(MiroConfig::arena(ObsMode::Depth));
     cfg.max_steps = 4;
     let mut env = MiroEnv::new(cfg, 1).unwrap();
-    env.reset(Some(2));
+    env.reset(Some(2)).unwrap();
     for k in 0..4 {
         let s = env.step(LEFT).unwrap();
         assert!(!s.terminated);
@@ -91,7 +91,7 @@ fn truncation_after_max_steps_is_not_termination() {
 fn same_seed_same_episode_bit_for_bit() {
     let run = |seed| {
         let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Stereo)), 0).unwrap();
-        let mut out = vec![env.reset(Some(seed))];
+        let mut out = vec![env.reset(Some(seed)).unwrap()];
         let mut poses = vec![env.pose()];
         for k in 0..8 {
             let s = env.step([FORWARD, LEFT, FORWARD, RIGHT][k % 4]).unwrap();
@@ -117,7 +117,7 @@ fn same_seed_same_episode_bit_for_bit() {
 fn start_poses_are_free_and_inside_the_room() {
     let mut env = MiroEnv::new(small(MiroConfig::room(ObsMode::Depth)), 4).unwrap();
     for s in 0..10 {
-        env.reset(Some(s));
+        env.reset(Some(s)).unwrap();
         let p = env.pose();
         assert!((0.0..7.0).contains(&p.x) && (0.0..9.0).contains(&p.y));
         assert!(env.world().body_clearance(env.body(), p, 0.0, 1.0) >= 0.15);
@@ -133,7 +133,7 @@ fn stereo_distances_follow_the_true_depth() {
     cfg.parallel_render = true;
     let env = {
         let mut e = MiroEnv::new(cfg, 1).unwrap();
-        e.reset(Some(1));
+        e.reset(Some(1)).unwrap();
         e.set_pose(Pose2::new(4.4, 4.0, 0.0));
         e
     };

@@ -10,7 +10,8 @@ use nets::{Adam, AdamConfig, LayerSpec, Mode, Optimizer, Sequential, Tensor};
 use rl_core::dqn::{Dqn, DqnConfig};
 use rl_core::envs::{CartPole, GridConfig, GridWorld};
 use rl_core::replay::{Batch, ReplayBuffer};
-use rl_core::tabular::{Identity, QLearning, QLearningConfig};
+use rl_core::tabular::{Identity, Tabular, TabularConfig};
+use rl_core::train::{Budget, Explore, Plan, train};
 use rl_core::wrappers::TimeLimit;
 use rl_core::{Env, Schedule};
 use robots::{IkOptions, IkTarget, Robot};
@@ -216,12 +217,17 @@ impl NetStep {
 fn cartpole_transitions(n: usize, seed: u64, mut f: impl FnMut(&[f32], usize, f64, &[f32], bool, bool)) {
     let mut env = CartPole::v1();
     let mut rng = SplitMix(seed);
-    let mut obs = env.reset(Some(seed));
+    let Ok(mut obs) = env.reset(Some(seed)) else { return };
     for _ in 0..n {
         let a = (rng.next_u64() & 1) as usize;
         let Ok(s) = env.step(a) else { break };
         f(&obs, a, s.reward, &s.obs, s.terminated, s.done());
-        obs = if s.done() { env.reset(None) } else { s.obs };
+        obs = if s.done() {
+            let Ok(o) = env.reset(None) else { break };
+            o
+        } else {
+            s.obs
+        };
     }
 }
 
@@ -283,35 +289,37 @@ impl ReplaySample {
 /// Tabular Q-learning on the BRABO grid world (as rl-core's own bench).
 pub struct GridQ {
     env: GridWorld,
-    disc: Identity,
-    agent: QLearning,
+    agent: Tabular<Identity>,
+    cap: u64,
 }
 
 impl GridQ {
     /// The BRABO grid, α 0.5, γ 0.99, ε 0.1, episodes of at most 300 steps.
     pub fn new() -> Result<Self> {
         let env = GridWorld::new(GridConfig::brabo()).map_err(|e| anyhow!("grid: {e}"))?;
-        let disc = Identity { n: env.n_states() };
-        let cfg = QLearningConfig {
+        let cfg = TabularConfig {
             alpha: 0.5,
             gamma: 0.99,
             epsilon: Schedule::constant(0.1),
             max_steps_per_episode: 300,
-            ..QLearningConfig::default()
+            ..TabularConfig::default()
         };
         let n_actions = env.action_space().n().unwrap_or(4);
-        let agent = QLearning::new(env.n_states(), n_actions, cfg);
-        Ok(GridQ { env, disc, agent })
+        let cap = cfg.max_steps_per_episode;
+        let agent = Tabular::new(Identity { n: env.n_states() }, n_actions, cfg);
+        Ok(GridQ { env, agent, cap })
     }
-    /// Trains whole episodes until at least `steps` env steps are done; returns the steps done.
+    /// Trains `steps` env steps through the training loop (episodes cut at 300 steps, ε 0.1);
+    /// returns the steps done.
     pub fn run(&mut self, steps: u64) -> Result<u64> {
-        let start = self.agent.total_steps();
-        while self.agent.total_steps() - start < steps {
-            self.agent
-                .train_episode(&mut self.env, &self.disc)
-                .map_err(|e| anyhow!("grid q-learning: {e}"))?;
-        }
-        Ok(self.agent.total_steps() - start)
+        let plan = Plan {
+            budget: Budget::Steps { total: steps, max_episode_steps: Some(self.cap) },
+            explore: Explore::per_step(Schedule::constant(0.1)),
+            reset_seed: None,
+        };
+        let r = train(&mut self.agent, &mut self.env, &plan, &mut [])
+            .map_err(|e| anyhow!("grid q-learning: {e}"))?;
+        Ok(r.steps)
     }
 }
 
@@ -324,7 +332,8 @@ pub struct CartPoleSteps {
 impl Default for CartPoleSteps {
     fn default() -> Self {
         let mut env = CartPole::v1();
-        env.reset(Some(0));
+        // CartPole's reset cannot fail
+        let _ = env.reset(Some(0));
         CartPoleSteps { env, rng: SplitMix(11) }
     }
 }
@@ -336,12 +345,12 @@ impl CartPoleSteps {
         match self.env.step(a) {
             Ok(s) => {
                 if s.done() {
-                    self.env.reset(None);
+                    let _ = self.env.reset(None);
                 }
                 s.reward
             }
             Err(_) => {
-                self.env.reset(None);
+                let _ = self.env.reset(None);
                 0.0
             }
         }
@@ -369,7 +378,7 @@ impl MiroSteps {
             cfg.height = height;
         }
         let mut env = MiroEnv::new(cfg, 1).map_err(|e| anyhow!("miro env: {e}"))?;
-        env.reset(Some(1));
+        env.reset(Some(1)).map_err(|e| anyhow!("miro reset: {e}"))?;
         Ok(MiroSteps { env, k: 0 })
     }
     /// One env step; returns the reward.
@@ -380,7 +389,7 @@ impl MiroSteps {
             .step(if self.k.is_multiple_of(5) { LEFT } else { FORWARD })
             .map_err(|e| anyhow!("miro step: {e}"))?;
         if s.done() {
-            self.env.reset(None);
+            self.env.reset(None).map_err(|e| anyhow!("miro reset: {e}"))?;
         }
         Ok(s.reward)
     }
@@ -655,23 +664,23 @@ pub struct DqnRun {
 /// DQN with the RL-Zoo CartPole-v1 settings for `steps` env steps (no progress bar, no periodic
 /// evaluation), metrics written under `out`; then a 20-episode greedy evaluation.
 pub fn dqn_cartpole_run(steps: u64, seed: u64, out: &std::path::Path) -> Result<DqnRun> {
-    use rl_core::train::{NoCallback, RunConfig, evaluate_greedy, train_dqn};
+    use rl_core::callbacks::{MetricsWriter, Recorder};
+    use rl_core::train::evaluate;
     let (mut env, mut eval) = (CartPole::v1(), CartPole::v1());
-    let mut agent = Dqn::new(4, 2, DqnConfig::default(), seed).map_err(|e| anyhow!("dqn: {e}"))?;
-    let run = RunConfig {
-        total_steps: steps,
-        seed,
-        eval_every: 0,
-        final_eval_episodes: 0,
-        checkpoint_every: 0,
-        progress: false,
-        ..RunConfig::default()
+    let cfg = DqnConfig::default();
+    let plan = Plan {
+        budget: Budget::steps(steps),
+        explore: Explore::per_step(cfg.epsilon_schedule(steps)),
+        reset_seed: Some(seed),
     };
+    let mut agent = Dqn::new(4, 2, cfg, seed).map_err(|e| anyhow!("dqn: {e}"))?;
+    let metrics = MetricsWriter::open(out).map_err(|e| anyhow!("dqn metrics: {e}"))?;
+    let mut rec = Recorder::<CartPole>::new(metrics, None, 0);
     let t = std::time::Instant::now();
-    let r = train_dqn(&mut agent, &mut env, &mut eval, &run, out, None, &mut NoCallback)
-        .map_err(|e| anyhow!("dqn training: {e}"))?;
+    let r = train(&mut agent, &mut env, &plan, &mut [&mut rec]).map_err(|e| anyhow!("dqn training: {e}"))?;
     let train_s = t.elapsed().as_secs_f64();
-    let (eval_mean, eval_std) = evaluate_greedy(&mut agent, &mut eval, 20, seed.wrapping_add(1))
-        .map_err(|e| anyhow!("dqn eval: {e}"))?;
+    let (eval_mean, eval_std) = evaluate(&mut agent, &mut eval, 20, seed.wrapping_add(1))
+        .map_err(|e| anyhow!("dqn eval: {e}"))?
+        .mean_std();
     Ok(DqnRun { train_s, updates: r.updates, eval_mean, eval_std })
 }

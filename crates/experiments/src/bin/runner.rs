@@ -103,12 +103,12 @@ fn main() -> Result<()> {
     }
 }
 
-/// `cargo xtask train`: one run of rl-core's training entry point, into `--out` or
+/// `cargo xtask train`: one run of [`experiments::train::run_training`], into `--out` or
 /// `results/train/{env}__{algo}__{seed}__{time}/`.
 fn train(t: TrainArgs) -> Result<()> {
-    use rl_core::train::{Algo, EnvName, TrainConfig, run_training};
+    use experiments::train::{Algo, EnvName, TrainConfig, run_training};
     let mut cfg = match &t.config {
-        Some(path) => TrainConfig::load(path).map_err(|e| anyhow::anyhow!("{e}"))?,
+        Some(path) => TrainConfig::load(path)?,
         None => TrainConfig::default(),
     };
     cfg.env = t.env.parse::<EnvName>().map_err(|e| anyhow::anyhow!("--env {}: {e}", t.env))?;

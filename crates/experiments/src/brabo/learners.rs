@@ -18,11 +18,15 @@
 use super::robot::{cell_distance_mm, path_length_mm};
 use anyhow::{Context, Result};
 use nets::{AdamConfig, OptimizerConfig};
-use rl_core::Env;
-use rl_core::dqn::{Dqn, DqnConfig, Loss, Recurrent};
+use rl_core::agent::{Agent, Preprocessed, Transition};
+use rl_core::dqn::{Clock, Dqn, DqnConfig, Loss, Recurrent};
 use rl_core::envs::gridworld::{GridConfig, GridWorld, Shaping};
-use rl_core::schedule::Schedule;
-use rl_core::tabular::{Identity, Per, QLearning, QLearningConfig, QTable, Sarsa};
+use rl_core::schedule::{Per, Schedule};
+use rl_core::tabular::{Identity, Tabular, TabularConfig, UpdateRule};
+use rl_core::train::{
+    Budget, Callback, Control, Ctx, EpisodeEnd, EvalHook, EvalPlan, EvalSeeds, Explore, Plan, TrainError,
+    evaluate_with,
+};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -165,27 +169,42 @@ fn eps_schedule(episodes: u64) -> Schedule {
     Schedule::linear(1.0, 0.01, episodes.saturating_sub(1).max(1))
 }
 
-/// Follow `policy` greedily from the start (see the module doc for the stopping rule).
-pub fn greedy_path(
-    env: &GridWorld,
-    max_steps: u64,
-    mut policy: impl FnMut(usize, &[usize]) -> Result<usize>,
-) -> Result<Vec<usize>> {
-    let mut path = vec![env.start_index()];
-    let mut s = env.start_index();
-    for _ in 0..max_steps {
-        let a = policy(s, &path)?;
-        let (next, _, done) = env.transition(s, a).context("greedy action outside the action space")?;
-        if path.contains(&next) {
-            break;
+/// Extends the greedy path by each new cell and cuts the episode at a revisit.
+struct PathHook {
+    path: Vec<usize>,
+}
+
+impl EvalHook<GridWorld> for PathHook {
+    fn on_step(&mut self, _env: &GridWorld, t: &Transition<'_, usize>) -> Result<Control, TrainError> {
+        if self.path.contains(t.next_obs) {
+            return Ok(Control::Stop);
         }
-        path.push(next);
-        s = next;
-        if done {
-            break;
-        }
+        self.path.push(*t.next_obs);
+        Ok(Control::Continue)
     }
-    Ok(path)
+}
+
+/// Follow `agent` greedily from the start (see the module doc for the stopping rule).
+pub fn greedy_path(env: &mut GridWorld, max_steps: u64, agent: &mut dyn Agent<usize>) -> Result<Vec<usize>> {
+    let mut hook = PathHook { path: vec![env.start_index()] };
+    let plan = EvalPlan { seeds: EvalSeeds::Continue(1), max_steps };
+    evaluate_with(agent, env, &plan, &mut hook).context("greedy path")?;
+    Ok(hook.path)
+}
+
+/// Each training episode's return and length.
+#[derive(Default)]
+struct Episodes {
+    returns: Vec<f32>,
+    lengths: Vec<u32>,
+}
+
+impl Callback<usize> for Episodes {
+    fn on_episode_end(&mut self, _cx: &mut Ctx<'_, usize>, ep: &EpisodeEnd) -> Result<(), TrainError> {
+        self.returns.push(ep.ret as f32);
+        self.lengths.push(ep.len as u32);
+        Ok(())
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -227,7 +246,40 @@ fn finish(
     }
 }
 
-/// Train one learner on `layout` and measure it.
+/// The learner of `algo` for a grid of `n` cells.
+pub fn learner(
+    algo: Algo,
+    n: usize,
+    hyper: Hyper,
+    deep: &DeepConfig,
+    seed: u64,
+) -> Result<Box<dyn Agent<usize>>> {
+    let tabular = |rule| TabularConfig {
+        rule,
+        alpha: hyper.learning_rate,
+        gamma: hyper.gamma,
+        epsilon: eps_schedule(hyper.episodes),
+        epsilon_per: Per::Episode,
+        episodes: hyper.episodes,
+        max_steps_per_episode: hyper.steps_per_episode,
+        init_q: 0.0,
+        seed,
+    };
+    Ok(match algo {
+        Algo::QLearning => Box::new(Tabular::new(Identity { n }, 4, tabular(UpdateRule::QLearning))),
+        Algo::Sarsa => Box::new(Tabular::new(Identity { n }, 4, tabular(UpdateRule::Sarsa))),
+        Algo::Dqn | Algo::DoubleDqn => {
+            let cfg = dqn_config(algo == Algo::DoubleDqn, hyper, deep);
+            let dqn = Dqn::new(1, 4, cfg, seed).map_err(|e| anyhow::anyhow!("DQN: {e}"))?;
+            // the cell index scaled to [0, 1]
+            let scale = 1.0 / (n.max(2) - 1) as f32;
+            Box::new(Preprocessed::new(dqn, move |s: &usize| vec![*s as f32 * scale]))
+        }
+    })
+}
+
+/// Train one learner on `layout` and measure it: `episodes` episodes of at most
+/// `steps_per_episode` steps, ε by episode, then the greedy path.
 pub fn train(
     algo: Algo,
     layout: &GridConfig,
@@ -238,40 +290,26 @@ pub fn train(
     seed: u64,
 ) -> Result<RunResult> {
     let mut env = make_env(layout, reward, hyper.gamma)?;
-    let n = env.n_states();
-    let disc = Identity { n };
     let t0 = Instant::now();
-    let tab = |q: &QTable, env: &GridWorld| greedy_path(env, hyper.steps_per_episode, |s, _| Ok(q.greedy(s)));
-    let tabular = QLearningConfig {
-        alpha: hyper.learning_rate,
-        gamma: hyper.gamma,
-        epsilon: eps_schedule(hyper.episodes),
-        epsilon_per: Per::Episode,
-        episodes: hyper.episodes,
-        max_steps_per_episode: hyper.steps_per_episode,
-        init_q: 0.0,
-        seed,
+    let mut agent = learner(algo, env.n_states(), hyper, deep, seed)?;
+    let plan = Plan {
+        budget: Budget::Episodes { episodes: hyper.episodes, max_episode_steps: hyper.steps_per_episode },
+        explore: Explore::per_episode(eps_schedule(hyper.episodes)),
+        reset_seed: Some(seed),
     };
-    let (path, returns, lengths) = match algo {
-        Algo::QLearning => {
-            let mut agent = QLearning::new(n, 4, tabular);
-            let run = agent.train(&mut env, &disc).map_err(|e| anyhow::anyhow!("Q-learning: {e}"))?;
-            let (r, l) = run.episodes.iter().map(|e| (e.ret as f32, e.steps as u32)).unzip();
-            (tab(agent.q(), &env)?, r, l)
-        }
-        Algo::Sarsa => {
-            let mut agent = Sarsa::new(n, 4, tabular.into());
-            let run = agent.train(&mut env, &disc).map_err(|e| anyhow::anyhow!("SARSA: {e}"))?;
-            let (r, l) = run.episodes.iter().map(|e| (e.ret as f32, e.steps as u32)).unzip();
-            (tab(agent.q(), &env)?, r, l)
-        }
-        Algo::Dqn | Algo::DoubleDqn => train_deep(algo == Algo::DoubleDqn, &mut env, hyper, deep, seed)?,
-    };
+    let mut episodes = Episodes::default();
+    rl_core::train::train(&mut *agent, &mut env, &plan, &mut [&mut episodes])
+        .with_context(|| format!("training {}", algo.label()))?;
+    let path = greedy_path(&mut env, hyper.steps_per_episode, &mut *agent)?;
     let train_s = t0.elapsed().as_secs_f64();
+    let Episodes { returns, lengths } = episodes;
     Ok(finish(&env, algo, reward, hyper, seed, path, returns, lengths, train_s, average_window))
 }
 
-/// The DQN settings for one run.
+/// The DQN settings for one run: the loop's schedule reproduces MATLAB's — ε-greedy from the first
+/// step (no random warm-up), a gradient step every `train_freq` agent steps once replay holds
+/// `learning_starts` transitions (SB3 counts "more than", hence the −1), and a Polyak target update
+/// after every gradient step.
 pub fn dqn_config(double: bool, hyper: Hyper, deep: &DeepConfig) -> DqnConfig {
     DqnConfig {
         hidden: vec![],
@@ -287,10 +325,12 @@ pub fn dqn_config(double: bool, hyper: Hyper, deep: &DeepConfig) -> DqnConfig {
         gamma: hyper.gamma as f32,
         batch_size: deep.batch_size,
         buffer_size: deep.buffer_size,
-        learning_starts: deep.learning_starts,
+        learning_starts: deep.learning_starts.max(1) - 1,
+        random_steps: Some(0),
         train_freq: deep.train_freq.max(1),
         gradient_steps: 1,
         target_update_interval: 1,
+        target_update_clock: Clock::GradientSteps,
         tau: deep.target_tau,
         loss: Loss::Mse,
         max_grad_norm: None,
@@ -299,82 +339,50 @@ pub fn dqn_config(double: bool, hyper: Hyper, deep: &DeepConfig) -> DqnConfig {
     }
 }
 
-type Trained = (Vec<usize>, Vec<f32>, Vec<u32>);
-
-fn train_deep(
-    double: bool,
-    env: &mut GridWorld,
-    hyper: Hyper,
-    deep: &DeepConfig,
-    seed: u64,
-) -> Result<Trained> {
-    let cfg = dqn_config(double, hyper, deep);
-    let eps = eps_schedule(hyper.episodes);
-    let mut agent = Dqn::new(1, 4, cfg, seed).map_err(|e| anyhow::anyhow!("DQN: {e}"))?;
-    let scale = 1.0 / (env.n_states().max(2) - 1) as f32;
-    let obs = |s: usize| [s as f32 * scale];
-    let mut hist = agent.history();
-    let mut returns = Vec::with_capacity(hyper.episodes as usize);
-    let mut lengths = Vec::with_capacity(hyper.episodes as usize);
-    let mut total: u64 = 0;
-    let e = |e: rl_core::dqn::DqnError| anyhow::anyhow!("DQN: {e}");
-    for ep in 0..hyper.episodes {
-        let epsilon = eps.value(ep);
-        let mut s = env.reset(None);
-        hist.reset(&obs(s));
-        let (mut ret, mut len) = (0.0f64, 0u32);
-        for t in 0..hyper.steps_per_episode {
-            let a = agent.act(&hist.window(), epsilon).map_err(e)?;
-            let step = env.step(a).map_err(|err| anyhow::anyhow!("grid world: {err}"))?;
-            let last = t + 1 == hyper.steps_per_episode;
-            let o2 = obs(step.obs);
-            agent
-                .remember(&obs(s), a, step.reward, &o2, step.terminated, step.terminated || last)
-                .map_err(e)?;
-            hist.push(&o2);
-            total += 1;
-            ret += step.reward;
-            len += 1;
-            s = step.obs;
-            if agent.replay.len() as u64 >= deep.learning_starts.max(1)
-                && total.is_multiple_of(deep.train_freq.max(1))
-            {
-                agent.train_step().map_err(e)?;
-                agent.update_target().map_err(e)?;
-            }
-            if step.terminated {
-                break;
-            }
-        }
-        returns.push(ret as f32);
-        lengths.push(len);
-    }
-    // Greedy path: the LSTM sees the window of the cells visited so far.
-    let mut h = agent.history();
-    let path = greedy_path(env, hyper.steps_per_episode, |_, path| {
-        h.reset(&obs(path[0]));
-        for &c in &path[1..] {
-            h.push(&obs(c));
-        }
-        agent.greedy(&h.window()).map_err(e)
-    })?;
-    Ok((path, returns, lengths))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// A fixed policy of the cell index.
+    struct Fixed<F>(F);
+
+    impl<F: Fn(usize) -> usize> Agent<usize> for Fixed<F> {
+        fn begin_episode(&mut self, _phase: rl_core::agent::Phase) {}
+        fn act(&mut self, obs: &usize, _explore: f64) -> Result<usize, rl_core::agent::AgentError> {
+            Ok((self.0)(*obs))
+        }
+        fn greedy(&mut self, obs: &usize) -> Result<usize, rl_core::agent::AgentError> {
+            Ok((self.0)(*obs))
+        }
+        fn observe(
+            &mut self,
+            _t: &Transition<'_, usize>,
+        ) -> Result<Option<rl_core::agent::TrainStats>, rl_core::agent::AgentError> {
+            Ok(None)
+        }
+        fn save(&self, _out: &mut rl_core::checkpoint::Sections) -> Result<(), rl_core::agent::AgentError> {
+            Ok(())
+        }
+        fn load(
+            &mut self,
+            _from: &rl_core::checkpoint::Sections,
+            _path: &std::path::Path,
+        ) -> Result<(), rl_core::agent::AgentError> {
+            Ok(())
+        }
+    }
+
     #[test]
     fn greedy_path_stops_at_a_revisit_and_at_the_goal() {
-        let env = make_env(&GridConfig::brabo(), Reward::Paper, 0.99).unwrap();
+        let mut env = make_env(&GridConfig::brabo(), Reward::Paper, 0.99).unwrap();
         // Always east: (1,1) → (1,10), then east is off the grid (stay) → revisit → stop.
-        let p = greedy_path(&env, 300, |_, _| Ok(2)).unwrap();
+        let p = greedy_path(&mut env, 300, &mut Fixed(|_| 2)).unwrap();
         assert_eq!(p.len(), 10);
         assert_eq!(env.cell_rc(*p.last().unwrap()), (1, 10));
-        // South four times, then east: reaches (5, 9) with a jump over the obstacle (4, 8)? No:
-        // row 5 is free, so 4 + 8 moves.
-        let p = greedy_path(&env, 300, |s, _| Ok(if env.cell_rc(s).0 < 5 { 1 } else { 2 })).unwrap();
+        // South four times, then east: row 5 is free, so 4 + 8 moves reach (5, 9).
+        let rc = make_env(&GridConfig::brabo(), Reward::Paper, 0.99).unwrap();
+        let p =
+            greedy_path(&mut env, 300, &mut Fixed(move |s| if rc.cell_rc(s).0 < 5 { 1 } else { 2 })).unwrap();
         assert_eq!(env.cell_rc(*p.last().unwrap()), (5, 9));
         assert_eq!(p.len(), 13);
     }

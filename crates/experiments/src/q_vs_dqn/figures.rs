@@ -203,7 +203,7 @@ pub fn disparity(dir: &Path, plan: &Plan) -> Result<(PathBuf, PathBuf)> {
     (cfg.width, cfg.height) = plan.figure_size;
     cfg.parallel_render = true;
     let mut env = MiroEnv::new(cfg, plan.eval_seed).context("building the room for the disparity figure")?;
-    env.reset(Some(super::config::stream(plan.eval_seed, 100)));
+    env.reset(Some(super::config::stream(plan.eval_seed, 100))).context("resetting the room")?;
     let cap = env.capture(7).context("capturing the stereo pair")?;
     let disp = cap.disparity.context("stereo capture without a disparity image")?;
     let (dw, dh) = (disp.width(), disp.height());

@@ -4,9 +4,14 @@
 
 use super::config::{Learner, Plan, SceneKind, stream};
 use anyhow::{Context, Result};
+use rl_core::agent::{Agent, Preprocessed, Transition};
+use rl_core::callbacks::LossBins;
 use rl_core::dqn::Dqn;
-use rl_core::tabular::{Discretiser, QLearning, QTable};
-use rl_core::{Env, EnvError, Space, Step};
+use rl_core::tabular::{Discretiser, Tabular, TabularConfig};
+use rl_core::train::{
+    Budget, Callback, Control, Ctx, EpisodeEnd, EvalHook, EvalPlan, EvalSeeds, Explore, Plan as RunPlan,
+    TrainError, evaluate_with, train,
+};
 use serde::{Deserialize, Serialize};
 use sim_worlds::miro::{FORWARD, MiroEnv, ObsMode, normalise};
 use sim_worlds::record::{CoverageGrid, Trajectory};
@@ -96,9 +101,9 @@ pub struct JobResult {
     pub wall_s: f64,
 }
 
-/// Counts steps and samples the cumulative reward curve around the training environment.
+/// Records a training run from the loop's steps: the reward curve, collisions, forward share and
+/// the observed states (a callback of [`rl_core::train::train`]).
 struct Recorder<'a> {
-    env: MiroEnv,
     steps: u64,
     cum: f64,
     every: u64,
@@ -109,14 +114,13 @@ struct Recorder<'a> {
     seen: HashSet<usize>,
     near: u64,
     obs_sum: [f64; 3],
+    episodes: Vec<EpisodeRow>,
     progress: &'a AtomicU64,
 }
 
 impl<'a> Recorder<'a> {
-    fn new(env: MiroEnv, every: u64, progress: &'a AtomicU64) -> Self {
-        let states = MiroStates(*env.quantiser());
+    fn new(states: MiroStates, every: u64, progress: &'a AtomicU64) -> Self {
         Recorder {
-            env,
             steps: 0,
             cum: 0.0,
             every,
@@ -127,6 +131,7 @@ impl<'a> Recorder<'a> {
             seen: HashSet::new(),
             near: 0,
             obs_sum: [0.0; 3],
+            episodes: Vec::new(),
             progress,
         }
     }
@@ -140,13 +145,13 @@ impl<'a> Recorder<'a> {
         }
     }
 
-    fn finish(self, episodes: Vec<EpisodeRow>, loss: Vec<LossRow>, t0: Instant) -> TrainRecord {
+    fn finish(self, loss: Vec<LossRow>, t0: Instant) -> TrainRecord {
         let n = self.steps.max(1) as f64;
         TrainRecord {
             steps: self.steps,
             cum_reward: self.curve,
             curve_every: self.every,
-            episodes,
+            episodes: self.episodes,
             loss,
             collisions: self.collisions,
             forward_share: self.forward as f64 / n,
@@ -158,176 +163,149 @@ impl<'a> Recorder<'a> {
     }
 }
 
-impl Env for Recorder<'_> {
-    type Obs = Vec<f32>;
-    type Action = usize;
-    fn observation_space(&self) -> Space {
-        self.env.observation_space()
+impl Callback<Vec<f32>> for Recorder<'_> {
+    fn on_episode_end(&mut self, cx: &mut Ctx<'_, Vec<f32>>, ep: &EpisodeEnd) -> Result<(), TrainError> {
+        // the episode cut at the step budget is recorded too (a truncation: the update bootstraps)
+        self.episodes.push(EpisodeRow {
+            end_step: cx.counters.global_step,
+            steps: ep.len,
+            total_reward: ep.ret,
+            collided: ep.terminated,
+        });
+        Ok(())
     }
-    fn action_space(&self) -> Space {
-        self.env.action_space()
-    }
-    fn reset(&mut self, seed: Option<u64>) -> Vec<f32> {
-        self.env.reset(seed)
-    }
-    fn step(&mut self, action: usize) -> Result<Step<Vec<f32>>, EnvError> {
-        let s = self.env.step(action)?;
+    fn on_step(
+        &mut self,
+        _cx: &mut Ctx<'_, Vec<f32>>,
+        t: &Transition<'_, Vec<f32>>,
+    ) -> Result<Control, TrainError> {
         self.steps += 1;
-        self.cum += s.reward;
-        self.forward += u64::from(action == FORWARD);
-        self.collisions += u64::from(s.terminated);
-        self.observe(&s.obs);
+        self.cum += t.reward;
+        self.forward += u64::from(t.action == FORWARD);
+        self.collisions += u64::from(t.terminated);
+        self.observe(t.next_obs);
         if self.steps.is_multiple_of(self.every) {
             self.curve.push(self.cum);
         }
         self.progress.fetch_add(1, Ordering::Relaxed);
-        Ok(s)
+        Ok(Control::Continue)
     }
 }
 
-/// A trained greedy policy.
-pub enum Policy {
-    Table(Box<QTable>, MiroStates),
-    Net(Box<Dqn>),
+/// The learner with its run plan: Q-learning on the raw distances through [`MiroStates`], or the
+/// DQN on normalised distances; both reset the room with `stream(seed, 2)` first.
+fn learner(
+    plan: &Plan,
+    learner: Learner,
+    seed: u64,
+    env: &MiroEnv,
+) -> Result<(Box<dyn Agent<Vec<f32>>>, RunPlan)> {
+    let reset_seed = Some(stream(seed, 2));
+    Ok(match learner {
+        Learner::QLearning => {
+            // the exploration stream shares the first reset's seed
+            let cfg = TabularConfig { seed: stream(seed, 2), ..plan.q_learning.clone() };
+            let cap = cfg.max_steps_per_episode.min(env.config.max_steps as u64);
+            let run = RunPlan {
+                budget: Budget::Steps { total: plan.train_steps, max_episode_steps: Some(cap) },
+                explore: cfg.explore(),
+                reset_seed,
+            };
+            (Box::new(Tabular::new(MiroStates(*env.quantiser()), 3, cfg)), run)
+        }
+        Learner::Dqn => {
+            let dqn = Dqn::new(3, 3, plan.dqn.clone(), stream(seed, 3))?;
+            let run = RunPlan {
+                budget: Budget::steps(plan.train_steps),
+                explore: Explore::per_step(plan.dqn.epsilon_schedule(plan.train_steps)),
+                reset_seed,
+            };
+            (Box::new(Preprocessed::new(dqn, |o: &Vec<f32>| normalise(o))), run)
+        }
+    })
 }
 
-impl Policy {
-    pub fn act(&mut self, obs: &[f32]) -> Result<usize> {
-        Ok(match self {
-            Policy::Table(q, states) => q.greedy(states.index(&obs.to_vec())),
-            Policy::Net(d) => d.greedy(&normalise(obs))?,
-        })
-    }
-}
-
-fn train_q(plan: &Plan, obs: ObsMode, seed: u64, progress: &AtomicU64) -> Result<(Policy, TrainRecord)> {
+/// Train `learner` in the room for `plan.train_steps` steps.
+fn train_learner(
+    plan: &Plan,
+    obs: ObsMode,
+    kind: Learner,
+    seed: u64,
+    progress: &AtomicU64,
+) -> Result<(Box<dyn Agent<Vec<f32>>>, TrainRecord)> {
     let t0 = Instant::now();
-    let env = MiroEnv::new(plan.env_config(SceneKind::Room, obs, false), stream(seed, 1))
+    let mut env = MiroEnv::new(plan.env_config(SceneKind::Room, obs, false), stream(seed, 1))
         .context("building the training room")?;
-    let states = MiroStates(*env.quantiser());
-    let episode_cap = plan.q_learning.max_steps_per_episode.min(env.config.max_steps as u64);
-    let mut cfg = plan.q_learning.clone();
-    // the first episode's reset seed and the exploration stream
-    cfg.seed = stream(seed, 2);
-    let mut agent = QLearning::new(states.n_states(), 3, cfg);
-    let mut rec = Recorder::new(env, plan.curve_every, progress);
-    let mut episodes = Vec::new();
-    while rec.steps < plan.train_steps {
-        // the last episode is cut at the step budget (a truncation: the update bootstraps)
-        agent.cfg.max_steps_per_episode = episode_cap.min(plan.train_steps - rec.steps);
-        let st = agent.train_episode(&mut rec, &states)?;
-        episodes.push(EpisodeRow {
-            end_step: rec.steps,
-            steps: st.steps,
-            total_reward: st.ret,
-            collided: st.terminated,
-        });
-    }
-    let train = rec.finish(episodes, Vec::new(), t0);
-    Ok((Policy::Table(Box::new(agent.q().clone()), states), train))
+    let (mut agent, run) = learner(plan, kind, seed, &env)?;
+    let mut rec = Recorder::new(MiroStates(*env.quantiser()), plan.curve_every, progress);
+    let mut loss = LossBins::new(plan.loss_every);
+    train(&mut *agent, &mut env, &run, &mut [&mut rec, &mut loss])?;
+    let rows = loss.rows.iter().map(|&(step, td_loss, q_mean)| LossRow { step, td_loss, q_mean }).collect();
+    Ok((agent, rec.finish(rows, t0)))
 }
 
-fn train_dqn(plan: &Plan, obs: ObsMode, seed: u64, progress: &AtomicU64) -> Result<(Policy, TrainRecord)> {
-    let t0 = Instant::now();
-    let env = MiroEnv::new(plan.env_config(SceneKind::Room, obs, false), stream(seed, 1))
-        .context("building the training room")?;
-    let cfg = plan.dqn.clone();
-    let mut agent = Dqn::new(3, 3, cfg.clone(), stream(seed, 3))?;
-    let eps = cfg.epsilon_schedule(plan.train_steps);
-    let mut rec = Recorder::new(env, plan.curve_every, progress);
-    let mut raw = rec.reset(Some(stream(seed, 2)));
-    let mut x = normalise(&raw);
-    let (mut ep_ret, mut ep_len) = (0.0f64, 0u64);
-    let mut episodes = Vec::new();
-    let mut loss = Vec::new();
-    let (mut bin_loss, mut bin_q, mut bin_n) = (0.0f64, 0.0f64, 0u64);
-    for gs in 1..=plan.train_steps {
-        // SB3's schedule: random actions until `learning_starts`, then ε-greedy
-        let action = if gs - 1 < cfg.learning_starts {
-            agent.random_action()
-        } else {
-            agent.act(&x, eps.value(gs - 1))?
-        };
-        let s = rec.step(action)?;
-        let x2 = normalise(&s.obs);
-        let budget_end = gs == plan.train_steps;
-        agent.remember(&x, action, s.reward, &x2, s.terminated, s.done() || budget_end)?;
-        ep_ret += s.reward;
-        ep_len += 1;
-        if s.done() || budget_end {
-            episodes.push(EpisodeRow {
-                end_step: gs,
-                steps: ep_len,
-                total_reward: ep_ret,
-                collided: s.terminated,
-            });
-            (ep_ret, ep_len) = (0.0, 0);
-            if !budget_end {
-                raw = rec.reset(None);
-                x = normalise(&raw);
-            }
-        } else {
-            x = x2;
-        }
-        if gs.is_multiple_of(cfg.target_update_interval) {
-            agent.update_target()?;
-        }
-        if gs.is_multiple_of(cfg.train_freq) && gs > cfg.learning_starts {
-            for _ in 0..cfg.gradient_steps {
-                let ts = agent.train_step()?;
-                bin_loss += ts.loss as f64;
-                bin_q += ts.q_mean as f64;
-                bin_n += 1;
-            }
-        }
-        if (gs.is_multiple_of(plan.loss_every) || budget_end) && bin_n > 0 {
-            loss.push(LossRow { step: gs, td_loss: bin_loss / bin_n as f64, q_mean: bin_q / bin_n as f64 });
-            (bin_loss, bin_q, bin_n) = (0.0, 0.0, 0);
-        }
-    }
-    let train = rec.finish(episodes, loss, t0);
-    Ok((Policy::Net(Box::new(agent)), train))
+/// Counts a greedy test's steps, forward moves, collisions and return, and each episode's
+/// coverage and route.
+struct TestHook<'a> {
+    grid: CoverageGrid,
+    keep_routes: bool,
+    steps: u64,
+    collisions: u64,
+    forward: u64,
+    ret: f64,
+    coverage: f64,
+    routes: Vec<Trajectory>,
+    progress: &'a AtomicU64,
 }
 
-/// Greedy test of `policy` in `scene`: `eval_episodes` episodes from the same start poses for every
+impl EvalHook<MiroEnv> for TestHook<'_> {
+    fn on_step(&mut self, _env: &MiroEnv, t: &Transition<'_, Vec<f32>>) -> Result<Control, TrainError> {
+        self.progress.fetch_add(1, Ordering::Relaxed);
+        self.steps += 1;
+        self.forward += u64::from(t.action == FORWARD);
+        self.collisions += u64::from(t.terminated);
+        self.ret += t.reward;
+        Ok(Control::Continue)
+    }
+    fn on_episode_end(&mut self, env: &MiroEnv, _ep: &EpisodeEnd) -> Result<(), TrainError> {
+        self.grid.clear();
+        self.grid.visit_trajectory(env.trajectory());
+        self.coverage += self.grid.coverage();
+        if self.keep_routes {
+            self.routes.push(env.trajectory().clone());
+        }
+        Ok(())
+    }
+}
+
+/// Greedy test of `agent` in `scene`: `eval_episodes` episodes from the same start poses for every
 /// policy, each until a collision or `eval_steps` steps.
 pub fn test_policy(
     plan: &Plan,
     obs: ObsMode,
     scene: SceneKind,
-    policy: &mut Policy,
+    agent: &mut dyn Agent<Vec<f32>>,
     keep_routes: bool,
     progress: &AtomicU64,
 ) -> Result<SceneTest> {
     let mut env = MiroEnv::new(plan.env_config(scene, obs, true), stream(plan.eval_seed, 1))
         .with_context(|| format!("building the test {}", scene.key()))?;
-    let mut grid = CoverageGrid::new(env.world(), env.body(), plan.coverage_cell_m)?;
-    let (mut steps, mut collisions, mut forward, mut ret) = (0u64, 0u64, 0u64, 0.0f64);
-    let mut coverage = 0.0;
-    let mut routes = Vec::new();
-    for e in 0..plan.eval_episodes {
-        let mut o = env.reset(Some(stream(plan.eval_seed, 100 + e as u64)));
-        loop {
-            let a = policy.act(&o)?;
-            let s = env.step(a)?;
-            progress.fetch_add(1, Ordering::Relaxed);
-            steps += 1;
-            forward += u64::from(a == FORWARD);
-            collisions += u64::from(s.terminated);
-            ret += s.reward;
-            let done = s.done();
-            o = s.obs;
-            if done {
-                break;
-            }
-        }
-        grid.clear();
-        grid.visit_trajectory(env.trajectory());
-        coverage += grid.coverage();
-        if keep_routes {
-            routes.push(env.trajectory().clone());
-        }
-    }
+    let grid = CoverageGrid::new(env.world(), env.body(), plan.coverage_cell_m)?;
+    let mut hook = TestHook {
+        grid,
+        keep_routes,
+        steps: 0,
+        collisions: 0,
+        forward: 0,
+        ret: 0.0,
+        coverage: 0.0,
+        routes: Vec::new(),
+        progress,
+    };
+    let seeds = (0..plan.eval_episodes as u64).map(|e| stream(plan.eval_seed, 100 + e)).collect();
+    let eval = EvalPlan { seeds: EvalSeeds::Given(seeds), max_steps: u64::MAX };
+    evaluate_with(agent, &mut env, &eval, &mut hook)?;
+    let TestHook { steps, collisions, forward, ret, coverage, routes, .. } = hook;
     Ok(SceneTest {
         scene,
         episodes: plan.eval_episodes,
@@ -351,13 +329,10 @@ pub fn run_job(
     progress: &AtomicU64,
 ) -> Result<JobResult> {
     let t0 = Instant::now();
-    let (mut policy, train) = match learner {
-        Learner::QLearning => train_q(plan, obs, seed, progress)?,
-        Learner::Dqn => train_dqn(plan, obs, seed, progress)?,
-    };
+    let (mut agent, train) = train_learner(plan, obs, learner, seed, progress)?;
     let mut test = Vec::new();
     for scene in SceneKind::ALL {
-        test.push(test_policy(plan, obs, scene, &mut policy, keep_routes, progress)?);
+        test.push(test_policy(plan, obs, scene, &mut *agent, keep_routes, progress)?);
     }
     Ok(JobResult { learner, obs, seed, train, test, wall_s: t0.elapsed().as_secs_f64() })
 }

@@ -1,0 +1,295 @@
+//! `runner train` (behind `cargo xtask train`): one training run of an rl-core agent on CartPole or
+//! the grid world, configured by `--env`, `--algo` and an optional TOML file ([`TrainConfig`]),
+//! writing `config.json`, `summary.json`, the metrics files and (if enabled) `checkpoint.bin`.
+//!
+//! Every agent goes through rl-core's one loop ([`rl_core::train::train`]) with the metrics
+//! recorder, optional checkpoints and a progress bar as callbacks, then one greedy evaluation
+//! ([`rl_core::train::evaluate`]) on a separate environment.
+
+use anyhow::{Context, Result, anyhow};
+use rl_core::Env;
+use rl_core::agent::Agent;
+use rl_core::callbacks::{Checkpointer, EvalEvery, MetricsWriter, ObsBytes, ProgressBar, Recorder};
+use rl_core::checkpoint;
+use rl_core::dqn::{Dqn, DqnConfig};
+use rl_core::envs::{CartPole, GridConfig, GridWorld};
+use rl_core::space::Space;
+use rl_core::tabular::{Discretiser, Identity, Tabular, TabularConfig, UniformBins, UpdateRule};
+use rl_core::train::{Budget, Explore, Plan, evaluate, train};
+use rl_core::wrappers::{DiscreteEncoding, DiscreteObs, TimeLimit};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+/// `--env`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EnvName {
+    Cartpole,
+    Gridworld,
+}
+
+/// `--algo`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Algo {
+    QLearning,
+    Sarsa,
+    Dqn,
+    DoubleDqn,
+    DuelingDqn,
+}
+
+impl std::str::FromStr for EnvName {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "cartpole" => Ok(EnvName::Cartpole),
+            "gridworld" => Ok(EnvName::Gridworld),
+            _ => Err(format!("unknown env `{s}`: expected cartpole or gridworld")),
+        }
+    }
+}
+
+impl std::str::FromStr for Algo {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "q_learning" => Ok(Algo::QLearning),
+            "sarsa" => Ok(Algo::Sarsa),
+            "dqn" => Ok(Algo::Dqn),
+            "double_dqn" => Ok(Algo::DoubleDqn),
+            "dueling_dqn" => Ok(Algo::DuelingDqn),
+            _ => {
+                Err(format!("unknown algo `{s}`: expected q_learning, sarsa, dqn, double_dqn or dueling_dqn"))
+            }
+        }
+    }
+}
+
+impl EnvName {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            EnvName::Cartpole => "cartpole",
+            EnvName::Gridworld => "gridworld",
+        }
+    }
+}
+
+impl Algo {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Algo::QLearning => "q_learning",
+            Algo::Sarsa => "sarsa",
+            Algo::Dqn => "dqn",
+            Algo::DoubleDqn => "double_dqn",
+            Algo::DuelingDqn => "dueling_dqn",
+        }
+    }
+}
+
+/// One training run, loadable from TOML (every field optional). With no file, `dqn` is RL-Zoo's
+/// CartPole-v1 DQN (see [`DqnConfig`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    pub env: EnvName,
+    pub algo: Algo,
+    pub seed: u64,
+    /// Environment steps of training.
+    pub steps: u64,
+    pub dqn: DqnConfig,
+    /// `--algo q_learning` (its `rule` is ignored; episodes are cut at `max_steps_per_episode`).
+    pub q_learning: TabularConfig,
+    /// `--algo sarsa` (likewise).
+    pub sarsa: TabularConfig,
+    /// The grid world (`--env gridworld`).
+    pub grid: GridConfig,
+    /// Episode limit on the grid world (a truncation).
+    pub grid_max_steps: usize,
+    /// Bins per CartPole observation component for the tabular agents, over ±(2.4, 3, 0.21, 3.5).
+    pub cartpole_bins: [usize; 4],
+    /// Episodes of the final greedy evaluation.
+    pub eval_episodes: usize,
+    /// Periodic greedy evaluation (5 episodes), every this many steps; 0 = none.
+    pub eval_every: u64,
+    /// Checkpoint every this many steps; 0 = none.
+    pub checkpoint_every: u64,
+    pub progress: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            env: EnvName::Cartpole,
+            algo: Algo::Dqn,
+            seed: 0,
+            steps: 50_000,
+            dqn: DqnConfig::default(),
+            q_learning: TabularConfig::default(),
+            sarsa: TabularConfig { rule: UpdateRule::Sarsa, ..TabularConfig::brabo() },
+            grid: GridConfig::brabo(),
+            grid_max_steps: 300,
+            cartpole_bins: [3, 3, 12, 12],
+            eval_episodes: 20,
+            eval_every: 0,
+            checkpoint_every: 0,
+            progress: true,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Parse TOML text (`origin` names the source in errors).
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
+        toml::from_str(text).map_err(|e| anyhow!("{origin}: {e}"))
+    }
+    /// Read a TOML file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+}
+
+/// `summary.json` of one run (INTERFACES.md keys, plus a few more).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainSummary {
+    pub env: String,
+    pub algo: String,
+    pub seed: u64,
+    pub steps: u64,
+    pub wall_s: f64,
+    pub steps_per_s: f64,
+    pub eval_mean_return: f64,
+    pub eval_std_return: f64,
+    pub eval_episodes: usize,
+    pub episodes: u64,
+    pub updates: u64,
+}
+
+/// Episodes of each periodic evaluation.
+const PERIODIC_EVAL_EPISODES: usize = 5;
+
+fn cartpole_bins(b: [usize; 4]) -> Result<UniformBins> {
+    UniformBins::new(vec![-2.4, -3.0, -0.21, -3.5], vec![2.4, 3.0, 0.21, 3.5], b.to_vec())
+        .context("cartpole_bins")
+}
+
+fn grid(cfg: &TrainConfig) -> Result<TimeLimit<GridWorld>> {
+    let g = GridWorld::new(cfg.grid.clone()).map_err(|e| anyhow!("grid: {e}"))?;
+    Ok(TimeLimit::new(g, cfg.grid_max_steps))
+}
+
+fn one_hot(cfg: &TrainConfig) -> Result<DiscreteObs<TimeLimit<GridWorld>>> {
+    Ok(DiscreteObs::new(grid(cfg)?, DiscreteEncoding::OneHot)?)
+}
+
+/// Train `agent` on `env` for `cfg.steps` steps with the recorder (and checkpoints, progress)
+/// as callbacks, then evaluate greedily on a fresh environment from `make`.
+fn run<E>(
+    cfg: &TrainConfig,
+    agent: &mut dyn Agent<E::Obs>,
+    make: impl Fn() -> Result<E>,
+    explore: Explore,
+    max_episode_steps: Option<u64>,
+    out: &Path,
+) -> Result<(u64, u64, u64, f64, f64)>
+where
+    E: Env<Action = usize>,
+    E::Obs: ObsBytes,
+{
+    let mut env = make()?;
+    let plan = Plan {
+        budget: Budget::Steps { total: cfg.steps, max_episode_steps },
+        explore,
+        reset_seed: Some(cfg.seed),
+    };
+    let eval = match cfg.eval_every {
+        0 => None,
+        every => Some(EvalEvery { env: make()?, every, episodes: PERIODIC_EVAL_EPISODES, seed: cfg.seed }),
+    };
+    let mut recorder = Recorder::new(MetricsWriter::open(out)?, eval, 0);
+    recorder.flush_every = cfg.checkpoint_every;
+    let fingerprint = serde_json::to_string(&TrainConfig { progress: false, ..cfg.clone() })?;
+    let mut ckpt =
+        Checkpointer { path: out.join("checkpoint.bin"), every: cfg.checkpoint_every, fingerprint };
+    let mut bar = ProgressBar::new(cfg.steps, 0, cfg.progress);
+    let r = train(agent, &mut env, &plan, &mut [&mut recorder, &mut ckpt, &mut bar])?;
+    let (m, s) = if r.stopped || cfg.eval_episodes == 0 {
+        (f64::NAN, f64::NAN)
+    } else {
+        let ms = evaluate(agent, &mut make()?, cfg.eval_episodes, cfg.seed.wrapping_add(1))?.mean_std();
+        recorder.metrics.log(r.steps, "eval/final_mean_return", ms.0)?;
+        recorder.metrics.log(r.steps, "eval/final_std_return", ms.1)?;
+        ms
+    };
+    recorder.metrics.flush()?;
+    Ok((r.steps, r.episodes, r.updates, m, s))
+}
+
+/// A tabular agent of `--algo` (its config from `q_learning` or `sarsa`, seeded `seed`) and its
+/// exploration and per-episode cap.
+fn tabular<O, D: Discretiser<O>>(cfg: &TrainConfig, disc: D, n_actions: usize) -> (Tabular<D>, Explore, u64) {
+    let (rule, base) = match cfg.algo {
+        Algo::Sarsa => (UpdateRule::Sarsa, &cfg.sarsa),
+        _ => (UpdateRule::QLearning, &cfg.q_learning),
+    };
+    let tc = TabularConfig { rule, seed: cfg.seed, ..base.clone() };
+    let (explore, cap) = (tc.explore(), tc.max_steps_per_episode);
+    (Tabular::new(disc, n_actions, tc), explore, cap)
+}
+
+/// Run one training as `cargo xtask train` does: writes `summary.json`, `config.json`, the metrics
+/// files and (if enabled) `checkpoint.bin` into `out`.
+pub fn run_training(cfg: &TrainConfig, out: &Path) -> Result<TrainSummary> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let t0 = Instant::now();
+    checkpoint::write_atomic(&out.join("config.json"), &serde_json::to_vec_pretty(cfg)?)?;
+    let mut dqn_cfg = cfg.dqn.clone();
+    match cfg.algo {
+        Algo::DoubleDqn => dqn_cfg.double = true,
+        Algo::DuelingDqn => dqn_cfg.dueling = true,
+        _ => {}
+    }
+    let dqn_explore = Explore::per_step(dqn_cfg.epsilon_schedule(cfg.steps));
+    let tab = matches!(cfg.algo, Algo::QLearning | Algo::Sarsa);
+    let (steps, episodes, updates, m, s) = match (cfg.env, tab) {
+        (EnvName::Cartpole, true) => {
+            let (mut agent, explore, cap) = tabular(cfg, cartpole_bins(cfg.cartpole_bins)?, 2);
+            run(cfg, &mut agent, || Ok(CartPole::v1()), explore, Some(cap), out)?
+        }
+        (EnvName::Gridworld, true) => {
+            let n = grid(cfg)?.inner().n_states();
+            let (mut agent, explore, cap) = tabular(cfg, Identity { n }, 4);
+            run(cfg, &mut agent, || grid(cfg), explore, Some(cap), out)?
+        }
+        (EnvName::Cartpole, false) => {
+            let mut agent = Dqn::new(4, 2, dqn_cfg, cfg.seed)?;
+            run(cfg, &mut agent, || Ok(CartPole::v1()), dqn_explore, None, out)?
+        }
+        (EnvName::Gridworld, false) => {
+            let obs_dim = match one_hot(cfg)?.observation_space() {
+                Space::Box { low, .. } => low.len(),
+                Space::Discrete(_) => 1,
+            };
+            let mut agent = Dqn::new(obs_dim, 4, dqn_cfg, cfg.seed)?;
+            run(cfg, &mut agent, || one_hot(cfg), dqn_explore, None, out)?
+        }
+    };
+    let wall_s = t0.elapsed().as_secs_f64();
+    let summary = TrainSummary {
+        env: cfg.env.as_str().into(),
+        algo: cfg.algo.as_str().into(),
+        seed: cfg.seed,
+        steps,
+        wall_s,
+        steps_per_s: steps as f64 / wall_s.max(1e-9),
+        eval_mean_return: m,
+        eval_std_return: s,
+        eval_episodes: cfg.eval_episodes,
+        episodes,
+        updates,
+    };
+    checkpoint::write_atomic(&out.join("summary.json"), &serde_json::to_vec_pretty(&summary)?)?;
+    Ok(summary)
+}
