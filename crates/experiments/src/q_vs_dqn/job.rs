@@ -192,14 +192,12 @@ impl Callback<Vec<f32>> for Recorder<'_> {
     }
 }
 
+/// A learner over the MiRo observation (three distances in metres).
+type Learned = Box<dyn Agent<Vec<f32>>>;
+
 /// The learner with its run plan: Q-learning on the raw distances through [`MiroStates`], or the
 /// DQN on normalised distances; both reset the room with `stream(seed, 2)` first.
-fn learner(
-    plan: &Plan,
-    learner: Learner,
-    seed: u64,
-    env: &MiroEnv,
-) -> Result<(Box<dyn Agent<Vec<f32>>>, RunPlan)> {
+fn learner(plan: &Plan, learner: Learner, seed: u64, env: &MiroEnv) -> Result<(Learned, RunPlan)> {
     let reset_seed = Some(stream(seed, 2));
     Ok(match learner {
         Learner::QLearning => {
@@ -232,7 +230,7 @@ fn train_learner(
     kind: Learner,
     seed: u64,
     progress: &AtomicU64,
-) -> Result<(Box<dyn Agent<Vec<f32>>>, TrainRecord)> {
+) -> Result<(Learned, TrainRecord)> {
     let t0 = Instant::now();
     let mut env = MiroEnv::new(plan.env_config(SceneKind::Room, obs, false), stream(seed, 1))
         .context("building the training room")?;
