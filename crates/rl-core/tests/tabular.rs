@@ -11,7 +11,7 @@ use rl_core::tabular::{Discretiser, Identity, Per, QTable, Tabular, TabularConfi
 use rl_core::train::{
     Control, EvalHook, EvalPlan, EvalSeeds, Plan, RunSummary, TrainError, evaluate_with, train,
 };
-use rl_core::{Env, Step};
+use rl_core::{Env, Step, TimeLimit};
 
 fn grid(shaping: Shaping) -> GridWorld {
     GridWorld::new(GridConfig { shaping, ..GridConfig::brabo() }).unwrap()
@@ -254,4 +254,43 @@ fn uniform_bins_match_the_q_vs_dqn_quantisation() {
     assert_eq!(d.index(&vec![500.0, 440.0, 439.9]), 216_000 - 1);
     assert_eq!(d.index(&vec![145.0, 140.0, 140.0]), 3600);
     assert!(UniformBins::new(vec![1.0], vec![1.0], vec![3]).is_err());
+}
+
+/// SARSA (with its pending next action) interrupted after a checkpoint and resumed through the
+/// checkpoint callback ends with the same table as a run that was never interrupted.
+#[test]
+fn tabular_resume_from_the_checkpoint_callback_equals_the_uninterrupted_run() {
+    use rl_core::callbacks::{Checkpointer, StopAt, load_run};
+    use rl_core::train::{Budget, train_from};
+    let cfg = TabularConfig {
+        rule: UpdateRule::Sarsa,
+        alpha: 0.5,
+        gamma: 0.9,
+        epsilon: Schedule::linear(1.0, 0.05, 4000),
+        epsilon_per: Per::Step,
+        seed: 7,
+        ..TabularConfig::default()
+    };
+    let plan = Plan {
+        budget: Budget::Steps { total: 5000, max_episode_steps: Some(60) },
+        explore: cfg.explore(),
+        reset_seed: Some(7),
+    };
+    let dir = std::env::temp_dir().join(format!("rl-core-tabular-resume-{}", std::process::id()));
+    let ckpt = dir.join("checkpoint.bin");
+    let run = |resume: bool, stop: u64| {
+        let mut env = TimeLimit::new(grid(Shaping::Closer), 1000);
+        let mut agent = Tabular::new(Identity { n: 70 }, 4, cfg.clone());
+        let start = resume.then(|| load_run(&ckpt, &mut agent, &mut env, "sarsa").unwrap());
+        let mut saver = Checkpointer { path: ckpt.clone(), every: 1234, fingerprint: "sarsa".into() };
+        let mut stop = StopAt(stop);
+        let r = train_from(&mut agent, &mut env, &plan, &mut [&mut saver, &mut stop], start).unwrap();
+        (agent.q().clone(), r.steps, r.episodes)
+    };
+    let whole = run(false, u64::MAX);
+    let cut = run(false, 3000);
+    assert_eq!(cut.1, 3000);
+    let resumed = run(true, u64::MAX);
+    assert_eq!(resumed, whole);
+    let _ = std::fs::remove_dir_all(dir);
 }
