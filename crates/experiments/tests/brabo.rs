@@ -87,13 +87,20 @@ fn tiny_brabo_end_to_end() {
 #[ignore]
 fn deep_step_cost_probe() {
     use experiments::brabo::learners::{self, Algo, DeepConfig, Hyper, Reward};
-    use rl_core::envs::gridworld::GridConfig;
     for (seq, bs) in [(1usize, 64usize), (2, 64), (4, 64)] {
         let deep = DeepConfig { seq_len: seq, batch_size: bs, ..DeepConfig::default() };
         let h = Hyper { episodes: 20, steps_per_episode: 100, learning_rate: 1e-3, gamma: 0.99 };
         let t = std::time::Instant::now();
-        let r =
-            learners::train(Algo::DoubleDqn, &GridConfig::brabo(), Reward::Paper, h, &deep, 5, 1).unwrap();
+        let r = learners::train(
+            Algo::DoubleDqn,
+            &experiments::brabo::config::paper_grid(),
+            Reward::Paper,
+            h,
+            &deep,
+            5,
+            1,
+        )
+        .unwrap();
         let dt = t.elapsed().as_secs_f64();
         println!(
             "seq {seq} batch {bs}: {} steps in {dt:.3} s = {:.1} us/step",
@@ -105,7 +112,7 @@ fn deep_step_cost_probe() {
     let h = Hyper { episodes: 5000, steps_per_episode: 300, learning_rate: 1.0, gamma: 0.99 };
     let r = learners::train(
         Algo::QLearning,
-        &GridConfig::brabo(),
+        &experiments::brabo::config::paper_grid(),
         Reward::Paper,
         h,
         &DeepConfig::default(),

@@ -11,7 +11,7 @@ use std::hint::black_box;
 const STEPS: u64 = 1_000_000;
 
 fn bench(c: &mut Criterion) {
-    let mut env = GridWorld::new(GridConfig::brabo()).expect("brabo grid");
+    let mut env = GridWorld::new(seven_by_ten()).expect("brabo grid");
     let cfg = TabularConfig {
         alpha: 0.5,
         gamma: 0.99,
@@ -36,3 +36,15 @@ fn bench(c: &mut Criterion) {
 
 criterion_group!(benches, bench);
 criterion_main!(benches);
+
+/// A 7 × 10 layout with two obstacles (the size and shape of the BRABO study's grid).
+fn seven_by_ten() -> GridConfig {
+    GridConfig {
+        rows: 7,
+        cols: 10,
+        start: (1, 1),
+        goal: (5, 9),
+        obstacles: vec![(2, 3), (4, 8)],
+        ..GridConfig::default()
+    }
+}

@@ -134,26 +134,6 @@ impl Default for DqnConfig {
 }
 
 impl DqnConfig {
-    /// The q-vs-dqn (MiRo) study's DQN: 3 → 10 → 3, γ 0.9, Adam 1e-3, batch 32, replay 10 000,
-    /// target copied every 100 steps, constant ε 0.1, MSE loss, training every step.
-    pub fn miro() -> Self {
-        DqnConfig {
-            hidden: vec![10],
-            optimizer: OptimizerConfig::Adam(AdamConfig { lr: 1e-3, ..AdamConfig::default() }),
-            gamma: 0.9,
-            batch_size: 32,
-            buffer_size: 10_000,
-            learning_starts: 32,
-            train_freq: 1,
-            gradient_steps: 1,
-            target_update_interval: 100,
-            loss: Loss::Mse,
-            max_grad_norm: None,
-            epsilon: Some(Schedule::constant(0.1)),
-            ..DqnConfig::default()
-        }
-    }
-
     /// The ε schedule for a run of `total_steps`.
     pub fn epsilon_schedule(&self, total_steps: u64) -> Schedule {
         self.epsilon.unwrap_or(Schedule::Linear {

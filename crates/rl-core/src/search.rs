@@ -129,7 +129,8 @@ impl SearchResult {
     }
 }
 
-/// The genetic algorithm's settings. Defaults: the BRABO study's population 50 and 400 generations.
+/// The genetic algorithm's settings. Defaults: a population of 32 over 100 generations, 2 elites,
+/// tournaments of 3 (studies set their own budgets).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GaConfig {
@@ -153,8 +154,8 @@ pub struct GaConfig {
 impl Default for GaConfig {
     fn default() -> Self {
         GaConfig {
-            population: 50,
-            generations: 400,
+            population: 32,
+            generations: 100,
             elites: 2,
             tournament: 3,
             crossover_rate: 0.9,
@@ -248,9 +249,9 @@ where
     Ok(SearchResult { best, best_fitness, history, evaluations })
 }
 
-/// The particle swarm's settings. Defaults: the BRABO study's swarm 40, 800 iterations and
-/// acceleration coefficients 1.49 (MATLAB's `particleswarm` defaults, which the study used), with
-/// Clerc's constant inertia 0.729 that pairs with them.
+/// The particle swarm's settings. Defaults: a swarm of 30 over 200 iterations, acceleration
+/// coefficients 1.49 (MATLAB's `particleswarm` defaults) with Clerc's constant inertia 0.729 that
+/// pairs with them (studies set their own budgets).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PsoConfig {
@@ -269,8 +270,8 @@ pub struct PsoConfig {
 impl Default for PsoConfig {
     fn default() -> Self {
         PsoConfig {
-            swarm: 40,
-            iterations: 800,
+            swarm: 30,
+            iterations: 200,
             inertia: 0.729,
             cognitive: 1.49,
             social: 1.49,

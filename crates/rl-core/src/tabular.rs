@@ -195,20 +195,6 @@ impl Default for TabularConfig {
 }
 
 impl TabularConfig {
-    /// BRABO: 5000 episodes of 300 steps, α 1, γ 0.99, ε linear 1 → 0.01 over the episodes.
-    pub fn brabo() -> Self {
-        TabularConfig {
-            rule: UpdateRule::QLearning,
-            alpha: 1.0,
-            gamma: 0.99,
-            epsilon: Schedule::linear(1.0, 0.01, 5000),
-            epsilon_per: Per::Episode,
-            episodes: 5000,
-            max_steps_per_episode: 300,
-            init_q: 0.0,
-            seed: 0,
-        }
-    }
     /// The ε schedule with what it counts.
     pub fn explore(&self) -> Explore {
         Explore { schedule: self.epsilon, per: self.epsilon_per }

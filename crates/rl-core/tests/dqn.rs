@@ -24,7 +24,7 @@ fn small_grid() -> Grid {
         goal: (3, 4),
         obstacles: vec![(2, 2)],
         shaping: Shaping::Potential { gamma: 1.0 },
-        ..GridConfig::brabo()
+        ..seven_by_ten()
     };
     DiscreteObs::new(TimeLimit::new(GridWorld::new(cfg).unwrap(), 30), DiscreteEncoding::OneHot).unwrap()
 }
@@ -399,5 +399,17 @@ fn clip_grad_norm_follows_torch_rule() {
                 assert_eq!(x.to_bits(), want.to_bits(), "n {n} max {max}");
             }
         }
+    }
+}
+
+/// A 7 × 10 layout with two obstacles (the size and shape of the BRABO study's grid).
+fn seven_by_ten() -> GridConfig {
+    GridConfig {
+        rows: 7,
+        cols: 10,
+        start: (1, 1),
+        goal: (5, 9),
+        obstacles: vec![(2, 3), (4, 8)],
+        ..GridConfig::default()
     }
 }

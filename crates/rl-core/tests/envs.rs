@@ -19,10 +19,10 @@ fn reference_envs_pass_the_checker() {
     let rep = check_env(CartPole::v1, &cfg).expect("CartPole-v1");
     assert!(rep.episodes_finished >= 6, "{rep:?}");
     check_env(CartPole::new, &cfg).expect("CartPole unwrapped");
-    check_env(|| GridWorld::new(GridConfig::brabo()).unwrap(), &cfg).expect("grid");
+    check_env(|| GridWorld::new(seven_by_ten()).unwrap(), &cfg).expect("grid");
     check_env(|| FrameStack::new(CartPole::v1(), 4), &cfg).expect("frame stack");
     check_env(
-        || DiscreteObs::new(GridWorld::new(GridConfig::brabo()).unwrap(), DiscreteEncoding::OneHot).unwrap(),
+        || DiscreteObs::new(GridWorld::new(seven_by_ten()).unwrap(), DiscreteEncoding::OneHot).unwrap(),
         &cfg,
     )
     .expect("one-hot grid");
@@ -168,7 +168,7 @@ fn vector_env_next_step_autoreset_sequential_equals_rayon() {
 
 #[test]
 fn brabo_grid_rewards() {
-    let mut g = GridWorld::new(GridConfig::brabo()).unwrap();
+    let mut g = GridWorld::new(seven_by_ten()).unwrap();
     assert_eq!(g.n_states(), 70);
     assert_eq!(g.reset(None).unwrap(), 0);
     let (n, s, e, w) = (0, 1, 2, 3);
@@ -189,12 +189,12 @@ fn brabo_grid_rewards() {
     assert_eq!(g.transition(0, 4), None);
 
     // An obstacle at the edge: no free cell beyond, so the agent stays with -1.
-    let cfg = GridConfig { obstacles: vec![(1, 2)], ..GridConfig::brabo() };
+    let cfg = GridConfig { obstacles: vec![(1, 2)], ..seven_by_ten() };
     let g2 = GridWorld::new(cfg).unwrap();
     assert_eq!(g2.transition(rc(&g2, 2, 2), n), Some((rc(&g2, 2, 2), -1.0, false)));
 
     // Potential shaping: back and forth earns nothing.
-    let cfg = GridConfig { shaping: Shaping::Potential { gamma: 1.0 }, ..GridConfig::brabo() };
+    let cfg = GridConfig { shaping: Shaping::Potential { gamma: 1.0 }, ..seven_by_ten() };
     let p = GridWorld::new(cfg).unwrap();
     let (a, r1, _) = p.transition(0, s).unwrap();
     let (b, r2, _) = p.transition(a, n).unwrap();
@@ -203,17 +203,17 @@ fn brabo_grid_rewards() {
 
     // The fewest steps: 10 with the two jumps (E over (2,3), S over (4,8)).
     assert_eq!(g.shortest_path_len(), Some(10));
-    let plain = GridWorld::new(GridConfig { obstacles: vec![], ..GridConfig::brabo() }).unwrap();
+    let plain = GridWorld::new(GridConfig { obstacles: vec![], ..seven_by_ten() }).unwrap();
     assert_eq!(plain.shortest_path_len(), Some(12));
 }
 
 #[test]
 fn grid_config_errors_name_the_field() {
-    let bad = GridConfig { goal: (8, 1), ..GridConfig::brabo() };
+    let bad = GridConfig { goal: (8, 1), ..seven_by_ten() };
     let e = GridWorld::new(bad).unwrap_err();
     assert_eq!(e, GridError::Outside { field: "goal", row: 8, col: 1, rows: 7, cols: 10 });
     assert!(e.to_string().contains("goal (8, 1)"), "{e}");
-    let bad = GridConfig { start: (2, 3), ..GridConfig::brabo() };
+    let bad = GridConfig { start: (2, 3), ..seven_by_ten() };
     assert!(matches!(GridWorld::new(bad), Err(GridError::OnObstacle { field: "start", .. })));
     let toml_text = "rows = 3\ncols = 4\nstart = [1, 1]\ngoal = [3, 4]\n[rewards]\ngoal = 1.0\n";
     let c: GridConfig = toml::from_str(toml_text).unwrap();
@@ -221,4 +221,16 @@ fn grid_config_errors_name_the_field() {
     assert!(
         toml::from_str::<GridConfig>("rows = 3\ncols = 4\nstart = [1,1]\ngoal = [3,4]\nbogus = 1\n").is_err()
     );
+}
+
+/// A 7 × 10 layout with two obstacles (the size and shape of the BRABO study's grid).
+fn seven_by_ten() -> GridConfig {
+    GridConfig {
+        rows: 7,
+        cols: 10,
+        start: (1, 1),
+        goal: (5, 9),
+        obstacles: vec![(2, 3), (4, 8)],
+        ..GridConfig::default()
+    }
 }

@@ -14,7 +14,7 @@ use rl_core::train::{
 use rl_core::{Env, Step, TimeLimit};
 
 fn grid(shaping: Shaping) -> GridWorld {
-    GridWorld::new(GridConfig { shaping, ..GridConfig::brabo() }).unwrap()
+    GridWorld::new(GridConfig { shaping, ..seven_by_ten() }).unwrap()
 }
 
 fn train_tab(env: &mut GridWorld, cfg: TabularConfig) -> (Tabular<Identity>, RunSummary) {
@@ -185,7 +185,7 @@ fn one_type_equals_the_hand_written_updates_bit_for_bit() {
         goal: (4, 5),
         obstacles: vec![(2, 2), (3, 4)],
         shaping: Shaping::Closer,
-        ..GridConfig::brabo()
+        ..seven_by_ten()
     };
     for rule in [UpdateRule::QLearning, UpdateRule::Sarsa] {
         for (epsilon, per) in [
@@ -293,4 +293,16 @@ fn tabular_resume_from_the_checkpoint_callback_equals_the_uninterrupted_run() {
     let resumed = run(true, u64::MAX);
     assert_eq!(resumed, whole);
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A 7 × 10 layout with two obstacles (the size and shape of the BRABO study's grid).
+fn seven_by_ten() -> GridConfig {
+    GridConfig {
+        rows: 7,
+        cols: 10,
+        start: (1, 1),
+        goal: (5, 9),
+        obstacles: vec![(2, 3), (4, 8)],
+        ..GridConfig::default()
+    }
 }

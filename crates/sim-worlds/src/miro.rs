@@ -1,5 +1,5 @@
-//! `MiroEnv`: the MiRo obstacle-avoidance task of the q-vs-dqn experiment (paper 000,
-//! EXPERIMENTS.md) in `miro_room` (7 × 9 m) or `miro_arena` (3 × 3 m).
+//! `MiroEnv`: the MiRo obstacle-avoidance task of the q-vs-dqn experiment
+//! (`docs/studies/q-vs-dqn.md`) in `miro_room` (7 × 9 m) or `miro_arena` (3 × 3 m).
 //!
 //! - Actions (`Discrete(3)`): 0 = left (turn in place at +ω), 1 = right (−ω), 2 = forward (v), held
 //!   for the control period; ω = 0.79 rad/s, v = 0.1 m/s, period 0.5 s (config). Motion by
@@ -78,7 +78,7 @@ impl std::str::FromStr for ObsMode {
     }
 }
 
-/// Every parameter of the MiRo environment (defaults: EXPERIMENTS.md q-vs-dqn).
+/// Every parameter of the MiRo environment (defaults: the q-vs-dqn study, `docs/studies/q-vs-dqn.md`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MiroConfig {
     /// Scene name in `assets/scenes/` (`miro_room`, `miro_arena`) or a path to a `.toml` file.

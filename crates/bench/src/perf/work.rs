@@ -49,7 +49,7 @@ impl SplitMix {
 // ---------------------------------------------------------------------------------------------
 // nets
 
-/// One benchmark network of issue #3: its layers, its input shape per sample and its batch.
+/// One benchmark network: its layers, its input shape per sample and its batch.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct NetShape {
     /// Figure suffix, e.g. `mlp_3_10_3`.
@@ -114,11 +114,11 @@ impl NetShape {
     }
 }
 
-/// The five shapes of issue #3's benchmark: 3→10→3 (batch 32), 5→128→3 with dropout 0.2
+/// The five benchmark shapes: 3→10→3 (batch 32), 5→128→3 with dropout 0.2
 /// (batch 64), 4→256→256→2 (batch 64), the UAV CNN on one 81×80 channel (batch 32) and an LSTM
 /// 1→24→4 over 8 steps (batch 64).
 ///
-/// The UAV CNN follows EXPERIMENTS.md (conv 8×8×32 s4, pool 2×2, conv 4×4×64 s2, conv 3×3×64 s1,
+/// The UAV CNN follows `docs/studies/uav.md` (conv 8×8×32 s4, pool 2×2, conv 4×4×64 s2, conv 3×3×64 s1,
 /// FC 512 → Q); the 3×3 convolution pads by 1 so that the 3×3 map survives (as the `nets` fixture
 /// `cnn_uav_small`), and Q has 9 outputs (3 turns × level/climb/descend).
 pub fn net_shapes() -> Vec<NetShape> {
@@ -286,7 +286,8 @@ impl ReplaySample {
     }
 }
 
-/// Tabular Q-learning on the BRABO grid world (as rl-core's own bench).
+/// Tabular Q-learning on a 7 × 10 grid world with two obstacles (the BRABO study's size, as
+/// rl-core's own bench).
 pub struct GridQ {
     env: GridWorld,
     agent: Tabular<Identity>,
@@ -294,9 +295,17 @@ pub struct GridQ {
 }
 
 impl GridQ {
-    /// The BRABO grid, α 0.5, γ 0.99, ε 0.1, episodes of at most 300 steps.
+    /// The 7 × 10 grid, α 0.5, γ 0.99, ε 0.1, episodes of at most 300 steps.
     pub fn new() -> Result<Self> {
-        let env = GridWorld::new(GridConfig::brabo()).map_err(|e| anyhow!("grid: {e}"))?;
+        let grid = GridConfig {
+            rows: 7,
+            cols: 10,
+            start: (1, 1),
+            goal: (5, 9),
+            obstacles: vec![(2, 3), (4, 8)],
+            ..GridConfig::default()
+        };
+        let env = GridWorld::new(grid).map_err(|e| anyhow!("grid: {e}"))?;
         let cfg = TabularConfig {
             alpha: 0.5,
             gamma: 0.99,
@@ -555,7 +564,7 @@ pub fn synthetic_pair(width: usize, height: usize, seed: u64) -> (Image<u8>, Ima
     (left, right)
 }
 
-/// The matcher settings of issue #6's benchmark: BM block 15, SGBM 5-path block 5 with
+/// The stereo benchmark's matcher settings: BM block 15, SGBM 5-path block 5 with
 /// P1 = 8·3·25, P2 = 32·3·25; 64 disparities; OpenCV's defaults otherwise; one thread.
 pub fn bm_params() -> StereoBmParams {
     StereoBmParams { num_disparities: 64, block_size: 15, threads: 1, ..StereoBmParams::default() }

@@ -118,7 +118,7 @@ impl BraboConfig {
         let mut c = BraboConfig {
             size: size.into(),
             seeds: vec![0, 1, 2],
-            layout: GridConfig::brabo(),
+            layout: paper_grid(),
             study: StudyConfig {
                 episodes: vec![1000, 3000, 5000],
                 steps_per_episode: vec![50, 100, 300],
@@ -138,8 +138,8 @@ impl BraboConfig {
                 enabled: true,
                 algo: Algo::QLearning,
                 reward: Reward::Paper,
-                ga: GaConfig::default(),
-                pso: PsoConfig::default(),
+                ga: paper_ga(),
+                pso: paper_pso(),
                 bounds: table5,
                 miss_penalty_mm: 10_000.0,
             },
@@ -158,8 +158,8 @@ impl BraboConfig {
                 c.study.sweep_potential_tabular = false;
                 c.deep.batch_size = 16;
                 c.vision.random_layouts_per_count = 1;
-                c.tuning.ga = GaConfig { population: 3, generations: 1, ..GaConfig::default() };
-                c.tuning.pso = PsoConfig { swarm: 3, iterations: 1, ..PsoConfig::default() };
+                c.tuning.ga = GaConfig { population: 3, generations: 1, ..paper_ga() };
+                c.tuning.pso = PsoConfig { swarm: 3, iterations: 1, ..paper_pso() };
                 c.tuning.bounds = vec![
                     ("episodes".into(), 20.0, 60.0),
                     ("steps_per_episode".into(), 20.0, 50.0),
@@ -170,14 +170,14 @@ impl BraboConfig {
             "quick" => {
                 c.seeds = vec![0, 1];
                 c.study.deep_episode_scale = 0.1;
-                c.tuning.ga = GaConfig { population: 10, generations: 5, ..GaConfig::default() };
-                c.tuning.pso = PsoConfig { swarm: 8, iterations: 6, ..PsoConfig::default() };
+                c.tuning.ga = GaConfig { population: 10, generations: 5, ..paper_ga() };
+                c.tuning.pso = PsoConfig { swarm: 8, iterations: 6, ..paper_pso() };
                 c.vision.random_layouts_per_count = 3;
             }
             "default" => {
                 c.study.deep_episode_scale = 0.4;
-                c.tuning.ga = GaConfig { population: 20, generations: 40, ..GaConfig::default() };
-                c.tuning.pso = PsoConfig { swarm: 16, iterations: 50, ..PsoConfig::default() };
+                c.tuning.ga = GaConfig { population: 20, generations: 40, ..paper_ga() };
+                c.tuning.pso = PsoConfig { swarm: 16, iterations: 50, ..paper_pso() };
             }
             "full" => {
                 c.seeds = vec![0, 1, 2, 3, 4];
@@ -264,4 +264,46 @@ impl BraboConfig {
         }
         v
     }
+}
+
+/// The paper's grid world: 7 × 10, start (1, 1), goal (5, 9), obstacles (2, 3) and (4, 8) (its
+/// Table 1 layout as cells), the paper's reward components and the literal "closer" reading.
+pub fn paper_grid() -> GridConfig {
+    GridConfig {
+        rows: 7,
+        cols: 10,
+        start: (1, 1),
+        goal: (5, 9),
+        obstacles: vec![(2, 3), (4, 8)],
+        rewards: rl_core::envs::gridworld::GridRewards::default(),
+        shaping: rl_core::envs::gridworld::Shaping::Closer,
+    }
+}
+
+/// The paper's tabular centre: 5000 episodes of 300 steps, α 1, γ 0.99, ε linear 1 → 0.01 over the
+/// episodes.
+pub fn paper_tabular() -> rl_core::tabular::TabularConfig {
+    use rl_core::tabular::{TabularConfig, UpdateRule};
+    use rl_core::{Per, Schedule};
+    TabularConfig {
+        rule: UpdateRule::QLearning,
+        alpha: 1.0,
+        gamma: 0.99,
+        epsilon: Schedule::linear(1.0, 0.01, 5000),
+        epsilon_per: Per::Episode,
+        episodes: 5000,
+        max_steps_per_episode: 300,
+        init_q: 0.0,
+        seed: 0,
+    }
+}
+
+/// The paper's GA budget (Table 5): population 50, 400 generations.
+pub fn paper_ga() -> GaConfig {
+    GaConfig { population: 50, generations: 400, ..GaConfig::default() }
+}
+
+/// The paper's PSO budget (Table 5): swarm 40, 800 iterations, coefficients 1.49.
+pub fn paper_pso() -> PsoConfig {
+    PsoConfig { swarm: 40, iterations: 800, ..PsoConfig::default() }
 }

@@ -374,13 +374,13 @@ mod tests {
 
     #[test]
     fn greedy_path_stops_at_a_revisit_and_at_the_goal() {
-        let mut env = make_env(&GridConfig::brabo(), Reward::Paper, 0.99).unwrap();
+        let mut env = make_env(&crate::brabo::config::paper_grid(), Reward::Paper, 0.99).unwrap();
         // Always east: (1,1) → (1,10), then east is off the grid (stay) → revisit → stop.
         let p = greedy_path(&mut env, 300, &mut Fixed(|_| 2)).unwrap();
         assert_eq!(p.len(), 10);
         assert_eq!(env.cell_rc(*p.last().unwrap()), (1, 10));
         // South four times, then east: row 5 is free, so 4 + 8 moves reach (5, 9).
-        let rc = make_env(&GridConfig::brabo(), Reward::Paper, 0.99).unwrap();
+        let rc = make_env(&crate::brabo::config::paper_grid(), Reward::Paper, 0.99).unwrap();
         let p =
             greedy_path(&mut env, 300, &mut Fixed(move |s| if rc.cell_rc(s).0 < 5 { 1 } else { 2 })).unwrap();
         assert_eq!(env.cell_rc(*p.last().unwrap()), (5, 9));

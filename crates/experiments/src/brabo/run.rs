@@ -52,7 +52,7 @@ pub(crate) fn grid_from_layout(l: &BraboLayout, rows: usize, cols: usize) -> Gri
         start: (l.start.0 as usize, l.start.1 as usize),
         goal: (l.goal.0 as usize, l.goal.1 as usize),
         obstacles: cells_u(&l.obstacles),
-        ..GridConfig::brabo()
+        ..super::config::paper_grid()
     }
 }
 

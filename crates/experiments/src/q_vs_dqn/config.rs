@@ -188,7 +188,7 @@ impl Plan {
             room,
             arena,
             q_learning,
-            dqn: DqnConfig::miro(),
+            dqn: miro_dqn(),
             dqn_input: DQN_INPUT.to_string(),
             threads: 0,
             figure_size: if size == "tiny" { (160, 90) } else { (640, 360) },
@@ -260,4 +260,27 @@ impl Plan {
 /// Derive an independent stream seed from a run seed (SplitMix64 via rl-core).
 pub fn stream(seed: u64, stream: u64) -> u64 {
     rl_core::dqn::derive_seed(seed, stream)
+}
+
+/// The study's DQN: 3 → 10 → 3, γ 0.9, Adam 1e-3, batch 32, replay 10 000, learning from step 32,
+/// target copied every 100 steps, constant ε 0.1, MSE loss, one gradient step per env step.
+pub fn miro_dqn() -> DqnConfig {
+    use nets::{AdamConfig, OptimizerConfig};
+    use rl_core::Schedule;
+    use rl_core::dqn::Loss;
+    DqnConfig {
+        hidden: vec![10],
+        optimizer: OptimizerConfig::Adam(AdamConfig { lr: 1e-3, ..AdamConfig::default() }),
+        gamma: 0.9,
+        batch_size: 32,
+        buffer_size: 10_000,
+        learning_starts: 32,
+        train_freq: 1,
+        gradient_steps: 1,
+        target_update_interval: 100,
+        loss: Loss::Mse,
+        max_grad_norm: None,
+        epsilon: Some(Schedule::constant(0.1)),
+        ..DqnConfig::default()
+    }
 }

@@ -4,7 +4,7 @@
 //! cell index `(row - 1) * cols + (col - 1)`. Actions: 0 = N (row − 1), 1 = S (row + 1),
 //! 2 = E (column + 1), 3 = W (column − 1).
 //!
-//! One step's reward is the sum of the components that apply (EXPERIMENTS.md, brabo decisions):
+//! One step's reward is the sum of the components that apply (the BRABO study's reading, `docs/studies/brabo.md`):
 //! - moving into an obstacle: `obstacle` (−1); the agent then jumps to the free cell beyond the
 //!   obstacle (+`jump`, +1) if that cell is inside the grid and free, else it stays;
 //! - moving off the grid: the agent stays, `off_grid` (−1);
@@ -70,24 +70,19 @@ fn default_shaping() -> Shaping {
     Shaping::Closer
 }
 
-impl GridConfig {
-    /// The BRABO study's world: 7 × 10, start (1,1), goal (5,9), obstacles (2,3) and (4,8).
-    pub fn brabo() -> Self {
+/// A neutral layout: an open 5 × 5 grid from the corner (1, 1) to the opposite corner (5, 5). Studies
+/// build their own (the BRABO layout lives in `crates/experiments`).
+impl Default for GridConfig {
+    fn default() -> Self {
         GridConfig {
-            rows: 7,
-            cols: 10,
+            rows: 5,
+            cols: 5,
             start: (1, 1),
-            goal: (5, 9),
-            obstacles: vec![(2, 3), (4, 8)],
+            goal: (5, 5),
+            obstacles: Vec::new(),
             rewards: GridRewards::default(),
             shaping: Shaping::Closer,
         }
-    }
-}
-
-impl Default for GridConfig {
-    fn default() -> Self {
-        Self::brabo()
     }
 }
 
