@@ -37,7 +37,7 @@ fn assert_optimum(r: &SearchResult, want: &[f64], tol: f64, label: &str) {
 
 #[test]
 fn ga_sphere_and_rastrigin() {
-    let cfg = GaConfig { generations: 200, seed: 11, ..GaConfig::default() };
+    let cfg = GaConfig { population: 50, generations: 200, seed: 11, ..GaConfig::default() };
     let r = ga_minimize(&space_sphere(), &cfg, sphere).unwrap();
     assert_optimum(&r, &[1.0, 1.0, 1.0, 1.0], 2e-3, "ga sphere");
     assert_eq!(r.best[0], 1.0, "integer parameter exact");
@@ -51,7 +51,7 @@ fn ga_sphere_and_rastrigin() {
 
 #[test]
 fn pso_sphere_and_rastrigin() {
-    let cfg = PsoConfig { iterations: 300, seed: 5, ..PsoConfig::default() };
+    let cfg = PsoConfig { swarm: 40, iterations: 300, seed: 5, ..PsoConfig::default() };
     let r = pso_minimize(&space_sphere(), &cfg, sphere).unwrap();
     assert_optimum(&r, &[1.0, 1.0, 1.0, 1.0], 1e-6, "pso sphere");
     assert!(r.best_fitness < 1e-10, "{}", r.best_fitness);
@@ -64,8 +64,8 @@ fn pso_sphere_and_rastrigin() {
 fn same_result_whatever_the_thread_count() {
     // A stochastic fitness: it uses its evaluation seed, so order of evaluation must not matter.
     let noisy = |x: &[f64], seed: u64| rastrigin(x, 0) + (seed % 1000) as f64 * 1e-9;
-    let ga = GaConfig { generations: 30, seed: 1, ..GaConfig::default() };
-    let pso = PsoConfig { iterations: 30, seed: 1, ..PsoConfig::default() };
+    let ga = GaConfig { population: 50, generations: 30, seed: 1, ..GaConfig::default() };
+    let pso = PsoConfig { swarm: 40, iterations: 30, seed: 1, ..PsoConfig::default() };
     let a = in_pool(1, || ga_minimize(&space_rastrigin(), &ga, noisy).unwrap());
     let b = in_pool(4, || ga_minimize(&space_rastrigin(), &ga, noisy).unwrap());
     assert_eq!(a, b);
