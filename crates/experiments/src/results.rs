@@ -1,19 +1,323 @@
 //! Result folders, run ids, atomic file writes and the provenance written into `config.json`.
+//!
+//! Every command that writes results (both experiments and `train`) goes through one discipline,
+//! [`RunFolder::open`]:
+//!
+//! - a folder holds one plan: `config.json` (`{"experiment", "plan", ...provenance}`) is written
+//!   first; reopening compares `experiment` and `plan` (provenance such as the time, the command or
+//!   the thread count is not compared). The same plan resumes; another plan (or another
+//!   experiment's folder) is refused with the first differing keys of both, unless `force`, which
+//!   moves the old folder aside to `<out>.replaced-<UTC stamp>` and starts afresh;
+//! - `.lock` (created with `create_new`, holding the pid) refuses a second concurrent run; a lock
+//!   whose process is gone is taken over;
+//! - stale temporary files of a killed run (`*.tmp*`) are removed on opening;
+//! - `complete.json`, written last and atomically ([`RunFolder::complete`]), says the run finished.
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, anyhow, bail};
+use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-/// Write `bytes` to `path` atomically: a temporary file in the same folder, then a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).with_context(|| format!("creating folder {}", dir.display()))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+/// The file that says a run finished.
+pub const COMPLETE: &str = "complete.json";
+/// The lock file of a run in progress.
+pub const LOCK: &str = ".lock";
+
+/// An open run folder: locked for this process until dropped.
+#[derive(Debug)]
+pub struct RunFolder {
+    dir: PathBuf,
+    /// The folder already held this plan (a resumed run).
+    pub resumed: bool,
+}
+
+/// `value` after a round trip through JSON text (what a stored copy looks like when read back).
+fn normalised(value: &Value) -> Value {
+    serde_json::from_str(&value.to_string()).unwrap_or_else(|_| value.clone())
+}
+
+/// Dotted paths of the leaves where `a` and `b` differ (at most `max`), with both values.
+pub fn first_differences(a: &Value, b: &Value, max: usize) -> Vec<(String, String, String)> {
+    fn walk(
+        p: &str,
+        a: Option<&Value>,
+        b: Option<&Value>,
+        out: &mut Vec<(String, String, String)>,
+        max: usize,
+    ) {
+        if out.len() >= max || a == b {
+            return;
+        }
+        let show = |v: Option<&Value>| v.map_or("(absent)".to_string(), Value::to_string);
+        let key = |k: &str| if p.is_empty() { k.to_string() } else { format!("{p}.{k}") };
+        match (a, b) {
+            (Some(Value::Object(x)), Some(Value::Object(y))) => {
+                let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                for k in keys {
+                    walk(&key(k), x.get(k), y.get(k), out, max);
+                }
+            }
+            (Some(Value::Array(x)), Some(Value::Array(y))) if x.len() == y.len() => {
+                for (i, (u, v)) in x.iter().zip(y).enumerate() {
+                    walk(&key(&i.to_string()), Some(u), Some(v), out, max);
+                }
+            }
+            _ => {
+                out.push((if p.is_empty() { "(top level)".into() } else { p.to_string() }, show(a), show(b)))
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk("", Some(a), Some(b), &mut out, max);
+    out
+}
+
+/// Whether process `pid` is alive (Linux: `/proc/<pid>`; elsewhere assumed alive).
+fn pid_alive(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    if !Path::new("/proc/self").exists() {
+        return true;
+    }
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Take `dir/.lock` for this process, taking over a lock whose process is gone.
+fn take_lock(dir: &Path) -> Result<()> {
+    let lock = dir.join(LOCK);
+    for _ in 0..3 {
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&lock) {
+            Ok(mut f) => {
+                use std::io::Write;
+                write!(f, "{}", std::process::id()).with_context(|| format!("writing {}", lock.display()))?;
+                return Ok(());
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let text = std::fs::read_to_string(&lock).unwrap_or_default();
+                match text.trim().parse::<u32>() {
+                    Ok(pid) if pid_alive(pid) => bail!(
+                        "{} is in use by another run (process {pid}, lock file {}); wait for it to finish, \
+                         or pass another --out",
+                        dir.display(),
+                        lock.display()
+                    ),
+                    // A stale lock (its process is gone) or a torn one: take it over.
+                    _ => {
+                        std::fs::remove_file(&lock).ok();
+                    }
+                }
+            }
+            Err(e) => return Err(e).with_context(|| format!("creating the lock file {}", lock.display())),
+        }
+    }
+    Err(anyhow!("{}: cannot take the lock file {}", dir.display(), lock.display()))
+}
+
+/// Remove temporary files (`*.tmp*`, as the atomic writes name them) under `dir`, recursively.
+fn remove_stale_tmp(dir: &Path) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(()) };
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+            remove_stale_tmp(&p)?;
+        } else if name.starts_with('.') && name.contains(".tmp") {
+            std::fs::remove_file(&p).with_context(|| format!("removing the stale {}", p.display()))?;
+        }
+    }
     Ok(())
+}
+
+/// Whether a folder holds nothing a run wrote (no entries, or only a lock and temporary files).
+fn is_blank(dir: &Path) -> bool {
+    std::fs::read_dir(dir).map_or(true, |es| {
+        es.flatten().all(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n == LOCK || (n.starts_with('.') && n.contains(".tmp"))
+        })
+    })
+}
+
+impl RunFolder {
+    /// Open `out` for a run of `experiment` with the resolved `plan` (see the module doc).
+    /// `provenance` (time, command, git, threads) is written next to the plan but not compared.
+    pub fn open(
+        out: &Path,
+        experiment: &str,
+        plan: &Value,
+        provenance: &Value,
+        force: bool,
+    ) -> Result<RunFolder> {
+        let plan = normalised(plan);
+        std::fs::create_dir_all(out)
+            .with_context(|| format!("creating the output folder {}", out.display()))?;
+        take_lock(out)?;
+        let mut folder = RunFolder { dir: out.to_path_buf(), resumed: false };
+        let cfg_path = out.join("config.json");
+        let conflict = if cfg_path.exists() {
+            let old: Value = std::fs::read_to_string(&cfg_path)
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok())
+                .unwrap_or(Value::Null);
+            let (old_exp, old_plan) = (old.get("experiment").cloned(), old.get("plan").cloned());
+            if old_exp.as_ref().and_then(Value::as_str) != Some(experiment) {
+                Some(format!(
+                    "{} holds a run of {}, not of {experiment}",
+                    out.display(),
+                    old_exp
+                        .map_or("an unknown experiment (no readable config.json)".into(), |e| e.to_string())
+                ))
+            } else if old_plan.as_ref() != Some(&plan) {
+                let d = first_differences(old_plan.as_ref().unwrap_or(&Value::Null), &plan, 5);
+                let list: Vec<String> = d
+                    .iter()
+                    .map(|(k, a, b)| format!("  {k}: {a} (in the folder) vs {b} (this run)"))
+                    .collect();
+                Some(format!(
+                    "{} holds another plan of {experiment}; the first differing keys:\n{}",
+                    out.display(),
+                    list.join("\n")
+                ))
+            } else {
+                None
+            }
+        } else if !is_blank(out) {
+            Some(format!("{} is not empty and holds no config.json of a run", out.display()))
+        } else {
+            None
+        };
+        match (conflict, force) {
+            (None, _) => folder.resumed = cfg_path.exists(),
+            (Some(msg), false) => {
+                folder.release();
+                bail!(
+                    "{msg}\nrefusing to mix two plans in one folder: pass another --out, or --force to move the old folder aside and start afresh"
+                );
+            }
+            (Some(_), true) => {
+                let aside = aside_path(out);
+                folder.release();
+                std::fs::rename(out, &aside)
+                    .with_context(|| format!("moving {} aside to {}", out.display(), aside.display()))?;
+                eprintln!("--force: moved the old {} aside to {}", out.display(), aside.display());
+                std::fs::create_dir_all(out)
+                    .with_context(|| format!("creating the output folder {}", out.display()))?;
+                take_lock(out)?;
+            }
+        }
+        remove_stale_tmp(out)?;
+        if !folder.resumed {
+            let mut cfg = serde_json::json!({"experiment": experiment, "plan": plan});
+            if let (Some(c), Value::Object(p)) = (cfg.as_object_mut(), provenance) {
+                for (k, v) in p {
+                    c.entry(k.clone()).or_insert_with(|| v.clone());
+                }
+            }
+            write_json(&cfg_path, &cfg)?;
+        }
+        Ok(folder)
+    }
+
+    /// The folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Whether the folder's run finished (`complete.json` exists).
+    pub fn is_complete(&self) -> bool {
+        self.dir.join(COMPLETE).exists()
+    }
+
+    /// Mark the run finished: `complete.json` (with `info` and the time), written last, atomically.
+    pub fn complete(&self, info: &Value) -> Result<()> {
+        let mut v = serde_json::json!({"finished_utc": now_stamp()});
+        if let (Some(o), Value::Object(i)) = (v.as_object_mut(), info) {
+            o.extend(i.clone());
+        }
+        write_json(&self.dir.join(COMPLETE), &v)
+    }
+
+    /// Drop the completion marker (a resumed run that redoes work).
+    pub fn incomplete(&self) -> Result<()> {
+        let p = self.dir.join(COMPLETE);
+        if p.exists() {
+            std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
+        }
+        Ok(())
+    }
+
+    fn release(&mut self) {
+        let lock = self.dir.join(LOCK);
+        if std::fs::read_to_string(&lock).ok().and_then(|t| t.trim().parse::<u32>().ok())
+            == Some(std::process::id())
+        {
+            std::fs::remove_file(&lock).ok();
+        }
+    }
+}
+
+impl Drop for RunFolder {
+    fn drop(&mut self) {
+        self.release();
+    }
+}
+
+/// `<out>.replaced-<UTC stamp>` (with a counter if taken).
+fn aside_path(out: &Path) -> PathBuf {
+    let base = format!("{}.replaced-{}", out.display(), now_stamp());
+    let mut p = PathBuf::from(&base);
+    let mut n = 1;
+    while p.exists() {
+        p = PathBuf::from(format!("{base}-{n}"));
+        n += 1;
+    }
+    p
+}
+
+/// The default folder of an experiment: the newest `results/<name>/<name>__<size>__*` without
+/// `complete.json` whose plan equals `plan` (resuming it), else a new timestamped one; `fresh`
+/// always gives a new one.
+pub fn default_out(root: &Path, name: &str, size: &str, plan: &Value, fresh: bool) -> PathBuf {
+    let parent = root.join("results").join(name);
+    let prefix = format!("{name}__{size}__");
+    let new = parent.join(format!("{prefix}{}", now_stamp()));
+    if fresh {
+        return new;
+    }
+    let plan = normalised(plan);
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&parent)
+        .map(|es| {
+            es.flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+                .filter(|e| !e.file_name().to_string_lossy().contains(".replaced-"))
+                .map(|e| e.path())
+                .filter(|p| p.is_dir())
+                .collect()
+        })
+        .unwrap_or_default();
+    dirs.sort();
+    dirs.into_iter()
+        .rev()
+        .find(|d| {
+            !d.join(COMPLETE).exists()
+                && std::fs::read_to_string(d.join("config.json"))
+                    .ok()
+                    .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+                    .is_some_and(|c| {
+                        c.get("experiment").and_then(Value::as_str) == Some(name)
+                            && c.get("plan") == Some(&plan)
+                    })
+        })
+        .unwrap_or(new)
+}
+
+/// Write `bytes` to `path` atomically: rl-core's [`rl_core::checkpoint::write_atomic`] (a synced
+/// temporary file in the same folder, renamed; removed again when anything fails).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    rl_core::checkpoint::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Serialise `value` as pretty JSON into `path`, atomically.
@@ -100,5 +404,82 @@ mod tests {
         let n = std::fs::read_dir(&dir).unwrap().count();
         std::fs::remove_dir_all(&dir).ok();
         assert_eq!(n, 1);
+    }
+
+    fn tmp(label: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("results-{label}-{}", std::process::id()));
+        std::fs::remove_dir_all(&d).ok();
+        d
+    }
+
+    #[test]
+    fn a_folder_holds_one_plan() {
+        let d = tmp("one-plan");
+        let a = serde_json::json!({"steps": 100, "lr": 0.001});
+        let b = serde_json::json!({"steps": 200, "lr": 0.001});
+        let f = RunFolder::open(&d, "x", &a, &Value::Null, false).unwrap();
+        assert!(!f.resumed);
+        drop(f);
+        assert!(RunFolder::open(&d, "x", &a, &Value::Null, false).unwrap().resumed);
+        let e = RunFolder::open(&d, "x", &b, &Value::Null, false).unwrap_err().to_string();
+        assert!(
+            e.contains("steps: 100 (in the folder) vs 200 (this run)")
+                && e.contains(&d.display().to_string()),
+            "{e}"
+        );
+        let e = RunFolder::open(&d, "y", &a, &Value::Null, false).unwrap_err().to_string();
+        assert!(e.contains("not of y"), "{e}");
+        std::fs::write(d.join("mine.txt"), "saved").unwrap();
+        let f = RunFolder::open(&d, "x", &b, &Value::Null, true).unwrap();
+        assert!(!f.resumed);
+        drop(f);
+        let parent = d.parent().unwrap();
+        let stem = d.file_name().unwrap().to_string_lossy().into_owned();
+        let aside: Vec<PathBuf> = std::fs::read_dir(parent)
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(&format!("{stem}.replaced-")))
+            .collect();
+        assert_eq!(aside.len(), 1);
+        assert_eq!(std::fs::read_to_string(aside[0].join("mine.txt")).unwrap(), "saved");
+        std::fs::remove_dir_all(&aside[0]).ok();
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn the_lock_refuses_a_live_run_and_takes_over_a_stale_one() {
+        let d = tmp("lock");
+        let p = Value::Null;
+        let f = RunFolder::open(&d, "x", &p, &Value::Null, false).unwrap();
+        let e = RunFolder::open(&d, "x", &p, &Value::Null, false).unwrap_err().to_string();
+        assert!(e.contains("in use by another run"), "{e}");
+        drop(f);
+        assert!(!d.join(LOCK).exists());
+        // A pid that cannot be alive (above the kernel's maximum).
+        std::fs::write(d.join(LOCK), "4294967295").unwrap();
+        std::fs::write(d.join(".x.json.tmp123"), "torn").unwrap();
+        let f = RunFolder::open(&d, "x", &p, &Value::Null, false).unwrap();
+        assert!(!d.join(".x.json.tmp123").exists(), "stale temporary files are removed");
+        drop(f);
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn the_default_folder_resumes_the_newest_unfinished_matching_run() {
+        let root = tmp("default");
+        let plan = serde_json::json!({"n": 1});
+        let a = root.join("results/e/e__tiny__20260101T000000Z");
+        let b = root.join("results/e/e__tiny__20260102T000000Z");
+        for d in [&a, &b] {
+            drop(RunFolder::open(d, "e", &plan, &Value::Null, false).unwrap());
+        }
+        assert_eq!(default_out(&root, "e", "tiny", &plan, false), b);
+        RunFolder::open(&b, "e", &plan, &Value::Null, false).unwrap().complete(&Value::Null).unwrap();
+        assert_eq!(default_out(&root, "e", "tiny", &plan, false), a);
+        let other = default_out(&root, "e", "tiny", &serde_json::json!({"n": 2}), false);
+        assert!(other != a && other != b);
+        assert!(default_out(&root, "e", "tiny", &plan, true) != a);
+        std::fs::remove_dir_all(&root).ok();
     }
 }

@@ -43,21 +43,24 @@ fn open_append(path: &Path, header: &str) -> Result<std::io::BufWriter<std::fs::
     Ok(w)
 }
 
-/// Keep the lines of a metrics file whose step is <= `step` (the header too).
+/// Keep the lines of a metrics file whose step is <= `step` (the header too). A torn last line
+/// (no newline: the process was killed while writing it) is dropped.
 fn truncate_after(path: &Path, step: u64, csv: bool) -> Result<(), TrainError> {
     if !path.exists() {
         return Ok(());
     }
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let mut out = String::new();
-    for (i, line) in text.lines().enumerate() {
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        let Some(line) = line.strip_suffix('\n') else { continue };
         let s = if csv {
             if i == 0 {
                 out.push_str(line);
                 out.push('\n');
                 continue;
             }
-            line.split(',').next().and_then(|v| v.parse::<u64>().ok())
+            let f: Vec<&str> = line.split(',').collect();
+            (f.len() == 3).then(|| f[0].parse::<u64>().ok()).flatten()
         } else {
             serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v.get("step")?.as_u64())
         };
@@ -81,7 +84,19 @@ impl MetricsWriter {
             dir: dir.to_path_buf(),
         })
     }
-    /// Drop rows after `step` (for resuming) and open.
+    /// Start the files afresh in `dir` (whatever they held is dropped).
+    pub fn create(dir: &Path) -> Result<Self, TrainError> {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        for f in ["metrics.jsonl", "metrics.csv", "timing.csv"] {
+            let p = dir.join(f);
+            if p.exists() {
+                std::fs::remove_file(&p).map_err(io_err(&p))?;
+            }
+        }
+        Self::open(dir)
+    }
+    /// Drop rows after `step` (for resuming) and open. Call it only after the checkpoint of `step`
+    /// was read and validated ([`resume_run`] does both in that order).
     pub fn open_resumed(dir: &Path, step: u64) -> Result<Self, TrainError> {
         truncate_after(&dir.join("metrics.jsonl"), step, false)?;
         truncate_after(&dir.join("metrics.csv"), step, true)?;
@@ -321,6 +336,25 @@ where
     env.restore(s.get(path, "env")?)?;
     let obs = E::Obs::from_bytes(s.get(path, "obs")?).ok_or_else(|| bad("obs".into()))?;
     Ok(Resume { counters, obs })
+}
+
+/// Resume a run into `dir`: read and validate the checkpoint at `path` into `agent` and `env`
+/// ([`load_run`]), and only then truncate the metrics files in `dir` to its step and open them.
+/// A checkpoint that does not load leaves the metrics files untouched.
+pub fn resume_run<E>(
+    path: &Path,
+    dir: &Path,
+    agent: &mut dyn Agent<E::Obs>,
+    env: &mut E,
+    fingerprint: &str,
+) -> Result<(Resume<E::Obs>, MetricsWriter), TrainError>
+where
+    E: Env<Action = usize>,
+    E::Obs: ObsBytes,
+{
+    let r = load_run(path, agent, env, fingerprint)?;
+    let m = MetricsWriter::open_resumed(dir, r.counters.global_step)?;
+    Ok((r, m))
 }
 
 /// Saves a checkpoint to `path` every `every` steps.

@@ -42,19 +42,29 @@ pub fn fnv1a64(data: &[u8]) -> u64 {
     h
 }
 
-/// Write `bytes` to `path` atomically: a temporary file in the same folder, synced, then renamed.
+/// Write `bytes` to `path` atomically: a temporary file in the same folder (`.<name>.tmp<pid>-<n>`),
+/// synced, then renamed; on any failure the temporary file is removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
     let io = |source| CheckpointError::Io { path: path.to_path_buf(), source };
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(io)?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(bytes).map_err(io)?;
-        f.sync_all().map_err(io)?;
+    // Unique per process and call (parallel jobs of one process may write side by side).
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.tmp{}-{n}", std::process::id()));
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    if res.is_err() {
+        // Nothing half-written is left behind.
+        std::fs::remove_file(&tmp).ok();
     }
-    std::fs::rename(&tmp, path).map_err(io)
+    res.map_err(io)
 }
 
 /// Sections by name, ordered.
@@ -237,4 +247,26 @@ pub fn bytes_rng(b: &[u8]) -> Option<ChaCha8Rng> {
     r.set_stream(stream);
     r.set_word_pos(pos);
     Some(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_atomic_write_leaves_no_temporary_file() {
+        let dir = std::env::temp_dir().join(format!("rl-core-atomic-fail-{}", std::process::id()));
+        std::fs::remove_dir_all(&dir).ok();
+        // The target is a non-empty folder: the rename fails after the temporary file was written.
+        let target = dir.join("target");
+        std::fs::create_dir_all(target.join("inside")).unwrap();
+        assert!(write_atomic(&target, b"data").is_err());
+        let left: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(left, vec!["target".to_string()], "only the target is left");
+    }
 }

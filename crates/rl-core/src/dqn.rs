@@ -609,6 +609,16 @@ impl Agent<Vec<f32>> for Dqn {
         let f32s = |name: &str| -> Result<Vec<f32>, CheckpointError> {
             checkpoint::bytes_f32(s.get(path, name)?).ok_or_else(|| bad(format!("{name}: length")))
         };
+        // Validate the acting history first: empty (between episodes) or exactly one window.
+        let frames = f32s("history")?;
+        let window = self.seq_len() * self.obs_dim;
+        if !(frames.is_empty() || frames.len() == window) {
+            return Err(CheckpointError::Mismatch {
+                path: path.to_path_buf(),
+                msg: format!("history holds {} values, the agent's window has {window}", frames.len()),
+            }
+            .into());
+        }
         let online = f32s("online")?;
         let target = f32s("target")?;
         if online.len() != self.online.param_count() || target.len() != self.target.param_count() {
@@ -648,7 +658,6 @@ impl Agent<Vec<f32>> for Dqn {
         self.n_updates = num("n_updates")?;
         self.steps = num("steps")?;
         self.synced_at = None;
-        let frames = f32s("history")?;
         self.train_hist.set_frames(frames.chunks(self.obs_dim).map(<[f32]>::to_vec).collect());
         Ok(())
     }

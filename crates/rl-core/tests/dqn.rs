@@ -4,7 +4,7 @@
 //! stepping by hand.
 
 use rl_core::agent::{Agent, Phase};
-use rl_core::callbacks::{Checkpointer, EvalEvery, MetricsWriter, Recorder, StopAt, load_run};
+use rl_core::callbacks::{Checkpointer, EvalEvery, MetricsWriter, Recorder, StopAt, resume_run};
 use rl_core::checkpoint::CheckpointError;
 use rl_core::dqn::{Dqn, DqnConfig, Loss, Recurrent};
 use rl_core::envs::{CartPole, GridConfig, GridWorld, Shaping};
@@ -88,8 +88,7 @@ where
     };
     let (start, metrics) = match resume {
         Some(p) => {
-            let r = load_run(p, agent, env, &fingerprint)?;
-            let m = MetricsWriter::open_resumed(out, r.counters.global_step)?;
+            let (r, m) = resume_run(p, out, agent, env, &fingerprint)?;
             (Some(r), m)
         }
         None => (None, MetricsWriter::open(out)?),
@@ -412,4 +411,27 @@ fn seven_by_ten() -> GridConfig {
         obstacles: vec![(2, 3), (4, 8)],
         ..GridConfig::default()
     }
+}
+
+/// A checkpoint whose acting history has the wrong length is refused before the metrics files are
+/// truncated to its step: the folder of the interrupted run is left as it was.
+#[test]
+fn a_bad_history_is_refused_before_the_metrics_are_truncated() {
+    let run = Run { checkpoint_every: 300, ..quiet(900, 4) };
+    let out = tmp("bad-history");
+    let (_, stopped) = cartpole_run(&out, &run, None, 700);
+    assert!(stopped);
+    let ckpt = out.join("checkpoint.bin");
+    let mut s = rl_core::checkpoint::Sections::read(&ckpt).unwrap();
+    let mut h = s.map["history"].clone();
+    h.extend_from_slice(&1.0f32.to_le_bytes());
+    s.put("history", h);
+    s.write(&ckpt).unwrap();
+    let before = std::fs::read(out.join("metrics.jsonl")).unwrap();
+    let (mut env, mut agent) = (CartPole::v1(), Dqn::new(4, 2, cartpole_cfg(), 9).unwrap());
+    let fingerprint = format!("{}|{run:?}", serde_json::to_string(&agent.cfg).unwrap());
+    let e = resume_run(&ckpt, &out, &mut agent, &mut env, &fingerprint).err().expect("refused");
+    assert!(e.to_string().contains("history"), "{e}");
+    assert_eq!(std::fs::read(out.join("metrics.jsonl")).unwrap(), before, "metrics untouched");
+    std::fs::remove_dir_all(&out).ok();
 }
