@@ -59,9 +59,19 @@ pub struct RunArgs {
     /// Number of seeds (default: the size's).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000))]
     pub seeds: Option<u64>,
-    /// Output folder (default `results/<experiment>/<experiment>__<size>__<time>/`).
+    /// Output folder (default: the newest unfinished `results/<experiment>/<experiment>__<size>__*`
+    /// with the same plan, resumed; else a new `results/<experiment>/<experiment>__<size>__<time>/`).
+    /// A folder holds one plan: rerunning the same plan reuses its finished jobs, another plan is
+    /// refused (see `--force`).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Start a new timestamped folder instead of resuming the newest unfinished one.
+    #[arg(long, conflicts_with = "out")]
+    pub fresh: bool,
+    /// Into a folder that holds another plan: move the old folder aside to
+    /// `<out>.replaced-<UTC time>` and start afresh (instead of refusing).
+    #[arg(long)]
+    pub force: bool,
     /// No progress bars (tests, logs).
     #[arg(long)]
     pub no_progress: bool,
@@ -86,15 +96,28 @@ impl RunArgs {
         !self.no_progress
     }
 
-    /// The output folder: `--out`, or `results/<name>/<name>__<size>__<time>/` under the workspace.
-    pub fn out_dir(&self, name: &str) -> PathBuf {
+    /// The output folder: `--out`, or [`crate::results::default_out`] under the workspace (the
+    /// newest unfinished folder of this size and `plan`, or a new timestamped one; `--fresh`: new).
+    pub fn out_dir(&self, name: &str, plan: &serde_json::Value) -> PathBuf {
         self.out.clone().unwrap_or_else(|| {
-            crate::results::workspace_root().join("results").join(name).join(format!(
-                "{name}__{}__{}",
+            crate::results::default_out(
+                &crate::results::workspace_root(),
+                name,
                 self.size().as_str(),
-                crate::results::now_stamp()
-            ))
+                plan,
+                self.fresh,
+            )
         })
+    }
+
+    /// Open the run folder of experiment `name` for `plan` ([`crate::results::RunFolder::open`]).
+    pub fn open_folder(
+        &self,
+        name: &str,
+        plan: &serde_json::Value,
+        provenance: &serde_json::Value,
+    ) -> anyhow::Result<crate::results::RunFolder> {
+        crate::results::RunFolder::open(&self.out_dir(name, plan), name, plan, provenance, self.force)
     }
 }
 

@@ -197,16 +197,7 @@ impl RunFolder {
                     "{msg}\nrefusing to mix two plans in one folder: pass another --out, or --force to move the old folder aside and start afresh"
                 );
             }
-            (Some(_), true) => {
-                let aside = aside_path(out);
-                folder.release();
-                std::fs::rename(out, &aside)
-                    .with_context(|| format!("moving {} aside to {}", out.display(), aside.display()))?;
-                eprintln!("--force: moved the old {} aside to {}", out.display(), aside.display());
-                std::fs::create_dir_all(out)
-                    .with_context(|| format!("creating the output folder {}", out.display()))?;
-                take_lock(out)?;
-            }
+            (Some(_), true) => folder.move_aside()?,
         }
         remove_stale_tmp(out)?;
         if !folder.resumed {
@@ -219,6 +210,30 @@ impl RunFolder {
             write_json(&cfg_path, &cfg)?;
         }
         Ok(folder)
+    }
+
+    /// Move this folder aside to `<out>.replaced-<UTC stamp>` and recreate it empty (locked).
+    fn move_aside(&mut self) -> Result<()> {
+        let out = self.dir.clone();
+        let aside = aside_path(&out);
+        self.release();
+        std::fs::rename(&out, &aside)
+            .with_context(|| format!("moving {} aside to {}", out.display(), aside.display()))?;
+        eprintln!("--force: moved the old {} aside to {}", out.display(), aside.display());
+        std::fs::create_dir_all(&out)
+            .with_context(|| format!("creating the output folder {}", out.display()))?;
+        take_lock(&out)?;
+        self.resumed = false;
+        Ok(())
+    }
+
+    /// Start over although the folder holds the same plan: move it aside (as `--force` does for
+    /// another plan) and open it afresh.
+    pub fn replace(mut self, experiment: &str, plan: &Value, provenance: &Value) -> Result<RunFolder> {
+        self.move_aside()?;
+        let dir = self.dir.clone();
+        drop(self);
+        RunFolder::open(&dir, experiment, plan, provenance, false)
     }
 
     /// The folder.

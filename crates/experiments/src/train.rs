@@ -2,20 +2,31 @@
 //! the grid world, configured by `--env`, `--algo` and an optional TOML file ([`TrainConfig`]),
 //! writing `config.json`, `summary.json`, the metrics files and (if enabled) `checkpoint.bin`.
 //!
+//! The folder follows the results discipline of [`crate::results::RunFolder`]: `config.json` (the
+//! resolved [`TrainConfig`]) is written first, a second run of another configuration into the same
+//! folder is refused unless `force` (the old folder is moved aside), and `complete.json` is written
+//! last. `resume` continues an interrupted run from its last `checkpoint.bin`: the checkpoint is
+//! read and validated first, then the metrics files are truncated back to its step, so the
+//! finished folder equals an uninterrupted run's (bit for bit, except the wall-clock `timing.csv`
+//! and `summary.json`'s `wall_s`/`steps_per_s`). Without `resume`, a folder that already holds a
+//! run of the same configuration is refused (pass `resume`, or `force` to start over).
+//!
 //! Every agent goes through rl-core's one loop ([`rl_core::train::train`]) with the metrics
 //! recorder, optional checkpoints and a progress bar as callbacks, then one greedy evaluation
 //! ([`rl_core::train::evaluate`]) on a separate environment.
 
-use anyhow::{Context, Result, anyhow};
+use crate::results::{RunFolder, write_json};
+use anyhow::{Context, Result, anyhow, bail};
 use rl_core::Env;
 use rl_core::agent::Agent;
-use rl_core::callbacks::{Checkpointer, EvalEvery, MetricsWriter, ObsBytes, ProgressBar, Recorder};
-use rl_core::checkpoint;
+use rl_core::callbacks::{
+    Checkpointer, EvalEvery, MetricsWriter, ObsBytes, ProgressBar, Recorder, resume_run,
+};
 use rl_core::dqn::{Dqn, DqnConfig};
 use rl_core::envs::{CartPole, GridConfig, GridWorld};
 use rl_core::space::Space;
 use rl_core::tabular::{Discretiser, Identity, Tabular, TabularConfig, UniformBins, UpdateRule};
-use rl_core::train::{Budget, Explore, Plan, evaluate, train};
+use rl_core::train::{Budget, Explore, Plan, evaluate, train_from};
 use rl_core::wrappers::{DiscreteEncoding, DiscreteObs, TimeLimit};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -193,6 +204,7 @@ fn run<E>(
     explore: Explore,
     max_episode_steps: Option<u64>,
     out: &Path,
+    resume: bool,
 ) -> Result<(u64, u64, u64, f64, f64)>
 where
     E: Env<Action = usize>,
@@ -208,13 +220,25 @@ where
         0 => None,
         every => Some(EvalEvery { env: make()?, every, episodes: PERIODIC_EVAL_EPISODES, seed: cfg.seed }),
     };
-    let mut recorder = Recorder::new(MetricsWriter::open(out)?, eval, 0);
-    recorder.flush_every = cfg.checkpoint_every;
     let fingerprint = serde_json::to_string(&TrainConfig { progress: false, ..cfg.clone() })?;
-    let mut ckpt =
-        Checkpointer { path: out.join("checkpoint.bin"), every: cfg.checkpoint_every, fingerprint };
-    let mut bar = ProgressBar::new(cfg.steps, 0, cfg.progress);
-    let r = train(agent, &mut env, &plan, &mut [&mut recorder, &mut ckpt, &mut bar])?;
+    let ckpt_path = out.join("checkpoint.bin");
+    let (start, metrics) = if resume && ckpt_path.exists() {
+        let (r, m) = resume_run(&ckpt_path, out, agent, &mut env, &fingerprint)
+            .with_context(|| format!("resuming from {}", ckpt_path.display()))?;
+        eprintln!("resuming from {} at step {}", ckpt_path.display(), r.counters.global_step);
+        (Some(r), m)
+    } else {
+        if resume {
+            eprintln!("no checkpoint in {}: starting the run from step 0", out.display());
+        }
+        (None, MetricsWriter::create(out)?)
+    };
+    let start_step = start.as_ref().map_or(0, |r| r.counters.global_step);
+    let mut recorder = Recorder::new(metrics, eval, start_step);
+    recorder.flush_every = cfg.checkpoint_every;
+    let mut ckpt = Checkpointer { path: ckpt_path, every: cfg.checkpoint_every, fingerprint };
+    let mut bar = ProgressBar::new(cfg.steps, start_step, cfg.progress);
+    let r = train_from(agent, &mut env, &plan, &mut [&mut recorder, &mut ckpt, &mut bar], start)?;
     let (m, s) = if r.stopped || cfg.eval_episodes == 0 {
         (f64::NAN, f64::NAN)
     } else {
@@ -239,12 +263,44 @@ fn tabular<O, D: Discretiser<O>>(cfg: &TrainConfig, disc: D, n_actions: usize) -
     (Tabular::new(disc, n_actions, tc), explore, cap)
 }
 
-/// Run one training as `cargo xtask train` does: writes `summary.json`, `config.json`, the metrics
-/// files and (if enabled) `checkpoint.bin` into `out`.
+/// Run one training as `cargo xtask train` does into a fresh `out` (see [`run_training_with`]).
 pub fn run_training(cfg: &TrainConfig, out: &Path) -> Result<TrainSummary> {
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    run_training_with(cfg, out, false, false)
+}
+
+/// Run one training: writes `config.json` first, then the metrics files, (if enabled)
+/// `checkpoint.bin`, `summary.json` and last `complete.json` into `out`. `resume` continues the
+/// run the folder holds from its checkpoint (a finished run is returned as it is); `force` moves a
+/// folder holding another run aside first (see the module doc).
+pub fn run_training_with(cfg: &TrainConfig, out: &Path, resume: bool, force: bool) -> Result<TrainSummary> {
+    let plan = serde_json::to_value(TrainConfig { progress: false, ..cfg.clone() })?;
+    let provenance = serde_json::json!({
+        "git_describe": crate::results::git_describe(),
+        "started_utc": crate::results::now_stamp(),
+        "command": std::env::args().collect::<Vec<_>>(),
+    });
+    let mut folder = RunFolder::open(out, "train", &plan, &provenance, force)?;
+    if folder.resumed && !resume {
+        if force {
+            folder = folder.replace("train", &plan, &provenance)?;
+        } else {
+            bail!(
+                "{} already holds a run of this configuration: pass --resume to continue it, or --force to \
+                 move it aside and start over",
+                out.display()
+            );
+        }
+    }
+    let summary_path = out.join("summary.json");
+    if folder.resumed && folder.is_complete() && summary_path.exists() {
+        eprintln!("{} holds a finished run of this configuration: nothing to do", out.display());
+        let text = std::fs::read_to_string(&summary_path)
+            .with_context(|| format!("reading {}", summary_path.display()))?;
+        return serde_json::from_str(&text).with_context(|| format!("parsing {}", summary_path.display()));
+    }
+    folder.incomplete()?;
+    let resume = resume && folder.resumed;
     let t0 = Instant::now();
-    checkpoint::write_atomic(&out.join("config.json"), &serde_json::to_vec_pretty(cfg)?)?;
     let mut dqn_cfg = cfg.dqn.clone();
     match cfg.algo {
         Algo::DoubleDqn => dqn_cfg.double = true,
@@ -256,16 +312,16 @@ pub fn run_training(cfg: &TrainConfig, out: &Path) -> Result<TrainSummary> {
     let (steps, episodes, updates, m, s) = match (cfg.env, tab) {
         (EnvName::Cartpole, true) => {
             let (mut agent, explore, cap) = tabular(cfg, cartpole_bins(cfg.cartpole_bins)?, 2);
-            run(cfg, &mut agent, || Ok(CartPole::v1()), explore, Some(cap), out)?
+            run(cfg, &mut agent, || Ok(CartPole::v1()), explore, Some(cap), out, resume)?
         }
         (EnvName::Gridworld, true) => {
             let n = grid(cfg)?.inner().n_states();
             let (mut agent, explore, cap) = tabular(cfg, Identity { n }, 4);
-            run(cfg, &mut agent, || grid(cfg), explore, Some(cap), out)?
+            run(cfg, &mut agent, || grid(cfg), explore, Some(cap), out, resume)?
         }
         (EnvName::Cartpole, false) => {
             let mut agent = Dqn::new(4, 2, dqn_cfg, cfg.seed)?;
-            run(cfg, &mut agent, || Ok(CartPole::v1()), dqn_explore, None, out)?
+            run(cfg, &mut agent, || Ok(CartPole::v1()), dqn_explore, None, out, resume)?
         }
         (EnvName::Gridworld, false) => {
             let obs_dim = match one_hot(cfg)?.observation_space() {
@@ -273,7 +329,7 @@ pub fn run_training(cfg: &TrainConfig, out: &Path) -> Result<TrainSummary> {
                 Space::Discrete(_) => 1,
             };
             let mut agent = Dqn::new(obs_dim, 4, dqn_cfg, cfg.seed)?;
-            run(cfg, &mut agent, || one_hot(cfg), dqn_explore, None, out)?
+            run(cfg, &mut agent, || one_hot(cfg), dqn_explore, None, out, resume)?
         }
     };
     let wall_s = t0.elapsed().as_secs_f64();
@@ -290,6 +346,7 @@ pub fn run_training(cfg: &TrainConfig, out: &Path) -> Result<TrainSummary> {
         episodes,
         updates,
     };
-    checkpoint::write_atomic(&out.join("summary.json"), &serde_json::to_vec_pretty(&summary)?)?;
+    write_json(&summary_path, &summary)?;
+    folder.complete(&serde_json::json!({"experiment": "train", "steps": steps}))?;
     Ok(summary)
 }

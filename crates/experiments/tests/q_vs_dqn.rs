@@ -25,6 +25,15 @@ fn without_times(mut v: Value) -> Value {
     v
 }
 
+/// Whether an f64 survives the JSON text round trip the job files go through.
+#[test]
+fn floats_round_trip_exactly() {
+    for x in [25.641025641025642_f64, 0.1 + 0.2, 1.0 / 3.0, f64::from(0.001_f32), 1e-300, 123456.789e10] {
+        let back: f64 = serde_json::from_str(&serde_json::to_string(&x).unwrap()).unwrap();
+        assert_eq!(back.to_bits(), x.to_bits(), "{x}");
+    }
+}
+
 fn read_json(p: &Path) -> Value {
     let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
@@ -107,33 +116,10 @@ fn tiny_run_writes_everything_learns_and_resumes() {
     std::fs::remove_file(&job).unwrap();
     q_vs_dqn::run(&opts(&out, 1)).expect("resumed run");
     let s2 = read_json(&out.join("summary.json"));
-    assert_eq!(s2["jobs_reused"], 3);
+    assert_eq!(read_json(&out.join("complete.json"))["jobs_reused"], 3);
     assert!(without_times(read_json(&job)) == before, "the recomputed job differs from the first run's");
-    // Aggregates over reused (text round-tripped) and fresh per-seed values agree to rounding.
-    assert_close(&s2["results"], &s["results"], "results");
+    // Aggregates over reused (text round-tripped) and fresh per-seed values agree bit for bit
+    // (serde_json's `float_roundtrip`: a stored f64 reads back as the same f64).
+    assert_eq!(s2["results"], s["results"], "a reused job equals the freshly computed one bit for bit");
     std::fs::remove_dir_all(&out).ok();
-}
-
-/// Structural equality of two JSON values, numbers within 1e-12 relative (aggregates recomputed
-/// from per-seed values that went through a text round trip differ in the last bits).
-fn assert_close(a: &Value, b: &Value, path: &str) {
-    match (a, b) {
-        (Value::Number(x), Value::Number(y)) => {
-            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
-            assert!((x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1.0), "{path}: {x} vs {y}");
-        }
-        (Value::Array(x), Value::Array(y)) => {
-            assert_eq!(x.len(), y.len(), "{path}: lengths");
-            for (i, (p, q)) in x.iter().zip(y).enumerate() {
-                assert_close(p, q, &format!("{path}[{i}]"));
-            }
-        }
-        (Value::Object(x), Value::Object(y)) => {
-            assert_eq!(x.keys().collect::<Vec<_>>(), y.keys().collect::<Vec<_>>(), "{path}: keys");
-            for (k, p) in x {
-                assert_close(p, &y[k], &format!("{path}.{k}"));
-            }
-        }
-        _ => assert_eq!(a, b, "{path}"),
-    }
 }

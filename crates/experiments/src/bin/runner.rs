@@ -41,8 +41,20 @@ struct TrainArgs {
     seed: Option<u64>,
     #[arg(long)]
     steps: Option<u64>,
+    /// Output folder (default: a new `results/train/{env}__{algo}__{seed}__{time}/`).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Continue the run in `--out` from its last checkpoint (the metrics files are truncated back
+    /// to the checkpoint's step, so the result equals an uninterrupted run's).
+    #[arg(long, requires = "out")]
+    resume: bool,
+    /// No progress bar (tests, logs).
+    #[arg(long)]
+    no_progress: bool,
+    /// Into a folder that holds another run: move it aside to `<out>.replaced-<UTC time>` and start
+    /// afresh.
+    #[arg(long)]
+    force: bool,
 }
 
 fn main() -> Result<()> {
@@ -71,7 +83,8 @@ fn main() -> Result<()> {
 /// `cargo xtask train`: one run of [`experiments::train::run_training`], into `--out` or
 /// `results/train/{env}__{algo}__{seed}__{time}/`.
 fn train(t: TrainArgs) -> Result<()> {
-    use experiments::train::{Algo, EnvName, TrainConfig, run_training};
+    use anyhow::Context;
+    use experiments::train::{Algo, EnvName, TrainConfig, run_training_with};
     let mut cfg = match &t.config {
         Some(path) => TrainConfig::load(path)?,
         None => TrainConfig::default(),
@@ -84,7 +97,7 @@ fn train(t: TrainArgs) -> Result<()> {
     if let Some(steps) = t.steps {
         cfg.steps = steps;
     }
-    cfg.progress = true;
+    cfg.progress = !t.no_progress;
     let out = t.out.unwrap_or_else(|| {
         experiments::results::workspace_root().join("results/train").join(experiments::results::run_name(
             cfg.env.as_str(),
@@ -92,7 +105,7 @@ fn train(t: TrainArgs) -> Result<()> {
             cfg.seed,
         ))
     });
-    let summary = run_training(&cfg, &out).map_err(|e| anyhow::anyhow!("training failed: {e}"))?;
+    let summary = run_training_with(&cfg, &out, t.resume, t.force).context("training failed")?;
     println!("{}", serde_json::to_string(&summary)?);
     eprintln!("results in {}", out.display());
     Ok(())

@@ -27,11 +27,11 @@ use rl_core::train::{
     Budget, Callback, Control, Ctx, EpisodeEnd, EvalHook, EvalPlan, EvalSeeds, Explore, Plan, TrainError,
     evaluate_with,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// The learners, in the paper's order of Table A4.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
 pub enum Algo {
     QLearning,
@@ -67,7 +67,7 @@ impl Algo {
 }
 
 /// The two reward variants.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
 pub enum Reward {
     /// The paper's rule: +5 whenever the Manhattan distance to the goal decreases.
@@ -88,7 +88,7 @@ impl Reward {
 }
 
 /// The four studied hyper-parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Hyper {
     pub episodes: u64,
     pub steps_per_episode: u64,
@@ -132,7 +132,7 @@ impl Default for DeepConfig {
 }
 
 /// What one training run produced.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunResult {
     pub algo: Algo,
     pub reward: Reward,

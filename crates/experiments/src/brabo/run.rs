@@ -5,6 +5,8 @@ use super::config::*;
 use super::figures::write_figures;
 use super::report::*;
 use super::*;
+use anyhow::anyhow;
+use std::path::{Path, PathBuf};
 
 pub(crate) fn mix(a: u64, b: u64) -> u64 {
     rl_core::search::eval_seed(a, 0xB4AB0, b)
@@ -56,15 +58,66 @@ pub(crate) fn grid_from_layout(l: &BraboLayout, rows: usize, cols: usize) -> Gri
     }
 }
 
+/// What determines a training job's result (its file is named by this value's hash).
+fn job_key(j: &Job, layout: &GridConfig, cfg: &BraboConfig) -> Value {
+    json!({
+        "version": 1,
+        "algo": j.algo,
+        "reward": j.reward,
+        "hyper": j.hyper,
+        "seed": j.seed,
+        "layout": layout,
+        "deep": cfg.deep,
+        "average_window": cfg.average_window,
+    })
+}
+
+fn job_file(out: &Path, key: &Value) -> PathBuf {
+    out.join("jobs").join(format!("{:016x}.json", rl_core::checkpoint::fnv1a64(key.to_string().as_bytes())))
+}
+
+/// A finished job on disk whose key equals `key` (after the same text round trip).
+fn load_job(out: &Path, key: &Value) -> Option<RunResult> {
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(job_file(out, key)).ok()?).ok()?;
+    let key: Value = serde_json::from_str(&key.to_string()).ok()?;
+    if v["key"] != key {
+        return None;
+    }
+    let mut r: RunResult = serde_json::from_value(v["result"].clone()).ok()?;
+    r.returns = serde_json::from_value(v["returns"].clone()).ok()?;
+    r.lengths = serde_json::from_value(v["lengths"].clone()).ok()?;
+    Some(r)
+}
+
+/// Save a finished job atomically.
+fn save_job(out: &Path, key: &Value, r: &RunResult) -> Result<()> {
+    write_json(
+        &job_file(out, key),
+        &json!({"key": key, "result": r, "returns": r.returns, "lengths": r.lengths}),
+    )
+}
+
 /// Run the experiment.
 pub fn run(args: &Args) -> Result<()> {
     let t_all = Instant::now();
     let size = args.run.size().as_str();
     let mut cfg = BraboConfig::from_args(args)?;
     let progress = args.run.progress();
-    let out = args.run.out_dir("brabo");
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let threads = rayon::current_num_threads();
+    let plan_json = serde_json::to_value(&cfg).context("serialising the plan")?;
+    let provenance = json!({
+        "seeds": cfg.seeds,
+        "git_describe": git_describe(),
+        "started_utc": crate::results::now_stamp(),
+        "threads": threads,
+        "command": std::env::args().collect::<Vec<_>>(),
+        "args": args,
+        "scene": "assets/scenes/brabo_workspace.toml",
+        "robot_urdf": "assets/robots/tal_brabo.urdf",
+    });
+    let folder = args.run.open_folder("brabo", &plan_json, &provenance)?;
+    folder.incomplete()?;
+    let out = folder.dir().to_path_buf();
     eprintln!(
         "brabo ({size}): {} seed(s), {threads} thread(s), results in {}",
         cfg.seeds.len(),
@@ -128,22 +181,42 @@ pub fn run(args: &Args) -> Result<()> {
         (j.hyper.episodes * j.hyper.steps_per_episode) as f64 * if j.algo.is_deep() { 1000.0 } else { 1.0 }
     };
     jobs.sort_by(|a, b| cost(b).total_cmp(&cost(a)));
-    let pb = bar(progress, jobs.len() as u64, "study");
-    let results: Vec<Result<RunResult>> = jobs
+    // Finished jobs are saved as `jobs/<content hash>.json` as soon as they finish and reused on
+    // a rerun; the rest run in parallel.
+    let keys: Vec<Value> = jobs.iter().map(|j| job_key(j, &layout, &cfg)).collect();
+    let mut done: Vec<Option<RunResult>> = keys.iter().map(|k| load_job(&out, k)).collect();
+    let todo: Vec<usize> = (0..jobs.len()).filter(|&i| done[i].is_none()).collect();
+    eprintln!(
+        "brabo study: {} training jobs, {} reused from {}",
+        jobs.len(),
+        jobs.len() - todo.len(),
+        out.display()
+    );
+    let jobs_reused = jobs.len() - todo.len();
+    let pb = bar(progress, todo.len() as u64, "study");
+    let results: Vec<(usize, Result<RunResult>)> = todo
         .par_iter()
-        .map(|j| {
+        .map(|&i| {
+            let j = &jobs[i];
             let r =
-                learners::train(j.algo, &layout, j.reward, j.hyper, &cfg.deep, cfg.average_window, j.seed);
+                learners::train(j.algo, &layout, j.reward, j.hyper, &cfg.deep, cfg.average_window, j.seed)
+                    .and_then(|r| {
+                        save_job(&out, &keys[i], &r)?;
+                        Ok(r)
+                    });
             pb.inc(1);
             pb.set_message(format!("{} {}", j.algo.key(), j.reward.key()));
-            r
+            (i, r)
         })
         .collect();
     pb.finish_and_clear();
+    for (i, r) in results {
+        let j = &jobs[i];
+        done[i] = Some(r.with_context(|| format!("training {} ({:?})", j.algo.key(), j.hyper))?);
+    }
     let mut runs: Vec<(usize, RunResult)> = Vec::new();
-    for (j, r) in jobs.iter().zip(results) {
-        let r = r.with_context(|| format!("training {} ({:?})", j.algo.key(), j.hyper))?;
-        runs.push((j.seed_idx, r));
+    for (j, r) in jobs.iter().zip(done) {
+        runs.push((j.seed_idx, r.ok_or_else(|| anyhow!("a training job has no result"))?));
     }
     timings.insert("study".into(), t.elapsed().as_secs_f64());
     let select = |algo: Algo, reward: Reward, h: &Hyper| -> Vec<&RunResult> {
@@ -507,18 +580,8 @@ pub fn run(args: &Args) -> Result<()> {
     // Figures.
     write_figures(&out, &cfg, &layout, &vis, &paper_img, &runs, &layout_runs, &arm, &arm_path, &tuning)?;
 
-    // Config, summary, report.
-    let config = json!({
-        "experiment": "brabo",
-        "config": cfg,
-        "seeds": cfg.seeds,
-        "git_describe": git_describe(),
-        "threads": threads,
-        "args": args,
-        "scene": "assets/scenes/brabo_workspace.toml",
-        "robot_urdf": "assets/robots/tal_brabo.urdf",
-    });
-    write_json(&out.join("config.json"), &config)?;
+    // Summary, report (`config.json` was written when the folder was opened).
+    write_json(&out.join("layout.json"), &json!({"trained_on": cfg.layout}))?;
     let report = report_md(&cfg, &summary, &runs, &points, &vis, &tuning, &layout_runs, &arm);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
     timings.insert("outputs".into(), t.elapsed().as_secs_f64());
@@ -526,6 +589,7 @@ pub fn run(args: &Args) -> Result<()> {
     summary["timings_s"] = json!(timings);
     summary["wall_s"] = json!(t_all.elapsed().as_secs_f64());
     write_json(&out.join("summary.json"), &summary)?;
+    folder.complete(&json!({"experiment": "brabo", "jobs": jobs.len(), "jobs_reused": jobs_reused}))?;
     println!("{}", console_table(&cfg, &runs));
     println!(
         "ordering (paper reward): {} — paper: Double DQN > DQN > SARSA > Q-learning — reproduced: {}",

@@ -37,23 +37,24 @@ fn load_finished(path: &Path, fingerprint: &Value) -> Option<JobResult> {
 pub fn run(args: &Args) -> Result<()> {
     let t0 = Instant::now();
     let plan = Plan::from_args(args)?;
-    let out = args.run.out_dir(NAME);
-    std::fs::create_dir_all(&out).with_context(|| format!("creating the output folder {}", out.display()))?;
     let git = git_describe();
-    write_json(
-        &out.join("config.json"),
-        &json!({
-            "experiment": NAME,
-            "size": plan.size,
-            "seeds": plan.seeds,
-            "git_describe": git,
-            "started_utc": now_stamp(),
-            "threads": if plan.threads > 0 { plan.threads } else { rayon::current_num_threads() },
-            "command": std::env::args().collect::<Vec<_>>(),
-            "args": args,
-            "plan": plan,
-        }),
-    )?;
+    // The plan a folder holds: everything that shapes the results (not the thread count).
+    let mut plan_json = serde_json::to_value(&plan).context("serialising the plan")?;
+    if let Some(o) = plan_json.as_object_mut() {
+        o.remove("threads");
+    }
+    let provenance = json!({
+        "size": plan.size,
+        "seeds": plan.seeds,
+        "git_describe": git,
+        "started_utc": now_stamp(),
+        "threads": if plan.threads > 0 { plan.threads } else { rayon::current_num_threads() },
+        "command": std::env::args().collect::<Vec<_>>(),
+        "args": args,
+    });
+    let folder = args.run.open_folder(NAME, &plan_json, &provenance)?;
+    folder.incomplete()?;
+    let out = folder.dir().to_path_buf();
 
     // Jobs: finished ones are loaded, the rest run in parallel.
     let mut all = Vec::new();
@@ -158,7 +159,6 @@ pub fn run(args: &Args) -> Result<()> {
     summary["experiment"] = json!(NAME);
     summary["size"] = json!(plan.size);
     summary["wall_s"] = json!(wall_s);
-    summary["jobs_reused"] = json!(reused);
     summary["git_describe"] = json!(git);
     summary["paper"] = json!({"reward_per_step": {"dqn": super::report::PAPER_DQN, "q_learning": super::report::PAPER_Q},
         "test_collisions": 0});
@@ -184,6 +184,8 @@ pub fn run(args: &Args) -> Result<()> {
         tables += "\n";
     }
     write_atomic(&out.join("report.md"), report_md(&plan, &sums, &figs, wall_s, &git).as_bytes())?;
+    folder
+        .complete(&json!({"experiment": NAME, "jobs": all.len(), "jobs_reused": reused, "wall_s": wall_s}))?;
     println!("{tables}wall time {wall_s:.1} s; results in {}", out.display());
     Ok(())
 }
