@@ -1,0 +1,223 @@
+//! The results discipline end to end, through the `runner` binary as a user runs it: a run killed
+//! with SIGKILL midway and rerun (`train --resume`, or the same experiment command) finishes with
+//! the same results as an uninterrupted run (timing fields aside); a second plan into the same
+//! folder is refused, and accepted with `--force`, which moves the old folder aside.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn tmp(label: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("experiments-resume-{label}-{}", std::process::id()));
+    std::fs::remove_dir_all(&d).ok();
+    d
+}
+
+fn runner(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_runner"));
+    c.args(args).env("RUST_LOG", "warn").stdout(Stdio::null()).stderr(Stdio::piped());
+    c
+}
+
+/// Run to the end; panics with the runner's stderr on failure.
+fn run_ok(args: &[&str]) {
+    let o = runner(args).output().expect("runner starts");
+    assert!(o.status.success(), "runner {args:?} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Run expecting a refusal; returns the stderr.
+fn run_err(args: &[&str]) -> String {
+    let o = runner(args).output().expect("runner starts");
+    assert!(!o.status.success(), "runner {args:?} should have been refused");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Start the runner, wait until `ready` holds for the folder, SIGKILL it; the run did not finish.
+fn run_and_kill(args: &[&str], out: &Path, ready: impl Fn(&Path) -> bool) {
+    let mut child = runner(args).stderr(Stdio::null()).spawn().expect("runner starts");
+    let t0 = Instant::now();
+    while !ready(out) {
+        if let Ok(Some(status)) = child.try_wait() {
+            panic!("runner {args:?} ended ({status}) before it could be killed");
+        }
+        assert!(t0.elapsed() < Duration::from_secs(600), "runner {args:?}: nothing to kill after");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().expect("SIGKILL");
+    child.wait().ok();
+    assert!(!out.join("complete.json").exists(), "the killed run did not finish");
+}
+
+fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
+fn read_json(p: &Path) -> Value {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// `v` without the wall-clock fields (at any depth).
+fn without_timing(mut v: Value) -> Value {
+    fn strip(v: &mut Value) {
+        match v {
+            Value::Object(o) => {
+                for k in ["wall_s", "steps_per_s", "timings_s", "train_s", "elapsed_s"] {
+                    o.remove(k);
+                }
+                o.values_mut().for_each(strip);
+            }
+            Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    strip(&mut v);
+    v
+}
+
+/// `metrics.jsonl` without timing rows.
+fn metrics(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.jsonl")).expect("metrics.jsonl");
+    text.lines().filter(|l| !l.contains("charts/SPS")).map(str::to_string).collect()
+}
+
+fn has_job_file(dir: &Path) -> bool {
+    fn any_json(d: &Path) -> bool {
+        std::fs::read_dir(d).map_or(false, |es| {
+            es.flatten().any(|e| {
+                let p = e.path();
+                if p.is_dir() { any_json(&p) } else { p.extension().is_some_and(|x| x == "json") }
+            })
+        })
+    }
+    any_json(&dir.join("jobs"))
+}
+
+/// Folders next to `out` that `--force` moved aside.
+fn moved_aside(out: &Path) -> Vec<PathBuf> {
+    let stem = format!("{}.replaced-", out.file_name().unwrap_or_default().to_string_lossy());
+    std::fs::read_dir(out.parent().expect("parent"))
+        .map(|es| {
+            es.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with(&stem)))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+const TRAIN_TOML: &str = r#"
+checkpoint_every = 500
+eval_every = 1000
+eval_episodes = 3
+
+[dqn]
+hidden = [32, 32]
+buffer_size = 5000
+learning_starts = 300
+train_freq = 4
+gradient_steps = 1
+target_update_interval = 250
+batch_size = 32
+"#;
+
+#[test]
+fn train_killed_and_resumed_equals_the_uninterrupted_run() {
+    let root = tmp("train");
+    std::fs::create_dir_all(&root).unwrap();
+    let toml = root.join("small.toml");
+    std::fs::write(&toml, TRAIN_TOML).unwrap();
+    let (a, b) = (root.join("a"), root.join("b"));
+    let cmd = |out: &Path, extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> =
+            ["train", "--env", "cartpole", "--algo", "dqn", "--steps", "6000", "--seed", "3"]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+        v.extend(["--config".into(), toml.display().to_string(), "--no-progress".into()]);
+        v.extend(["--out".into(), out.display().to_string()]);
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+
+    let full = cmd(&a, &[]);
+    run_ok(&strs(&full));
+    assert!(a.join("complete.json").exists());
+
+    let first = cmd(&b, &[]);
+    run_and_kill(&strs(&first), &b, |d| d.join("checkpoint.bin").exists());
+    // Without --resume the folder is refused (it holds a run of this configuration).
+    let e = run_err(&strs(&first));
+    assert!(e.contains("--resume"), "{e}");
+    run_ok(&strs(&cmd(&b, &["--resume"])));
+    assert!(b.join("complete.json").exists());
+    assert_eq!(metrics(&b), metrics(&a), "metrics.jsonl of the resumed run equals the uninterrupted one");
+    assert_eq!(
+        std::fs::read(b.join("metrics.csv")).unwrap(),
+        std::fs::read(a.join("metrics.csv")).unwrap(),
+        "metrics.csv too"
+    );
+    assert_eq!(
+        without_timing(read_json(&b.join("summary.json"))),
+        without_timing(read_json(&a.join("summary.json")))
+    );
+
+    // Another plan into the same folder: refused (naming the folder and the differing key), then
+    // accepted with --force, the old folder moved aside intact.
+    let mut other = cmd(&a, &["--resume"]);
+    other[6] = "5000".into();
+    let e = run_err(&strs(&other));
+    assert!(
+        e.contains(&a.display().to_string()) && e.contains("steps: 6000 (in the folder) vs 5000 (this run)"),
+        "{e}"
+    );
+    other.pop();
+    other.push("--force".into());
+    run_ok(&strs(&other));
+    let aside = moved_aside(&a);
+    assert_eq!(aside.len(), 1, "the old folder was moved aside");
+    assert_eq!(read_json(&aside[0].join("config.json"))["plan"]["steps"], 6000);
+    assert_eq!(read_json(&a.join("config.json"))["plan"]["steps"], 5000);
+    std::fs::remove_dir_all(&root).ok();
+    for d in aside {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+fn experiment_killed_and_rerun_equals_the_uninterrupted_run(name: &str, extra: &[&str]) {
+    let root = tmp(name);
+    let (a, b) = (root.join("a"), root.join("b"));
+    let cmd = |out: &Path| -> Vec<String> {
+        let mut v: Vec<String> =
+            vec!["experiment".into(), name.into(), "--tiny".into(), "--no-progress".into()];
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v.extend(["--out".into(), out.display().to_string()]);
+        v
+    };
+    run_ok(&strs(&cmd(&a)));
+    run_and_kill(&strs(&cmd(&b)), &b, has_job_file);
+    run_ok(&strs(&cmd(&b)));
+    let done = read_json(&b.join("complete.json"));
+    assert!(done["jobs_reused"].as_u64().is_some_and(|n| n >= 1), "finished jobs were reused: {done}");
+    assert_eq!(
+        without_timing(read_json(&b.join("summary.json"))),
+        without_timing(read_json(&a.join("summary.json"))),
+        "{name}: the rerun's summary equals the uninterrupted run's"
+    );
+    // Another experiment's folder is refused.
+    let other = if name == "brabo" { "q-vs-dqn" } else { "brabo" };
+    let e = run_err(&["experiment", other, "--tiny", "--no-progress", "--out", &a.display().to_string()]);
+    assert!(e.contains(&a.display().to_string()) && e.contains(&format!("not of {other}")), "{e}");
+    std::fs::remove_dir_all(&root).ok();
+}
+
+#[test]
+fn q_vs_dqn_killed_and_rerun_equals_the_uninterrupted_run() {
+    experiment_killed_and_rerun_equals_the_uninterrupted_run("q-vs-dqn", &["--obs", "depth"]);
+}
+
+#[test]
+fn brabo_killed_and_rerun_equals_the_uninterrupted_run() {
+    experiment_killed_and_rerun_equals_the_uninterrupted_run("brabo", &[]);
+}
