@@ -14,9 +14,12 @@ use std::process::{Command, ExitCode};
 mod registry;
 
 const TASKS: &[(&str, &str)] = &[
-    ("experiment <name> [--quick|--full] [--seeds N] [--out DIR]", "reproduce a study"),
     (
-        "train --env <env> --algo <algo> [--config F.toml] [--seed N] [--steps N] [--out DIR]",
+        "experiment <name> [--quick|--full] [--seeds N] [--out DIR] [--fresh] [--force]",
+        "reproduce a study (reruns resume the newest unfinished folder)",
+    ),
+    (
+        "train --env <env> --algo <algo> [--config F.toml] [--seed N] [--steps N] [--out DIR] [--resume] [--force]",
         "one training run",
     ),
     (

@@ -84,7 +84,7 @@ fn metrics(dir: &Path) -> Vec<String> {
 
 fn has_job_file(dir: &Path) -> bool {
     fn any_json(d: &Path) -> bool {
-        std::fs::read_dir(d).map_or(false, |es| {
+        std::fs::read_dir(d).is_ok_and(|es| {
             es.flatten().any(|e| {
                 let p = e.path();
                 if p.is_dir() { any_json(&p) } else { p.extension().is_some_and(|x| x == "json") }
