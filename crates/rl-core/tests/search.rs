@@ -37,7 +37,7 @@ fn assert_optimum(r: &SearchResult, want: &[f64], tol: f64, label: &str) {
 
 #[test]
 fn ga_sphere_and_rastrigin() {
-    let cfg = GaConfig { generations: 200, seed: 11, ..GaConfig::default() };
+    let cfg = GaConfig { population: 50, generations: 200, seed: 11, ..GaConfig::default() };
     let r = ga_minimize(&space_sphere(), &cfg, sphere).unwrap();
     assert_optimum(&r, &[1.0, 1.0, 1.0, 1.0], 2e-3, "ga sphere");
     assert_eq!(r.best[0], 1.0, "integer parameter exact");
