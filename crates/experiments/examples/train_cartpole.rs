@@ -2,10 +2,11 @@
 //! final line with the count of seeds whose greedy evaluation mean (20 episodes) reaches 475.
 //!
 //! `cargo run --release -p experiments --example train_cartpole -- [--seeds 0,1,2,3,4] [--steps 50000]
-//! [--out DIR]`
+//! [--out DIR]`; a rerun into the same `--out` reuses the finished seeds (another configuration
+//! there is refused).
 
 use anyhow::Context;
-use experiments::train::{TrainConfig, run_training};
+use experiments::train::{TrainConfig, run_training_with};
 use std::path::PathBuf;
 
 fn main() -> anyhow::Result<()> {
@@ -38,7 +39,8 @@ fn main() -> anyhow::Result<()> {
     let mut solved = 0;
     for &seed in &seeds {
         let cfg = TrainConfig { seed, steps, progress: false, ..base.clone() };
-        let s = run_training(&cfg, &out.join(format!("seed{seed}")))?;
+        // A rerun resumes: finished seeds are read back, an interrupted one continues.
+        let s = run_training_with(&cfg, &out.join(format!("seed{seed}")), true, false)?;
         if s.eval_mean_return >= 475.0 {
             solved += 1;
         }

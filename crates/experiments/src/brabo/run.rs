@@ -1,5 +1,10 @@
 //! The study end to end: vision, the learners over the Table A4 grid and seeds, tuning, the arm,
 //! then the summary, tables and figures.
+//!
+//! The folder is opened first ([`crate::results::RunFolder`]): each finished training job of the
+//! study (algo, reward, hyperparameters, seed → [`RunResult`]) is saved as `jobs/<content hash>.json`
+//! the moment it finishes and reused by a rerun of the same plan (reported as "N reused"); the
+//! vision, the layout runs, the tuning and the arm are recomputed on every run (deterministic).
 
 use super::config::*;
 use super::figures::write_figures;

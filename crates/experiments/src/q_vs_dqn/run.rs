@@ -1,5 +1,10 @@
 //! The study end to end: plan the jobs, run (or reuse) them in parallel, then write the summary,
 //! CSV curves, figures and `report.md`.
+//!
+//! The folder is opened first ([`crate::results::RunFolder`]: one plan per folder, the thread
+//! count not part of it); a job file is written atomically the moment its job finishes, so a rerun
+//! after an interruption reuses every finished job bit for bit and redoes the ones in flight;
+//! `complete.json` (with `jobs_reused`) is written last.
 
 use super::config::{Args, Learner, Plan, obs_key};
 use super::figures;
