@@ -169,6 +169,7 @@ pub struct TrainSummary {
     pub algo: String,
     pub seed: u64,
     pub steps: u64,
+    /// Wall time of this process (a resumed run: since it resumed; `steps_per_s` likewise).
     pub wall_s: f64,
     pub steps_per_s: f64,
     pub eval_mean_return: f64,
@@ -205,7 +206,7 @@ fn run<E>(
     max_episode_steps: Option<u64>,
     out: &Path,
     resume: bool,
-) -> Result<(u64, u64, u64, f64, f64)>
+) -> Result<(u64, u64, u64, f64, f64, u64)>
 where
     E: Env<Action = usize>,
     E::Obs: ObsBytes,
@@ -248,7 +249,7 @@ where
         ms
     };
     recorder.metrics.flush()?;
-    Ok((r.steps, r.episodes, r.updates, m, s))
+    Ok((r.steps, r.episodes, r.updates, m, s, start_step))
 }
 
 /// A tabular agent of `--algo` (its config from `q_learning` or `sarsa`, seeded `seed`) and its
@@ -309,7 +310,7 @@ pub fn run_training_with(cfg: &TrainConfig, out: &Path, resume: bool, force: boo
     }
     let dqn_explore = Explore::per_step(dqn_cfg.epsilon_schedule(cfg.steps));
     let tab = matches!(cfg.algo, Algo::QLearning | Algo::Sarsa);
-    let (steps, episodes, updates, m, s) = match (cfg.env, tab) {
+    let (steps, episodes, updates, m, s, start_step) = match (cfg.env, tab) {
         (EnvName::Cartpole, true) => {
             let (mut agent, explore, cap) = tabular(cfg, cartpole_bins(cfg.cartpole_bins)?, 2);
             run(cfg, &mut agent, || Ok(CartPole::v1()), explore, Some(cap), out, resume)?
@@ -339,7 +340,8 @@ pub fn run_training_with(cfg: &TrainConfig, out: &Path, resume: bool, force: boo
         seed: cfg.seed,
         steps,
         wall_s,
-        steps_per_s: steps as f64 / wall_s.max(1e-9),
+        // This process's steps (a resumed run started at its checkpoint's step).
+        steps_per_s: steps.saturating_sub(start_step) as f64 / wall_s.max(1e-9),
         eval_mean_return: m,
         eval_std_return: s,
         eval_episodes: cfg.eval_episodes,
