@@ -38,6 +38,12 @@ pub enum NetError {
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    /// A configuration would need more memory than the machine has.
+    #[error(transparent)]
+    TooLarge(#[from] crate::mem::TooLarge),
+    /// A configuration value lies outside its range.
+    #[error("{key} = {value}: expected {expected}")]
+    OutOfRange { key: String, value: String, expected: String },
     /// A file is not valid safetensors / has the wrong dtype.
     #[error("{path}: {msg}")]
     Format { path: String, msg: String },

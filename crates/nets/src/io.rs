@@ -41,7 +41,8 @@ impl Sequential {
     }
 
     /// Loads parameters from safetensors bytes; `origin` names the source in errors. The tensor names
-    /// must be exactly the network's and every shape must match (f32 only); nothing changes on error.
+    /// must be exactly the network's and every shape must match (f32 only) and every value must be finite (NaN or ±inf weights are refused);
+    /// nothing changes on error.
     pub fn load_safetensors_bytes(&mut self, bytes: &[u8], origin: &str) -> Result<(), NetError> {
         let st = SafeTensors::deserialize(bytes)
             .map_err(|e| NetError::Format { path: origin.to_string(), msg: e.to_string() })?;
@@ -52,6 +53,18 @@ impl Sequential {
                 return Err(NetError::Format {
                     path: origin.to_string(),
                     msg: format!("tensor '{name}' has dtype {:?}, expected F32", v.dtype()),
+                });
+            }
+        }
+        for (name, v) in &tensors {
+            if let Some(k) = v
+                .data()
+                .chunks_exact(4)
+                .position(|c| !f32::from_le_bytes([c[0], c[1], c[2], c[3]]).is_finite())
+            {
+                return Err(NetError::Format {
+                    path: origin.to_string(),
+                    msg: format!("tensor '{name}' has a non-finite value at flat index {k}"),
                 });
             }
         }

@@ -35,11 +35,12 @@ pub(crate) struct ParamAlloc {
 
 impl ParamAlloc {
     fn add(&mut self, name: String, shape: Vec<usize>, bound: f32) -> usize {
-        let len = shape.iter().product();
+        // Saturating: a huge width is refused by `Sequential::new`'s memory check, not by overflow.
+        let len = shape.iter().try_fold(1usize, |a, &b| a.checked_mul(b)).unwrap_or(usize::MAX);
         let offset = self.total;
         self.infos.push(ParamInfo { name, shape, offset, len });
         self.bounds.push(bound);
-        self.total += len;
+        self.total = self.total.saturating_add(len);
         offset
     }
 }

@@ -20,6 +20,7 @@ pub mod gemm;
 mod io;
 mod layers;
 mod loss;
+pub mod mem;
 mod net;
 mod optim;
 mod spec;

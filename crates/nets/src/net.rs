@@ -70,6 +70,8 @@ impl Sequential {
             layers.push(Layer::build(i, s, &mut alloc, seed)?);
             ranges.push(start..alloc.total);
         }
+        // Parameters and gradients, f32 each, before anything is allocated.
+        crate::mem::check_fits(format!("a network of {} parameters", alloc.total), alloc.total as u128 * 8)?;
         let mut params = vec![0.0f32; alloc.total];
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         for (info, &b) in alloc.infos.iter().zip(&alloc.bounds) {

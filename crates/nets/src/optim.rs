@@ -321,6 +321,59 @@ pub enum AnyOptimizer {
     Adam(Adam),
 }
 
+/// `Err` naming `key` and the range when `v` is not finite or lies outside `[lo, hi]` (`lo` open
+/// when `open_lo`).
+fn in_range(key: &str, v: f32, lo: f32, hi: f32, open_lo: bool) -> Result<(), NetError> {
+    let ok = v.is_finite() && v <= hi && if open_lo { v > lo } else { v >= lo };
+    if ok {
+        return Ok(());
+    }
+    let l = if open_lo { "(" } else { "[" };
+    Err(NetError::OutOfRange {
+        key: key.into(),
+        value: v.to_string(),
+        expected: format!("a finite value in {l}{lo}, {hi}]"),
+    })
+}
+
+impl OptimizerConfig {
+    /// Bounds of every hyper-parameter, checked in one place: `lr` in (0, 10], momentum, dampening,
+    /// RMSprop's alpha and Adam's betas in [0, 1] (betas [0, 1)), eps in (0, 1], weight decay in
+    /// [0, 1]; every value finite. Errors name the key (`optimizer.lr`) and the range.
+    pub fn validate(&self) -> Result<(), NetError> {
+        match self {
+            OptimizerConfig::Sgd(c) => {
+                in_range("optimizer.lr", c.lr, 0.0, 10.0, true)?;
+                in_range("optimizer.momentum", c.momentum, 0.0, 1.0, false)?;
+                in_range("optimizer.dampening", c.dampening, 0.0, 1.0, false)?;
+                in_range("optimizer.weight_decay", c.weight_decay, 0.0, 1.0, false)
+            }
+            OptimizerConfig::RmsProp(c) => {
+                in_range("optimizer.lr", c.lr, 0.0, 10.0, true)?;
+                in_range("optimizer.alpha", c.alpha, 0.0, 1.0, false)?;
+                in_range("optimizer.eps", c.eps, 0.0, 1.0, true)?;
+                in_range("optimizer.momentum", c.momentum, 0.0, 1.0, false)?;
+                in_range("optimizer.weight_decay", c.weight_decay, 0.0, 1.0, false)
+            }
+            OptimizerConfig::Adam(c) => {
+                in_range("optimizer.lr", c.lr, 0.0, 10.0, true)?;
+                for (k, b) in ["optimizer.betas[0]", "optimizer.betas[1]"].iter().zip(c.betas) {
+                    in_range(k, b, 0.0, 1.0, false)?;
+                    if b >= 1.0 {
+                        return Err(NetError::OutOfRange {
+                            key: (*k).into(),
+                            value: b.to_string(),
+                            expected: "a finite value in [0, 1)".into(),
+                        });
+                    }
+                }
+                in_range("optimizer.eps", c.eps, 0.0, 1.0, true)?;
+                in_range("optimizer.weight_decay", c.weight_decay, 0.0, 1.0, false)
+            }
+        }
+    }
+}
+
 impl AnyOptimizer {
     /// A fresh optimiser from its config.
     pub fn new(config: &OptimizerConfig) -> Self {
