@@ -67,6 +67,8 @@ pub enum AgentError {
     Checkpoint(#[from] CheckpointError),
     #[error("agent: {0}")]
     Other(String),
+    #[error("invalid agent config: {0}")]
+    Config(#[from] crate::bounds::ConfigError),
 }
 
 /// A value-based agent over observations `O` with `Discrete` actions.
@@ -82,6 +84,15 @@ pub trait Agent<O> {
     /// Gradient steps taken so far (0 for tabular agents).
     fn updates(&self) -> u64 {
         0
+    }
+    /// The agent's config bounds, checked by the training loop before its first step (DQN checks
+    /// its own in [`crate::dqn::Dqn::new`]; a tabular agent's are [`crate::tabular::TabularConfig::validate`]).
+    fn validate(&self) -> Result<(), AgentError> {
+        Ok(())
+    }
+    /// Step cap of one greedy evaluation episode.
+    fn eval_max_steps(&self) -> u64 {
+        crate::bounds::DEFAULT_EVAL_MAX_STEPS
     }
     /// Write the agent's whole state (weights, optimiser, replay, random streams, counters).
     fn save(&self, out: &mut Sections) -> Result<(), AgentError>;
@@ -104,6 +115,12 @@ impl<O, A: Agent<O> + ?Sized> Agent<O> for Box<A> {
     }
     fn updates(&self) -> u64 {
         (**self).updates()
+    }
+    fn validate(&self) -> Result<(), AgentError> {
+        (**self).validate()
+    }
+    fn eval_max_steps(&self) -> u64 {
+        (**self).eval_max_steps()
     }
     fn save(&self, out: &mut Sections) -> Result<(), AgentError> {
         (**self).save(out)
@@ -154,6 +171,12 @@ where
     }
     fn updates(&self) -> u64 {
         self.inner.updates()
+    }
+    fn validate(&self) -> Result<(), AgentError> {
+        self.inner.validate()
+    }
+    fn eval_max_steps(&self) -> u64 {
+        self.inner.eval_max_steps()
     }
     fn save(&self, out: &mut Sections) -> Result<(), AgentError> {
         self.inner.save(out)

@@ -14,6 +14,7 @@
 //! drives it like any other agent.
 
 use crate::agent::{Agent, AgentError, Phase, TrainStats as StepStats, Transition};
+use crate::bounds::ConfigError;
 use crate::checkpoint::{self, CheckpointError, Sections};
 use crate::replay::{Batch, History, ReplayBuffer, ReplayParts};
 use crate::schedule::Schedule;
@@ -102,6 +103,12 @@ pub struct DqnConfig {
     pub exploration_fraction: f64,
     pub exploration_initial_eps: f64,
     pub exploration_final_eps: f64,
+    /// Step cap of one greedy evaluation episode ([`crate::train::evaluate`]); an episode still
+    /// running after it is cut (`truncated`). Default [`crate::bounds::DEFAULT_EVAL_MAX_STEPS`].
+    pub eval_max_steps: u64,
+    /// Keep training after a gradient step produced a non-finite loss or parameter (default
+    /// `false`: the run stops with [`DqnError::NonFinite`] naming the step).
+    pub continue_on_non_finite: bool,
 }
 
 impl Default for DqnConfig {
@@ -129,11 +136,75 @@ impl Default for DqnConfig {
             exploration_fraction: 0.16,
             exploration_initial_eps: 1.0,
             exploration_final_eps: 0.04,
+            eval_max_steps: crate::bounds::DEFAULT_EVAL_MAX_STEPS,
+            continue_on_non_finite: false,
         }
     }
 }
 
+/// Largest batch size, hidden width, sequence length, or steps per burst (2^24); larger values
+/// are refused (memory is checked separately, with the estimate, in [`Dqn::new`]).
+pub const MAX_DIM: u64 = 1 << 24;
+
 impl DqnConfig {
+    /// Every bound of the config in one place; errors name the key and the expected range:
+    /// the optimiser's ([`nets::OptimizerConfig::validate`]); `gamma` in [0, 1]; `batch_size`,
+    /// `hidden[i]`, `recurrent.hidden`, `recurrent.seq_len`, `gradient_steps` in [1, 2^24]
+    /// (`gradient_steps` may be 0: no training); `buffer_size` in [1, 2^40]; `train_freq` and
+    /// `target_update_interval` >= 1; `tau` in (0, 1]; `max_grad_norm` finite and > 0;
+    /// `exploration_*` and every value of `epsilon` in [0, 1]; `eval_max_steps` in
+    /// [1, [`crate::bounds::MAX_TOTAL_STEPS`]].
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use crate::bounds::{count, probability_schedule, unit};
+        self.optimizer.validate().map_err(|e| match e {
+            NetError::OutOfRange { key, value, expected } => ConfigError::OutOfRange { key, value, expected },
+            other => ConfigError::out_of_range("optimizer", other, "a valid optimiser"),
+        })?;
+        unit("gamma", self.gamma as f64, 0.0, 1.0)?;
+        count("batch_size", self.batch_size as u64, 1, MAX_DIM)?;
+        count("buffer_size", self.buffer_size as u64, 1, 1 << 40)?;
+        count("train_freq", self.train_freq, 1, u64::MAX)?;
+        count("gradient_steps", self.gradient_steps, 0, MAX_DIM)?;
+        count("target_update_interval", self.target_update_interval, 1, u64::MAX)?;
+        for (i, &h) in self.hidden.iter().enumerate() {
+            count(&format!("hidden[{i}]"), h as u64, 1, MAX_DIM)?;
+        }
+        if let Some(r) = self.recurrent {
+            count("recurrent.hidden", r.hidden as u64, 1, MAX_DIM)?;
+            count("recurrent.seq_len", r.seq_len as u64, 1, MAX_DIM)?;
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(ConfigError::out_of_range("tau", self.tau, "a value in (0, 1]"));
+        }
+        if let Some(m) = self.max_grad_norm
+            && !(m.is_finite() && m > 0.0)
+        {
+            return Err(ConfigError::out_of_range("max_grad_norm", m, "a finite value > 0"));
+        }
+        unit("exploration_fraction", self.exploration_fraction, 0.0, 1.0)?;
+        unit("exploration_initial_eps", self.exploration_initial_eps, 0.0, 1.0)?;
+        unit("exploration_final_eps", self.exploration_final_eps, 0.0, 1.0)?;
+        if let Some(e) = &self.epsilon {
+            probability_schedule("epsilon", e)?;
+        }
+        count("eval_max_steps", self.eval_max_steps, 1, crate::bounds::MAX_TOTAL_STEPS)
+    }
+
+    /// Bytes the agent needs at most for `obs_dim` inputs, beyond the networks' parameters (which
+    /// [`nets::Sequential::new`] checks): the full replay buffer (observation and next observation,
+    /// action, reward, flags per transition), a burst's sampled indices, and the activations and
+    /// gradients of a batch through the widest layer, online and target.
+    pub fn memory_estimate(&self, obs_dim: usize) -> u128 {
+        let (o, b) = (obs_dim as u128, self.batch_size as u128);
+        let seq = self.recurrent.map_or(1, |r| r.seq_len) as u128;
+        let replay = self.buffer_size as u128 * (8 * o + 9);
+        let burst = self.gradient_steps as u128 * b * 12;
+        let widest =
+            self.hidden.iter().copied().chain(self.recurrent.map(|r| r.hidden)).max().unwrap_or(0) as u128;
+        let acts = b * seq * (o + widest * (self.hidden.len() as u128 + 1)) * 4 * 4;
+        replay + burst + acts
+    }
+
     /// The ε schedule for a run of `total_steps`.
     pub fn epsilon_schedule(&self, total_steps: u64) -> Schedule {
         self.epsilon.unwrap_or(Schedule::Linear {
@@ -177,6 +248,13 @@ pub enum DqnError {
     Replay(String),
     #[error("invalid DQN config: {0}")]
     Config(String),
+    #[error("invalid DQN config: {0}")]
+    Bounds(#[from] ConfigError),
+    /// A gradient step produced a non-finite loss or parameter (see `continue_on_non_finite`).
+    #[error(
+        "non-finite {what} at gradient step {update} (environment step {env_step}); lower the learning rate or set continue_on_non_finite = true"
+    )]
+    NonFinite { what: &'static str, update: u64, env_step: u64 },
 }
 
 /// Figures of one gradient step.
@@ -258,20 +336,12 @@ impl Dqn {
                 "obs_dim {obs_dim} and n_actions {n_actions} must be >= 1"
             )));
         }
-        if cfg.batch_size == 0 || cfg.train_freq == 0 || cfg.target_update_interval == 0 {
-            return Err(DqnError::Config(format!(
-                "batch_size ({}), train_freq ({}) and target_update_interval ({}) must be >= 1",
-                cfg.batch_size, cfg.train_freq, cfg.target_update_interval
-            )));
-        }
-        if !(cfg.tau > 0.0 && cfg.tau <= 1.0) {
-            return Err(DqnError::Config(format!("tau {} must lie in (0, 1]", cfg.tau)));
-        }
-        if let Some(r) = cfg.recurrent
-            && (r.seq_len == 0 || r.hidden == 0)
-        {
-            return Err(DqnError::Config(format!("recurrent {r:?}: seq_len and hidden must be >= 1")));
-        }
+        cfg.validate()?;
+        nets::mem::check_fits(
+            format!("buffer_size {} with batch_size {} on {obs_dim} inputs", cfg.buffer_size, cfg.batch_size),
+            cfg.memory_estimate(obs_dim),
+        )
+        .map_err(ConfigError::from)?;
         let spec = cfg.network(obs_dim, n_actions);
         let online = Sequential::new(&spec, derive_seed(seed, 1))?;
         let in_shape: Vec<usize> = match cfg.recurrent {
@@ -493,6 +563,18 @@ impl Dqn {
             }
             self.opt.step(&mut self.online)?;
             self.n_updates += 1;
+            if !self.cfg.continue_on_non_finite {
+                let what = if !loss.is_finite() {
+                    Some("loss")
+                } else if !self.online.params().iter().all(|v| v.is_finite()) {
+                    Some("parameter")
+                } else {
+                    None
+                };
+                if let Some(what) = what {
+                    return Err(DqnError::NonFinite { what, update: self.n_updates, env_step: self.steps });
+                }
+            }
             on_step(TrainStats { loss, q_mean });
         }
         Ok(())
@@ -579,6 +661,9 @@ impl Agent<Vec<f32>> for Dqn {
     }
     fn updates(&self) -> u64 {
         self.n_updates
+    }
+    fn eval_max_steps(&self) -> u64 {
+        self.cfg.eval_max_steps
     }
     fn save(&self, s: &mut Sections) -> Result<(), AgentError> {
         let meta = serde_json::json!({"n_updates": self.n_updates, "steps": self.steps});

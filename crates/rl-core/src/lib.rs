@@ -4,6 +4,7 @@
 //!   [`check`]: `check_env`, which every environment of the workspace runs; [`vector`]: N envs with
 //!   next-step autoreset.
 //! - [`envs`]: CartPole-v1 (Gymnasium-exact) and a configurable grid world (BRABO).
+//! - [`bounds`]: the one error type of config bounds and the documented step caps.
 //! - [`agent`]: the [`agent::Agent`] trait the loop drives (act, greedy, observe, save/load).
 //! - [`schedule`], [`tabular`]: ε schedules, discretisers, Q-learning and SARSA (one type).
 //! - [`search`]: GA and PSO over bounded integer/real boxes.
@@ -13,6 +14,7 @@
 //!   checkpoints ([`checkpoint`]), a progress bar.
 
 pub mod agent;
+pub mod bounds;
 pub mod callbacks;
 pub mod check;
 pub mod checkpoint;

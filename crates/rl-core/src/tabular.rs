@@ -10,6 +10,7 @@
 //! `observe` draws it and the next `act` returns it (see [`Tabular`]).
 
 use crate::agent::{Agent, AgentError, Phase, TrainStats, Transition};
+use crate::bounds::ConfigError;
 use crate::checkpoint::{self, CheckpointError, Sections};
 pub use crate::schedule::Per;
 use crate::schedule::Schedule;
@@ -62,6 +63,8 @@ pub enum DiscretiserError {
     Dim { dim: usize, low: f32, high: f32, bins: usize },
     #[error("UniformBins: {0} states overflow usize")]
     TooMany(String),
+    #[error("UniformBins: {0}")]
+    TooLarge(#[from] nets::mem::TooLarge),
 }
 
 impl UniformBins {
@@ -74,9 +77,12 @@ impl UniformBins {
                 return Err(DiscretiserError::Dim { dim: d, low: low[d], high: high[d], bins: bins[d] });
             }
         }
-        bins.iter()
+        let n = bins
+            .iter()
             .try_fold(1usize, |a, &b| a.checked_mul(b))
             .ok_or_else(|| DiscretiserError::TooMany(format!("{bins:?}")))?;
+        // A Q table over these states, f64, with at least two actions.
+        nets::mem::check_fits(format!("bins {bins:?} ({n} states)"), n as u128 * 16)?;
         Ok(UniformBins { low, high, bins })
     }
     /// The bin of value `v` in dimension `d`.
@@ -195,6 +201,20 @@ impl Default for TabularConfig {
 }
 
 impl TabularConfig {
+    /// Every bound of the config in one place; errors name the key and the expected range:
+    /// `alpha` in (0, 1], `gamma` in [0, 1], every value of `epsilon` in [0, 1], `episodes` in
+    /// [1, 10^9], `max_steps_per_episode` in [1, [`crate::bounds::MAX_TOTAL_STEPS`]], `init_q` finite.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use crate::bounds::{count, finite, probability_schedule, unit};
+        if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha <= 1.0) {
+            return Err(ConfigError::out_of_range("alpha", self.alpha, "a finite value in (0, 1]"));
+        }
+        unit("gamma", self.gamma, 0.0, 1.0)?;
+        probability_schedule("epsilon", &self.epsilon)?;
+        count("episodes", self.episodes, 1, 1_000_000_000)?;
+        count("max_steps_per_episode", self.max_steps_per_episode, 1, crate::bounds::MAX_TOTAL_STEPS)?;
+        finite("init_q", self.init_q)
+    }
     /// The ε schedule with what it counts.
     pub fn explore(&self) -> Explore {
         Explore { schedule: self.epsilon, per: self.epsilon_per }
@@ -234,6 +254,23 @@ impl<D> Tabular<D> {
             disc,
             pending: None,
         }
+    }
+    /// [`Tabular::new`] after [`TabularConfig::validate`] and a check that the table
+    /// (`n_states × n_actions` f64 values) fits in memory.
+    pub fn try_new<O>(disc: D, n_actions: usize, cfg: TabularConfig) -> Result<Self, ConfigError>
+    where
+        D: Discretiser<O>,
+    {
+        cfg.validate()?;
+        if n_actions == 0 {
+            return Err(ConfigError::out_of_range("n_actions", 0, "an integer >= 1"));
+        }
+        let cells = (disc.n_states() as u128).saturating_mul(n_actions as u128);
+        nets::mem::check_fits(
+            format!("a Q table of {} states x {n_actions} actions", disc.n_states()),
+            cells * 8,
+        )?;
+        Ok(Self::new(disc, n_actions, cfg))
     }
     /// The table learnt so far.
     pub fn q(&self) -> &QTable {
@@ -275,6 +312,9 @@ impl<O, D: Discretiser<O>> Agent<O> for Tabular<D> {
     }
     fn greedy(&mut self, obs: &O) -> Result<usize, AgentError> {
         Ok(self.q.greedy(self.disc.index(obs)))
+    }
+    fn validate(&self) -> Result<(), AgentError> {
+        Ok(self.cfg.validate()?)
     }
     fn observe(&mut self, t: &Transition<'_, O>) -> Result<Option<TrainStats>, AgentError> {
         let (s, s2) = (self.disc.index(t.obs), self.disc.index(t.next_obs));

@@ -21,6 +21,7 @@
 //! cut an episode short (BRABO's greedy path stops at a revisited cell).
 
 use crate::agent::{Agent, AgentError, Phase, TrainStats, Transition};
+use crate::bounds::{ConfigError, MAX_TOTAL_STEPS};
 use crate::checkpoint::CheckpointError;
 use crate::dqn::{DqnError, derive_seed};
 use crate::env::{Env, EnvError};
@@ -42,6 +43,8 @@ pub enum TrainError {
     Env(#[from] EnvError),
     #[error("config: {0}")]
     Config(String),
+    #[error("config: {0}")]
+    Bounds(#[from] ConfigError),
 }
 
 impl From<DqnError> for TrainError {
@@ -77,6 +80,30 @@ impl Budget {
             Budget::Steps { max_episode_steps, .. } => max_episode_steps,
             Budget::Episodes { max_episode_steps, .. } => Some(max_episode_steps),
         }
+    }
+    /// The bounds: `total` (or `episodes × max_episode_steps`) in [1, [`MAX_TOTAL_STEPS`]],
+    /// `max_episode_steps` >= 1 when given.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use crate::bounds::count;
+        match *self {
+            Budget::Steps { total, max_episode_steps } => {
+                count("steps", total, 1, MAX_TOTAL_STEPS)?;
+                if let Some(m) = max_episode_steps {
+                    count("max_episode_steps", m, 1, MAX_TOTAL_STEPS)?;
+                }
+            }
+            Budget::Episodes { episodes, max_episode_steps } => {
+                count("episodes", episodes, 1, MAX_TOTAL_STEPS)?;
+                count("max_episode_steps", max_episode_steps, 1, MAX_TOTAL_STEPS)?;
+                count(
+                    "episodes x max_episode_steps",
+                    episodes.saturating_mul(max_episode_steps),
+                    1,
+                    MAX_TOTAL_STEPS,
+                )?;
+            }
+        }
+        Ok(())
     }
     /// Steps the run takes at most (for a progress bar), if known.
     pub fn max_steps(&self) -> u64 {
@@ -228,6 +255,9 @@ pub fn train_from<E>(
 where
     E: Env<Action = usize>,
 {
+    plan.budget.validate()?;
+    crate::bounds::probability_schedule("explore", &plan.explore.schedule)?;
+    agent.validate()?;
     let t0 = Instant::now();
     let (mut c, mut obs) = match resume {
         Some(r) => (r.counters, r.obs),
@@ -328,9 +358,13 @@ pub struct EvalPlan {
 }
 
 impl EvalPlan {
-    /// `episodes` episodes seeded from `seed`, at most 1 000 000 steps each.
+    /// `episodes` episodes seeded from `seed`, at most
+    /// [`crate::bounds::DEFAULT_EVAL_MAX_STEPS`] steps each.
     pub fn seeded(episodes: usize, seed: u64) -> Self {
-        EvalPlan { seeds: EvalSeeds::Given(derived(episodes, seed)), max_steps: 1_000_000 }
+        EvalPlan {
+            seeds: EvalSeeds::Given(derived(episodes, seed)),
+            max_steps: crate::bounds::DEFAULT_EVAL_MAX_STEPS,
+        }
     }
 }
 
@@ -367,7 +401,8 @@ impl EvalSummary {
     }
 }
 
-/// Greedy evaluation over `episodes` episodes seeded `derive_seed(seed, 10_000 + k)`.
+/// Greedy evaluation over `episodes` (>= 1) episodes seeded `derive_seed(seed, 10_000 + k)`, each
+/// cut at the agent's [`Agent::eval_max_steps`] (DQN's `eval_max_steps`).
 pub fn evaluate<E>(
     agent: &mut dyn Agent<E::Obs>,
     env: &mut E,
@@ -377,7 +412,9 @@ pub fn evaluate<E>(
 where
     E: Env<Action = usize>,
 {
-    evaluate_with(agent, env, &EvalPlan::seeded(episodes, seed), &mut ())
+    crate::bounds::count("eval_episodes", episodes as u64, 1, u32::MAX as u64)?;
+    let plan = EvalPlan { max_steps: agent.eval_max_steps(), ..EvalPlan::seeded(episodes, seed) };
+    evaluate_with(agent, env, &plan, &mut ())
 }
 
 /// Greedy evaluation under `plan`, with `hook` seeing every step and episode end.

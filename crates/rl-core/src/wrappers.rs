@@ -8,7 +8,8 @@ use std::collections::VecDeque;
 ///
 /// As in Gymnasium, `truncated` is set on the step that reaches the limit even when the inner
 /// environment terminated on that very step (both flags may be true). After the episode ends for
-/// either reason, `step` is refused with [`EnvError::NeedsReset`] until `reset`.
+/// either reason, `step` is refused with [`EnvError::NeedsReset`] until `reset`. A limit of 0 steps
+/// is refused by `reset` (no episode could take a step).
 #[derive(Debug, Clone)]
 pub struct TimeLimit<E> {
     env: E,
@@ -50,6 +51,9 @@ impl<E: Env> Env for TimeLimit<E> {
         self.env.action_space()
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<Self::Obs, EnvError> {
+        if self.max_steps == 0 {
+            return Err(EnvError::Other("TimeLimit max_steps = 0: expected an integer >= 1".into()));
+        }
         let obs = self.env.reset(seed)?;
         self.elapsed = 0;
         self.live = true;

@@ -95,6 +95,12 @@ pub enum GridError {
     Outside { field: &'static str, row: usize, col: usize, rows: usize, cols: usize },
     #[error("{field} ({row}, {col}) is an obstacle")]
     OnObstacle { field: &'static str, row: usize, col: usize },
+    #[error("start and goal are the same cell ({row}, {col}): every episode would end before it starts")]
+    StartIsGoal { row: usize, col: usize },
+    #[error("rewards.{key} = {value}: expected a finite value")]
+    Reward { key: &'static str, value: f64 },
+    #[error("grid size {0} x {1}: {2}")]
+    TooLarge(usize, usize, nets::mem::TooLarge),
 }
 
 /// Action names, by index.
@@ -119,12 +125,65 @@ pub struct GridWorld {
     live: bool,
 }
 
-impl GridWorld {
-    pub fn new(cfg: GridConfig) -> Result<Self, GridError> {
-        let (rows, cols) = (cfg.rows, cfg.cols);
+impl GridConfig {
+    /// The layout's bounds, checked in one place: `rows`, `cols` >= 1 and the transition table
+    /// (`rows × cols × 4` entries) within the machine's memory; `start`, `goal` and `obstacles` inside
+    /// the 1-based grid; `start` and `goal` free and distinct; every reward (and the potential
+    /// shaping's `gamma`) finite.
+    pub fn validate(&self) -> Result<(), GridError> {
+        let (rows, cols) = (self.rows, self.cols);
         if rows == 0 || cols == 0 {
             return Err(GridError::Empty { rows, cols });
         }
+        let cells = (rows as u128) * (cols as u128);
+        nets::mem::check_fits(format!("{cells} cells"), cells * 4 * 24)
+            .map_err(|e| GridError::TooLarge(rows, cols, e))?;
+        let inside = |field: &'static str, (r, c): (usize, usize)| {
+            if r == 0 || c == 0 || r > rows || c > cols {
+                Err(GridError::Outside { field, row: r, col: c, rows, cols })
+            } else {
+                Ok(())
+            }
+        };
+        inside("start", self.start)?;
+        inside("goal", self.goal)?;
+        for &o in &self.obstacles {
+            inside("obstacles", o)?;
+            for (field, p) in [("start", self.start), ("goal", self.goal)] {
+                if o == p {
+                    return Err(GridError::OnObstacle { field, row: p.0, col: p.1 });
+                }
+            }
+        }
+        if self.start == self.goal {
+            return Err(GridError::StartIsGoal { row: self.start.0, col: self.start.1 });
+        }
+        let r = &self.rewards;
+        let mut all = vec![
+            ("goal", r.goal),
+            ("closer", r.closer),
+            ("obstacle", r.obstacle),
+            ("jump", r.jump),
+            ("off_grid", r.off_grid),
+            ("step", r.step),
+        ];
+        if let Shaping::Potential { gamma } = self.shaping {
+            all.push(("shaping.gamma", gamma));
+        }
+        for (key, value) in all {
+            if !value.is_finite() {
+                return Err(GridError::Reward { key, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl GridWorld {
+    /// The world of a layout; refused by [`GridConfig::validate`] before anything is built.
+    pub fn new(cfg: GridConfig) -> Result<Self, GridError> {
+        cfg.validate()?;
+        let (rows, cols) = (cfg.rows, cfg.cols);
         let inside = |field: &'static str, (r, c): (usize, usize)| {
             if r == 0 || c == 0 || r > rows || c > cols {
                 Err(GridError::Outside { field, row: r, col: c, rows, cols })
