@@ -705,7 +705,10 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         None => None,
     };
 
-    Ok(Scene {
+    if raw.bounds.is_none() && objects.is_empty() {
+        return Err(cx.err("bounds", "an empty scene: give `bounds` or at least one object"));
+    }
+    let scene = Scene {
         name: raw.name.unwrap_or_else(|| "unnamed".into()),
         source: file.to_string(),
         ambient,
@@ -717,5 +720,88 @@ fn validate(raw: RawScene, file: &str) -> Result<Scene, SceneError> {
         spawns,
         cameras,
         grid,
-    })
+    };
+    scene.validate()?;
+    Ok(scene)
+}
+
+/// The largest coordinate (m) of the scene bounds and of any position.
+pub const MAX_COORD: f32 = 1.0e4;
+/// The smallest extent (m) of a primitive (half-size, radius).
+pub const MIN_EXTENT: f32 = 1.0e-4;
+/// Height (m) above the floor within which a primitive blocks a robot's start.
+const ROBOT_HEIGHT: f32 = 0.3;
+
+impl Scene {
+    /// The largest full extent (m) of one primitive: twice the room's longer side, at least 10 m.
+    pub fn max_extent(&self) -> f32 {
+        2.0 * self.bounds.size().max_element().max(5.0)
+    }
+
+    /// Physical bounds, checked in one place so that parry never sees a value it cannot handle:
+    /// the room (`bounds`) within ±[`MAX_COORD`]; every primitive's half-extents in
+    /// [[`MIN_EXTENT`], [`Scene::max_extent`] / 2], its position within ±`MAX_COORD`, its
+    /// footprint overlapping the room; unique, non-empty object names; every spawn region not
+    /// wholly covered by one primitive standing on the floor (a start pose stays free). Errors name
+    /// the file (`source`), the object and the field.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        let cx = Ctx { file: &self.source };
+        let b = self.bounds;
+        for v in [b.min.x, b.min.y, b.max.x, b.max.y] {
+            if !(v.is_finite() && v.abs() <= MAX_COORD) {
+                return Err(
+                    cx.err("bounds", format!("{b:?}: coordinates must be finite and within ±{MAX_COORD} m"))
+                );
+            }
+        }
+        let limit = self.max_extent();
+        let floor_z = self.floor.map_or(0.0, |f| f.0);
+        let mut footprints = Vec::with_capacity(self.objects.len());
+        for (i, o) in self.objects.iter().enumerate() {
+            let f = |x: &str| format!("objects[{i}].{x} ({})", o.name);
+            if o.name.is_empty() {
+                return Err(cx.err(format!("objects[{i}].name"), "must not be empty"));
+            }
+            if self.objects[..i].iter().any(|p| p.name == o.name) {
+                return Err(cx.err(f("name"), format!("object `{}` is defined twice", o.name)));
+            }
+            let he = o.shape.local_half_extents();
+            let (lo, hi) = (he.min_element(), 2.0 * he.max_element());
+            if !(lo.is_finite() && hi.is_finite() && lo >= MIN_EXTENT && hi <= limit) {
+                return Err(cx.err(
+                    f("size"),
+                    format!(
+                        "extent {:?} m: every half-extent must be at least {MIN_EXTENT} m and every full extent at most {limit} m (twice the room's longer side, at least 10 m)",
+                        he * 2.0
+                    ),
+                ));
+            }
+            let p = o.position;
+            if !(p.is_finite() && p.abs().max_element() <= MAX_COORD) {
+                return Err(cx.err(f("position"), format!("{p:?} must be within ±{MAX_COORD} m")));
+            }
+            let ext = glam::Mat3::from_quat(o.rotation).abs() * he;
+            let (min, max) = (p - ext, p + ext);
+            if max.x < b.min.x || max.y < b.min.y || min.x > b.max.x || min.y > b.max.y {
+                return Err(cx.err(
+                    f("position"),
+                    format!("{p:?}: the object lies wholly outside the room {:?}..{:?}", b.min, b.max),
+                ));
+            }
+            footprints.push((min, max));
+        }
+        for (i, sp) in self.spawns.iter().enumerate() {
+            for (o, (min, max)) in self.objects.iter().zip(&footprints) {
+                let on_floor = min.z <= floor_z + ROBOT_HEIGHT && max.z >= floor_z;
+                let r = sp.rect;
+                if on_floor && min.x <= r.min.x && min.y <= r.min.y && max.x >= r.max.x && max.y >= r.max.y {
+                    return Err(cx.err(
+                        format!("spawn[{i}] ({})", sp.name),
+                        format!("the whole region lies inside object `{}`: no free start pose", o.name),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
 }

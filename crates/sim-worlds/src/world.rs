@@ -109,6 +109,12 @@ pub fn parry_shape(shape: &SceneShape, position: Vec3, rotation: Quat) -> (Pose,
 }
 
 impl World {
+    /// [`World::new`] after the scene's physical bounds ([`Scene::validate`]): a scene built in
+    /// code rather than loaded is checked before parry sees it.
+    pub fn try_new(scene: Scene) -> Result<Self, crate::scene::SceneError> {
+        scene.validate()?;
+        Ok(Self::new(scene))
+    }
     pub fn new(scene: Scene) -> Self {
         let shapes: Vec<(Pose, SharedShape)> =
             scene.objects.iter().map(|o| parry_shape(&o.shape, o.position, o.rotation)).collect();
