@@ -149,6 +149,28 @@ pub enum RobotError {
         /// The name asked for.
         name: String,
     },
+    /// A named configuration gives one joint twice.
+    #[error("robot {robot:?}: joint {name:?} is given twice")]
+    RepeatedJoint {
+        /// The robot.
+        robot: String,
+        /// The joint.
+        name: String,
+    },
+    /// A joint value is not finite or lies outside the joint's position limits.
+    #[error("robot {robot:?}: joint {name:?} = {value}: expected a finite value in [{lower}, {upper}]")]
+    JointOutOfLimits {
+        /// The robot.
+        robot: String,
+        /// The joint.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// Lower position limit.
+        lower: f64,
+        /// Upper position limit.
+        upper: f64,
+    },
     /// A joint name that the robot does not have (or that is not a degree of freedom).
     #[error("robot {robot:?} has no movable, independent joint named {name:?}")]
     UnknownJoint {

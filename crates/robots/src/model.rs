@@ -294,11 +294,29 @@ impl Robot {
             .ok_or_else(|| RobotError::UnknownJoint { robot: self.name.clone(), name: joint.to_string() })
     }
 
-    /// A configuration from `(joint name, value)` pairs; joints not named stay at 0.
+    /// A configuration from `(joint name, value)` pairs; joints not named stay at 0. A joint given
+    /// twice ([`RobotError::RepeatedJoint`]) or a value that is not finite or lies outside the
+    /// joint's position limits ([`RobotError::JointOutOfLimits`]) is refused, not clamped.
     pub fn config_from_named<S: AsRef<str>>(&self, values: &[(S, f64)]) -> Result<Vec<f64>> {
         let mut q = self.zero_config();
+        let mut seen = vec![false; q.len()];
         for (name, v) in values {
-            q[self.dof_index(name.as_ref())?] = *v;
+            let name = name.as_ref();
+            let i = self.dof_index(name)?;
+            if std::mem::replace(&mut seen[i], true) {
+                return Err(RobotError::RepeatedJoint { robot: self.name.clone(), name: name.to_string() });
+            }
+            let l = self.joints[self.dofs[i]].limits;
+            if !(v.is_finite() && l.contains(*v)) {
+                return Err(RobotError::JointOutOfLimits {
+                    robot: self.name.clone(),
+                    name: name.to_string(),
+                    value: *v,
+                    lower: l.lower,
+                    upper: l.upper,
+                });
+            }
+            q[i] = *v;
         }
         Ok(q)
     }
