@@ -18,6 +18,8 @@ struct Args {
     right: String,
     algo: String,
     paths: String,
+    /// `--paths` was given (it only means something for sgbm).
+    paths_given: bool,
     num_disparities: i32,
     block_size: i32,
     repeat: usize,
@@ -25,26 +27,30 @@ struct Args {
     out: String,
 }
 
-fn parse() -> Result<Args> {
+fn parse(args: impl Iterator<Item = String>) -> Result<Args> {
     let mut a = Args {
         left: String::new(),
         right: String::new(),
         algo: String::new(),
         paths: "5".into(),
+        paths_given: false,
         num_disparities: 0,
         block_size: 0,
         repeat: 1,
         threads: 1,
         out: String::new(),
     };
-    let mut it = std::env::args().skip(1);
+    let mut it = args;
     while let Some(flag) = it.next() {
         let mut val = || it.next().with_context(|| format!("{flag} needs a value"));
         match flag.as_str() {
             "--left" => a.left = val()?,
             "--right" => a.right = val()?,
             "--algo" => a.algo = val()?,
-            "--paths" => a.paths = val()?,
+            "--paths" => {
+                a.paths = val()?;
+                a.paths_given = true;
+            }
             "--num-disparities" => {
                 a.num_disparities = val()?.parse().context("--num-disparities: integer")?
             }
@@ -73,11 +79,32 @@ fn parse() -> Result<Args> {
     if a.repeat == 0 || a.threads == 0 {
         bail!("--repeat and --threads must be at least 1");
     }
+    if a.algo == "bm" && a.paths_given {
+        bail!("--paths `{}` applies to --algo sgbm only, not bm", a.paths);
+    }
     Ok(a)
 }
 
+#[cfg(test)]
+mod tests {
+    use super::parse;
+
+    fn args(s: &str) -> impl Iterator<Item = String> {
+        s.split_whitespace().map(String::from).collect::<Vec<_>>().into_iter()
+    }
+
+    #[test]
+    fn paths_with_bm_is_refused() {
+        let base = "--left l.png --right r.png --out o.png --num-disparities 16 --block-size 5";
+        let e = parse(args(&format!("{base} --algo bm --paths 8"))).err().map(|e| e.to_string());
+        assert_eq!(e.as_deref(), Some("--paths `8` applies to --algo sgbm only, not bm"));
+        assert!(parse(args(&format!("{base} --algo sgbm --paths 8"))).is_ok());
+        assert!(parse(args(&format!("{base} --algo bm"))).is_ok());
+    }
+}
+
 fn main() -> Result<()> {
-    let a = parse()?;
+    let a = parse(std::env::args().skip(1))?;
     let left = read_png_u8(&a.left)?;
     let right = read_png_u8(&a.right)?;
     let (left, right) = (left.to_gray(), right.to_gray());

@@ -348,7 +348,7 @@ pub fn read_pfm(path: impl AsRef<Path>) -> Result<Image<f32>> {
         .checked_mul(height)
         .and_then(|v| v.checked_mul(channels))
         .ok_or_else(|| bad("size overflows".into()))?;
-    let need = n * 4;
+    let need = n.checked_mul(4).ok_or_else(|| bad("size overflows".into()))?;
     if bytes.len() - pos < need {
         return Err(bad(format!("{} data bytes, expected {need}", bytes.len() - pos)));
     }
