@@ -68,7 +68,7 @@ proptest! {
             let k = i % bytes.len();
             bytes[k] = v;
         }
-        if cut % 4 == 0 {
+        if cut.is_multiple_of(4) {
             bytes.truncate(cut % (bytes.len() + 1));
         }
         let mut n = net();

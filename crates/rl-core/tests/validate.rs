@@ -216,7 +216,7 @@ proptest! {
             let k = i % bytes.len();
             bytes[k] = v;
         }
-        if cut % 3 == 0 {
+        if cut.is_multiple_of(3) {
             bytes.truncate(cut % (bytes.len() + 1));
         }
         if let Ok(s) = Sections::from_bytes(Path::new("fuzz.bin"), &bytes) {

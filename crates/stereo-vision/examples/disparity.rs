@@ -85,24 +85,6 @@ fn parse(args: impl Iterator<Item = String>) -> Result<Args> {
     Ok(a)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::parse;
-
-    fn args(s: &str) -> impl Iterator<Item = String> {
-        s.split_whitespace().map(String::from).collect::<Vec<_>>().into_iter()
-    }
-
-    #[test]
-    fn paths_with_bm_is_refused() {
-        let base = "--left l.png --right r.png --out o.png --num-disparities 16 --block-size 5";
-        let e = parse(args(&format!("{base} --algo bm --paths 8"))).err().map(|e| e.to_string());
-        assert_eq!(e.as_deref(), Some("--paths `8` applies to --algo sgbm only, not bm"));
-        assert!(parse(args(&format!("{base} --algo sgbm --paths 8"))).is_ok());
-        assert!(parse(args(&format!("{base} --algo bm"))).is_ok());
-    }
-}
-
 fn main() -> Result<()> {
     let a = parse(std::env::args().skip(1))?;
     let left = read_png_u8(&a.left)?;
@@ -161,4 +143,22 @@ fn main() -> Result<()> {
         })
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse;
+
+    fn args(s: &str) -> impl Iterator<Item = String> {
+        s.split_whitespace().map(String::from).collect::<Vec<_>>().into_iter()
+    }
+
+    #[test]
+    fn paths_with_bm_is_refused() {
+        let base = "--left l.png --right r.png --out o.png --num-disparities 16 --block-size 5";
+        let e = parse(args(&format!("{base} --algo bm --paths 8"))).err().map(|e| e.to_string());
+        assert_eq!(e.as_deref(), Some("--paths `8` applies to --algo sgbm only, not bm"));
+        assert!(parse(args(&format!("{base} --algo sgbm --paths 8"))).is_ok());
+        assert!(parse(args(&format!("{base} --algo bm"))).is_ok());
+    }
 }

@@ -24,7 +24,7 @@ fn mutate(mut bytes: Vec<u8>, flips: &[(usize, u8)], cut: usize) -> Vec<u8> {
         let k = i % bytes.len();
         bytes[k] = v;
     }
-    if cut % 3 == 0 {
+    if cut.is_multiple_of(3) {
         bytes.truncate(cut % (bytes.len() + 1));
     }
     bytes
