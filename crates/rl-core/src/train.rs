@@ -5,7 +5,11 @@
 //! schedule with what it counts ([`Explore`]: ε by step for CartPole and MiRo, by episode for
 //! BRABO) and the seed of the first reset. One step, top to bottom:
 //!
-//! 1. `explore = schedule(step or episode)`, `a = agent.act(obs, explore)`, `env.step(a)`;
+//! 0. before the first step: the budget ([`Budget::validate`], at most
+//!    [`crate::bounds::MAX_TOTAL_STEPS`]), the exploration schedule (values in [0, 1]) and the
+//!    agent's config ([`Agent::validate`]) are checked;
+//! 1. `explore = schedule(step or episode)`, `a = agent.act(obs, explore)`, `env.step(a)` (a
+//!    non-finite reward stops the run with [`TrainError::NonFiniteReward`] naming the step);
 //! 2. the transition is truncated when the per-episode cap or the budget ends the episode;
 //!    `agent.observe(transition)` stores it and trains when the agent's own config says so;
 //! 3. callbacks: `on_episode_end` (if the episode ended), `on_train` (if the agent trained);
@@ -45,6 +49,9 @@ pub enum TrainError {
     Config(String),
     #[error("config: {0}")]
     Bounds(#[from] ConfigError),
+    /// The environment returned a non-finite reward.
+    #[error("environment step {step}: non-finite reward {reward}")]
+    NonFiniteReward { step: u64, reward: f64 },
 }
 
 impl From<DqnError> for TrainError {
@@ -272,6 +279,9 @@ where
         let action = agent.act(&obs, plan.explore.value(&c))?;
         let s = env.step(action)?;
         c.global_step += 1;
+        if !s.reward.is_finite() {
+            return Err(TrainError::NonFiniteReward { step: c.global_step, reward: s.reward });
+        }
         c.ep_len += 1;
         c.ep_return += s.reward;
         let capped = plan.budget.cap().is_some_and(|m| c.ep_len >= m);

@@ -131,6 +131,35 @@ fn a_non_finite_update_stops_the_run_naming_the_step_unless_allowed() {
     assert!(run(DqnConfig { continue_on_non_finite: true, ..cfg }).is_ok());
 }
 
+/// A one-state env paying NaN on its third step.
+struct NanReward(u64);
+
+impl Env for NanReward {
+    type Obs = usize;
+    type Action = usize;
+    fn observation_space(&self) -> rl_core::Space {
+        rl_core::Space::Discrete(1)
+    }
+    fn action_space(&self) -> rl_core::Space {
+        rl_core::Space::Discrete(2)
+    }
+    fn reset(&mut self, _seed: Option<u64>) -> Result<usize, rl_core::EnvError> {
+        Ok(0)
+    }
+    fn step(&mut self, _a: usize) -> Result<rl_core::Step<usize>, rl_core::EnvError> {
+        self.0 += 1;
+        let reward = if self.0 == 3 { f64::NAN } else { 1.0 };
+        Ok(rl_core::Step { obs: 0, reward, terminated: false, truncated: false })
+    }
+}
+
+#[test]
+fn a_non_finite_reward_stops_the_run_naming_the_step() {
+    let mut agent = Tabular::new(Identity { n: 1 }, 2, TabularConfig::default());
+    let e = train(&mut agent, &mut NanReward(0), &plan(Budget::steps(10)), &mut []).unwrap_err();
+    assert_eq!(e.to_string(), "environment step 3: non-finite reward NaN");
+}
+
 fn cases() -> ProptestConfig {
     ProptestConfig::with_cases(
         std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(64),
