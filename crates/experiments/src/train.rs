@@ -151,9 +151,27 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
-    /// Parse TOML text (`origin` names the source in errors).
+    /// Parse TOML text (`origin` names the source in errors) and check the run's own values.
     pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
-        toml::from_str(text).map_err(|e| anyhow!("{origin}: {e}"))
+        let cfg: Self = toml::from_str(text).map_err(|e| anyhow!("{origin}: {e}"))?;
+        cfg.validate().with_context(|| format!("{origin}: invalid training configuration"))?;
+        Ok(cfg)
+    }
+
+    /// The run's own bounds (the agents' and the grid's configs check theirs when they are built):
+    /// at least one final evaluation episode (the summary's `eval_mean_return` needs one), a grid
+    /// episode limit of at least one step, and at least one bin per CartPole component.
+    pub fn validate(&self) -> Result<()> {
+        if self.eval_episodes == 0 || self.eval_episodes > 100_000 {
+            bail!("eval_episodes = {}: expected 1 to 100000 final evaluation episodes", self.eval_episodes);
+        }
+        if self.grid_max_steps == 0 {
+            bail!("grid_max_steps = 0: expected an episode limit of at least 1 step");
+        }
+        if let Some(i) = self.cartpole_bins.iter().position(|&b| b == 0 || b > 1000) {
+            bail!("cartpole_bins[{i}] = {}: expected 1 to 1000 bins", self.cartpole_bins[i]);
+        }
+        Ok(())
     }
     /// Read a TOML file.
     pub fn load(path: &Path) -> Result<Self> {
@@ -274,6 +292,7 @@ pub fn run_training(cfg: &TrainConfig, out: &Path) -> Result<TrainSummary> {
 /// run the folder holds from its checkpoint (a finished run is returned as it is); `force` moves a
 /// folder holding another run aside first (see the module doc).
 pub fn run_training_with(cfg: &TrainConfig, out: &Path, resume: bool, force: bool) -> Result<TrainSummary> {
+    cfg.validate().context("invalid training configuration")?;
     let plan = serde_json::to_value(TrainConfig { progress: false, ..cfg.clone() })?;
     let provenance = serde_json::json!({
         "git_describe": crate::results::git_describe(),

@@ -1,7 +1,7 @@
 //! `runner train` configs with bad values are refused before any step, by the bounds of the
 //! rl-core config types that `run_training` builds: NaN or negative learning rates, NaN γ, ε above
-//! 1, an empty replay buffer, a zero episode limit on the grid, start == goal, zero or endless
-//! step budgets. Each error names the key.
+//! 1, an empty replay buffer, a zero episode limit on the grid, zero final evaluation episodes,
+//! zero bins, start == goal, zero or endless step budgets. Each error names the key.
 
 use experiments::train::{Algo, EnvName, TrainConfig, run_training};
 use rl_core::envs::GridConfig;
@@ -42,7 +42,9 @@ fn bad_train_configs_are_refused_naming_the_key() {
     refused(TrainConfig { steps: 0, ..d() }, "steps = 0");
     refused(TrainConfig { steps: u64::MAX, ..d() }, "steps = 18446744073709551615");
     let grid = TrainConfig { env: EnvName::Gridworld, algo: Algo::QLearning, ..d() };
-    refused(TrainConfig { grid_max_steps: 0, ..grid.clone() }, "max_steps = 0");
+    refused(TrainConfig { grid_max_steps: 0, ..grid.clone() }, "grid_max_steps = 0");
+    refused(TrainConfig { eval_episodes: 0, ..d() }, "eval_episodes = 0");
+    refused(TrainConfig { cartpole_bins: [3, 0, 12, 12], ..d() }, "cartpole_bins[1] = 0");
     let g = GridConfig { start: (1, 1), goal: (1, 1), ..GridConfig::default() };
     refused(TrainConfig { grid: g, ..grid.clone() }, "start and goal are the same cell");
     let mut c = grid;
