@@ -145,19 +145,6 @@ impl CoverageGrid {
     }
 }
 
-/// Write bytes atomically (temporary file in the same folder, then rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
-    let err = |m: String| SimError::Io { path: path.display().to_string(), message: m };
-    if let Some(dir) = path.parent()
-        && !dir.as_os_str().is_empty()
-    {
-        std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
-    }
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| err(e.to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
-}
-
 /// Write an 8-bit grey or RGB image as PNG (stereo-vision's writer, atomic), creating the folder.
 pub fn write_png(path: &Path, img: &Image<u8>) -> Result<(), SimError> {
     if let Some(dir) = path.parent()
