@@ -5,11 +5,12 @@ call, warm-up, repeats of at least a minimum length, the median per call):
 
 - `stereo W H`: a stereo pair, two W x H images (RGB + depth, as TinyRenderer always renders
   both) from eye poses 8.6 cm apart, 84 deg horizontal field;
-- `depth W H`: one W x H frame (90 deg field, segmentation mask off).
+- `depth W H`: one W x H frame (90 deg field, segmentation mask off);
+- `rgb W H`: one W x H colour frame (60 deg field, the UAV study's camera; segmentation mask off).
 
 Prints one JSON line per item: {"kind", "width", "height", "median_s", "repeats", "calls"}.
 
-usage: pybullet_render.py stereo 640 360 [depth 84 84 ...] [--quick]
+usage: pybullet_render.py stereo 640 360 [depth 84 84] [rgb 256 256 ...] [--quick]
 """
 import json
 import sys
@@ -91,8 +92,16 @@ def main():
             def work():
                 p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER,
                                  flags=p.ER_NO_SEGMENTATION_MASK)
+        elif kind == "rgb":
+            # one colour image through a 60-degree field (the UAV study's camera)
+            proj = p.computeProjectionMatrixFOV(fov=60, aspect=w / h, nearVal=0.05, farVal=12)
+            view = p.computeViewMatrix([0, 0, 0.25], [1, 0.3, 0.25], [0, 0, 1])
+
+            def work():
+                p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER,
+                                 flags=p.ER_NO_SEGMENTATION_MASK)
         else:
-            raise SystemExit(f"unknown kind {kind!r}; expected stereo or depth")
+            raise SystemExit(f"unknown kind {kind!r}; expected stereo, depth or rgb")
         s, repeats, calls = timed(work, *plan)
         print(json.dumps({"kind": kind, "width": w, "height": h, "median_s": s, "repeats": repeats,
                           "calls": calls}), flush=True)

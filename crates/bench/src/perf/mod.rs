@@ -434,6 +434,22 @@ pub fn run(quick: bool, peers: bool, only: &[String]) -> Result<()> {
         );
     }
 
+    if want("render") {
+        // the UAV study's camera observation on one thread, against TinyRenderer at 256 × 256
+        let u = work::UavCamera::new()?;
+        let side = u.side();
+        let (f, _) =
+            timed_figure(&plan, &format!("render/uav-camera-{side}x{side}@1t"), "frames/s", 1, 1.0, || {
+                black_box(u.capture()?);
+                Ok(())
+            })?;
+        figs.push(
+            f.with_peaks(&p, Some(Model::Bytes { bytes: (side * side * 3) as f64 }))
+                .with_goal(Goal::RatioAtLeast(20.0))
+                .extra("note", "render + grey + 80 x 80 resize + 16 laser rays (the peer: the render only)"),
+        );
+    }
+
     // stereo-vision
     let mut pairs = Vec::new();
     let sizes: &[(usize, usize)] = if want("stereo") { &[(640, 360), (741, 500)] } else { &[] };

@@ -13,7 +13,8 @@
 //! the two are), SB3 DQN on CartPole (`crates/bench/peers/sb3_cartpole_dqn.py`, the RL-Zoo
 //! settings), and pybullet's CPU TinyRenderer (`crates/bench/peers/pybullet_render.py`) on a room
 //! of the MiRo study's size for the one-thread render figures (`render/miro-stereo-640x360@1t`: a
-//! stereo pair of 640 × 360 images; `render/depth-84x84@1t`: one 84 × 84 frame). TinyRenderer
+//! stereo pair of 640 × 360 images; `render/depth-84x84@1t`: one 84 × 84 frame;
+//! `render/uav-camera-256x256@1t`: one 256 × 256 colour frame against the UAV's). TinyRenderer
 //! renders untextured, undistorted boxes and cylinders, ours the textured room through the study's
 //! lenses with pixel noise: the same image sizes and a scene of the same size, not the same pixels.
 
@@ -281,7 +282,10 @@ pub fn run_all(quick: bool, dir: &Path, work: &PeerWork<'_>, figs: &mut Vec<Figu
         match pybullet_version(&py) {
             Ok(pv) => {
                 let mut args: Vec<String> =
-                    ["stereo", "640", "360", "depth", "84", "84"].iter().map(|s| s.to_string()).collect();
+                    ["stereo", "640", "360", "depth", "84", "84", "rgb", "256", "256"]
+                        .iter()
+                        .map(|s| s.to_string())
+                        .collect();
                 args.extend(q.iter().cloned());
                 let name = format!("pybullet-tinyrenderer-{pv}");
                 for line in json_lines(&py, &peers_dir().join("pybullet_render.py"), &args)? {
@@ -290,6 +294,7 @@ pub fn run_all(quick: bool, dir: &Path, work: &PeerWork<'_>, figs: &mut Vec<Figu
                     let fig = match kind {
                         "stereo" => "render/miro-stereo-640x360@1t",
                         "depth" => "render/depth-84x84@1t",
+                        "rgb" => "render/uav-camera-256x256@1t",
                         other => bail!("pybullet peer: unknown kind {other}"),
                     };
                     // pairs/s and frames/s: one item per call

@@ -127,9 +127,10 @@ impl NetShape {
 /// (batch 64), 4→256→256→2 (batch 64), the UAV CNN on one 81×80 channel (batch 32) and an LSTM
 /// 1→24→4 over 8 steps (batch 64).
 ///
-/// The UAV CNN follows `docs/studies/uav.md` (conv 8×8×32 s4, pool 2×2, conv 4×4×64 s2, conv 3×3×64 s1,
-/// FC 512 → Q); the 3×3 convolution pads by 1 so that the 3×3 map survives (as the `nets` fixture
-/// `cnn_uav_small`), and Q has 9 outputs (3 turns × level/climb/descend).
+/// The UAV CNN is the study's DQN network (`docs/studies/uav.md`, Form 1): conv 8×8×32 s4 pad 2 →
+/// 20 × 20, max-pool 2×2 s2 → 10 × 10, conv 4×4×64 s2 pad 1 → 5 × 5, conv 3×3×64 s1 pad 1 → 5 × 5,
+/// FC 1600 → 512 → 9 Q-values; the integration test `bench_uav_cnn_is_the_study_network` keeps
+/// the two equal.
 pub fn net_shapes() -> Vec<NetShape> {
     vec![
         NetShape { name: "mlp_3_10_3", layers: LayerSpec::mlp(&[3, 10, 3]), input: vec![3], batch: 32 },
@@ -153,15 +154,15 @@ pub fn net_shapes() -> Vec<NetShape> {
         NetShape {
             name: "cnn_uav_81x80",
             layers: vec![
-                LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [0, 0]),
+                LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [2, 2]),
                 LayerSpec::Relu,
                 LayerSpec::MaxPool2d { kernel: [2, 2], stride: [2, 2] },
-                LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [0, 0]),
+                LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [1, 1]),
                 LayerSpec::Relu,
                 LayerSpec::conv2d(64, 64, [3, 3], [1, 1], [1, 1]),
                 LayerSpec::Relu,
                 LayerSpec::Flatten,
-                LayerSpec::linear(64 * 3 * 3, 512),
+                LayerSpec::linear(64 * 5 * 5, 512),
                 LayerSpec::Relu,
                 LayerSpec::linear(512, 9),
             ],
@@ -428,6 +429,34 @@ impl MiroSteps {
             self.env.reset(None).map_err(|e| anyhow!("miro reset: {e}"))?;
         }
         Ok(s.reward)
+    }
+}
+
+/// The UAV study's observation at the training course's start, on one thread: its forward camera
+/// rendered at 256 × 256 RGB (60° field), then grey, the bilinear 80 × 80 resize and the 16-beam
+/// laser row, i.e. `UavEnv::capture` (more than the camera alone, which is what the TinyRenderer
+/// peer renders).
+pub struct UavCamera {
+    env: sim_worlds::uav::UavEnv,
+}
+
+impl UavCamera {
+    pub fn new() -> Result<Self> {
+        let cfg = sim_worlds::uav::UavConfig { parallel_render: false, ..Default::default() };
+        let mut env = sim_worlds::uav::UavEnv::new(cfg, 1).map_err(|e| anyhow!("uav env: {e}"))?;
+        env.reset(Some(1)).map_err(|e| anyhow!("uav reset: {e}"))?;
+        Ok(UavCamera { env })
+    }
+
+    /// The camera's image side (pixels).
+    pub fn side(&self) -> usize {
+        self.env.config().image_px
+    }
+
+    /// One observation; returns one state value (to keep it observable).
+    pub fn capture(&self) -> Result<f32> {
+        let obs = self.env.capture().map_err(|e| anyhow!("uav capture: {e}"))?;
+        Ok(obs.state[obs.state.len() / 2])
     }
 }
 
