@@ -1,5 +1,6 @@
 //! Runs many training steps (forward + MSE + backward + Adam) of one benchmark shape, for profilers
-//! (`perf record`, `valgrind --tool=callgrind`): `cargo run --release -p nets --example step_loop -- lstm 2000`.
+//! (`perf record`, `valgrind --tool=callgrind`): `cargo run --release -p nets --example step_loop -- lstm 2000`
+//! (shapes: `mlp_small`, `mlp256`, `cnn`, `simnav`, else the LSTM).
 
 use nets::{Adam, AdamConfig, LayerSpec, Mode, Optimizer, Sequential, Tensor};
 
@@ -25,6 +26,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 LayerSpec::linear(512, 9),
             ],
             vec![32, 1, 81, 80],
+        ),
+        "simnav" => (
+            vec![
+                LayerSpec::conv2d(4, 16, [8, 8], [4, 4], [0, 0]),
+                LayerSpec::Relu,
+                LayerSpec::conv2d(16, 32, [4, 4], [2, 2], [0, 0]),
+                LayerSpec::Relu,
+                LayerSpec::Flatten,
+                LayerSpec::linear(32 * 9 * 9, 256),
+                LayerSpec::Relu,
+                LayerSpec::Dropout { p: 0.2 },
+                LayerSpec::Dueling { inputs: 256, actions: 10 },
+            ],
+            vec![32, 4, 84, 84],
         ),
         _ => (
             vec![LayerSpec::LstmLast { input_size: 1, hidden_size: 24 }, LayerSpec::linear(24, 4)],

@@ -325,7 +325,7 @@ impl Layer {
                     gx.data.copy_from_slice(&gy.data);
                 }
             }
-            Layer::Conv2d(c) => c.backward(p, g, gy, gx),
+            Layer::Conv2d(c) => c.backward(p, x, g, gy, gx),
             Layer::MaxPool2d(m) => {
                 if let Some(gx) = gx {
                     m.backward(gy, gx)
@@ -400,7 +400,7 @@ impl Linear {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Conv2d (im2col + GEMM)
+// Conv2d (im2col + GEMM, by chunks of the batch)
 
 #[derive(Clone, Debug, Default)]
 struct ConvGeo {
@@ -411,7 +411,16 @@ struct ConvGeo {
     ow: usize,
 }
 
-/// 2-D convolution; `cols` holds the im2col matrix `[cin·kh·kw, batch·oh·ow]` of the last forward.
+/// The most values of an im2col matrix (`cin·kh·kw` rows × the output pixels of a chunk of samples)
+/// that [`Conv2d`] builds at once: 768 KiB, so the matrix stays in L2 while the products read it
+/// (a whole batch's matrix, 13 MiB for the simnav CNN's first layer, went to memory and back
+/// three times).
+pub(crate) const CONV_CHUNK_VALUES: usize = 196_608;
+
+/// 2-D convolution by im2col and `faer` products, a chunk of samples at a time (at most
+/// [`CONV_CHUNK_VALUES`] im2col values, at least one sample). `cols` holds the im2col matrix of
+/// the chunk in hand, a row of `cin·kh·kw` values per output pixel (see [`Conv2d::im2col`]); when one chunk holds the whole batch, the
+/// backward pass reuses the forward's, else it builds each chunk's again.
 #[derive(Clone, Debug)]
 pub(crate) struct Conv2d {
     cin: usize,
@@ -423,132 +432,89 @@ pub(crate) struct Conv2d {
     b: usize,
     geo: ConvGeo,
     cols: Vec<f32>,
-    /// `[cout, batch·oh·ow]` GEMM output / output gradient.
+    /// `[cout, chunk·oh·ow]` GEMM output / output gradient of the chunk in hand.
     ybuf: Vec<f32>,
     dcols: Vec<f32>,
 }
 
-impl Conv2d {
-    fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor) {
-        let (bsz, h, w) = (x.shape[0], x.shape[2], x.shape[3]);
-        let (oh, ow) = (y.shape[2], y.shape[3]);
-        self.geo = ConvGeo { batch: bsz, h, w, oh, ow };
-        let (kh, kw) = (self.k[0], self.k[1]);
-        let kk = self.cin * kh * kw;
-        let plane = oh * ow;
-        let n = bsz * plane;
-        self.cols.resize(kk * n, 0.0);
-        // im2col: cols[(c·kh + i)·kw + j, b·P + oy·ow + ox] = x[b, c, oy·sh + i − ph, ox·sw + j − pw]
-        for c in 0..self.cin {
-            for i in 0..kh {
-                for j in 0..kw {
-                    let row = (c * kh + i) * kw + j;
-                    let dst_row = &mut self.cols[row * n..(row + 1) * n];
-                    for b in 0..bsz {
-                        let src = &x.data[(b * self.cin + c) * h * w..(b * self.cin + c + 1) * h * w];
-                        let dst = &mut dst_row[b * plane..(b + 1) * plane];
-                        for oy in 0..oh {
-                            let iy = (oy * self.s[0] + i) as isize - self.pad[0] as isize;
-                            let drow = &mut dst[oy * ow..(oy + 1) * ow];
-                            if iy < 0 || iy >= h as isize {
-                                drow.fill(0.0);
-                                continue;
-                            }
-                            let srow = &src[iy as usize * w..(iy as usize + 1) * w];
-                            for (ox, d) in drow.iter_mut().enumerate() {
-                                let ix = (ox * self.s[1] + j) as isize - self.pad[1] as isize;
-                                *d = if ix < 0 || ix >= w as isize { 0.0 } else { srow[ix as usize] };
-                            }
-                        }
-                    }
-                }
-            }
+/// Copies `src` to `dst` (the same length): the common kernel widths as fixed-size copies.
+#[inline(always)]
+fn copy_run(dst: &mut [f32], src: &[f32]) {
+    fn fixed<const K: usize>(dst: &mut [f32], src: &[f32]) {
+        if let (Ok(d), Ok(s)) = (<&mut [f32; K]>::try_from(dst), <&[f32; K]>::try_from(src)) {
+            *d = *s;
         }
-        self.ybuf.resize(self.cout * n, 0.0);
-        gemm(
-            self.cout,
-            n,
-            kk,
-            &p[self.w..self.w + self.cout * kk],
-            false,
-            &self.cols,
-            false,
-            &mut self.ybuf,
-            false,
-        );
-        let bias = &p[self.b..self.b + self.cout];
-        for b in 0..bsz {
-            for o in 0..self.cout {
-                let src = &self.ybuf[o * n + b * plane..o * n + (b + 1) * plane];
-                let dst = &mut y.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
-                let bo = bias[o];
-                for (d, &s) in dst.iter_mut().zip(src) {
-                    *d = s + bo;
-                }
+    }
+    match dst.len() {
+        8 => fixed::<8>(dst, src),
+        4 => fixed::<4>(dst, src),
+        3 => fixed::<3>(dst, src),
+        _ => dst.copy_from_slice(src),
+    }
+}
+
+/// Adds `src` to `dst` (the same length), the common kernel widths as fixed-size loops.
+#[inline(always)]
+fn add_run(dst: &mut [f32], src: &[f32]) {
+    fn fixed<const K: usize>(dst: &mut [f32], src: &[f32]) {
+        if let (Ok(d), Ok(s)) = (<&mut [f32; K]>::try_from(dst), <&[f32; K]>::try_from(src)) {
+            for t in 0..K {
+                d[t] += s[t];
             }
         }
     }
+    match dst.len() {
+        8 => fixed::<8>(dst, src),
+        4 => fixed::<4>(dst, src),
+        3 => fixed::<3>(dst, src),
+        _ => dst.iter_mut().zip(src).for_each(|(d, &s)| *d += s),
+    }
+}
 
-    fn backward(&mut self, p: &[f32], g: &mut [f32], gy: &Tensor, gx: Option<&mut Tensor>) {
-        let ConvGeo { batch: bsz, h, w, oh, ow } = self.geo;
+/// The input column of output column `o` and kernel column `j` (stride `s`, padding `pad`), if
+/// inside an input of width `w`.
+#[inline(always)]
+fn in_col(o: usize, j: usize, w: usize, s: usize, pad: usize) -> Option<usize> {
+    (o * s + j).checked_sub(pad).filter(|&x| x < w)
+}
+
+impl Conv2d {
+    /// Samples per chunk for the current geometry.
+    fn chunk(&self) -> usize {
+        let per = self.cin * self.k[0] * self.k[1] * self.geo.oh * self.geo.ow;
+        (CONV_CHUNK_VALUES / per.max(1)).clamp(1, self.geo.batch.max(1))
+    }
+
+    /// im2col of samples `b0..b1`, a row per output pixel: `cols[((b − b0)·oh + oy)·ow + ox,
+    /// (c·kh + i)·kw + j] = x[b, c, oy·sh + i − ph, ox·sw + j − pw]` (zero outside the input), so
+    /// each kernel row is one contiguous copy.
+    fn im2col(&self, x: &[f32], b0: usize, b1: usize, cols: &mut [f32]) {
+        let ConvGeo { h, w, oh, ow, .. } = self.geo;
         let (kh, kw) = (self.k[0], self.k[1]);
+        let (sw, pw) = (self.s[1], self.pad[1]);
         let kk = self.cin * kh * kw;
-        let plane = oh * ow;
-        let n = bsz * plane;
-        // gy [b, o, P] → ybuf [o, b·P]; bias grad on the way.
-        let gb = &mut g[self.b..self.b + self.cout];
-        for b in 0..bsz {
-            for o in 0..self.cout {
-                let src = &gy.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
-                self.ybuf[o * n + b * plane..o * n + (b + 1) * plane].copy_from_slice(src);
-                gb[o] += src.iter().sum::<f32>();
-            }
-        }
-        // dW [o, kk] += gy' [o, n] · colsᵀ [n, kk]
-        gemm(
-            self.cout,
-            kk,
-            n,
-            &self.ybuf,
-            false,
-            &self.cols,
-            true,
-            &mut g[self.w..self.w + self.cout * kk],
-            true,
-        );
-        let Some(gx) = gx else { return };
-        // dcols [kk, n] = Wᵀ [kk, o] · gy' [o, n]
-        self.dcols.resize(kk * n, 0.0);
-        gemm(
-            kk,
-            n,
-            self.cout,
-            &p[self.w..self.w + self.cout * kk],
-            true,
-            &self.ybuf,
-            false,
-            &mut self.dcols,
-            false,
-        );
-        gx.data.fill(0.0);
-        for c in 0..self.cin {
-            for i in 0..kh {
-                for j in 0..kw {
-                    let row = (c * kh + i) * kw + j;
-                    let src_row = &self.dcols[row * n..(row + 1) * n];
-                    for b in 0..bsz {
-                        let dst = &mut gx.data[(b * self.cin + c) * h * w..(b * self.cin + c + 1) * h * w];
-                        let src = &src_row[b * plane..(b + 1) * plane];
-                        for oy in 0..oh {
-                            let iy = (oy * self.s[0] + i) as isize - self.pad[0] as isize;
-                            if iy < 0 || iy >= h as isize {
+        let (lo, hi) = self.interior(ow, w);
+        for b in b0..b1 {
+            for c in 0..self.cin {
+                let src = &x[(b * self.cin + c) * h * w..(b * self.cin + c + 1) * h * w];
+                for oy in 0..oh {
+                    let pixels =
+                        &mut cols[((b - b0) * oh + oy) * ow * kk..((b - b0) * oh + oy + 1) * ow * kk];
+                    for i in 0..kh {
+                        let col0 = (c * kh + i) * kw;
+                        let iy = (oy * self.s[0] + i).checked_sub(self.pad[0]).filter(|&y| y < h);
+                        for (ox, px) in pixels.chunks_exact_mut(kk).enumerate() {
+                            let dst = &mut px[col0..col0 + kw];
+                            let Some(iy) = iy else {
+                                dst.fill(0.0);
                                 continue;
-                            }
-                            let drow = &mut dst[iy as usize * w..(iy as usize + 1) * w];
-                            for (ox, &s) in src[oy * ow..(oy + 1) * ow].iter().enumerate() {
-                                let ix = (ox * self.s[1] + j) as isize - self.pad[1] as isize;
-                                if ix >= 0 && ix < w as isize {
-                                    drow[ix as usize] += s;
+                            };
+                            let srow = &src[iy * w..(iy + 1) * w];
+                            if (lo..hi).contains(&ox) {
+                                copy_run(dst, &srow[ox * sw - pw..ox * sw - pw + kw]);
+                            } else {
+                                for (j, d) in dst.iter_mut().enumerate() {
+                                    *d = in_col(ox, j, w, sw, pw).map_or(0.0, |ix| srow[ix]);
                                 }
                             }
                         }
@@ -556,6 +522,126 @@ impl Conv2d {
                 }
             }
         }
+    }
+
+    /// The output columns `lo..hi` whose kernel columns are all inside an input of width `w`.
+    fn interior(&self, ow: usize, w: usize) -> (usize, usize) {
+        let (kw, sw, pw) = (self.k[1], self.s[1], self.pad[1]);
+        let lo = pw.div_ceil(sw).min(ow);
+        let hi = if w + pw >= kw { ((w + pw - kw) / sw + 1).min(ow) } else { 0 };
+        (lo, hi.max(lo))
+    }
+
+    /// The transpose of [`Conv2d::im2col`] for samples `b0..b1`: adds `dcols` (a row per output
+    /// pixel) into `gx`.
+    fn col2im(&self, dcols: &[f32], b0: usize, b1: usize, gx: &mut [f32]) {
+        let ConvGeo { h, w, oh, ow, .. } = self.geo;
+        let (kh, kw) = (self.k[0], self.k[1]);
+        let (sw, pw) = (self.s[1], self.pad[1]);
+        let kk = self.cin * kh * kw;
+        let (lo, hi) = self.interior(ow, w);
+        for b in b0..b1 {
+            for c in 0..self.cin {
+                let dst = &mut gx[(b * self.cin + c) * h * w..(b * self.cin + c + 1) * h * w];
+                for oy in 0..oh {
+                    let pixels = &dcols[((b - b0) * oh + oy) * ow * kk..((b - b0) * oh + oy + 1) * ow * kk];
+                    for i in 0..kh {
+                        let col0 = (c * kh + i) * kw;
+                        let Some(iy) = (oy * self.s[0] + i).checked_sub(self.pad[0]).filter(|&y| y < h)
+                        else {
+                            continue;
+                        };
+                        let drow = &mut dst[iy * w..(iy + 1) * w];
+                        for (ox, px) in pixels.chunks_exact(kk).enumerate() {
+                            let src = &px[col0..col0 + kw];
+                            if (lo..hi).contains(&ox) {
+                                add_run(&mut drow[ox * sw - pw..ox * sw - pw + kw], src);
+                            } else {
+                                for (j, &s) in src.iter().enumerate() {
+                                    if let Some(ix) = in_col(ox, j, w, sw, pw) {
+                                        drow[ix] += s;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor) {
+        let (bsz, h, w) = (x.shape[0], x.shape[2], x.shape[3]);
+        let (oh, ow) = (y.shape[2], y.shape[3]);
+        self.geo = ConvGeo { batch: bsz, h, w, oh, ow };
+        let kk = self.cin * self.k[0] * self.k[1];
+        let plane = oh * ow;
+        let cb = self.chunk();
+        let wt = &p[self.w..self.w + self.cout * kk];
+        let bias = &p[self.b..self.b + self.cout];
+        let mut cols = std::mem::take(&mut self.cols);
+        cols.resize(kk * cb * plane, 0.0);
+        self.ybuf.resize(self.cout * cb * plane, 0.0);
+        for b0 in (0..bsz).step_by(cb) {
+            let b1 = (b0 + cb).min(bsz);
+            let n = (b1 - b0) * plane;
+            self.im2col(&x.data, b0, b1, &mut cols[..kk * n]);
+            // ybuf [cout, n] = W [cout, kk] · colsᵀ [kk, n]
+            gemm(self.cout, n, kk, wt, false, &cols, true, &mut self.ybuf, false);
+            for b in b0..b1 {
+                for o in 0..self.cout {
+                    let src = &self.ybuf[o * n + (b - b0) * plane..o * n + (b - b0 + 1) * plane];
+                    let dst = &mut y.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
+                    let bo = bias[o];
+                    for (d, &s) in dst.iter_mut().zip(src) {
+                        *d = s + bo;
+                    }
+                }
+            }
+        }
+        self.cols = cols;
+    }
+
+    fn backward(&mut self, p: &[f32], x: &Tensor, g: &mut [f32], gy: &Tensor, mut gx: Option<&mut Tensor>) {
+        let ConvGeo { batch: bsz, oh, ow, .. } = self.geo;
+        let kk = self.cin * self.k[0] * self.k[1];
+        let plane = oh * ow;
+        let cb = self.chunk();
+        // one chunk: `cols` still holds the forward's matrix
+        let rebuild = cb < bsz;
+        let mut cols = std::mem::take(&mut self.cols);
+        if let Some(gx) = gx.as_deref_mut() {
+            gx.data.fill(0.0);
+            self.dcols.resize(kk * cb * plane, 0.0);
+        }
+        for b0 in (0..bsz).step_by(cb) {
+            let b1 = (b0 + cb).min(bsz);
+            let n = (b1 - b0) * plane;
+            // gy [b, o, P] → ybuf [o, (b − b0)·P]; bias grad on the way.
+            let gb = &mut g[self.b..self.b + self.cout];
+            for b in b0..b1 {
+                for o in 0..self.cout {
+                    let src = &gy.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
+                    self.ybuf[o * n + (b - b0) * plane..o * n + (b - b0 + 1) * plane].copy_from_slice(src);
+                    gb[o] += src.iter().sum::<f32>();
+                }
+            }
+            if rebuild {
+                self.im2col(&x.data, b0, b1, &mut cols[..kk * n]);
+            }
+            // dW [o, kk] += gy' [o, n] · cols [n, kk]
+            let gw = &mut g[self.w..self.w + self.cout * kk];
+            gemm(self.cout, kk, n, &self.ybuf, false, &cols, false, gw, true);
+            if let Some(gx) = gx.as_deref_mut() {
+                // dcols [n, kk] = gy'ᵀ [n, o] · W [o, kk]
+                let wt = &p[self.w..self.w + self.cout * kk];
+                let mut dcols = std::mem::take(&mut self.dcols);
+                gemm(n, kk, self.cout, &self.ybuf, true, wt, false, &mut dcols, false);
+                self.col2im(&dcols[..kk * n], b0, b1, &mut gx.data);
+                self.dcols = dcols;
+            }
+        }
+        self.cols = cols;
     }
 }
 
