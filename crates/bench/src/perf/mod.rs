@@ -282,8 +282,8 @@ pub fn run(quick: bool, peers: bool, only: &[String]) -> Result<()> {
         })?;
         let flops = sh.train_flops()?;
         let goal = match sh.name {
-            "mlp_4_256_256_2" | "cnn_uav_81x80" => 1.0,
-            "cnn_simnav_4x84x84" => 2.0,
+            "mlp_4_256_256_2" => 1.0,
+            "cnn_uav_81x80" | "cnn_simnav_4x84x84" => 2.0,
             _ => 10.0,
         };
         figs.push(
