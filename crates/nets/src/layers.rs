@@ -437,18 +437,28 @@ pub(crate) struct Conv2d {
     dcols: Vec<f32>,
 }
 
-/// Copies `src` to `dst` (the same length): the common kernel widths as fixed-size copies.
+/// Copies `src` to `dst` (the same length): the common kernel widths as 16-byte moves (a copy of
+/// one 32-byte array became a call to `memcpy`, 18 % of the simnav step).
 #[inline(always)]
 fn copy_run(dst: &mut [f32], src: &[f32]) {
-    fn fixed<const K: usize>(dst: &mut [f32], src: &[f32]) {
-        if let (Ok(d), Ok(s)) = (<&mut [f32; K]>::try_from(dst), <&[f32; K]>::try_from(src)) {
+    #[inline(always)]
+    fn quad(dst: &mut [f32], src: &[f32]) {
+        if let (Ok(d), Ok(s)) = (<&mut [f32; 4]>::try_from(dst), <&[f32; 4]>::try_from(src)) {
             *d = *s;
         }
     }
     match dst.len() {
-        8 => fixed::<8>(dst, src),
-        4 => fixed::<4>(dst, src),
-        3 => fixed::<3>(dst, src),
+        8 => {
+            let (d0, d1) = dst.split_at_mut(4);
+            quad(d0, &src[..4]);
+            quad(d1, &src[4..8]);
+        }
+        4 => quad(dst, src),
+        3 => {
+            dst[0] = src[0];
+            dst[1] = src[1];
+            dst[2] = src[2];
+        }
         _ => dst.copy_from_slice(src),
     }
 }
