@@ -1,6 +1,7 @@
-//! Times the products of the benchmark CNNs' convolutions (forward, weight gradient, input
-//! gradient, in the layouts `Conv2d` uses) through the packed kernel and through `faer`, alternating
-//! the two: `cargo run --release -p nets --example conv_gemms`.
+//! Times the products of the benchmark CNNs' convolutions over the whole batch (forward, weight
+//! gradient — also as its transpose `dWt` — and input gradient, with the im2col matrix by kernel
+//! row, `cols`, or by output pixel, `patches`, as `Conv2d` now builds it) through the packed kernel
+//! and through `faer`, alternating the two: `cargo run --release -p nets --example conv_gemms`.
 
 use nets::gemm::{Backend, gemm_checked};
 use std::time::Instant;
@@ -51,7 +52,7 @@ fn main() -> Result<(), nets::NetError> {
         let mut c = vec![0.0f32; m * n];
         let mut best = [f64::INFINITY; 2];
         for _ in 0..6 {
-            for (q, be) in [Backend::Faer, Backend::Faer].into_iter().enumerate() {
+            for (q, be) in [Backend::Packed, Backend::Faer].into_iter().enumerate() {
                 let t = Instant::now();
                 for _ in 0..5 {
                     gemm_checked(be, m, n, k, &a, ta, &b, tb, &mut c, false)?;
