@@ -5,8 +5,9 @@ through Python (gymnasium.make) against the same env stepped from Rust alone.
     pip install ./python envpool
     python python/bench/vector_bench.py [--sizes 1,2,4,8] [--steps 20000] [--repeats 5] [--out FILE.jsonl]
 
-Every CartPole figure is the median over `--repeats` timed runs of `--steps` vector steps (after a warm-up),
-counted in environment steps (vector steps × N). Peers that are not installed are left out and
+Every CartPole figure is the median over `--repeats` timed runs of `--steps` vector steps (after a
+warm-up of 200), counted in environment steps (vector steps × N); the runs of all implementations
+are interleaved (round k runs each once). Peers that are not installed are left out and
 named. The MiRo figures are per CPU second of the process (all threads), measured alternately.
 Actions are drawn once from a seeded generator and replayed to every implementation.
 """
@@ -21,18 +22,17 @@ import gymnasium as gym
 import numpy as np
 
 
-def timed(step, actions, repeats):
-    """Median env steps/s of `step(actions[k])` over the rows of `actions`."""
-    n = actions.shape[1]
+def warm(step, actions):
     for a in actions[: min(200, len(actions))]:
         step(a)
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for a in actions:
-            step(a)
-        rates.append(len(actions) * n / (time.perf_counter() - t0))
-    return statistics.median(rates), rates
+
+
+def rate(step, actions):
+    """Env steps/s of `step(actions[k])` over the rows of `actions`."""
+    t0 = time.perf_counter()
+    for a in actions:
+        step(a)
+    return len(actions) * actions.shape[1] / (time.perf_counter() - t0)
 
 
 def ours(n):
@@ -65,12 +65,16 @@ def gym_vec(mode):
 
 
 def cartpole(sizes, steps, repeats, emit):
+    """Per size, every implementation is built once, then timed in `repeats` rounds, each round
+    running every implementation once in turn (interleaved, so a change of the machine's load
+    falls on all of them alike)."""
     peers = [("vision_avoid", ours), ("envpool", envpool_env()), ("envpool-1thread", envpool_env(1)),
              ("gymnasium-sync", gym_vec("sync")),
              ("gymnasium-async", gym_vec("async"))]
     table = {}
     for n in sizes:
         actions = np.random.default_rng(n).integers(0, 2, size=(steps, n)).astype(np.int64)
+        live = []
         for name, make in peers:
             try:
                 step, close = make(n)
@@ -78,8 +82,14 @@ def cartpole(sizes, steps, repeats, emit):
                 print(f"# {name}: not installed ({e}); left out", file=sys.stderr)
                 continue
             k = actions if name != "gymnasium-async" else actions[: max(steps // 40, 200)]
-            med, rates = timed(step, k, repeats)
+            warm(step, k)
+            live.append((name, step, close, k, []))
+        for _ in range(repeats):
+            for name, step, _, k, rates in live:
+                rates.append(rate(step, k))
+        for name, _, close, k, rates in live:
             close()
+            med = statistics.median(rates)
             table[(name, n)] = med
             emit({"bench": "cartpole-vector", "impl": name, "num_envs": n, "steps_per_s": med,
                   "runs": rates, "vector_steps": len(k)})

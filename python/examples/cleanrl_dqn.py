@@ -121,6 +121,29 @@ def main():
                   f"{int(step / (time.time() - start))} steps/s")
     envs.close()
     print(f"episodes {len(returns)}, mean return of the last 20: {np.mean(returns[-20:]):.1f}")
+    greedy = evaluate(q, args, 20)
+    print(f"greedy mean return over {len(greedy)} episodes: {np.mean(greedy):.1f} (min {np.min(greedy):.0f})")
+
+
+def evaluate(q, args, episodes):
+    """The returns of `episodes` episodes in turn under the greedy policy of `q`, in a new
+    one-env vector env seeded apart from the training one (one env: taking the first episodes to
+    end among several would favour the short ones)."""
+    envs = vector.make(args.env_id, 1, seed=args.seed + 10_000, **json.loads(args.config))
+    obs, _ = envs.reset(seed=args.seed + 10_000)
+    ended = np.zeros(1, bool)
+    done, ep_ret = [], np.zeros(1)
+    while len(done) < episodes:
+        with torch.no_grad():
+            actions = q(torch.as_tensor(obs)).argmax(1).numpy()
+        obs, rew, term, trunc, _ = envs.step(actions)
+        ep_ret[~ended] += rew[~ended]
+        for i in np.flatnonzero((term | trunc) & ~ended):
+            done.append(ep_ret[i])
+            ep_ret[i] = 0.0
+        ended = term | trunc
+    envs.close()
+    return np.array(done[:episodes])
 
 
 if __name__ == "__main__":

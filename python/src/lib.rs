@@ -7,13 +7,16 @@
 //! The boundary: every call runs inside `catch_unwind`, so no panic crosses into Python (a panic
 //! becomes a `RuntimeError` saying so); Rust errors become Python exceptions with the Rust
 //! message — configuration and registry errors and bad actions `ValueError`, other environment
-//! errors `RuntimeError`. Observations leave Rust as NumPy arrays that take over the Rust buffer
-//! (`PyArray::from_vec`, no copy); a vector step writes all N observations into one buffer.
+//! errors `RuntimeError`. A single env's observation leaves Rust as a NumPy array that takes over
+//! the Rust buffer (`PyArray::from_vec`, no copy); a vector step creates its four result arrays
+//! (observations, rewards, both flags) new in NumPy and has the sub-envs write into them, so each
+//! step returns arrays no later step writes to (Gymnasium's semantics).
 
 use experiments::envs::{self, GymEnv, RegistryError};
-use numpy::{IntoPyArray, PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
 use rayon::prelude::*;
 use rl_core::{EnvError, Space};
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -259,6 +262,35 @@ impl VecEnv {
         let n = self.envs.len();
         self.parallel.unwrap_or(n > 1 && self.step_ns * n as f64 > PARALLEL_ABOVE_NS) && n > 1
     }
+
+    /// The N actions as indices, checked against the action space. A C-contiguous 1-D int64
+    /// array (what a policy or `action_space.sample()` gives) is read in place; anything else
+    /// goes through `numpy.ascontiguousarray(actions, dtype=numpy.int64).reshape(-1)` first.
+    fn action_indices<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Vec<usize>> {
+        let converted;
+        let arr = match actions.cast::<PyArray1<i64>>() {
+            Ok(a) if a.is_c_contiguous() => a,
+            _ => {
+                let np = py.import("numpy")?;
+                converted = np
+                    .call_method1("ascontiguousarray", (actions, np.getattr("int64")?))?
+                    .call_method1("reshape", (-1,))?
+                    .cast_into::<PyArray1<i64>>()?;
+                &converted
+            }
+        };
+        let n = self.envs.len();
+        // SAFETY: the GIL is held from here until the actions are copied out below, so Python
+        // cannot change the array meanwhile, and this crate holds no other view of it.
+        let acts = unsafe { arr.as_slice() }.map_err(|e| PyValueError::new_err(format!("actions: {e}")))?;
+        if acts.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "step got {} actions for {n} environments",
+                acts.len()
+            )));
+        }
+        Ok(acts.iter().map(|&a| action_index(a, self.n_actions)).collect::<Result<Vec<_>, _>>()?)
+    }
 }
 
 #[pymethods]
@@ -364,62 +396,70 @@ impl VecEnv {
     }
 
     /// Step sub-env `i` with `actions[i]` (next-step autoreset: a sub-env that ended on the
-    /// previous step is reset instead, its action ignored, reward 0, both flags false). Returns
-    /// `(obs, rewards, terminated, truncated)`.
-    #[allow(clippy::type_complexity)]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        actions: PyReadonlyArray1<'py, i64>,
-    ) -> PyResult<(
-        Bound<'py, PyArrayDyn<f32>>,
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
+    /// previous step is reset instead, its action ignored, reward 0, both flags false). `actions`
+    /// is anything `numpy.ascontiguousarray(actions, dtype=numpy.int64).reshape(-1)` takes (a
+    /// contiguous 1-D int64 array is read in place). Returns Gymnasium's 5-tuple `(obs, rewards,
+    /// terminated, truncated, info)`: four new arrays, written in place by the sub-envs, and an
+    /// empty info dict.
+    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.envs.len();
         if !self.started {
             return Err(PyRuntimeError::new_err(EnvError::NeedsReset.to_string()));
         }
-        let acts = actions.as_slice()?;
-        if acts.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "step got {} actions for {n} environments",
-                acts.len()
-            )));
-        }
-        let acts = acts.iter().map(|&a| action_index(a, self.n_actions)).collect::<Result<Vec<_>, _>>()?;
+        let acts = self.action_indices(py, actions)?;
         let d = self.obs_len;
+        let mut shape = Vec::with_capacity(1 + self.shape.len());
+        shape.push(n);
+        shape.extend_from_slice(&self.shape);
+        // The four result arrays, new on every step (Gymnasium semantics: a returned array is
+        // never written again), filled in place by the sub-envs.
+        let obs = PyArrayDyn::<f32>::zeros(py, shape.as_slice(), false);
+        let rewards = PyArray1::<f64>::zeros(py, n, false);
+        let terminated = PyArray1::<bool>::zeros(py, n, false);
+        let truncated = PyArray1::<bool>::zeros(py, n, false);
+        // SAFETY: the four arrays were created just above, C-contiguous, and no other reference
+        // to them exists yet (they reach Python only when this call returns), so these are the
+        // only views of their data while the sub-envs write into them.
+        let (obs_buf, rew_buf, term_buf, trunc_buf) = unsafe {
+            (
+                obs.as_slice_mut()?,
+                rewards.as_slice_mut()?,
+                terminated.as_slice_mut()?,
+                truncated.as_slice_mut()?,
+            )
+        };
         let parallel = self.use_parallel();
         let min_len = if self.step_ns > 0.0 { (TASK_NS / self.step_ns).ceil().max(1.0) as usize } else { 1 };
         let (envs, autoreset) = (&mut self.envs, &mut self.autoreset);
         let t0 = Instant::now();
-        let (buf, outs) = py.detach(|| {
+        py.detach(|| {
             guard(|| {
-                let mut buf = vec![0f32; n * d];
-                let one = |(i, ((slot, ar), (out, &a))): (
+                let one = |(i, (((slot, ar), (out, &a)), ((r, te), tr))): (
                     usize,
-                    ((&mut Slot, &mut bool), (&mut [f32], &usize)),
+                    (((&mut Slot, &mut bool), (&mut [f32], &usize)), ((&mut f64, &mut bool), &mut bool)),
                 )| {
-                    step_into(env_mut(slot).as_mut(), ar, a, out).map_err(|e| sub_env(i, e))
+                    let o = step_into(env_mut(slot).as_mut(), ar, a, out).map_err(|e| sub_env(i, e))?;
+                    (*r, *te, *tr) = (o.reward, o.terminated, o.truncated);
+                    Ok::<(), Failure>(())
                 };
-                let outs: Vec<Out> = if parallel {
+                if parallel {
                     envs.par_iter_mut()
                         .zip(autoreset.par_iter_mut())
-                        .zip(buf.par_chunks_mut(d).zip(acts.par_iter()))
+                        .zip(obs_buf.par_chunks_mut(d).zip(acts.par_iter()))
+                        .zip(
+                            rew_buf.par_iter_mut().zip(term_buf.par_iter_mut()).zip(trunc_buf.par_iter_mut()),
+                        )
                         .enumerate()
                         .with_min_len(min_len)
-                        .map(one)
-                        .collect::<Result<_, _>>()?
+                        .try_for_each(one)
                 } else {
                     envs.iter_mut()
                         .zip(autoreset.iter_mut())
-                        .zip(buf.chunks_mut(d).zip(acts.iter()))
+                        .zip(obs_buf.chunks_mut(d).zip(acts.iter()))
+                        .zip(rew_buf.iter_mut().zip(term_buf.iter_mut()).zip(trunc_buf.iter_mut()))
                         .enumerate()
-                        .map(one)
-                        .collect::<Result<_, _>>()?
-                };
-                Ok((buf, outs))
+                        .try_for_each(one)
+                }
             })
         })?;
         let elapsed = t0.elapsed().as_nanos() as f64;
@@ -427,17 +467,16 @@ impl VecEnv {
         let threads = if parallel { rayon::current_num_threads().min(n) as f64 } else { 1.0 };
         let sample = elapsed * threads / n as f64;
         self.step_ns = if self.step_ns == 0.0 { sample } else { 0.9 * self.step_ns + 0.1 * sample };
-        let mut shape = vec![n];
-        shape.extend_from_slice(&self.shape);
-        let rewards: Vec<f64> = outs.iter().map(|o| o.reward).collect();
-        let term: Vec<bool> = outs.iter().map(|o| o.terminated).collect();
-        let trunc: Vec<bool> = outs.iter().map(|o| o.truncated).collect();
-        Ok((
-            to_array(py, buf, &shape)?,
-            rewards.into_pyarray(py),
-            term.into_pyarray(py),
-            trunc.into_pyarray(py),
-        ))
+        PyTuple::new(
+            py,
+            [
+                obs.into_any(),
+                rewards.into_any(),
+                terminated.into_any(),
+                truncated.into_any(),
+                PyDict::new(py).into_any(),
+            ],
+        )
     }
 
     /// Sub-env `i`'s RGB frame, or `None`.

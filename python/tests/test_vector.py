@@ -104,8 +104,35 @@ def test_each_step_returns_a_fresh_array():
     b, *_ = venv.step(np.zeros(2, dtype=np.int64))
     assert not np.shares_memory(a, b)
     keep = b.copy()
-    venv.step(np.zeros(2, dtype=np.int64))
+    _, r1, te1, tr1, info1 = venv.step(np.zeros(2, dtype=np.int64))
     assert np.array_equal(b, keep), "a returned observation array was written again"
+    _, r2, te2, tr2, info2 = venv.step(np.zeros(2, dtype=np.int64))
+    for x, y in ((r1, r2), (te1, te2), (tr1, tr2)):
+        assert not np.shares_memory(x, y)
+    assert info1 == {} and info1 is not info2
+
+
+def test_actions_in_any_array_like_form():
+    """A list, a strided view, another integer dtype and a column give the same steps as a
+    contiguous int64 array (the path Rust reads in place)."""
+    forms = [
+        lambda a: a,
+        lambda a: a.tolist(),
+        lambda a: np.repeat(a, 2)[::2],
+        lambda a: a.astype(np.int32),
+        lambda a: a.reshape(-1, 1),
+    ]
+    actions = np.random.default_rng(3).integers(0, 2, size=(60, 3)).astype(np.int64)
+    runs = []
+    for form in forms:
+        venv = vector.make("CartPole-v1", 3)
+        out = [venv.reset(seed=5)[0]]
+        for a in actions:
+            obs, rew, term, trunc, _ = venv.step(form(a))
+            out += [obs, rew, term, trunc]
+        runs.append(out)
+    for run in runs[1:]:
+        assert all(np.array_equal(x, y) for x, y in zip(runs[0], run))
 
 
 def test_vector_errors():

@@ -2,7 +2,8 @@
 
 The sub-environments are stepped in Rust (rayon threads, the GIL released, chosen by the measured
 cost of a step: cheap worlds such as CartPole are stepped on the calling thread), and every step
-writes the N observations into one new NumPy array. Autoreset is Gymnasium 1.x's default
+returns four new NumPy arrays (observations, rewards, terminated, truncated) that no later step
+writes to. Autoreset is Gymnasium 1.x's default
 ``AutoresetMode.NEXT_STEP``: when sub-env ``i`` terminates or truncates at step ``t``, step ``t``
 returns its last observation; at step ``t + 1`` its action is ignored and it returns the first
 observation of a new episode with reward 0 and both flags False.
@@ -65,8 +66,9 @@ class VisionAvoidVectorEnv(VectorEnv):
         return self._raw.reset(seeds), {}
 
     def step(self, actions):
-        obs, rewards, terminated, truncated = self._raw.step(np.asarray(actions, dtype=np.int64).reshape(-1))
-        return obs, rewards, terminated, truncated, {}
+        # one call: Rust reads the actions (a contiguous int64 array in place, anything else
+        # through numpy.ascontiguousarray) and builds the 5-tuple with four new arrays
+        return self._raw.step(actions)
 
     def render(self):
         if self.render_mode is None:
