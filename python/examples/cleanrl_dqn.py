@@ -37,6 +37,8 @@ def parse():
     p.add_argument("--exploration-fraction", type=float, default=0.5)
     p.add_argument("--learning-starts", type=int, default=10_000)
     p.add_argument("--train-frequency", type=int, default=10)
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch's intra-op threads (one: the net is small, and more threads than free cores stall)")
     return p.parse_args()
 
 
@@ -59,6 +61,7 @@ def main():
     args = parse()
     rng = np.random.default_rng(args.seed)
     torch.manual_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
     envs = vector.make(args.env_id, args.num_envs, seed=args.seed, **json.loads(args.config))
     obs_shape = envs.single_observation_space.shape
     obs_dim = int(np.prod(obs_shape))
