@@ -225,6 +225,12 @@ struct VecEnv {
     parallel: Option<bool>,
 }
 
+/// One sub-env's share of a vector step, as the zipped iterators hand it over: its slot and
+/// autoreset flag, its row of the observation array and its action, and its reward and two flags
+/// to write.
+type StepItem<'a> =
+    (((&'a mut Slot, &'a mut bool), (&'a mut [f32], &'a usize)), ((&'a mut f64, &'a mut bool), &'a mut bool));
+
 /// One sub-env's step result (the observation is written into the shared buffer).
 struct Out {
     reward: f64,
@@ -434,10 +440,7 @@ impl VecEnv {
         let t0 = Instant::now();
         py.detach(|| {
             guard(|| {
-                let one = |(i, (((slot, ar), (out, &a)), ((r, te), tr))): (
-                    usize,
-                    (((&mut Slot, &mut bool), (&mut [f32], &usize)), ((&mut f64, &mut bool), &mut bool)),
-                )| {
+                let one = |(i, (((slot, ar), (out, &a)), ((r, te), tr))): (usize, StepItem<'_>)| {
                     let o = step_into(env_mut(slot).as_mut(), ar, a, out).map_err(|e| sub_env(i, e))?;
                     (*r, *te, *tr) = (o.reward, o.terminated, o.truncated);
                     Ok::<(), Failure>(())
