@@ -1,5 +1,5 @@
 """Stable-Baselines3's DQN learns our CartPole through gymnasium.make: a smoke run of the RL-Zoo
-settings at 10 000 steps (one torch thread, seed 0; ~35 CPU-s here), whose greedy policy must then
+settings at 10 000 steps (one torch thread, seed 0; 35–45 CPU-s here), whose greedy policy must then
 balance for a mean of at least 60 steps over 5 episodes. What the bar separates, measured on
 Gymnasium's own CartPole-v1 with the same settings: the untrained greedy policy scores 9–18, a
 uniformly random one 22.7 on average (the best block of 5 episodes in 200: 39.6); 10 000 steps of
