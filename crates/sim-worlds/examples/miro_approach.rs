@@ -3,7 +3,11 @@
 //! share of the cell's pixels that carry a disparity, the mean of those valid pixels and the
 //! share of them within 10 % of the true depth. Shows
 //! how the stereo observation tracks (or does not track) the wall distance.
-//! `cargo run --release -p sim-worlds --example miro_approach -- [WIDTH HEIGHT [X Y YAW_DEG [DISP12_MAX_DIFF]]]`.
+//! Also prints, per step, the body's clearance (m) and whether a quarter turn in place from there
+//! (four left steps) stays free of contact: the distance at which the robot must turn.
+//! `cargo run --release -p sim-worlds --example miro_approach -- [WIDTH HEIGHT [X Y YAW_DEG [DISP12_MAX_DIFF]]] [KEY=VALUE ...]`
+//! with KEY one of `near` (stereo_near_m), `uniqueness`, `texture`, `block`, `speckle_window`,
+//! `speckle_range`, `ndisp` (the `MiroConfig` fields `bm_*`).
 
 use anyhow::Context;
 use rl_core::Env;
@@ -11,7 +15,8 @@ use robots::Pose2;
 use sim_worlds::miro::{FORWARD, MiroConfig, MiroEnv, ObsMode};
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let (overrides, args): (Vec<String>, Vec<String>) =
+        std::env::args().skip(1).partition(|a| a.contains('='));
     let (w, h) = match (args.first(), args.get(1)) {
         (Some(w), Some(h)) => (w.parse().context("WIDTH")?, h.parse().context("HEIGHT")?),
         _ => (160, 90),
@@ -19,6 +24,22 @@ fn main() -> anyhow::Result<()> {
     let mut cfg = MiroConfig { width: w, height: h, ..MiroConfig::room(ObsMode::Stereo) };
     if let Some(d) = args.get(5) {
         cfg.bm_disp12_max_diff = d.parse().context("DISP12_MAX_DIFF")?;
+    }
+    for kv in &overrides {
+        let (k, v) = kv.split_once('=').context("KEY=VALUE")?;
+        let int = || v.parse::<i32>().with_context(|| format!("{k}={v}: an integer"));
+        match k {
+            "near" => cfg.stereo_near_m = v.parse().with_context(|| format!("near={v}: metres"))?,
+            "uniqueness" => cfg.bm_uniqueness_ratio = int()?,
+            "texture" => cfg.bm_texture_threshold = int()?,
+            "block" => cfg.bm_block_size = int()?,
+            "ndisp" => cfg.bm_num_disparities = int()?,
+            "speckle_window" => cfg.bm_speckle_window_size = int()?,
+            "speckle_range" => cfg.bm_speckle_range = int()?,
+            other => anyhow::bail!(
+                "unknown key `{other}` (near, uniqueness, texture, block, ndisp, speckle_window, speckle_range)"
+            ),
+        }
     }
     let mut env = MiroEnv::new(cfg, 1)?;
     env.reset(Some(1))?;
@@ -29,13 +50,21 @@ fn main() -> anyhow::Result<()> {
     env.set_pose(Pose2::new(x, y, yaw.to_radians()));
     println!("near limit {:.3} m; map columns {:?}", env.stereo_near_limit(), env.cell_columns());
     println!(
-        "step  x, y (m) | per cell: truth mean / obs mean / valid share / valid mean (m) / share of valid pixels within 10 % of the truth"
+        "step  x, y (m) clearance (m) turn-free | per cell: truth mean / obs mean / valid share / valid mean (m) / share of valid pixels within 10 % of the truth"
     );
     for k in 0..80u64 {
         let cap = env.capture(k)?;
         let (dw, dh) = cap.depth.size();
         let p = env.pose();
-        let mut line = format!("{k:>4} {:>5.2} {:>5.2} |", p.x, p.y);
+        let clear = env.world().body_clearance(env.body(), p, 0.0, 1.0);
+        let turn_free = (1..=4).all(|i| {
+            let a = p.yaw + (i - 1) as f64 * 0.395;
+            let from = Pose2::new(p.x, p.y, a);
+            let to = Pose2::new(p.x, p.y, a + 0.395);
+            env.world().sweep_body(env.body(), from, to, 0.0).is_none()
+        });
+        let mut line =
+            format!("{k:>4} {:>5.2} {:>5.2} {clear:>5.3} {} |", p.x, p.y, if turn_free { "y" } else { "n" });
         for c in 0..3 {
             let (mut t, mut nt, mut v, mut nv, mut n) = (0f64, 0usize, 0f64, 0usize, 0usize);
             let mut rel: Vec<f32> = Vec::new();

@@ -180,6 +180,17 @@ pub struct MiroConfig {
     /// OpenCV default, disables it).
     #[serde(default = "no_left_right_check")]
     pub bm_disp12_max_diff: i32,
+    /// StereoBM speckle filter window (OpenCV's `speckleWindowSize`): a connected region of at most
+    /// this many pixels whose neighbours' disparities differ by at most `bm_speckle_range` is made
+    /// invalid. 0 (OpenCV's default) disables it; negative chooses [`speckle_window_for`] of the
+    /// map (0.7 % of its pixels: 100 at 160 × 90), the study's default — nearer than the near
+    /// limit BM returns false matches in small patches, which the filter turns into invalid
+    /// pixels, and those count as near (`docs/studies/q-vs-dqn.md`).
+    #[serde(default = "auto_speckle_window")]
+    pub bm_speckle_window_size: i32,
+    /// StereoBM speckle range in 1/16 px, as OpenCV's StereoBM applies it (16: 1 px).
+    #[serde(default = "speckle_range_one_px")]
+    pub bm_speckle_range: i32,
     /// Split rendering rows over rayon threads (off when several envs run in parallel).
     pub parallel_render: bool,
     /// Record per-step poses, actions and rewards of the current episode.
@@ -214,6 +225,8 @@ impl Default for MiroConfig {
             bm_texture_threshold: 10,
             bm_uniqueness_ratio: 15,
             bm_disp12_max_diff: -1,
+            bm_speckle_window_size: -1,
+            bm_speckle_range: 16,
             parallel_render: true,
             record: true,
         }
@@ -274,6 +287,9 @@ impl MiroConfig {
         if !(self.noise_sigma.is_finite() && self.noise_sigma >= 0.0) {
             return Err(SimError::config("noise_sigma", self.noise_sigma, ">= 0"));
         }
+        if self.bm_speckle_range < 0 {
+            return Err(SimError::config("bm_speckle_range", self.bm_speckle_range, ">= 0 (1/16 px)"));
+        }
         if !(self.start_clearance.is_finite() && self.start_clearance >= 0.0) {
             return Err(SimError::config("start_clearance", self.start_clearance, ">= 0"));
         }
@@ -283,6 +299,22 @@ impl MiroConfig {
 
 fn no_left_right_check() -> i32 {
     -1
+}
+
+fn auto_speckle_window() -> i32 {
+    -1
+}
+
+fn speckle_range_one_px() -> i32 {
+    16
+}
+
+/// The speckle window the study chooses for a `width` × `height` map: 1/144 of its pixels (100
+/// at 160 × 90, 1600 at 640 × 360). The smallest obstacle of the study's scenes, a 0.12 m box
+/// 1 m high, covers about 2.6 % of a 160 × 90 map at 3 m; the false matches nearer than the
+/// matcher's limit form patches below 0.7 % (measured with `examples/miro_approach.rs`).
+pub fn speckle_window_for(width: u32, height: u32) -> i32 {
+    ((width as u64 * height as u64 + 72) / 144) as i32
 }
 
 /// Maps distances in metres to the network input scale: 140 → 0 and 440 → 1 in `unit`, clamped
@@ -390,6 +422,12 @@ fn stereo_layout(
         texture_threshold: config.bm_texture_threshold,
         uniqueness_ratio: config.bm_uniqueness_ratio,
         disp12_max_diff: config.bm_disp12_max_diff,
+        speckle_window_size: if config.bm_speckle_window_size < 0 {
+            speckle_window_for(config.width, config.height)
+        } else {
+            config.bm_speckle_window_size
+        },
+        speckle_range: config.bm_speckle_range,
         ..Default::default()
     });
     bm.params.validate()?;

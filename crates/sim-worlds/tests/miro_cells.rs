@@ -1,8 +1,9 @@
 //! The MiRo state's geometry and cell statistics: the eyes span the paper's 120° × 62°, the three
 //! cells tile the whole rectified disparity map (213 × 360 each at 640 × 360), a box placed left,
 //! centre or right of the robot lowers exactly that cell's mean distance, a symmetric scene gives
-//! equal left and right means, and each invalid-pixel rule does what its doc says for a box nearer
-//! than the block matcher can measure.
+//! equal left and right means, each invalid-pixel rule does what its doc says for a box nearer
+//! than the block matcher can measure, and the training room's walls read near when the robot
+//! stands nearer to them than the matcher reaches (the speckle filter's job).
 
 use glam::DVec2;
 use rl_core::Env;
@@ -215,4 +216,64 @@ fn a_box_nearer_than_the_matcher_reaches_counts_as_near_only_under_the_near_rule
         drop[1]
     );
     assert!(truth[1] < near[1] + 0.05, "ground truth {} m is nearer still", truth[1]);
+}
+
+/// The stereo cells at `pose` in the training room `miro_room` (160 × 90, default config but for
+/// `speckle_window`), beside the ground-truth cells.
+fn room_cells(pose: Pose2, speckle_window: i32) -> (Vec<f32>, Vec<f32>) {
+    let at = |obs| {
+        let cfg = MiroConfig {
+            width: 160,
+            height: 90,
+            obs,
+            bm_speckle_window_size: speckle_window,
+            record: false,
+            ..MiroConfig::room(obs)
+        };
+        let mut env = MiroEnv::new(cfg, 1).unwrap();
+        env.reset(Some(1)).unwrap();
+        env.set_pose(pose);
+        env.capture(5).unwrap().obs
+    };
+    (at(ObsMode::Stereo), at(ObsMode::Depth))
+}
+
+/// The body's front (the head) lies 0.132 m ahead of the base origin at the study's neck pose, so
+/// a base this far from a wall leaves `clearance` between head and wall.
+fn base_offset(clearance: f64) -> f64 {
+    0.132 + clearance
+}
+
+#[test]
+fn a_wall_nearer_than_the_matcher_reaches_reads_near_with_the_speckle_filter() {
+    // the plaster east wall (inner face x = 7) and the brick south wall (inner face y = 0), 0.2 m
+    // ahead of the head: inside the matcher's near limit of 0.47 m
+    let walls = [
+        ("plaster", Pose2::new(7.0 - base_offset(0.2), 4.5, 0.0)),
+        ("brick", Pose2::new(3.5, base_offset(0.2), -std::f64::consts::FRAC_PI_2)),
+    ];
+    for (name, pose) in walls {
+        let (stereo, truth) = room_cells(pose, -1);
+        let (unfiltered, _) = room_cells(pose, 0);
+        eprintln!(
+            "{name} wall at 0.2 m: truth {truth:?}, stereo {stereo:?}, without the filter {unfiltered:?}"
+        );
+        for c in 0..3 {
+            assert!(truth[c] < 0.3, "{name}: ground truth cell {c} {} m", truth[c]);
+            // near: the matcher's limit (0.466 m) within the matching noise of a few false patches
+            assert!(stereo[c] < 0.6, "{name}: cell {c} reads {} m with the wall 0.2 m ahead", stereo[c]);
+        }
+        // what the filter removes: without it BM's false matches read as open floor
+        let far = unfiltered.iter().cloned().fold(0f32, f32::max);
+        assert!(far > 0.8, "{name}: without the speckle filter the cells read {unfiltered:?}");
+    }
+}
+
+#[test]
+fn a_plaster_wall_within_the_matchers_range_is_still_measured_with_the_speckle_filter() {
+    // 1 m ahead of the head: the middle cell tracks the wall within 5 %, as without the filter
+    let (stereo, truth) = room_cells(Pose2::new(7.0 - base_offset(1.0), 4.5, 0.0), -1);
+    eprintln!("plaster wall at 1 m: truth {truth:?}, stereo {stereo:?}");
+    let rel = (stereo[1] - truth[1]).abs() / truth[1];
+    assert!(rel < 0.05, "middle cell {} m vs truth {} m", stereo[1], truth[1]);
 }

@@ -171,6 +171,16 @@ pub struct Args {
     /// field the rectified map keeps.
     #[arg(long, value_name = "M")]
     pub stereo_near: Option<f64>,
+    /// StereoBM's uniqueness ratio in percent (OpenCV's `uniquenessRatio`; default 15, OpenCV's):
+    /// a pixel is invalid unless its best cost beats every non-neighbouring disparity by this.
+    #[arg(long, value_name = "PERCENT", value_parser = clap::value_parser!(u32).range(0..=1000))]
+    pub bm_uniqueness: Option<u32>,
+    /// StereoBM's speckle filter `WINDOW,RANGE` (OpenCV's `speckleWindowSize` in pixels, and
+    /// `speckleRange` in 1/16 px as StereoBM applies it). Default: a window of 0.7 % of the map
+    /// (100 px at 160x90) and 16 (1 px), so that BM's false matches nearer than its limit become
+    /// invalid pixels; `0,0` is OpenCV's default (off).
+    #[arg(long, value_name = "WINDOW,RANGE", value_delimiter = ',', num_args = 2)]
+    pub bm_speckle: Option<Vec<u32>>,
     /// Control period in seconds: how long each action is held (default 0.5).
     #[arg(long, value_name = "S")]
     pub control_period: Option<f64>,
@@ -292,6 +302,22 @@ impl Plan {
                 bail!("--stereo-near {m}: expected metres in [0.05, 5]");
             }
             env(&|c| c.stereo_near_m = m);
+        }
+        if let Some(u) = args.bm_uniqueness {
+            env(&|c| c.bm_uniqueness_ratio = u as i32);
+        }
+        if let Some(sp) = &args.bm_speckle {
+            let [w, r] = sp.as_slice() else {
+                bail!("--bm-speckle {sp:?}: expected WINDOW,RANGE, e.g. 100,32");
+            };
+            if *w > 100_000 || *r > 100_000 {
+                bail!("--bm-speckle {w},{r}: expected a window and a range of at most 100000");
+            }
+            let (w, r) = (*w as i32, *r as i32);
+            env(&|c| {
+                c.bm_speckle_window_size = w;
+                c.bm_speckle_range = r;
+            });
         }
         if let Some(t) = args.control_period {
             if !(t.is_finite() && t > 0.0 && t <= 10.0) {

@@ -504,7 +504,8 @@ pub fn report_md(plan: &Plan, sums: &[ObsSummary], figs: &[PathBuf], wall_s: f64
         "Choices the paper leaves open (flags of the study): bins in `{:?}` (`--bin-unit`), invalid pixels \
          `{:?}` (`--invalid-pixels`), matcher near limit {} m (`--stereo-near`), control period {} s \
          (`--control-period`), γ {} (`--gamma`), DQN hidden layers {:?} (`--hidden`), DQN input `{:?}` \
-         (`--dqn-input`); eyes {}° × {}°.\n\n",
+         (`--dqn-input`), BM uniqueness {} % (`--bm-uniqueness`), speckle filter window {} px / range {} \
+         (1/16 px) (`--bm-speckle`; window −1: 0.7 % of the map); eyes {}° × {}°.\n\n",
         r.bin_unit,
         r.invalid_pixels,
         r.stereo_near_m,
@@ -512,6 +513,9 @@ pub fn report_md(plan: &Plan, sums: &[ObsSummary], figs: &[PathBuf], wall_s: f64
         plan.dqn.gamma,
         plan.dqn.hidden,
         plan.dqn_input,
+        r.bm_uniqueness_ratio,
+        r.bm_speckle_window_size,
+        r.bm_speckle_range,
         r.hfov_deg,
         r.vfov_deg,
     );
