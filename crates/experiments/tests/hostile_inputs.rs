@@ -496,6 +496,8 @@ fn cases() -> Vec<Case> {
         ("q-vs-dqn", "--eval-episodes 0", &["--eval-episodes", "0"]),
         ("q-vs-dqn", "--eval-steps 0", &["--eval-steps", "0"]),
         ("q-vs-dqn", "--obs lidar", &["--obs", "lidar"]),
+        ("q-vs-dqn", "--bm-uniqueness 5000", &["--bm-uniqueness", "5000"]),
+        ("q-vs-dqn", "--bm-speckle 999999,16", &["--bm-speckle", "999999"]),
         ("q-vs-dqn", "--quick --full", &["--quick", "--full"]),
         ("q-vs-dqn", "--out", &["--out"]),
         ("q-vs-dqn", "--fresh --out /tmp/x", &["--fresh", "--out"]),

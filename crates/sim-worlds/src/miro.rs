@@ -26,8 +26,8 @@
 //!   pixel has the full search range; the disparity map the cells tile is exactly the map.
 //! - Sensor: a [`ColumnCells`] over a depth source chosen once from the config's [`ObsMode`]:
 //!   `stereo` is a [`StereoCamera`] (both eyes rendered with lens distortion and pixel noise →
-//!   stereo-vision undistort + rectify + StereoBM → Z = f·T/d); `depth` is a [`DepthCamera`] at the
-//!   same rectified left view (ground truth, no distortion, no noise).
+//!   stereo-vision undistort + rectify + StereoBM with its speckle filter → Z = f·T/d); `depth` is a
+//!   [`DepthCamera`] at the same rectified left view (ground truth, no distortion, no noise).
 //! - Poses: [`robots::Pose2`], kept at f32 precision after every step and by [`MiroEnv::set_pose`]
 //!   (the sweep and the contact pose are computed in parry's f32), so an episode is the same bit for
 //!   bit whatever precision a caller's pose had.

@@ -179,7 +179,7 @@ pub struct Args {
     /// `speckleRange` in 1/16 px as StereoBM applies it). Default: a window of 0.7 % of the map
     /// (100 px at 160x90) and 16 (1 px), so that BM's false matches nearer than its limit become
     /// invalid pixels; `0,0` is OpenCV's default (off).
-    #[arg(long, value_name = "WINDOW,RANGE", value_delimiter = ',', num_args = 2)]
+    #[arg(long, value_name = "WINDOW,RANGE", value_delimiter = ',')]
     pub bm_speckle: Option<Vec<u32>>,
     /// Control period in seconds: how long each action is held (default 0.5).
     #[arg(long, value_name = "S")]
