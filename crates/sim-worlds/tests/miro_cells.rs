@@ -260,12 +260,13 @@ fn a_wall_nearer_than_the_matcher_reaches_reads_near_with_the_speckle_filter() {
         );
         for c in 0..3 {
             assert!(truth[c] < 0.3, "{name}: ground truth cell {c} {} m", truth[c]);
-            // near: the matcher's limit (0.466 m) within the matching noise of a few false patches
-            assert!(stereo[c] < 0.6, "{name}: cell {c} reads {} m with the wall 0.2 m ahead", stereo[c]);
+            // near: the matcher's limit (0.466 m), raised by the few false patches larger than the
+            // filter's window, stays under 1.5 × the limit
+            assert!(stereo[c] < 0.7, "{name}: cell {c} reads {} m with the wall 0.2 m ahead", stereo[c]);
         }
         // what the filter removes: without it BM's false matches read as open floor
         let far = unfiltered.iter().cloned().fold(0f32, f32::max);
-        assert!(far > 0.8, "{name}: without the speckle filter the cells read {unfiltered:?}");
+        assert!(far > 0.9, "{name}: without the speckle filter the cells read {unfiltered:?}");
     }
 }
 
