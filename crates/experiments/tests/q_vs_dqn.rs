@@ -189,3 +189,28 @@ fn tiny_run_writes_everything_learns_and_resumes() {
     assert_eq!(s2["results"], s["results"], "a reused job equals the freshly computed one bit for bit");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The matcher's flags reach the room and the arena alike; a malformed one is refused naming it.
+#[test]
+fn matcher_flags_set_both_scenes_and_bad_values_are_refused() {
+    let argv = |s: &str| s.split_whitespace().map(String::from).collect::<Vec<_>>();
+    let a: q_vs_dqn::Args =
+        experiments::parse_args("q-vs-dqn", &argv("--quick --bm-speckle 50,32 --bm-uniqueness 30")).unwrap();
+    let plan = q_vs_dqn::Plan::from_args(&a).unwrap();
+    for c in [&plan.room, &plan.arena] {
+        assert_eq!((c.bm_speckle_window_size, c.bm_speckle_range, c.bm_uniqueness_ratio), (50, 32, 30));
+    }
+    // the defaults: the filter on at 0.7 % of the map (-1), 1 px; OpenCV's uniqueness
+    let d: q_vs_dqn::Args = experiments::parse_args("q-vs-dqn", &argv("--quick")).unwrap();
+    let plan = q_vs_dqn::Plan::from_args(&d).unwrap();
+    assert_eq!((plan.room.bm_speckle_window_size, plan.room.bm_speckle_range), (-1, 16));
+    assert_eq!(sim_worlds::miro::speckle_window_for(160, 90), 100);
+    assert_eq!(sim_worlds::miro::speckle_window_for(640, 360), 1600);
+    for bad in ["--bm-speckle 100", "--bm-speckle 999999,16", "--bm-uniqueness 5000"] {
+        let e = experiments::parse_args::<q_vs_dqn::Args>("q-vs-dqn", &argv(bad))
+            .and_then(|a| q_vs_dqn::Plan::from_args(&a).map(|_| ()))
+            .expect_err(bad)
+            .to_string();
+        assert!(e.contains(bad.split_whitespace().next().unwrap()), "{bad}: {e}");
+    }
+}
