@@ -1,6 +1,7 @@
 //! Runs many training steps (forward + MSE + backward + Adam) of one benchmark shape, for profilers
 //! (`perf record`, `valgrind --tool=callgrind`): `cargo run --release -p nets --example step_loop -- lstm 2000`
-//! (shapes: `mlp_small`, `mlp256`, `cnn`, `simnav`, else the LSTM).
+//! (shapes: `mlp_small`, `mlp256`, `cnn` (the UAV study's DQN network, as perf's `cnn_uav_81x80`),
+//! `simnav`, else the LSTM).
 
 use nets::{Adam, AdamConfig, LayerSpec, Mode, Optimizer, Sequential, Tensor};
 
@@ -13,15 +14,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "mlp256" => (LayerSpec::mlp(&[4, 256, 256, 2]), vec![64, 4]),
         "cnn" => (
             vec![
-                LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [0, 0]),
+                LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [2, 2]),
                 LayerSpec::Relu,
                 LayerSpec::MaxPool2d { kernel: [2, 2], stride: [2, 2] },
-                LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [0, 0]),
+                LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [1, 1]),
                 LayerSpec::Relu,
                 LayerSpec::conv2d(64, 64, [3, 3], [1, 1], [1, 1]),
                 LayerSpec::Relu,
                 LayerSpec::Flatten,
-                LayerSpec::linear(64 * 3 * 3, 512),
+                LayerSpec::linear(64 * 5 * 5, 512),
                 LayerSpec::Relu,
                 LayerSpec::linear(512, 9),
             ],
