@@ -308,7 +308,7 @@ impl Plan {
         }
         if let Some(sp) = &args.bm_speckle {
             let [w, r] = sp.as_slice() else {
-                bail!("--bm-speckle {sp:?}: expected WINDOW,RANGE, e.g. 100,32");
+                bail!("--bm-speckle {sp:?}: expected WINDOW,RANGE, e.g. 100,16");
             };
             if *w > 100_000 || *r > 100_000 {
                 bail!("--bm-speckle {w},{r}: expected a window and a range of at most 100000");
