@@ -56,6 +56,36 @@ pub enum SceneError {
     Parse { file: String, message: String },
     #[error("{file}: field `{field}`: {message}")]
     Invalid { file: String, field: String, message: String },
+    #[error("`{name}` is not a built-in scene (built-in: {known}); a scene file is named by a path ending in `.toml`")]
+    UnknownBuiltin { name: String, known: String },
+}
+
+/// The scene files of `assets/scenes/`, compiled into the library as `(name, TOML text)`, so that a
+/// built binary or an installed Python package needs no source checkout (a test checks that this
+/// table and the folder hold the same files, byte for byte).
+pub const BUILTIN_SCENES: &[(&str, &str)] = &[
+    ("brabo_workspace", include_str!("../../../assets/scenes/brabo_workspace.toml")),
+    ("miro_arena", include_str!("../../../assets/scenes/miro_arena.toml")),
+    ("miro_room", include_str!("../../../assets/scenes/miro_room.toml")),
+    ("robobo_avoid", include_str!("../../../assets/scenes/robobo_avoid.toml")),
+    ("robobo_chase", include_str!("../../../assets/scenes/robobo_chase.toml")),
+    ("robobo_forage", include_str!("../../../assets/scenes/robobo_forage.toml")),
+    ("simnav_corridor", include_str!("../../../assets/scenes/simnav_corridor.toml")),
+    ("uav_base", include_str!("../../../assets/scenes/uav_base.toml")),
+    ("uav_test1", include_str!("../../../assets/scenes/uav_test1.toml")),
+    ("uav_test2", include_str!("../../../assets/scenes/uav_test2.toml")),
+    ("uav_train", include_str!("../../../assets/scenes/uav_train.toml")),
+];
+
+/// The text of built-in scene `name` and the file name it is known by in messages
+/// (`assets/scenes/<name>.toml`).
+pub fn builtin_scene_text(name: &str) -> Result<(&'static str, String), SceneError> {
+    BUILTIN_SCENES.iter().find(|(n, _)| *n == name).map(|(_, text)| (*text, format!("assets/scenes/{name}.toml"))).ok_or_else(
+        || SceneError::UnknownBuiltin {
+            name: name.to_string(),
+            known: BUILTIN_SCENES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+        },
+    )
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -355,9 +385,11 @@ impl Scene {
         validate(raw, file)
     }
 
-    /// One of the scenes shipped in `assets/scenes/` (`miro_room`, `miro_arena`, `brabo_workspace`).
+    /// One of the scenes of `assets/scenes/` ([`BUILTIN_SCENES`]: `miro_room`, `miro_arena`,
+    /// `brabo_workspace`, …), from the copy compiled into the library.
     pub fn builtin(name: &str) -> Result<Scene, SceneError> {
-        Scene::load(assets_dir().join("scenes").join(format!("{name}.toml")))
+        let (text, file) = builtin_scene_text(name)?;
+        Scene::from_toml_str(text, &file)
     }
 
     pub fn material_index(&self, name: &str) -> Option<usize> {
@@ -371,14 +403,6 @@ impl Scene {
     pub fn camera(&self, name: &str) -> Option<&CameraSpec> {
         self.cameras.iter().find(|c| c.name == name)
     }
-}
-
-/// The workspace's `assets/` folder (`SIM_WORLDS_ASSETS` overrides it).
-pub fn assets_dir() -> std::path::PathBuf {
-    if let Ok(p) = std::env::var("SIM_WORLDS_ASSETS") {
-        return p.into();
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..").join("assets")
 }
 
 struct Ctx<'a> {

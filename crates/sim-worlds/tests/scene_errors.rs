@@ -202,3 +202,43 @@ fn shipped_scenes_load() {
     assert_eq!((g.rows, g.cols, g.cell), (7, 10, 0.018));
     assert_eq!(brabo.objects.iter().filter(|o| o.tag.as_deref() == Some("obstacle")).count(), 2);
 }
+
+/// The scenes compiled into the library are exactly the files of `assets/scenes/`: none missing,
+/// none extra, the same bytes (a scene added to the folder but not to the table fails here).
+#[test]
+fn builtin_scenes_are_the_asset_folder_byte_for_byte() {
+    use sim_worlds::scene::BUILTIN_SCENES;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes");
+    let mut on_disk: Vec<(String, String)> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .map(|p| (p.file_stem().unwrap().to_string_lossy().into_owned(), std::fs::read_to_string(&p).unwrap()))
+        .collect();
+    on_disk.sort();
+    let mut compiled: Vec<(String, String)> =
+        BUILTIN_SCENES.iter().map(|(n, t)| (n.to_string(), t.to_string())).collect();
+    compiled.sort();
+    let names = |v: &[(String, String)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&compiled), names(&on_disk), "BUILTIN_SCENES against {}", dir.display());
+    for ((name, text), (_, file)) in compiled.iter().zip(&on_disk) {
+        assert!(text == file, "{name}: the compiled text differs from the file");
+    }
+    // every one of them parses as a scene or as a course
+    for (name, _) in &compiled {
+        let scene = Scene::builtin(name);
+        let course = sim_worlds::uav::Course::builtin(name);
+        assert!(scene.is_ok() || course.is_ok(), "{name}: {scene:?} / {course:?}");
+    }
+}
+
+#[test]
+fn an_unknown_builtin_scene_names_itself_and_the_known_ones() {
+    match Scene::builtin("miro_rooom") {
+        Err(e @ SceneError::UnknownBuiltin { .. }) => {
+            let m = e.to_string();
+            assert!(m.contains("`miro_rooom`") && m.contains("miro_room") && m.contains("uav_train"), "{m}");
+        }
+        other => panic!("expected UnknownBuiltin, got {other:?}"),
+    }
+}

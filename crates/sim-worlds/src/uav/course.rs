@@ -109,9 +109,11 @@ pub struct Course {
 }
 
 impl Course {
-    /// One of the courses in `assets/scenes/` (`uav_train`, `uav_test1`, `uav_test2`).
+    /// One of the courses of `assets/scenes/` (`uav_train`, `uav_test1`, `uav_test2`), from the copy
+    /// compiled into the library; its `base` must then be a built-in scene too.
     pub fn builtin(name: &str) -> Result<Course, SceneError> {
-        Course::load(crate::scene::assets_dir().join("scenes").join(format!("{name}.toml")))
+        let (text, file) = crate::scene::builtin_scene_text(name)?;
+        Course::from_toml_str(text, &file, Path::new("assets/scenes"))
     }
 
     /// A builtin name (no `/` and no `.toml`) or a path to a course file.
