@@ -56,7 +56,9 @@ pub enum SceneError {
     Parse { file: String, message: String },
     #[error("{file}: field `{field}`: {message}")]
     Invalid { file: String, field: String, message: String },
-    #[error("`{name}` is not a built-in scene (built-in: {known}); a scene file is named by a path ending in `.toml`")]
+    #[error(
+        "`{name}` is not a built-in scene (built-in: {known}); a scene file is named by a path ending in `.toml`"
+    )]
     UnknownBuiltin { name: String, known: String },
 }
 
@@ -80,12 +82,14 @@ pub const BUILTIN_SCENES: &[(&str, &str)] = &[
 /// The text of built-in scene `name` and the file name it is known by in messages
 /// (`assets/scenes/<name>.toml`).
 pub fn builtin_scene_text(name: &str) -> Result<(&'static str, String), SceneError> {
-    BUILTIN_SCENES.iter().find(|(n, _)| *n == name).map(|(_, text)| (*text, format!("assets/scenes/{name}.toml"))).ok_or_else(
-        || SceneError::UnknownBuiltin {
+    BUILTIN_SCENES
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, text)| (*text, format!("assets/scenes/{name}.toml")))
+        .ok_or_else(|| SceneError::UnknownBuiltin {
             name: name.to_string(),
             known: BUILTIN_SCENES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-        },
-    )
+        })
 }
 
 // ---------------------------------------------------------------------------------------------
