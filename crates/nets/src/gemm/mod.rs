@@ -237,6 +237,57 @@ fn faer_gemm(
     faer::linalg::matmul::matmul(c_mut, beta, a_ref, b_ref, 1.0f32, Par::Seq);
 }
 
+/// `C (+)= op(A) · op(B)` through `faer` on strided row-major operands: `op(A)` is `[m, k]`
+/// (`a` holds `[m, k]` rows of stride `a.ld`, or `[k, m]` with `ta`), `op(B)` is `[k, n]` (`b` holds
+/// `[k, n]`, or `[n, k]` with `tb`), `C` is `[m, n]` with row stride `ldc`. The strided kernels'
+/// counterpart for products too large for their registers-only blocking (the LSTM's).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_faer_strided(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: Strided<'_>,
+    tb: bool,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    use faer::{Accum, MatMut, MatRef, Par};
+    if m == 0 || n == 0 {
+        return;
+    }
+    // The last row of a strided matrix ends at `(rows − 1)·ld + cols`.
+    let span = |rows: usize, cols: usize, ld: usize| if rows == 0 { 0 } else { (rows - 1) * ld + cols };
+    // faer is handed the transposed product Cᵀ = op(B)ᵀ · op(A)ᵀ on column-major views (a
+    // row-major matrix of row stride `ld` is its transpose, column-major with column stride `ld`).
+    // faer 0.24.4's small-product path wrote past the end of a row-major strided destination
+    // (valgrind, 3 × 10 × 16 with `ta`); the column-major form is the layout it is built around.
+    let at: MatRef<'_, f32> = if ta {
+        // a holds op(A)ᵀ = [k, m] by rows: its column-major view is [m, k], transposed back
+        MatRef::from_column_major_slice_with_stride(&a.data[..span(k, m, a.ld)], m, k, a.ld).transpose()
+    } else {
+        // a holds [m, k] rows: op(A)ᵀ [k, m] column-major
+        MatRef::from_column_major_slice_with_stride(&a.data[..span(m, k, a.ld)], k, m, a.ld)
+    };
+    let bt: MatRef<'_, f32> = if tb {
+        MatRef::from_column_major_slice_with_stride(&b.data[..span(n, k, b.ld)], k, n, b.ld).transpose()
+    } else {
+        MatRef::from_column_major_slice_with_stride(&b.data[..span(k, n, b.ld)], n, k, b.ld)
+    };
+    let c_len = span(m, n, ldc);
+    let mut ct = MatMut::from_column_major_slice_with_stride_mut(&mut c[..c_len], n, m, ldc);
+    if k == 0 {
+        if !accumulate {
+            ct.fill(0.0);
+        }
+        return;
+    }
+    let beta = if accumulate { Accum::Add } else { Accum::Replace };
+    faer::linalg::matmul::matmul(ct, beta, bt, at, 1.0f32, Par::Seq);
+}
+
 thread_local! {
     /// `B` transposed into rows, for the backends that need it (`Broadcast`, the plain loops).
     static PACK: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
@@ -247,4 +298,57 @@ thread_local! {
 pub(crate) fn lcg(seed: &mut u64) -> f32 {
     *seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
     ((*seed >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+}
+
+#[cfg(test)]
+mod strided_faer_tests {
+    use super::*;
+
+    /// `gemm_faer_strided` against the plain loops on operands inside larger buffers (row strides
+    /// wider than the rows, a destination with a stride and untouched padding), every transpose
+    /// combination, shapes from 1 × 1 × 1 through faer's small-product path to its packed one.
+    #[test]
+    fn strided_faer_products_equal_the_loops_and_leave_the_padding_alone() {
+        let mut seed = 7u64;
+        for &(m, n, k) in &[(1, 1, 1), (3, 10, 16), (16, 10, 3), (5, 7, 9), (33, 17, 65), (64, 32, 128)] {
+            for &(ta, tb) in &[(false, false), (true, false), (false, true), (true, true)] {
+                let (ar, ac) = if ta { (k, m) } else { (m, k) };
+                let (br, bc) = if tb { (n, k) } else { (k, n) };
+                let (lda, ldb, ldc) = (ac + 3, bc + 2, n + 5);
+                let a: Vec<f32> = (0..ar * lda).map(|_| lcg(&mut seed)).collect();
+                let b: Vec<f32> = (0..br * ldb).map(|_| lcg(&mut seed)).collect();
+                // dense copies for the reference
+                let ad: Vec<f32> = (0..ar).flat_map(|r| a[r * lda..r * lda + ac].to_vec()).collect();
+                let bd: Vec<f32> = (0..br).flat_map(|r| b[r * ldb..r * ldb + bc].to_vec()).collect();
+                for accumulate in [false, true] {
+                    let c0: Vec<f32> = (0..m * ldc).map(|_| lcg(&mut seed)).collect();
+                    let mut want: Vec<f32> = (0..m).flat_map(|r| c0[r * ldc..r * ldc + n].to_vec()).collect();
+                    loops::gemm(m, n, k, &ad, ta, &bd, tb, &mut want, accumulate);
+                    let mut c = c0.clone();
+                    let sa = Strided { data: &a, ld: lda };
+                    let sb = Strided { data: &b, ld: ldb };
+                    gemm_faer_strided(m, n, k, sa, ta, sb, tb, &mut c, ldc, accumulate);
+                    for r in 0..m {
+                        for j in 0..ldc {
+                            let got = c[r * ldc + j];
+                            if j < n {
+                                let w = want[r * n + j];
+                                let tol = 1e-5 * (k as f32).sqrt() * (1.0 + w.abs());
+                                assert!(
+                                    (got - w).abs() <= tol,
+                                    "{m}x{n}x{k} ta {ta} tb {tb}: C[{r},{j}] {got} vs {w}"
+                                );
+                            } else {
+                                assert_eq!(
+                                    got.to_bits(),
+                                    c0[r * ldc + j].to_bits(),
+                                    "padding C[{r},{j}] written"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
