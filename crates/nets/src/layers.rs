@@ -128,6 +128,8 @@ impl Layer {
                     cols: Vec::new(),
                     ybuf: Vec::new(),
                     dcols: Vec::new(),
+                    pbuf: Vec::new(),
+                    kept: false,
                 })
             }
             LayerSpec::MaxPool2d { kernel, stride } => {
@@ -417,10 +419,16 @@ struct ConvGeo {
 /// three times).
 pub(crate) const CONV_CHUNK_VALUES: usize = 196_608;
 
+/// The most im2col values of a whole batch that [`Conv2d`] keeps from the forward pass for the
+/// backward one (each chunk's matrix in its own part of `cols`) rather than building them again.
+pub(crate) const CONV_KEEP_VALUES: usize = 1 << 20;
+
 /// 2-D convolution by im2col and `faer` products, a chunk of samples at a time (at most
 /// [`CONV_CHUNK_VALUES`] im2col values, at least one sample). `cols` holds the im2col matrix of
-/// the chunk in hand, a row of `cin·kh·kw` values per output pixel (see [`Conv2d::im2col`]); when one chunk holds the whole batch, the
-/// backward pass reuses the forward's, else it builds each chunk's again.
+/// the chunk in hand, a row of `cin·kh·kw` values per output pixel (see [`Conv2d::im2col`]). When
+/// one chunk holds the whole batch, or the batch's matrix has at most [`CONV_KEEP_VALUES`] values,
+/// `cols` keeps every chunk's matrix and the backward pass reuses them; else it builds each chunk's
+/// again.
 #[derive(Clone, Debug)]
 pub(crate) struct Conv2d {
     cin: usize,
@@ -435,6 +443,11 @@ pub(crate) struct Conv2d {
     /// `[cout, chunk·oh·ow]` GEMM output / output gradient of the chunk in hand.
     ybuf: Vec<f32>,
     dcols: Vec<f32>,
+    /// One sample's input planes with a zero border (padded layers), or its gradient.
+    pbuf: Vec<f32>,
+    /// Whether `cols` holds the whole batch's im2col from the last forward (see
+    /// [`CONV_KEEP_VALUES`]).
+    kept: bool,
 }
 
 /// Copies `src` to `dst` (the same length): the common kernel widths as 16-byte moves (a copy of
@@ -481,11 +494,68 @@ fn add_run(dst: &mut [f32], src: &[f32]) {
     }
 }
 
-/// The input column of output column `o` and kernel column `j` (stride `s`, padding `pad`), if
-/// inside an input of width `w`.
+/// The window geometry of one sample for [`gather`] / [`scatter_add`]: `cin` planes of `hp × wp`
+/// (the input, zero-padded when the layer pads), kernel `kh × kw`, strides, output `oh × ow`.
+#[derive(Clone, Copy)]
+struct Windows {
+    cin: usize,
+    hp: usize,
+    wp: usize,
+    kh: usize,
+    sh: usize,
+    sw: usize,
+    oh: usize,
+    ow: usize,
+}
+
+/// im2col of one sample whose planes (`src`, `cin · hp · wp` values) already hold the padding: a
+/// row of `cin·kh·kw` values per output pixel, `px[(c·kh + i)·kw + j] = src[c, oy·sh + i, ox·sw +
+/// j]`, each pixel's row written in order. `KW` is the kernel width (0: `kw` at run time).
 #[inline(always)]
-fn in_col(o: usize, j: usize, w: usize, s: usize, pad: usize) -> Option<usize> {
-    (o * s + j).checked_sub(pad).filter(|&x| x < w)
+fn gather<const KW: usize>(g: Windows, kw: usize, src: &[f32], pixels: &mut [f32]) {
+    let kw = if KW == 0 { kw } else { KW };
+    let kk = g.cin * g.kh * kw;
+    let plane = g.hp * g.wp;
+    for oy in 0..g.oh {
+        for ox in 0..g.ow {
+            let px = &mut pixels[(oy * g.ow + ox) * kk..(oy * g.ow + ox + 1) * kk];
+            let mut runs = px.chunks_exact_mut(kw);
+            for c in 0..g.cin {
+                let top = c * plane + oy * g.sh * g.wp + ox * g.sw;
+                for i in 0..g.kh {
+                    let s = top + i * g.wp;
+                    if let Some(d) = runs.next() {
+                        copy_run(d, &src[s..s + kw]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The transpose of [`gather`]: adds each pixel's row of `pixels` into the planes `dst` (`cin ·
+/// hp · wp`). Each value of `dst` receives its terms in the order of the output pixels (row by
+/// row), as the kernel row and column are fixed by the pixel.
+#[inline(always)]
+fn scatter_add<const KW: usize>(g: Windows, kw: usize, pixels: &[f32], dst: &mut [f32]) {
+    let kw = if KW == 0 { kw } else { KW };
+    let kk = g.cin * g.kh * kw;
+    let plane = g.hp * g.wp;
+    for oy in 0..g.oh {
+        for ox in 0..g.ow {
+            let px = &pixels[(oy * g.ow + ox) * kk..(oy * g.ow + ox + 1) * kk];
+            let mut runs = px.chunks_exact(kw);
+            for c in 0..g.cin {
+                let top = c * plane + oy * g.sh * g.wp + ox * g.sw;
+                for i in 0..g.kh {
+                    let s = top + i * g.wp;
+                    if let Some(r) = runs.next() {
+                        add_run(&mut dst[s..s + kw], r);
+                    }
+                }
+            }
+        }
+    }
 }
 
 impl Conv2d {
@@ -495,89 +565,101 @@ impl Conv2d {
         (CONV_CHUNK_VALUES / per.max(1)).clamp(1, self.geo.batch.max(1))
     }
 
-    /// im2col of samples `b0..b1`, a row per output pixel: `cols[((b − b0)·oh + oy)·ow + ox,
-    /// (c·kh + i)·kw + j] = x[b, c, oy·sh + i − ph, ox·sw + j − pw]` (zero outside the input), so
-    /// each kernel row is one contiguous copy.
-    fn im2col(&self, x: &[f32], b0: usize, b1: usize, cols: &mut [f32]) {
+    fn windows(&self) -> Windows {
         let ConvGeo { h, w, oh, ow, .. } = self.geo;
-        let (kh, kw) = (self.k[0], self.k[1]);
-        let (sw, pw) = (self.s[1], self.pad[1]);
-        let kk = self.cin * kh * kw;
-        let (lo, hi) = self.interior(ow, w);
-        for b in b0..b1 {
-            for c in 0..self.cin {
-                let src = &x[(b * self.cin + c) * h * w..(b * self.cin + c + 1) * h * w];
-                for oy in 0..oh {
-                    let pixels =
-                        &mut cols[((b - b0) * oh + oy) * ow * kk..((b - b0) * oh + oy + 1) * ow * kk];
-                    for i in 0..kh {
-                        let col0 = (c * kh + i) * kw;
-                        let iy = (oy * self.s[0] + i).checked_sub(self.pad[0]).filter(|&y| y < h);
-                        for (ox, px) in pixels.chunks_exact_mut(kk).enumerate() {
-                            let dst = &mut px[col0..col0 + kw];
-                            let Some(iy) = iy else {
-                                dst.fill(0.0);
-                                continue;
-                            };
-                            let srow = &src[iy * w..(iy + 1) * w];
-                            if (lo..hi).contains(&ox) {
-                                copy_run(dst, &srow[ox * sw - pw..ox * sw - pw + kw]);
-                            } else {
-                                for (j, d) in dst.iter_mut().enumerate() {
-                                    *d = in_col(ox, j, w, sw, pw).map_or(0.0, |ix| srow[ix]);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
+        Windows {
+            cin: self.cin,
+            hp: h + 2 * self.pad[0],
+            wp: w + 2 * self.pad[1],
+            kh: self.k[0],
+            sh: self.s[0],
+            sw: self.s[1],
+            oh,
+            ow,
         }
     }
 
-    /// The output columns `lo..hi` whose kernel columns are all inside an input of width `w`.
-    fn interior(&self, ow: usize, w: usize) -> (usize, usize) {
-        let (kw, sw, pw) = (self.k[1], self.s[1], self.pad[1]);
-        let lo = pw.div_ceil(sw).min(ow);
-        let hi = if w + pw >= kw { ((w + pw - kw) / sw + 1).min(ow) } else { 0 };
-        (lo, hi.max(lo))
+    fn padded(&self) -> bool {
+        self.pad != [0, 0]
+    }
+
+    /// im2col of samples `b0..b1`, a row per output pixel: `cols[((b − b0)·oh + oy)·ow + ox,
+    /// (c·kh + i)·kw + j] = x[b, c, oy·sh + i − ph, ox·sw + j − pw]` (zero outside the input), so
+    /// each kernel row is one contiguous copy. A padded layer first copies each sample into a
+    /// zero-bordered buffer (`self.pbuf`), so no window needs a bounds test.
+    fn im2col(&mut self, x: &[f32], b0: usize, b1: usize, cols: &mut [f32]) {
+        let ConvGeo { h, w, oh, ow, .. } = self.geo;
+        let g = self.windows();
+        let kk = self.cin * self.k[0] * self.k[1];
+        let per = oh * ow * kk;
+        let (ph, pw) = (self.pad[0], self.pad[1]);
+        let mut pbuf = std::mem::take(&mut self.pbuf);
+        if self.padded() {
+            pbuf.clear();
+            pbuf.resize(self.cin * g.hp * g.wp, 0.0);
+        }
+        for b in b0..b1 {
+            let sample = &x[b * self.cin * h * w..(b + 1) * self.cin * h * w];
+            let src = if self.padded() {
+                // the border stays zero; only the interior is written
+                for c in 0..self.cin {
+                    for iy in 0..h {
+                        let d = (c * g.hp + iy + ph) * g.wp + pw;
+                        pbuf[d..d + w].copy_from_slice(&sample[(c * h + iy) * w..(c * h + iy + 1) * w]);
+                    }
+                }
+                &pbuf[..]
+            } else {
+                sample
+            };
+            let px = &mut cols[(b - b0) * per..(b - b0 + 1) * per];
+            match self.k[1] {
+                8 => gather::<8>(g, 8, src, px),
+                4 => gather::<4>(g, 4, src, px),
+                3 => gather::<3>(g, 3, src, px),
+                kw => gather::<0>(g, kw, src, px),
+            }
+        }
+        self.pbuf = pbuf;
     }
 
     /// The transpose of [`Conv2d::im2col`] for samples `b0..b1`: adds `dcols` (a row per output
-    /// pixel) into `gx`.
-    fn col2im(&self, dcols: &[f32], b0: usize, b1: usize, gx: &mut [f32]) {
+    /// pixel) into `gx`, which must be zero there first. A padded layer adds into the zeroed
+    /// buffer `self.pbuf` and copies its interior out (the same sums: each starts from zero).
+    fn col2im(&mut self, dcols: &[f32], b0: usize, b1: usize, gx: &mut [f32]) {
         let ConvGeo { h, w, oh, ow, .. } = self.geo;
-        let (kh, kw) = (self.k[0], self.k[1]);
-        let (sw, pw) = (self.s[1], self.pad[1]);
-        let kk = self.cin * kh * kw;
-        let (lo, hi) = self.interior(ow, w);
+        let g = self.windows();
+        let kk = self.cin * self.k[0] * self.k[1];
+        let per = oh * ow * kk;
+        let (ph, pw) = (self.pad[0], self.pad[1]);
+        let padded = self.padded();
+        let mut pbuf = std::mem::take(&mut self.pbuf);
         for b in b0..b1 {
-            for c in 0..self.cin {
-                let dst = &mut gx[(b * self.cin + c) * h * w..(b * self.cin + c + 1) * h * w];
-                for oy in 0..oh {
-                    let pixels = &dcols[((b - b0) * oh + oy) * ow * kk..((b - b0) * oh + oy + 1) * ow * kk];
-                    for i in 0..kh {
-                        let col0 = (c * kh + i) * kw;
-                        let Some(iy) = (oy * self.s[0] + i).checked_sub(self.pad[0]).filter(|&y| y < h)
-                        else {
-                            continue;
-                        };
-                        let drow = &mut dst[iy * w..(iy + 1) * w];
-                        for (ox, px) in pixels.chunks_exact(kk).enumerate() {
-                            let src = &px[col0..col0 + kw];
-                            if (lo..hi).contains(&ox) {
-                                add_run(&mut drow[ox * sw - pw..ox * sw - pw + kw], src);
-                            } else {
-                                for (j, &s) in src.iter().enumerate() {
-                                    if let Some(ix) = in_col(ox, j, w, sw, pw) {
-                                        drow[ix] += s;
-                                    }
-                                }
-                            }
-                        }
+            let sample = &mut gx[b * self.cin * h * w..(b + 1) * self.cin * h * w];
+            let px = &dcols[(b - b0) * per..(b - b0 + 1) * per];
+            let dst = if padded {
+                pbuf.clear();
+                pbuf.resize(self.cin * g.hp * g.wp, 0.0);
+                &mut pbuf[..]
+            } else {
+                &mut sample[..]
+            };
+            match self.k[1] {
+                8 => scatter_add::<8>(g, 8, px, dst),
+                4 => scatter_add::<4>(g, 4, px, dst),
+                3 => scatter_add::<3>(g, 3, px, dst),
+                kw => scatter_add::<0>(g, kw, px, dst),
+            }
+            if padded {
+                for c in 0..self.cin {
+                    for iy in 0..h {
+                        let s = (c * g.hp + iy + ph) * g.wp + pw;
+                        sample[(c * h + iy) * w..(c * h + iy + 1) * w].copy_from_slice(&pbuf[s..s + w]);
                     }
                 }
             }
         }
+        self.pbuf = pbuf;
     }
 
     fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor) {
@@ -587,17 +669,21 @@ impl Conv2d {
         let kk = self.cin * self.k[0] * self.k[1];
         let plane = oh * ow;
         let cb = self.chunk();
+        // keep every chunk's matrix for the backward pass when the batch's is small enough
+        self.kept = cb >= bsz || kk * bsz * plane <= CONV_KEEP_VALUES;
         let wt = &p[self.w..self.w + self.cout * kk];
         let bias = &p[self.b..self.b + self.cout];
         let mut cols = std::mem::take(&mut self.cols);
-        cols.resize(kk * cb * plane, 0.0);
+        cols.resize(kk * if self.kept { bsz } else { cb } * plane, 0.0);
         self.ybuf.resize(self.cout * cb * plane, 0.0);
         for b0 in (0..bsz).step_by(cb) {
             let b1 = (b0 + cb).min(bsz);
             let n = (b1 - b0) * plane;
-            self.im2col(&x.data, b0, b1, &mut cols[..kk * n]);
+            let off = if self.kept { kk * b0 * plane } else { 0 };
+            let c = &mut cols[off..off + kk * n];
+            self.im2col(&x.data, b0, b1, c);
             // ybuf [cout, n] = W [cout, kk] · colsᵀ [kk, n]
-            gemm(self.cout, n, kk, wt, false, &cols, true, &mut self.ybuf, false);
+            gemm(self.cout, n, kk, wt, false, c, true, &mut self.ybuf, false);
             for b in b0..b1 {
                 for o in 0..self.cout {
                     let src = &self.ybuf[o * n + (b - b0) * plane..o * n + (b - b0 + 1) * plane];
@@ -617,8 +703,7 @@ impl Conv2d {
         let kk = self.cin * self.k[0] * self.k[1];
         let plane = oh * ow;
         let cb = self.chunk();
-        // one chunk: `cols` still holds the forward's matrix
-        let rebuild = cb < bsz;
+        let kept = self.kept;
         let mut cols = std::mem::take(&mut self.cols);
         if let Some(gx) = gx.as_deref_mut() {
             gx.data.fill(0.0);
@@ -636,12 +721,14 @@ impl Conv2d {
                     gb[o] += src.iter().sum::<f32>();
                 }
             }
-            if rebuild {
-                self.im2col(&x.data, b0, b1, &mut cols[..kk * n]);
+            let off = if kept { kk * b0 * plane } else { 0 };
+            let c = &mut cols[off..off + kk * n];
+            if !kept {
+                self.im2col(&x.data, b0, b1, c);
             }
             // dW [o, kk] += gy' [o, n] · cols [n, kk]
             let gw = &mut g[self.w..self.w + self.cout * kk];
-            gemm(self.cout, kk, n, &self.ybuf, false, &cols, false, gw, true);
+            gemm(self.cout, kk, n, &self.ybuf, false, c, false, gw, true);
             if let Some(gx) = gx.as_deref_mut() {
                 // dcols [n, kk] = gy'ᵀ [n, o] · W [o, kk]
                 let wt = &p[self.w..self.w + self.cout * kk];
@@ -1023,3 +1110,4 @@ impl Lstm {
         }
     }
 }
+
