@@ -280,6 +280,52 @@ simd::multiversion! {
     }
 }
 
+simd::multiversion! {
+    /// 2 × 2 max pooling with stride 2 over `planes` planes of `h × w` (`x`) into planes of
+    /// `oh × ow` (`y`, `oh ≤ h / 2`, `ow ≤ w / 2`), `arg` the flat index into `x` of each output's
+    /// value. The same values and indices as the window scan of `MaxPool2d` (first maximum wins,
+    /// a NaN wins over any number, the last NaN over earlier ones): the window `a b / c d` is the
+    /// scan's order, and that scan equals `pick(pick(a, b), pick(c, d))` with `pick(p, q) = q` when
+    /// `q > p` or `q` is NaN, else `p`.
+    pub(crate) fn max_pool_2x2 / max_pool_2x2_at(
+        x: &[f32],
+        planes: usize,
+        h: usize,
+        w: usize,
+        oh: usize,
+        ow: usize,
+        y: &mut [f32],
+        arg: &mut [u32],
+    ) {
+        for bc in 0..planes {
+            for oy in 0..oh {
+                let i0 = (bc * h + 2 * oy) * w;
+                let r0 = &x[i0..i0 + 2 * ow];
+                let r1 = &x[i0 + w..i0 + w + 2 * ow];
+                let o0 = (bc * oh + oy) * ow;
+                let yr = &mut y[o0..o0 + ow];
+                let ar = &mut arg[o0..o0 + ow];
+                let base = i0 as u32;
+                let wu = w as u32;
+                for (ox, (((yo, ao), p0), p1)) in
+                    yr.iter_mut().zip(ar.iter_mut()).zip(r0.chunks_exact(2)).zip(r1.chunks_exact(2)).enumerate()
+                {
+                    let (a, b, c, d) = (p0[0], p0[1], p1[0], p1[1]);
+                    let tb = b > a || b.is_nan();
+                    let m1 = if tb { b } else { a };
+                    let i1 = tb as u32;
+                    let td = d > c || d.is_nan();
+                    let m2 = if td { d } else { c };
+                    let i2 = wu + td as u32;
+                    let t = m2 > m1 || m2.is_nan();
+                    *yo = if t { m2 } else { m1 };
+                    *ao = base + 2 * ox as u32 + if t { i2 } else { i1 };
+                }
+            }
+        }
+    }
+}
+
 /// `Σ gᵢ²` in f64 (each square is exact in f64): 32 lanes, lane `l` summing the values at indices
 /// `≡ l (mod 32)` in order, then the lanes added pairwise (`l + 16`, `l + 8`, …, `l + 1`). The
 /// order is fixed, so every [`simd::Level`] gives the same bits.

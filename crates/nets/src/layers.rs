@@ -758,6 +758,18 @@ impl MaxPool2d {
         let (bsz, c, h, w) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
         let (oh, ow) = (y.shape[2], y.shape[3]);
         self.argmax.resize(y.data.len(), 0);
+        if self.k == [2, 2] && self.s == [2, 2] && x.data.len() <= u32::MAX as usize {
+            crate::elementwise::max_pool_2x2(&x.data, bsz * c, h, w, oh, ow, &mut y.data, &mut self.argmax);
+        } else {
+            self.forward_scan(x, y);
+        }
+    }
+
+    /// The definition: each window scanned row by row, `v > best || v.is_nan()` taking `v`.
+    fn forward_scan(&mut self, x: &Tensor, y: &mut Tensor) {
+        let (bsz, c, h, w) = (x.shape[0], x.shape[1], x.shape[2], x.shape[3]);
+        let (oh, ow) = (y.shape[2], y.shape[3]);
+        self.argmax.resize(y.data.len(), 0);
         for bc in 0..bsz * c {
             let base = bc * h * w;
             for oy in 0..oh {
@@ -1111,3 +1123,60 @@ impl Lstm {
     }
 }
 
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 2 × 2 / stride 2 max-pool kernel gives the window scan's values (bits) and argmax (so
+    /// the same input gradient) at every SIMD level: ties (a small set of values, `0.0` against
+    /// `-0.0`), NaNs (one or several per window), `-∞` windows, odd sizes whose last row or column
+    /// no window reads, rows shorter and longer than a vector.
+    #[test]
+    fn max_pool_2x2_matches_the_window_scan() {
+        let mut seed = 17u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (seed >> 33) as u32
+        };
+        let mut pool = MaxPool2d { k: [2, 2], s: [2, 2], argmax: Vec::new() };
+        let mut checked_nan_windows = 0;
+        for &(b, c, h, w) in &[(2, 3, 20, 20), (1, 2, 5, 7), (3, 1, 2, 2), (1, 1, 9, 38), (2, 2, 4, 35)] {
+            let n = b * c * h * w;
+            let data: Vec<f32> = (0..n)
+                .map(|_| match next() % 16 {
+                    0 => f32::NAN,
+                    1 => -f32::NAN,
+                    2 => 0.0,
+                    3 => -0.0,
+                    4 => f32::NEG_INFINITY,
+                    5 => f32::INFINITY,
+                    k => (k % 4) as f32 - 1.5,
+                })
+                .collect();
+            let x = Tensor::new(vec![b, c, h, w], data).unwrap();
+            let (oh, ow) = (h / 2, w / 2);
+            let mut want = Tensor::new(vec![b, c, oh, ow], vec![0.0; b * c * oh * ow]).unwrap();
+            pool.forward_scan(&x, &mut want);
+            let want_arg = pool.argmax.clone();
+            // count the windows with two or more NaNs (the last must win)
+            for (o, &a) in want_arg.iter().enumerate() {
+                let (bc, r) = (o / (oh * ow), o % (oh * ow));
+                let top = (bc * h + 2 * (r / ow)) * w + 2 * (r % ow);
+                let win = [top, top + 1, top + w, top + w + 1];
+                if win.iter().filter(|&&i| x.data[i].is_nan()).count() >= 2 {
+                    checked_nan_windows += 1;
+                    assert_eq!(a as usize, *win.iter().rev().find(|&&i| x.data[i].is_nan()).unwrap());
+                }
+            }
+            for lv in std::iter::once(simd::Level::Portable).chain(simd::levels()) {
+                let mut y = vec![7.0f32; want.data.len()];
+                let mut arg = vec![u32::MAX; want.data.len()];
+                crate::elementwise::max_pool_2x2_at(lv, &x.data, b * c, h, w, oh, ow, &mut y, &mut arg);
+                let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&y), bits(&want.data), "{lv:?} values, shape {:?}", x.shape);
+                assert_eq!(arg, want_arg, "{lv:?} argmax, shape {:?}", x.shape);
+            }
+        }
+        assert!(checked_nan_windows > 10, "{checked_nan_windows} windows with several NaNs");
+    }
+}
