@@ -1,7 +1,7 @@
 //! Conv2d against a direct convolution in f64: output, weight and bias gradients and input
-//! gradient, for shapes whose im2col matrix spans several chunks of the batch (the backward pass
-//! builds each chunk's again) and for shapes held in one chunk (it reuses the forward's), with
-//! strides, padding and odd sizes.
+//! gradient, for shapes whose im2col matrix spans several chunks of the batch (kept from the
+//! forward pass when the batch's matrix is small, else built again chunk by chunk in the backward
+//! pass) and for shapes held in one chunk, with strides, padding and odd sizes.
 
 use nets::{LayerSpec, Mode, Sequential, Tensor};
 
@@ -97,8 +97,11 @@ fn conv_matches_direct_sums_across_chunks() {
     let cases = [
         // im2col per sample 60 × 700 values: several samples per chunk, a short last chunk
         Case { batch: 7, cin: 3, cout: 5, h: 70, w: 61, k: [5, 4], s: [2, 3], p: [2, 1] },
-        // per sample 256 × 400 values: one sample per chunk (the simnav CNN's first layer)
+        // per sample 256 × 400 values: one sample per chunk (the simnav CNN's first layer), the
+        // batch's matrix kept (3 samples) or built again in the backward pass (11 samples, more
+        // than the 2^20 values kept)
         Case { batch: 3, cin: 4, cout: 16, h: 84, w: 84, k: [8, 8], s: [4, 4], p: [0, 0] },
+        Case { batch: 11, cin: 4, cout: 16, h: 84, w: 84, k: [8, 8], s: [4, 4], p: [0, 0] },
         // small: the whole batch in one chunk; padding wider than the stride
         Case { batch: 5, cin: 2, cout: 3, h: 9, w: 7, k: [3, 3], s: [1, 2], p: [1, 2] },
         // a 1 × 1 kernel and odd sizes
