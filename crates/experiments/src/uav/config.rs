@@ -250,7 +250,7 @@ impl Plan {
         let (n_seeds, train_steps, eval_episodes, batch, camera, max_steps, seq) = match size {
             "tiny" => (2, 40, 1, 4, 80, 12, 2),
             "quick" => (2, 1_500, 2, 32, 256, 150, 4),
-            "default" => (3, 4_000, 5, 32, 256, 150, 4),
+            "default" => (3, 2_500, 5, 32, 256, 150, 4),
             "full" => (5, 250_000, 20, 32, 256, 150, 4),
             other => bail!("size {other}: expected tiny, quick, default or full"),
         };
