@@ -206,7 +206,8 @@ impl Renderer {
         let rc_t = rc.transpose();
         let cpos = pose.translation;
         let ntiles = cam.tile_rects.len();
-        let mut per_tile: Vec<Vec<(f32, u16)>> = vec![Vec::new(); ntiles];
+        // (nearest depth, index, image-plane rect) of each primitive in front of the camera
+        let mut seen: Vec<(f32, u16, [f32; 4])> = Vec::with_capacity(self.prims.len());
         let mut prims = Vec::with_capacity(self.prims.len());
         for (idx, p) in self.prims.iter().enumerate() {
             let local_from_cam = p.rot.transpose() * rc;
@@ -270,18 +271,20 @@ impl Renderer {
             }
             // the near bound of the primitive itself can be below the OBB's (never above)
             let zmin = zmin.max(0.0);
-            for (t, tr) in cam.tile_rects.iter().enumerate() {
+            seen.push((zmin, idx as u16, r));
+        }
+        // Each tile's candidates in order of nearest depth (ties in scene order): the primitives
+        // sorted once (stably), then filtered tile by tile.
+        seen.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut offsets = Vec::with_capacity(ntiles + 1);
+        let mut cands = Vec::with_capacity(ntiles * seen.len().min(8));
+        offsets.push(0);
+        for tr in &cam.tile_rects {
+            for &(zmin, idx, r) in &seen {
                 if tr[1] >= r[0] && tr[0] <= r[1] && tr[3] >= r[2] && tr[2] <= r[3] {
-                    per_tile[t].push((zmin, idx as u16));
+                    cands.push((zmin, idx));
                 }
             }
-        }
-        let mut offsets = Vec::with_capacity(ntiles + 1);
-        let mut cands = Vec::new();
-        offsets.push(0);
-        for mut v in per_tile {
-            v.sort_by(|a, b| a.0.total_cmp(&b.0));
-            cands.extend_from_slice(&v);
             offsets.push(cands.len() as u32);
         }
         let floor = self.floor.map(|(h, _)| (rc_t * Vec3::Z, h - cpos.z));
@@ -422,7 +425,6 @@ impl Renderer {
     ) {
         let cam = frame.cam;
         let (wu, band) = (cam.width(), cam.tile as usize);
-        let mut tbuf = vec![0f32; wu * band];
         let mut ibuf = vec![u16::MAX; wu * band];
         let rows = band.min(cam.height() - ty * band);
         // the columns of each row of the band to render
@@ -433,6 +435,14 @@ impl Renderer {
             }
             None => (0, wu),
         };
+        let Some(c) = rgb_band else {
+            // depth only: traced straight into the band (only the spans' pixels are written)
+            if let Some(d) = depth_band {
+                self.trace_band(frame, ty, rows, &span, d, &mut ibuf);
+            }
+            return;
+        };
+        let mut tbuf = vec![0f32; wu * band];
         self.trace_band(frame, ty, rows, &span, &mut tbuf, &mut ibuf);
         if let Some(d) = depth_band {
             for r in 0..rows {
@@ -442,9 +452,7 @@ impl Renderer {
                 }
             }
         }
-        if let Some(c) = rgb_band {
-            self.shade_band(frame, rc, cpos, ty * band, rows, &span, &tbuf, &ibuf, settings, c);
-        }
+        self.shade_band(frame, rc, cpos, ty * band, rows, &span, &tbuf, &ibuf, settings, c);
     }
 
     /// [`Renderer::band`] compiled for AVX2: the same operations in the same order (no FMA
@@ -469,8 +477,8 @@ impl Renderer {
         self.band(frame, rc, cpos, ty, settings, spans, rgb_band, depth_band)
     }
 
-    /// Depth of one ray (camera-frame direction `d` with d.z = 1 gives optical depth), and the hit
-    /// primitive (`u16::MAX` for the floor).
+    /// Depths (optical, along rays with d.z = 1) and hit primitives (`u16::MAX` for the floor) of
+    /// a band, tile by tile, each tile row in packets of up to [`LANES`] pixels.
     #[inline(always)]
     fn trace_band(
         &self,
@@ -492,34 +500,22 @@ impl Renderer {
             for r in 0..rows {
                 let j = ty * tile + r;
                 let (a, b) = span(r);
-                for i in x0.max(a)..x1.min(b) {
-                    let d = cam.rays[j * w + i];
-                    let dw = frame.rc * d;
-                    let inv_w = dw.recip();
-                    let mut best = f32::INFINITY;
-                    let mut id = u16::MAX;
-                    if let Some((n, k)) = frame.floor {
-                        let nd = n.dot(d);
-                        if nd < 0.0 && k < 0.0 {
-                            let tt = k / nd;
-                            if tt >= NEAR {
-                                best = tt;
-                            }
+                let (mut i, end) = (x0.max(a), x1.min(b));
+                while i < end {
+                    let n = (end - i).min(LANES);
+                    let (o, p) = (j * w + i, r * w + i);
+                    let (t, id) = trace_packet(frame, cands, &cam.rays[o..o + n]);
+                    if n == LANES {
+                        // fixed-length copies (no library call)
+                        tbuf[p..p + LANES].copy_from_slice(&t);
+                        ibuf[p..p + LANES].copy_from_slice(&id);
+                    } else {
+                        for k in 0..n {
+                            tbuf[p + k] = t[k];
+                            ibuf[p + k] = id[k];
                         }
                     }
-                    for &(zmin, pi) in cands {
-                        if zmin >= best {
-                            break;
-                        }
-                        let fp = &frame.prims[pi as usize];
-                        let tt = if fp.aligned { slab_t(fp, inv_w) } else { intersect(fp, d) };
-                        if tt < best {
-                            best = tt;
-                            id = pi;
-                        }
-                    }
-                    tbuf[r * w + i] = best;
-                    ibuf[r * w + i] = id;
+                    i += n;
                 }
             }
         }
@@ -647,6 +643,198 @@ impl Renderer {
                 }
             }
         }
+    }
+}
+
+/// Pixels traced together: one vector of f32 at AVX2's width.
+const LANES: usize = 8;
+
+/// Trace up to [`LANES`] rays of one tile (`rays`, camera frame, d.z = 1) against the floor and the
+/// tile's candidates `cands` (sorted by nearest possible depth): per lane the depth (+∞ for none)
+/// and the primitive (`u16::MAX` for the floor or none); lanes past `rays.len()` are spare. Lane by lane the same arithmetic, in
+/// the same order, as tracing one ray at a time (glam's `Mat3 * Vec3`, `recip`, `min`/`max`,
+/// `dot` with d.z = 1 spelled out), and a lane stops taking hits from the first candidate whose
+/// nearest depth is not below its hit, as a lone ray stops its loop there; the packet stops when
+/// every lane has. So the bits are those of the per-ray loop, in straight-line lane loops that
+/// the compiler vectorises.
+#[inline(always)]
+fn trace_packet(frame: &Frame, cands: &[(f32, u16)], rays: &[Vec3]) -> ([f32; LANES], [u16; LANES]) {
+    let n = rays.len();
+    debug_assert!(n > 0 && n <= LANES);
+    let (mut dx, mut dy) = ([0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        // spare lanes repeat the last ray (their results are not stored)
+        let d = rays[k.min(n - 1)];
+        dx[k] = d.x;
+        dy[k] = d.y;
+    }
+    let rc = &frame.rc;
+    let (mut ix, mut iy, mut iz) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        // (rc * d).recip() with d.z = 1: (x_axis·dx + y_axis·dy) + z_axis
+        ix[k] = 1.0 / (rc.x_axis.x * dx[k] + rc.y_axis.x * dy[k] + rc.z_axis.x);
+        iy[k] = 1.0 / (rc.x_axis.y * dx[k] + rc.y_axis.y * dy[k] + rc.z_axis.y);
+        iz[k] = 1.0 / (rc.x_axis.z * dx[k] + rc.y_axis.z * dy[k] + rc.z_axis.z);
+    }
+    let mut best = [f32::INFINITY; LANES];
+    let mut id = [u16::MAX; LANES];
+    if let Some((fnl, fk)) = frame.floor
+        && fk < 0.0
+    {
+        for k in 0..LANES {
+            let nd = fnl.x * dx[k] + fnl.y * dy[k] + fnl.z;
+            let tt = fk / nd;
+            if nd < 0.0 && tt >= NEAR {
+                best[k] = tt;
+            }
+        }
+    }
+    let mut tt = [f32::INFINITY; LANES];
+    for &(zmin, pi) in cands {
+        let mut live = false;
+        for &b in &best {
+            live |= zmin < b;
+        }
+        if !live {
+            break;
+        }
+        let fp = &frame.prims[pi as usize];
+        if fp.aligned {
+            slab_lanes(fp, &ix, &iy, &iz, &mut tt);
+        } else {
+            // the ray in the primitive's frame, `fp.rot * d` with d.z = 1
+            let m = &fp.rot;
+            let (mut lx, mut ly, mut lz) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+            for k in 0..LANES {
+                lx[k] = m.x_axis.x * dx[k] + m.y_axis.x * dy[k] + m.z_axis.x;
+                ly[k] = m.x_axis.y * dx[k] + m.y_axis.y * dy[k] + m.z_axis.y;
+                lz[k] = m.x_axis.z * dx[k] + m.y_axis.z * dy[k] + m.z_axis.z;
+            }
+            match fp.shape {
+                Shape::Cuboid { .. } => {
+                    for k in 0..LANES {
+                        lx[k] = 1.0 / lx[k];
+                        ly[k] = 1.0 / ly[k];
+                        lz[k] = 1.0 / lz[k];
+                    }
+                    slab_lanes(fp, &lx, &ly, &lz, &mut tt);
+                }
+                Shape::Sphere { radius } => sphere_lanes(fp.origin, &lx, &ly, &lz, radius, &mut tt),
+                Shape::Cylinder { radius, half_height } => {
+                    cylinder_lanes(fp.origin, &lx, &ly, &lz, radius, half_height, &mut tt)
+                }
+                Shape::Capsule { .. } => {
+                    for k in 0..LANES {
+                        tt[k] = if zmin < best[k] {
+                            intersect(fp, Vec3::new(dx[k], dy[k], 1.0))
+                        } else {
+                            f32::INFINITY
+                        };
+                    }
+                }
+            }
+        }
+        for k in 0..LANES {
+            if zmin < best[k] && tt[k] < best[k] {
+                best[k] = tt[k];
+                id[k] = pi;
+            }
+        }
+    }
+    (best, id)
+}
+
+/// [`slab_t`] lane by lane, with the ray reciprocals `ix`, `iy`, `iz` in the cuboid's frame.
+#[inline(always)]
+fn slab_lanes(
+    fp: &FramePrim,
+    ix: &[f32; LANES],
+    iy: &[f32; LANES],
+    iz: &[f32; LANES],
+    tt: &mut [f32; LANES],
+) {
+    let (lo, hi) = (fp.lo, fp.hi);
+    // glam's min / max / max_element / min_element, spelled out
+    let mn = |a: f32, b: f32| if a < b { a } else { b };
+    let mx = |a: f32, b: f32| if a > b { a } else { b };
+    for k in 0..LANES {
+        let (ax, bx) = (lo.x * ix[k], hi.x * ix[k]);
+        let (ay, by) = (lo.y * iy[k], hi.y * iy[k]);
+        let (az, bz) = (lo.z * iz[k], hi.z * iz[k]);
+        let tmin = mx(mn(ax, bx), mx(mn(ay, by), mn(az, bz)));
+        let tmax = mn(mx(ax, bx), mn(mx(ay, by), mx(az, bz)));
+        tt[k] = if tmin <= tmax && tmin >= NEAR { tmin } else { f32::INFINITY };
+    }
+}
+
+/// [`sphere_t`] lane by lane: the rays `(lx, ly, lz)` in the sphere's frame from `o`.
+#[inline(always)]
+fn sphere_lanes(
+    o: Vec3,
+    lx: &[f32; LANES],
+    ly: &[f32; LANES],
+    lz: &[f32; LANES],
+    r: f32,
+    tt: &mut [f32; LANES],
+) {
+    let c = o.length_squared() - r * r;
+    if c <= 0.0 {
+        *tt = [f32::INFINITY; LANES];
+        return;
+    }
+    for k in 0..LANES {
+        let a = lx[k] * lx[k] + ly[k] * ly[k] + lz[k] * lz[k];
+        let b = o.x * lx[k] + o.y * ly[k] + o.z * lz[k];
+        let disc = b * b - a * c;
+        let t = c / (-b + disc.max(0.0).sqrt());
+        tt[k] = if b < 0.0 && disc >= 0.0 && t >= NEAR { t } else { f32::INFINITY };
+    }
+}
+
+/// The cylinder of [`intersect`] lane by lane (side, then the cap facing the origin `o`), the rays
+/// `(lx, ly, lz)` in its frame.
+#[inline(always)]
+fn cylinder_lanes(
+    o: Vec3,
+    lx: &[f32; LANES],
+    ly: &[f32; LANES],
+    lz: &[f32; LANES],
+    radius: f32,
+    half_height: f32,
+    tt: &mut [f32; LANES],
+) {
+    let c = o.x * o.x + o.y * o.y - radius * radius;
+    let rr = radius * radius;
+    // the cap the origin is beyond, if any, and the sign of lz that reaches it
+    let (cap, zc, down) = if o.z > half_height {
+        (true, half_height, true)
+    } else if o.z < -half_height {
+        (true, -half_height, false)
+    } else {
+        (false, 0.0, false)
+    };
+    for k in 0..LANES {
+        let mut best = f32::INFINITY;
+        if c > 0.0 {
+            let a = lx[k] * lx[k] + ly[k] * ly[k];
+            let b = o.x * lx[k] + o.y * ly[k];
+            let disc = b * b - a * c;
+            let t = c / (-b + disc.max(0.0).sqrt());
+            let z = o.z + t * lz[k];
+            if a > 0.0 && disc >= 0.0 && b < 0.0 && t >= NEAR && z.abs() <= half_height {
+                best = t;
+            }
+        }
+        if cap {
+            let t = (zc - o.z) / lz[k];
+            let x = o.x + t * lx[k];
+            let y = o.y + t * ly[k];
+            let facing = if down { lz[k] < 0.0 } else { lz[k] > 0.0 };
+            if facing && t >= NEAR && x * x + y * y <= rr && t < best {
+                best = t;
+            }
+        }
+        tt[k] = best;
     }
 }
 
@@ -828,6 +1016,164 @@ mod tests {
         for (level, o) in levels.iter().zip(&out).skip(1) {
             assert!(*o == out[0], "level {level} differs from the portable build");
         }
+    }
+
+    /// One ray at a time, as the renderer traced before packets: the floor, then the tile's
+    /// candidates in order until the next cannot be nearer than the hit.
+    fn trace_one(frame: &Frame, cands: &[(f32, u16)], d: Vec3) -> (f32, u16) {
+        let inv_w = (frame.rc * d).recip();
+        let mut best = f32::INFINITY;
+        let mut id = u16::MAX;
+        if let Some((n, k)) = frame.floor {
+            let nd = n.dot(d);
+            if nd < 0.0 && k < 0.0 {
+                let tt = k / nd;
+                if tt >= NEAR {
+                    best = tt;
+                }
+            }
+        }
+        for &(zmin, pi) in cands {
+            if zmin >= best {
+                break;
+            }
+            let fp = &frame.prims[pi as usize];
+            let tt = if fp.aligned { slab_t(fp, inv_w) } else { intersect(fp, d) };
+            if tt < best {
+                best = tt;
+                id = pi;
+            }
+        }
+        (best, id)
+    }
+
+    const PRIMITIVES: &str = r#"
+ambient = 0.4
+[floor]
+z = 0.0
+material = "c"
+[[materials]]
+name = "c"
+kind = "checker"
+color = [0.9, 0.9, 0.9]
+color2 = [0.1, 0.1, 0.1]
+scale = 0.2
+[[objects]]
+name = "tilted_box"
+shape = "box"
+size = [0.8, 0.4, 0.6]
+position = [2.0, 0.5, 0.5]
+rotation_deg = [20.0, -15.0, 35.0]
+material = "c"
+[[objects]]
+name = "ball"
+shape = "sphere"
+radius = 0.3
+position = [2.5, -0.6, 0.4]
+material = "c"
+[[objects]]
+name = "lying_cylinder"
+shape = "cylinder"
+radius = 0.2
+height = 1.0
+position = [3.2, 0.0, 0.3]
+rotation_deg = [90.0, 0.0, 10.0]
+material = "c"
+[[objects]]
+name = "standing_cylinder"
+shape = "cylinder"
+radius = 0.15
+height = 0.9
+position = [1.6, -0.9, 0.45]
+material = "c"
+[[objects]]
+name = "capsule"
+shape = "capsule"
+radius = 0.12
+height = 0.8
+position = [1.4, 1.0, 0.6]
+rotation_deg = [0.0, 40.0, 0.0]
+material = "c"
+"#;
+
+    #[test]
+    fn packets_trace_the_bits_of_one_ray_at_a_time() {
+        let course = crate::uav::Course::builtin("uav_train").unwrap().scene;
+        let scenes = [
+            (Scene::from_toml_str(PRIMITIVES, "primitives.toml").unwrap(), Vec3::new(2.0, 0.0, 0.4)),
+            (Scene::builtin("miro_room").unwrap(), Vec3::new(2.0, 4.0, 0.3)),
+            (course, Vec3::new(20.0, 0.5, 2.0)),
+        ];
+        let cams = [
+            CameraModel::new(pinhole(93, 61, 90.0, Distortion::NONE).unwrap()),
+            CameraModel::new(
+                pinhole(96, 64, 100.0, Distortion::from_array([-0.25, 0.06, 0.002, -0.001, 0.0])).unwrap(),
+            ),
+            CameraModel::new(pinhole(256, 256, 60.0, Distortion::NONE).unwrap()),
+        ];
+        let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
+        let mut hits = [0usize; 5];
+        for (scene, target) in &scenes {
+            let r = Renderer::new(scene);
+            // views from around, from above (cylinder caps), from low down and from inside the ball
+            let eyes = [
+                Vec3::new(0.0, 0.0, 0.6),
+                Vec3::new(0.3, 1.8, 1.5),
+                Vec3::new(4.5, 1.0, 0.25),
+                Vec3::new(1.6, -0.9, 2.5),
+                Vec3::new(2.5, -0.6, 0.45),
+                Vec3::new(0.0, 0.0, 2.0),
+            ];
+            for eye in eyes {
+                let pose = look_at(eye, *target + Vec3::new(0.01, 0.0, 0.0), Vec3::Z);
+                for cam in &cams {
+                    let (w, h) = (cam.width(), cam.height());
+                    let frame = r.prepare(cam, &pose);
+                    let tile = cam.tile as usize;
+                    let mut want = vec![(0f32, 0u16); w * h];
+                    for j in 0..h {
+                        for i in 0..w {
+                            let t = (j / tile) * cam.tiles_x as usize + i / tile;
+                            let c = &frame.cands[frame.offsets[t] as usize..frame.offsets[t + 1] as usize];
+                            want[j * w + i] = trace_one(&frame, c, cam.rays[j * w + i]);
+                        }
+                    }
+                    for (t, id) in &want {
+                        if t.is_finite() {
+                            let k = match r.prims.get(*id as usize).map(|p| p.shape) {
+                                Some(Shape::Cuboid { .. }) => 0,
+                                Some(Shape::Cylinder { .. }) => 1,
+                                Some(Shape::Sphere { .. }) => 2,
+                                Some(Shape::Capsule { .. }) => 3,
+                                None => 4,
+                            };
+                            hits[k] += 1;
+                        }
+                    }
+                    // the primitive ids of the packets (portable build), band by band
+                    for ty in 0..cam.tiles_y as usize {
+                        let rows = tile.min(h - ty * tile);
+                        let (mut tb, mut ib) = (vec![0f32; w * tile], vec![0u16; w * tile]);
+                        r.trace_band(&frame, ty, rows, &|_| (0, w), &mut tb, &mut ib);
+                        for k in 0..rows * w {
+                            let (t, id) = want[ty * tile * w + k];
+                            assert_eq!((tb[k].to_bits(), ib[k]), (t.to_bits(), id), "pixel {k} of band {ty}");
+                        }
+                    }
+                    // the depth images of every level
+                    for &level in &levels {
+                        let mut depth = depth_image(w, h);
+                        let s = RenderSettings { parallel: false, ..Default::default() };
+                        r.render_at(level, cam, &pose, &s, None, Some(&mut depth));
+                        for (k, (d, (t, _))) in depth.data().iter().zip(&want).enumerate() {
+                            assert_eq!(d.to_bits(), t.to_bits(), "pixel {k} level {level} eye {eye}");
+                        }
+                    }
+                }
+            }
+        }
+        // every kind of primitive (cuboid, cylinder, sphere, capsule) and the floor was hit
+        assert!(hits.iter().all(|&n| n > 100), "hits per kind {hits:?}");
     }
 
     #[test]
