@@ -372,7 +372,7 @@ impl Renderer {
                 unsafe { self.band_avx2(&frame, &rc, cpos, ty, settings, spans, rgb_band, depth_band) };
                 return;
             }
-            self.band(&frame, &rc, cpos, ty, settings, spans, rgb_band, depth_band);
+            self.band::<false>(&frame, &rc, cpos, ty, settings, spans, rgb_band, depth_band);
         };
         let rgb_chunks = rgb.map(|img| img.data_mut().chunks_mut(wu * band * 3));
         let depth_chunks = depth.map(|img| img.data_mut().chunks_mut(wu * band));
@@ -412,7 +412,7 @@ impl Renderer {
     /// Trace and shade one band of rows (`ty`) into its slices of the outputs.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn band(
+    fn band<const AVX2: bool>(
         &self,
         frame: &Frame,
         rc: &Mat3,
@@ -438,12 +438,12 @@ impl Renderer {
         let Some(c) = rgb_band else {
             // depth only: traced straight into the band (only the spans' pixels are written)
             if let Some(d) = depth_band {
-                self.trace_band(frame, ty, rows, &span, d, &mut ibuf);
+                self.trace_band::<AVX2>(frame, ty, rows, &span, d, &mut ibuf);
             }
             return;
         };
         let mut tbuf = vec![0f32; wu * band];
-        self.trace_band(frame, ty, rows, &span, &mut tbuf, &mut ibuf);
+        self.trace_band::<AVX2>(frame, ty, rows, &span, &mut tbuf, &mut ibuf);
         if let Some(d) = depth_band {
             for r in 0..rows {
                 let (a, b) = span(r);
@@ -474,13 +474,13 @@ impl Renderer {
         rgb_band: Option<&mut [u8]>,
         depth_band: Option<&mut [f32]>,
     ) {
-        self.band(frame, rc, cpos, ty, settings, spans, rgb_band, depth_band)
+        self.band::<true>(frame, rc, cpos, ty, settings, spans, rgb_band, depth_band)
     }
 
     /// Depths (optical, along rays with d.z = 1) and hit primitives (`u16::MAX` for the floor) of
     /// a band, tile by tile, each tile row in packets of up to [`LANES`] pixels.
     #[inline(always)]
-    fn trace_band(
+    fn trace_band<const AVX2: bool>(
         &self,
         frame: &Frame,
         ty: usize,
@@ -504,7 +504,17 @@ impl Renderer {
                 while i < end {
                     let n = (end - i).min(LANES);
                     let (o, p) = (j * w + i, r * w + i);
-                    let (t, id) = trace_packet(frame, cands, &cam.rays[o..o + n]);
+                    let rays = &cam.rays[o..o + n];
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the CPU
+                    // has AVX2.
+                    let (t, id) = if AVX2 {
+                        unsafe { trace_packet_avx2(frame, cands, rays) }
+                    } else {
+                        trace_packet(frame, cands, rays)
+                    };
+                    #[cfg(not(target_arch = "x86_64"))]
+                    let (t, id) = trace_packet(frame, cands, rays);
                     if n == LANES {
                         // fixed-length copies (no library call)
                         tbuf[p..p + LANES].copy_from_slice(&t);
@@ -742,6 +752,171 @@ fn trace_packet(frame: &Frame, cands: &[(f32, u16)], rays: &[Vec3]) -> ([f32; LA
         }
     }
     (best, id)
+}
+
+/// [`trace_packet`] in AVX2 registers: the same operations lane by lane in the same order
+/// (`_mm256_min_ps(a, b)` is `if a < b { a } else { b }` and `_mm256_max_ps` its mirror, as the
+/// portable lanes spell them; no FMA), so the same bits.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn trace_packet_avx2(
+    frame: &Frame,
+    cands: &[(f32, u16)],
+    rays: &[Vec3],
+) -> ([f32; LANES], [u16; LANES]) {
+    use std::arch::x86_64::*;
+    let n = rays.len();
+    debug_assert!(n > 0 && n <= LANES);
+    let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        let d = rays[k.min(n - 1)];
+        ax[k] = d.x;
+        ay[k] = d.y;
+    }
+    // SAFETY (all intrinsics below): AVX2 is available (this function's contract); loads and
+    // stores are unaligned ones of whole `[f32; 8]` / `[i32; 8]` arrays.
+    unsafe {
+        let dx = _mm256_loadu_ps(ax.as_ptr());
+        let dy = _mm256_loadu_ps(ay.as_ptr());
+        let s = _mm256_set1_ps;
+        let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
+        let (mn, mx) = (_mm256_min_ps, _mm256_max_ps);
+        let and = _mm256_and_ps;
+        let lt = |a, b| _mm256_cmp_ps::<_CMP_LT_OQ>(a, b);
+        let le = |a, b| _mm256_cmp_ps::<_CMP_LE_OQ>(a, b);
+        let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
+        let gt = |a, b| _mm256_cmp_ps::<_CMP_GT_OQ>(a, b);
+        let inf = s(f32::INFINITY);
+        let near = s(NEAR);
+        // m * (dx, dy, 1), glam's order: (x_axis·dx + y_axis·dy) + z_axis
+        let rot = |m: &Mat3| {
+            (
+                add(add(mul(s(m.x_axis.x), dx), mul(s(m.y_axis.x), dy)), s(m.z_axis.x)),
+                add(add(mul(s(m.x_axis.y), dx), mul(s(m.y_axis.y), dy)), s(m.z_axis.y)),
+                add(add(mul(s(m.x_axis.z), dx), mul(s(m.y_axis.z), dy)), s(m.z_axis.z)),
+            )
+        };
+        let one = s(1.0);
+        let slab = |fp: &FramePrim, ix, iy, iz| {
+            let (lo, hi) = (fp.lo, fp.hi);
+            let (a_x, b_x) = (mul(s(lo.x), ix), mul(s(hi.x), ix));
+            let (a_y, b_y) = (mul(s(lo.y), iy), mul(s(hi.y), iy));
+            let (a_z, b_z) = (mul(s(lo.z), iz), mul(s(hi.z), iz));
+            let tmin = mx(mn(a_x, b_x), mx(mn(a_y, b_y), mn(a_z, b_z)));
+            let tmax = mn(mx(a_x, b_x), mn(mx(a_y, b_y), mx(a_z, b_z)));
+            _mm256_blendv_ps(inf, tmin, and(le(tmin, tmax), ge(tmin, near)))
+        };
+        let (wx, wy, wz) = rot(&frame.rc);
+        let (ix, iy, iz) = (div(one, wx), div(one, wy), div(one, wz));
+        let mut best = inf;
+        let mut id = _mm256_set1_epi32(u16::MAX as i32);
+        if let Some((fnl, fk)) = frame.floor
+            && fk < 0.0
+        {
+            let nd = add(add(mul(s(fnl.x), dx), mul(s(fnl.y), dy)), s(fnl.z));
+            let tt = div(s(fk), nd);
+            best = _mm256_blendv_ps(best, tt, and(lt(nd, _mm256_setzero_ps()), ge(tt, near)));
+        }
+        let sign = s(-0.0);
+        for &(zmin, pi) in cands {
+            let zm = s(zmin);
+            let live = lt(zm, best);
+            if _mm256_movemask_ps(live) == 0 {
+                break;
+            }
+            let fp = &frame.prims[pi as usize];
+            let tt = if fp.aligned {
+                slab(fp, ix, iy, iz)
+            } else {
+                let (lx, ly, lz) = rot(&fp.rot);
+                let o = fp.origin;
+                match fp.shape {
+                    Shape::Cuboid { .. } => slab(fp, div(one, lx), div(one, ly), div(one, lz)),
+                    Shape::Sphere { radius } => {
+                        let c = o.length_squared() - radius * radius;
+                        if c <= 0.0 {
+                            continue;
+                        }
+                        let a = add(add(mul(lx, lx), mul(ly, ly)), mul(lz, lz));
+                        let b = add(add(mul(s(o.x), lx), mul(s(o.y), ly)), mul(s(o.z), lz));
+                        let disc = sub(mul(b, b), mul(a, s(c)));
+                        let t = div(
+                            s(c),
+                            add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, _mm256_setzero_ps()))),
+                        );
+                        let ok =
+                            and(and(lt(b, _mm256_setzero_ps()), ge(disc, _mm256_setzero_ps())), ge(t, near));
+                        _mm256_blendv_ps(inf, t, ok)
+                    }
+                    Shape::Cylinder { radius, half_height } => {
+                        let c = o.x * o.x + o.y * o.y - radius * radius;
+                        let rr = radius * radius;
+                        let zero = _mm256_setzero_ps();
+                        let mut bc = inf;
+                        if c > 0.0 {
+                            let a = add(mul(lx, lx), mul(ly, ly));
+                            let b = add(mul(s(o.x), lx), mul(s(o.y), ly));
+                            let disc = sub(mul(b, b), mul(a, s(c)));
+                            let t = div(s(c), add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, zero))));
+                            let z = add(s(o.z), mul(t, lz));
+                            let absz = _mm256_andnot_ps(sign, z);
+                            let ok = and(
+                                and(and(gt(a, zero), ge(disc, zero)), and(lt(b, zero), ge(t, near))),
+                                le(absz, s(half_height)),
+                            );
+                            bc = _mm256_blendv_ps(inf, t, ok);
+                        }
+                        let cap = if o.z > half_height {
+                            Some((half_height, true))
+                        } else if o.z < -half_height {
+                            Some((-half_height, false))
+                        } else {
+                            None
+                        };
+                        if let Some((zc, down)) = cap {
+                            let t = div(s(zc - o.z), lz);
+                            let x = add(s(o.x), mul(t, lx));
+                            let y = add(s(o.y), mul(t, ly));
+                            let facing = if down { lt(lz, zero) } else { gt(lz, zero) };
+                            let ok = and(
+                                and(facing, ge(t, near)),
+                                and(le(add(mul(x, x), mul(y, y)), s(rr)), lt(t, bc)),
+                            );
+                            bc = _mm256_blendv_ps(bc, t, ok);
+                        }
+                        bc
+                    }
+                    Shape::Capsule { .. } => {
+                        let mut v = [f32::INFINITY; LANES];
+                        for (k, v) in v.iter_mut().enumerate() {
+                            *v = intersect(fp, Vec3::new(ax[k], ay[k], 1.0));
+                        }
+                        _mm256_loadu_ps(v.as_ptr())
+                    }
+                }
+            };
+            let take = and(live, lt(tt, best));
+            best = _mm256_blendv_ps(best, tt, take);
+            id = _mm256_castps_si256(_mm256_blendv_ps(
+                _mm256_castsi256_ps(id),
+                _mm256_castsi256_ps(_mm256_set1_epi32(pi as i32)),
+                take,
+            ));
+        }
+        let mut t = [0f32; LANES];
+        let mut ids = [0i32; LANES];
+        _mm256_storeu_ps(t.as_mut_ptr(), best);
+        _mm256_storeu_si256(ids.as_mut_ptr() as *mut __m256i, id);
+        let mut out = [0u16; LANES];
+        for k in 0..LANES {
+            out[k] = ids[k] as u16;
+        }
+        (t, out)
+    }
 }
 
 /// [`slab_t`] lane by lane, with the ray reciprocals `ix`, `iy`, `iz` in the cuboid's frame.
@@ -1154,7 +1329,7 @@ material = "c"
                     for ty in 0..cam.tiles_y as usize {
                         let rows = tile.min(h - ty * tile);
                         let (mut tb, mut ib) = (vec![0f32; w * tile], vec![0u16; w * tile]);
-                        r.trace_band(&frame, ty, rows, &|_| (0, w), &mut tb, &mut ib);
+                        r.trace_band::<false>(&frame, ty, rows, &|_| (0, w), &mut tb, &mut ib);
                         for k in 0..rows * w {
                             let (t, id) = want[ty * tile * w + k];
                             assert_eq!((tb[k].to_bits(), ib[k]), (t.to_bits(), id), "pixel {k} of band {ty}");
