@@ -452,7 +452,7 @@ impl Renderer {
                 }
             }
         }
-        self.shade_band(frame, rc, cpos, ty * band, rows, &span, &tbuf, &ibuf, settings, c);
+        self.shade_band::<AVX2>(frame, rc, cpos, ty * band, rows, &span, &tbuf, &ibuf, settings, c);
     }
 
     /// [`Renderer::band`] compiled for AVX2: the same operations in the same order (no FMA
@@ -537,7 +537,7 @@ impl Renderer {
     /// order, as shading one pixel at a time.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn shade_band(
+    fn shade_band<const AVX2: bool>(
         &self,
         frame: &Frame,
         rc: &Mat3,
@@ -571,7 +571,41 @@ impl Renderer {
             let trow = &tbuf[r * w..(r + 1) * w];
             let irow = &ibuf[r * w..(r + 1) * w];
             let rays = &cam.rays[j * w..(j + 1) * w];
-            for i in a0..b0 {
+            let mut i = a0;
+            while i < b0 {
+                #[cfg(target_arch = "x86_64")]
+                if AVX2 && i + LANES <= b0 {
+                    // eight pixels on one Noise-textured floor or sphere: shaded in AVX2 registers
+                    let id = irow[i];
+                    let mat = if id == u16::MAX { floor_mat } else { self.prims[id as usize].material };
+                    let sphere =
+                        id != u16::MAX && matches!(self.prims[id as usize].shape, Shape::Sphere { .. });
+                    if (id == u16::MAX || sphere)
+                        && irow[i..i + LANES].iter().all(|&k| k == id)
+                        && trow[i..i + LANES].iter().all(|t| t.is_finite())
+                        && let Some(tex) = self.textures[mat].baked_noise_parts()
+                    {
+                        let fp =
+                            (id != u16::MAX).then(|| (&frame.prims[id as usize], &self.prims[id as usize]));
+                        // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the
+                        // CPU has AVX2; the slices hold the eight pixels from `i`.
+                        unsafe {
+                            shade8_noise_avx2(
+                                rc,
+                                cpos,
+                                fp,
+                                tex,
+                                &rays[i..i + LANES],
+                                &trow[i..i + LANES],
+                                [&mut px[i..i + LANES], &mut py[i..i + LANES], &mut pz[i..i + LANES]],
+                                [&mut nx[i..i + LANES], &mut ny[i..i + LANES], &mut nz[i..i + LANES]],
+                                &mut alb[3 * i..3 * (i + LANES)],
+                            )
+                        };
+                        i += LANES;
+                        continue;
+                    }
+                }
                 let t = trow[i];
                 let (a, n) = if t.is_finite() {
                     let d = rays[i];
@@ -598,6 +632,7 @@ impl Renderer {
                 nx[i] = n.x;
                 ny[i] = n.y;
                 nz[i] = n.z;
+                i += 1;
             }
             // lighting, light by light over the row (the same order of sums as per pixel)
             let lit = &mut lit[a0..b0];
@@ -919,6 +954,152 @@ unsafe fn trace_packet_avx2(
     }
 }
 
+/// Points, normals and albedos of eight pixels that hit one primitive (`fp`, or the floor for
+/// `None`) wearing a `Noise` material (`tex`: [`TextureEval::baked_noise_parts`]), in AVX2
+/// registers: the operations of the per-pixel shading (world point, [`normal_world`] of a sphere,
+/// the solid projection and the baked bilinear lookup of [`TextureEval::albedo`], `lerp`) lane by
+/// lane in the same order, so the same bits.
+///
+/// # Safety
+/// The CPU must support AVX2; every slice holds eight pixels (`alb`: 24 values).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn shade8_noise_avx2(
+    rc: &Mat3,
+    cpos: Vec3,
+    fp: Option<(&FramePrim, &Prim)>,
+    tex: (&[u8], f32, Vec3, Vec3),
+    rays: &[Vec3],
+    ts: &[f32],
+    p_out: [&mut [f32]; 3],
+    n_out: [&mut [f32]; 3],
+    alb: &mut [f32],
+) {
+    use crate::texture::{BAKE, BAKE_RES};
+    use std::arch::x86_64::*;
+    assert!(rays.len() == LANES && ts.len() == LANES && alb.len() == 3 * LANES);
+    assert!(p_out.iter().chain(n_out.iter()).all(|v| v.len() == LANES));
+    let (baked, inv_scale, c1, c2) = tex;
+    assert_eq!(baked.len(), BAKE * BAKE);
+    let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        ax[k] = rays[k].x;
+        ay[k] = rays[k].y;
+    }
+    // SAFETY (all intrinsics below): AVX2 is available (this function's contract); loads and
+    // stores are unaligned ones of whole eight-lane arrays and slices (lengths asserted above);
+    // the gathers read aligned 4-byte words of `baked` at byte offsets `4·⌊index/4⌋` with
+    // index < BAKE² (masked below), a multiple of 4, so inside the slice.
+    unsafe {
+        let s = _mm256_set1_ps;
+        let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
+        let dx = _mm256_loadu_ps(ax.as_ptr());
+        let dy = _mm256_loadu_ps(ay.as_ptr());
+        let t = _mm256_loadu_ps(ts.as_ptr());
+        // pc = d · t (d.z = 1), pw = cpos + rc · pc (glam's order)
+        let (cx, cy, cz) = (mul(dx, t), mul(dy, t), t);
+        let m3 = |m: &Mat3, x, y, z| {
+            (
+                add(add(mul(s(m.x_axis.x), x), mul(s(m.y_axis.x), y)), mul(s(m.z_axis.x), z)),
+                add(add(mul(s(m.x_axis.y), x), mul(s(m.y_axis.y), y)), mul(s(m.z_axis.y), z)),
+                add(add(mul(s(m.x_axis.z), x), mul(s(m.y_axis.z), y)), mul(s(m.z_axis.z), z)),
+            )
+        };
+        let (wx, wy, wz) = m3(rc, cx, cy, cz);
+        let (px, py, pz) = (add(s(cpos.x), wx), add(s(cpos.y), wy), add(s(cpos.z), wz));
+        let (nx, ny, nz) = match fp {
+            None => (_mm256_setzero_ps(), _mm256_setzero_ps(), s(1.0)),
+            Some((fp, p)) => {
+                // local point origin + (rot · d) · t, normalised (or +z), then into the world
+                let m = &fp.rot;
+                let one = s(1.0);
+                let (lx, ly, lz) = m3(m, dx, dy, one);
+                let o = fp.origin;
+                let (qx, qy, qz) =
+                    (add(s(o.x), mul(lx, t)), add(s(o.y), mul(ly, t)), add(s(o.z), mul(lz, t)));
+                let len = _mm256_sqrt_ps(add(add(mul(qx, qx), mul(qy, qy)), mul(qz, qz)));
+                let rcp = div(one, len);
+                let fin = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(s(-0.0), rcp), s(f32::INFINITY));
+                let ok = _mm256_and_ps(fin, _mm256_cmp_ps::<_CMP_GT_OQ>(rcp, _mm256_setzero_ps()));
+                let zero = _mm256_setzero_ps();
+                let (ux, uy, uz) = (
+                    _mm256_blendv_ps(zero, mul(qx, rcp), ok),
+                    _mm256_blendv_ps(zero, mul(qy, rcp), ok),
+                    _mm256_blendv_ps(one, mul(qz, rcp), ok),
+                );
+                m3(&p.rot, ux, uy, uz)
+            }
+        };
+        // solid projection: the two world axes across the normal's dominant axis
+        let abs = |v| _mm256_andnot_ps(s(-0.0), v);
+        let (bx, by, bz) = (abs(nx), abs(ny), abs(nz));
+        let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
+        let zdom = _mm256_and_ps(ge(bz, bx), ge(bz, by));
+        let xdom = ge(bx, by);
+        // z dominant: (x, y); else x dominant: (y, z); else (x, z)
+        let u = _mm256_blendv_ps(_mm256_blendv_ps(px, py, xdom), px, zdom);
+        let v = _mm256_blendv_ps(pz, py, zdom);
+        let (qx, qy) =
+            (mul(mul(u, s(inv_scale)), s(BAKE_RES as f32)), mul(mul(v, s(inv_scale)), s(BAKE_RES as f32)));
+        // floor_i: clamp (NaN kept), truncate, one down for negative non-integers
+        let floor_i = |x| {
+            let c = _mm256_min_ps(s(1_073_741_824.0), _mm256_max_ps(s(-1_073_741_824.0), x));
+            let ti = _mm256_cvttps_epi32(c);
+            let tf = _mm256_cvtepi32_ps(ti);
+            let mk = _mm256_cmp_ps::<_CMP_GT_OQ>(tf, c);
+            (_mm256_add_epi32(ti, _mm256_castps_si256(mk)), _mm256_blendv_ps(tf, sub(tf, s(1.0)), mk))
+        };
+        let (ix, fx) = floor_i(qx);
+        let (iy, fy) = floor_i(qy);
+        let (tx, ty) = (sub(qx, fx), sub(qy, fy));
+        let mask = _mm256_set1_epi32(BAKE as i32 - 1);
+        let x0 = _mm256_and_si256(ix, mask);
+        let x1 = _mm256_and_si256(_mm256_add_epi32(x0, _mm256_set1_epi32(1)), mask);
+        let y0 = _mm256_and_si256(iy, mask);
+        let y1 = _mm256_and_si256(_mm256_add_epi32(y0, _mm256_set1_epi32(1)), mask);
+        const { assert!(BAKE == 1 << 9) };
+        let row = |y| _mm256_slli_epi32::<9>(y); // · BAKE
+        let texel = |idx: __m256i| {
+            let word = _mm256_andnot_si256(_mm256_set1_epi32(3), idx);
+            let g = _mm256_i32gather_epi32::<1>(baked.as_ptr() as *const i32, word);
+            let shift = _mm256_slli_epi32::<3>(_mm256_and_si256(idx, _mm256_set1_epi32(3)));
+            _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srlv_epi32(g, shift), _mm256_set1_epi32(0xff)))
+        };
+        let (r0, r1) = (row(y0), row(y1));
+        let a = texel(_mm256_add_epi32(r0, x0));
+        let b = texel(_mm256_add_epi32(r0, x1));
+        let c = texel(_mm256_add_epi32(r1, x0));
+        let d = texel(_mm256_add_epi32(r1, x1));
+        let ab = add(a, mul(sub(b, a), tx));
+        let cd = add(c, mul(sub(d, c), tx));
+        let tt = mul(add(ab, mul(sub(cd, ab), ty)), s(1.0 / 255.0));
+        // colour.lerp(colour2, t) = colour · (1 − t) + colour2 · t
+        let omt = sub(s(1.0), tt);
+        let r = add(mul(s(c1.x), omt), mul(s(c2.x), tt));
+        let g = add(mul(s(c1.y), omt), mul(s(c2.y), tt));
+        let bl = add(mul(s(c1.z), omt), mul(s(c2.z), tt));
+        let [ox, oy, oz] = p_out;
+        _mm256_storeu_ps(ox.as_mut_ptr(), px);
+        _mm256_storeu_ps(oy.as_mut_ptr(), py);
+        _mm256_storeu_ps(oz.as_mut_ptr(), pz);
+        let [mx, my, mz] = n_out;
+        _mm256_storeu_ps(mx.as_mut_ptr(), nx);
+        _mm256_storeu_ps(my.as_mut_ptr(), ny);
+        _mm256_storeu_ps(mz.as_mut_ptr(), nz);
+        let (mut ar, mut ag, mut ab2) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+        _mm256_storeu_ps(ar.as_mut_ptr(), r);
+        _mm256_storeu_ps(ag.as_mut_ptr(), g);
+        _mm256_storeu_ps(ab2.as_mut_ptr(), bl);
+        for k in 0..LANES {
+            alb[3 * k] = ar[k];
+            alb[3 * k + 1] = ag[k];
+            alb[3 * k + 2] = ab2[k];
+        }
+    }
+}
+
 /// [`slab_t`] lane by lane, with the ray reciprocals `ix`, `iy`, `iz` in the cuboid's frame.
 #[inline(always)]
 fn slab_lanes(
@@ -1190,6 +1371,42 @@ mod tests {
         assert!(out[0].iter().any(|(rgb, _)| rgb.data().iter().any(|&c| c > 0)), "blank images");
         for (level, o) in levels.iter().zip(&out).skip(1) {
             assert!(*o == out[0], "level {level} differs from the portable build");
+        }
+    }
+
+    #[test]
+    fn the_uav_course_in_colour_is_the_same_at_every_level() {
+        // spheres and the floor wearing Noise materials (the AVX2 shading packets), bricks, wood
+        let r = Renderer::new(&crate::uav::Course::builtin("uav_train").unwrap().scene);
+        let cams = [
+            CameraModel::new(pinhole(256, 256, 60.0, Distortion::NONE).unwrap()),
+            CameraModel::new(
+                pinhole(101, 67, 100.0, Distortion::from_array([-0.25, 0.06, 0.002, -0.001, 0.0])).unwrap(),
+            ),
+        ];
+        let views = [
+            ((0.0, 0.0, 2.0), (40.0, 0.0, 2.0)),
+            ((5.0, 2.0, 3.5), (8.0, -0.5, 0.0)),
+            ((14.0, -4.0, 1.0), (16.5, 0.5, 3.0)),
+        ];
+        let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
+        let s = RenderSettings { noise_sigma: 2.0, noise_seed: 9, parallel: false };
+        for cam in &cams {
+            for (eye, target) in views {
+                let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
+                let imgs: Vec<RgbImage> = levels
+                    .iter()
+                    .map(|&level| {
+                        let mut rgb = rgb_image(cam.width(), cam.height());
+                        r.render_at(level, cam, &pose, &s, Some(&mut rgb), None);
+                        rgb
+                    })
+                    .collect();
+                assert!(imgs[0].data().iter().any(|&c| c > 0), "blank image");
+                for (level, img) in levels.iter().zip(&imgs).skip(1) {
+                    assert!(*img == imgs[0], "level {level} differs from the portable build at {eye:?}");
+                }
+            }
         }
     }
 

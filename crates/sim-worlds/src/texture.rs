@@ -23,8 +23,8 @@ use std::sync::{Arc, Mutex};
 
 const N: usize = 64;
 /// Baked noise texels per lattice cell, and the side of a baked tile (the lattice period).
-const BAKE_RES: usize = 8;
-const BAKE: usize = N * BAKE_RES;
+pub(crate) const BAKE_RES: usize = 8;
+pub(crate) const BAKE: usize = N * BAKE_RES;
 
 type Baked = Arc<[u8; BAKE * BAKE]>;
 
@@ -208,6 +208,16 @@ impl TextureEval {
         let ab = a + (b - a) * tx;
         let cd = c + (d - c) * tx;
         (ab + (cd - ab) * ty) * (1.0 / 255.0)
+    }
+
+    /// A `Noise` material's baked tile (`BAKE` × `BAKE` texels, row-major), `1 / scale` and its
+    /// two colours, for vector evaluation of [`TextureEval::albedo`] (the same operations);
+    /// `None` for other patterns.
+    pub(crate) fn baked_noise_parts(&self) -> Option<(&[u8], f32, Vec3, Vec3)> {
+        match (&self.kind, &self.baked) {
+            (Kind::Noise, Some(b)) => Some((&b[..], self.inv_scale, self.color, self.color2)),
+            _ => None,
+        }
     }
 
     /// Albedo at world point `p` with unit normal `n`.
