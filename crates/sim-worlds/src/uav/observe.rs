@@ -136,12 +136,52 @@ pub fn resize_bilinear(img: &Image<u8>, w: usize, h: usize) -> Image<f32> {
         let i1 = (i0 + 1).min(n - 1);
         (i0, i1, s - i0 as f32)
     };
-    Image::from_fn(w, h, |x, y| {
-        let (x0, x1, fx) = taps(x, sx, sw);
-        let (y0, y1, fy) = taps(y, sy, sh);
-        let g = |xx: usize, yy: usize| img.get(xx, yy, 0) as f32;
-        let top = g(x0, y0) * (1.0 - fx) + g(x1, y0) * fx;
-        let bot = g(x0, y1) * (1.0 - fx) + g(x1, y1) * fx;
-        top * (1.0 - fy) + bot * fy
-    })
+    // the taps of every column and row once (the same values as per pixel)
+    let cols: Vec<(usize, usize, f32)> = (0..w).map(|x| taps(x, sx, sw)).collect();
+    let rows: Vec<(usize, usize, f32)> = (0..h).map(|y| taps(y, sy, sh)).collect();
+    let (data, c) = (img.data(), img.channels());
+    let mut out = Vec::with_capacity(w * h);
+    for &(y0, y1, fy) in &rows {
+        let (r0, r1) = (&data[y0 * sw * c..(y0 + 1) * sw * c], &data[y1 * sw * c..(y1 + 1) * sw * c]);
+        for &(x0, x1, fx) in &cols {
+            let top = r0[x0 * c] as f32 * (1.0 - fx) + r0[x1 * c] as f32 * fx;
+            let bot = r1[x0 * c] as f32 * (1.0 - fx) + r1[x1 * c] as f32 * fx;
+            out.push(top * (1.0 - fy) + bot * fy);
+        }
+    }
+    Image::from_vec(w, h, 1, out).expect("w · h values")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resize_gives_the_bits_of_the_per_pixel_formula() {
+        // the formula as written per pixel before the taps were computed once per column and row
+        let per_pixel = |img: &Image<u8>, w: usize, h: usize| {
+            let (sw, sh) = (img.width(), img.height());
+            let (sx, sy) = (sw as f32 / w as f32, sh as f32 / h as f32);
+            let taps = |dst: usize, scale: f32, n: usize| -> (usize, usize, f32) {
+                let s = ((dst as f32 + 0.5) * scale - 0.5).max(0.0);
+                let i0 = (s.floor() as usize).min(n - 1);
+                (i0, (i0 + 1).min(n - 1), s - i0 as f32)
+            };
+            Image::from_fn(w, h, |x, y| {
+                let (x0, x1, fx) = taps(x, sx, sw);
+                let (y0, y1, fy) = taps(y, sy, sh);
+                let g = |xx: usize, yy: usize| img.get(xx, yy, 0) as f32;
+                let top = g(x0, y0) * (1.0 - fx) + g(x1, y0) * fx;
+                let bot = g(x0, y1) * (1.0 - fx) + g(x1, y1) * fx;
+                top * (1.0 - fy) + bot * fy
+            })
+        };
+        for (sw, sh, w, h) in [(256, 256, 80, 80), (97, 61, 80, 13), (33, 200, 7, 80), (80, 80, 80, 80)] {
+            let img = Image::from_fn(sw, sh, |x, y| ((x * 37 + y * 101 + x * y) % 251) as u8);
+            let (a, b) = (resize_bilinear(&img, w, h), per_pixel(&img, w, h));
+            assert_eq!(a.size(), (w, h));
+            let bits = |i: &Image<f32>| i.data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&b), "{sw}x{sh} -> {w}x{h}");
+        }
+    }
 }
