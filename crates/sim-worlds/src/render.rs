@@ -95,6 +95,10 @@ struct FramePrim {
 pub struct Renderer {
     prims: Vec<Prim>,
     textures: Vec<TextureEval>,
+    /// Per texture, a `Noise` material's baked tile with each row followed by its first texel
+    /// (rows of `BAKE + 1`) and 4 spare bytes: one 4-byte read at a texel gives it and its right
+    /// neighbour (wrapping), for the AVX2 shading packets.
+    noise_rows: Vec<Option<std::sync::Arc<[u8]>>>,
     floor: Option<(f32, usize)>,
     lights: Vec<Light>,
     ambient: f32,
@@ -167,9 +171,25 @@ impl Renderer {
                 t.set_object_pose(o.position, Mat3::from_quat(o.rotation));
             }
         }
+        let noise_rows = textures
+            .iter()
+            .map(|t| {
+                t.baked_noise_parts().map(|(b, ..)| {
+                    use crate::texture::BAKE;
+                    let mut v = Vec::with_capacity((BAKE + 1) * BAKE + 4);
+                    for row in b.chunks_exact(BAKE) {
+                        v.extend_from_slice(row);
+                        v.push(row[0]);
+                    }
+                    v.extend_from_slice(&[0; 4]);
+                    std::sync::Arc::from(v)
+                })
+            })
+            .collect();
         Renderer {
             prims,
             textures,
+            noise_rows,
             floor: scene.floor,
             lights: scene.lights.clone(),
             ambient: scene.ambient,
@@ -584,6 +604,7 @@ impl Renderer {
                         && irow[i..i + LANES].iter().all(|&k| k == id)
                         && trow[i..i + LANES].iter().all(|t| t.is_finite())
                         && let Some(tex) = self.textures[mat].baked_noise_parts()
+                        && let Some(wrapped) = self.noise_rows[mat].as_deref()
                     {
                         let fp =
                             (id != u16::MAX).then(|| (&frame.prims[id as usize], &self.prims[id as usize]));
@@ -595,6 +616,7 @@ impl Renderer {
                                 cpos,
                                 fp,
                                 tex,
+                                wrapped,
                                 &rays[i..i + LANES],
                                 &trow[i..i + LANES],
                                 [&mut px[i..i + LANES], &mut py[i..i + LANES], &mut pz[i..i + LANES]],
@@ -971,6 +993,7 @@ unsafe fn shade8_noise_avx2(
     cpos: Vec3,
     fp: Option<(&FramePrim, &Prim)>,
     tex: (&[u8], f32, Vec3, Vec3),
+    wrapped: &[u8],
     rays: &[Vec3],
     ts: &[f32],
     p_out: [&mut [f32]; 3],
@@ -983,6 +1006,7 @@ unsafe fn shade8_noise_avx2(
     assert!(p_out.iter().chain(n_out.iter()).all(|v| v.len() == LANES));
     let (baked, inv_scale, c1, c2) = tex;
     assert_eq!(baked.len(), BAKE * BAKE);
+    assert_eq!(wrapped.len(), (BAKE + 1) * BAKE + 4);
     let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
     for k in 0..LANES {
         ax[k] = rays[k].x;
@@ -990,8 +1014,8 @@ unsafe fn shade8_noise_avx2(
     }
     // SAFETY (all intrinsics below): AVX2 is available (this function's contract); loads and
     // stores are unaligned ones of whole eight-lane arrays and slices (lengths asserted above);
-    // the gathers read aligned 4-byte words of `baked` at byte offsets `4·⌊index/4⌋` with
-    // index < BAKE² (masked below), a multiple of 4, so inside the slice.
+    // the gathers read 4 bytes of `wrapped` at byte offsets y·(BAKE + 1) + x with x, y < BAKE
+    // (masked below), so at most (BAKE + 1)·BAKE − 2 + 4 bytes in: inside its length.
     unsafe {
         let s = _mm256_set1_ps;
         let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
@@ -1056,22 +1080,22 @@ unsafe fn shade8_noise_avx2(
         let (tx, ty) = (sub(qx, fx), sub(qy, fy));
         let mask = _mm256_set1_epi32(BAKE as i32 - 1);
         let x0 = _mm256_and_si256(ix, mask);
-        let x1 = _mm256_and_si256(_mm256_add_epi32(x0, _mm256_set1_epi32(1)), mask);
         let y0 = _mm256_and_si256(iy, mask);
         let y1 = _mm256_and_si256(_mm256_add_epi32(y0, _mm256_set1_epi32(1)), mask);
         const { assert!(BAKE == 1 << 9) };
-        let row = |y| _mm256_slli_epi32::<9>(y); // · BAKE
-        let texel = |idx: __m256i| {
-            let word = _mm256_andnot_si256(_mm256_set1_epi32(3), idx);
-            let g = _mm256_i32gather_epi32::<1>(baked.as_ptr() as *const i32, word);
-            let shift = _mm256_slli_epi32::<3>(_mm256_and_si256(idx, _mm256_set1_epi32(3)));
-            _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srlv_epi32(g, shift), _mm256_set1_epi32(0xff)))
+        // the right neighbour (x0 + 1, wrapping) is the next byte of `wrapped`
+        // texel (x0, y) and its right neighbour: bytes y·(BAKE + 1) + x0 and the next one
+        let pair = |y| {
+            let idx = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<9>(y), y), x0);
+            let g = _mm256_i32gather_epi32::<1>(wrapped.as_ptr() as *const i32, idx);
+            let ff = _mm256_set1_epi32(0xff);
+            (
+                _mm256_cvtepi32_ps(_mm256_and_si256(g, ff)),
+                _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(g), ff)),
+            )
         };
-        let (r0, r1) = (row(y0), row(y1));
-        let a = texel(_mm256_add_epi32(r0, x0));
-        let b = texel(_mm256_add_epi32(r0, x1));
-        let c = texel(_mm256_add_epi32(r1, x0));
-        let d = texel(_mm256_add_epi32(r1, x1));
+        let (a, b) = pair(y0);
+        let (c, d) = pair(y1);
         let ab = add(a, mul(sub(b, a), tx));
         let cd = add(c, mul(sub(d, c), tx));
         let tt = mul(add(ab, mul(sub(cd, ab), ty)), s(1.0 / 255.0));
