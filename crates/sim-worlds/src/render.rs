@@ -526,9 +526,9 @@ impl Renderer {
                     let (o, p) = (j * w + i, r * w + i);
                     let rays = &cam.rays[o..o + n];
                     #[cfg(target_arch = "x86_64")]
-                    // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the CPU
-                    // has AVX2.
                     let (t, id) = if AVX2 {
+                        // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that
+                        // the CPU has AVX2.
                         unsafe { trace_packet_avx2(frame, cands, rays) }
                     } else {
                         trace_packet(frame, cands, rays)
@@ -540,10 +540,8 @@ impl Renderer {
                         tbuf[p..p + LANES].copy_from_slice(&t);
                         ibuf[p..p + LANES].copy_from_slice(&id);
                     } else {
-                        for k in 0..n {
-                            tbuf[p + k] = t[k];
-                            ibuf[p + k] = id[k];
-                        }
+                        tbuf[p..p + n].copy_from_slice(&t[..n]);
+                        ibuf[p..p + n].copy_from_slice(&id[..n]);
                     }
                     i += n;
                 }
@@ -834,7 +832,7 @@ unsafe fn trace_packet_avx2(
         ax[k] = d.x;
         ay[k] = d.y;
     }
-    // SAFETY (all intrinsics below): AVX2 is available (this function's contract); loads and
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
     // stores are unaligned ones of whole `[f32; 8]` / `[i32; 8]` arrays.
     unsafe {
         let dx = _mm256_loadu_ps(ax.as_ptr());
@@ -1012,7 +1010,7 @@ unsafe fn shade8_noise_avx2(
         ax[k] = rays[k].x;
         ay[k] = rays[k].y;
     }
-    // SAFETY (all intrinsics below): AVX2 is available (this function's contract); loads and
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
     // stores are unaligned ones of whole eight-lane arrays and slices (lengths asserted above);
     // the gathers read 4 bytes of `wrapped` at byte offsets y·(BAKE + 1) + x with x, y < BAKE
     // (masked below), so at most (BAKE + 1)·BAKE − 2 + 4 bytes in: inside its length.
