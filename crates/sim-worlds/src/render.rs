@@ -5,12 +5,15 @@
 //! `z >= NEAR`, and its extent on the normalised image plane (x/z, y/z) bounds the tiles it can
 //! cover; each tile keeps its candidate primitives sorted by their nearest possible depth, and each
 //! pixel tests candidates in that order, stopping as soon as the next one cannot be nearer than the
-//! hit it has. Because tiles are bounded by their actual (undistorted) rays, this is conservative
+//! hit it has. Pixels are traced eight at a time (a packet of one tile row, in AVX2 registers when
+//! the CPU has them), lane by lane with the arithmetic of one ray alone, so the bits do not depend
+//! on the packets or the SIMD level. Because tiles are bounded by their actual (undistorted) rays, this is conservative
 //! under lens distortion too. Intersections are exact (slabs, quadrics, caps), so depths agree with
 //! parry's ray casts to float precision (see `tests/renderer.rs`). The plane floor is tested first.
 //!
 //! Shading: Lambertian, `albedo · (ambient + Σ intensity · max(0, n·l))`, no shadows, linear RGB
-//! stored as 8-bit. Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
+//! stored as 8-bit (with AVX2, eight pixels of one `Noise`-textured floor or sphere are shaded in
+//! vector registers with the per-pixel operations). Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
 //! uniforms per sample, from a fixed table; each row reads a window of it at an offset hashed from
 //! (seed, row)), so it is identical with or without threads.
 //! Surfaces are one-sided: a camera inside a primitive does not see that primitive.
