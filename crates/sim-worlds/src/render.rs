@@ -5,12 +5,15 @@
 //! `z >= NEAR`, and its extent on the normalised image plane (x/z, y/z) bounds the tiles it can
 //! cover; each tile keeps its candidate primitives sorted by their nearest possible depth, and each
 //! pixel tests candidates in that order, stopping as soon as the next one cannot be nearer than the
-//! hit it has. Because tiles are bounded by their actual (undistorted) rays, this is conservative
+//! hit it has. Pixels are traced eight at a time (a packet of one tile row, in AVX2 registers when
+//! the CPU has them), lane by lane with the arithmetic of one ray alone, so the bits do not depend
+//! on the packets or the SIMD level. Because tiles are bounded by their actual (undistorted) rays, this is conservative
 //! under lens distortion too. Intersections are exact (slabs, quadrics, caps), so depths agree with
 //! parry's ray casts to float precision (see `tests/renderer.rs`). The plane floor is tested first.
 //!
 //! Shading: Lambertian, `albedo · (ambient + Σ intensity · max(0, n·l))`, no shadows, linear RGB
-//! stored as 8-bit. Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
+//! stored as 8-bit (with AVX2, eight pixels of one `Noise`-textured floor or sphere are shaded in
+//! vector registers with the per-pixel operations). Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
 //! uniforms per sample, from a fixed table; each row reads a window of it at an offset hashed from
 //! (seed, row)), so it is identical with or without threads.
 //! Surfaces are one-sided: a camera inside a primitive does not see that primitive.
@@ -95,6 +98,10 @@ struct FramePrim {
 pub struct Renderer {
     prims: Vec<Prim>,
     textures: Vec<TextureEval>,
+    /// Per texture, a `Noise` material's baked tile with each row followed by its first texel
+    /// (rows of `BAKE + 1`) and 4 spare bytes: one 4-byte read at a texel gives it and its right
+    /// neighbour (wrapping), for the AVX2 shading packets.
+    noise_rows: Vec<Option<std::sync::Arc<[u8]>>>,
     floor: Option<(f32, usize)>,
     lights: Vec<Light>,
     ambient: f32,
@@ -167,9 +174,25 @@ impl Renderer {
                 t.set_object_pose(o.position, Mat3::from_quat(o.rotation));
             }
         }
+        let noise_rows = textures
+            .iter()
+            .map(|t| {
+                t.baked_noise_parts().map(|(b, ..)| {
+                    use crate::texture::BAKE;
+                    let mut v = Vec::with_capacity((BAKE + 1) * BAKE + 4);
+                    for row in b.chunks_exact(BAKE) {
+                        v.extend_from_slice(row);
+                        v.push(row[0]);
+                    }
+                    v.extend_from_slice(&[0; 4]);
+                    std::sync::Arc::from(v)
+                })
+            })
+            .collect();
         Renderer {
             prims,
             textures,
+            noise_rows,
             floor: scene.floor,
             lights: scene.lights.clone(),
             ambient: scene.ambient,
@@ -206,7 +229,8 @@ impl Renderer {
         let rc_t = rc.transpose();
         let cpos = pose.translation;
         let ntiles = cam.tile_rects.len();
-        let mut per_tile: Vec<Vec<(f32, u16)>> = vec![Vec::new(); ntiles];
+        // (nearest depth, index, image-plane rect) of each primitive in front of the camera
+        let mut seen: Vec<(f32, u16, [f32; 4])> = Vec::with_capacity(self.prims.len());
         let mut prims = Vec::with_capacity(self.prims.len());
         for (idx, p) in self.prims.iter().enumerate() {
             let local_from_cam = p.rot.transpose() * rc;
@@ -270,18 +294,20 @@ impl Renderer {
             }
             // the near bound of the primitive itself can be below the OBB's (never above)
             let zmin = zmin.max(0.0);
-            for (t, tr) in cam.tile_rects.iter().enumerate() {
+            seen.push((zmin, idx as u16, r));
+        }
+        // Each tile's candidates in order of nearest depth (ties in scene order): the primitives
+        // sorted once (stably), then filtered tile by tile.
+        seen.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut offsets = Vec::with_capacity(ntiles + 1);
+        let mut cands = Vec::with_capacity(ntiles * seen.len().min(8));
+        offsets.push(0);
+        for tr in &cam.tile_rects {
+            for &(zmin, idx, r) in &seen {
                 if tr[1] >= r[0] && tr[0] <= r[1] && tr[3] >= r[2] && tr[2] <= r[3] {
-                    per_tile[t].push((zmin, idx as u16));
+                    cands.push((zmin, idx));
                 }
             }
-        }
-        let mut offsets = Vec::with_capacity(ntiles + 1);
-        let mut cands = Vec::new();
-        offsets.push(0);
-        for mut v in per_tile {
-            v.sort_by(|a, b| a.0.total_cmp(&b.0));
-            cands.extend_from_slice(&v);
             offsets.push(cands.len() as u32);
         }
         let floor = self.floor.map(|(h, _)| (rc_t * Vec3::Z, h - cpos.z));
@@ -369,7 +395,7 @@ impl Renderer {
                 unsafe { self.band_avx2(&frame, &rc, cpos, ty, settings, spans, rgb_band, depth_band) };
                 return;
             }
-            self.band(&frame, &rc, cpos, ty, settings, spans, rgb_band, depth_band);
+            self.band::<false>(&frame, &rc, cpos, ty, settings, spans, rgb_band, depth_band);
         };
         let rgb_chunks = rgb.map(|img| img.data_mut().chunks_mut(wu * band * 3));
         let depth_chunks = depth.map(|img| img.data_mut().chunks_mut(wu * band));
@@ -409,7 +435,7 @@ impl Renderer {
     /// Trace and shade one band of rows (`ty`) into its slices of the outputs.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn band(
+    fn band<const AVX2: bool>(
         &self,
         frame: &Frame,
         rc: &Mat3,
@@ -422,7 +448,6 @@ impl Renderer {
     ) {
         let cam = frame.cam;
         let (wu, band) = (cam.width(), cam.tile as usize);
-        let mut tbuf = vec![0f32; wu * band];
         let mut ibuf = vec![u16::MAX; wu * band];
         let rows = band.min(cam.height() - ty * band);
         // the columns of each row of the band to render
@@ -433,7 +458,15 @@ impl Renderer {
             }
             None => (0, wu),
         };
-        self.trace_band(frame, ty, rows, &span, &mut tbuf, &mut ibuf);
+        let Some(c) = rgb_band else {
+            // depth only: traced straight into the band (only the spans' pixels are written)
+            if let Some(d) = depth_band {
+                self.trace_band::<AVX2>(frame, ty, rows, &span, d, &mut ibuf);
+            }
+            return;
+        };
+        let mut tbuf = vec![0f32; wu * band];
+        self.trace_band::<AVX2>(frame, ty, rows, &span, &mut tbuf, &mut ibuf);
         if let Some(d) = depth_band {
             for r in 0..rows {
                 let (a, b) = span(r);
@@ -442,9 +475,7 @@ impl Renderer {
                 }
             }
         }
-        if let Some(c) = rgb_band {
-            self.shade_band(frame, rc, cpos, ty * band, rows, &span, &tbuf, &ibuf, settings, c);
-        }
+        self.shade_band::<AVX2>(frame, rc, cpos, ty * band, rows, &span, &tbuf, &ibuf, settings, c);
     }
 
     /// [`Renderer::band`] compiled for AVX2: the same operations in the same order (no FMA
@@ -466,13 +497,13 @@ impl Renderer {
         rgb_band: Option<&mut [u8]>,
         depth_band: Option<&mut [f32]>,
     ) {
-        self.band(frame, rc, cpos, ty, settings, spans, rgb_band, depth_band)
+        self.band::<true>(frame, rc, cpos, ty, settings, spans, rgb_band, depth_band)
     }
 
-    /// Depth of one ray (camera-frame direction `d` with d.z = 1 gives optical depth), and the hit
-    /// primitive (`u16::MAX` for the floor).
+    /// Depths (optical, along rays with d.z = 1) and hit primitives (`u16::MAX` for the floor) of
+    /// a band, tile by tile, each tile row in packets of up to [`LANES`] pixels.
     #[inline(always)]
-    fn trace_band(
+    fn trace_band<const AVX2: bool>(
         &self,
         frame: &Frame,
         ty: usize,
@@ -492,34 +523,30 @@ impl Renderer {
             for r in 0..rows {
                 let j = ty * tile + r;
                 let (a, b) = span(r);
-                for i in x0.max(a)..x1.min(b) {
-                    let d = cam.rays[j * w + i];
-                    let dw = frame.rc * d;
-                    let inv_w = dw.recip();
-                    let mut best = f32::INFINITY;
-                    let mut id = u16::MAX;
-                    if let Some((n, k)) = frame.floor {
-                        let nd = n.dot(d);
-                        if nd < 0.0 && k < 0.0 {
-                            let tt = k / nd;
-                            if tt >= NEAR {
-                                best = tt;
-                            }
-                        }
+                let (mut i, end) = (x0.max(a), x1.min(b));
+                while i < end {
+                    let n = (end - i).min(LANES);
+                    let (o, p) = (j * w + i, r * w + i);
+                    let rays = &cam.rays[o..o + n];
+                    #[cfg(target_arch = "x86_64")]
+                    let (t, id) = if AVX2 {
+                        // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that
+                        // the CPU has AVX2.
+                        unsafe { trace_packet_avx2(frame, cands, rays) }
+                    } else {
+                        trace_packet(frame, cands, rays)
+                    };
+                    #[cfg(not(target_arch = "x86_64"))]
+                    let (t, id) = trace_packet(frame, cands, rays);
+                    if n == LANES {
+                        // fixed-length copies (no library call)
+                        tbuf[p..p + LANES].copy_from_slice(&t);
+                        ibuf[p..p + LANES].copy_from_slice(&id);
+                    } else {
+                        tbuf[p..p + n].copy_from_slice(&t[..n]);
+                        ibuf[p..p + n].copy_from_slice(&id[..n]);
                     }
-                    for &(zmin, pi) in cands {
-                        if zmin >= best {
-                            break;
-                        }
-                        let fp = &frame.prims[pi as usize];
-                        let tt = if fp.aligned { slab_t(fp, inv_w) } else { intersect(fp, d) };
-                        if tt < best {
-                            best = tt;
-                            id = pi;
-                        }
-                    }
-                    tbuf[r * w + i] = best;
-                    ibuf[r * w + i] = id;
+                    i += n;
                 }
             }
         }
@@ -531,7 +558,7 @@ impl Renderer {
     /// order, as shading one pixel at a time.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn shade_band(
+    fn shade_band<const AVX2: bool>(
         &self,
         frame: &Frame,
         rc: &Mat3,
@@ -565,7 +592,43 @@ impl Renderer {
             let trow = &tbuf[r * w..(r + 1) * w];
             let irow = &ibuf[r * w..(r + 1) * w];
             let rays = &cam.rays[j * w..(j + 1) * w];
-            for i in a0..b0 {
+            let mut i = a0;
+            while i < b0 {
+                #[cfg(target_arch = "x86_64")]
+                if AVX2 && i + LANES <= b0 {
+                    // eight pixels on one Noise-textured floor or sphere: shaded in AVX2 registers
+                    let id = irow[i];
+                    let mat = if id == u16::MAX { floor_mat } else { self.prims[id as usize].material };
+                    let sphere =
+                        id != u16::MAX && matches!(self.prims[id as usize].shape, Shape::Sphere { .. });
+                    if (id == u16::MAX || sphere)
+                        && irow[i..i + LANES].iter().all(|&k| k == id)
+                        && trow[i..i + LANES].iter().all(|t| t.is_finite())
+                        && let Some(tex) = self.textures[mat].baked_noise_parts()
+                        && let Some(wrapped) = self.noise_rows[mat].as_deref()
+                    {
+                        let fp =
+                            (id != u16::MAX).then(|| (&frame.prims[id as usize], &self.prims[id as usize]));
+                        // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the
+                        // CPU has AVX2; the slices hold the eight pixels from `i`.
+                        unsafe {
+                            shade8_noise_avx2(
+                                rc,
+                                cpos,
+                                fp,
+                                tex,
+                                wrapped,
+                                &rays[i..i + LANES],
+                                &trow[i..i + LANES],
+                                [&mut px[i..i + LANES], &mut py[i..i + LANES], &mut pz[i..i + LANES]],
+                                [&mut nx[i..i + LANES], &mut ny[i..i + LANES], &mut nz[i..i + LANES]],
+                                &mut alb[3 * i..3 * (i + LANES)],
+                            )
+                        };
+                        i += LANES;
+                        continue;
+                    }
+                }
                 let t = trow[i];
                 let (a, n) = if t.is_finite() {
                     let d = rays[i];
@@ -592,6 +655,7 @@ impl Renderer {
                 nx[i] = n.x;
                 ny[i] = n.y;
                 nz[i] = n.z;
+                i += 1;
             }
             // lighting, light by light over the row (the same order of sums as per pixel)
             let lit = &mut lit[a0..b0];
@@ -647,6 +711,511 @@ impl Renderer {
                 }
             }
         }
+    }
+}
+
+/// Pixels traced together: one vector of f32 at AVX2's width.
+const LANES: usize = 8;
+
+/// Trace up to [`LANES`] rays of one tile (`rays`, camera frame, d.z = 1) against the floor and the
+/// tile's candidates `cands` (sorted by nearest possible depth): per lane the depth (+∞ for none)
+/// and the primitive (`u16::MAX` for the floor or none); lanes past `rays.len()` are spare. Lane by lane the same arithmetic, in
+/// the same order, as tracing one ray at a time (glam's `Mat3 * Vec3`, `recip`, `min`/`max`,
+/// `dot` with d.z = 1 spelled out), and a lane stops taking hits from the first candidate whose
+/// nearest depth is not below its hit, as a lone ray stops its loop there; the packet stops when
+/// every lane has. So the bits are those of the per-ray loop, in straight-line lane loops that
+/// the compiler vectorises.
+#[inline(always)]
+fn trace_packet(frame: &Frame, cands: &[(f32, u16)], rays: &[Vec3]) -> ([f32; LANES], [u16; LANES]) {
+    let n = rays.len();
+    debug_assert!(n > 0 && n <= LANES);
+    let (mut dx, mut dy) = ([0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        // spare lanes repeat the last ray (their results are not stored)
+        let d = rays[k.min(n - 1)];
+        dx[k] = d.x;
+        dy[k] = d.y;
+    }
+    let rc = &frame.rc;
+    let (mut ix, mut iy, mut iz) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        // (rc * d).recip() with d.z = 1: (x_axis·dx + y_axis·dy) + z_axis
+        ix[k] = 1.0 / (rc.x_axis.x * dx[k] + rc.y_axis.x * dy[k] + rc.z_axis.x);
+        iy[k] = 1.0 / (rc.x_axis.y * dx[k] + rc.y_axis.y * dy[k] + rc.z_axis.y);
+        iz[k] = 1.0 / (rc.x_axis.z * dx[k] + rc.y_axis.z * dy[k] + rc.z_axis.z);
+    }
+    let mut best = [f32::INFINITY; LANES];
+    let mut id = [u16::MAX; LANES];
+    if let Some((fnl, fk)) = frame.floor
+        && fk < 0.0
+    {
+        for k in 0..LANES {
+            let nd = fnl.x * dx[k] + fnl.y * dy[k] + fnl.z;
+            let tt = fk / nd;
+            if nd < 0.0 && tt >= NEAR {
+                best[k] = tt;
+            }
+        }
+    }
+    let mut tt = [f32::INFINITY; LANES];
+    for &(zmin, pi) in cands {
+        let mut live = false;
+        for &b in &best {
+            live |= zmin < b;
+        }
+        if !live {
+            break;
+        }
+        let fp = &frame.prims[pi as usize];
+        if fp.aligned {
+            slab_lanes(fp, &ix, &iy, &iz, &mut tt);
+        } else {
+            // the ray in the primitive's frame, `fp.rot * d` with d.z = 1
+            let m = &fp.rot;
+            let (mut lx, mut ly, mut lz) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+            for k in 0..LANES {
+                lx[k] = m.x_axis.x * dx[k] + m.y_axis.x * dy[k] + m.z_axis.x;
+                ly[k] = m.x_axis.y * dx[k] + m.y_axis.y * dy[k] + m.z_axis.y;
+                lz[k] = m.x_axis.z * dx[k] + m.y_axis.z * dy[k] + m.z_axis.z;
+            }
+            match fp.shape {
+                Shape::Cuboid { .. } => {
+                    for k in 0..LANES {
+                        lx[k] = 1.0 / lx[k];
+                        ly[k] = 1.0 / ly[k];
+                        lz[k] = 1.0 / lz[k];
+                    }
+                    slab_lanes(fp, &lx, &ly, &lz, &mut tt);
+                }
+                Shape::Sphere { radius } => sphere_lanes(fp.origin, &lx, &ly, &lz, radius, &mut tt),
+                Shape::Cylinder { radius, half_height } => {
+                    cylinder_lanes(fp.origin, &lx, &ly, &lz, radius, half_height, &mut tt)
+                }
+                Shape::Capsule { .. } => {
+                    for k in 0..LANES {
+                        tt[k] = if zmin < best[k] {
+                            intersect(fp, Vec3::new(dx[k], dy[k], 1.0))
+                        } else {
+                            f32::INFINITY
+                        };
+                    }
+                }
+            }
+        }
+        for k in 0..LANES {
+            if zmin < best[k] && tt[k] < best[k] {
+                best[k] = tt[k];
+                id[k] = pi;
+            }
+        }
+    }
+    (best, id)
+}
+
+/// [`trace_packet`] in AVX2 registers: the same operations lane by lane in the same order
+/// (`_mm256_min_ps(a, b)` is `if a < b { a } else { b }` and `_mm256_max_ps` its mirror, as the
+/// portable lanes spell them; no FMA), so the same bits.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn trace_packet_avx2(
+    frame: &Frame,
+    cands: &[(f32, u16)],
+    rays: &[Vec3],
+) -> ([f32; LANES], [u16; LANES]) {
+    use std::arch::x86_64::*;
+    let n = rays.len();
+    debug_assert!(n > 0 && n <= LANES);
+    let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        let d = rays[k.min(n - 1)];
+        ax[k] = d.x;
+        ay[k] = d.y;
+    }
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
+    // stores are unaligned ones of whole `[f32; 8]` / `[i32; 8]` arrays.
+    unsafe {
+        let dx = _mm256_loadu_ps(ax.as_ptr());
+        let dy = _mm256_loadu_ps(ay.as_ptr());
+        let s = _mm256_set1_ps;
+        let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
+        let (mn, mx) = (_mm256_min_ps, _mm256_max_ps);
+        let and = _mm256_and_ps;
+        let lt = |a, b| _mm256_cmp_ps::<_CMP_LT_OQ>(a, b);
+        let le = |a, b| _mm256_cmp_ps::<_CMP_LE_OQ>(a, b);
+        let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
+        let gt = |a, b| _mm256_cmp_ps::<_CMP_GT_OQ>(a, b);
+        let inf = s(f32::INFINITY);
+        let near = s(NEAR);
+        // m * (dx, dy, 1), glam's order: (x_axis·dx + y_axis·dy) + z_axis
+        let rot = |m: &Mat3| {
+            (
+                add(add(mul(s(m.x_axis.x), dx), mul(s(m.y_axis.x), dy)), s(m.z_axis.x)),
+                add(add(mul(s(m.x_axis.y), dx), mul(s(m.y_axis.y), dy)), s(m.z_axis.y)),
+                add(add(mul(s(m.x_axis.z), dx), mul(s(m.y_axis.z), dy)), s(m.z_axis.z)),
+            )
+        };
+        let one = s(1.0);
+        let slab = |fp: &FramePrim, ix, iy, iz| {
+            let (lo, hi) = (fp.lo, fp.hi);
+            let (a_x, b_x) = (mul(s(lo.x), ix), mul(s(hi.x), ix));
+            let (a_y, b_y) = (mul(s(lo.y), iy), mul(s(hi.y), iy));
+            let (a_z, b_z) = (mul(s(lo.z), iz), mul(s(hi.z), iz));
+            let tmin = mx(mn(a_x, b_x), mx(mn(a_y, b_y), mn(a_z, b_z)));
+            let tmax = mn(mx(a_x, b_x), mn(mx(a_y, b_y), mx(a_z, b_z)));
+            _mm256_blendv_ps(inf, tmin, and(le(tmin, tmax), ge(tmin, near)))
+        };
+        let (wx, wy, wz) = rot(&frame.rc);
+        let (ix, iy, iz) = (div(one, wx), div(one, wy), div(one, wz));
+        let mut best = inf;
+        let mut id = _mm256_set1_epi32(u16::MAX as i32);
+        if let Some((fnl, fk)) = frame.floor
+            && fk < 0.0
+        {
+            let nd = add(add(mul(s(fnl.x), dx), mul(s(fnl.y), dy)), s(fnl.z));
+            let tt = div(s(fk), nd);
+            best = _mm256_blendv_ps(best, tt, and(lt(nd, _mm256_setzero_ps()), ge(tt, near)));
+        }
+        let sign = s(-0.0);
+        for &(zmin, pi) in cands {
+            let zm = s(zmin);
+            let live = lt(zm, best);
+            if _mm256_movemask_ps(live) == 0 {
+                break;
+            }
+            let fp = &frame.prims[pi as usize];
+            let tt = if fp.aligned {
+                slab(fp, ix, iy, iz)
+            } else {
+                let (lx, ly, lz) = rot(&fp.rot);
+                let o = fp.origin;
+                match fp.shape {
+                    Shape::Cuboid { .. } => slab(fp, div(one, lx), div(one, ly), div(one, lz)),
+                    Shape::Sphere { radius } => {
+                        let c = o.length_squared() - radius * radius;
+                        if c <= 0.0 {
+                            continue;
+                        }
+                        let a = add(add(mul(lx, lx), mul(ly, ly)), mul(lz, lz));
+                        let b = add(add(mul(s(o.x), lx), mul(s(o.y), ly)), mul(s(o.z), lz));
+                        let disc = sub(mul(b, b), mul(a, s(c)));
+                        let t = div(
+                            s(c),
+                            add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, _mm256_setzero_ps()))),
+                        );
+                        let ok =
+                            and(and(lt(b, _mm256_setzero_ps()), ge(disc, _mm256_setzero_ps())), ge(t, near));
+                        _mm256_blendv_ps(inf, t, ok)
+                    }
+                    Shape::Cylinder { radius, half_height } => {
+                        let c = o.x * o.x + o.y * o.y - radius * radius;
+                        let rr = radius * radius;
+                        let zero = _mm256_setzero_ps();
+                        let mut bc = inf;
+                        if c > 0.0 {
+                            let a = add(mul(lx, lx), mul(ly, ly));
+                            let b = add(mul(s(o.x), lx), mul(s(o.y), ly));
+                            let disc = sub(mul(b, b), mul(a, s(c)));
+                            let t = div(s(c), add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, zero))));
+                            let z = add(s(o.z), mul(t, lz));
+                            let absz = _mm256_andnot_ps(sign, z);
+                            let ok = and(
+                                and(and(gt(a, zero), ge(disc, zero)), and(lt(b, zero), ge(t, near))),
+                                le(absz, s(half_height)),
+                            );
+                            bc = _mm256_blendv_ps(inf, t, ok);
+                        }
+                        let cap = if o.z > half_height {
+                            Some((half_height, true))
+                        } else if o.z < -half_height {
+                            Some((-half_height, false))
+                        } else {
+                            None
+                        };
+                        if let Some((zc, down)) = cap {
+                            let t = div(s(zc - o.z), lz);
+                            let x = add(s(o.x), mul(t, lx));
+                            let y = add(s(o.y), mul(t, ly));
+                            let facing = if down { lt(lz, zero) } else { gt(lz, zero) };
+                            let ok = and(
+                                and(facing, ge(t, near)),
+                                and(le(add(mul(x, x), mul(y, y)), s(rr)), lt(t, bc)),
+                            );
+                            bc = _mm256_blendv_ps(bc, t, ok);
+                        }
+                        bc
+                    }
+                    Shape::Capsule { .. } => {
+                        let mut v = [f32::INFINITY; LANES];
+                        for (k, v) in v.iter_mut().enumerate() {
+                            *v = intersect(fp, Vec3::new(ax[k], ay[k], 1.0));
+                        }
+                        _mm256_loadu_ps(v.as_ptr())
+                    }
+                }
+            };
+            let take = and(live, lt(tt, best));
+            best = _mm256_blendv_ps(best, tt, take);
+            id = _mm256_castps_si256(_mm256_blendv_ps(
+                _mm256_castsi256_ps(id),
+                _mm256_castsi256_ps(_mm256_set1_epi32(pi as i32)),
+                take,
+            ));
+        }
+        let mut t = [0f32; LANES];
+        let mut ids = [0i32; LANES];
+        _mm256_storeu_ps(t.as_mut_ptr(), best);
+        _mm256_storeu_si256(ids.as_mut_ptr() as *mut __m256i, id);
+        let mut out = [0u16; LANES];
+        for k in 0..LANES {
+            out[k] = ids[k] as u16;
+        }
+        (t, out)
+    }
+}
+
+/// Points, normals and albedos of eight pixels that hit one primitive (`fp`, or the floor for
+/// `None`) wearing a `Noise` material (`tex`: [`TextureEval::baked_noise_parts`]), in AVX2
+/// registers: the operations of the per-pixel shading (world point, [`normal_world`] of a sphere,
+/// the solid projection and the baked bilinear lookup of [`TextureEval::albedo`], `lerp`) lane by
+/// lane in the same order, so the same bits.
+///
+/// # Safety
+/// The CPU must support AVX2; every slice holds eight pixels (`alb`: 24 values).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn shade8_noise_avx2(
+    rc: &Mat3,
+    cpos: Vec3,
+    fp: Option<(&FramePrim, &Prim)>,
+    tex: (&[u8], f32, Vec3, Vec3),
+    wrapped: &[u8],
+    rays: &[Vec3],
+    ts: &[f32],
+    p_out: [&mut [f32]; 3],
+    n_out: [&mut [f32]; 3],
+    alb: &mut [f32],
+) {
+    use crate::texture::{BAKE, BAKE_RES};
+    use std::arch::x86_64::*;
+    assert!(rays.len() == LANES && ts.len() == LANES && alb.len() == 3 * LANES);
+    assert!(p_out.iter().chain(n_out.iter()).all(|v| v.len() == LANES));
+    let (baked, inv_scale, c1, c2) = tex;
+    assert_eq!(baked.len(), BAKE * BAKE);
+    assert_eq!(wrapped.len(), (BAKE + 1) * BAKE + 4);
+    let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        ax[k] = rays[k].x;
+        ay[k] = rays[k].y;
+    }
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
+    // stores are unaligned ones of whole eight-lane arrays and slices (lengths asserted above);
+    // the gathers read 4 bytes of `wrapped` at byte offsets y·(BAKE + 1) + x with x, y < BAKE
+    // (masked below), so at most (BAKE + 1)·BAKE − 2 + 4 bytes in: inside its length.
+    unsafe {
+        let s = _mm256_set1_ps;
+        let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
+        let dx = _mm256_loadu_ps(ax.as_ptr());
+        let dy = _mm256_loadu_ps(ay.as_ptr());
+        let t = _mm256_loadu_ps(ts.as_ptr());
+        // pc = d · t (d.z = 1), pw = cpos + rc · pc (glam's order)
+        let (cx, cy, cz) = (mul(dx, t), mul(dy, t), t);
+        let m3 = |m: &Mat3, x, y, z| {
+            (
+                add(add(mul(s(m.x_axis.x), x), mul(s(m.y_axis.x), y)), mul(s(m.z_axis.x), z)),
+                add(add(mul(s(m.x_axis.y), x), mul(s(m.y_axis.y), y)), mul(s(m.z_axis.y), z)),
+                add(add(mul(s(m.x_axis.z), x), mul(s(m.y_axis.z), y)), mul(s(m.z_axis.z), z)),
+            )
+        };
+        let (wx, wy, wz) = m3(rc, cx, cy, cz);
+        let (px, py, pz) = (add(s(cpos.x), wx), add(s(cpos.y), wy), add(s(cpos.z), wz));
+        let (nx, ny, nz) = match fp {
+            None => (_mm256_setzero_ps(), _mm256_setzero_ps(), s(1.0)),
+            Some((fp, p)) => {
+                // local point origin + (rot · d) · t, normalised (or +z), then into the world
+                let m = &fp.rot;
+                let one = s(1.0);
+                let (lx, ly, lz) = m3(m, dx, dy, one);
+                let o = fp.origin;
+                let (qx, qy, qz) =
+                    (add(s(o.x), mul(lx, t)), add(s(o.y), mul(ly, t)), add(s(o.z), mul(lz, t)));
+                let len = _mm256_sqrt_ps(add(add(mul(qx, qx), mul(qy, qy)), mul(qz, qz)));
+                let rcp = div(one, len);
+                let fin = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(s(-0.0), rcp), s(f32::INFINITY));
+                let ok = _mm256_and_ps(fin, _mm256_cmp_ps::<_CMP_GT_OQ>(rcp, _mm256_setzero_ps()));
+                let zero = _mm256_setzero_ps();
+                let (ux, uy, uz) = (
+                    _mm256_blendv_ps(zero, mul(qx, rcp), ok),
+                    _mm256_blendv_ps(zero, mul(qy, rcp), ok),
+                    _mm256_blendv_ps(one, mul(qz, rcp), ok),
+                );
+                m3(&p.rot, ux, uy, uz)
+            }
+        };
+        // solid projection: the two world axes across the normal's dominant axis
+        let abs = |v| _mm256_andnot_ps(s(-0.0), v);
+        let (bx, by, bz) = (abs(nx), abs(ny), abs(nz));
+        let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
+        let zdom = _mm256_and_ps(ge(bz, bx), ge(bz, by));
+        let xdom = ge(bx, by);
+        // z dominant: (x, y); else x dominant: (y, z); else (x, z)
+        let u = _mm256_blendv_ps(_mm256_blendv_ps(px, py, xdom), px, zdom);
+        let v = _mm256_blendv_ps(pz, py, zdom);
+        let (qx, qy) =
+            (mul(mul(u, s(inv_scale)), s(BAKE_RES as f32)), mul(mul(v, s(inv_scale)), s(BAKE_RES as f32)));
+        // floor_i: clamp (NaN kept), truncate, one down for negative non-integers
+        let floor_i = |x| {
+            let c = _mm256_min_ps(s(1_073_741_824.0), _mm256_max_ps(s(-1_073_741_824.0), x));
+            let ti = _mm256_cvttps_epi32(c);
+            let tf = _mm256_cvtepi32_ps(ti);
+            let mk = _mm256_cmp_ps::<_CMP_GT_OQ>(tf, c);
+            (_mm256_add_epi32(ti, _mm256_castps_si256(mk)), _mm256_blendv_ps(tf, sub(tf, s(1.0)), mk))
+        };
+        let (ix, fx) = floor_i(qx);
+        let (iy, fy) = floor_i(qy);
+        let (tx, ty) = (sub(qx, fx), sub(qy, fy));
+        let mask = _mm256_set1_epi32(BAKE as i32 - 1);
+        let x0 = _mm256_and_si256(ix, mask);
+        let y0 = _mm256_and_si256(iy, mask);
+        let y1 = _mm256_and_si256(_mm256_add_epi32(y0, _mm256_set1_epi32(1)), mask);
+        const { assert!(BAKE == 1 << 9) };
+        // the right neighbour (x0 + 1, wrapping) is the next byte of `wrapped`
+        // texel (x0, y) and its right neighbour: bytes y·(BAKE + 1) + x0 and the next one
+        let pair = |y| {
+            let idx = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<9>(y), y), x0);
+            let g = _mm256_i32gather_epi32::<1>(wrapped.as_ptr() as *const i32, idx);
+            let ff = _mm256_set1_epi32(0xff);
+            (
+                _mm256_cvtepi32_ps(_mm256_and_si256(g, ff)),
+                _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(g), ff)),
+            )
+        };
+        let (a, b) = pair(y0);
+        let (c, d) = pair(y1);
+        let ab = add(a, mul(sub(b, a), tx));
+        let cd = add(c, mul(sub(d, c), tx));
+        let tt = mul(add(ab, mul(sub(cd, ab), ty)), s(1.0 / 255.0));
+        // colour.lerp(colour2, t) = colour · (1 − t) + colour2 · t
+        let omt = sub(s(1.0), tt);
+        let r = add(mul(s(c1.x), omt), mul(s(c2.x), tt));
+        let g = add(mul(s(c1.y), omt), mul(s(c2.y), tt));
+        let bl = add(mul(s(c1.z), omt), mul(s(c2.z), tt));
+        let [ox, oy, oz] = p_out;
+        _mm256_storeu_ps(ox.as_mut_ptr(), px);
+        _mm256_storeu_ps(oy.as_mut_ptr(), py);
+        _mm256_storeu_ps(oz.as_mut_ptr(), pz);
+        let [mx, my, mz] = n_out;
+        _mm256_storeu_ps(mx.as_mut_ptr(), nx);
+        _mm256_storeu_ps(my.as_mut_ptr(), ny);
+        _mm256_storeu_ps(mz.as_mut_ptr(), nz);
+        let (mut ar, mut ag, mut ab2) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+        _mm256_storeu_ps(ar.as_mut_ptr(), r);
+        _mm256_storeu_ps(ag.as_mut_ptr(), g);
+        _mm256_storeu_ps(ab2.as_mut_ptr(), bl);
+        for k in 0..LANES {
+            alb[3 * k] = ar[k];
+            alb[3 * k + 1] = ag[k];
+            alb[3 * k + 2] = ab2[k];
+        }
+    }
+}
+
+/// [`slab_t`] lane by lane, with the ray reciprocals `ix`, `iy`, `iz` in the cuboid's frame.
+#[inline(always)]
+fn slab_lanes(
+    fp: &FramePrim,
+    ix: &[f32; LANES],
+    iy: &[f32; LANES],
+    iz: &[f32; LANES],
+    tt: &mut [f32; LANES],
+) {
+    let (lo, hi) = (fp.lo, fp.hi);
+    // glam's min / max / max_element / min_element, spelled out
+    let mn = |a: f32, b: f32| if a < b { a } else { b };
+    let mx = |a: f32, b: f32| if a > b { a } else { b };
+    for k in 0..LANES {
+        let (ax, bx) = (lo.x * ix[k], hi.x * ix[k]);
+        let (ay, by) = (lo.y * iy[k], hi.y * iy[k]);
+        let (az, bz) = (lo.z * iz[k], hi.z * iz[k]);
+        let tmin = mx(mn(ax, bx), mx(mn(ay, by), mn(az, bz)));
+        let tmax = mn(mx(ax, bx), mn(mx(ay, by), mx(az, bz)));
+        tt[k] = if tmin <= tmax && tmin >= NEAR { tmin } else { f32::INFINITY };
+    }
+}
+
+/// [`sphere_t`] lane by lane: the rays `(lx, ly, lz)` in the sphere's frame from `o`.
+#[inline(always)]
+fn sphere_lanes(
+    o: Vec3,
+    lx: &[f32; LANES],
+    ly: &[f32; LANES],
+    lz: &[f32; LANES],
+    r: f32,
+    tt: &mut [f32; LANES],
+) {
+    let c = o.length_squared() - r * r;
+    if c <= 0.0 {
+        *tt = [f32::INFINITY; LANES];
+        return;
+    }
+    for k in 0..LANES {
+        let a = lx[k] * lx[k] + ly[k] * ly[k] + lz[k] * lz[k];
+        let b = o.x * lx[k] + o.y * ly[k] + o.z * lz[k];
+        let disc = b * b - a * c;
+        let t = c / (-b + disc.max(0.0).sqrt());
+        tt[k] = if b < 0.0 && disc >= 0.0 && t >= NEAR { t } else { f32::INFINITY };
+    }
+}
+
+/// The cylinder of [`intersect`] lane by lane (side, then the cap facing the origin `o`), the rays
+/// `(lx, ly, lz)` in its frame.
+#[inline(always)]
+fn cylinder_lanes(
+    o: Vec3,
+    lx: &[f32; LANES],
+    ly: &[f32; LANES],
+    lz: &[f32; LANES],
+    radius: f32,
+    half_height: f32,
+    tt: &mut [f32; LANES],
+) {
+    let c = o.x * o.x + o.y * o.y - radius * radius;
+    let rr = radius * radius;
+    // the cap the origin is beyond, if any, and the sign of lz that reaches it
+    let (cap, zc, down) = if o.z > half_height {
+        (true, half_height, true)
+    } else if o.z < -half_height {
+        (true, -half_height, false)
+    } else {
+        (false, 0.0, false)
+    };
+    for k in 0..LANES {
+        let mut best = f32::INFINITY;
+        if c > 0.0 {
+            let a = lx[k] * lx[k] + ly[k] * ly[k];
+            let b = o.x * lx[k] + o.y * ly[k];
+            let disc = b * b - a * c;
+            let t = c / (-b + disc.max(0.0).sqrt());
+            let z = o.z + t * lz[k];
+            if a > 0.0 && disc >= 0.0 && b < 0.0 && t >= NEAR && z.abs() <= half_height {
+                best = t;
+            }
+        }
+        if cap {
+            let t = (zc - o.z) / lz[k];
+            let x = o.x + t * lx[k];
+            let y = o.y + t * ly[k];
+            let facing = if down { lz[k] < 0.0 } else { lz[k] > 0.0 };
+            if facing && t >= NEAR && x * x + y * y <= rr && t < best {
+                best = t;
+            }
+        }
+        tt[k] = best;
     }
 }
 
@@ -828,6 +1397,200 @@ mod tests {
         for (level, o) in levels.iter().zip(&out).skip(1) {
             assert!(*o == out[0], "level {level} differs from the portable build");
         }
+    }
+
+    #[test]
+    fn the_uav_course_in_colour_is_the_same_at_every_level() {
+        // spheres and the floor wearing Noise materials (the AVX2 shading packets), bricks, wood
+        let r = Renderer::new(&crate::uav::Course::builtin("uav_train").unwrap().scene);
+        let cams = [
+            CameraModel::new(pinhole(256, 256, 60.0, Distortion::NONE).unwrap()),
+            CameraModel::new(
+                pinhole(101, 67, 100.0, Distortion::from_array([-0.25, 0.06, 0.002, -0.001, 0.0])).unwrap(),
+            ),
+        ];
+        let views = [
+            ((0.0, 0.0, 2.0), (40.0, 0.0, 2.0)),
+            ((5.0, 2.0, 3.5), (8.0, -0.5, 0.0)),
+            ((14.0, -4.0, 1.0), (16.5, 0.5, 3.0)),
+        ];
+        let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
+        let s = RenderSettings { noise_sigma: 2.0, noise_seed: 9, parallel: false };
+        for cam in &cams {
+            for (eye, target) in views {
+                let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
+                let imgs: Vec<RgbImage> = levels
+                    .iter()
+                    .map(|&level| {
+                        let mut rgb = rgb_image(cam.width(), cam.height());
+                        r.render_at(level, cam, &pose, &s, Some(&mut rgb), None);
+                        rgb
+                    })
+                    .collect();
+                assert!(imgs[0].data().iter().any(|&c| c > 0), "blank image");
+                for (level, img) in levels.iter().zip(&imgs).skip(1) {
+                    assert!(*img == imgs[0], "level {level} differs from the portable build at {eye:?}");
+                }
+            }
+        }
+    }
+
+    /// One ray at a time, as the renderer traced before packets: the floor, then the tile's
+    /// candidates in order until the next cannot be nearer than the hit.
+    fn trace_one(frame: &Frame, cands: &[(f32, u16)], d: Vec3) -> (f32, u16) {
+        let inv_w = (frame.rc * d).recip();
+        let mut best = f32::INFINITY;
+        let mut id = u16::MAX;
+        if let Some((n, k)) = frame.floor {
+            let nd = n.dot(d);
+            if nd < 0.0 && k < 0.0 {
+                let tt = k / nd;
+                if tt >= NEAR {
+                    best = tt;
+                }
+            }
+        }
+        for &(zmin, pi) in cands {
+            if zmin >= best {
+                break;
+            }
+            let fp = &frame.prims[pi as usize];
+            let tt = if fp.aligned { slab_t(fp, inv_w) } else { intersect(fp, d) };
+            if tt < best {
+                best = tt;
+                id = pi;
+            }
+        }
+        (best, id)
+    }
+
+    const PRIMITIVES: &str = r#"
+ambient = 0.4
+[floor]
+z = 0.0
+material = "c"
+[[materials]]
+name = "c"
+kind = "checker"
+color = [0.9, 0.9, 0.9]
+color2 = [0.1, 0.1, 0.1]
+scale = 0.2
+[[objects]]
+name = "tilted_box"
+shape = "box"
+size = [0.8, 0.4, 0.6]
+position = [2.0, 0.5, 0.5]
+rotation_deg = [20.0, -15.0, 35.0]
+material = "c"
+[[objects]]
+name = "ball"
+shape = "sphere"
+radius = 0.3
+position = [2.5, -0.6, 0.4]
+material = "c"
+[[objects]]
+name = "lying_cylinder"
+shape = "cylinder"
+radius = 0.2
+height = 1.0
+position = [3.2, 0.0, 0.3]
+rotation_deg = [90.0, 0.0, 10.0]
+material = "c"
+[[objects]]
+name = "standing_cylinder"
+shape = "cylinder"
+radius = 0.15
+height = 0.9
+position = [1.6, -0.9, 0.45]
+material = "c"
+[[objects]]
+name = "capsule"
+shape = "capsule"
+radius = 0.12
+height = 0.8
+position = [1.4, 1.0, 0.6]
+rotation_deg = [0.0, 40.0, 0.0]
+material = "c"
+"#;
+
+    #[test]
+    fn packets_trace_the_bits_of_one_ray_at_a_time() {
+        let course = crate::uav::Course::builtin("uav_train").unwrap().scene;
+        let scenes = [
+            (Scene::from_toml_str(PRIMITIVES, "primitives.toml").unwrap(), Vec3::new(2.0, 0.0, 0.4)),
+            (Scene::builtin("miro_room").unwrap(), Vec3::new(2.0, 4.0, 0.3)),
+            (course, Vec3::new(20.0, 0.5, 2.0)),
+        ];
+        let cams = [
+            CameraModel::new(pinhole(93, 61, 90.0, Distortion::NONE).unwrap()),
+            CameraModel::new(
+                pinhole(96, 64, 100.0, Distortion::from_array([-0.25, 0.06, 0.002, -0.001, 0.0])).unwrap(),
+            ),
+            CameraModel::new(pinhole(256, 256, 60.0, Distortion::NONE).unwrap()),
+        ];
+        let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
+        let mut hits = [0usize; 5];
+        for (scene, target) in &scenes {
+            let r = Renderer::new(scene);
+            // views from around, from above (cylinder caps), from low down and from inside the ball
+            let eyes = [
+                Vec3::new(0.0, 0.0, 0.6),
+                Vec3::new(0.3, 1.8, 1.5),
+                Vec3::new(4.5, 1.0, 0.25),
+                Vec3::new(1.6, -0.9, 2.5),
+                Vec3::new(2.5, -0.6, 0.45),
+                Vec3::new(0.0, 0.0, 2.0),
+            ];
+            for eye in eyes {
+                let pose = look_at(eye, *target + Vec3::new(0.01, 0.0, 0.0), Vec3::Z);
+                for cam in &cams {
+                    let (w, h) = (cam.width(), cam.height());
+                    let frame = r.prepare(cam, &pose);
+                    let tile = cam.tile as usize;
+                    let mut want = vec![(0f32, 0u16); w * h];
+                    for j in 0..h {
+                        for i in 0..w {
+                            let t = (j / tile) * cam.tiles_x as usize + i / tile;
+                            let c = &frame.cands[frame.offsets[t] as usize..frame.offsets[t + 1] as usize];
+                            want[j * w + i] = trace_one(&frame, c, cam.rays[j * w + i]);
+                        }
+                    }
+                    for (t, id) in &want {
+                        if t.is_finite() {
+                            let k = match r.prims.get(*id as usize).map(|p| p.shape) {
+                                Some(Shape::Cuboid { .. }) => 0,
+                                Some(Shape::Cylinder { .. }) => 1,
+                                Some(Shape::Sphere { .. }) => 2,
+                                Some(Shape::Capsule { .. }) => 3,
+                                None => 4,
+                            };
+                            hits[k] += 1;
+                        }
+                    }
+                    // the primitive ids of the packets (portable build), band by band
+                    for ty in 0..cam.tiles_y as usize {
+                        let rows = tile.min(h - ty * tile);
+                        let (mut tb, mut ib) = (vec![0f32; w * tile], vec![0u16; w * tile]);
+                        r.trace_band::<false>(&frame, ty, rows, &|_| (0, w), &mut tb, &mut ib);
+                        for k in 0..rows * w {
+                            let (t, id) = want[ty * tile * w + k];
+                            assert_eq!((tb[k].to_bits(), ib[k]), (t.to_bits(), id), "pixel {k} of band {ty}");
+                        }
+                    }
+                    // the depth images of every level
+                    for &level in &levels {
+                        let mut depth = depth_image(w, h);
+                        let s = RenderSettings { parallel: false, ..Default::default() };
+                        r.render_at(level, cam, &pose, &s, None, Some(&mut depth));
+                        for (k, (d, (t, _))) in depth.data().iter().zip(&want).enumerate() {
+                            assert_eq!(d.to_bits(), t.to_bits(), "pixel {k} level {level} eye {eye}");
+                        }
+                    }
+                }
+            }
+        }
+        // every kind of primitive (cuboid, cylinder, sphere, capsule) and the floor was hit
+        assert!(hits.iter().all(|&n| n > 100), "hits per kind {hits:?}");
     }
 
     #[test]
