@@ -103,8 +103,11 @@ pub fn line_chart(
                 }
             }
             .map_err(|e| anyhow!("plot {}: {e}", path.display()))?;
-            anno.label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+            // an empty label keeps a series out of the legend (e.g. the second outline of one object)
+            if !s.label.is_empty() {
+                anno.label(s.label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+            }
         }
         chart
             .configure_series_labels()

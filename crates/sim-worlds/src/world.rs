@@ -141,6 +141,11 @@ impl World {
         &self.shapes
     }
 
+    /// The axis-aligned bounding box (min, max corners) of scene object `i`, if it exists.
+    pub fn bounds(&self, i: usize) -> Option<(Vec3, Vec3)> {
+        self.aabbs.get(i).map(|b| (b.mins, b.maxs))
+    }
+
     /// Smallest distance from `shape` at `pose` to any obstacle (0 when overlapping), and which.
     /// Obstacles whose bounding boxes are farther than `cutoff` are skipped (`cutoff` is returned
     /// when none is nearer).

@@ -1,15 +1,18 @@
 //! Figures: Fig. 5-style convergence curves of the three learners (training-episode return over
 //! training, mean over seeds), the mean Q over training, and Fig. 6-style routes of the first
 //! seed's first test flight in each scene — a top view over the course's floor plan, a side view
-//! (height along the course) and the greedy Q-value along the path.
+//! (height along the course, over the obstacles' profiles) and the greedy Q-value along the path.
 
 use super::config::{Plan, SceneKey};
 use super::job::{self, JobResult};
 use super::report::return_curve;
 use crate::plot::{PALETTE, Series, Style, line_chart};
 use anyhow::{Context, Result};
+use glam::Vec3;
 use robots::Pose2;
+use sim_worlds::World;
 use sim_worlds::record::{PlottedRoute, Route, StepRecord, plot_routes};
+use sim_worlds::scene::Shape as SceneShape;
 use std::path::{Path, PathBuf};
 
 fn series(label: String, points: Vec<(f64, f64)>, k: usize) -> Series {
@@ -44,6 +47,29 @@ fn floor_route(scene: &str, pts: &[job::RoutePoint]) -> Route {
         });
     }
     r
+}
+
+/// The outline of scene object `i` seen from the side (x, z), above the floor: a sphere's circle;
+/// any other shape its bounding box, which is its silhouette for the upright cylinders and the
+/// cuboids the courses are built of (a bound for a rotated cuboid).
+fn side_outline(world: &World, i: usize) -> Vec<(f64, f64)> {
+    let object = world.scene.objects.get(i);
+    if let Some(SceneShape::Sphere { radius }) = object.map(|o| &o.shape) {
+        let (c, r) = (object.map_or(Vec3::ZERO, |o| o.position), *radius as f64);
+        return (0..=48)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 48.0;
+                (c.x as f64 + r * a.cos(), (c.z as f64 + r * a.sin()).max(0.0))
+            })
+            .collect();
+    }
+    match world.bounds(i) {
+        Some((lo, hi)) => {
+            let (x0, x1, z0, z1) = (lo.x as f64, hi.x as f64, (lo.z as f64).max(0.0), hi.z as f64);
+            vec![(x0, z0), (x0, z1), (x1, z1), (x1, z0), (x0, z0)]
+        }
+        None => Vec::new(),
+    }
 }
 
 /// Every figure; returns their paths.
@@ -110,15 +136,16 @@ pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult]) -> Result<Vec<PathBuf>> 
         let path = out.join(format!("route_top_{}.png", scene.key()));
         plot_routes(&path, env.world(), &plotted, 20.0).with_context(|| format!("{}", path.display()))?;
         figs.push(path);
-        // the obstacles' positions along the course, as thin vertical marks on the side view
-        let (z0, z1) = (0.0, env.course().ceiling as f64);
+        // the obstacles' profiles: every object of an obstacle outlined in the x–z plane
         for o in &env.course().obstacles {
-            side.push(Series {
-                label: o.kind.name().to_string(),
-                points: vec![(o.x as f64, z0), (o.x as f64, z1)],
-                color: plotters::style::RGBColor(150, 150, 150),
-                style: Style::Thin,
-            });
+            for (n, i) in o.objects.clone().enumerate() {
+                side.push(Series {
+                    label: if n == 0 { o.kind.name().to_string() } else { String::new() },
+                    points: side_outline(env.world(), i),
+                    color: plotters::style::RGBColor(150, 150, 150),
+                    style: Style::Thin,
+                });
+            }
         }
         let path = out.join(format!("route_side_{}.png", scene.key()));
         let title = format!("{}: height along the course, first test flight", scene.course());
