@@ -1464,54 +1464,8 @@ mod tests {
         (best, id)
     }
 
-    const PRIMITIVES: &str = r#"
-ambient = 0.4
-[floor]
-z = 0.0
-material = "c"
-[[materials]]
-name = "c"
-kind = "checker"
-color = [0.9, 0.9, 0.9]
-color2 = [0.1, 0.1, 0.1]
-scale = 0.2
-[[objects]]
-name = "tilted_box"
-shape = "box"
-size = [0.8, 0.4, 0.6]
-position = [2.0, 0.5, 0.5]
-rotation_deg = [20.0, -15.0, 35.0]
-material = "c"
-[[objects]]
-name = "ball"
-shape = "sphere"
-radius = 0.3
-position = [2.5, -0.6, 0.4]
-material = "c"
-[[objects]]
-name = "lying_cylinder"
-shape = "cylinder"
-radius = 0.2
-height = 1.0
-position = [3.2, 0.0, 0.3]
-rotation_deg = [90.0, 0.0, 10.0]
-material = "c"
-[[objects]]
-name = "standing_cylinder"
-shape = "cylinder"
-radius = 0.15
-height = 0.9
-position = [1.6, -0.9, 0.45]
-material = "c"
-[[objects]]
-name = "capsule"
-shape = "capsule"
-radius = 0.12
-height = 0.8
-position = [1.4, 1.0, 0.6]
-rotation_deg = [0.0, 40.0, 0.0]
-material = "c"
-"#;
+    /// Every primitive kind (the integration tests' scene).
+    const PRIMITIVES: &str = include_str!("../tests/scenes/primitives.toml");
 
     #[test]
     fn packets_trace_the_bits_of_one_ray_at_a_time() {

@@ -9,58 +9,7 @@ use sim_worlds::scene::{Scene, Shape};
 use sim_worlds::world::World;
 use stereo_vision::Distortion;
 
-const PRIMITIVES: &str = r#"
-ambient = 0.4
-[floor]
-z = 0.0
-material = "c"
-[[materials]]
-name = "c"
-kind = "checker"
-color = [0.9, 0.9, 0.9]
-color2 = [0.1, 0.1, 0.1]
-scale = 0.2
-[[objects]]
-name = "tilted_box"
-shape = "box"
-size = [0.8, 0.4, 0.6]
-position = [2.0, 0.5, 0.5]
-rotation_deg = [20.0, -15.0, 35.0]
-material = "c"
-[[objects]]
-name = "ball"
-shape = "sphere"
-radius = 0.3
-position = [2.5, -0.6, 0.4]
-material = "c"
-[[objects]]
-name = "lying_cylinder"
-shape = "cylinder"
-radius = 0.2
-height = 1.0
-position = [3.2, 0.0, 0.3]
-rotation_deg = [90.0, 0.0, 10.0]
-material = "c"
-[[objects]]
-name = "standing_cylinder"
-shape = "cylinder"
-radius = 0.15
-height = 0.9
-position = [1.6, -0.9, 0.45]
-material = "c"
-[[objects]]
-name = "capsule"
-shape = "capsule"
-radius = 0.12
-height = 0.8
-position = [1.4, 1.0, 0.6]
-rotation_deg = [0.0, 40.0, 0.0]
-material = "c"
-[[lights]]
-kind = "directional"
-direction = [0.3, 0.1, -1.0]
-intensity = 0.6
-"#;
+const PRIMITIVES: &str = include_str!("scenes/primitives.toml");
 
 /// Compares depth images. Boxes, spheres and the floor are analytic in parry too: 1e-4 relative,
 /// every pixel. parry casts rays on cylinders and capsules by GJK (a support-map iteration with its
