@@ -1,7 +1,5 @@
 //! The robot models of `assets/robots/`, embedded in the library so that users need no file paths.
 
-use std::path::PathBuf;
-
 use crate::error::Result;
 use crate::model::Robot;
 
@@ -16,11 +14,6 @@ pub const ROBOBO_URDF: &str = include_str!("../../../assets/robots/robobo.urdf")
 
 /// `assets/robots/quadrotor.urdf` (its parameters: [`crate::quadrotor::quadrotor_params`]).
 pub const QUADROTOR_URDF: &str = include_str!("../../../assets/robots/quadrotor.urdf");
-
-/// Directory holding the robot assets in this source tree (`<workspace>/assets/robots`).
-pub fn assets_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots")
-}
 
 /// The MiRo model (see `assets/robots/README.md` for every number).
 pub fn miro() -> Result<Robot> {

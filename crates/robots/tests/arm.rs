@@ -27,7 +27,8 @@ fn brabo() -> Robot {
 #[test]
 fn committed_tal_brabo_urdf_is_generated_from_the_dh_table() {
     let generated = tal_brabo().to_urdf().unwrap();
-    let path = robots::assets::assets_dir().join("tal_brabo.urdf");
+    // the committed file in this source tree (the library itself embeds it: `robots::assets`)
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/tal_brabo.urdf");
     if std::env::var_os("ROBOTS_BLESS").is_some() {
         let tmp = path.with_extension("urdf.tmp");
         std::fs::write(&tmp, &generated).unwrap();
