@@ -6,7 +6,8 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
-use crate::gemm::{Strided, choose, gemm, gemm_bc, gemm_faer_strided, gemm_nt};
+use crate::gemm::choose::{strided_product, strided_product_nt};
+use crate::gemm::{Strided, choose, gemm};
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -952,17 +953,6 @@ struct LstmBuffers {
     dxs: Vec<f32>,
 }
 
-/// Whether an LSTM product with a weight matrix of `weights` values takes the strided vector
-/// kernels (`gemm_bc`, `gemm_nt`) or `faer`: the rule of a Linear layer's backward products
-/// ([`choose`]) — the unpacked AVX-512 kernels while the weights stay in L2
-/// ([`choose::L2_WEIGHTS`]), `faer`'s packed kernels for larger weights and without AVX-512 (where
-/// the strided kernels run their auto-vectorised portable body: 65 % of a DRQN update on the
-/// UAV study's 1600 → 512 LSTM on an AVX2 machine). The two give the same values up to rounding,
-/// not the same bits.
-fn lstm_vector_kernels(weights: usize) -> bool {
-    simd::level() == simd::Level::Avx512 && weights <= choose::L2_WEIGHTS
-}
-
 /// Single-layer LSTM, PyTorch gate order (i, f, g, o), zero initial state, BPTT over the sequence.
 #[derive(Clone, Debug)]
 pub(crate) struct Lstm {
@@ -1002,12 +992,7 @@ impl Lstm {
         let whh = Strided { data: &p[self.whh..self.whh + g4 * h], ld: h };
         // Z [4H, TB] += W_ih [4H, I] · X [I, TB], all steps at once
         let xs = Strided { data: &bf.xs, ld: tb };
-        if lstm_vector_kernels(g4 * ni) {
-            gemm_bc(g4, tb, ni, wih, false, xs, &mut bf.gates, tb, true);
-        } else {
-            gemm_faer_strided(g4, tb, ni, wih, false, xs, false, &mut bf.gates, tb, true);
-        }
-        let rec_vk = lstm_vector_kernels(g4 * h);
+        strided_product(g4 * ni, g4, tb, ni, wih, false, xs, &mut bf.gates, tb, true);
         bf.c.resize(h * tb, 0.0);
         bf.tc.resize(h * tb, 0.0);
         bf.hs.resize(h * tb, 0.0);
@@ -1020,11 +1005,7 @@ impl Lstm {
             if t > 0 {
                 // Z_t [4H, B] += W_hh [4H, H] · h_{t−1} [H, B]
                 let hprev = Strided { data: &bf.hs[col..], ld: tb };
-                if rec_vk {
-                    gemm_bc(g4, bsz, h, whh, false, hprev, &mut bf.gates[col..], tb, true);
-                } else {
-                    gemm_faer_strided(g4, bsz, h, whh, false, hprev, false, &mut bf.gates[col..], tb, true);
-                }
+                strided_product(g4 * h, g4, bsz, h, whh, false, hprev, &mut bf.gates[col..], tb, true);
             }
             let (h_out, ldh, hcol) =
                 if t + 1 < t_len { (&mut bf.hs, tb, col + bsz) } else { (&mut bf.hlast, bsz, 0) };
@@ -1076,7 +1057,6 @@ impl Lstm {
         bf.dh.resize(h * bsz, 0.0);
         bf.dc.clear();
         bf.dc.resize(h * bsz, 0.0);
-        let (in_vk, rec_vk) = (lstm_vector_kernels(g4 * ni), lstm_vector_kernels(g4 * h));
         for t in (0..t_len).rev() {
             let col = t * bsz;
             if self.all_steps || t + 1 == t_len {
@@ -1108,32 +1088,28 @@ impl Lstm {
             if t > 0 {
                 // dh_{t−1} [H, B] = W_hhᵀ [H, 4H] · dZ_t [4H, B]
                 let dzt = Strided { data: &bf.dz[col..], ld: tb };
-                if rec_vk {
-                    gemm_bc(h, bsz, g4, whh, true, dzt, &mut bf.dh, bsz, false);
-                } else {
-                    gemm_faer_strided(h, bsz, g4, whh, true, dzt, false, &mut bf.dh, bsz, false);
-                }
+                strided_product(g4 * h, h, bsz, g4, whh, true, dzt, &mut bf.dh, bsz, false);
             }
         }
         // dW_ih [4H, I] += dZ [4H, TB] · Xᵀ; dW_hh [4H, H] += dZ · Hsᵀ
         let dz = Strided { data: &bf.dz, ld: tb };
         let xs = Strided { data: &bf.xs, ld: tb };
-        let gwih = &mut g[self.wih..self.wih + g4 * ni];
-        if in_vk {
-            gemm_nt(g4, ni, tb, dz, xs, gwih, ni, true);
-        } else {
-            gemm_faer_strided(g4, ni, tb, dz, false, xs, true, gwih, ni, true);
-        }
+        strided_product_nt(g4 * ni, g4, ni, tb, dz, xs, &mut g[self.wih..self.wih + g4 * ni], ni, true);
         if t_len > 1 {
             // block 0 of Hs (the zero initial state) adds nothing: start at step 1
             let dz1 = Strided { data: &bf.dz[bsz..], ld: tb };
             let hs1 = Strided { data: &bf.hs[bsz..], ld: tb };
-            let gwhh = &mut g[self.whh..self.whh + g4 * h];
-            if rec_vk {
-                gemm_nt(g4, h, tb - bsz, dz1, hs1, gwhh, h, true);
-            } else {
-                gemm_faer_strided(g4, h, tb - bsz, dz1, false, hs1, true, gwhh, h, true);
-            }
+            strided_product_nt(
+                g4 * h,
+                g4,
+                h,
+                tb - bsz,
+                dz1,
+                hs1,
+                &mut g[self.whh..self.whh + g4 * h],
+                h,
+                true,
+            );
         }
         bf.dh.clear();
         bf.dh.resize(g4, 0.0);
@@ -1146,11 +1122,7 @@ impl Lstm {
             // dX [I, TB] = W_ihᵀ [I, 4H] · dZ [4H, TB]
             bf.dxs.resize(ni * tb, 0.0);
             let dz = Strided { data: &bf.dz, ld: tb };
-            if in_vk {
-                gemm_bc(ni, tb, g4, wih, true, dz, &mut bf.dxs, tb, false);
-            } else {
-                gemm_faer_strided(ni, tb, g4, wih, true, dz, false, &mut bf.dxs, tb, false);
-            }
+            strided_product(g4 * ni, ni, tb, g4, wih, true, dz, &mut bf.dxs, tb, false);
             for b in 0..bsz {
                 for t in 0..t_len {
                     for (i, o) in

@@ -10,13 +10,18 @@
 //! - Backward: for weights up to 256 KiB ([`L2_WEIGHTS`]) with at least 32 inputs, the packed
 //!   kernel (AVX-512 always; AVX2 only with at least an eighth of the output gradients zero, else
 //!   `faer`); other weights up to 256 KiB at AVX-512 the broadcast kernel; the rest `faer`.
+//! - The LSTM's strided products ([`strided_product`], [`strided_product_nt`]): the broadcast or
+//!   dot-product kernel where a Linear's backward product takes the broadcast kernel
+//!   ([`unpacked_at`]), else `faer` on the same strided views. Unlike the Linear paths these two
+//!   give the same values up to rounding, not the same bits.
 //!
 //! `NETS_NO_SKIP` set in the environment at the first call turns the skipping off (to compare).
 
 use super::bc::gemm_bc_at;
 use super::columns::{gather_columns_at, nonzero_columns_at};
+use super::nt::gemm_nt_at;
 use super::pk::{PkIndex, gemm_pk_at, pk_fast_at, pk_forward_ok_at};
-use super::{BOp, Strided, gemm};
+use super::{BOp, Strided, gemm, gemm_faer_strided};
 use simd::Level;
 
 /// The largest weight matrix (in values: 256 KiB of `f32`, e.g. 256 × 256) whose backward products
@@ -146,7 +151,7 @@ pub(crate) fn linear_backward_at(
             backward_packed(lv, rows, i, o, x, w, gy, gw, gx, store, ox, gyc)
         });
     }
-    let unpacked = small && lv == Level::Avx512;
+    let unpacked = unpacked_at(lv, o * i);
     // dW [o, i] += gyᵀ [o, rows] · x [rows, i]
     let gys = Strided { data: gy, ld: o };
     let xs = Strided { data: x, ld: i };
@@ -164,6 +169,60 @@ pub(crate) fn linear_backward_at(
         }
     }
     if unpacked { Path::Broadcast } else { Path::Faer }
+}
+
+/// Whether a product whose weight matrix has `weights` values takes the unpacked strided kernels
+/// (`gemm_bc`, `gemm_nt`) at level `lv` rather than `faer`: at AVX-512 while the weights stay in
+/// L2 ([`L2_WEIGHTS`]). Without AVX-512 those kernels run their auto-vectorised portable body,
+/// which `faer`'s packed kernels beat (65 % of a DRQN update on the UAV study's 1600 → 512 LSTM
+/// on an AVX2 machine before the LSTM took this rule; docs/PERFORMANCE.md).
+pub(crate) fn unpacked_at(lv: Level, weights: usize) -> bool {
+    lv == Level::Avx512 && weights <= L2_WEIGHTS
+}
+
+/// `C (+)= op(A) · B` on strided operands (`B`'s rows contiguous; see `gemm_bc`) for a product
+/// whose weight matrix has `weights` values: `gemm_bc` where [`unpacked_at`], else `faer`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn strided_product(
+    weights: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    let lv = simd::level();
+    if unpacked_at(lv, weights) {
+        gemm_bc_at(lv, m, n, k, a, ta, b, c, ldc, accumulate);
+    } else {
+        gemm_faer_strided(m, n, k, a, ta, b, false, c, ldc, accumulate);
+    }
+}
+
+/// `C (+)= A · Bᵀ` on strided operands (both with rows along `k`; see `gemm_nt`) for a product
+/// whose weight matrix has `weights` values: `gemm_nt` where [`unpacked_at`], else `faer`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn strided_product_nt(
+    weights: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    b: Strided<'_>,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    let lv = simd::level();
+    if unpacked_at(lv, weights) {
+        gemm_nt_at(lv, m, n, k, a, b, c, ldc, accumulate);
+    } else {
+        gemm_faer_strided(m, n, k, a, false, b, true, c, ldc, accumulate);
+    }
 }
 
 /// [`linear_backward_at`] through the packed kernel (`pk_fast_at(lv)`), leaving out the outputs
