@@ -130,7 +130,6 @@ impl Layer {
                     ybuf: Vec::new(),
                     dcols: Vec::new(),
                     pbuf: Vec::new(),
-                    kept: false,
                 })
             }
             LayerSpec::MaxPool2d { kernel, stride } => {
@@ -446,9 +445,6 @@ pub(crate) struct Conv2d {
     dcols: Vec<f32>,
     /// One sample's input planes with a zero border (padded layers), or its gradient.
     pbuf: Vec<f32>,
-    /// Whether `cols` holds the whole batch's im2col from the last forward (see
-    /// [`CONV_KEEP_VALUES`]).
-    kept: bool,
 }
 
 /// Copies `src` to `dst` (the same length): the common kernel widths as 16-byte moves (a copy of
@@ -566,6 +562,13 @@ impl Conv2d {
         (CONV_CHUNK_VALUES / per.max(1)).clamp(1, self.geo.batch.max(1))
     }
 
+    /// Whether `cols` keeps every chunk's matrix from the forward pass for the backward one: one
+    /// chunk holds the batch, or the batch's matrix has at most [`CONV_KEEP_VALUES`] values.
+    fn keeps_cols(&self) -> bool {
+        let per = self.cin * self.k[0] * self.k[1] * self.geo.oh * self.geo.ow;
+        self.chunk() >= self.geo.batch || per * self.geo.batch <= CONV_KEEP_VALUES
+    }
+
     fn windows(&self) -> Windows {
         let ConvGeo { h, w, oh, ow, .. } = self.geo;
         Windows {
@@ -670,17 +673,16 @@ impl Conv2d {
         let kk = self.cin * self.k[0] * self.k[1];
         let plane = oh * ow;
         let cb = self.chunk();
-        // keep every chunk's matrix for the backward pass when the batch's is small enough
-        self.kept = cb >= bsz || kk * bsz * plane <= CONV_KEEP_VALUES;
+        let kept = self.keeps_cols();
         let wt = &p[self.w..self.w + self.cout * kk];
         let bias = &p[self.b..self.b + self.cout];
         let mut cols = std::mem::take(&mut self.cols);
-        cols.resize(kk * if self.kept { bsz } else { cb } * plane, 0.0);
+        cols.resize(kk * if kept { bsz } else { cb } * plane, 0.0);
         self.ybuf.resize(self.cout * cb * plane, 0.0);
         for b0 in (0..bsz).step_by(cb) {
             let b1 = (b0 + cb).min(bsz);
             let n = (b1 - b0) * plane;
-            let off = if self.kept { kk * b0 * plane } else { 0 };
+            let off = if kept { kk * b0 * plane } else { 0 };
             let c = &mut cols[off..off + kk * n];
             self.im2col(&x.data, b0, b1, c);
             // ybuf [cout, n] = W [cout, kk] · colsᵀ [kk, n]
@@ -704,7 +706,7 @@ impl Conv2d {
         let kk = self.cin * self.k[0] * self.k[1];
         let plane = oh * ow;
         let cb = self.chunk();
-        let kept = self.kept;
+        let kept = self.keeps_cols();
         let mut cols = std::mem::take(&mut self.cols);
         if let Some(gx) = gx.as_deref_mut() {
             gx.data.fill(0.0);
