@@ -717,6 +717,21 @@ impl Renderer {
 /// Pixels traced together: one vector of f32 at AVX2's width.
 const LANES: usize = 8;
 
+/// The x and y of up to [`LANES`] camera-frame rays (d.z = 1) as lanes; spare lanes repeat the
+/// last ray (their results are not stored).
+#[inline(always)]
+fn ray_lanes(rays: &[Vec3]) -> ([f32; LANES], [f32; LANES]) {
+    let n = rays.len();
+    debug_assert!(n > 0 && n <= LANES);
+    let (mut dx, mut dy) = ([0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        let d = rays[k.min(n - 1)];
+        dx[k] = d.x;
+        dy[k] = d.y;
+    }
+    (dx, dy)
+}
+
 /// Trace up to [`LANES`] rays of one tile (`rays`, camera frame, d.z = 1) against the floor and the
 /// tile's candidates `cands` (sorted by nearest possible depth): per lane the depth (+∞ for none)
 /// and the primitive (`u16::MAX` for the floor or none); lanes past `rays.len()` are spare. Lane by lane the same arithmetic, in
@@ -727,15 +742,7 @@ const LANES: usize = 8;
 /// the compiler vectorises.
 #[inline(always)]
 fn trace_packet(frame: &Frame, cands: &[(f32, u16)], rays: &[Vec3]) -> ([f32; LANES], [u16; LANES]) {
-    let n = rays.len();
-    debug_assert!(n > 0 && n <= LANES);
-    let (mut dx, mut dy) = ([0f32; LANES], [0f32; LANES]);
-    for k in 0..LANES {
-        // spare lanes repeat the last ray (their results are not stored)
-        let d = rays[k.min(n - 1)];
-        dx[k] = d.x;
-        dy[k] = d.y;
-    }
+    let (dx, dy) = ray_lanes(rays);
     let rc = &frame.rc;
     let (mut ix, mut iy, mut iz) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
     for k in 0..LANES {
@@ -827,14 +834,7 @@ unsafe fn trace_packet_avx2(
     rays: &[Vec3],
 ) -> ([f32; LANES], [u16; LANES]) {
     use std::arch::x86_64::*;
-    let n = rays.len();
-    debug_assert!(n > 0 && n <= LANES);
-    let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
-    for k in 0..LANES {
-        let d = rays[k.min(n - 1)];
-        ax[k] = d.x;
-        ay[k] = d.y;
-    }
+    let (ax, ay) = ray_lanes(rays);
     // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
     // stores are unaligned ones of whole `[f32; 8]` / `[i32; 8]` arrays.
     unsafe {
