@@ -1,5 +1,5 @@
 //! A loop over one of the renderer's perf workloads, for profilers (`perf record`, callgrind):
-//! `render_profile depth|uav|uav-rgb|uav-depth|stereo [seconds]` prints the frames per second on one thread.
+//! `render_profile depth|uav|uav-rgb|uav-depth|stereo|env-stereo|env-stereo-320 [seconds]` prints the frames per second on one thread.
 //! The workloads are those of `perf --only render` (`crates/bench/src/perf/work.rs`).
 
 use sim_worlds::camera::{CameraModel, pinhole};
@@ -69,7 +69,31 @@ fn main() {
                 black_box((&a, &d));
             })
         }
-        _ => panic!("depth, uav, uav-rgb, uav-depth or stereo"),
+        "env-stereo" | "env-stereo-320" => {
+            // a whole MiRo stereo step on one thread (render both eyes' spans, remap, BM, cells),
+            // as `env/miro-room-stereo-640x360` of `perf --only env`
+            let (w, h) = if what == "env-stereo" { (640, 360) } else { (320, 180) };
+            let cfg = MiroConfig {
+                width: w,
+                height: h,
+                parallel_render: false,
+                record: false,
+                ..MiroConfig::room(ObsMode::Stereo)
+            };
+            let mut env = MiroEnv::new(cfg, 1).unwrap();
+            rl_core::Env::reset(&mut env, Some(1)).unwrap();
+            let mut k = 0u32;
+            Box::new(move || {
+                k += 1;
+                let a = if k % 5 == 0 { sim_worlds::miro::LEFT } else { sim_worlds::miro::FORWARD };
+                let s = rl_core::Env::step(&mut env, a).unwrap();
+                if s.done() {
+                    rl_core::Env::reset(&mut env, None).unwrap();
+                }
+                black_box(s.reward);
+            })
+        }
+        _ => panic!("depth, uav, uav-rgb, uav-depth, stereo, env-stereo or env-stereo-320"),
     };
     work();
     let t = Instant::now();
