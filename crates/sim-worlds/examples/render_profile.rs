@@ -85,7 +85,7 @@ fn main() {
             let mut k = 0u32;
             Box::new(move || {
                 k += 1;
-                let a = if k % 5 == 0 { sim_worlds::miro::LEFT } else { sim_worlds::miro::FORWARD };
+                let a = if k.is_multiple_of(5) { sim_worlds::miro::LEFT } else { sim_worlds::miro::FORWARD };
                 let s = rl_core::Env::step(&mut env, a).unwrap();
                 if s.done() {
                     rl_core::Env::reset(&mut env, None).unwrap();
