@@ -20,7 +20,7 @@
 
 use crate::camera::CameraModel;
 use crate::scene::{Light, Scene, Shape};
-use crate::texture::TextureEval;
+use crate::texture::{Lanes, TextureEval};
 use glam::{Mat3, Vec3};
 use parry3d::math::Pose;
 use rayon::prelude::*;
@@ -576,7 +576,6 @@ impl Renderer {
         let noisy = settings.noise_sigma > 0.0;
         let key = hash64(settings.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
         let table = noise_table();
-        let floor_mat = self.floor.map(|f| f.1).unwrap_or(0);
         // per-row arrays: world point, world normal, albedo (RGB), light, noise (RGB)
         let (mut px, mut py, mut pz) = (vec![0f32; w], vec![0f32; w], vec![0f32; w]);
         let (mut nx, mut ny, mut nz) = (vec![0f32; w], vec![0f32; w], vec![0f32; w]);
@@ -594,61 +593,44 @@ impl Renderer {
             let rays = &cam.rays[j * w..(j + 1) * w];
             let mut i = a0;
             while i < b0 {
-                #[cfg(target_arch = "x86_64")]
-                if AVX2 && i + LANES <= b0 {
-                    // eight pixels on one Noise-textured floor or sphere: shaded in AVX2 registers
+                if i + LANES <= b0 {
+                    let ts = &trow[i..i + LANES];
+                    if ts.iter().all(|t| !t.is_finite()) {
+                        // eight pixels of background
+                        let c = self.background;
+                        for k in 0..LANES {
+                            (alb[3 * (i + k)], alb[3 * (i + k) + 1], alb[3 * (i + k) + 2]) = (c.x, c.y, c.z);
+                        }
+                        nx[i..i + LANES].fill(0.0);
+                        ny[i..i + LANES].fill(0.0);
+                        nz[i..i + LANES].fill(0.0);
+                        i += LANES;
+                        continue;
+                    }
                     let id = irow[i];
-                    let mat = if id == u16::MAX { floor_mat } else { self.prims[id as usize].material };
-                    let sphere =
-                        id != u16::MAX && matches!(self.prims[id as usize].shape, Shape::Sphere { .. });
-                    if (id == u16::MAX || sphere)
-                        && irow[i..i + LANES].iter().all(|&k| k == id)
-                        && trow[i..i + LANES].iter().all(|t| t.is_finite())
-                        && let Some(tex) = self.textures[mat].baked_noise_parts()
-                        && let Some(wrapped) = self.noise_rows[mat].as_deref()
-                    {
-                        let fp =
-                            (id != u16::MAX).then(|| (&frame.prims[id as usize], &self.prims[id as usize]));
-                        // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the
-                        // CPU has AVX2; the slices hold the eight pixels from `i`.
-                        unsafe {
-                            shade8_noise_avx2(
-                                rc,
-                                cpos,
-                                fp,
-                                tex,
-                                wrapped,
-                                &rays[i..i + LANES],
-                                &trow[i..i + LANES],
-                                [&mut px[i..i + LANES], &mut py[i..i + LANES], &mut pz[i..i + LANES]],
-                                [&mut nx[i..i + LANES], &mut ny[i..i + LANES], &mut nz[i..i + LANES]],
-                                &mut alb[3 * i..3 * (i + LANES)],
-                            )
-                        };
+                    if irow[i..i + LANES].iter().all(|&k| k == id) && ts.iter().all(|t| t.is_finite()) {
+                        // eight pixels on one primitive (or the floor): shaded as lanes
+                        let (p, n, a) = self.shade8::<AVX2>(frame, rc, cpos, id, &rays[i..i + LANES], ts);
+                        px[i..i + LANES].copy_from_slice(&p[0]);
+                        py[i..i + LANES].copy_from_slice(&p[1]);
+                        pz[i..i + LANES].copy_from_slice(&p[2]);
+                        nx[i..i + LANES].copy_from_slice(&n[0]);
+                        ny[i..i + LANES].copy_from_slice(&n[1]);
+                        nz[i..i + LANES].copy_from_slice(&n[2]);
+                        for k in 0..LANES {
+                            (alb[3 * (i + k)], alb[3 * (i + k) + 1], alb[3 * (i + k) + 2]) =
+                                (a[0][k], a[1][k], a[2][k]);
+                        }
                         i += LANES;
                         continue;
                     }
                 }
-                let t = trow[i];
-                let (a, n) = if t.is_finite() {
-                    let d = rays[i];
-                    let pc = d * t;
-                    let pw = cpos + *rc * pc;
+                let (pw, n, a) = self.shade1(frame, rc, cpos, irow[i], rays[i], trow[i]);
+                if trow[i].is_finite() {
                     px[i] = pw.x;
                     py[i] = pw.y;
                     pz[i] = pw.z;
-                    let id = irow[i];
-                    let (nw, mat) = if id == u16::MAX {
-                        (Vec3::Z, floor_mat)
-                    } else {
-                        let fp = &frame.prims[id as usize];
-                        let p = &self.prims[id as usize];
-                        (normal_world(fp, p, d, t), p.material)
-                    };
-                    (self.textures[mat].albedo(pw, nw), nw)
-                } else {
-                    (self.background, Vec3::ZERO)
-                };
+                }
                 alb[3 * i] = a.x;
                 alb[3 * i + 1] = a.y;
                 alb[3 * i + 2] = a.z;
@@ -687,11 +669,11 @@ impl Renderer {
             }
             // colour (+ noise), rounded to 8 bits over the row's span
             let alb = &mut alb[3 * a0..3 * b0];
-            for (i, &l) in lit.iter().enumerate() {
+            for (c, &l) in alb.chunks_exact_mut(3).zip(lit.iter()) {
                 let l = l * 255.0;
-                alb[3 * i] *= l;
-                alb[3 * i + 1] *= l;
-                alb[3 * i + 2] *= l;
+                c[0] *= l;
+                c[1] *= l;
+                c[2] *= l;
             }
             let orow = &mut out[3 * (r * w + a0)..3 * (r * w + b0)];
             if noisy {
@@ -712,10 +694,80 @@ impl Renderer {
             }
         }
     }
+
+    /// One pixel's world point, world normal and albedo: ray `d` (camera frame) hitting primitive
+    /// `id` (`u16::MAX`: the floor) at depth `t`; the background colour and a zero normal (and
+    /// no point) where `t` is not finite.
+    #[inline(always)]
+    fn shade1(&self, frame: &Frame, rc: &Mat3, cpos: Vec3, id: u16, d: Vec3, t: f32) -> (Vec3, Vec3, Vec3) {
+        if !t.is_finite() {
+            return (Vec3::ZERO, Vec3::ZERO, self.background);
+        }
+        let pc = d * t;
+        let pw = cpos + *rc * pc;
+        let (nw, mat) = if id == u16::MAX {
+            (Vec3::Z, self.floor.map(|f| f.1).unwrap_or(0))
+        } else {
+            let fp = &frame.prims[id as usize];
+            let p = &self.prims[id as usize];
+            (normal_world(fp, p, d, t), p.material)
+        };
+        (pw, nw, self.textures[mat].albedo(pw, nw))
+    }
+
+    /// [`Renderer::shade1`] of eight pixels that hit one primitive `id` (or the floor) at finite
+    /// depths `ts` along `rays` (camera frame, d.z = 1): world points, normals and albedos as
+    /// lanes ([`geometry8`], [`TextureEval::albedo8`]; with AVX2, in AVX2 registers by
+    /// [`geometry8_avx2`], [`noise8_avx2`] and [`TextureEval::albedo8_avx2`]). Lane by lane the operations of `shade1`, so its bits.
+    #[inline(always)]
+    #[allow(clippy::type_complexity)]
+    fn shade8<const AVX2: bool>(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        id: u16,
+        rays: &[Vec3],
+        ts: &[f32],
+    ) -> ([Lanes; 3], [Lanes; 3], [Lanes; 3]) {
+        let (fp, mat) = if id == u16::MAX {
+            (None, self.floor.map(|f| f.1).unwrap_or(0))
+        } else {
+            let p = &self.prims[id as usize];
+            (Some((&frame.prims[id as usize], p)), p.material)
+        };
+        #[cfg(target_arch = "x86_64")]
+        let (p, n) = if AVX2 {
+            // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the CPU has
+            // AVX2.
+            unsafe { geometry8_avx2(rc, cpos, fp, rays, ts) }
+        } else {
+            geometry8(rc, cpos, fp, rays, ts)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (p, n) = geometry8(rc, cpos, fp, rays, ts);
+        #[cfg(target_arch = "x86_64")]
+        if AVX2
+            && let Some(tex) = self.textures[mat].baked_noise_parts()
+            && let Some(wrapped) = self.noise_rows[mat].as_deref()
+        {
+            // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the CPU has
+            // AVX2.
+            let a = unsafe { noise8_avx2(tex, wrapped, &p, &n) };
+            return (p, n, a);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: as above.
+            return (p, n, unsafe { self.textures[mat].albedo8_avx2(&p, &n) });
+        }
+        let a = self.textures[mat].albedo8(&p, &n);
+        (p, n, a)
+    }
 }
 
 /// Pixels traced together: one vector of f32 at AVX2's width.
-const LANES: usize = 8;
+const LANES: usize = crate::texture::LANES;
 
 /// The x and y of up to [`LANES`] camera-frame rays (d.z = 1) as lanes; spare lanes repeat the
 /// last ray (their results are not stored).
@@ -977,54 +1029,161 @@ unsafe fn trace_packet_avx2(
     }
 }
 
-/// Points, normals and albedos of eight pixels that hit one primitive (`fp`, or the floor for
-/// `None`) wearing a `Noise` material (`tex`: [`TextureEval::baked_noise_parts`]), in AVX2
-/// registers: the operations of the per-pixel shading (world point, [`normal_world`] of a sphere,
-/// the solid projection and the baked bilinear lookup of [`TextureEval::albedo`], `lerp`) lane by
-/// lane in the same order, so the same bits.
-///
-/// # Safety
-/// The CPU must support AVX2; every slice holds eight pixels (`alb`: 24 values).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-#[allow(clippy::too_many_arguments)]
-unsafe fn shade8_noise_avx2(
+/// `v.normalize_or(fallback)` lane by lane (glam's: `1 / length`, kept when finite and positive).
+#[inline(always)]
+fn normalize_or8(v: [Lanes; 3], fallback: Vec3) -> [Lanes; 3] {
+    let mut o = [[0f32; LANES]; 3];
+    for k in 0..LANES {
+        let (x, y, z) = (v[0][k], v[1][k], v[2][k]);
+        let rcp = 1.0 / (x * x + y * y + z * z).sqrt();
+        let ok = rcp.is_finite() && rcp > 0.0;
+        o[0][k] = if ok { x * rcp } else { fallback.x };
+        o[1][k] = if ok { y * rcp } else { fallback.y };
+        o[2][k] = if ok { z * rcp } else { fallback.z };
+    }
+    o
+}
+
+/// `m * v` lane by lane, glam's order: `(x_axis·v.x + y_axis·v.y) + z_axis·v.z`.
+#[inline(always)]
+fn mat_lanes(m: &Mat3, v: &[Lanes; 3]) -> [Lanes; 3] {
+    let mut o = [[0f32; LANES]; 3];
+    for k in 0..LANES {
+        let (x, y, z) = (v[0][k], v[1][k], v[2][k]);
+        o[0][k] = m.x_axis.x * x + m.y_axis.x * y + m.z_axis.x * z;
+        o[1][k] = m.x_axis.y * x + m.y_axis.y * y + m.z_axis.y * z;
+        o[2][k] = m.x_axis.z * x + m.y_axis.z * y + m.z_axis.z * z;
+    }
+    o
+}
+
+/// World points and world normals of eight pixels whose rays `rays` (camera frame, d.z = 1) hit
+/// one primitive `fp` (`None`: the floor) at finite depths `ts`: the operations of
+/// [`Renderer::shade1`] and [`normal_world`] lane by lane, in the same order (`d · t`,
+/// `cpos + rc · pc`, the local hit `origin + (rot · d) · t`, each shape's normal with its
+/// branches as per-lane selects), in straight-line lane loops the compiler vectorises.
+#[inline(always)]
+fn geometry8(
     rc: &Mat3,
     cpos: Vec3,
     fp: Option<(&FramePrim, &Prim)>,
-    tex: (&[u8], f32, Vec3, Vec3),
-    wrapped: &[u8],
     rays: &[Vec3],
     ts: &[f32],
-    p_out: [&mut [f32]; 3],
-    n_out: [&mut [f32]; 3],
-    alb: &mut [f32],
-) {
-    use crate::texture::{BAKE, BAKE_RES};
+) -> ([Lanes; 3], [Lanes; 3]) {
+    assert!(rays.len() == LANES && ts.len() == LANES);
+    let (mut dx, mut dy, mut t) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+    for k in 0..LANES {
+        (dx[k], dy[k], t[k]) = (rays[k].x, rays[k].y, ts[k]);
+    }
+    // pc = d · t (d.z = 1, so pc.z = t), pw = cpos + rc · pc
+    let mut pc = [[0f32; LANES]; 3];
+    for k in 0..LANES {
+        (pc[0][k], pc[1][k], pc[2][k]) = (dx[k] * t[k], dy[k] * t[k], t[k]);
+    }
+    let mut pw = mat_lanes(rc, &pc);
+    for (v, c) in pw.iter_mut().zip([cpos.x, cpos.y, cpos.z]) {
+        for x in v.iter_mut() {
+            *x += c;
+        }
+    }
+    let Some((fp, p)) = fp else {
+        return (pw, [[0.0; LANES], [0.0; LANES], [1.0; LANES]]);
+    };
+    // the local hit: origin + (rot · d) · t, with rot · d = (x_axis·dx + y_axis·dy) + z_axis
+    let (m, o) = (&fp.rot, fp.origin);
+    let mut l = [[0f32; LANES]; 3];
+    for k in 0..LANES {
+        let lx = m.x_axis.x * dx[k] + m.y_axis.x * dy[k] + m.z_axis.x;
+        let ly = m.x_axis.y * dx[k] + m.y_axis.y * dy[k] + m.z_axis.y;
+        let lz = m.x_axis.z * dx[k] + m.y_axis.z * dy[k] + m.z_axis.z;
+        (l[0][k], l[1][k], l[2][k]) = (o.x + lx * t[k], o.y + ly * t[k], o.z + lz * t[k]);
+    }
+    let n = match fp.shape {
+        Shape::Cuboid { .. } => {
+            // the face's axis (world frame), signed as the local hit
+            let (r, ih) = (&p.rot, p.inv_half);
+            let mut n = [[0f32; LANES]; 3];
+            for k in 0..LANES {
+                let (qx, qy, qz) = ((l[0][k] * ih.x).abs(), (l[1][k] * ih.y).abs(), (l[2][k] * ih.z).abs());
+                let (axis, c) = if qx >= qy && qx >= qz {
+                    (r.x_axis, l[0][k])
+                } else if qy >= qz {
+                    (r.y_axis, l[1][k])
+                } else {
+                    (r.z_axis, l[2][k])
+                };
+                let sg = c.signum();
+                (n[0][k], n[1][k], n[2][k]) = (axis.x * sg, axis.y * sg, axis.z * sg);
+            }
+            return (pw, n);
+        }
+        Shape::Sphere { .. } => normalize_or8(l, Vec3::Z),
+        Shape::Cylinder { radius, half_height } => {
+            let side = normalize_or8([l[0], l[1], [0.0; LANES]], Vec3::X);
+            let mut n = side;
+            for k in 0..LANES {
+                let (x, y, z) = (l[0][k], l[1][k], l[2][k]);
+                let rr = (x * x + y * y).sqrt();
+                if (z.abs() - half_height).abs() < (rr - radius).abs() {
+                    (n[0][k], n[1][k], n[2][k]) = (0.0, 0.0, z.signum());
+                }
+            }
+            n
+        }
+        Shape::Capsule { half_height, .. } => {
+            let mut v = l;
+            for k in 0..LANES {
+                let z = l[2][k].clamp(-half_height, half_height);
+                (v[0][k], v[1][k], v[2][k]) = (l[0][k] - 0.0, l[1][k] - 0.0, l[2][k] - z);
+            }
+            normalize_or8(v, Vec3::Z)
+        }
+    };
+    (pw, mat_lanes(&p.rot, &n))
+}
+
+/// [`geometry8`] in AVX2 registers: the same operations lane by lane in the same order (no FMA;
+/// `signum` of the finite local hit as its sign on 1; the branches of the normals as blends),
+/// so the same bits. Capsules take the portable lanes.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn geometry8_avx2(
+    rc: &Mat3,
+    cpos: Vec3,
+    fp: Option<(&FramePrim, &Prim)>,
+    rays: &[Vec3],
+    ts: &[f32],
+) -> ([Lanes; 3], [Lanes; 3]) {
     use std::arch::x86_64::*;
-    assert!(rays.len() == LANES && ts.len() == LANES && alb.len() == 3 * LANES);
-    assert!(p_out.iter().chain(n_out.iter()).all(|v| v.len() == LANES));
-    let (baked, inv_scale, c1, c2) = tex;
-    assert_eq!(baked.len(), BAKE * BAKE);
-    assert_eq!(wrapped.len(), (BAKE + 1) * BAKE + 4);
+    if let Some((f, _)) = fp
+        && matches!(f.shape, Shape::Capsule { .. })
+    {
+        return geometry8(rc, cpos, fp, rays, ts);
+    }
+    assert!(rays.len() == LANES && ts.len() == LANES);
     let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
     for k in 0..LANES {
         ax[k] = rays[k].x;
         ay[k] = rays[k].y;
     }
     // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
-    // stores are unaligned ones of whole eight-lane arrays and slices (lengths asserted above);
-    // the gathers read 4 bytes of `wrapped` at byte offsets y·(BAKE + 1) + x with x, y < BAKE
-    // (masked below), so at most (BAKE + 1)·BAKE − 2 + 4 bytes in: inside its length.
+    // stores are unaligned ones of whole eight-lane arrays (`ts`: length asserted above).
     unsafe {
         let s = _mm256_set1_ps;
         let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
+        let (and, or, blend) = (_mm256_and_ps, _mm256_or_ps, _mm256_blendv_ps);
+        let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
+        let lt = |a, b| _mm256_cmp_ps::<_CMP_LT_OQ>(a, b);
+        let sign = s(-0.0);
+        let abs = |v| _mm256_andnot_ps(sign, v);
+        let (zero, one) = (_mm256_setzero_ps(), s(1.0));
         let dx = _mm256_loadu_ps(ax.as_ptr());
         let dy = _mm256_loadu_ps(ay.as_ptr());
         let t = _mm256_loadu_ps(ts.as_ptr());
-        // pc = d · t (d.z = 1), pw = cpos + rc · pc (glam's order)
-        let (cx, cy, cz) = (mul(dx, t), mul(dy, t), t);
         let m3 = |m: &Mat3, x, y, z| {
             (
                 add(add(mul(s(m.x_axis.x), x), mul(s(m.y_axis.x), y)), mul(s(m.z_axis.x), z)),
@@ -1032,34 +1191,110 @@ unsafe fn shade8_noise_avx2(
                 add(add(mul(s(m.x_axis.z), x), mul(s(m.y_axis.z), y)), mul(s(m.z_axis.z), z)),
             )
         };
-        let (wx, wy, wz) = m3(rc, cx, cy, cz);
+        // pc = d · t (d.z = 1), pw = cpos + rc · pc
+        let (wx, wy, wz) = m3(rc, mul(dx, t), mul(dy, t), t);
         let (px, py, pz) = (add(s(cpos.x), wx), add(s(cpos.y), wy), add(s(cpos.z), wz));
+        // signum of a finite value: its sign on 1
+        let signum = |v| or(and(v, sign), one);
+        // v.normalize_or(fallback)
+        let normalize_or = |x, y, z, fb: Vec3| {
+            let len = _mm256_sqrt_ps(add(add(mul(x, x), mul(y, y)), mul(z, z)));
+            let rcp = div(one, len);
+            let ok = and(lt(abs(rcp), s(f32::INFINITY)), _mm256_cmp_ps::<_CMP_GT_OQ>(rcp, zero));
+            (
+                blend(s(fb.x), mul(x, rcp), ok),
+                blend(s(fb.y), mul(y, rcp), ok),
+                blend(s(fb.z), mul(z, rcp), ok),
+            )
+        };
         let (nx, ny, nz) = match fp {
-            None => (_mm256_setzero_ps(), _mm256_setzero_ps(), s(1.0)),
+            None => (zero, zero, one),
             Some((fp, p)) => {
-                // local point origin + (rot · d) · t, normalised (or +z), then into the world
-                let m = &fp.rot;
-                let one = s(1.0);
-                let (lx, ly, lz) = m3(m, dx, dy, one);
+                // the local hit: origin + (rot · d) · t
+                let (lx, ly, lz) = m3(&fp.rot, dx, dy, one);
                 let o = fp.origin;
                 let (qx, qy, qz) =
                     (add(s(o.x), mul(lx, t)), add(s(o.y), mul(ly, t)), add(s(o.z), mul(lz, t)));
-                let len = _mm256_sqrt_ps(add(add(mul(qx, qx), mul(qy, qy)), mul(qz, qz)));
-                let rcp = div(one, len);
-                let fin = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(s(-0.0), rcp), s(f32::INFINITY));
-                let ok = _mm256_and_ps(fin, _mm256_cmp_ps::<_CMP_GT_OQ>(rcp, _mm256_setzero_ps()));
-                let zero = _mm256_setzero_ps();
-                let (ux, uy, uz) = (
-                    _mm256_blendv_ps(zero, mul(qx, rcp), ok),
-                    _mm256_blendv_ps(zero, mul(qy, rcp), ok),
-                    _mm256_blendv_ps(one, mul(qz, rcp), ok),
-                );
-                m3(&p.rot, ux, uy, uz)
+                match fp.shape {
+                    Shape::Cuboid { .. } => {
+                        let ih = p.inv_half;
+                        let (bx, by, bz) =
+                            (abs(mul(qx, s(ih.x))), abs(mul(qy, s(ih.y))), abs(mul(qz, s(ih.z))));
+                        let xs = and(ge(bx, by), ge(bx, bz));
+                        let ys = ge(by, bz);
+                        let (sx, sy, sz) = (signum(qx), signum(qy), signum(qz));
+                        let r = &p.rot;
+                        // x face where xs, else y face where ys, else z face
+                        let pick = |a: f32, b: f32, c: f32| {
+                            blend(blend(mul(s(c), sz), mul(s(b), sy), ys), mul(s(a), sx), xs)
+                        };
+                        (
+                            pick(r.x_axis.x, r.y_axis.x, r.z_axis.x),
+                            pick(r.x_axis.y, r.y_axis.y, r.z_axis.y),
+                            pick(r.x_axis.z, r.y_axis.z, r.z_axis.z),
+                        )
+                    }
+                    Shape::Sphere { .. } => {
+                        let (ux, uy, uz) = normalize_or(qx, qy, qz, Vec3::Z);
+                        m3(&p.rot, ux, uy, uz)
+                    }
+                    Shape::Cylinder { radius, half_height } => {
+                        let rr = _mm256_sqrt_ps(add(mul(qx, qx), mul(qy, qy)));
+                        let cap = lt(abs(sub(abs(qz), s(half_height))), abs(sub(rr, s(radius))));
+                        let (ux, uy, uz) = normalize_or(qx, qy, zero, Vec3::X);
+                        let (ux, uy, uz) =
+                            (blend(ux, zero, cap), blend(uy, zero, cap), blend(uz, signum(qz), cap));
+                        m3(&p.rot, ux, uy, uz)
+                    }
+                    Shape::Capsule { .. } => unreachable!("capsules take the portable lanes"),
+                }
             }
         };
+        let mut o = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
+        _mm256_storeu_ps(o.0[0].as_mut_ptr(), px);
+        _mm256_storeu_ps(o.0[1].as_mut_ptr(), py);
+        _mm256_storeu_ps(o.0[2].as_mut_ptr(), pz);
+        _mm256_storeu_ps(o.1[0].as_mut_ptr(), nx);
+        _mm256_storeu_ps(o.1[1].as_mut_ptr(), ny);
+        _mm256_storeu_ps(o.1[2].as_mut_ptr(), nz);
+        o
+    }
+}
+
+/// The albedos of [`TextureEval::albedo8`] for a `Noise` material (`tex`:
+/// [`TextureEval::baked_noise_parts`]; `wrapped`: its tile with each row followed by its first
+/// texel) at eight points `p` with normals `n`, in AVX2 registers: the solid projection, the baked
+/// bilinear lookup (one gather of a texel and its right neighbour per row) and `lerp`, lane by
+/// lane in the same order, so the same bits.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn noise8_avx2(
+    tex: (&[u8], f32, Vec3, Vec3),
+    wrapped: &[u8],
+    p: &[Lanes; 3],
+    n: &[Lanes; 3],
+) -> [Lanes; 3] {
+    use crate::texture::{BAKE, BAKE_RES};
+    use std::arch::x86_64::*;
+    let (baked, inv_scale, c1, c2) = tex;
+    assert_eq!(baked.len(), BAKE * BAKE);
+    assert_eq!(wrapped.len(), (BAKE + 1) * BAKE + 4);
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
+    // stores are unaligned ones of whole eight-lane arrays; the gathers read 4 bytes of `wrapped`
+    // at byte offsets y·(BAKE + 1) + x with x, y < BAKE (masked below), so at most
+    // (BAKE + 1)·BAKE − 2 + 4 bytes in: inside its length (asserted above).
+    unsafe {
+        let s = _mm256_set1_ps;
+        let (add, mul, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_sub_ps);
+        let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+        let (px, py, pz) = (ld(&p[0]), ld(&p[1]), ld(&p[2]));
         // solid projection: the two world axes across the normal's dominant axis
         let abs = |v| _mm256_andnot_ps(s(-0.0), v);
-        let (bx, by, bz) = (abs(nx), abs(ny), abs(nz));
+        let (bx, by, bz) = (abs(ld(&n[0])), abs(ld(&n[1])), abs(ld(&n[2])));
         let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
         let zdom = _mm256_and_ps(ge(bz, bx), ge(bz, by));
         let xdom = ge(bx, by);
@@ -1084,8 +1319,7 @@ unsafe fn shade8_noise_avx2(
         let y0 = _mm256_and_si256(iy, mask);
         let y1 = _mm256_and_si256(_mm256_add_epi32(y0, _mm256_set1_epi32(1)), mask);
         const { assert!(BAKE == 1 << 9) };
-        // the right neighbour (x0 + 1, wrapping) is the next byte of `wrapped`
-        // texel (x0, y) and its right neighbour: bytes y·(BAKE + 1) + x0 and the next one
+        // texel (x0, y) and its right neighbour (wrapping): bytes y·(BAKE + 1) + x0 and the next
         let pair = |y| {
             let idx = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<9>(y), y), x0);
             let g = _mm256_i32gather_epi32::<1>(wrapped.as_ptr() as *const i32, idx);
@@ -1102,26 +1336,11 @@ unsafe fn shade8_noise_avx2(
         let tt = mul(add(ab, mul(sub(cd, ab), ty)), s(1.0 / 255.0));
         // colour.lerp(colour2, t) = colour · (1 − t) + colour2 · t
         let omt = sub(s(1.0), tt);
-        let r = add(mul(s(c1.x), omt), mul(s(c2.x), tt));
-        let g = add(mul(s(c1.y), omt), mul(s(c2.y), tt));
-        let bl = add(mul(s(c1.z), omt), mul(s(c2.z), tt));
-        let [ox, oy, oz] = p_out;
-        _mm256_storeu_ps(ox.as_mut_ptr(), px);
-        _mm256_storeu_ps(oy.as_mut_ptr(), py);
-        _mm256_storeu_ps(oz.as_mut_ptr(), pz);
-        let [mx, my, mz] = n_out;
-        _mm256_storeu_ps(mx.as_mut_ptr(), nx);
-        _mm256_storeu_ps(my.as_mut_ptr(), ny);
-        _mm256_storeu_ps(mz.as_mut_ptr(), nz);
-        let (mut ar, mut ag, mut ab2) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
-        _mm256_storeu_ps(ar.as_mut_ptr(), r);
-        _mm256_storeu_ps(ag.as_mut_ptr(), g);
-        _mm256_storeu_ps(ab2.as_mut_ptr(), bl);
-        for k in 0..LANES {
-            alb[3 * k] = ar[k];
-            alb[3 * k + 1] = ag[k];
-            alb[3 * k + 2] = ab2[k];
-        }
+        let mut o = [[0f32; LANES]; 3];
+        _mm256_storeu_ps(o[0].as_mut_ptr(), add(mul(s(c1.x), omt), mul(s(c2.x), tt)));
+        _mm256_storeu_ps(o[1].as_mut_ptr(), add(mul(s(c1.y), omt), mul(s(c2.y), tt)));
+        _mm256_storeu_ps(o[2].as_mut_ptr(), add(mul(s(c1.z), omt), mul(s(c2.z), tt)));
+        o
     }
 }
 
@@ -1545,6 +1764,253 @@ mod tests {
         }
         // every kind of primitive (cuboid, cylinder, sphere, capsule) and the floor was hit
         assert!(hits.iter().all(|&n| n > 100), "hits per kind {hits:?}");
+    }
+
+    /// The primitives scene with its objects and floor wearing, in turn, each of a flat, checker,
+    /// noise, wood, brick and chessboard material (every material on every primitive and the
+    /// floor), with a directional and a point light.
+    fn material_scenes() -> Vec<Scene> {
+        use crate::scene::{Material, Pattern};
+        let base = Scene::from_toml_str(PRIMITIVES, "primitives.toml").unwrap();
+        let m = |name: &str, color: Vec3, color2: Vec3, pattern| Material {
+            name: name.into(),
+            color,
+            color2,
+            pattern,
+        };
+        let mats = vec![
+            m("flat", Vec3::new(0.6, 0.3, 0.2), Vec3::ZERO, Pattern::Flat),
+            m(
+                "checker",
+                Vec3::new(0.9, 0.9, 0.86),
+                Vec3::new(0.2, 0.22, 0.25),
+                Pattern::Checker { scale: 0.07 },
+            ),
+            m(
+                "noise",
+                Vec3::new(0.88, 0.86, 0.78),
+                Vec3::new(0.1, 0.2, 0.6),
+                Pattern::Noise { scale: 0.05, seed: 3 },
+            ),
+            m(
+                "wood",
+                Vec3::new(0.8, 0.62, 0.4),
+                Vec3::new(0.5, 0.33, 0.18),
+                Pattern::Wood { scale: 0.04, seed: 4 },
+            ),
+            m(
+                "brick",
+                Vec3::new(0.9, 0.36, 0.26),
+                Vec3::new(0.85, 0.82, 0.76),
+                Pattern::Brick { brick_size: [0.12, 0.05], mortar: 0.01, seed: 5 },
+            ),
+            m("board", Vec3::ONE, Vec3::splat(0.05), Pattern::Chessboard { square: 0.04, corners: [7, 5] }),
+        ];
+        (0..mats.len())
+            .map(|r| {
+                let mut sc = base.clone();
+                sc.materials = mats.clone();
+                for (k, o) in sc.objects.iter_mut().enumerate() {
+                    o.material = (k + r) % mats.len();
+                }
+                sc.floor = sc.floor.map(|(h, _)| (h, r));
+                sc.lights.push(Light::Point { position: Vec3::new(1.0, -1.0, 2.0), intensity: 0.4 });
+                sc
+            })
+            .collect()
+    }
+
+    /// [`Renderer::shade8`] compiled for AVX2, for the tests.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::type_complexity)]
+    unsafe fn shade8_avx2(
+        r: &Renderer,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        id: u16,
+        rays: &[Vec3],
+        ts: &[f32],
+    ) -> ([Lanes; 3], [Lanes; 3], [Lanes; 3]) {
+        r.shade8::<true>(frame, rc, cpos, id, rays, ts)
+    }
+
+    /// One pixel's colour as the renderer shaded before packets and row passes: `shade1`, the
+    /// lights in order, the colour and the noise of its row's window of the table.
+    #[allow(clippy::too_many_arguments)]
+    fn colour_one(
+        r: &Renderer,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        s: &RenderSettings,
+        (i, j): (usize, usize),
+        d: Vec3,
+        (t, id): (f32, u16),
+    ) -> [u8; 3] {
+        let (pw, n, a) = r.shade1(frame, rc, cpos, id, d, t);
+        let mut lit = r.ambient;
+        for l in &r.lights {
+            match *l {
+                Light::Directional { direction, intensity } => {
+                    lit += intensity * (-direction).dot(n).max(0.0)
+                }
+                Light::Point { position, intensity } => {
+                    lit += intensity * (position - pw).normalize_or_zero().dot(n).max(0.0)
+                }
+            }
+        }
+        if !t.is_finite() {
+            lit = 1.0;
+        }
+        let c = a * (lit * 255.0);
+        let key = hash64(s.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
+        let off = hash64(key ^ (j as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) as usize;
+        let mut o = [0u8; 3];
+        for (k, (o, c)) in o.iter_mut().zip([c.x, c.y, c.z]).enumerate() {
+            *o = if s.noise_sigma > 0.0 {
+                to_u8(c + s.noise_sigma * noise_table()[off.wrapping_add(3 * i + k) & (NOISE_LEN - 1)])
+            } else {
+                to_u8(c)
+            };
+        }
+        o
+    }
+
+    #[test]
+    fn shading_packets_give_the_bits_of_one_pixel_at_a_time() {
+        let mut scenes = material_scenes();
+        scenes.push(Scene::builtin("miro_room").unwrap());
+        scenes.push(crate::uav::Course::builtin("uav_train").unwrap().scene);
+        let cams = [
+            CameraModel::new(pinhole(93, 61, 90.0, Distortion::NONE).unwrap()),
+            CameraModel::new(
+                pinhole(96, 64, 100.0, Distortion::from_array([-0.25, 0.06, 0.002, -0.001, 0.0])).unwrap(),
+            ),
+        ];
+        let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
+        // eight-pixel packets shaded, per (primitive kind or floor, material kind)
+        let mut packets = std::collections::HashMap::<(usize, String), usize>::new();
+        let mut sky = 0usize;
+        for (si, scene) in scenes.iter().enumerate() {
+            let r = Renderer::new(scene);
+            let eyes = [
+                (Vec3::new(0.0, 0.0, 0.6), Vec3::new(2.0, 0.0, 0.4)),
+                (Vec3::new(0.3, 1.8, 1.5), Vec3::new(2.0, 0.0, 0.4)),
+                (Vec3::new(4.5, 1.0, 0.25), Vec3::new(2.0, 0.0, 0.4)),
+                (Vec3::new(1.6, -0.9, 2.5), Vec3::new(2.0, 0.0, 0.4)),
+                (Vec3::new(3.5, 6.5, 0.25), Vec3::new(2.0, 4.0, 0.3)),
+                (Vec3::new(0.0, 0.0, 2.0), Vec3::new(20.0, 0.5, 2.0)),
+                (Vec3::new(5.0, 2.0, 3.5), Vec3::new(8.0, -0.5, 0.0)),
+            ];
+            for (eye, target) in eyes {
+                let pose = look_at(eye, target + Vec3::new(0.01, 0.0, 0.0), Vec3::Z);
+                let rc = Mat3::from_quat(pose.rotation);
+                let cpos = pose.translation;
+                for cam in &cams {
+                    let (w, h) = (cam.width(), cam.height());
+                    let frame = r.prepare(cam, &pose);
+                    let tile = cam.tile as usize;
+                    let (mut tb, mut ib) = (vec![0f32; w * h], vec![0u16; w * h]);
+                    for ty in 0..cam.tiles_y as usize {
+                        let rows = tile.min(h - ty * tile);
+                        let k = ty * tile * w;
+                        r.trace_band::<false>(&frame, ty, rows, &|_| (0, w), &mut tb[k..], &mut ib[k..]);
+                    }
+                    // every window of eight pixels on one primitive, at every level
+                    for j in 0..h {
+                        for i in 0..w - LANES + 1 {
+                            let o = j * w + i;
+                            let (ts, ids) = (&tb[o..o + LANES], &ib[o..o + LANES]);
+                            if ts.iter().all(|t| !t.is_finite()) {
+                                sky += 1;
+                            }
+                            if !(ids.iter().all(|&k| k == ids[0]) && ts.iter().all(|t| t.is_finite())) {
+                                continue;
+                            }
+                            let rays = &cam.rays[o..o + LANES];
+                            let id = ids[0];
+                            let (shape, mat) = match r.prims.get(id as usize) {
+                                Some(p) => (p.shape as Shape, p.material),
+                                None => (Shape::Sphere { radius: 0.0 }, r.floor.unwrap().1),
+                            };
+                            let kind = match (id == u16::MAX, shape) {
+                                (true, _) => 0,
+                                (_, Shape::Cuboid { .. }) => 1,
+                                (_, Shape::Sphere { .. }) => 2,
+                                (_, Shape::Cylinder { .. }) => 3,
+                                (_, Shape::Capsule { .. }) => 4,
+                            };
+                            *packets.entry((kind, scene.materials[mat].name.clone())).or_default() += 1;
+                            for &level in &levels {
+                                let got = match level {
+                                    #[cfg(target_arch = "x86_64")]
+                                    l if l >= simd::Level::Avx2 && simd::Level::Avx2.supported() => {
+                                        // SAFETY: the CPU has AVX2 (checked above).
+                                        unsafe { shade8_avx2(&r, &frame, &rc, cpos, id, rays, ts) }
+                                    }
+                                    _ => r.shade8::<false>(&frame, &rc, cpos, id, rays, ts),
+                                };
+                                for k in 0..LANES {
+                                    let (p, n, a) = r.shade1(&frame, &rc, cpos, id, rays[k], ts[k]);
+                                    let lane = |v: &[Lanes; 3]| Vec3::new(v[0][k], v[1][k], v[2][k]);
+                                    for (g, want, what) in [
+                                        (lane(&got.0), p, "point"),
+                                        (lane(&got.1), n, "normal"),
+                                        (lane(&got.2), a, "albedo"),
+                                    ] {
+                                        assert_eq!(
+                                            g.to_array().map(f32::to_bits),
+                                            want.to_array().map(f32::to_bits),
+                                            "{what} of pixel ({}, {j}), scene {si}, level {level}, eye {eye}",
+                                            i + k
+                                        );
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    // whole images at every level: the colours of one pixel at a time
+                    let s = RenderSettings { noise_sigma: 2.0, noise_seed: si as u64, parallel: false };
+                    for &level in &levels {
+                        let mut rgb = rgb_image(w, h);
+                        r.render_at(level, cam, &pose, &s, Some(&mut rgb), None);
+                        for j in 0..h {
+                            for i in 0..w {
+                                let o = j * w + i;
+                                let want = colour_one(
+                                    &r,
+                                    &frame,
+                                    &rc,
+                                    cpos,
+                                    &s,
+                                    (i, j),
+                                    cam.rays[o],
+                                    (tb[o], ib[o]),
+                                );
+                                let got = [rgb.get(i, j, 0), rgb.get(i, j, 1), rgb.get(i, j, 2)];
+                                assert_eq!(
+                                    got, want,
+                                    "pixel ({i}, {j}), scene {si}, level {level}, eye {eye}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // every material on every primitive kind and the floor, in packets (and the sky)
+        for kind in 0..5 {
+            for m in ["flat", "checker", "noise", "wood", "brick", "board"] {
+                let n = packets.get(&(kind, m.to_string())).copied().unwrap_or(0);
+                assert!(n >= 20, "{n} packets of {m} on primitive kind {kind}: {packets:?}");
+            }
+        }
+        assert!(sky > 1000, "{sky} packets of sky");
     }
 
     #[test]

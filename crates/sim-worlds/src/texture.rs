@@ -282,6 +282,309 @@ impl TextureEval {
     }
 }
 
+/// Pixels of one shading packet ([`TextureEval::albedo8`]).
+pub(crate) const LANES: usize = 8;
+
+/// Eight lanes of f32.
+pub(crate) type Lanes = [f32; LANES];
+
+impl TextureEval {
+    /// [`TextureEval::value_noise`] of eight points `(x, y)`, stage by stage over the lanes (the
+    /// same operations lane by lane, in straight-line loops the compiler vectorises).
+    #[inline(always)]
+    fn value_noise8(&self, x: &Lanes, y: &Lanes) -> Lanes {
+        let (mut i00, mut i01, mut i10, mut i11) =
+            ([0usize; LANES], [0usize; LANES], [0usize; LANES], [0usize; LANES]);
+        let (mut tx, mut ty) = ([0f32; LANES], [0f32; LANES]);
+        let m = N as i32 - 1;
+        for k in 0..LANES {
+            let (ix, fx) = floor_i(x[k]);
+            let (iy, fy) = floor_i(y[k]);
+            tx[k] = x[k] - fx;
+            ty[k] = y[k] - fy;
+            let (x0, x1) = ((ix & m) as usize, ((ix & m) as usize + 1) & (N - 1));
+            let (y0, y1) = ((iy & m) as usize * N, (((iy & m) as usize + 1) & (N - 1)) * N);
+            (i00[k], i01[k], i10[k], i11[k]) = (y0 + x0, y0 + x1, y1 + x0, y1 + x1);
+        }
+        let l = &*self.lattice;
+        let (mut a, mut b, mut c, mut d) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
+        for k in 0..LANES {
+            // indices below N · N by the masks above
+            (a[k], b[k], c[k], d[k]) = (
+                l[i00[k] & (N * N - 1)],
+                l[i01[k] & (N * N - 1)],
+                l[i10[k] & (N * N - 1)],
+                l[i11[k] & (N * N - 1)],
+            );
+        }
+        let mut out = [0f32; LANES];
+        for k in 0..LANES {
+            let (tx, ty) = (tx[k], ty[k]);
+            let sx = tx * tx * (3.0 - 2.0 * tx);
+            let sy = ty * ty * (3.0 - 2.0 * ty);
+            let ab = a[k] + (b[k] - a[k]) * sx;
+            let cd = c[k] + (d[k] - c[k]) * sx;
+            out[k] = ab + (cd - ab) * sy;
+        }
+        out
+    }
+
+    /// The solid projection of [`TextureEval::albedo`] over the lanes: the two world axes across
+    /// the dominant axis of the normal `n` at the point `p`.
+    #[inline(always)]
+    fn uv8(p: &[Lanes; 3], n: &[Lanes; 3]) -> (Lanes, Lanes) {
+        let (mut u, mut v) = ([0f32; LANES], [0f32; LANES]);
+        for k in 0..LANES {
+            let (ax, ay, az) = (n[0][k].abs(), n[1][k].abs(), n[2][k].abs());
+            let zdom = az >= ax && az >= ay;
+            let xdom = ax >= ay;
+            u[k] = if zdom || !xdom { p[0][k] } else { p[1][k] };
+            v[k] = if zdom { p[1][k] } else { p[2][k] };
+        }
+        (u, v)
+    }
+
+    /// [`TextureEval::albedo`] of eight points `p` (lanes of x, y, z) with unit normals `n`: the
+    /// same operations lane by lane, in the same order (the pattern chosen once for the eight),
+    /// in straight-line lane loops the compiler vectorises, so the same bits. Returns the lanes
+    /// of red, green and blue.
+    #[inline(always)]
+    pub(crate) fn albedo8(&self, p: &[Lanes; 3], n: &[Lanes; 3]) -> [Lanes; 3] {
+        // colour `c2` where `pick`, else `c1`, lane by lane
+        let select = |pick: &[bool; LANES], c1: Vec3, c2: Vec3| {
+            let mut o = [[0f32; LANES]; 3];
+            for k in 0..LANES {
+                let c = if pick[k] { c2 } else { c1 };
+                (o[0][k], o[1][k], o[2][k]) = (c.x, c.y, c.z);
+            }
+            o
+        };
+        // colour.lerp(colour2, t) = colour · (1 − t) + colour2 · t
+        let lerp = |t: &Lanes| {
+            let (c1, c2) = (self.color, self.color2);
+            let mut o = [[0f32; LANES]; 3];
+            for k in 0..LANES {
+                let s = 1.0 - t[k];
+                o[0][k] = c1.x * s + c2.x * t[k];
+                o[1][k] = c1.y * s + c2.y * t[k];
+                o[2][k] = c1.z * s + c2.z * t[k];
+            }
+            o
+        };
+        match self.kind {
+            Kind::Flat => select(&[false; LANES], self.color, self.color2),
+            Kind::Chessboard => {
+                let (m, o) = self.frame;
+                let [inv, cols, rows] = self.board;
+                let mut dark = [false; LANES];
+                for k in 0..LANES {
+                    // frame.0 · (p − frame.1), glam's order; x and y only
+                    let (dx, dy, dz) = (p[0][k] - o.x, p[1][k] - o.y, p[2][k] - o.z);
+                    let qx = m.x_axis.x * dx + m.y_axis.x * dy + m.z_axis.x * dz;
+                    let qy = m.x_axis.y * dx + m.y_axis.y * dy + m.z_axis.y * dz;
+                    let u = qx * inv + 0.5 * (cols - 1.0);
+                    let v = qy * inv + 0.5 * (rows - 1.0);
+                    let inside = !(u < -1.0 || v < -1.0 || u >= cols || v >= rows);
+                    let (a, _) = floor_i(u);
+                    let (b, _) = floor_i(v);
+                    dark[k] = inside && (a.wrapping_add(b)) & 1 == 0;
+                }
+                select(&dark, self.color, self.color2)
+            }
+            Kind::Checker => {
+                let (u, v) = Self::uv8(p, n);
+                let mut odd = [false; LANES];
+                for k in 0..LANES {
+                    // the parity of the i64 sum is that of the wrapping i32 one
+                    let (a, _) = floor_i(u[k] * self.inv_scale);
+                    let (b, _) = floor_i(v[k] * self.inv_scale);
+                    odd[k] = a.wrapping_add(b) & 1 != 0;
+                }
+                select(&odd, self.color, self.color2)
+            }
+            Kind::Noise => {
+                let (u, v) = Self::uv8(p, n);
+                let mut t = [0.5f32; LANES];
+                if let Some(b) = &self.baked {
+                    for k in 0..LANES {
+                        t[k] = self.baked_noise(b, Vec2::new(u[k], v[k]) * self.inv_scale);
+                    }
+                }
+                lerp(&t)
+            }
+            Kind::Wood => {
+                let (u, v) = Self::uv8(p, n);
+                let (mut wx, mut wy, mut gx, mut gy) =
+                    ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
+                let (mut qy, mut t) = ([0f32; LANES], [0f32; LANES]);
+                for k in 0..LANES {
+                    let (x, y) = (u[k] * self.inv_scale, v[k] * self.inv_scale);
+                    (wx[k], wy[k], gx[k], gy[k]) = (x * 0.15, y * 0.6, x * 0.8 + 31.0, y * 12.0);
+                    qy[k] = y;
+                }
+                let warp = self.value_noise8(&wx, &wy);
+                let grain = self.value_noise8(&gx, &gy);
+                for k in 0..LANES {
+                    let r = fract(qy[k] + warp[k] * 2.5);
+                    let ring = sin_turns(r) * 0.5 + 0.5;
+                    t[k] = (0.65 * ring + 0.35 * grain[k]).clamp(0.0, 1.0);
+                }
+                lerp(&t)
+            }
+            Kind::Brick => {
+                let (u, v) = Self::uv8(p, n);
+                let [bl, bh, mortar] = self.brick;
+                let mut o = [[0f32; LANES]; 3];
+                let (c1, c2) = (self.color, self.color2);
+                for k in 0..LANES {
+                    let (row_i, row) = floor_i(v[k] / bh);
+                    let shift = if row_i & 1 == 1 { 0.5 * bl } else { 0.0 };
+                    let x = u[k] + shift;
+                    let (col_i, col) = floor_i(x / bl);
+                    let fx = x - col * bl;
+                    let fy = v[k] - row * bh;
+                    let h = hash2(col_i, row_i, self.seed_hash);
+                    let s = 0.75 + 0.5 * ((h & 0xffff) as f32 / 65535.0);
+                    let min1 = |a: f32| if a < 1.0 { a } else { 1.0 };
+                    let c = Vec3::new(min1(c1.x * s), min1(c1.y * s), min1(c1.z * s));
+                    let c = if fx < mortar || fy < mortar { c2 } else { c };
+                    (o[0][k], o[1][k], o[2][k]) = (c.x, c.y, c.z);
+                }
+                o
+            }
+        }
+    }
+}
+
+impl TextureEval {
+    /// [`TextureEval::albedo8`] with the `Wood` and `Brick` patterns in AVX2 registers: the same
+    /// operations lane by lane in the same order (no FMA; `floor_i` and `fract` by truncation of
+    /// the clamped value, the lattice read by gathers, `clamp` and `min` as `_mm256_max_ps` /
+    /// `_mm256_min_ps` with the bound first, which keep the value's bits as `f32::clamp` does),
+    /// so the same bits; the other patterns take the portable lanes.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(crate) unsafe fn albedo8_avx2(&self, p: &[Lanes; 3], n: &[Lanes; 3]) -> [Lanes; 3] {
+        use std::arch::x86_64::*;
+        if !matches!(self.kind, Kind::Wood | Kind::Brick) {
+            return self.albedo8(p, n);
+        }
+        let (u, v) = Self::uv8(p, n);
+        // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
+        // stores are unaligned ones of whole eight-lane arrays; the gathers read the lattice
+        // (N · N f32) at indices masked to 0..N · N.
+        unsafe {
+            let s = _mm256_set1_ps;
+            let si = _mm256_set1_epi32;
+            let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
+            let (mn, mx, blend) = (_mm256_min_ps, _mm256_max_ps, _mm256_blendv_ps);
+            let u = _mm256_loadu_ps(u.as_ptr());
+            let v = _mm256_loadu_ps(v.as_ptr());
+            let one = s(1.0);
+            let clamp30 = |x| mn(s(1_073_741_824.0), mx(s(-1_073_741_824.0), x));
+            // floor_i: truncation of the clamped value, one down for negative non-integers
+            let floor_i = |x| {
+                let c = clamp30(x);
+                let ti = _mm256_cvttps_epi32(c);
+                let tf = _mm256_cvtepi32_ps(ti);
+                let mk = _mm256_cmp_ps::<_CMP_GT_OQ>(tf, c);
+                (_mm256_add_epi32(ti, _mm256_castps_si256(mk)), blend(tf, sub(tf, one), mk))
+            };
+            let (c1, c2) = (self.color, self.color2);
+            let out = |r, g, b| {
+                let mut o = [[0f32; LANES]; 3];
+                _mm256_storeu_ps(o[0].as_mut_ptr(), r);
+                _mm256_storeu_ps(o[1].as_mut_ptr(), g);
+                _mm256_storeu_ps(o[2].as_mut_ptr(), b);
+                o
+            };
+            if self.kind == Kind::Brick {
+                let [bl, bh, mortar] = self.brick;
+                let (row_i, row) = floor_i(div(v, s(bh)));
+                let odd = _mm256_cmpeq_epi32(_mm256_and_si256(row_i, si(1)), si(1));
+                let shift = blend(s(0.0), s(0.5 * bl), _mm256_castsi256_ps(odd));
+                let x = add(u, shift);
+                let (col_i, col) = floor_i(div(x, s(bl)));
+                let fx = sub(x, mul(col, s(bl)));
+                let fy = sub(v, mul(row, s(bh)));
+                let lt = |a, b| _mm256_cmp_ps::<_CMP_LT_OQ>(a, b);
+                let in_mortar = _mm256_or_ps(lt(fx, s(mortar)), lt(fy, s(mortar)));
+                // hash2(col, row, seed_hash)
+                let mul32 = _mm256_mullo_epi32;
+                let mut h = _mm256_xor_si256(
+                    _mm256_xor_si256(
+                        mul32(col_i, si(0x8da6_b343_u32 as i32)),
+                        mul32(row_i, si(0xd816_3841_u32 as i32)),
+                    ),
+                    si(self.seed_hash.wrapping_mul(0xcb1a_b31f) as i32),
+                );
+                h = _mm256_xor_si256(h, _mm256_srli_epi32::<13>(h));
+                h = mul32(h, si(0x5bd1_e995_u32 as i32));
+                h = _mm256_xor_si256(h, _mm256_srli_epi32::<15>(h));
+                let shade = add(
+                    s(0.75),
+                    mul(s(0.5), div(_mm256_cvtepi32_ps(_mm256_and_si256(h, si(0xffff))), s(65535.0))),
+                );
+                // (colour · shade).min(1), `if a < 1 { a } else { 1 }`; mortar colour2
+                let c = |a: f32, m: f32| blend(mn(mul(s(a), shade), one), s(m), in_mortar);
+                return out(c(c1.x, c2.x), c(c1.y, c2.y), c(c1.z, c2.z));
+            }
+            // Wood
+            let lattice = self.lattice.as_ptr();
+            let value_noise = |x, y| {
+                let (ix, fx) = floor_i(x);
+                let (iy, fy) = floor_i(y);
+                let (tx, ty) = (sub(x, fx), sub(y, fy));
+                let m = si(N as i32 - 1);
+                let x0 = _mm256_and_si256(ix, m);
+                let x1 = _mm256_and_si256(_mm256_add_epi32(x0, si(1)), m);
+                let y0 = _mm256_and_si256(iy, m);
+                let y1 = _mm256_and_si256(_mm256_add_epi32(y0, si(1)), m);
+                const { assert!(N == 1 << 6) };
+                let (y0, y1) = (_mm256_slli_epi32::<6>(y0), _mm256_slli_epi32::<6>(y1));
+                let g = |i| _mm256_i32gather_ps::<4>(lattice, i);
+                let (a, b) = (g(_mm256_add_epi32(y0, x0)), g(_mm256_add_epi32(y0, x1)));
+                let (c, d) = (g(_mm256_add_epi32(y1, x0)), g(_mm256_add_epi32(y1, x1)));
+                let (two, three) = (s(2.0), s(3.0));
+                let sx = mul(mul(tx, tx), sub(three, mul(two, tx)));
+                let sy = mul(mul(ty, ty), sub(three, mul(two, ty)));
+                let ab = add(a, mul(sub(b, a), sx));
+                let cd = add(c, mul(sub(d, c), sx));
+                add(ab, mul(sub(cd, ab), sy))
+            };
+            let (x, y) = (mul(u, s(self.inv_scale)), mul(v, s(self.inv_scale)));
+            let warp = value_noise(mul(x, s(0.15)), mul(y, s(0.6)));
+            let grain = value_noise(add(mul(x, s(0.8)), s(31.0)), mul(y, s(12.0)));
+            // fract(y + warp · 2.5)
+            let q = add(y, mul(warp, s(2.5)));
+            let r = sub(q, _mm256_cvtepi32_ps(_mm256_cvttps_epi32(clamp30(q))));
+            // sin_turns(r)
+            let big = s(12_582_912.0);
+            let mut st = sub(r, sub(add(r, big), big));
+            let gt = |a, b| _mm256_cmp_ps::<_CMP_GT_OQ>(a, b);
+            let lt = |a, b| _mm256_cmp_ps::<_CMP_LT_OQ>(a, b);
+            st = blend(blend(st, sub(s(-0.5), st), lt(st, s(-0.25))), sub(s(0.5), st), gt(st, s(0.25)));
+            let xs = mul(st, s(std::f32::consts::TAU));
+            let x2 = mul(xs, xs);
+            let poly = add(
+                one,
+                mul(x2, add(s(-1.0 / 6.0), mul(x2, add(s(1.0 / 120.0), mul(x2, s(-1.0 / 5040.0)))))),
+            );
+            let sin = mul(xs, poly);
+            let ring = add(mul(sin, s(0.5)), s(0.5));
+            let t = mn(one, mx(_mm256_setzero_ps(), add(mul(s(0.65), ring), mul(s(0.35), grain))));
+            // colour.lerp(colour2, t)
+            let omt = sub(one, t);
+            let c = |a: f32, b: f32| add(mul(s(a), omt), mul(s(b), t));
+            out(c(c1.x, c2.x), c(c1.y, c2.y), c(c1.z, c2.z))
+        }
+    }
+}
+
 /// Value noise on the periodic lattice (`N`-cell torus) at lattice coordinates `p`.
 fn lattice_noise(l: &[f32; N * N], p: Vec2) -> f32 {
     let (ix, fx) = floor_i(p.x);
@@ -355,6 +658,60 @@ mod tests {
         for v in [1e9f32, -1e9, 8_388_608.0, -8_388_607.5, 0.0, -0.0, 1e-30, -1e-30] {
             assert_eq!(floor_i(v).1, v.floor());
             assert_eq!(fract(v), v.fract());
+        }
+    }
+
+    #[test]
+    fn albedo_lanes_give_the_bits_of_one_point_at_a_time() {
+        let pats = [
+            Pattern::Flat,
+            Pattern::Checker { scale: 0.1 },
+            Pattern::Noise { scale: 0.05, seed: 7 },
+            Pattern::Wood { scale: 0.04, seed: 3 },
+            Pattern::Brick { brick_size: [0.24, 0.075], mortar: 0.012, seed: 21 },
+            Pattern::Chessboard { square: 0.03, corners: [9, 6] },
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for pattern in pats {
+            let what = format!("{pattern:?}");
+            let m = Material {
+                name: "m".into(),
+                color: Vec3::new(0.9, 0.5, 0.3),
+                color2: Vec3::new(0.1, 0.2, 0.7),
+                pattern,
+            };
+            let mut t = TextureEval::new(&m);
+            t.set_object_pose(Vec3::new(0.2, -0.1, 0.5), glam::Mat3::from_rotation_z(0.4));
+            for round in 0..2000 {
+                // points near the origin (the chessboard) and far out, in every direction
+                let r = if round % 2 == 0 { 0.3 } else { 60.0 };
+                let (mut p, mut n) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
+                for k in 0..LANES {
+                    for c in 0..3 {
+                        p[c][k] = rng.random_range(-r..r);
+                        n[c][k] = rng.random_range(-1.0f32..1.0);
+                    }
+                }
+                let want: Vec<[u32; 3]> = (0..LANES)
+                    .map(|k| {
+                        let a = t.albedo(
+                            Vec3::new(p[0][k], p[1][k], p[2][k]),
+                            Vec3::new(n[0][k], n[1][k], n[2][k]),
+                        );
+                        a.to_array().map(f32::to_bits)
+                    })
+                    .collect();
+                let lanes = |a: [Lanes; 3]| -> Vec<[u32; 3]> {
+                    (0..LANES).map(|k| [a[0][k], a[1][k], a[2][k]].map(f32::to_bits)).collect()
+                };
+                assert_eq!(lanes(t.albedo8(&p, &n)), want, "{what} portable");
+                #[cfg(target_arch = "x86_64")]
+                if simd::Level::Avx2.supported() {
+                    // SAFETY: the CPU has AVX2 (checked).
+                    let a = unsafe { t.albedo8_avx2(&p, &n) };
+                    assert_eq!(lanes(a), want, "{what} avx2");
+                }
+            }
         }
     }
 
