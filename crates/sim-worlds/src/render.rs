@@ -12,8 +12,11 @@
 //! parry's ray casts to float precision (see `tests/renderer.rs`). The plane floor is tested first.
 //!
 //! Shading: Lambertian, `albedo · (ambient + Σ intensity · max(0, n·l))`, no shadows, linear RGB
-//! stored as 8-bit (with AVX2, eight pixels of one `Noise`-textured floor or sphere are shaded in
-//! vector registers with the per-pixel operations). Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
+//! stored as 8-bit. Eight pixels of one primitive (or the floor), or of background, are shaded
+//! together: points, normals and albedos as lanes (every shape and material; in AVX2 registers
+//! when the CPU has them), lane by lane with the operations of one pixel alone, so the bits do
+//! not depend on the packets or the SIMD level; the lighting and the colours are row passes.
+//! Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
 //! uniforms per sample, from a fixed table; each row reads a window of it at an offset hashed from
 //! (seed, row)), so it is identical with or without threads.
 //! Surfaces are one-sided: a camera inside a primitive does not see that primitive.
@@ -553,7 +556,8 @@ impl Renderer {
     }
 
     /// Shade a band row by row in passes over per-row arrays: world points and normals with the
-    /// albedo per pixel, then the lighting, then colour + noise → 8 bits over whole rows (those
+    /// albedo, eight pixels at a time where they hit one primitive or nothing
+    /// ([`Renderer::shade8`]) and else per pixel ([`Renderer::shade1`]), then the lighting, then colour + noise → 8 bits over whole rows (those
     /// two passes are straight-line loops the compiler vectorises). Same arithmetic, in the same
     /// order, as shading one pixel at a time.
     #[inline(always)]
@@ -598,8 +602,8 @@ impl Renderer {
                     if ts.iter().all(|t| !t.is_finite()) {
                         // eight pixels of background
                         let c = self.background;
-                        for k in 0..LANES {
-                            (alb[3 * (i + k)], alb[3 * (i + k) + 1], alb[3 * (i + k) + 2]) = (c.x, c.y, c.z);
+                        for o in alb[3 * i..3 * (i + LANES)].chunks_exact_mut(3) {
+                            (o[0], o[1], o[2]) = (c.x, c.y, c.z);
                         }
                         nx[i..i + LANES].fill(0.0);
                         ny[i..i + LANES].fill(0.0);
@@ -617,9 +621,8 @@ impl Renderer {
                         nx[i..i + LANES].copy_from_slice(&n[0]);
                         ny[i..i + LANES].copy_from_slice(&n[1]);
                         nz[i..i + LANES].copy_from_slice(&n[2]);
-                        for k in 0..LANES {
-                            (alb[3 * (i + k)], alb[3 * (i + k) + 1], alb[3 * (i + k) + 2]) =
-                                (a[0][k], a[1][k], a[2][k]);
+                        for (k, o) in alb[3 * i..3 * (i + LANES)].chunks_exact_mut(3).enumerate() {
+                            (o[0], o[1], o[2]) = (a[0][k], a[1][k], a[2][k]);
                         }
                         i += LANES;
                         continue;

@@ -6,7 +6,9 @@
 //! lie horizontally on walls and no UV mapping is needed. Noise uses a seeded 64 × 64 lattice
 //! (ChaCha8), so the same seed gives the same texture on every machine. The 3-octave `Noise`
 //! pattern is periodic over the lattice and baked once per seed into a 512 × 512 tile (8 texels a
-//! cell), looked up bilinearly; wood and brick are evaluated per pixel.
+//! cell), looked up bilinearly; wood and brick are evaluated per point. The renderer evaluates
+//! eight points at once (`TextureEval::albedo8`: lanes, in AVX2 registers for wood and brick)
+//! with the bits of one point at a time.
 //!
 //! The chessboard is the one object-mapped material: its squares lie in the local x–y plane of the
 //! one object that wears it (the renderer hands the texture that object's pose, also after
