@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{Camera, rodrigues, rodrigues_inv};
 use crate::error::{Result, VisionError};
 use crate::image::Image;
+use simd::Level;
 
 /// Options of [`stereo_rectify`] (OpenCV's `flags`, `alpha`, `newImageSize`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -404,56 +405,112 @@ pub type Spans = Vec<(u32, u32)>;
 /// How one output pixel of a [`RemapPlan`] is filled.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Tap {
-    /// All four bilinear neighbours inside the source: pixel index of the top-left one and the
+    /// All four bilinear neighbours inside the source, and the 4 bytes from each neighbour row's
+    /// left tap (what the vector code gathers) too: pixel index of the top-left neighbour and the
     /// fractions (x, y).
     Inside { base: u32, fx: f32, fy: f32 },
-    /// Some neighbours outside (they take the border value): the top-left neighbour's
-    /// coordinates and the fractions.
+    /// Some neighbours outside (they take the border value), or at the source's last bytes: the
+    /// top-left neighbour's coordinates and the fractions.
     Edge { x0: i32, y0: i32, fx: f32, fy: f32 },
     /// Outside the source or a non-finite map entry: the border value.
     Border,
 }
 
+/// The tap of one map entry for a `sw` × `sh` source.
+fn classify(mx: f32, my: f32, sw: i64, sh: i64) -> Tap {
+    if !(mx.is_finite() && my.is_finite()) || mx < -1.0 || my < -1.0 || mx > sw as f32 || my > sh as f32 {
+        return Tap::Border;
+    }
+    let x0 = mx.floor();
+    let y0 = my.floor();
+    let (fx, fy) = (mx - x0, my - y0);
+    let (x0, y0) = (x0 as i64, y0 as i64);
+    // 4 bytes read from the lower row's left tap stay inside a grey source
+    let gather_ok = (y0 + 1) * sw + x0 + 3 < sw * sh;
+    if x0 >= 0 && y0 >= 0 && x0 + 1 < sw && y0 + 1 < sh && gather_ok {
+        Tap::Inside { base: (y0 * sw + x0) as u32, fx, fy }
+    } else {
+        Tap::Edge { x0: x0 as i32, y0: y0 as i32, fx, fy }
+    }
+}
+
+/// A run of consecutive output pixels whose taps are all [`Tap::Inside`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Run {
+    /// First output pixel.
+    out: u32,
+    /// Pixels.
+    len: u32,
+    /// Index of the first pixel's entry in [`RemapPlan`]'s `base`, `fx`, `fy`.
+    at: u32,
+}
+
+/// An output pixel with a [`Tap::Edge`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct EdgeTap {
+    out: u32,
+    x0: i32,
+    y0: i32,
+    fx: f32,
+    fy: f32,
+}
+
 /// A [`RemapTable`] resolved once for one source size: per output pixel the source index and the
-/// bilinear fractions (the floor of the map taken once, not per frame). [`RemapPlan::apply`]
-/// gives the same bits as [`remap`] computed from the table, with the same arithmetic per pixel.
+/// bilinear fractions (the floor of the map taken once, not per frame), stored planar — the pixels
+/// whose four neighbours lie inside the source as runs over `base`/`fx`/`fy` (what the vector code
+/// gathers), the few others beside them; every other output pixel is the border value.
+/// [`RemapPlan::apply`] gives the same bits as [`remap`] computed from the table, with the same
+/// arithmetic per pixel, at every [`Level`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct RemapPlan {
     width: usize,
     height: usize,
     src: (usize, usize),
-    taps: Vec<Tap>,
+    runs: Vec<Run>,
+    base: Vec<u32>,
+    fx: Vec<f32>,
+    fy: Vec<f32>,
+    edges: Vec<EdgeTap>,
 }
 
 impl RemapPlan {
     /// Resolves `map` for sources of `src_width` × `src_height`.
+    ///
+    /// # Panics
+    /// If the output has `u32::MAX` pixels or more, or the source `i32::MAX`.
     pub fn new(map: &RemapTable, src_width: usize, src_height: usize) -> Self {
         let (sw, sh) = (src_width as i64, src_height as i64);
-        let taps = map
-            .map_x
-            .iter()
-            .zip(&map.map_y)
-            .map(|(&mx, &my)| {
-                if !(mx.is_finite() && my.is_finite())
-                    || mx < -1.0
-                    || my < -1.0
-                    || mx > sw as f32
-                    || my > sh as f32
-                {
-                    return Tap::Border;
+        assert!(
+            map.width * map.height < u32::MAX as usize && src_width * src_height < i32::MAX as usize,
+            "RemapPlan::new: image too large"
+        );
+        let mut plan = RemapPlan {
+            width: map.width,
+            height: map.height,
+            src: (src_width, src_height),
+            runs: Vec::new(),
+            base: Vec::new(),
+            fx: Vec::new(),
+            fy: Vec::new(),
+            edges: Vec::new(),
+        };
+        for (i, (&mx, &my)) in map.map_x.iter().zip(&map.map_y).enumerate() {
+            let i = i as u32;
+            match classify(mx, my, sw, sh) {
+                Tap::Inside { base, fx, fy } => {
+                    match plan.runs.last_mut() {
+                        Some(r) if r.out + r.len == i => r.len += 1,
+                        _ => plan.runs.push(Run { out: i, len: 1, at: plan.base.len() as u32 }),
+                    }
+                    plan.base.push(base);
+                    plan.fx.push(fx);
+                    plan.fy.push(fy);
                 }
-                let x0 = mx.floor();
-                let y0 = my.floor();
-                let (fx, fy) = (mx - x0, my - y0);
-                let (x0, y0) = (x0 as i64, y0 as i64);
-                if x0 >= 0 && y0 >= 0 && x0 + 1 < sw && y0 + 1 < sh {
-                    Tap::Inside { base: (y0 * sw + x0) as u32, fx, fy }
-                } else {
-                    Tap::Edge { x0: x0 as i32, y0: y0 as i32, fx, fy }
-                }
-            })
-            .collect();
-        RemapPlan { width: map.width, height: map.height, src: (src_width, src_height), taps }
+                Tap::Edge { x0, y0, fx, fy } => plan.edges.push(EdgeTap { out: i, x0, y0, fx, fy }),
+                Tap::Border => {}
+            }
+        }
+        plan
     }
 
     /// Output size (width, height).
@@ -473,12 +530,9 @@ impl RemapPlan {
                 s.1 = s.1.max(x as u32 + 1);
             }
         };
-        for t in &self.taps {
-            let (x0, y0) = match *t {
-                Tap::Inside { base, .. } => ((base as i64) % sw, (base as i64) / sw),
-                Tap::Edge { x0, y0, .. } => (x0 as i64, y0 as i64),
-                Tap::Border => continue,
-            };
+        let inside = self.base.iter().map(|&b| ((b as i64) % sw, (b as i64) / sw));
+        let edges = self.edges.iter().map(|e| (e.x0 as i64, e.y0 as i64));
+        for (x0, y0) in inside.chain(edges) {
             for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
                 mark(x0 + dx, y0 + dy);
             }
@@ -492,12 +546,59 @@ impl RemapPlan {
     /// # Panics
     /// If `src` is not of the plan's source size.
     pub fn apply(&self, src: &Image<u8>, border: u8) -> Image<u8> {
+        let mut out = Image::new(0, 0, src.channels());
+        self.apply_into(src, border, &mut out);
+        out
+    }
+
+    /// As [`RemapPlan::apply`], into `out` (reshaped when it is not of the output size and the
+    /// source's channels; its old contents do not matter).
+    ///
+    /// # Panics
+    /// If `src` is not of the plan's source size.
+    pub fn apply_into(&self, src: &Image<u8>, border: u8, out: &mut Image<u8>) {
+        self.apply_into_at(simd::level(), src, border, out)
+    }
+
+    /// As [`RemapPlan::apply_into`] with the kernels of `level` (the widest the CPU supports up to
+    /// it); every level gives the same bits.
+    ///
+    /// # Panics
+    /// If `src` is not of the plan's source size.
+    pub fn apply_into_at(&self, level: Level, src: &Image<u8>, border: u8, out: &mut Image<u8>) {
         assert_eq!(src.size(), self.src, "RemapPlan::apply: source size");
         let c = src.channels();
+        if out.size() != (self.width, self.height) || out.channels() != c {
+            *out = Image::new(self.width, self.height, c);
+        }
         let (sw, sh) = (self.src.0 as i64, self.src.1 as i64);
-        let mut out = Image::<u8>::new(self.width, self.height, c);
         let data = src.data();
         let o = out.data_mut();
+        o.fill(border);
+        let row = self.src.0;
+        for r in &self.runs {
+            let (at, len) = (r.at as usize, r.len as usize);
+            let (base, fx, fy) = (&self.base[at..at + len], &self.fx[at..at + len], &self.fy[at..at + len]);
+            if c == 1 {
+                inside_run_at(level, data, row, base, fx, fy, &mut o[r.out as usize..r.out as usize + len]);
+                continue;
+            }
+            for (j, ((&b, &fx), &fy)) in base.iter().zip(fx).zip(fy).enumerate() {
+                let i = r.out as usize + j;
+                for k in 0..c {
+                    let b = b as usize * c + k;
+                    let below = b + row * c;
+                    o[i * c + k] = lerp(
+                        data[b] as f32,
+                        data[b + c] as f32,
+                        data[below] as f32,
+                        data[below + c] as f32,
+                        fx,
+                        fy,
+                    );
+                }
+            }
+        }
         let fetch = |x: i64, y: i64, k: usize| -> f32 {
             if x >= 0 && y >= 0 && x < sw && y < sh {
                 data[((y * sw + x) as usize) * c + k] as f32
@@ -505,58 +606,129 @@ impl RemapPlan {
                 border as f32
             }
         };
-        let lerp = |a: f32, b: f32, cc: f32, dd: f32, fx: f32, fy: f32| {
-            let top = a + (b - a) * fx;
-            let bot = cc + (dd - cc) * fx;
-            round_u8(top + (bot - top) * fy)
-        };
-        if c == 1 {
-            let row = self.src.0;
-            for (o, t) in o.iter_mut().zip(&self.taps) {
-                *o = match *t {
-                    Tap::Inside { base, fx, fy } => {
-                        let b = base as usize;
-                        let (a, bb) = (data[b] as f32, data[b + 1] as f32);
-                        let (cc, dd) = (data[b + row] as f32, data[b + row + 1] as f32);
-                        lerp(a, bb, cc, dd, fx, fy)
-                    }
-                    Tap::Edge { x0, y0, fx, fy } => {
-                        let (x0, y0) = (x0 as i64, y0 as i64);
-                        let (a, b) = (fetch(x0, y0, 0), fetch(x0 + 1, y0, 0));
-                        let (cc, dd) = (fetch(x0, y0 + 1, 0), fetch(x0 + 1, y0 + 1, 0));
-                        lerp(a, b, cc, dd, fx, fy)
-                    }
-                    Tap::Border => border,
-                };
-            }
-            return out;
-        }
-        for (i, t) in self.taps.iter().enumerate() {
+        for e in &self.edges {
+            let (x0, y0) = (e.x0 as i64, e.y0 as i64);
             for k in 0..c {
-                o[i * c + k] = match *t {
-                    Tap::Inside { base, fx, fy } => {
-                        let b = base as usize * c + k;
-                        let below = b + self.src.0 * c;
-                        lerp(
-                            data[b] as f32,
-                            data[b + c] as f32,
-                            data[below] as f32,
-                            data[below + c] as f32,
-                            fx,
-                            fy,
-                        )
-                    }
-                    Tap::Edge { x0, y0, fx, fy } => {
-                        let (x0, y0) = (x0 as i64, y0 as i64);
-                        let (a, b) = (fetch(x0, y0, k), fetch(x0 + 1, y0, k));
-                        let (cc, dd) = (fetch(x0, y0 + 1, k), fetch(x0 + 1, y0 + 1, k));
-                        lerp(a, b, cc, dd, fx, fy)
-                    }
-                    Tap::Border => border,
-                };
+                let (a, b) = (fetch(x0, y0, k), fetch(x0 + 1, y0, k));
+                let (cc, dd) = (fetch(x0, y0 + 1, k), fetch(x0 + 1, y0 + 1, k));
+                o[e.out as usize * c + k] = lerp(a, b, cc, dd, e.fx, e.fy);
             }
         }
-        out
+    }
+}
+
+/// The bilinear blend of the four neighbours `a b / c d`, rounded.
+#[inline(always)]
+fn lerp(a: f32, b: f32, c: f32, d: f32, fx: f32, fy: f32) -> u8 {
+    let top = a + (b - a) * fx;
+    let bot = c + (d - c) * fx;
+    round_u8(top + (bot - top) * fy)
+}
+
+/// One run of inside taps of a grey source (row stride `row`) into `out`, at `level`.
+fn inside_run_at(
+    level: Level,
+    data: &[u8],
+    row: usize,
+    base: &[u32],
+    fx: &[f32],
+    fy: &[f32],
+    out: &mut [u8],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if level >= Level::Avx2 && Level::Avx2.supported() {
+        // SAFETY: AVX2 is supported (checked above); the plan's inside taps read 4 bytes at
+        // `base` and at `base + row`, all inside `data` (`classify`), and the slices have one
+        // entry per output pixel.
+        unsafe { simd_x86::inside_run_avx2(data, row, base, fx, fy, out) };
+        return;
+    }
+    let _ = level;
+    inside_run_portable(data, row, base, fx, fy, out);
+}
+
+/// The portable body of [`inside_run_at`].
+fn inside_run_portable(data: &[u8], row: usize, base: &[u32], fx: &[f32], fy: &[f32], out: &mut [u8]) {
+    for (((o, &b), &fx), &fy) in out.iter_mut().zip(base).zip(fx).zip(fy) {
+        let b = b as usize;
+        let (a, bb) = (data[b] as f32, data[b + 1] as f32);
+        let (cc, dd) = (data[b + row] as f32, data[b + row + 1] as f32);
+        *o = lerp(a, bb, cc, dd, fx, fy);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd_x86 {
+    //! The AVX2 body of the grey remap's inside runs: 8 pixels per vector, the two bytes of each
+    //! neighbour row fetched by one 32-bit gather, the arithmetic of [`super::lerp`] lane by lane.
+    use std::arch::x86_64::*;
+
+    /// 8 output values (i32 lanes, `-1 ..= 257` before the caller's saturating packs) of the
+    /// taps at `i ..< i + 8`.
+    ///
+    /// # Safety
+    /// AVX2; `i + 8 <= base.len()` (and `fx`, `fy`); 4 bytes at `data + base[k]` and at
+    /// `data + base[k] + row` readable for every lane.
+    #[inline(always)]
+    unsafe fn eight(data: *const u8, row: usize, base: &[u32], fx: &[f32], fy: &[f32], i: usize) -> __m256i {
+        // SAFETY: the caller's contract (AVX2, `i + 8` entries, 4 readable bytes per gather).
+        unsafe {
+            let b = _mm256_loadu_si256(base.as_ptr().add(i) as *const __m256i);
+            let top = _mm256_i32gather_epi32::<1>(data as *const i32, b);
+            let bot = _mm256_i32gather_epi32::<1>(data.add(row) as *const i32, b);
+            let m = _mm256_set1_epi32(0xff);
+            let a = _mm256_cvtepi32_ps(_mm256_and_si256(top, m));
+            let bb = _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(top), m));
+            let c = _mm256_cvtepi32_ps(_mm256_and_si256(bot, m));
+            let d = _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(bot), m));
+            let fx = _mm256_loadu_ps(fx.as_ptr().add(i));
+            let fy = _mm256_loadu_ps(fy.as_ptr().add(i));
+            let t = _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(bb, a), fx));
+            let u = _mm256_add_ps(c, _mm256_mul_ps(_mm256_sub_ps(d, c), fx));
+            let v = _mm256_add_ps(t, _mm256_mul_ps(_mm256_sub_ps(u, t), fy));
+            // round_u8: clamp, truncate, compare the exact fraction (the pack saturates to 0..=255)
+            let v = _mm256_min_ps(_mm256_max_ps(v, _mm256_set1_ps(-1.0)), _mm256_set1_ps(256.0));
+            let ti = _mm256_cvttps_epi32(v);
+            let f = _mm256_sub_ps(v, _mm256_cvtepi32_ps(ti));
+            let up = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(f, _mm256_set1_ps(0.5)));
+            let down = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(f, _mm256_set1_ps(-0.5)));
+            // the masks are −1 where true
+            _mm256_add_epi32(_mm256_sub_epi32(ti, up), down)
+        }
+    }
+
+    /// [`super::inside_run_portable`] with AVX2.
+    ///
+    /// # Safety
+    /// AVX2; `base`, `fx`, `fy` and `out` of one length; 4 bytes at `base[k]` and `base[k] + row`
+    /// inside `data` for every `k`.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn inside_run_avx2(
+        data: &[u8],
+        row: usize,
+        base: &[u32],
+        fx: &[f32],
+        fy: &[f32],
+        out: &mut [u8],
+    ) {
+        let n = out.len();
+        debug_assert!(base.len() == n && fx.len() == n && fy.len() == n);
+        let p = data.as_ptr();
+        let mut i = 0;
+        while i + 16 <= n {
+            // SAFETY: AVX2 (target feature); `i + 16 <= n` entries; the gathers' bytes are inside
+            // `data` (the caller's contract); the store writes `out[i .. i + 16]`.
+            unsafe {
+                let r0 = eight(p, row, base, fx, fy, i);
+                let r1 = eight(p, row, base, fx, fy, i + 8);
+                // u16 lanes r0[0..4] r1[0..4] | r0[4..8] r1[4..8] → in order, then to bytes
+                let w = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packus_epi32(r0, r1));
+                let b = _mm_packus_epi16(_mm256_castsi256_si128(w), _mm256_extracti128_si256::<1>(w));
+                _mm_storeu_si128(out.as_mut_ptr().add(i) as *mut __m128i, b);
+            }
+            i += 16;
+        }
+        super::inside_run_portable(data, row, &base[i..], &fx[i..], &fy[i..], &mut out[i..]);
     }
 }
 
@@ -658,11 +830,16 @@ mod tests {
             };
             let plan = RemapPlan::new(&map, sw, sh);
             for border in [0u8, 77] {
-                assert_eq!(
-                    plan.apply(&src, border),
-                    reference_remap(&src, &map, border),
-                    "c {c} border {border}"
-                );
+                let want = reference_remap(&src, &map, border);
+                assert_eq!(plan.apply(&src, border), want, "c {c} border {border}");
+                for level in simd::levels() {
+                    // a reused output of another shape and stale contents
+                    let mut out = Image::filled(3, 2, 1, 9u8);
+                    plan.apply_into_at(level, &src, border, &mut out);
+                    assert_eq!(out, want, "c {c} border {border} level {level}");
+                    plan.apply_into_at(level, &src, border, &mut out);
+                    assert_eq!(out, want, "c {c} border {border} level {level}, reused");
+                }
             }
             // the spans hold every pixel the plan reads: anything outside them does not matter
             let spans = plan.source_spans();
@@ -682,6 +859,75 @@ mod tests {
                 plan.apply(&src, 5),
                 "c {c}: a pixel outside the spans was read"
             );
+        }
+    }
+
+    /// Smooth maps (long runs of inside taps, what the vector code takes 16 at a time) over the
+    /// whole source and past its edges, the last rows and columns included: every level gives the
+    /// per-frame remap's bits.
+    #[test]
+    fn long_runs_give_the_per_frame_remap_bits_at_every_level() {
+        let mut seed = 0x0bad_cafe_f00d_1234u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for ((sw, sh), (w, h)) in
+            [((64usize, 40usize), (83usize, 47usize)), ((17, 5), (40, 9)), ((4, 2), (33, 3))]
+        {
+            let src = Image::from_vec(sw, sh, 1, (0..sw * sh).map(|_| next() as u8).collect()).unwrap();
+            for trial in 0..6 {
+                // a scaled, rotated, shifted grid with a little jitter; some trials exactly on pixels
+                let (s, a) = (0.6 + 0.15 * trial as f32, 0.03 * trial as f32 - 0.07);
+                let jitter = if trial % 3 == 0 { 0.0 } else { 0.2 };
+                let (mut map_x, mut map_y) = (Vec::new(), Vec::new());
+                for y in 0..h {
+                    for x in 0..w {
+                        let (u, v) = (x as f32 - 4.0, y as f32 - 2.0);
+                        let jx = jitter * ((next() % 1000) as f32 / 1000.0 - 0.5);
+                        let jy = jitter * ((next() % 1000) as f32 / 1000.0 - 0.5);
+                        map_x.push(s * (u * a.cos() - v * a.sin()) + jx);
+                        map_y.push(s * (u * a.sin() + v * a.cos()) * sh as f32 / sw as f32 * 2.0 + jy);
+                    }
+                }
+                let map = RemapTable { width: w, height: h, map_x, map_y };
+                let plan = RemapPlan::new(&map, sw, sh);
+                let longest = plan.runs.iter().map(|r| r.len).max().unwrap_or(0);
+                assert!(sw < 64 || longest >= 16, "{sw}x{sh} trial {trial}: no long run ({longest})");
+                for border in [0u8, 200] {
+                    let want = reference_remap(&src, &map, border);
+                    for level in simd::levels() {
+                        let mut out = Image::new(0, 0, 1);
+                        plan.apply_into_at(level, &src, border, &mut out);
+                        assert_eq!(out, want, "{sw}x{sh} trial {trial} border {border} level {level}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The plan's taps: the inside ones end where the lower row's 4-byte read would pass the
+    /// source's last byte (those are edge taps, same bits), and nothing else changes kind.
+    #[test]
+    fn inside_taps_never_read_past_the_source() {
+        let (sw, sh) = (10i64, 6i64);
+        for (mx, my, inside) in [
+            (5.5f32, 4.5f32, true),
+            (6.0, 4.0, true),
+            (6.5, 4.2, true),
+            (7.2, 4.5, false),
+            (8.2, 4.9, false),
+            (7.0, 3.0, true),
+            (6.9, 3.9, true),
+            (0.0, 0.0, true),
+        ] {
+            let t = classify(mx, my, sw, sh);
+            assert_eq!(matches!(t, Tap::Inside { .. }), inside, "{mx} {my}: {t:?}");
+            if let Tap::Inside { base, .. } = t {
+                assert!(base as i64 + sw + 3 < sw * sh);
+            }
         }
     }
 }
