@@ -15,52 +15,50 @@ pub fn filter_speckles(
     if max_speckle_size == 0 || width == 0 || height == 0 {
         return;
     }
-    let n = width * height;
-    debug_assert_eq!(disp.len(), n);
-    // 0 = unlabelled; otherwise label index into `small`.
-    let mut labels = vec![0u32; n];
-    let mut small: Vec<bool> = vec![false];
-    let mut stack: Vec<u32> = Vec::new();
+    // (a longer slice: only its first width × height values are the image)
+    let disp = &mut disp[..width * height];
+    // A copy with a one-pixel frame of `new_val`: no bounds tests, and a pixel is marked as taken
+    // by setting it to `new_val` (pixels equal to it never join a region either), so no label
+    // image is needed. The stack carries each pixel's value, which its mark overwrote.
+    let pw = width + 2;
+    let mut pad = vec![new_val; pw * (height + 2)];
+    for (y, row) in disp.chunks_exact(width).enumerate() {
+        pad[(y + 1) * pw + 1..(y + 1) * pw + 1 + width].copy_from_slice(row);
+    }
+    let mut stack: Vec<(u32, i16)> = Vec::new();
+    // the padded indices of the region, kept only while it is no larger than a speckle
     let mut region: Vec<u32> = Vec::new();
-    for start in 0..n {
-        if disp[start] == new_val || labels[start] != 0 {
-            continue;
-        }
-        let label = small.len() as u32;
-        labels[start] = label;
-        stack.clear();
-        region.clear();
-        stack.push(start as u32);
-        while let Some(p) = stack.pop() {
-            let p = p as usize;
-            region.push(p as u32);
-            let dp = disp[p] as i32;
-            let (x, y) = (p % width, p / width);
-            let mut visit = |q: usize| {
-                let dq = disp[q];
-                if labels[q] == 0 && dq != new_val && (dp - dq as i32).abs() <= max_diff {
-                    labels[q] = label;
-                    stack.push(q as u32);
+    for y in 0..height {
+        for x in 0..width {
+            let start = (y + 1) * pw + x + 1;
+            let v = pad[start];
+            if v == new_val {
+                continue;
+            }
+            pad[start] = new_val;
+            stack.push((start as u32, v));
+            region.clear();
+            let mut count = 0usize;
+            while let Some((p, dp)) = stack.pop() {
+                let p = p as usize;
+                count += 1;
+                if count <= max_speckle_size {
+                    region.push(p as u32);
                 }
-            };
-            if y + 1 < height {
-                visit(p + width);
+                let dp = dp as i32;
+                for q in [p + pw, p - pw, p + 1, p - 1] {
+                    let dq = pad[q];
+                    if dq != new_val && (dp - dq as i32).abs() <= max_diff {
+                        pad[q] = new_val;
+                        stack.push((q as u32, dq));
+                    }
+                }
             }
-            if y > 0 {
-                visit(p - width);
-            }
-            if x + 1 < width {
-                visit(p + 1);
-            }
-            if x > 0 {
-                visit(p - 1);
-            }
-        }
-        let is_small = region.len() <= max_speckle_size;
-        small.push(is_small);
-        if is_small {
-            for &p in &region {
-                disp[p as usize] = new_val;
+            if count <= max_speckle_size {
+                for &p in &region {
+                    let p = p as usize;
+                    disp[(p / pw - 1) * width + p % pw - 1] = new_val;
+                }
             }
         }
     }
@@ -119,6 +117,115 @@ pub fn validate_disparity_row(
         };
         if bad(x0) && bad(x1) {
             disp[x as usize] = invalid as i16;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The flood fill as it was written first (a label image, every region's pixels listed).
+    fn reference_filter_speckles(
+        disp: &mut [i16],
+        width: usize,
+        height: usize,
+        new_val: i16,
+        max_speckle_size: usize,
+        max_diff: i32,
+    ) {
+        if max_speckle_size == 0 || width == 0 || height == 0 {
+            return;
+        }
+        let n = width * height;
+        let mut labels = vec![0u32; n];
+        let mut small: Vec<bool> = vec![false];
+        let mut stack: Vec<u32> = Vec::new();
+        let mut region: Vec<u32> = Vec::new();
+        for start in 0..n {
+            if disp[start] == new_val || labels[start] != 0 {
+                continue;
+            }
+            let label = small.len() as u32;
+            labels[start] = label;
+            stack.clear();
+            region.clear();
+            stack.push(start as u32);
+            while let Some(p) = stack.pop() {
+                let p = p as usize;
+                region.push(p as u32);
+                let dp = disp[p] as i32;
+                let (x, y) = (p % width, p / width);
+                let mut visit = |q: usize| {
+                    let dq = disp[q];
+                    if labels[q] == 0 && dq != new_val && (dp - dq as i32).abs() <= max_diff {
+                        labels[q] = label;
+                        stack.push(q as u32);
+                    }
+                };
+                if y + 1 < height {
+                    visit(p + width);
+                }
+                if y > 0 {
+                    visit(p - width);
+                }
+                if x + 1 < width {
+                    visit(p + 1);
+                }
+                if x > 0 {
+                    visit(p - 1);
+                }
+            }
+            let is_small = region.len() <= max_speckle_size;
+            small.push(is_small);
+            if is_small {
+                for &p in &region {
+                    disp[p as usize] = new_val;
+                }
+            }
+        }
+    }
+
+    /// Random maps — smooth patches, noise, invalid pixels, values at the extremes of `i16` —
+    /// filtered with many window sizes and ranges give the first flood fill's bits.
+    #[test]
+    fn filter_speckles_matches_the_label_image_flood_fill() {
+        let mut seed = 0x5eed_1234_abcd_0001u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (w, h) in [(1usize, 1usize), (1, 17), (23, 1), (31, 19), (64, 48), (97, 61)] {
+            for trial in 0..8 {
+                let new_val: i16 = if trial % 2 == 0 { -16 } else { i16::MIN };
+                // patch values over a coarse grid plus noise; some pixels invalid, some extreme
+                let cell = 2 + trial % 5;
+                let grid: Vec<i16> =
+                    (0..(w / cell + 2) * (h / cell + 2)).map(|_| (next() % 1024) as i16).collect();
+                let disp: Vec<i16> = (0..w * h)
+                    .map(|i| {
+                        let (x, y) = (i % w, i / w);
+                        let r = next();
+                        match r % 17 {
+                            0 => new_val,
+                            1 => i16::MAX,
+                            2 => i16::MIN + 1,
+                            _ => grid[(y / cell) * (w / cell + 2) + x / cell] + (r >> 8) as i16 % 24,
+                        }
+                    })
+                    .collect();
+                for max_size in [0usize, 1, 3, 10, 40, 500, w * h] {
+                    for max_diff in [-1, 0, 8, 16, 40, 70_000] {
+                        let mut got = disp.clone();
+                        let mut want = disp.clone();
+                        filter_speckles(&mut got, w, h, new_val, max_size, max_diff);
+                        reference_filter_speckles(&mut want, w, h, new_val, max_size, max_diff);
+                        assert_eq!(got, want, "{w}x{h} trial {trial} size {max_size} diff {max_diff}");
+                    }
+                }
+            }
         }
     }
 }
