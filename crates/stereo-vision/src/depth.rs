@@ -12,9 +12,43 @@ use crate::image::Image;
 pub fn disparity_to_depth(disp: &Disparity, focal: f64, baseline: f64) -> Image<f32> {
     let fb = (focal * baseline.abs()) as f32;
     let inv = disp.invalid_value();
-    let data =
-        disp.data.iter().map(|&v| if v == inv || v <= 0 { f32::NAN } else { fb * 16.0 / v as f32 }).collect();
+    let data = disp.data.iter().map(|&v| depth_of(v, inv, fb)).collect();
     Image::from_vec(disp.width, disp.height, 1, data).expect("consistent size")
+}
+
+/// Z of one fixed-point disparity `v` (NaN when `inv` or ≤ 0), `fb` = focal·baseline.
+#[inline(always)]
+fn depth_of(v: i16, inv: i16, fb: f32) -> f32 {
+    if v == inv || v <= 0 { f32::NAN } else { fb * 16.0 / v as f32 }
+}
+
+/// [`disparity_to_depth`] of only the columns `[u0, u1)` and rows `[v0, v1)`: a
+/// `(u1 − u0) × (v1 − v0)` image with that window's values of the whole depth image.
+///
+/// # Errors
+/// If the window is empty or does not lie inside `disp`.
+pub fn disparity_to_depth_window(
+    disp: &Disparity,
+    focal: f64,
+    baseline: f64,
+    (u0, u1): (usize, usize),
+    (v0, v1): (usize, usize),
+) -> Result<Image<f32>> {
+    if u0 >= u1 || v0 >= v1 || u1 > disp.width || v1 > disp.height {
+        return Err(VisionError::param(
+            "depth window",
+            format!("[{u0}, {u1}) x [{v0}, {v1})"),
+            &format!("a non-empty window inside {}x{}", disp.width, disp.height),
+        ));
+    }
+    let fb = (focal * baseline.abs()) as f32;
+    let inv = disp.invalid_value();
+    let mut data = Vec::with_capacity((u1 - u0) * (v1 - v0));
+    for y in v0..v1 {
+        let row = &disp.data[y * disp.width + u0..y * disp.width + u1];
+        data.extend(row.iter().map(|&v| depth_of(v, inv, fb)));
+    }
+    Image::from_vec(u1 - u0, v1 - v0, 1, data)
 }
 
 /// OpenCV's `reprojectImageTo3D`: `[X Y Z W]ᵀ = Q·[x y d 1]ᵀ`, point = (X, Y, Z)/W, as a 3-channel

@@ -15,6 +15,13 @@ pub struct Image<T> {
     data: Vec<T>,
 }
 
+impl<T: Copy + Default> Default for Image<T> {
+    /// An empty (0 × 0) grey image, e.g. a buffer to fill later.
+    fn default() -> Self {
+        Self::new(0, 0, 1)
+    }
+}
+
 /// 8-bit image (grey or RGB).
 pub type ImageU8 = Image<u8>;
 /// 16-bit image (grey or RGB).
@@ -162,17 +169,46 @@ impl Image<u8> {
         if self.channels == 1 {
             return self.clone();
         }
-        let data = self
-            .data
-            .chunks_exact(3)
-            .map(|p| ((p[0] as u32 * 4899 + p[1] as u32 * 9617 + p[2] as u32 * 1868 + (1 << 13)) >> 14) as u8)
-            .collect();
+        let mut data = vec![0u8; self.width * self.height];
+        gray_row(&self.data, &mut data);
         Image { width: self.width, height: self.height, channels: 1, data }
+    }
+
+    /// [`Image::to_gray`] of only the columns `[x0, x1)` of each row's span (`spans[y]`, clipped
+    /// to the image; rows without a span are skipped), written into `out`, which is reshaped to a
+    /// grey image of this size when it is not one; its other pixels keep what they held. A grey
+    /// image's spans are copied.
+    pub fn gray_spans_into(&self, spans: &[(u32, u32)], out: &mut Image<u8>) {
+        if out.size() != self.size() || out.channels != 1 {
+            *out = Image::new(self.width, self.height, 1);
+        }
+        let c = self.channels;
+        for (y, &(a, b)) in spans.iter().enumerate().take(self.height) {
+            let b = (b as usize).min(self.width);
+            let a = (a as usize).min(b);
+            let src = &self.data[(y * self.width + a) * c..(y * self.width + b) * c];
+            let dst = &mut out.data[y * self.width + a..y * self.width + b];
+            if c == 1 {
+                dst.copy_from_slice(src);
+            } else {
+                gray_row(src, dst);
+            }
+        }
     }
 
     /// Converts to f32 (same scale, 0..255).
     pub fn to_f32(&self) -> Image<f32> {
         self.map(|v| v as f32)
+    }
+}
+
+simd::multiversion! {
+    /// OpenCV's `COLOR_RGB2GRAY` of the RGB pixels of `rgb` into `grey` (one per pixel; the
+    /// shorter decides), compiled for every [`simd::Level`] (integer arithmetic: same bits).
+    fn gray_row / gray_row_at(rgb: &[u8], grey: &mut [u8]) {
+        for (g, p) in grey.iter_mut().zip(rgb.chunks_exact(3)) {
+            *g = ((p[0] as u32 * 4899 + p[1] as u32 * 9617 + p[2] as u32 * 1868 + (1 << 13)) >> 14) as u8;
+        }
     }
 }
 
@@ -380,4 +416,60 @@ pub fn write_pfm(img: &Image<f32>, path: impl AsRef<Path>) -> Result<()> {
         }
         out.write_all(&bytes).map_err(|e| io_err(path, e))
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_rgb(w: usize, h: usize, mut seed: u64) -> Image<u8> {
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed as u8
+        };
+        Image::from_vec(w, h, 3, (0..w * h * 3).map(|_| next()).collect()).unwrap()
+    }
+
+    /// Every level's grey row gives the bits of the formula, every byte value in every channel.
+    #[test]
+    fn gray_row_is_the_opencv_formula_at_every_level() {
+        let rgb: Vec<u8> = (0..3 * 256 * 7).map(|i| ((i * 37 + i / 768 * 11) % 256) as u8).collect();
+        let want: Vec<u8> = rgb
+            .chunks_exact(3)
+            .map(|p| ((p[0] as u32 * 4899 + p[1] as u32 * 9617 + p[2] as u32 * 1868 + (1 << 13)) >> 14) as u8)
+            .collect();
+        for level in simd::levels() {
+            let mut got = vec![0u8; want.len()];
+            gray_row_at(level, &rgb, &mut got);
+            assert_eq!(got, want, "level {level}");
+        }
+    }
+
+    /// The spans of [`Image::gray_spans_into`] hold `to_gray`'s values, every other pixel what
+    /// the buffer held; a buffer of another shape is replaced; a grey image's spans are copied.
+    #[test]
+    fn gray_spans_are_to_gray_inside_and_untouched_outside() {
+        let (w, h) = (53, 9);
+        let rgb = random_rgb(w, h, 77);
+        let grey = rgb.to_gray();
+        let spans: Vec<(u32, u32)> =
+            vec![(0, 53), (3, 40), (0, 0), (52, 53), (10, 60), (7, 3), (20, 21), (0, 1), (1, 52)];
+        let mut out = Image::filled(w, h, 1, 201u8);
+        rgb.gray_spans_into(&spans, &mut out);
+        for (y, &(a, b)) in spans.iter().enumerate() {
+            let (a, b) = ((a as usize).min(w), (b as usize).min(w));
+            for x in 0..w {
+                let want = if (a..b).contains(&x) { grey.get(x, y, 0) } else { 201 };
+                assert_eq!(out.get(x, y, 0), want, "({x}, {y})");
+            }
+        }
+        let mut other = Image::filled(4, 4, 3, 1u8);
+        rgb.gray_spans_into(&vec![(0, w as u32); h], &mut other);
+        assert_eq!(other, grey);
+        let mut copy = Image::default();
+        grey.gray_spans_into(&vec![(0, w as u32); h], &mut copy);
+        assert_eq!(copy, grey);
+    }
 }

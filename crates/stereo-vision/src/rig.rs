@@ -5,7 +5,7 @@ use glam::{DAffine3, DMat3, DVec3};
 
 use crate::bm::{Disparity, StereoBm};
 use crate::camera::{Camera, mat3_rows};
-use crate::depth::{disparity_to_depth, reproject_image_to_3d};
+use crate::depth::{disparity_to_depth, disparity_to_depth_window, reproject_image_to_3d};
 use crate::error::{Result, VisionError};
 use crate::image::{Image, check_same_shape};
 use crate::rectify::{
@@ -32,15 +32,24 @@ pub struct StereoRig {
     /// The maps resolved for the cameras' image size (what [`StereoRig::rectify`] runs).
     plan_left: RemapPlan,
     plan_right: RemapPlan,
+    /// The plans' [`RemapPlan::source_spans`] (left, right).
+    spans: (Spans, Spans),
 }
 
 /// A rectified grey pair, ready for matching.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct RectifiedPair {
     /// Rectified left image.
     pub left: Image<u8>,
     /// Rectified right image.
     pub right: Image<u8>,
+}
+
+/// Buffers that [`StereoRig::rectify_into`] reuses from frame to frame (the eyes' grey images,
+/// converted only where the rectification reads them).
+#[derive(Clone, Debug, Default)]
+pub struct RectifyScratch {
+    grey: [Image<u8>; 2],
 }
 
 impl RectifiedPair {
@@ -60,7 +69,8 @@ impl StereoRig {
     ) -> Self {
         let plan_left = RemapPlan::new(&map_left, left.width, left.height);
         let plan_right = RemapPlan::new(&map_right, right.width, right.height);
-        Self { left, right, rect, map_left, map_right, plan_left, plan_right }
+        let spans = (plan_left.source_spans(), plan_right.source_spans());
+        Self { left, right, rect, map_left, map_right, plan_left, plan_right, spans }
     }
 
     /// A rig from the relative pose `x_right = r·x_left + t` (OpenCV's `R`, `T`).
@@ -109,7 +119,7 @@ impl StereoRig {
     /// right; see [`RemapPlan::source_spans`]): pixels outside them do not change the rectified
     /// pair, so a renderer may skip them.
     pub fn source_spans(&self) -> (Spans, Spans) {
-        (self.plan_left.source_spans(), self.plan_right.source_spans())
+        self.spans.clone()
     }
 
     /// Columns `[x0, x1)` of the rectified images where, along the middle row, both undistort-rectify
@@ -136,6 +146,22 @@ impl StereoRig {
 
     /// Rectifies a raw pair (grey or RGB; RGB goes to grey first with OpenCV's weights).
     pub fn rectify(&self, left: &Image<u8>, right: &Image<u8>) -> Result<RectifiedPair> {
+        let mut out = RectifiedPair::default();
+        self.rectify_into(left, right, &mut RectifyScratch::default(), &mut out)?;
+        Ok(out)
+    }
+
+    /// As [`StereoRig::rectify`], into `out` (its images reshaped as needed), with the grey
+    /// conversion in `scratch`: RGB pixels outside [`StereoRig::source_spans`] are neither
+    /// converted nor read (the same bits as [`Image::to_gray`] of the whole image). Repeated
+    /// calls with the same buffers allocate nothing.
+    pub fn rectify_into(
+        &self,
+        left: &Image<u8>,
+        right: &Image<u8>,
+        scratch: &mut RectifyScratch,
+        out: &mut RectifiedPair,
+    ) -> Result<()> {
         check_same_shape("StereoRig left/right images", left, right)?;
         if left.width() != self.left.width || left.height() != self.left.height {
             return Err(VisionError::param(
@@ -144,10 +170,21 @@ impl StereoRig {
                 &format!("the cameras' {}x{}", self.left.width, self.left.height),
             ));
         }
-        Ok(RectifiedPair {
-            left: self.plan_left.apply(&left.to_gray(), 0),
-            right: self.plan_right.apply(&right.to_gray(), 0),
-        })
+        let [gl, gr] = &mut scratch.grey;
+        for (img, spans, plan, grey, dst) in [
+            (left, &self.spans.0, &self.plan_left, gl, &mut out.left),
+            (right, &self.spans.1, &self.plan_right, gr, &mut out.right),
+        ] {
+            match img.channels() {
+                1 => plan.apply_into(img, 0, dst),
+                3 => {
+                    img.gray_spans_into(spans, grey);
+                    plan.apply_into(grey, 0, dst);
+                }
+                _ => plan.apply_into(&img.to_gray(), 0, dst),
+            }
+        }
+        Ok(())
     }
 
     /// Rectifies and matches with `bm`.
@@ -158,6 +195,20 @@ impl StereoRig {
     /// Depth Z = f·T/d (units of `t`, NaN where invalid) in the rectified left frame.
     pub fn depth(&self, disp: &Disparity) -> Image<f32> {
         disparity_to_depth(disp, self.focal(), self.baseline())
+    }
+
+    /// [`StereoRig::depth`] of only the columns `[u0, u1)` and rows `[v0, v1)` (a
+    /// `(u1 − u0) × (v1 − v0)` image, the same values as that window of the whole depth image).
+    ///
+    /// # Errors
+    /// If the window is empty or does not lie inside the disparity map.
+    pub fn depth_window(
+        &self,
+        disp: &Disparity,
+        columns: (usize, usize),
+        rows: (usize, usize),
+    ) -> Result<Image<f32>> {
+        disparity_to_depth_window(disp, self.focal(), self.baseline(), columns, rows)
     }
 
     /// 3-D points (3 channels, NaN where invalid) in the rectified left camera frame; multiply by
@@ -252,5 +303,86 @@ impl StereoRig {
     /// A rig from a [`RigFile`] on disk.
     pub fn from_file(path: impl AsRef<std::path::Path>, opts: &RectifyOptions) -> Result<Self> {
         RigFile::load(path)?.to_rig(opts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bm::StereoBmParams;
+    use crate::camera::{Distortion, Intrinsics};
+
+    /// A toed-out, distorted pair (MiRo-like) whose rectified images reach past the sources.
+    fn rig() -> StereoRig {
+        let cam = Camera::new(
+            Intrinsics::from_hfov(96, 64, 100.0).unwrap(),
+            Distortion { k1: -0.05, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 },
+            96,
+            64,
+        )
+        .unwrap();
+        let r = DMat3::from_rotation_y(0.3);
+        StereoRig::new(cam, cam, r, DVec3::new(-0.08, 0.002, 0.001), &RectifyOptions::default()).unwrap()
+    }
+
+    fn image(w: usize, h: usize, c: usize, mut seed: u64) -> Image<u8> {
+        // smooth texture with noise, so the matcher finds something
+        let data = (0..w * h * c)
+            .map(|i| {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                let (x, y) = ((i / c) % w, i / c / w);
+                (((x * 7 + y * 3) % 64) as u64 * 3 + seed % 40) as u8
+            })
+            .collect();
+        Image::from_vec(w, h, c, data).unwrap()
+    }
+
+    /// [`StereoRig::rectify_into`] with reused buffers gives the bits of the plans applied to the
+    /// whole grey images, for RGB and grey pairs, also after a frame of other content.
+    #[test]
+    fn rectify_into_is_the_remap_of_the_whole_grey_images() {
+        let rig = rig();
+        let (mut scratch, mut out) = (RectifyScratch::default(), RectifiedPair::default());
+        for (k, c) in [3usize, 3, 1, 3].into_iter().enumerate() {
+            let (l, r) = (image(96, 64, c, 11 + k as u64), image(96, 64, c, 99 + k as u64));
+            rig.rectify_into(&l, &r, &mut scratch, &mut out).unwrap();
+            let want_l = rig.plan_left.apply(&l.to_gray(), 0);
+            let want_r = rig.plan_right.apply(&r.to_gray(), 0);
+            assert_eq!(out.left, want_l, "frame {k}");
+            assert_eq!(out.right, want_r, "frame {k}");
+            let fresh = rig.rectify(&l, &r).unwrap();
+            assert_eq!((fresh.left, fresh.right), (want_l, want_r), "frame {k}");
+        }
+        let wrong = image(95, 64, 3, 1);
+        assert!(rig.rectify_into(&wrong, &wrong, &mut scratch, &mut out).is_err());
+    }
+
+    /// The depth window holds the whole depth image's values of its pixels (NaN where it is).
+    #[test]
+    fn depth_window_is_the_window_of_the_depth_image() {
+        let rig = rig();
+        let (l, r) = (image(96, 64, 1, 5), image(96, 64, 1, 6));
+        let bm = StereoBm::new(StereoBmParams { num_disparities: 16, block_size: 7, ..Default::default() });
+        let disp = rig.disparity_bm(&l, &r, &bm).unwrap();
+        let full = rig.depth(&disp);
+        let (w, h) = full.size();
+        let mut finite = 0;
+        for (cols, rows) in [((0, w), (0, h)), ((3, w - 5), (2, h - 1)), ((w - 1, w), (0, 1))] {
+            let win = rig.depth_window(&disp, cols, rows).unwrap();
+            assert_eq!(win.size(), (cols.1 - cols.0, rows.1 - rows.0));
+            for y in 0..win.height() {
+                for x in 0..win.width() {
+                    let (a, b) = (win.get(x, y, 0), full.get(x + cols.0, y + rows.0, 0));
+                    assert_eq!(a.to_bits(), b.to_bits(), "({x}, {y}) in {cols:?} x {rows:?}");
+                    finite += a.is_finite() as usize;
+                }
+            }
+        }
+        assert!(finite > 0, "no valid depth: the test checks only NaN");
+        for (cols, rows) in [((3, 3), (0, h)), ((0, w + 1), (0, h)), ((0, w), (5, h + 1))] {
+            assert!(rig.depth_window(&disp, cols, rows).is_err(), "{cols:?} x {rows:?}");
+        }
     }
 }
