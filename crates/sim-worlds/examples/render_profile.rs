@@ -1,5 +1,7 @@
 //! A loop over one of the renderer's perf workloads, for profilers (`perf record`, callgrind):
-//! `render_profile depth|uav|uav-rgb|uav-depth|stereo [seconds]` prints the frames per second on one thread.
+//! `render_profile depth|uav|uav-rgb|uav-depth|stereo|env-stereo|env-stereo-320 [seconds]` prints the frames
+//! (or, for `env-stereo`, the MiRo stereo environment's steps at 640 × 360; `-320`: 320 × 180) per
+//! second on one thread.
 //! The workloads are those of `perf --only render` (`crates/bench/src/perf/work.rs`).
 
 use sim_worlds::camera::{CameraModel, pinhole};
@@ -69,14 +71,52 @@ fn main() {
                 black_box((&a, &d));
             })
         }
-        _ => panic!("depth, uav, uav-rgb, uav-depth or stereo"),
+        "env-stereo" | "env-stereo-320" => {
+            // whole env steps: both eyes' spans, rectification, StereoBM, depth and the cells
+            let (width, height) = if what == "env-stereo" { (640, 360) } else { (320, 180) };
+            let cfg =
+                MiroConfig { width, height, parallel_render: false, ..MiroConfig::room(ObsMode::Stereo) };
+            let mut env = MiroEnv::new(cfg, 1).unwrap();
+            rl_core::Env::reset(&mut env, Some(1)).unwrap();
+            let mut k = 0usize;
+            Box::new(move || {
+                // turn on the spot, with a step forward now and then
+                k += 1;
+                let action =
+                    if k.is_multiple_of(4) { sim_worlds::miro::FORWARD } else { sim_worlds::miro::LEFT };
+                let s = rl_core::Env::step(&mut env, action).unwrap();
+                if s.terminated || s.truncated {
+                    rl_core::Env::reset(&mut env, None).unwrap();
+                }
+                black_box(s.obs);
+            })
+        }
+        _ => panic!("depth, uav, uav-rgb, uav-depth, stereo, env-stereo or env-stereo-320"),
     };
     work();
     let t = Instant::now();
+    let cpu0 = thread_cpu_seconds();
     let mut n = 0u64;
     while t.elapsed().as_secs_f64() < secs {
         work();
         n += 1;
     }
-    println!("{what}: {:.1} frames/s", n as f64 / t.elapsed().as_secs_f64());
+    let unit = if what.starts_with("env") { "steps" } else { "frames" };
+    let wall = t.elapsed().as_secs_f64();
+    // on a shared machine the rate per second of this thread's CPU time is the steadier figure
+    let cpu = match (cpu0, thread_cpu_seconds()) {
+        (Some(a), Some(b)) if b > a => format!(", {:.1} per CPU second", n as f64 / (b - a)),
+        _ => String::new(),
+    };
+    println!("{what}: {:.1} {unit}/s{cpu}", n as f64 / wall);
+}
+
+/// This thread's user + system CPU time (Linux `/proc`, 10 ms ticks); `None` elsewhere.
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // the fields after the command name (which is in parentheses and may hold spaces)
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
