@@ -25,6 +25,7 @@ use glam::{DVec3, Quat, Vec3};
 use parry3d::math::Pose;
 use std::sync::Arc;
 use stereo_vision::depth::CellQuantiser;
+use stereo_vision::rig::RectifyScratch;
 use stereo_vision::{Camera, Distortion, Image, Intrinsics, RectifiedPair, StereoBm, StereoRig};
 
 /// What sensors see: the world's geometry (ray casts), its renderer (images) and the frame's key
@@ -95,10 +96,22 @@ impl RgbCamera {
         noise_seed: u64,
         spans: &[(u32, u32)],
     ) -> RgbImage {
-        let s = RenderSettings { noise_sigma: self.noise_sigma, noise_seed, parallel: self.parallel };
         let mut img = crate::render::rgb_image(self.model.width(), self.model.height());
-        renderer.render_spans(&self.model, &self.pose(base), &s, spans, Some(&mut img), None);
+        self.render_spans_into(renderer, base, noise_seed, spans, &mut img);
         img
+    }
+    /// As [`RgbCamera::render_spans`], into `img` (replaced when it is not of the camera's size);
+    /// the pixels outside the spans keep what they held.
+    pub fn render_spans_into(
+        &self,
+        renderer: &Renderer,
+        base: &Pose,
+        noise_seed: u64,
+        spans: &[(u32, u32)],
+        img: &mut RgbImage,
+    ) {
+        let s = RenderSettings { noise_sigma: self.noise_sigma, noise_seed, parallel: self.parallel };
+        renderer.render_spans(&self.model, &self.pose(base), &s, spans, Some(img), None);
     }
 }
 
@@ -160,6 +173,29 @@ pub struct StereoCamera {
     /// Per row of each eye's image, the columns the rectification reads (left, right): the
     /// observation renders only these.
     spans: (stereo_vision::Spans, stereo_vision::Spans),
+    /// The observation's images, reused from step to step.
+    scratch: Scratch,
+}
+
+/// The images of one stereo observation, kept between steps so that a step allocates no large
+/// image but its output. Pixels outside the spans are never read, so what they hold from an
+/// earlier step does not matter.
+#[derive(Debug, Default)]
+struct StereoBuffers {
+    eyes: (RgbImage, RgbImage),
+    grey: RectifyScratch,
+    rectified: RectifiedPair,
+}
+
+/// [`StereoBuffers`] behind a lock: the sensor stays `&self` and `Sync`; a call that finds them
+/// in use (another thread observing with the same sensor) uses fresh ones. A clone starts empty.
+#[derive(Debug, Default)]
+struct Scratch(std::sync::Mutex<StereoBuffers>);
+
+impl Clone for Scratch {
+    fn clone(&self) -> Self {
+        Scratch::default()
+    }
 }
 
 /// Every intermediate image of one stereo observation (for figures and debugging).
@@ -241,7 +277,7 @@ impl StereoCamera {
                 &format!("cameras of the eyes' size {}x{}", left.model.width(), left.model.height()),
             ));
         }
-        Ok(StereoCamera { left, right, rig, bm, columns, rows, spans })
+        Ok(StereoCamera { left, right, rig, bm, columns, rows, spans, scratch: Scratch::default() })
     }
     /// The rig (eye cameras, rectification).
     pub fn rig(&self) -> &StereoRig {
@@ -284,9 +320,21 @@ impl StereoCamera {
         )
     }
 
-    fn crop(&self, img: &Image<f32>) -> Image<f32> {
-        let ((u0, u1), (v0, v1)) = (self.columns, self.rows);
-        Image::from_fn(u1 - u0, v1 - v0, |x, y| img.get(x + u0, y + v0, 0))
+    /// The observation with the images in `b`: only the pixels the rectification reads are
+    /// rendered and converted to grey (the same rectified pair as full images give), and only the
+    /// reported window's depth is computed.
+    fn sense_with(
+        &self,
+        at: &Surroundings,
+        base: &Pose,
+        b: &mut StereoBuffers,
+    ) -> Result<Image<f32>, SimError> {
+        let (l, r) = &mut b.eyes;
+        self.left.render_spans_into(at.renderer, base, at.noise_seed, &self.spans.0, l);
+        self.right.render_spans_into(at.renderer, base, at.noise_seed ^ RIGHT_EYE_KEY, &self.spans.1, r);
+        self.rig.rectify_into(l, r, &mut b.grey, &mut b.rectified)?;
+        let disp = b.rectified.disparity_bm(&self.bm)?;
+        Ok(self.rig.depth_window(&disp, self.columns, self.rows)?)
     }
 
     /// One observation with every intermediate image.
@@ -294,7 +342,7 @@ impl StereoCamera {
         let (left, right) = self.render_eyes(at.renderer, base, at.noise_seed);
         let rectified = self.rig.rectify(&left, &right)?;
         let disp = rectified.disparity_bm(&self.bm)?;
-        let depth = self.crop(&self.rig.depth(&disp));
+        let depth = self.rig.depth_window(&disp, self.columns, self.rows)?;
         Ok(StereoCapture { left, right, rectified, disparity: disp.to_f32(), depth })
     }
 }
@@ -302,11 +350,10 @@ impl StereoCamera {
 impl Sensor for StereoCamera {
     type Output = Image<f32>;
     fn sense(&self, at: &Surroundings, base: &Pose) -> Result<Image<f32>, SimError> {
-        // only the pixels the rectification reads: the same rectified pair as full images give
-        let l = self.left.render_spans(at.renderer, base, at.noise_seed, &self.spans.0);
-        let r = self.right.render_spans(at.renderer, base, at.noise_seed ^ RIGHT_EYE_KEY, &self.spans.1);
-        let disp = self.rig.disparity_bm(&l, &r, &self.bm)?;
-        Ok(self.crop(&self.rig.depth(&disp)))
+        match self.scratch.0.try_lock() {
+            Ok(mut b) => self.sense_with(at, base, &mut b),
+            Err(_) => self.sense_with(at, base, &mut StereoBuffers::default()),
+        }
     }
 }
 
@@ -351,22 +398,44 @@ impl<S: Sensor<Output = Image<f32>>> ColumnCells<S> {
             return vec![0.0; cells];
         }
         let mut sums = vec![(0f64, 0usize); cells];
+        let near = self.invalid == InvalidPixels::Near;
+        // without branches (whether a pixel is valid is close to random): a dropped pixel adds
+        // −0.0, which leaves every sum, ±0 included, as it was
+        let add = |s: &mut (f64, usize), v: f32| {
+            let measured = v > 0.0 && v < f32::INFINITY;
+            let d = if measured {
+                v.min(self.max_m)
+            } else if v == f32::INFINITY {
+                self.max_m
+            } else {
+                self.near_m
+            };
+            let keep = measured || v == f32::INFINITY || near;
+            s.0 += if keep { d as f64 } else { -0.0 };
+            s.1 += keep as usize;
+        };
         for y in 0..h {
             let row = depth.row(y);
+            let cell = |c: usize| &row[c * w / cells..(c + 1) * w / cells];
+            if let [s0, s1, s2] = &mut sums[..] {
+                // three cells: their sums, each in its own order, advance side by side
+                let (a, b, c) = (cell(0), cell(1), cell(2));
+                let n = a.len().min(b.len()).min(c.len());
+                for ((&x, &y), &z) in a.iter().zip(b).zip(c) {
+                    add(s0, x);
+                    add(s1, y);
+                    add(s2, z);
+                }
+                for (s, r) in [(s0, a), (s1, b), (s2, c)] {
+                    for &v in &r[n..] {
+                        add(s, v);
+                    }
+                }
+                continue;
+            }
             for (c, s) in sums.iter_mut().enumerate() {
-                for &v in &row[c * w / cells..(c + 1) * w / cells] {
-                    let d = if v.is_finite() && v > 0.0 {
-                        v.min(self.max_m)
-                    } else if v == f32::INFINITY {
-                        self.max_m
-                    } else {
-                        match self.invalid {
-                            InvalidPixels::Near => self.near_m,
-                            InvalidPixels::Drop => continue,
-                        }
-                    };
-                    s.0 += d as f64;
-                    s.1 += 1;
+                for &v in cell(c) {
+                    add(s, v);
                 }
             }
         }
@@ -473,5 +542,109 @@ impl Sensor for IrSensor {
             .into_iter()
             .map(|d| ir_response(d, self.saturation, m))
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A depth source that is never asked (the tests call `means` directly).
+    struct NoSource;
+
+    impl Sensor for NoSource {
+        type Output = Image<f32>;
+        fn sense(&self, _: &Surroundings, _: &Pose) -> Result<Image<f32>, SimError> {
+            unreachable!("the tests only take means")
+        }
+    }
+
+    /// The cell means as first written: one cell after the other, a branch per pixel.
+    fn reference_means(c: &ColumnCells<NoSource>, depth: &Image<f32>) -> Vec<f32> {
+        let cells = c.quantiser.cells.max(1);
+        let (w, h) = depth.size();
+        if w < cells || depth.channels() != 1 {
+            return vec![0.0; cells];
+        }
+        let mut sums = vec![(0f64, 0usize); cells];
+        for y in 0..h {
+            let row = depth.row(y);
+            for (k, s) in sums.iter_mut().enumerate() {
+                for &v in &row[k * w / cells..(k + 1) * w / cells] {
+                    let d = if v.is_finite() && v > 0.0 {
+                        v.min(c.max_m)
+                    } else if v == f32::INFINITY {
+                        c.max_m
+                    } else {
+                        match c.invalid {
+                            InvalidPixels::Near => c.near_m,
+                            InvalidPixels::Drop => continue,
+                        }
+                    };
+                    s.0 += d as f64;
+                    s.1 += 1;
+                }
+            }
+        }
+        sums.into_iter()
+            .map(|(s, n)| if n > 0 { ((s / n as f64) as f32).clamp(0.0, c.max_m) } else { 0.0 })
+            .collect()
+    }
+
+    /// Every cell count (the three-cell lockstep and the general loop), both invalid-pixel rules,
+    /// pixels of every kind (NaN, ±∞, ±0, negative, tiny, beyond the maximum): the first loop's bits.
+    #[test]
+    fn means_match_the_cell_by_cell_loop() {
+        let mut seed = 0x1357_9bdf_0246_8aceu64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (w, h) in [(640usize, 9usize), (7, 3), (3, 1), (2, 4), (101, 13)] {
+            for trial in 0..6 {
+                let data: Vec<f32> = (0..w * h)
+                    .map(|_| {
+                        let r = next();
+                        match r % 11 {
+                            0 => f32::NAN,
+                            1 => f32::INFINITY,
+                            2 => f32::NEG_INFINITY,
+                            3 => {
+                                if r & 256 == 0 {
+                                    0.0
+                                } else {
+                                    -0.0
+                                }
+                            }
+                            4 => -(((r >> 20) % 100) as f32) * 0.01,
+                            5 => 1e-30,
+                            6 => 25.0 + (r >> 30) as f32 % 7.0,
+                            _ => ((r >> 11) % 1_000_000) as f32 * 2.1e-5 + 0.05,
+                        }
+                    })
+                    .collect();
+                let depth = Image::from_vec(w, h, 1, data).unwrap();
+                for cells in [1usize, 2, 3, 4, 5] {
+                    for invalid in [InvalidPixels::Near, InvalidPixels::Drop] {
+                        let c = ColumnCells {
+                            source: NoSource,
+                            quantiser: CellQuantiser { cells, ..CellQuantiser::default() },
+                            max_m: if trial == 5 { -0.0 } else { 20.0 },
+                            invalid,
+                            near_m: if trial == 4 { -0.0 } else { 0.37 },
+                        };
+                        let (got, want) = (c.means(&depth), reference_means(&c, &depth));
+                        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(
+                            bits(&got),
+                            bits(&want),
+                            "{w}x{h} trial {trial} cells {cells} {invalid:?}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

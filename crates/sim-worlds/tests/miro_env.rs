@@ -179,7 +179,7 @@ fn stereo_observation_renders_only_the_pixels_rectification_reads_and_gives_the_
     use sim_worlds::scene::Scene;
     use sim_worlds::sensors::{Sensor, Surroundings};
     let renderer = Renderer::new(&Scene::builtin("miro_room").unwrap());
-    for (w, h, parallel) in [(96, 54, false), (320, 180, true)] {
+    for (w, h, parallel) in [(96, 54, false), (320, 180, true), (640, 360, false)] {
         let mut cfg = MiroConfig::room(ObsMode::Stereo);
         cfg.width = w;
         cfg.height = h;
@@ -207,6 +207,20 @@ fn stereo_observation_renders_only_the_pixels_rectification_reads_and_gives_the_
                 bits(&sensed) == bits(&full),
                 "{w}x{h} pose {k}: the observation differs from full images"
             );
+            // the whole pipeline on whole images, fresh buffers: whole-image grey, the whole
+            // depth image, then its window
+            let (le, re) = env.stereo().render_eyes(&renderer, &base, 9 + k as u64);
+            let disp = env.rig().disparity_bm(&le, &re, env.stereo().bm()).unwrap();
+            let depth = env.rig().depth(&disp);
+            let ((u0, u1), (v0, v1)) = (env.stereo().columns(), env.stereo().rows());
+            let window = stereo_vision::Image::from_fn(u1 - u0, v1 - v0, |x, y| depth.get(x + u0, y + v0, 0));
+            assert!(
+                bits(&sensed) == bits(&window),
+                "{w}x{h} pose {k}: differs from the whole-image pipeline"
+            );
+            // a clone starts with empty buffers; the same sensor again, after other poses
+            let again = env.stereo().clone().sense(&at, &base).unwrap();
+            assert!(bits(&again) == bits(&window), "{w}x{h} pose {k}: a clone's observation differs");
             assert!(full.data().iter().any(|v| v.is_finite()), "{w}x{h} pose {k}: no depth at all");
         }
     }
