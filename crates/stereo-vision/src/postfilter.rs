@@ -17,51 +17,83 @@ pub fn filter_speckles(
     }
     // (a longer slice: only its first width × height values are the image)
     let disp = &mut disp[..width * height];
-    // A copy with a one-pixel frame of `new_val`: no bounds tests, and a pixel is marked as taken
-    // by setting it to `new_val` (pixels equal to it never join a region either), so no label
-    // image is needed. The stack carries each pixel's value, which its mark overwrote.
-    let pw = width + 2;
-    let mut pad = vec![new_val; pw * (height + 2)];
-    for (y, row) in disp.chunks_exact(width).enumerate() {
-        pad[(y + 1) * pw + 1..(y + 1) * pw + 1 + width].copy_from_slice(row);
-    }
-    let mut stack: Vec<(u32, i16)> = Vec::new();
-    // the padded indices of the region, kept only while it is no larger than a speckle
-    let mut region: Vec<u32> = Vec::new();
+    // The regions as a union of row runs: a run is a maximal stretch of one row whose horizontal
+    // neighbours are all joined; two runs of neighbouring rows are joined when any column they
+    // share is (union by size, path halving). One pass in memory order finds every region and
+    // its size, a second clears the small ones.
+    let near = |a: i16, b: i16| (a as i32 - b as i32).abs() <= max_diff;
+    let mut runs: Vec<(usize, usize)> = Vec::new(); // columns [x0, x1) of each run
+    let mut parent: Vec<usize> = Vec::new();
+    let mut size: Vec<usize> = Vec::new();
+    let mut row_runs: Vec<usize> = vec![0]; // runs of row y: row_runs[y] .. row_runs[y + 1]
     for y in 0..height {
-        for x in 0..width {
-            let start = (y + 1) * pw + x + 1;
-            let v = pad[start];
-            if v == new_val {
+        let row = &disp[y * width..(y + 1) * width];
+        let first = runs.len();
+        let mut x = 0;
+        while x < width {
+            if row[x] == new_val {
+                x += 1;
                 continue;
             }
-            pad[start] = new_val;
-            stack.push((start as u32, v));
-            region.clear();
-            let mut count = 0usize;
-            while let Some((p, dp)) = stack.pop() {
-                let p = p as usize;
-                count += 1;
-                if count <= max_speckle_size {
-                    region.push(p as u32);
-                }
-                let dp = dp as i32;
-                for q in [p + pw, p - pw, p + 1, p - 1] {
-                    let dq = pad[q];
-                    if dq != new_val && (dp - dq as i32).abs() <= max_diff {
-                        pad[q] = new_val;
-                        stack.push((q as u32, dq));
-                    }
-                }
+            let start = x;
+            x += 1;
+            while x < width && row[x] != new_val && near(row[x], row[x - 1]) {
+                x += 1;
             }
-            if count <= max_speckle_size {
-                for &p in &region {
-                    let p = p as usize;
-                    disp[(p / pw - 1) * width + p % pw - 1] = new_val;
+            parent.push(runs.len());
+            size.push(x - start);
+            runs.push((start, x));
+        }
+        row_runs.push(runs.len());
+        if y > 0 {
+            // the two rows' runs in column order, pair by overlapping pair
+            let up = &disp[(y - 1) * width..y * width];
+            let (mut i, mut j) = (first, row_runs[y - 1]);
+            while i < runs.len() && j < first {
+                let ((s, e), (su, eu)) = (runs[i], runs[j]);
+                let (lo, hi) = (s.max(su), e.min(eu));
+                if lo < hi && row[lo..hi].iter().zip(&up[lo..hi]).any(|(&d, &u)| near(d, u)) {
+                    union(&mut parent, &mut size, i, j);
+                }
+                if e <= eu {
+                    i += 1;
+                } else {
+                    j += 1;
                 }
             }
         }
     }
+    let mut y = 0;
+    for (r, &(x0, x1)) in runs.iter().enumerate() {
+        while r >= row_runs[y + 1] {
+            y += 1;
+        }
+        if size[find(&mut parent, r)] <= max_speckle_size {
+            disp[y * width + x0..y * width + x1].fill(new_val);
+        }
+    }
+}
+
+/// The root of `x`'s set (halving the path on the way).
+#[inline]
+fn find(parent: &mut [usize], mut x: usize) -> usize {
+    while parent[x] != x {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    x
+}
+
+/// Merges the sets of `a` and `b` (the smaller under the larger), adding their sizes.
+#[inline]
+fn union(parent: &mut [usize], size: &mut [usize], a: usize, b: usize) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra == rb {
+        return;
+    }
+    let (big, small) = if size[ra] >= size[rb] { (ra, rb) } else { (rb, ra) };
+    parent[small] = big;
+    size[big] += size[small];
 }
 
 /// OpenCV's `validateDisparity` for one row: the left–right check. `disp` is the row's fixed-point
