@@ -399,43 +399,52 @@ impl<S: Sensor<Output = Image<f32>>> ColumnCells<S> {
         }
         let mut sums = vec![(0f64, 0usize); cells];
         let near = self.invalid == InvalidPixels::Near;
-        // without branches (whether a pixel is valid is close to random): a dropped pixel adds
-        // −0.0, which leaves every sum, ±0 included, as it was
-        let add = |s: &mut (f64, usize), v: f32| {
-            let measured = v > 0.0 && v < f32::INFINITY;
+        // First, per row and without branches (whether a pixel is valid is close to random), what
+        // each pixel adds to its cell's sum: a dropped pixel adds −0.0, which leaves every sum,
+        // ±0 included, as it was. Then the sums in their order, the three cells side by side.
+        let term = |v: f32| -> f32 {
+            let measured = (v > 0.0) & (v < f32::INFINITY);
+            let far = v == f32::INFINITY;
             let d = if measured {
                 v.min(self.max_m)
-            } else if v == f32::INFINITY {
+            } else if far {
                 self.max_m
             } else {
                 self.near_m
             };
-            let keep = measured || v == f32::INFINITY || near;
-            s.0 += if keep { d as f64 } else { -0.0 };
-            s.1 += keep as usize;
+            if measured | far | near { d } else { -0.0 }
         };
+        let kept = |v: f32| ((v > 0.0) | near) as usize; // +∞ is > 0; NaN and ≤ 0 only when Near
+        let mut terms = vec![0f32; w];
         for y in 0..h {
             let row = depth.row(y);
-            let cell = |c: usize| &row[c * w / cells..(c + 1) * w / cells];
+            for (t, &v) in terms.iter_mut().zip(row) {
+                *t = term(v);
+            }
+            let cell = |c: usize| c * w / cells..(c + 1) * w / cells;
+            for (c, s) in sums.iter_mut().enumerate() {
+                s.1 += row[cell(c)].iter().map(|&v| kept(v)).sum::<usize>();
+            }
             if let [s0, s1, s2] = &mut sums[..] {
-                // three cells: their sums, each in its own order, advance side by side
-                let (a, b, c) = (cell(0), cell(1), cell(2));
+                let (a, b, c) = (&terms[cell(0)], &terms[cell(1)], &terms[cell(2)]);
                 let n = a.len().min(b.len()).min(c.len());
+                let (mut t0, mut t1, mut t2) = (s0.0, s1.0, s2.0);
                 for ((&x, &y), &z) in a.iter().zip(b).zip(c) {
-                    add(s0, x);
-                    add(s1, y);
-                    add(s2, z);
+                    t0 += x as f64;
+                    t1 += y as f64;
+                    t2 += z as f64;
                 }
-                for (s, r) in [(s0, a), (s1, b), (s2, c)] {
+                for (t, r) in [(&mut t0, a), (&mut t1, b), (&mut t2, c)] {
                     for &v in &r[n..] {
-                        add(s, v);
+                        *t += v as f64;
                     }
                 }
+                (s0.0, s1.0, s2.0) = (t0, t1, t2);
                 continue;
             }
             for (c, s) in sums.iter_mut().enumerate() {
-                for &v in cell(c) {
-                    add(s, v);
+                for &v in &terms[cell(c)] {
+                    s.0 += v as f64;
                 }
             }
         }
