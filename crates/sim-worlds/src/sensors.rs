@@ -180,7 +180,7 @@ pub struct StereoCamera {
 /// The images of one stereo observation, kept between steps so that a step allocates no large
 /// image but its output. Pixels outside the spans are never read, so what they hold from an
 /// earlier step does not matter.
-#[derive(Debug, Default)]
+#[derive(Default)]
 struct StereoBuffers {
     eyes: (RgbImage, RgbImage),
     grey: RectifyScratch,
@@ -189,8 +189,14 @@ struct StereoBuffers {
 
 /// [`StereoBuffers`] behind a lock: the sensor stays `&self` and `Sync`; a call that finds them
 /// in use (another thread observing with the same sensor) uses fresh ones. A clone starts empty.
-#[derive(Debug, Default)]
+#[derive(Default)]
 struct Scratch(std::sync::Mutex<StereoBuffers>);
+
+impl std::fmt::Debug for Scratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Scratch(..)") // images of the last step, not the sensor's settings
+    }
+}
 
 impl Clone for Scratch {
     fn clone(&self) -> Self {
