@@ -79,6 +79,8 @@ fn main() {
             let mut env = MiroEnv::new(cfg, 1).unwrap();
             rl_core::Env::reset(&mut env, Some(1)).unwrap();
             let mut k = 0usize;
+            // RENDER_PROFILE_OBS=1 prints every step's observation bits (to compare two builds)
+            let print = std::env::var_os("RENDER_PROFILE_OBS").is_some();
             Box::new(move || {
                 // turn on the spot, with a step forward now and then
                 k += 1;
@@ -87,6 +89,10 @@ fn main() {
                 let s = rl_core::Env::step(&mut env, action).unwrap();
                 if s.terminated || s.truncated {
                     rl_core::Env::reset(&mut env, None).unwrap();
+                }
+                if print {
+                    let bits: Vec<String> = s.obs.iter().map(|v| format!("{:08x}", v.to_bits())).collect();
+                    println!("step {k}: {}", bits.join(" "));
                 }
                 black_box(s.obs);
             })
