@@ -15,55 +15,85 @@ pub fn filter_speckles(
     if max_speckle_size == 0 || width == 0 || height == 0 {
         return;
     }
-    let n = width * height;
-    debug_assert_eq!(disp.len(), n);
-    // 0 = unlabelled; otherwise label index into `small`.
-    let mut labels = vec![0u32; n];
-    let mut small: Vec<bool> = vec![false];
-    let mut stack: Vec<u32> = Vec::new();
-    let mut region: Vec<u32> = Vec::new();
-    for start in 0..n {
-        if disp[start] == new_val || labels[start] != 0 {
-            continue;
+    // (a longer slice: only its first width × height values are the image)
+    let disp = &mut disp[..width * height];
+    // The regions as a union of row runs: a run is a maximal stretch of one row whose horizontal
+    // neighbours are all joined; two runs of neighbouring rows are joined when any column they
+    // share is (union by size, path halving). One pass in memory order finds every region and
+    // its size, a second clears the small ones.
+    let near = |a: i16, b: i16| (a as i32 - b as i32).abs() <= max_diff;
+    let mut runs: Vec<(usize, usize)> = Vec::new(); // columns [x0, x1) of each run
+    let mut parent: Vec<usize> = Vec::new();
+    let mut size: Vec<usize> = Vec::new();
+    let mut row_runs: Vec<usize> = vec![0]; // runs of row y: row_runs[y] .. row_runs[y + 1]
+    for y in 0..height {
+        let row = &disp[y * width..(y + 1) * width];
+        let first = runs.len();
+        let mut x = 0;
+        while x < width {
+            if row[x] == new_val {
+                x += 1;
+                continue;
+            }
+            let start = x;
+            x += 1;
+            while x < width && row[x] != new_val && near(row[x], row[x - 1]) {
+                x += 1;
+            }
+            parent.push(runs.len());
+            size.push(x - start);
+            runs.push((start, x));
         }
-        let label = small.len() as u32;
-        labels[start] = label;
-        stack.clear();
-        region.clear();
-        stack.push(start as u32);
-        while let Some(p) = stack.pop() {
-            let p = p as usize;
-            region.push(p as u32);
-            let dp = disp[p] as i32;
-            let (x, y) = (p % width, p / width);
-            let mut visit = |q: usize| {
-                let dq = disp[q];
-                if labels[q] == 0 && dq != new_val && (dp - dq as i32).abs() <= max_diff {
-                    labels[q] = label;
-                    stack.push(q as u32);
+        row_runs.push(runs.len());
+        if y > 0 {
+            // the two rows' runs in column order, pair by overlapping pair
+            let up = &disp[(y - 1) * width..y * width];
+            let (mut i, mut j) = (first, row_runs[y - 1]);
+            while i < runs.len() && j < first {
+                let ((s, e), (su, eu)) = (runs[i], runs[j]);
+                let (lo, hi) = (s.max(su), e.min(eu));
+                if lo < hi && row[lo..hi].iter().zip(&up[lo..hi]).any(|(&d, &u)| near(d, u)) {
+                    union(&mut parent, &mut size, i, j);
                 }
-            };
-            if y + 1 < height {
-                visit(p + width);
-            }
-            if y > 0 {
-                visit(p - width);
-            }
-            if x + 1 < width {
-                visit(p + 1);
-            }
-            if x > 0 {
-                visit(p - 1);
-            }
-        }
-        let is_small = region.len() <= max_speckle_size;
-        small.push(is_small);
-        if is_small {
-            for &p in &region {
-                disp[p as usize] = new_val;
+                if e <= eu {
+                    i += 1;
+                } else {
+                    j += 1;
+                }
             }
         }
     }
+    let mut y = 0;
+    for (r, &(x0, x1)) in runs.iter().enumerate() {
+        while r >= row_runs[y + 1] {
+            y += 1;
+        }
+        if size[find(&mut parent, r)] <= max_speckle_size {
+            disp[y * width + x0..y * width + x1].fill(new_val);
+        }
+    }
+}
+
+/// The root of `x`'s set (halving the path on the way).
+#[inline]
+fn find(parent: &mut [usize], mut x: usize) -> usize {
+    while parent[x] != x {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    x
+}
+
+/// Merges the sets of `a` and `b` (the smaller under the larger), adding their sizes.
+#[inline]
+fn union(parent: &mut [usize], size: &mut [usize], a: usize, b: usize) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra == rb {
+        return;
+    }
+    let (big, small) = if size[ra] >= size[rb] { (ra, rb) } else { (rb, ra) };
+    parent[small] = big;
+    size[big] += size[small];
 }
 
 /// OpenCV's `validateDisparity` for one row: the left–right check. `disp` is the row's fixed-point
@@ -119,6 +149,115 @@ pub fn validate_disparity_row(
         };
         if bad(x0) && bad(x1) {
             disp[x as usize] = invalid as i16;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The flood fill as it was written first (a label image, every region's pixels listed).
+    fn reference_filter_speckles(
+        disp: &mut [i16],
+        width: usize,
+        height: usize,
+        new_val: i16,
+        max_speckle_size: usize,
+        max_diff: i32,
+    ) {
+        if max_speckle_size == 0 || width == 0 || height == 0 {
+            return;
+        }
+        let n = width * height;
+        let mut labels = vec![0u32; n];
+        let mut small: Vec<bool> = vec![false];
+        let mut stack: Vec<u32> = Vec::new();
+        let mut region: Vec<u32> = Vec::new();
+        for start in 0..n {
+            if disp[start] == new_val || labels[start] != 0 {
+                continue;
+            }
+            let label = small.len() as u32;
+            labels[start] = label;
+            stack.clear();
+            region.clear();
+            stack.push(start as u32);
+            while let Some(p) = stack.pop() {
+                let p = p as usize;
+                region.push(p as u32);
+                let dp = disp[p] as i32;
+                let (x, y) = (p % width, p / width);
+                let mut visit = |q: usize| {
+                    let dq = disp[q];
+                    if labels[q] == 0 && dq != new_val && (dp - dq as i32).abs() <= max_diff {
+                        labels[q] = label;
+                        stack.push(q as u32);
+                    }
+                };
+                if y + 1 < height {
+                    visit(p + width);
+                }
+                if y > 0 {
+                    visit(p - width);
+                }
+                if x + 1 < width {
+                    visit(p + 1);
+                }
+                if x > 0 {
+                    visit(p - 1);
+                }
+            }
+            let is_small = region.len() <= max_speckle_size;
+            small.push(is_small);
+            if is_small {
+                for &p in &region {
+                    disp[p as usize] = new_val;
+                }
+            }
+        }
+    }
+
+    /// Random maps — smooth patches, noise, invalid pixels, values at the extremes of `i16` —
+    /// filtered with many window sizes and ranges give the first flood fill's bits.
+    #[test]
+    fn filter_speckles_matches_the_label_image_flood_fill() {
+        let mut seed = 0x5eed_1234_abcd_0001u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (w, h) in [(1usize, 1usize), (1, 17), (23, 1), (31, 19), (64, 48), (97, 61)] {
+            for trial in 0..8 {
+                let new_val: i16 = if trial % 2 == 0 { -16 } else { i16::MIN };
+                // patch values over a coarse grid plus noise; some pixels invalid, some extreme
+                let cell = 2 + trial % 5;
+                let grid: Vec<i16> =
+                    (0..(w / cell + 2) * (h / cell + 2)).map(|_| (next() % 1024) as i16).collect();
+                let disp: Vec<i16> = (0..w * h)
+                    .map(|i| {
+                        let (x, y) = (i % w, i / w);
+                        let r = next();
+                        match r % 17 {
+                            0 => new_val,
+                            1 => i16::MAX,
+                            2 => i16::MIN + 1,
+                            _ => grid[(y / cell) * (w / cell + 2) + x / cell] + (r >> 8) as i16 % 24,
+                        }
+                    })
+                    .collect();
+                for max_size in [0usize, 1, 3, 10, 40, 500, w * h] {
+                    for max_diff in [-1, 0, 8, 16, 40, 70_000] {
+                        let mut got = disp.clone();
+                        let mut want = disp.clone();
+                        filter_speckles(&mut got, w, h, new_val, max_size, max_diff);
+                        reference_filter_speckles(&mut want, w, h, new_val, max_size, max_diff);
+                        assert_eq!(got, want, "{w}x{h} trial {trial} size {max_size} diff {max_diff}");
+                    }
+                }
+            }
         }
     }
 }
