@@ -6,6 +6,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over several parallel buffers read best here
 
+use crate::conv_s2d::{self, S2dGeo};
 use crate::gemm::choose::{strided_product, strided_product_nt};
 use crate::gemm::{Strided, choose, gemm};
 use crate::{LayerSpec, Mode, NetError, Tensor};
@@ -130,6 +131,7 @@ impl Layer {
                     ybuf: Vec::new(),
                     dcols: Vec::new(),
                     pbuf: Vec::new(),
+                    wpq: Vec::new(),
                 })
             }
             LayerSpec::MaxPool2d { kernel, stride } => {
@@ -289,6 +291,19 @@ impl Layer {
         }
     }
 
+    /// Whether [`Layer::backward`] reads its input `x` (after this layer's last forward pass):
+    /// else the network need not keep a copy of its input for the first layer.
+    pub(crate) fn reads_input_in_backward(&self) -> bool {
+        match self {
+            Layer::Linear(_) | Layer::Dueling(_) => true,
+            Layer::Conv2d(c) => c.s2d().is_none() && !c.keeps_cols(),
+            // Relu and Tanh read their output, MaxPool2d its argmax, Dropout its mask, the LSTM
+            // its own buffers
+            Layer::Relu | Layer::Tanh | Layer::Flatten | Layer::FoldTime | Layer::UnfoldTime(_) => false,
+            Layer::MaxPool2d(_) | Layer::Dropout(_) | Layer::Lstm(_) => false,
+        }
+    }
+
     /// Whether [`Layer::backward`] with `store` writes (rather than adds) every one of the layer's
     /// parameter gradients; for the other layers the caller zeroes the range first.
     pub(crate) fn stores_grads(&self) -> bool {
@@ -402,7 +417,7 @@ impl Linear {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Conv2d (im2col + GEMM, by chunks of the batch)
+// Conv2d (im2col + GEMM, by chunks of the batch; space-to-depth for kernels of whole strides)
 
 #[derive(Clone, Debug, Default)]
 struct ConvGeo {
@@ -445,6 +460,8 @@ pub(crate) struct Conv2d {
     dcols: Vec<f32>,
     /// One sample's input planes with a zero border (padded layers), or its gradient.
     pbuf: Vec<f32>,
+    /// The weights split by shift (the space-to-depth path, [`crate::conv_s2d`]).
+    wpq: Vec<f32>,
 }
 
 /// Copies `src` to `dst` (the same length): the common kernel widths as 16-byte moves (a copy of
@@ -587,6 +604,64 @@ impl Conv2d {
         self.pad != [0, 0]
     }
 
+    /// The space-to-depth geometry when the current one takes that path (see
+    /// [`crate::conv_s2d`]); then `cols` holds the batch's rearranged input, `ybuf` the output or
+    /// its gradient on the grid, `dcols` the split weight or input gradients.
+    fn s2d(&self) -> Option<S2dGeo> {
+        let ConvGeo { batch, h, w, oh, ow } = self.geo;
+        S2dGeo::new(self.cin, self.cout, self.k, self.s, self.pad, batch, [h, w], [oh, ow])
+    }
+
+    /// [`Conv2d::forward`] by space-to-depth (see [`conv_s2d::forward`]).
+    fn forward_s2d(&mut self, g: S2dGeo, p: &[f32], x: &Tensor, y: &mut Tensor) {
+        let kk = self.cin * self.k[0] * self.k[1];
+        conv_s2d::split_weights(&g, &p[self.w..self.w + self.cout * kk], &mut self.wpq);
+        let bias = &p[self.b..self.b + self.cout];
+        conv_s2d::forward(
+            &g,
+            &x.data,
+            &self.wpq,
+            bias,
+            &mut self.cols,
+            &mut self.pbuf,
+            &mut self.ybuf,
+            &mut y.data,
+        );
+    }
+
+    /// [`Conv2d::backward`] by space-to-depth: the weight gradient from the kept `S` (see
+    /// [`conv_s2d::weight_grad`]) and, when asked, the input gradient from the output gradient
+    /// on the grid (zero outside the outputs) in the rearranged layout, put back in place.
+    fn backward_s2d(&mut self, g: S2dGeo, p: &[f32], gr: &mut [f32], gy: &Tensor, gx: Option<&mut Tensor>) {
+        let kk = self.cin * self.k[0] * self.k[1];
+        let (n, hw, ws, ow) = (g.grid(), g.hs() * g.ws(), g.ws(), g.ow);
+        let gb = &mut gr[self.b..self.b + self.cout];
+        for (bo, src) in gy.data.chunks_exact(g.oh * ow).enumerate() {
+            gb[bo % self.cout] += src.iter().sum::<f32>();
+        }
+        conv_s2d::weight_grad(&g, &gy.data, &self.cols, &mut self.ybuf, &mut self.dcols);
+        conv_s2d::add_merged_weights(&g, &self.dcols, &mut gr[self.w..self.w + self.cout * kk]);
+        if let Some(gx) = gx {
+            self.ybuf.resize(self.cout * n, 0.0);
+            for (bo, src) in gy.data.chunks_exact(g.oh * ow).enumerate() {
+                let (b, o) = (bo / self.cout, bo % self.cout);
+                // the sample's grid: the outputs, zero in the columns and rows past them
+                let dst = &mut self.ybuf[o * n + b * hw..o * n + (b + 1) * hw];
+                for (oy, d) in dst.chunks_exact_mut(ws).enumerate() {
+                    if oy < g.oh {
+                        d[..ow].copy_from_slice(&src[oy * ow..(oy + 1) * ow]);
+                        d[ow..].fill(0.0);
+                    } else {
+                        d.fill(0.0);
+                    }
+                }
+            }
+            conv_s2d::split_weights(&g, &p[self.w..self.w + self.cout * kk], &mut self.wpq);
+            conv_s2d::input_grad(&g, &self.wpq, &self.ybuf, &mut self.dcols);
+            conv_s2d::depth_to_space(&g, &self.dcols, &mut gx.data);
+        }
+    }
+
     /// im2col of samples `b0..b1`, a row per output pixel: `cols[((b − b0)·oh + oy)·ow + ox,
     /// (c·kh + i)·kw + j] = x[b, c, oy·sh + i − ph, ox·sw + j − pw]` (zero outside the input), so
     /// each kernel row is one contiguous copy. A padded layer first copies each sample into a
@@ -670,6 +745,9 @@ impl Conv2d {
         let (bsz, h, w) = (x.shape[0], x.shape[2], x.shape[3]);
         let (oh, ow) = (y.shape[2], y.shape[3]);
         self.geo = ConvGeo { batch: bsz, h, w, oh, ow };
+        if let Some(g) = self.s2d() {
+            return self.forward_s2d(g, p, x, y);
+        }
         let kk = self.cin * self.k[0] * self.k[1];
         let plane = oh * ow;
         let cb = self.chunk();
@@ -702,6 +780,9 @@ impl Conv2d {
     }
 
     fn backward(&mut self, p: &[f32], x: &Tensor, g: &mut [f32], gy: &Tensor, mut gx: Option<&mut Tensor>) {
+        if let Some(s2d) = self.s2d() {
+            return self.backward_s2d(s2d, p, g, gy, gx);
+        }
         let ConvGeo { batch: bsz, oh, ow, .. } = self.geo;
         let kk = self.cin * self.k[0] * self.k[1];
         let plane = oh * ow;

@@ -14,6 +14,7 @@
 //! assert!(loss.is_finite());
 //! ```
 
+mod conv_s2d;
 mod elementwise;
 mod error;
 pub mod gemm;

@@ -328,8 +328,21 @@ impl Sequential {
                 self.shapes[i + 1] = s;
             }
         }
-        self.acts[0].assign(x);
-        for i in 0..self.layers.len() {
+        // The input is copied into `acts[0]` only when the backward pass reads it: the first
+        // layer's backward pass needs it, or there is no layer (the input is the output).
+        let Some(first) = self.layers.first_mut() else {
+            self.acts[0].assign(x);
+            self.ready = true;
+            return Ok(&self.acts[0]);
+        };
+        self.acts[1].set_shape(&self.shapes[1]);
+        first.forward(&self.params, x, &mut self.acts[1], mode);
+        if first.reads_input_in_backward() {
+            self.acts[0].assign(x);
+        } else {
+            self.acts[0].set_shape(&[0]); // not read: its layer keeps what its backward pass needs
+        }
+        for i in 1..self.layers.len() {
             let (lo, hi) = self.acts.split_at_mut(i + 1);
             let y = &mut hi[0];
             y.set_shape(&self.shapes[i + 1]);

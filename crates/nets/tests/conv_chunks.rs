@@ -1,7 +1,8 @@
 //! Conv2d against a direct convolution in f64: output, weight and bias gradients and input
 //! gradient, for shapes whose im2col matrix spans several chunks of the batch (kept from the
 //! forward pass when the batch's matrix is small, else built again chunk by chunk in the backward
-//! pass) and for shapes held in one chunk, with strides, padding and odd sizes.
+//! pass) and for shapes held in one chunk, with strides, padding and odd sizes; and for kernels of
+//! whole strides, which go by space-to-depth without an im2col matrix.
 
 use nets::{LayerSpec, Mode, Sequential, Tensor};
 
@@ -102,6 +103,13 @@ fn conv_matches_direct_sums_across_chunks() {
         // than the 2^20 values kept)
         Case { batch: 3, cin: 4, cout: 16, h: 84, w: 84, k: [8, 8], s: [4, 4], p: [0, 0] },
         Case { batch: 11, cin: 4, cout: 16, h: 84, w: 84, k: [8, 8], s: [4, 4], p: [0, 0] },
+        // kernels of whole strides with at least 64 rows of space-to-depth (that path; the two
+        // simnav cases above take it too): the UAV CNN's padded first layer with four planes,
+        // and a non-square one with unequal strides and paddings
+        Case { batch: 2, cin: 4, cout: 32, h: 81, w: 80, k: [8, 8], s: [4, 4], p: [2, 2] },
+        Case { batch: 2, cin: 11, cout: 5, h: 60, w: 41, k: [6, 4], s: [3, 2], p: [1, 2] },
+        // the UAV CNN's first layer itself (one plane: im2col)
+        Case { batch: 3, cin: 1, cout: 32, h: 81, w: 80, k: [8, 8], s: [4, 4], p: [2, 2] },
         // small: the whole batch in one chunk; padding wider than the stride
         Case { batch: 5, cin: 2, cout: 3, h: 9, w: 7, k: [3, 3], s: [1, 2], p: [1, 2] },
         // a 1 × 1 kernel and odd sizes

@@ -1,0 +1,438 @@
+//! Strided convolutions whose kernel is a whole number of strides (`kh = r·sh`, `kw = t·sw`, e.g.
+//! the CNNs' 8 × 8 first layers with stride 4) by space-to-depth, without an im2col matrix.
+//!
+//! The padded input `xp` (`cin` planes of `hp × wp`) is rearranged into `cin·sh·sw` planes of
+//! `hs × ws`, `S[(c·sh + a)·sw + e][Y, X] = xp[c, Y·sh + a, X·sw + e]` with `hs = oh + r − 1`,
+//! `ws = ow + t − 1` (so `hs·sh ≤ hp`: every value read lies in the padded input). The convolution
+//! is then an `r × t`, stride-1 one over `S`:
+//!
+//! `y[o, oy, ox] = Σ_{p<r, q<t} Σ_{c'} W_pq[o, c'] · S[c'][oy + p, ox + q]`,
+//! `W_pq[o, (c·sh + a)·sw + e] = W[o, c, p·sh + a, q·sw + e]`.
+//!
+//! With the batch's planes side by side (`S` is `[cin·sh·sw, batch·hs·ws + tail]`, row stride
+//! `ld`), shift `(p, q)` of `S` is the same matrix read from column `p·ws + q`: the output over the
+//! whole `hs × ws` grid of every sample is `r·t` `faer` products `W_pq · S_pq` (`k = cin·sh·sw`),
+//! of which the `oh × ow` part of each sample's grid is kept. The weight gradient is
+//! `G · S_pqᵀ`, with `G` the output gradient on the same grid and zero outside each sample's
+//! `oh × ow` part; the input gradient is `W_pqᵀ · G` added into a shifted copy of `S`'s layout and
+//! rearranged back. The sums are those of the im2col path in another order (the same values up
+//! to rounding, not the same bits). A non-finite input value is also multiplied by the zeros of
+//! `G` outside the output grid, so it can reach weight-gradient entries (as NaN) that the im2col
+//! path leaves finite.
+//!
+//! Taken only where the grid wastes little and the products are deep enough ([`S2dGeo::new`]):
+//! the simnav CNN's first layer (64 rows of `S`, 441 grid points for 400 outputs).
+
+use crate::gemm::{Strided, gemm_faer_strided};
+
+/// The fewest rows of `S` (`cin·sh·sw`, the inner dimension of the forward product) for this
+/// path: with the UAV CNN's 16 (one input plane, stride 4) its step was slower than by im2col
+/// (`perf record` of `step_loop cnn`, 3 % more samples), with the simnav CNN's 64 faster.
+pub(crate) const S2D_MIN_DEPTH: usize = 64;
+
+/// The geometry of one space-to-depth convolution (see the module documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct S2dGeo {
+    pub cin: usize,
+    pub cout: usize,
+    pub batch: usize,
+    /// Input planes, unpadded.
+    pub h: usize,
+    pub w: usize,
+    pub pad: [usize; 2],
+    pub s: [usize; 2],
+    /// Kernel in strides: `kh = r·sh`, `kw = t·sw`.
+    pub r: usize,
+    pub t: usize,
+    pub oh: usize,
+    pub ow: usize,
+}
+
+impl S2dGeo {
+    /// The geometry when the layer takes this path: a stride above 1, the kernel a whole number of
+    /// strides, and the `hs × ws` grid at most 1/8 larger than the `oh × ow` output (e.g. a 4 × 4
+    /// kernel with stride 2 onto 9 × 9 outputs computes 100 points for 81, and stays on im2col).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        cin: usize,
+        cout: usize,
+        k: [usize; 2],
+        s: [usize; 2],
+        pad: [usize; 2],
+        batch: usize,
+        [h, w]: [usize; 2],
+        [oh, ow]: [usize; 2],
+    ) -> Option<Self> {
+        if (s[0] < 2 && s[1] < 2)
+            || !k[0].is_multiple_of(s[0])
+            || !k[1].is_multiple_of(s[1])
+            || oh == 0
+            || ow == 0
+            || batch == 0
+        {
+            return None;
+        }
+        let g = Self { cin, cout, batch, h, w, pad, s, r: k[0] / s[0], t: k[1] / s[1], oh, ow };
+        (g.depth() >= S2D_MIN_DEPTH && g.hs() * g.ws() * 8 <= oh * ow * 9).then_some(g)
+    }
+
+    pub fn hs(&self) -> usize {
+        self.oh + self.r - 1
+    }
+
+    pub fn ws(&self) -> usize {
+        self.ow + self.t - 1
+    }
+
+    /// Rows of `S`: `cin·sh·sw`.
+    pub fn depth(&self) -> usize {
+        self.cin * self.s[0] * self.s[1]
+    }
+
+    /// Grid points of the batch: the columns of the products.
+    pub fn grid(&self) -> usize {
+        self.batch * self.hs() * self.ws()
+    }
+
+    /// Row stride of `S`: the grid and the largest shift's overhang.
+    pub fn ld(&self) -> usize {
+        self.grid() + (self.r - 1) * self.ws() + self.t - 1
+    }
+
+    fn shift(&self, p: usize, q: usize) -> usize {
+        p * self.ws() + q
+    }
+}
+
+/// Columns of `S` for samples `b0..b1` = the space-to-depth rearrangement of their planes in `x`
+/// (`[batch, cin, h, w]`), zero where the padding is; `s` holds `depth · ld` values. Each input
+/// row is dealt out to the `sw` rows of `S` it feeds, from the input itself or, when the row has
+/// padding, from a copy with its padding in `prow` (`ws·sw` values).
+fn space_to_depth_samples(g: &S2dGeo, x: &[f32], b0: usize, b1: usize, s: &mut [f32], prow: &mut Vec<f32>) {
+    let (hs, ws, ld) = (g.hs(), g.ws(), g.ld());
+    let [sh, sw] = g.s;
+    let [ph, pw] = g.pad;
+    let hw = hs * ws;
+    prow.clear();
+    prow.resize(ws * sw, 0.0);
+    let inside = g.w.min(ws * sw - pw.min(ws * sw)); // input columns that land in the rows
+    for b in b0..b1 {
+        for c in 0..g.cin {
+            let plane = &x[(b * g.cin + c) * g.h * g.w..(b * g.cin + c + 1) * g.h * g.w];
+            for yy in 0..hs {
+                for a in 0..sh {
+                    let iy = yy * sh + a;
+                    let top = (c * sh + a) * sw * ld + b * hw + yy * ws;
+                    if iy < ph || iy - ph >= g.h {
+                        for e in 0..sw {
+                            s[top + e * ld..top + e * ld + ws].fill(0.0); // padding
+                        }
+                        continue;
+                    }
+                    let src = if pw == 0 && inside == ws * sw {
+                        &plane[iy * g.w..iy * g.w + inside] // no padding in the row: dealt out as it is
+                    } else {
+                        prow[pw.min(ws * sw)..pw.min(ws * sw) + inside]
+                            .copy_from_slice(&plane[(iy - ph) * g.w..(iy - ph) * g.w + inside]);
+                        &prow[..]
+                    };
+                    match sw {
+                        4 => deal::<4>(src, s, top, ld, ws),
+                        2 => deal::<2>(src, s, top, ld, ws),
+                        _ => {
+                            for e in 0..sw {
+                                let dst = &mut s[top + e * ld..top + e * ld + ws];
+                                for (d, q) in dst.iter_mut().zip(src.chunks_exact(sw)) {
+                                    *d = q[e];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `s[top + e·ld + X] = prow[X·SW + e]` for `e < SW`, `X < ws`.
+#[inline(always)]
+fn deal<const SW: usize>(prow: &[f32], s: &mut [f32], top: usize, ld: usize, ws: usize) {
+    for e in 0..SW {
+        let dst = &mut s[top + e * ld..top + e * ld + ws];
+        for (d, q) in dst.iter_mut().zip(prow.chunks_exact(SW)) {
+            *d = q[e];
+        }
+    }
+}
+
+/// `s[depth · ld]` = the space-to-depth rearrangement of `x` (`[batch, cin, h, w]`), zero where
+/// the padding is and in the overhang.
+#[cfg(test)]
+pub(crate) fn space_to_depth(g: &S2dGeo, x: &[f32], s: &mut Vec<f32>) {
+    s.clear();
+    s.resize(g.depth() * g.ld(), 0.0);
+    space_to_depth_samples(g, x, 0, g.batch, s, &mut Vec::new());
+}
+
+/// The transpose of [`space_to_depth`]: writes `gx` (`[batch, cin, h, w]`) from `ds`, each input
+/// value from its one place in `ds` (values no output reads get zero).
+pub(crate) fn depth_to_space(g: &S2dGeo, ds: &[f32], gx: &mut [f32]) {
+    let (hs, ws, ld) = (g.hs(), g.ws(), g.ld());
+    let [sh, sw] = g.s;
+    let [ph, pw] = g.pad;
+    gx.fill(0.0);
+    for b in 0..g.batch {
+        for c in 0..g.cin {
+            let plane = &mut gx[(b * g.cin + c) * g.h * g.w..(b * g.cin + c + 1) * g.h * g.w];
+            for a in 0..sh {
+                for e in 0..sw {
+                    let x_lo = (pw.saturating_sub(e)).div_ceil(sw);
+                    let x_hi = ws.min((g.w + pw).saturating_sub(e).div_ceil(sw));
+                    let row = ((c * sh + a) * sw + e) * ld + b * hs * ws;
+                    for yy in 0..hs {
+                        let iy = yy * sh + a;
+                        if iy < ph || iy - ph >= g.h || x_lo >= x_hi {
+                            continue;
+                        }
+                        let dst = &mut plane[(iy - ph) * g.w..(iy - ph + 1) * g.w];
+                        let src = &ds[row + yy * ws..row + (yy + 1) * ws];
+                        for xx in x_lo..x_hi {
+                            dst[xx * sw + e - pw] = src[xx];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The weights `W [cout, cin, r·sh, t·sw]` as the `r·t` matrices `W_pq [cout, depth]`, one after
+/// the other in `wpq`.
+pub(crate) fn split_weights(g: &S2dGeo, wt: &[f32], wpq: &mut Vec<f32>) {
+    let [sh, sw] = g.s;
+    let (kh, kw, d) = (g.r * sh, g.t * sw, g.depth());
+    wpq.clear();
+    wpq.resize(g.r * g.t * g.cout * d, 0.0);
+    for p in 0..g.r {
+        for q in 0..g.t {
+            let m = &mut wpq[(p * g.t + q) * g.cout * d..(p * g.t + q + 1) * g.cout * d];
+            for o in 0..g.cout {
+                for c in 0..g.cin {
+                    for a in 0..sh {
+                        for e in 0..sw {
+                            m[o * d + (c * sh + a) * sw + e] =
+                                wt[((o * g.cin + c) * kh + p * sh + a) * kw + q * sw + e];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The transpose of [`split_weights`] for gradients: adds the `W_pq`-shaped `gpq` into `gw`
+/// (`[cout, cin, kh, kw]`).
+pub(crate) fn add_merged_weights(g: &S2dGeo, gpq: &[f32], gw: &mut [f32]) {
+    let [sh, sw] = g.s;
+    let (kh, kw, d) = (g.r * sh, g.t * sw, g.depth());
+    for p in 0..g.r {
+        for q in 0..g.t {
+            let m = &gpq[(p * g.t + q) * g.cout * d..(p * g.t + q + 1) * g.cout * d];
+            for o in 0..g.cout {
+                for c in 0..g.cin {
+                    for a in 0..sh {
+                        for e in 0..sw {
+                            gw[((o * g.cin + c) * kh + p * sh + a) * kw + q * sw + e] +=
+                                m[o * d + (c * sh + a) * sw + e];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The most values of `S` (`depth` rows × the grid columns of a range of samples) that the
+/// forward product of one range reads: 256 KiB, so the range stays in L2 from its rearrangement
+/// through the product that packs it, with the product's output as large beside it for the
+/// simnav CNN. (Its whole `S` is 3.6 MB; products over all of it at once were slower than
+/// im2col.)
+pub(crate) const S2D_CHUNK_VALUES: usize = 65_536;
+
+/// The grid's column ranges, whole samples each, at most [`S2D_CHUNK_VALUES`] values of `S` (at
+/// least one sample): `(first sample, end sample)`.
+fn sample_ranges(g: &S2dGeo) -> impl Iterator<Item = (usize, usize)> {
+    let step = (S2D_CHUNK_VALUES / (g.depth() * g.hs() * g.ws())).max(1);
+    let batch = g.batch;
+    (0..batch).step_by(step).map(move |b0| (b0, (b0 + step).min(batch)))
+}
+
+/// Rearranges `x` into `s` ([`S2dGeo::depth`] × [`S2dGeo::ld`], kept for the backward pass) and
+/// writes `y` (`[batch, cout, oh, ow]`) = its convolution with the split weights `wpq` plus
+/// `bias`. A range of samples at a time, rearranged and then multiplied while in cache, by one
+/// product for all the shifts, `z [r·t·cout, m] = [W_00; W_01; …] · S[:, range]`; each output is
+/// then the sum over the shifts of `z_pq` read at its grid point moved by `(p, q)`, plus the
+/// bias.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn forward(
+    g: &S2dGeo,
+    x: &[f32],
+    wpq: &[f32],
+    bias: &[f32],
+    s: &mut Vec<f32>,
+    prow: &mut Vec<f32>,
+    z: &mut Vec<f32>,
+    y: &mut [f32],
+) {
+    let (d, n, ld, hw) = (g.depth(), g.grid(), g.ld(), g.hs() * g.ws());
+    let (rc, ws, oh, ow) = (g.r * g.t * g.cout, g.ws(), g.oh, g.ow);
+    s.resize(d * ld, 0.0);
+    for row in s.chunks_exact_mut(ld) {
+        row[n..].fill(0.0); // the overhang
+    }
+    for (b0, b1) in sample_ranges(g) {
+        space_to_depth_samples(g, x, b0, b1, s, prow);
+        let (j0, m) = (b0 * hw, (b1 - b0) * hw);
+        z.resize(rc * m, 0.0);
+        // z [r·t·cout, m] = W_stack [r·t·cout, d] · S[:, j0..j0 + m] [d, m]
+        gemm_faer_strided(
+            rc,
+            m,
+            d,
+            Strided { data: wpq, ld: d },
+            false,
+            Strided { data: &s[j0..], ld },
+            false,
+            z,
+            m,
+            false,
+        );
+        for b in b0..b1 {
+            for o in 0..g.cout {
+                let out = &mut y[(b * g.cout + o) * oh * ow..(b * g.cout + o + 1) * oh * ow];
+                for p in 0..g.r {
+                    for q in 0..g.t {
+                        let zr = &z[((p * g.t + q) * g.cout + o) * m + (b - b0) * hw + g.shift(p, q)..];
+                        for (oy, orow) in out.chunks_exact_mut(ow).enumerate() {
+                            let zrow = &zr[oy * ws..oy * ws + ow];
+                            if p + q == 0 {
+                                orow.copy_from_slice(zrow);
+                            } else {
+                                orow.iter_mut().zip(zrow).for_each(|(v, &t)| *v += t);
+                            }
+                        }
+                    }
+                }
+                out.iter_mut().for_each(|v| *v += bias[o]);
+            }
+        }
+    }
+}
+
+/// Weight gradient of the split weights from the output gradient `gy` (`[batch, cout, oh, ow]`)
+/// and the kept `S`: `gpq[pq] = G_pq · Sᵀ`, written (not added), where `G_pq` is `gy` placed on
+/// each sample's grid moved by `(p, q)` (zero elsewhere), since `dW_pq[o, c'] = Σ gy[o, oy, ox] ·
+/// S[c'][oy + p, ox + q]`. A range of samples at a time, one product for all the shifts:
+/// `gpq [r·t·cout, depth] (+)= [G_00; G_01; …] · S[:, range]ᵀ`, with `gs` the stacked `G_pq`.
+pub(crate) fn weight_grad(g: &S2dGeo, gy: &[f32], s: &[f32], gs: &mut Vec<f32>, gpq: &mut Vec<f32>) {
+    let (d, ld, hw) = (g.depth(), g.ld(), g.hs() * g.ws());
+    let (rc, ws, oh, ow) = (g.r * g.t * g.cout, g.ws(), g.oh, g.ow);
+    gpq.resize(rc * d, 0.0); // the first range writes every value
+    for (b0, b1) in sample_ranges(g) {
+        let (j0, m) = (b0 * hw, (b1 - b0) * hw);
+        gs.resize(rc * m, 0.0);
+        for p in 0..g.r {
+            for q in 0..g.t {
+                for o in 0..g.cout {
+                    for b in b0..b1 {
+                        let src = &gy[(b * g.cout + o) * oh * ow..(b * g.cout + o + 1) * oh * ow];
+                        let dst = &mut gs[((p * g.t + q) * g.cout + o) * m + (b - b0) * hw..][..hw];
+                        for (yy, row) in dst.chunks_exact_mut(ws).enumerate() {
+                            if yy < p || yy - p >= oh {
+                                row.fill(0.0);
+                                continue;
+                            }
+                            row[..q].fill(0.0);
+                            row[q..q + ow].copy_from_slice(&src[(yy - p) * ow..(yy - p + 1) * ow]);
+                            row[q + ow..].fill(0.0);
+                        }
+                    }
+                }
+            }
+        }
+        // gpq [r·t·cout, d] (+)= G_stack [r·t·cout, m] · (S[:, j0..j0 + m] [d, m])ᵀ
+        gemm_faer_strided(
+            rc,
+            d,
+            m,
+            Strided { data: gs, ld: m },
+            false,
+            Strided { data: &s[j0..], ld },
+            true,
+            gpq,
+            d,
+            b0 > 0,
+        );
+    }
+}
+
+/// Input gradient in `S`'s layout: `ds [depth, ld]` = `Σ_pq` (`W_pqᵀ · G`) placed at shift
+/// `(p, q)`.
+pub(crate) fn input_grad(g: &S2dGeo, wpq: &[f32], gg: &[f32], ds: &mut Vec<f32>) {
+    let (d, n, ld) = (g.depth(), g.grid(), g.ld());
+    ds.clear();
+    ds.resize(d * ld, 0.0);
+    for (j0, j1) in sample_ranges(g).map(|(b0, b1)| (b0 * g.hs() * g.ws(), b1 * g.hs() * g.ws())) {
+        for p in 0..g.r {
+            for q in 0..g.t {
+                let w =
+                    Strided { data: &wpq[(p * g.t + q) * g.cout * d..(p * g.t + q + 1) * g.cout * d], ld: d };
+                let b = Strided { data: &gg[j0..], ld: n };
+                // ds_pq[:, j0..j1] [d, m] += (W_pq [cout, d])ᵀ · G[:, j0..j1] [cout, m]
+                let c = &mut ds[g.shift(p, q) + j0..];
+                gemm_faer_strided(d, j1 - j0, g.cout, w, true, b, false, c, ld, true);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The simnav CNN's first layer takes this path; the UAV CNN's (one input plane), the second
+    /// layers (4 × 4, stride 2, onto 9 × 9 and 5 × 5) and stride-1 layers do not.
+    #[test]
+    fn the_cnn_first_layers_and_only_they_take_the_path() {
+        let simnav = S2dGeo::new(4, 16, [8, 8], [4, 4], [0, 0], 32, [84, 84], [20, 20]).expect("simnav");
+        assert_eq!((simnav.hs(), simnav.ws(), simnav.depth()), (21, 21, 64));
+        // the UAV CNN's first layer has one input plane: too shallow; with four it would qualify
+        assert_eq!(S2dGeo::new(1, 32, [8, 8], [4, 4], [2, 2], 32, [81, 80], [20, 20]), None);
+        let padded = S2dGeo::new(4, 32, [8, 8], [4, 4], [2, 2], 32, [81, 80], [20, 20]).expect("padded");
+        assert_eq!((padded.hs(), padded.ws(), padded.depth()), (21, 21, 64));
+        assert_eq!(S2dGeo::new(16, 32, [4, 4], [2, 2], [0, 0], 32, [20, 20], [9, 9]), None);
+        assert_eq!(S2dGeo::new(32, 64, [4, 4], [2, 2], [1, 1], 32, [10, 10], [5, 5]), None);
+        assert_eq!(S2dGeo::new(64, 64, [3, 3], [1, 1], [1, 1], 32, [5, 5], [5, 5]), None);
+        assert_eq!(S2dGeo::new(4, 8, [6, 6], [4, 4], [0, 0], 32, [84, 84], [20, 20]), None);
+    }
+
+    /// `depth_to_space` is the transpose of `space_to_depth`: `⟨S(x), v⟩ = ⟨x, Sᵀ(v)⟩` on a
+    /// padded, non-square geometry (each input value lands in exactly one place, or none).
+    #[test]
+    fn depth_to_space_is_the_transpose() {
+        let g = S2dGeo::new(11, 1, [6, 4], [3, 2], [1, 2], 2, [60, 41], [19, 21]).expect("geometry");
+        let mut seed = 5u64;
+        let x: Vec<f32> = (0..2 * 11 * 60 * 41).map(|_| crate::gemm::lcg(&mut seed)).collect();
+        let mut s = Vec::new();
+        space_to_depth(&g, &x, &mut s);
+        let v: Vec<f32> = (0..s.len()).map(|_| crate::gemm::lcg(&mut seed)).collect();
+        let mut back = vec![1.0; x.len()];
+        depth_to_space(&g, &v, &mut back);
+        let lhs: f64 = s.iter().zip(&v).map(|(&a, &b)| a as f64 * b as f64).sum();
+        let rhs: f64 = x.iter().zip(&back).map(|(&a, &b)| a as f64 * b as f64).sum();
+        assert!((lhs - rhs).abs() < 1e-9 * (1.0 + lhs.abs()), "{lhs} vs {rhs}");
+        // every value read is a value of x or a zero of the padding
+        let nonzero = s.iter().filter(|&&v| v != 0.0).count();
+        assert!(nonzero <= x.len() && nonzero > x.len() / 2, "{nonzero} of {}", x.len());
+    }
+}
