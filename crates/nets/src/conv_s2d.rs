@@ -10,15 +10,16 @@
 //! `W_pq[o, (c·sh + a)·sw + e] = W[o, c, p·sh + a, q·sw + e]`.
 //!
 //! With the batch's planes side by side (`S` is `[cin·sh·sw, batch·hs·ws + tail]`, row stride
-//! `ld`), shift `(p, q)` of `S` is the same matrix read from column `p·ws + q`: the output over the
-//! whole `hs × ws` grid of every sample is `r·t` `faer` products `W_pq · S_pq` (`k = cin·sh·sw`),
-//! of which the `oh × ow` part of each sample's grid is kept. The weight gradient is
-//! `G · S_pqᵀ`, with `G` the output gradient on the same grid and zero outside each sample's
-//! `oh × ow` part; the input gradient is `W_pqᵀ · G` added into a shifted copy of `S`'s layout and
-//! rearranged back. The sums are those of the im2col path in another order (the same values up
-//! to rounding, not the same bits). A non-finite input value is also multiplied by the zeros of
-//! `G` outside the output grid, so it can reach weight-gradient entries (as NaN) that the im2col
-//! path leaves finite.
+//! `ld`, each sample's `hs × ws` grid one run of columns), a range of samples is rearranged and
+//! then, while in cache, multiplied by all the split weights at once: one `faer` product
+//! `z = [W_00; W_01; …] · S[:, range]` (`k = cin·sh·sw`), each output being the sum over the
+//! shifts of `z_pq` read at its grid point moved by `(p, q)`. The weight gradient is one product
+//! per range too, `[G_00; G_01; …] · S[:, range]ᵀ`, with `G_pq` the output gradient placed on the
+//! grid moved by `(p, q)` (zero elsewhere). The input gradient (a first layer's, asked for in
+//! tests) is `W_pqᵀ · G` added into a shifted copy of `S`'s layout and rearranged back. The sums
+//! are those of the im2col path in another order (the same values up to rounding, not the same
+//! bits). A non-finite input value is also multiplied by the zeros of `G_pq` outside the outputs,
+//! so it can reach weight-gradient entries (as NaN) that the im2col path leaves finite.
 //!
 //! Taken only where the grid wastes little and the products are deep enough ([`S2dGeo::new`]):
 //! the simnav CNN's first layer (64 rows of `S`, 441 grid points for 400 outputs).
@@ -27,7 +28,7 @@ use crate::gemm::{Strided, gemm_faer_strided};
 
 /// The fewest rows of `S` (`cin·sh·sw`, the inner dimension of the forward product) for this
 /// path: with the UAV CNN's 16 (one input plane, stride 4) its step was slower than by im2col
-/// (`perf record` of `step_loop cnn`, 3 % more samples), with the simnav CNN's 64 faster.
+/// (`perf record` of `step_loop cnn`, ≈ 4 % more samples), with the simnav CNN's 64 faster.
 pub(crate) const S2D_MIN_DEPTH: usize = 64;
 
 /// The geometry of one space-to-depth convolution (see the module documentation).
