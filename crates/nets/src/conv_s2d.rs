@@ -404,7 +404,7 @@ mod tests {
     /// The simnav CNN's first layer takes this path; the UAV CNN's (one input plane), the second
     /// layers (4 × 4, stride 2, onto 9 × 9 and 5 × 5) and stride-1 layers do not.
     #[test]
-    fn the_cnn_first_layers_and_only_they_take_the_path() {
+    fn which_geometries_take_the_path() {
         let simnav = S2dGeo::new(4, 16, [8, 8], [4, 4], [0, 0], 32, [84, 84], [20, 20]).expect("simnav");
         assert_eq!((simnav.hs(), simnav.ws(), simnav.depth()), (21, 21, 64));
         // the UAV CNN's first layer has one input plane: too shallow; with four it would qualify
