@@ -1,5 +1,7 @@
 //! Runs BM (block 15) or SGBM 5-path (block 5) with 64 disparities N times on a PNG pair, for
-//! profilers (`perf`, `valgrind --tool=callgrind`) and quick timings: `stereo_profile bm|sgbm LEFT RIGHT [N]`.
+//! profilers (`perf`, `valgrind --tool=callgrind`) and quick timings:
+//! `stereo_profile bm|sgbm LEFT RIGHT [N [NUM_DISPARITIES BLOCK_SIZE]]` (e.g. `bm … 20 128 17`: the
+//! MiRo environment's BM).
 
 use std::time::Instant;
 
@@ -15,9 +17,14 @@ use stereo_vision::sgbm::{SgbmMode, StereoSgbm, StereoSgbmParams};
 
 fn main() -> anyhow::Result<()> {
     let a: Vec<String> = std::env::args().collect();
-    anyhow::ensure!(a.len() >= 4, "usage: stereo_profile bm|sgbm LEFT RIGHT [N]");
+    anyhow::ensure!(
+        a.len() >= 4,
+        "usage: stereo_profile bm|sgbm LEFT RIGHT [N [NUM_DISPARITIES BLOCK_SIZE]]"
+    );
     let (l, r) = (read_png_u8(&a[2])?, read_png_u8(&a[3])?);
     let n: usize = a.get(4).map(|s| s.parse()).transpose()?.unwrap_or(10);
+    let num_disparities: i32 = a.get(5).map(|s| s.parse()).transpose()?.unwrap_or(64);
+    let bm_block: i32 = a.get(6).map(|s| s.parse()).transpose()?.unwrap_or(15);
     let mut times = Vec::new();
     let mut cpu = Vec::new();
     let mut valid = 0;
@@ -26,11 +33,11 @@ fn main() -> anyhow::Result<()> {
         let c0 = cpu_ns();
         let d = match a[1].as_str() {
             "bm" => {
-                StereoBm::new(StereoBmParams { num_disparities: 64, block_size: 15, ..Default::default() })
+                StereoBm::new(StereoBmParams { num_disparities, block_size: bm_block, ..Default::default() })
                     .compute(&l, &r)?
             }
             _ => StereoSgbm::new(StereoSgbmParams {
-                num_disparities: 64,
+                num_disparities,
                 block_size: 5,
                 p1: 8 * 3 * 25,
                 p2: 32 * 3 * 25,

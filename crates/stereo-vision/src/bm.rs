@@ -7,7 +7,10 @@
 //! `2·preFilterCap·blockSize² < 65536`. With `u16` sums, explicit AVX-512BW (32 disparities per
 //! instruction) or AVX2 (16) kernels — one body over `crate::lanes` — update each column sum
 //! incrementally, fuse it with the horizontal running sum and do the winner search, uniqueness test
-//! and subpixel step in the same sweep. The kernels follow a [`simd::Level`]:
+//! and subpixel step in the same sweep. For 32, 64, 96 or 128 disparities the AVX2 level runs a
+//! kernel that keeps the window sums of all disparities in registers across a row and defers the
+//! winner search of the textured pixels to batches without data-dependent branches
+//! (`simd_avx2_regs`). The kernels follow a [`simd::Level`]:
 //! [`StereoBm::compute`] uses [`simd::level()`], [`StereoBm::compute_at`] a given one; at
 //! [`Level::Portable`] only functions without target features run. The portable code is the
 //! reference of the equality tests, and is itself tested against a direct implementation.
@@ -327,8 +330,9 @@ fn bm_band_at<A: Acc>(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i
 }
 
 /// One band with `u16` sums (the caller checked that every sum stays below 65536) at `level`:
-/// the explicit AVX-512BW kernel (32 disparities per instruction, `nd % 32 == 0`) or AVX2 kernel
-/// (16, `nd % 16 == 0`), else [`bm_band_at`].
+/// the explicit AVX-512BW kernel (32 disparities per instruction, `nd % 32 == 0`) or an AVX2
+/// kernel (the register kernel for `nd` ∈ {32, 64, 96, 128}, else the 16-lane one for
+/// `nd % 16 == 0`), else [`bm_band_at`].
 fn bm_band_u16_at(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -338,6 +342,11 @@ fn bm_band_u16_at(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>,
             return unsafe { simd_x86::bm_band_u16_avx512(ctx, y0, y1) };
         }
         if level >= Level::Avx2 && Level::Avx2.supported() && ctx.nd.is_multiple_of(16) {
+            if ctx.nd <= 128 && ctx.nd.is_multiple_of(32) {
+                // SAFETY: `supported()` checked AVX2; nd is one of 32, 64, 96, 128; sums below
+                // 65536 (as above).
+                return unsafe { simd_avx2_regs::bm_band_u16_avx2_regs(ctx, y0, y1) };
+            }
             // SAFETY: `supported()` checked AVX2; nd % 16 == 0; sums below 65536 (as above).
             return unsafe { simd_x86::bm_band_u16_avx2(ctx, y0, y1) };
         }
@@ -566,6 +575,382 @@ mod simd_x86 {
     pub(super) unsafe fn bm_band_u16_avx512(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
         // SAFETY: AVX-512F/BW and AVX2 are enabled here and the caller guarantees the rest.
         unsafe { bm_band_u16_lanes::<Avx512>(ctx, y0, y1) }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd_avx2_regs {
+    //! The AVX2 `u16` kernel for 32, 64, 96 or 128 disparities (`nd = 16·NV`, `NV` even): the
+    //! window sums of all disparities stay in `NV` registers while a row is swept; each cost
+    //! column is updated once per row and added to the window in the same step; the winner search
+    //! and uniqueness test read one bit mask of all disparities and run without data-dependent
+    //! branches.
+    //!
+    //! Lane order: the absolute differences of 32 disparities are taken on bytes and widened by
+    //! interleaving, so a pair of vectors `(2p, 2p + 1)` holds disparities `32p + [0..8, 16..24]`
+    //! and `32p + [8..16, 24..32]`; packing the pair's comparison masks back to bytes restores the
+    //! natural order. Sums sit in memory in the same order: position `32p + q` holds disparity
+    //! `32p + q` with bits 3 and 4 of `q` swapped ([`pos`]).
+
+    use std::arch::x86_64::*;
+    use std::hint::select_unpredictable;
+
+    use super::{BmCtx, DISP_SCALE};
+
+    /// The rows one output row reads: the entering row `n` and the leaving row `o` of the left and
+    /// the reversed right image (the leaving ones are unused without `SUB`).
+    struct Rows {
+        ln: *const u8,
+        lo: *const u8,
+        rn: *const u8,
+        ro: *const u8,
+    }
+
+    /// Storage position of disparity index `d` (bits 3 and 4 swapped).
+    #[inline(always)]
+    pub(super) const fn pos(d: usize) -> usize {
+        (d & !24) | ((d & 8) << 1) | ((d & 16) >> 1)
+    }
+
+    /// `|a − b|` per byte.
+    ///
+    /// # Safety
+    /// AVX2.
+    #[inline(always)]
+    unsafe fn absdiff(a: __m256i, b: __m256i) -> __m256i {
+        // SAFETY: AVX2 (the caller's contract); register operands only.
+        unsafe { _mm256_sub_epi8(_mm256_max_epu8(a, b), _mm256_min_epu8(a, b)) }
+    }
+
+    /// Updates cost column `j` to the current row (adds the entering row's absolute differences
+    /// and, with `SUB`, subtracts the leaving row's) and returns its `NV` vectors of sums.
+    ///
+    /// # Safety
+    /// AVX2; `j < ctx.lcol.len()`, `cs` points at `ctx.lcol.len() · 16·NV` sums, `tex` at
+    /// `ctx.lcol.len()` values, the row pointers at rows of `ctx.w` bytes, and every
+    /// `ctx.lcol[j] < w`, `ctx.rstart[j] + 16·NV <= w`.
+    #[inline(always)]
+    unsafe fn update_col<const NV: usize, const SUB: bool>(
+        ctx: &BmCtx,
+        rows: &Rows,
+        cs: *mut u16,
+        tex: *mut u32,
+        j: usize,
+    ) -> [__m256i; NV] {
+        // SAFETY: the caller's contract bounds every index and pointer offset below.
+        unsafe {
+            let lc = *ctx.lcol.get_unchecked(j);
+            let rs = *ctx.rstart.get_unchecked(j);
+            let lvn = *rows.ln.add(lc);
+            let lvo = if SUB { *rows.lo.add(lc) } else { 0 };
+            let bn = _mm256_set1_epi8(lvn as i8);
+            let bo = _mm256_set1_epi8(lvo as i8);
+            // Byte pairs (new, old) · (1, −1): new − old in 16 bits.
+            let pm = _mm256_set1_epi16(0xFF01u16 as i16);
+            let zero = _mm256_setzero_si256();
+            let col = cs.add(j * 16 * NV);
+            let (pn, po) = (rows.rn.add(rs), rows.ro.add(rs));
+            let mut out = [zero; NV];
+            let mut p = 0;
+            while p < NV {
+                let dn = absdiff(_mm256_loadu_si256(pn.add(16 * p) as *const __m256i), bn);
+                let (lo, hi) = if SUB {
+                    let d_o = absdiff(_mm256_loadu_si256(po.add(16 * p) as *const __m256i), bo);
+                    (
+                        _mm256_maddubs_epi16(_mm256_unpacklo_epi8(dn, d_o), pm),
+                        _mm256_maddubs_epi16(_mm256_unpackhi_epi8(dn, d_o), pm),
+                    )
+                } else {
+                    (_mm256_unpacklo_epi8(dn, zero), _mm256_unpackhi_epi8(dn, zero))
+                };
+                let c0 = col.add(16 * p) as *mut __m256i;
+                let c1 = col.add(16 * p + 16) as *mut __m256i;
+                let v0 = _mm256_add_epi16(_mm256_loadu_si256(c0), lo);
+                let v1 = _mm256_add_epi16(_mm256_loadu_si256(c1), hi);
+                _mm256_storeu_si256(c0, v0);
+                _mm256_storeu_si256(c1, v1);
+                out[p] = v0;
+                out[p + 1] = v1;
+                p += 2;
+            }
+            let lut = &ctx.tex_tab;
+            let t = tex.add(j);
+            *t += *lut.get_unchecked(lvn as usize) as u32;
+            if SUB {
+                *t -= *lut.get_unchecked(lvo as usize) as u32;
+            }
+            out
+        }
+    }
+
+    /// Pixels whose winner search is deferred to [`resolve`], at most this many at a time.
+    const BATCH: usize = 32;
+
+    /// Offset in a batch slot (`u16` units; a slot is 16 pad lanes, the `16·NV` sums in storage
+    /// order, 16 pad lanes) of disparity index `i − 2`: disparities −2, −1 and `nd` fall on pads.
+    const SLOT_POS: [u8; 131] = {
+        let mut t = [0u8; 131];
+        let mut i = 0;
+        while i < 131 {
+            t[i] = if i < 2 { 14 + i as u8 } else { 16 + pos(i - 2) as u8 };
+            i += 1;
+        }
+        t
+    };
+
+    /// Winner search, uniqueness test and subpixel step of the `n` pixels (columns `xs`) whose
+    /// window sums sit in slots `0..n` of `slots` (each `NV + 2` vectors: pad, sums, pad):
+    /// writes the fixed-point disparity (and, with a non-empty `crow`, the best cost) of each
+    /// accepted pixel, the invalid value (and `u32::MAX`) of the others.
+    ///
+    /// # Safety
+    /// AVX2; `NV` even; `slots` holds `n` slots with zero pads; every `xs[i] < orow.len()` and,
+    /// when `crow` is not empty, `< crow.len()`.
+    #[inline(always)]
+    unsafe fn resolve<const NV: usize>(
+        slots: *const __m256i,
+        xs: &[usize],
+        min_d: i32,
+        uniq: u32,
+        orow: &mut [i16],
+        crow: &mut [u32],
+    ) {
+        let nd = 16 * NV;
+        let invalid = ((min_d - 1) * DISP_SCALE) as i16;
+        // Two passes over the batch, each with a short dependency chain per pixel, so that the
+        // out-of-order core overlaps many pixels: the vector part (best cost, threshold mask),
+        // then the scalar part (winner, test, subpixel step).
+        let mut minsads = [0u32; BATCH];
+        let mut masks = [0u128; BATCH];
+        // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1;
+        // `at` reads offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd of a slot for d in −2 ..= nd;
+        // xs.len() ≤ BATCH; the outputs are indexed by the caller's checked columns.
+        unsafe {
+            for i in 0..xs.len() {
+                let slot = slots.add(i * (NV + 2));
+                let mut sad = [_mm256_setzero_si256(); NV];
+                for (c, s) in sad.iter_mut().enumerate() {
+                    *s = _mm256_load_si256(slot.add(1 + c));
+                }
+                let mut m = sad[0];
+                for s in &sad[1..] {
+                    m = _mm256_min_epu16(m, *s);
+                }
+                let m = _mm_min_epu16(_mm256_castsi256_si128(m), _mm256_extracti128_si256::<1>(m));
+                let mp = _mm_minpos_epu16(m);
+                let minsad = (_mm_cvtsi128_si32(mp) & 0xFFFF) as u32;
+                // Lanes at or below the uniqueness threshold; without the test the threshold is
+                // the minimum itself, so the lanes are those equal to it.
+                let vt = if uniq > 0 {
+                    let thresh = (minsad + minsad * uniq / 100).min(65535);
+                    _mm256_set1_epi16(thresh as u16 as i16)
+                } else {
+                    _mm256_broadcastw_epi16(mp)
+                };
+                let mut le = 0u128;
+                let zero = _mm256_setzero_si256();
+                let mut p = 0;
+                while p < NV {
+                    // max(s − t, 0) is zero exactly where s ≤ t, and its signed saturation to a
+                    // byte keeps every non-zero value non-zero. Packing the pair restores the
+                    // natural disparity order.
+                    let a = _mm256_subs_epu16(sad[p], vt);
+                    let b = _mm256_subs_epu16(sad[p + 1], vt);
+                    let z = _mm256_cmpeq_epi8(_mm256_packs_epi16(a, b), zero);
+                    le |= (_mm256_movemask_epi8(z) as u32 as u128) << (16 * p);
+                    p += 2;
+                }
+                *minsads.get_unchecked_mut(i) = minsad;
+                *masks.get_unchecked_mut(i) = le;
+            }
+            for (i, &x) in xs.iter().enumerate() {
+                let su = slots.add(i * (NV + 2)) as *const u16;
+                let at = |d: usize| *su.add(*SLOT_POS.get_unchecked(d.wrapping_add(2)) as usize) as u32;
+                let minsad = *minsads.get_unchecked(i);
+                let le = *masks.get_unchecked(i);
+                // `le` holds the minimum's lanes, so it is not empty.
+                let lo = le.trailing_zeros() as usize;
+                let hi = 127 - le.leading_zeros() as usize;
+                // The winner is the largest disparity with the minimum cost (OpenCV keeps the first
+                // strict minimum scanning from the largest disparity down). The test accepts only
+                // when every lane at or below the threshold is within one of the winner, so `hi`
+                // is within two of it; a span wider than two rejects whatever is picked here.
+                // (Index hi − 1 is read below 0 only when hi = 0, where `hi` itself is the winner.)
+                let h1 = hi.wrapping_sub(1);
+                let k = select_unpredictable(
+                    at(hi) == minsad,
+                    hi,
+                    select_unpredictable(at(h1) == minsad, h1, hi.wrapping_sub(2)),
+                );
+                // (`&`, `|`: no branches.)
+                let accept = (uniq == 0) | ((lo + 1 >= k) & (hi <= k + 1));
+                let base = min_d + k as i32;
+                // k − 1 and k + 1 fall on pads at the edges, where `edge` is taken.
+                let p = at(k.wrapping_sub(1)) as i32;
+                let n = at(k + 1) as i32;
+                let d = p + n - 2 * minsad as i32 + (p - n).abs();
+                // d = 0 only when p = n (both equal the minimum): the quotient is then 0. The
+                // quotient truncated toward zero, in `f64` (pipelined, unlike the integer divider):
+                // |(p − n)·256| < 2²⁴ and 0 < d < 2¹⁷, so a non-integer quotient (|q| ≤ 128) is
+                // at least 1/d from an integer, far beyond the division's rounding error, and an
+                // integer one is exact.
+                let q = (((p - n) * 256) as f64 / d.max(1) as f64) as i32;
+                let inner = (base * 256 + q + 15) >> 4;
+                let edge = (base * 256 + 15) >> 4;
+                let v = select_unpredictable((k > 0) & (k + 1 < nd), inner, edge) as i16;
+                // The pixel still holds its initial value (each column is resolved once).
+                *orow.get_unchecked_mut(x) = select_unpredictable(accept, v, invalid);
+                if !crow.is_empty() {
+                    *crow.get_unchecked_mut(x) = select_unpredictable(accept, minsad, u32::MAX);
+                }
+            }
+        }
+    }
+
+    /// One output row: every cost column updated to it, the window swept across it; the
+    /// textured pixels' sums go to `slots` for [`resolve`].
+    ///
+    /// # Safety
+    /// AVX2; `NV` even; `update_col`'s contract for every column; `orow` (and a non-empty `crow`)
+    /// of `ctx.w` values; `slots` holds `BATCH` slots with zero pads.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn row<const NV: usize, const SUB: bool>(
+        ctx: &BmCtx,
+        rows: &Rows,
+        cs: *mut u16,
+        tex: *mut u32,
+        slots: *mut __m256i,
+        orow: &mut [i16],
+        crow: &mut [u32],
+    ) {
+        let sw2 = ctx.sw2;
+        let nd = 16 * NV;
+        let thr = ctx.texture_threshold;
+        let mut xs = [0usize; BATCH];
+        let mut n = 0;
+        // SAFETY: the caller's contract; the columns jn, jo of output column x are below
+        // `ctx.lcol.len()` and x below w (checked by the caller); n < BATCH before each store.
+        unsafe {
+            let mut sad = [_mm256_setzero_si256(); NV];
+            let mut tsum = 0u32;
+            // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
+            for j in 0..=2 * sw2 {
+                let v = update_col::<NV, SUB>(ctx, rows, cs, tex, j);
+                for (s, v) in sad.iter_mut().zip(v) {
+                    *s = _mm256_add_epi16(*s, v);
+                }
+                tsum += *tex.add(j);
+            }
+            for x in ctx.cx0..ctx.cx1 {
+                let jn = x - ctx.cx0 + 2 * sw2 + 1;
+                let jo = jn - 2 * sw2 - 1;
+                let v = update_col::<NV, SUB>(ctx, rows, cs, tex, jn);
+                let co = cs.add(jo * nd);
+                for (c, (s, v)) in sad.iter_mut().zip(v).enumerate() {
+                    let o = _mm256_loadu_si256(co.add(16 * c) as *const __m256i);
+                    *s = _mm256_sub_epi16(_mm256_add_epi16(*s, v), o);
+                }
+                tsum = tsum + *tex.add(jn) - *tex.add(jo);
+                if tsum < thr {
+                    continue;
+                }
+                let slot = slots.add(n * (NV + 2) + 1);
+                for (c, s) in sad.iter().enumerate() {
+                    _mm256_store_si256(slot.add(c), *s);
+                }
+                *xs.get_unchecked_mut(n) = x;
+                n += 1;
+                if n == BATCH {
+                    resolve::<NV>(slots, &xs, ctx.min_d, ctx.uniqueness, orow, crow);
+                    n = 0;
+                }
+            }
+            resolve::<NV>(slots, &xs[..n], ctx.min_d, ctx.uniqueness, orow, crow);
+        }
+    }
+
+    /// One band of rows `[y0, y1)` (see `bm_band`) with `nd = 16·NV`, `NV` even.
+    ///
+    /// # Safety
+    /// AVX2; every sum below 65536.
+    #[inline(always)]
+    unsafe fn band<const NV: usize>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+        let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
+        assert!(nd == 16 * NV && NV.is_multiple_of(2), "disparity count");
+        assert!(y0 >= sw2 && y1 + sw2 <= ctx.h && y0 <= y1, "band {y0}..{y1} outside the image");
+        assert_eq!(ctx.lcol.len(), ctx.rstart.len());
+        let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
+        let mut out = vec![invalid; (y1 - y0) * w];
+        let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
+        let ncols = ctx.lcol.len();
+        let mut colsum = vec![0u16; ncols * nd];
+        let mut texcol = vec![0u32; ncols];
+        for (&lc, &rs) in ctx.lcol.iter().zip(&ctx.rstart) {
+            assert!(lc < w && rs + nd <= w, "cost column outside the row");
+        }
+        assert!(ctx.cx0 <= ctx.cx1 && ctx.cx1 + 2 * sw2 < ncols + ctx.cx0, "window outside the cost columns");
+        assert!(ctx.cx1 <= w, "output columns outside the row");
+        assert!(ctx.left.len() >= ctx.h * w && ctx.right_rev.len() >= ctx.h * w, "image size");
+        // SAFETY: AVX2 (the caller's contract); register operands only.
+        let mut slots = vec![unsafe { _mm256_setzero_si256() }; BATCH * (NV + 2)];
+        let slots = slots.as_mut_ptr();
+        let cs = colsum.as_mut_ptr();
+        let tex = texcol.as_mut_ptr();
+        let rows_at = |ynew: usize, yold: usize| Rows {
+            ln: ctx.left[ynew * w..].as_ptr(),
+            lo: ctx.left[yold * w..].as_ptr(),
+            rn: ctx.right_rev[ynew * w..].as_ptr(),
+            ro: ctx.right_rev[yold * w..].as_ptr(),
+        };
+        // Initial vertical sums over rows y0 - sw2 ..= y0 + sw2 - 1; the first row adds the last one.
+        for yy in (y0 - sw2)..(y0 + sw2) {
+            let rows = rows_at(yy, yy);
+            for j in 0..ncols {
+                // SAFETY: AVX2 (the caller's contract); row yy < h holds w bytes, j < ncols, and
+                // every cost column's left column and right run lie inside the row (checked above).
+                unsafe { update_col::<NV, false>(ctx, &rows, cs, tex, j) };
+            }
+        }
+        for y in y0..y1 {
+            let ynew = y + sw2;
+            let yold = if y > y0 { y - sw2 - 1 } else { ynew };
+            let rows = rows_at(ynew, yold);
+            let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
+            let crow = if ctx.want_cost { &mut costs[(y - y0) * w..(y - y0 + 1) * w] } else { &mut [][..] };
+            // SAFETY: AVX2 (the caller's contract); rows ynew, yold < h hold w bytes each, every
+            // cost column's left column and right run lie inside the row, `colsum` holds
+            // ncols·nd sums and `texcol` ncols values, the last window column cx1 − 1 − cx0 + 2·sw2
+            // + 1 is below ncols, cx1 <= w, `orow`, `crow` hold w values (all checked above), and
+            // `slots` holds BATCH zeroed slots whose pads are never written.
+            unsafe {
+                if y > y0 {
+                    row::<NV, true>(ctx, &rows, cs, tex, slots, orow, crow);
+                } else {
+                    row::<NV, false>(ctx, &rows, cs, tex, slots, orow, crow);
+                }
+            }
+        }
+        (out, costs)
+    }
+
+    /// One band with `u16` sums and 32, 64, 96 or 128 disparities in registers.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `ctx.nd` must be 32, 64, 96 or 128 and every sum below 65536.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn bm_band_u16_avx2_regs(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+        // SAFETY: AVX2 is enabled here; `nd` selects the matching instantiation and the caller
+        // guarantees the sums' bound.
+        unsafe {
+            match ctx.nd {
+                32 => band::<2>(ctx, y0, y1),
+                64 => band::<4>(ctx, y0, y1),
+                96 => band::<6>(ctx, y0, y1),
+                128 => band::<8>(ctx, y0, y1),
+                nd => panic!("{nd} disparities: not 32, 64, 96 or 128"),
+            }
+        }
     }
 }
 
@@ -910,6 +1295,107 @@ pub(crate) mod tests {
                 assert_eq!(bm.compute(l, r).expect("default level"), a, "case {case:?}");
             }
         }
+    }
+
+    /// Random noise images blurred a little, the right one the left shifted by `shift` plus noise,
+    /// with flat (textureless) patches so the texture test both passes and fails.
+    fn random_pair(w: usize, h: usize, shift: usize, seed: u64) -> (Image<u8>, Image<u8>) {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(1);
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let base: Vec<u8> = (0..w * h).map(|_| (next() % 256) as u8).collect();
+        let mut l = Image::<u8>::filled(w, h, 1, 0);
+        let mut r = Image::<u8>::filled(w, h, 1, 0);
+        for y in 0..h {
+            for x in 0..w {
+                let flat = (x / 23 + y / 17) % 5 == 0;
+                let v = |xx: usize| {
+                    let xx = xx.min(w - 1);
+                    if flat {
+                        120
+                    } else {
+                        (base[y * w + xx] as u32 + base[y * w + (xx + 1).min(w - 1)] as u32) / 2
+                    }
+                };
+                l.row_mut(y)[x] = v(x) as u8;
+                r.row_mut(y)[x] = (v(x + shift) as i32 + (next() % 7) as i32 - 3).clamp(0, 255) as u8;
+            }
+        }
+        (l, r)
+    }
+
+    /// The register kernel (32, 64, 96, 128 disparities) and the memory kernels (other counts)
+    /// equal the portable code on random images: odd widths, several block sizes, disparity
+    /// offsets, uniqueness ratios (0, small, large), texture thresholds (off, default, high, one
+    /// that rejects whole regions) and the left–right check (costs).
+    #[test]
+    fn avx2_kernels_equal_the_portable_code_on_random_images() {
+        // (min_d, nd, block, texture, uniqueness, disp12)
+        let cases: [(i32, i32, i32, i32, i32, i32); 14] = [
+            (0, 128, 17, 10, 15, -1),
+            (0, 128, 17, 10, 15, 1),
+            (-3, 128, 5, 0, 0, -1),
+            (5, 128, 21, 300, 40, 0),
+            (0, 96, 9, 10, 15, -1),
+            (-20, 96, 13, 0, 5, 2),
+            (0, 64, 15, 10, 15, -1),
+            (2, 64, 7, 500, 15, 1),
+            (0, 32, 5, 10, 100, -1),
+            (-8, 32, 11, 0, 0, 0),
+            (0, 48, 9, 10, 15, -1),
+            (0, 112, 17, 10, 15, -1),
+            (0, 160, 17, 10, 15, 1),
+            (-4, 144, 7, 0, 25, -1),
+        ];
+        for (i, &(min_d, nd, bs, tex, uniq, d12)) in cases.iter().enumerate() {
+            let w = 181 + 2 * (nd as usize) + 2 * i + 1;
+            let h = 29 + bs as usize + i;
+            let (l, r) = random_pair(w, h, 3 + 7 * i, 40 + i as u64);
+            for threads in [1, 2] {
+                let p = StereoBmParams {
+                    min_disparity: min_d,
+                    num_disparities: nd,
+                    block_size: bs,
+                    texture_threshold: tex,
+                    uniqueness_ratio: uniq,
+                    disp12_max_diff: d12,
+                    threads,
+                    ..StereoBmParams::default()
+                };
+                let bm = StereoBm::new(p);
+                let a = bm.compute_at(Level::Portable, &l, &r).expect("portable");
+                let n = w * h;
+                assert!(
+                    a.valid_count() > n / 100,
+                    "case {i}: too few valid pixels ({} of {n})",
+                    a.valid_count()
+                );
+                for lv in simd::levels() {
+                    let b = bm.compute_at(lv, &l, &r).expect("level");
+                    assert_eq!(a, b, "level {lv}: case {i} {:?}, {threads} threads", cases[i]);
+                }
+            }
+        }
+    }
+
+    /// The storage order of the register kernel's sums is a permutation of 0..128 that maps every
+    /// block of 32 onto itself.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn register_kernel_storage_order_is_a_blockwise_permutation() {
+        let mut seen = [false; 128];
+        for d in 0..128 {
+            let p = simd_avx2_regs::pos(d);
+            assert_eq!(p / 32, d / 32, "disparity {d}");
+            assert!(!seen[p], "position {p} twice");
+            seen[p] = true;
+        }
+        assert_eq!(simd_avx2_regs::pos(9), 17);
+        assert_eq!(simd_avx2_regs::pos(17), 9);
     }
 
     /// A direct implementation of OpenCV's StereoBM (the sum of absolute differences of every
