@@ -724,7 +724,8 @@ mod simd_avx2_regs {
         let mut masks = [0u128; BATCH];
         // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1;
         // `at` reads offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd of a slot for d in −2 ..= nd;
-        // xs.len() ≤ BATCH; the outputs are indexed by the caller's checked columns.
+        // xs.len() ≤ BATCH; the outputs are indexed by the caller's checked columns; the quotient
+        // converted unchecked is finite and within ±128 (see there).
         unsafe {
             for i in 0..xs.len() {
                 let slot = slots.add(i * (NV + 2));
@@ -793,8 +794,8 @@ mod simd_avx2_regs {
                 // quotient truncated toward zero, in `f64` (pipelined, unlike the integer divider):
                 // |(p − n)·256| < 2²⁴ and 0 < d < 2¹⁷, so a non-integer quotient (|q| ≤ 128) is
                 // at least 1/d from an integer, far beyond the division's rounding error, and an
-                // integer one is exact.
-                let q = (((p - n) * 256) as f64 / d.max(1) as f64) as i32;
+                // integer one is exact; the finite |q| ≤ 128 converts without the saturating checks.
+                let q = (((p - n) * 256) as f64 / d.max(1) as f64).to_int_unchecked::<i32>();
                 let inner = (base * 256 + q + 15) >> 4;
                 let edge = (base * 256 + 15) >> 4;
                 let v = select_unpredictable((k > 0) & (k + 1 < nd), inner, edge) as i16;
@@ -852,15 +853,14 @@ mod simd_avx2_regs {
                     *s = _mm256_sub_epi16(_mm256_add_epi16(*s, v), o);
                 }
                 tsum = tsum + *tex.add(jn) - *tex.add(jo);
-                if tsum < thr {
-                    continue;
-                }
+                // Every pixel is written to the next slot, which only a textured one keeps: no
+                // branch on the texture.
                 let slot = slots.add(n * (NV + 2) + 1);
                 for (c, s) in sad.iter().enumerate() {
                     _mm256_store_si256(slot.add(c), *s);
                 }
                 *xs.get_unchecked_mut(n) = x;
-                n += 1;
+                n += (tsum >= thr) as usize;
                 if n == BATCH {
                     resolve::<NV>(slots, &xs, ctx.min_d, ctx.uniqueness, orow, crow);
                     n = 0;
