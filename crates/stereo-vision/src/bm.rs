@@ -192,11 +192,13 @@ pub fn prefilter_xsobel(src: &Image<u8>, cap: i32) -> Image<u8> {
             let (a0, a2) = (&a[..w - 2], &a[2..]);
             let (b0, b2) = (&b[..w - 2], &b[2..]);
             let (c0, c2) = (&c[..w - 2], &c[2..]);
+            // In `i16` (|v| ≤ 4·255), so the loop vectorises on 16-bit lanes.
+            let cap16 = cap as i16;
             for (x, o) in out.iter_mut().enumerate() {
-                let v = (a2[x] as i32 - a0[x] as i32)
-                    + 2 * (b2[x] as i32 - b0[x] as i32)
-                    + (c2[x] as i32 - c0[x] as i32);
-                *o = (v.clamp(-cap, cap) + cap) as u8;
+                let v = (a2[x] as i16 - a0[x] as i16)
+                    + 2 * (b2[x] as i16 - b0[x] as i16)
+                    + (c2[x] as i16 - c0[x] as i16);
+                *o = (v.clamp(-cap16, cap16) + cap16) as u8;
             }
         }
         y += 2;
@@ -1126,7 +1128,12 @@ impl StereoBm {
             lcol.push(l);
             rstart.push(w - 1 - (rb + nd - 1));
         }
-        let right_rev: Vec<u8> = (0..h).flat_map(|y| rp.row(y).iter().rev().copied()).collect();
+        let mut right_rev = vec![0u8; w * h];
+        for (y, dst) in right_rev.chunks_exact_mut(w).enumerate() {
+            for (d, &s) in dst.iter_mut().zip(rp.row(y).iter().rev()) {
+                *d = s;
+            }
+        }
         let mut tex_tab = [0u8; 256];
         for (v, t) in tex_tab.iter_mut().enumerate() {
             *t = (v as i32 - p.pre_filter_cap).unsigned_abs() as u8;
@@ -1377,6 +1384,34 @@ pub(crate) mod tests {
                 for lv in simd::levels() {
                     let b = bm.compute_at(lv, &l, &r).expect("level");
                     assert_eq!(a, b, "level {lv}: case {i} {:?}, {threads} threads", cases[i]);
+                }
+            }
+        }
+    }
+
+    /// The prefilter equals its formula evaluated directly in `i32` (rows reflected at the top and
+    /// bottom, border columns and — for odd heights — the last row at `cap`), on random images of
+    /// even and odd sizes with the smallest, default and largest caps.
+    #[test]
+    fn prefilter_equals_the_direct_formula() {
+        for (w, h, seed) in [(37usize, 20usize, 1u64), (64, 33, 2), (5, 3, 3)] {
+            let (img, _) = random_pair(w, h, 0, seed);
+            let d = img.data();
+            let px = |x: usize, y: usize| d[y * w + x] as i32;
+            for cap in [1, 31, 63] {
+                let got = prefilter_xsobel(&img, cap);
+                for y in 0..h {
+                    for x in 0..w {
+                        let want = if x == 0 || x == w - 1 || (h % 2 == 1 && y == h - 1) {
+                            cap
+                        } else {
+                            let ym = if y == 0 { 1 } else { y - 1 };
+                            let yp = if y + 1 < h { y + 1 } else { y - 1 };
+                            let g = |yy: usize| px(x + 1, yy) - px(x - 1, yy);
+                            (g(ym) + 2 * g(y) + g(yp)).clamp(-cap, cap) + cap
+                        };
+                        assert_eq!(got.row(y)[x] as i32, want, "{w}x{h} cap {cap} at ({x}, {y})");
+                    }
                 }
             }
         }
