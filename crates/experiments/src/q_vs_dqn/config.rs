@@ -223,12 +223,14 @@ impl Plan {
     pub fn for_size(size: &str) -> Result<Plan> {
         // (seeds, train steps, eval episodes, eval steps, width, height)
         let (n_seeds, train_steps, eval_episodes, eval_steps, w, h) = match size {
-            // Stereo costs grow with the image: `full` uses the paper's 640 × 360; the smaller
-            // sizes keep runs short. At least 10 greedy test episodes per scene and seed (quick,
-            // default, full) so that a collision-free share means something.
+            // `full` uses the paper's 640 × 360. `quick` and the default use 320 × 180, the
+            // smallest size at which the pair resolves one 5 cm step at 1.5 m (the first bin's
+            // edge) with a quarter of an eye pixel of disparity (docs/studies/q-vs-dqn.md, "image
+            // size"); 160 × 90 does not. At least 10 greedy test episodes per scene and seed
+            // (quick, default, full) so that a collision-free share means something.
             "tiny" => (2, 1_500, 2, 150, 64, 36),
-            "quick" => (3, 4_000, 10, 300, 160, 90),
-            "default" => (5, 12_000, 10, 1000, 160, 90),
+            "quick" => (3, 4_000, 10, 300, 320, 180),
+            "default" => (5, 12_000, 10, 1000, 320, 180),
             "full" => (8, 50_000, 10, 1000, 640, 360),
             other => bail!("size {other}: expected tiny, quick, default or full"),
         };
