@@ -278,14 +278,20 @@ struct BmCtx<'a> {
     want_cost: bool,
 }
 
+/// A band's outputs before matching: rows `y0..y1` of disparities, all invalid, and (when the
+/// left–right check needs them) of best costs, all `u32::MAX`.
+fn band_outputs(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
+    let n = (y1 - y0) * ctx.w;
+    let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
+    (vec![invalid; n], if ctx.want_cost { vec![u32::MAX; n] } else { Vec::new() })
+}
+
 /// One band of rows `[y0, y1)`: fixed-point disparities (full width) and costs. Portable code;
 /// [`bm_band_at`] also runs it compiled for AVX2.
 #[inline(always)]
 fn bm_band<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
-    let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
-    let mut out = vec![invalid; (y1 - y0) * w];
-    let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
+    let (mut out, mut costs) = band_outputs(ctx, y0, y1);
     let ncols = ctx.lcol.len();
     let mut colsum = vec![A::default(); ncols * nd];
     let mut texcol = vec![0u32; ncols];
@@ -363,7 +369,7 @@ mod simd_x86 {
     //! fused with the horizontal running sum, winner search (largest disparity among equal costs),
     //! uniqueness test and subpixel step.
 
-    use super::{BmCtx, DISP_SCALE, add_row_impl};
+    use super::{BmCtx, add_row_impl};
     use crate::lanes::{Avx2, Avx512, Lanes, near_mask};
 
     /// The rows one output row of a band reads: the entering row `n` and (with `sub`) the leaving
@@ -441,9 +447,7 @@ mod simd_x86 {
         debug_assert!(nd.is_multiple_of(nl) && nv > 0, "nd {nd} not a multiple of {nl}");
         debug_assert!(y0 >= sw2 && y1 + sw2 <= ctx.h && y0 <= y1, "band {y0}..{y1} outside the image");
         debug_assert_eq!(ctx.lcol.len(), ctx.rstart.len());
-        let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
-        let mut out = vec![invalid; (y1 - y0) * w];
-        let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
+        let (mut out, mut costs) = super::band_outputs(ctx, y0, y1);
         let ncols = ctx.lcol.len();
         let mut colsum = vec![0u16; ncols * nd];
         let mut texcol = vec![0u32; ncols];
@@ -882,9 +886,7 @@ mod simd_avx2_regs {
         assert!(nd == 16 * NV && NV.is_multiple_of(2), "disparity count");
         assert!(y0 >= sw2 && y1 + sw2 <= ctx.h && y0 <= y1, "band {y0}..{y1} outside the image");
         assert_eq!(ctx.lcol.len(), ctx.rstart.len());
-        let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
-        let mut out = vec![invalid; (y1 - y0) * w];
-        let mut costs = if ctx.want_cost { vec![u32::MAX; (y1 - y0) * w] } else { Vec::new() };
+        let (mut out, mut costs) = super::band_outputs(ctx, y0, y1);
         let ncols = ctx.lcol.len();
         let mut colsum = vec![0u16; ncols * nd];
         let mut texcol = vec![0u32; ncols];

@@ -422,13 +422,9 @@ pub fn write_pfm(img: &Image<f32>, path: impl AsRef<Path>) -> Result<()> {
 mod tests {
     use super::*;
 
-    fn random_rgb(w: usize, h: usize, mut seed: u64) -> Image<u8> {
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed as u8
-        };
+    fn random_rgb(w: usize, h: usize, seed: u64) -> Image<u8> {
+        let mut rng = crate::test_rng::xorshift(seed);
+        let mut next = move || rng() as u8;
         Image::from_vec(w, h, 3, (0..w * h * 3).map(|_| next()).collect()).unwrap()
     }
 

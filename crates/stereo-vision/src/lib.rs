@@ -27,6 +27,8 @@ pub mod postfilter;
 pub mod rectify;
 pub mod rig;
 pub mod sgbm;
+#[cfg(test)]
+mod test_rng;
 
 pub use bm::{Disparity, StereoBm, StereoBmParams};
 pub use camera::{Camera, Distortion, Intrinsics};

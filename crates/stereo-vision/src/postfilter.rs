@@ -222,13 +222,7 @@ mod tests {
     /// filtered with many window sizes and ranges give the first flood fill's bits.
     #[test]
     fn filter_speckles_matches_the_label_image_flood_fill() {
-        let mut seed = 0x5eed_1234_abcd_0001u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::test_rng::xorshift(0x5eed_1234_abcd_0001u64);
         for (w, h) in [(1usize, 1usize), (1, 17), (23, 1), (31, 19), (64, 48), (97, 61)] {
             for trial in 0..8 {
                 let new_val: i16 = if trial % 2 == 0 { -16 } else { i16::MIN };

@@ -801,13 +801,7 @@ mod tests {
 
     #[test]
     fn plans_give_the_per_frame_remap_bits() {
-        let mut seed = 0x1234_5678_9abc_def0u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::test_rng::xorshift(0x1234_5678_9abc_def0u64);
         for (c, (sw, sh), (w, h)) in
             [(1usize, (37usize, 23usize), (41usize, 29usize)), (3, (16, 9), (20, 12))]
         {
@@ -867,13 +861,7 @@ mod tests {
     /// per-frame remap's bits.
     #[test]
     fn long_runs_give_the_per_frame_remap_bits_at_every_level() {
-        let mut seed = 0x0bad_cafe_f00d_1234u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::test_rng::xorshift(0x0bad_cafe_f00d_1234u64);
         for ((sw, sh), (w, h)) in
             [((64usize, 40usize), (83usize, 47usize)), ((17, 5), (40, 9)), ((4, 2), (33, 3))]
         {
