@@ -37,14 +37,19 @@ pub struct Series {
     pub style: Style,
 }
 
-/// A palette of distinguishable colours.
-pub const PALETTE: [RGBColor; 6] = [
+/// A palette of distinguishable colours (ten, so that a sweep plot's lines for up to ten cells of
+/// the other axes do not share a colour).
+pub const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 /// Draw `series` as a line chart into a PNG at `path` (`width`×`height` pixels).
