@@ -407,7 +407,7 @@ impl<S: Sensor<Output = Image<f32>>> ColumnCells<S> {
         let near = self.invalid == InvalidPixels::Near;
         // First, per row and without branches (whether a pixel is valid is close to random), what
         // each pixel adds to its cell's sum: a dropped pixel adds −0.0, which leaves every sum,
-        // ±0 included, as it was. Then the sums in their order, the three cells side by side.
+        // ±0 included, as it was. Then each cell's sum in its order.
         let term = |v: f32| -> f32 {
             let measured = (v > 0.0) & (v < f32::INFINITY);
             let far = v == f32::INFINITY;
@@ -430,25 +430,6 @@ impl<S: Sensor<Output = Image<f32>>> ColumnCells<S> {
             let cell = |c: usize| c * w / cells..(c + 1) * w / cells;
             for (c, s) in sums.iter_mut().enumerate() {
                 s.1 += row[cell(c)].iter().map(|&v| kept(v)).sum::<usize>();
-            }
-            if let [s0, s1, s2] = &mut sums[..] {
-                let (a, b, c) = (&terms[cell(0)], &terms[cell(1)], &terms[cell(2)]);
-                let n = a.len().min(b.len()).min(c.len());
-                let (mut t0, mut t1, mut t2) = (s0.0, s1.0, s2.0);
-                for ((&x, &y), &z) in a.iter().zip(b).zip(c) {
-                    t0 += x as f64;
-                    t1 += y as f64;
-                    t2 += z as f64;
-                }
-                for (t, r) in [(&mut t0, a), (&mut t1, b), (&mut t2, c)] {
-                    for &v in &r[n..] {
-                        *t += v as f64;
-                    }
-                }
-                (s0.0, s1.0, s2.0) = (t0, t1, t2);
-                continue;
-            }
-            for (c, s) in sums.iter_mut().enumerate() {
                 for &v in &terms[cell(c)] {
                     s.0 += v as f64;
                 }
@@ -606,7 +587,7 @@ mod tests {
             .collect()
     }
 
-    /// Every cell count (the three-cell lockstep and the general loop), both invalid-pixel rules,
+    /// Every cell count, both invalid-pixel rules,
     /// pixels of every kind (NaN, ±∞, ±0, negative, tiny, beyond the maximum): the first loop's bits.
     #[test]
     fn means_match_the_cell_by_cell_loop() {
