@@ -227,11 +227,13 @@ impl Plan {
             // smallest size at which the pair resolves one 5 cm step at 1.5 m (the first bin's
             // edge) with a quarter of an eye pixel of disparity (docs/studies/q-vs-dqn.md, "image
             // size"); 160 × 90 does not. At least 10 greedy test episodes per scene and seed
-            // (quick, default, full) so that a collision-free share means something.
+            // (quick, default, full) so that a collision-free share means something. The default
+            // and `full` train 12 000 steps per learner, the paper's scale: Fig. 12's slopes are
+            // read at 9 486 (DQN) and 11 750 (Q-learning) cumulative steps ("training length").
             "tiny" => (2, 1_500, 2, 150, 64, 36),
             "quick" => (3, 4_000, 10, 300, 320, 180),
             "default" => (5, 12_000, 10, 1000, 320, 180),
-            "full" => (8, 50_000, 10, 1000, 640, 360),
+            "full" => (8, 12_000, 10, 1000, 640, 360),
             other => bail!("size {other}: expected tiny, quick, default or full"),
         };
         let mut room = MiroConfig::room(ObsMode::Stereo);
