@@ -155,13 +155,49 @@ fn space_to_depth_samples(g: &S2dGeo, x: &[f32], b0: usize, b1: usize, s: &mut [
     }
 }
 
-/// `s[top + e·ld + X] = prow[X·SW + e]` for `e < SW`, `X < ws`.
+/// `s[top + e·ld + X] = prow[X·SW + e]` for `e < SW`, `X < ws`: one pass over `prow`, each
+/// group of `SW` values dealt to the `SW` rows (a pass per row read `prow` value by value, ≈ 3 %
+/// of the simnav step).
 #[inline(always)]
 fn deal<const SW: usize>(prow: &[f32], s: &mut [f32], top: usize, ld: usize, ws: usize) {
-    for e in 0..SW {
-        let dst = &mut s[top + e * ld..top + e * ld + ws];
-        for (d, q) in dst.iter_mut().zip(prow.chunks_exact(SW)) {
-            *d = q[e];
+    let mut rows: [&mut [f32]; SW] = std::array::from_fn(|_| <&mut [f32]>::default());
+    let mut rest = &mut s[top..];
+    for (e, row) in rows.iter_mut().enumerate() {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(if e + 1 < SW { ld } else { ws });
+        *row = &mut head[..ws];
+        rest = tail;
+    }
+    let mut full = 0;
+    #[cfg(target_arch = "x86_64")]
+    if SW == 4 {
+        // blocks of 4 groups as 4 × 4 transposes in SSE registers (the x86-64 baseline, so no
+        // level to choose; the compiler kept the scalar moves)
+        use std::arch::x86_64::*;
+        full = ws / 4 * 4;
+        let [r0, r1, r2, r3] = &mut rows[..] else { unreachable!("SW == 4") };
+        for (xb, q) in prow[..full * 4].chunks_exact(16).enumerate() {
+            let x = xb * 4;
+            let (d0, d1, d2, d3) = (&mut r0[x..x + 4], &mut r1[x..x + 4], &mut r2[x..x + 4], &mut r3[x..x + 4]);
+            // SAFETY: SSE is part of the x86-64 baseline; `q` holds 16 values, each `d*` 4.
+            unsafe {
+                let a = _mm_loadu_ps(q.as_ptr());
+                let b = _mm_loadu_ps(q.as_ptr().add(4));
+                let c = _mm_loadu_ps(q.as_ptr().add(8));
+                let d = _mm_loadu_ps(q.as_ptr().add(12));
+                let ab_lo = _mm_unpacklo_ps(a, b); // a0 b0 a1 b1
+                let ab_hi = _mm_unpackhi_ps(a, b); // a2 b2 a3 b3
+                let cd_lo = _mm_unpacklo_ps(c, d);
+                let cd_hi = _mm_unpackhi_ps(c, d);
+                _mm_storeu_ps(d0.as_mut_ptr(), _mm_movelh_ps(ab_lo, cd_lo)); // a0 b0 c0 d0
+                _mm_storeu_ps(d1.as_mut_ptr(), _mm_movehl_ps(cd_lo, ab_lo)); // a1 b1 c1 d1
+                _mm_storeu_ps(d2.as_mut_ptr(), _mm_movelh_ps(ab_hi, cd_hi));
+                _mm_storeu_ps(d3.as_mut_ptr(), _mm_movehl_ps(cd_hi, ab_hi));
+            }
+        }
+    }
+    for x in full..ws {
+        for e in 0..SW {
+            rows[e][x] = prow[x * SW + e];
         }
     }
 }
@@ -286,7 +322,7 @@ pub(crate) fn forward(
     y: &mut [f32],
 ) {
     let (d, n, ld, hw) = (g.depth(), g.grid(), g.ld(), g.hs() * g.ws());
-    let (rc, ws, oh, ow) = (g.r * g.t * g.cout, g.ws(), g.oh, g.ow);
+    let (rc, oh, ow) = (g.r * g.t * g.cout, g.oh, g.ow);
     s.resize(d * ld, 0.0);
     for row in s.chunks_exact_mut(ld) {
         row[n..].fill(0.0); // the overhang
@@ -311,23 +347,45 @@ pub(crate) fn forward(
         for b in b0..b1 {
             for o in 0..g.cout {
                 let out = &mut y[(b * g.cout + o) * oh * ow..(b * g.cout + o + 1) * oh * ow];
-                for p in 0..g.r {
-                    for q in 0..g.t {
-                        let zr = &z[((p * g.t + q) * g.cout + o) * m + (b - b0) * hw + g.shift(p, q)..];
-                        for (oy, orow) in out.chunks_exact_mut(ow).enumerate() {
-                            let zrow = &zr[oy * ws..oy * ws + ow];
-                            if p + q == 0 {
-                                orow.copy_from_slice(zrow);
-                            } else {
-                                orow.iter_mut().zip(zrow).for_each(|(v, &t)| *v += t);
-                            }
-                        }
-                    }
-                }
-                out.iter_mut().for_each(|v| *v += bias[o]);
+                let zo = o * m + (b - b0) * hw;
+                shift_sums(g, z, |p, q| ((p * g.t + q) * g.cout) * m + zo + g.shift(p, q), bias[o], out, true);
             }
         }
     }
+}
+
+/// One output plane `out` (`oh × ow`) = the sum over the shifts of `z` from `start(p, q)` (a run
+/// of grid rows of `ws` values, the first `ow` of each read), `z_00 + z_01 + … + z_(r−1)(t−1)`
+/// in that order, plus `bias`. With `fused` and a 2 × 2 kernel in strides (the simnav CNN's), one
+/// pass adds all four (the same operations in the same order, so the same bits as the general
+/// loop: a pass per shift, then one for the bias).
+fn shift_sums(g: &S2dGeo, z: &[f32], start: impl Fn(usize, usize) -> usize, bias: f32, out: &mut [f32], fused: bool) {
+    let (ws, ow) = (g.ws(), g.ow);
+    if fused && (g.r, g.t) == (2, 2) {
+        let zr: [&[f32]; 4] = std::array::from_fn(|pq| &z[start(pq / 2, pq % 2)..]);
+        for (oy, orow) in out.chunks_exact_mut(ow).enumerate() {
+            let r = oy * ws;
+            let (z0, z1, z2, z3) = (&zr[0][r..r + ow], &zr[1][r..r + ow], &zr[2][r..r + ow], &zr[3][r..r + ow]);
+            for (x, v) in orow.iter_mut().enumerate() {
+                *v = z0[x] + z1[x] + z2[x] + z3[x] + bias;
+            }
+        }
+        return;
+    }
+    for p in 0..g.r {
+        for q in 0..g.t {
+            let zr = &z[start(p, q)..];
+            for (oy, orow) in out.chunks_exact_mut(ow).enumerate() {
+                let zrow = &zr[oy * ws..oy * ws + ow];
+                if p + q == 0 {
+                    orow.copy_from_slice(zrow);
+                } else {
+                    orow.iter_mut().zip(zrow).for_each(|(v, &t)| *v += t);
+                }
+            }
+        }
+    }
+    out.iter_mut().for_each(|v| *v += bias);
 }
 
 /// Weight gradient of the split weights from the output gradient `gy` (`[batch, cout, oh, ow]`)
@@ -419,6 +477,54 @@ mod tests {
 
     /// `depth_to_space` is the transpose of `space_to_depth`: `⟨S(x), v⟩ = ⟨x, Sᵀ(v)⟩` on a
     /// padded, non-square geometry (each input value lands in exactly one place, or none).
+    /// The one-pass `deal` gives the bits of the row-by-row copy it replaced, for both
+    /// monomorphised strides, rows of `S` wider than the grid row and a source longer than needed.
+    #[test]
+    fn deal_matches_the_row_by_row_copy() {
+        let mut seed = 11u64;
+        for &(sw, ws, ld) in &[(4usize, 21usize, 30usize), (2, 7, 7), (4, 1, 5), (2, 13, 40)] {
+            let prow: Vec<f32> = (0..ws * sw + 3).map(|_| crate::gemm::lcg(&mut seed)).collect();
+            let top = 3;
+            let len = top + (sw - 1) * ld + ws + 2;
+            let s0: Vec<f32> = (0..len).map(|_| crate::gemm::lcg(&mut seed)).collect();
+            let mut want = s0.clone();
+            for e in 0..sw {
+                for x in 0..ws {
+                    want[top + e * ld + x] = prow[x * sw + e];
+                }
+            }
+            let mut got = s0.clone();
+            match sw {
+                4 => deal::<4>(&prow, &mut got, top, ld, ws),
+                _ => deal::<2>(&prow, &mut got, top, ld, ws),
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "sw {sw} ws {ws} ld {ld}");
+        }
+    }
+
+    /// The fused four-shift sum gives the bits of the pass-per-shift loop on the simnav geometry
+    /// (random values, signed zeros, infinities and NaN among them).
+    #[test]
+    fn fused_shift_sums_match_the_general_loop() {
+        let g = S2dGeo::new(4, 16, [8, 8], [4, 4], [0, 0], 3, [84, 84], [20, 20]).expect("simnav");
+        let (hw, m) = (g.hs() * g.ws(), 3 * g.hs() * g.ws());
+        let mut seed = 3u64;
+        let special = [0.0f32, -0.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 1e-30, -1e30];
+        let z: Vec<f32> = (0..4 * g.cout * m + g.ws() + 1)
+            .map(|i| if i % 97 == 0 { special[(i / 97) % special.len()] } else { crate::gemm::lcg(&mut seed) * 4.0 })
+            .collect();
+        for (b, o, bias) in [(0usize, 0usize, 0.25f32), (1, 7, -0.0), (2, 15, 3.5)] {
+            let start = |p: usize, q: usize| ((p * 2 + q) * g.cout + o) * m + b * hw + g.shift(p, q);
+            let mut want = vec![0.0f32; g.oh * g.ow];
+            let mut got = vec![1.0f32; g.oh * g.ow];
+            shift_sums(&g, &z, start, bias, &mut want, false);
+            shift_sums(&g, &z, start, bias, &mut got, true);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "sample {b} output {o}");
+        }
+    }
+
     #[test]
     fn depth_to_space_is_the_transpose() {
         let g = S2dGeo::new(11, 1, [6, 4], [3, 2], [1, 2], 2, [60, 41], [19, 21]).expect("geometry");
