@@ -464,6 +464,24 @@ pub(crate) struct Conv2d {
     wpq: Vec<f32>,
 }
 
+/// The sum of one output-gradient plane for a convolution's bias gradient: eight running sums
+/// over the values `8·i + j` (the vector lanes, in the same order at every SIMD level, as this is
+/// compiled once), added pairwise `((s0 + s4) + (s2 + s6)) + ((s1 + s5) + (s3 + s7))`, then the
+/// tail. One running sum, its additions waiting on each other, was ≈ 4 % of the UAV CNN step.
+#[inline]
+pub(crate) fn plane_sum(v: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let chunks = v.chunks_exact(8);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for j in 0..8 {
+            acc[j] += c[j];
+        }
+    }
+    let s = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
+    tail.iter().fold(s, |s, &x| s + x)
+}
+
 /// Copies `src` to `dst` (the same length): the common kernel widths as 16-byte moves (a copy of
 /// one 32-byte array became a call to `memcpy`, 18 % of the simnav step).
 #[inline(always)]
@@ -637,7 +655,7 @@ impl Conv2d {
         let (n, hw, ws, ow) = (g.grid(), g.hs() * g.ws(), g.ws(), g.ow);
         let gb = &mut gr[self.b..self.b + self.cout];
         for (bo, src) in gy.data.chunks_exact(g.oh * ow).enumerate() {
-            gb[bo % self.cout] += src.iter().sum::<f32>();
+            gb[bo % self.cout] += plane_sum(src);
         }
         conv_s2d::weight_grad(&g, &gy.data, &self.cols, &mut self.ybuf, &mut self.dcols);
         conv_s2d::add_merged_weights(&g, &self.dcols, &mut gr[self.w..self.w + self.cout * kk]);
@@ -802,7 +820,7 @@ impl Conv2d {
                 for o in 0..self.cout {
                     let src = &gy.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
                     self.ybuf[o * n + (b - b0) * plane..o * n + (b - b0 + 1) * plane].copy_from_slice(src);
-                    gb[o] += src.iter().sum::<f32>();
+                    gb[o] += plane_sum(src);
                 }
             }
             let off = if kept { kk * b0 * plane } else { 0 };
@@ -1227,6 +1245,23 @@ mod tests {
     /// the same input gradient) at every SIMD level: ties (a small set of values, `0.0` against
     /// `-0.0`), NaNs (one or several per window), `-∞` windows, odd sizes whose last row or column
     /// no window reads, rows shorter and longer than a vector.
+    /// `plane_sum` against a sum in f64 on lengths around its 8 lanes (the CNNs' planes of 400,
+    /// 25 and 81 included), and the same bits on every call.
+    #[test]
+    fn plane_sum_is_close_to_the_f64_sum() {
+        let mut seed = 9u64;
+        for n in [0usize, 1, 3, 7, 8, 9, 15, 16, 17, 25, 81, 400, 441, 1001] {
+            let v: Vec<f32> = (0..n).map(|_| crate::gemm::lcg(&mut seed) * 3.0).collect();
+            let want: f64 = v.iter().map(|&x| f64::from(x)).sum();
+            let abs: f64 = v.iter().map(|&x| f64::from(x).abs()).sum();
+            let got = plane_sum(&v);
+            // the longest chain of roundings: a lane's n/8 additions, 3 of the pairs and the tail's 7
+            let bound = (n / 8 + 10) as f64 * f64::from(f32::EPSILON) * abs;
+            assert!((f64::from(got) - want).abs() <= bound, "n {n}: {got} vs {want}");
+            assert_eq!(got.to_bits(), plane_sum(&v).to_bits());
+        }
+    }
+
     #[test]
     fn max_pool_2x2_matches_the_window_scan() {
         let mut seed = 17u64;
