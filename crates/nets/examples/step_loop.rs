@@ -64,8 +64,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for _ in 0..10 {
             let y = net.forward_ref(&x, Mode::Train)?;
             loss = nets::mse_into(y, &target, &mut grad)?;
-            net.zero_grad();
-            net.backward_params(&grad)?;
+            net.backward_params_replace(&grad)?; // as perf's train step and the DQN's
             opt.step(&mut net)?;
         }
         windows.push(w0.elapsed().as_secs_f64() / 10.0 * 1e6);

@@ -226,8 +226,10 @@ impl NetStep {
     pub fn step(&mut self) -> Result<f32> {
         let pred = self.net.forward_ref(&self.x, Mode::Train)?;
         let loss = nets::mse_into(pred, &self.target, &mut self.grad)?;
-        self.net.zero_grad();
-        self.net.backward_params(&self.grad)?;
+        // the gradients stored rather than zeroed and added to (the same values, see
+        // `Sequential::backward_params_replace`), as PyTorch's `zero_grad()` sets them to `None`
+        // and its backward pass writes them; and as the DQN's train step does
+        self.net.backward_params_replace(&self.grad)?;
         self.opt.step(&mut self.net)?;
         Ok(loss)
     }
