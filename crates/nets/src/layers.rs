@@ -722,7 +722,8 @@ impl Conv2d {
 
     /// The transpose of [`Conv2d::im2col`] for samples `b0..b1`: adds `dcols` (a row per output
     /// pixel) into `gx`, which must be zero there first. A padded layer adds into the zeroed
-    /// buffer `self.pbuf` and copies its interior out (the same sums: each starts from zero).
+    /// buffer `self.pbuf` and copies its interior out (the same sums: each starts from zero), so
+    /// it writes every value of the samples and `gx` need not be zeroed.
     fn col2im(&mut self, dcols: &[f32], b0: usize, b1: usize, gx: &mut [f32]) {
         let ConvGeo { h, w, oh, ow, .. } = self.geo;
         let g = self.windows();
@@ -808,7 +809,10 @@ impl Conv2d {
         let kept = self.keeps_cols();
         let mut cols = std::mem::take(&mut self.cols);
         if let Some(gx) = gx.as_deref_mut() {
-            gx.data.fill(0.0);
+            if !self.padded() {
+                // col2im adds into it; a padded layer's col2im writes every value of each sample
+                gx.data.fill(0.0);
+            }
             self.dcols.resize(kk * cb * plane, 0.0);
         }
         for b0 in (0..bsz).step_by(cb) {

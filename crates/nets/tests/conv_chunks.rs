@@ -46,6 +46,12 @@ fn check(c: &Case, seed: u64) {
     let gy = Tensor::new(y.shape.clone(), (0..y.data.len()).map(|_| lcg(&mut sd)).collect()).expect("gy");
     net.zero_grad();
     let gx = net.backward(&gy).expect("backward");
+    // again, into the buffers holding the first pass's gradients: every input gradient is
+    // written anew (a padded layer's is not zeroed first), the same bits
+    net.zero_grad();
+    let again = net.backward(&gy).expect("backward");
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&again.data), bits(&gx.data), "a second backward pass's input gradient");
     let params = net.params().to_vec();
     let kk = cin * k[0] * k[1];
     let (wt, bias) = (&params[..cout * kk], &params[cout * kk..cout * kk + cout]);
