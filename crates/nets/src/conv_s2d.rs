@@ -177,7 +177,8 @@ fn deal<const SW: usize>(prow: &[f32], s: &mut [f32], top: usize, ld: usize, ws:
         let [r0, r1, r2, r3] = &mut rows[..] else { unreachable!("SW == 4") };
         for (xb, q) in prow[..full * 4].chunks_exact(16).enumerate() {
             let x = xb * 4;
-            let (d0, d1, d2, d3) = (&mut r0[x..x + 4], &mut r1[x..x + 4], &mut r2[x..x + 4], &mut r3[x..x + 4]);
+            let (d0, d1, d2, d3) =
+                (&mut r0[x..x + 4], &mut r1[x..x + 4], &mut r2[x..x + 4], &mut r3[x..x + 4]);
             // SAFETY: SSE is part of the x86-64 baseline; `q` holds 16 values, each `d*` 4.
             unsafe {
                 let a = _mm_loadu_ps(q.as_ptr());
@@ -348,7 +349,14 @@ pub(crate) fn forward(
             for o in 0..g.cout {
                 let out = &mut y[(b * g.cout + o) * oh * ow..(b * g.cout + o + 1) * oh * ow];
                 let zo = o * m + (b - b0) * hw;
-                shift_sums(g, z, |p, q| ((p * g.t + q) * g.cout) * m + zo + g.shift(p, q), bias[o], out, true);
+                shift_sums(
+                    g,
+                    z,
+                    |p, q| ((p * g.t + q) * g.cout) * m + zo + g.shift(p, q),
+                    bias[o],
+                    out,
+                    true,
+                );
             }
         }
     }
@@ -359,13 +367,21 @@ pub(crate) fn forward(
 /// in that order, plus `bias`. With `fused` and a 2 × 2 kernel in strides (the simnav CNN's), one
 /// pass adds all four (the same operations in the same order, so the same bits as the general
 /// loop: a pass per shift, then one for the bias).
-fn shift_sums(g: &S2dGeo, z: &[f32], start: impl Fn(usize, usize) -> usize, bias: f32, out: &mut [f32], fused: bool) {
+fn shift_sums(
+    g: &S2dGeo,
+    z: &[f32],
+    start: impl Fn(usize, usize) -> usize,
+    bias: f32,
+    out: &mut [f32],
+    fused: bool,
+) {
     let (ws, ow) = (g.ws(), g.ow);
     if fused && (g.r, g.t) == (2, 2) {
         let zr: [&[f32]; 4] = std::array::from_fn(|pq| &z[start(pq / 2, pq % 2)..]);
         for (oy, orow) in out.chunks_exact_mut(ow).enumerate() {
             let r = oy * ws;
-            let (z0, z1, z2, z3) = (&zr[0][r..r + ow], &zr[1][r..r + ow], &zr[2][r..r + ow], &zr[3][r..r + ow]);
+            let (z0, z1, z2, z3) =
+                (&zr[0][r..r + ow], &zr[1][r..r + ow], &zr[2][r..r + ow], &zr[3][r..r + ow]);
             for (x, v) in orow.iter_mut().enumerate() {
                 *v = z0[x] + z1[x] + z2[x] + z3[x] + bias;
             }
@@ -512,7 +528,13 @@ mod tests {
         let mut seed = 3u64;
         let special = [0.0f32, -0.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 1e-30, -1e30];
         let z: Vec<f32> = (0..4 * g.cout * m + g.ws() + 1)
-            .map(|i| if i % 97 == 0 { special[(i / 97) % special.len()] } else { crate::gemm::lcg(&mut seed) * 4.0 })
+            .map(|i| {
+                if i % 97 == 0 {
+                    special[(i / 97) % special.len()]
+                } else {
+                    crate::gemm::lcg(&mut seed) * 4.0
+                }
+            })
             .collect();
         for (b, o, bias) in [(0usize, 0usize, 0.25f32), (1, 7, -0.0), (2, 15, 3.5)] {
             let start = |p: usize, q: usize| ((p * 2 + q) * g.cout + o) * m + b * hw + g.shift(p, q);
