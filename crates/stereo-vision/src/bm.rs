@@ -599,7 +599,6 @@ mod simd_avx2_regs {
     //! `32p + q` with bits 3 and 4 of `q` swapped ([`pos`]).
 
     use std::arch::x86_64::*;
-    use std::hint::select_unpredictable;
 
     use super::{BmCtx, DISP_SCALE};
 
@@ -689,7 +688,8 @@ mod simd_avx2_regs {
         }
     }
 
-    /// Pixels whose winner search is deferred to [`resolve`], at most this many at a time.
+    /// Pixels whose winner search is deferred to [`resolve`], at most this many at a time (a
+    /// multiple of 8).
     const BATCH: usize = 32;
 
     /// Offset in a batch slot (`u16` units; a slot is 16 pad lanes, the `16·NV` sums in storage
@@ -703,6 +703,110 @@ mod simd_avx2_regs {
         }
         t
     };
+
+    /// [`resolve`]'s per-batch working arrays, allocated once per band (so no batch initialises
+    /// them), padded to whole groups of 8 pixels: each pixel's best cost and threshold mask, then
+    /// (as `i32` lanes) the best cost, the lowest and highest lane at or below the threshold, the
+    /// costs at disparities hi − 2, hi − 1, hi, hi + 1, and the results.
+    struct Scratch {
+        minsads: [u32; BATCH],
+        masks: [u128; BATCH],
+        mins: [i32; BATCH],
+        los: [i32; BATCH],
+        his: [i32; BATCH],
+        a2: [i32; BATCH],
+        a1: [i32; BATCH],
+        a0: [i32; BATCH],
+        b1: [i32; BATCH],
+        disp: [i32; BATCH],
+        cost: [i32; BATCH],
+    }
+
+    impl Scratch {
+        fn new() -> Self {
+            let z = [0i32; BATCH];
+            Self {
+                minsads: [0; BATCH],
+                masks: [0; BATCH],
+                mins: z,
+                los: z,
+                his: z,
+                a2: z,
+                a1: z,
+                a0: z,
+                b1: z,
+                disp: z,
+                cost: z,
+            }
+        }
+    }
+
+    /// Winner, uniqueness test and subpixel step of 8 pixels (lanes) from their best cost `mn`,
+    /// lowest and highest lane `lo`, `hi` at or below the threshold (`any` is all ones without
+    /// the test) and the costs `a2`, `a1`, `a0`, `b1` at hi − 2, hi − 1, hi, hi + 1: the
+    /// fixed-point disparity (or `invalid`) and the cost (or `u32::MAX`) of each pixel.
+    ///
+    /// The winner is the largest disparity with the minimum cost (OpenCV keeps the first strict
+    /// minimum scanning from the largest disparity down): hi when its cost is the minimum, else
+    /// hi − 1 for every pixel the test accepts. The test accepts only when every lane at or below
+    /// the threshold is within one of the winner: when the span hi − lo of those lanes is at most
+    /// 1 (the winner is then hi or lo = hi − 1), or 2 with the winner hi − 1 (its cost the
+    /// minimum, hi's not). Without the test the lanes are the minimum's and the winner is hi.
+    ///
+    /// # Safety
+    /// AVX2.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn finish8(
+        mn: __m256i,
+        lo: __m256i,
+        hi: __m256i,
+        [a2, a1, a0, b1]: [__m256i; 4],
+        any: __m256i,
+        min_d: i32,
+        nd: i32,
+        invalid: i32,
+    ) -> (__m256i, __m256i) {
+        // SAFETY: AVX2 (the caller's contract); register operands only.
+        unsafe {
+            let one = _mm256_set1_epi32(1);
+            let two = _mm256_set1_epi32(2);
+            // All ones where hi is the winner.
+            let top = _mm256_cmpeq_epi32(a0, mn);
+            let k = _mm256_sub_epi32(_mm256_sub_epi32(hi, one), top);
+            let span = _mm256_sub_epi32(hi, lo);
+            let mid = _mm256_andnot_si256(top, _mm256_cmpeq_epi32(a1, mn));
+            let accept = _mm256_or_si256(
+                _mm256_or_si256(_mm256_cmpgt_epi32(two, span), any),
+                _mm256_and_si256(_mm256_cmpeq_epi32(span, two), mid),
+            );
+            // The neighbours k − 1 and k + 1 (pads at the edges, where `edge` is taken).
+            let p = _mm256_blendv_epi8(a2, a1, top);
+            let n = _mm256_blendv_epi8(a0, b1, top);
+            let pn = _mm256_sub_epi32(p, n);
+            let d = _mm256_add_epi32(_mm256_sub_epi32(_mm256_add_epi32(p, n), _mm256_add_epi32(mn, mn)), _mm256_abs_epi32(pn));
+            // d = 0 only when p = n: the quotient is then 0. The quotient truncated toward zero,
+            // in `f32`: |(p − n)·256| < 2²⁴ and 0 < d < 2¹⁷ are exact; for an accepted pixel
+            // (p, n ≥ the minimum) |q| ≤ 128, so a non-integer quotient is at least 1/d > 2⁻¹⁷
+            // from an integer while the division's rounding error is at most half an ulp of 128,
+            // 2⁻¹⁸: truncating the rounded quotient gives the exact integer quotient.
+            let num = _mm256_cvtepi32_ps(_mm256_slli_epi32::<8>(pn));
+            let den = _mm256_cvtepi32_ps(_mm256_max_epi32(d, one));
+            let q = _mm256_cvttps_epi32(_mm256_div_ps(num, den));
+            let b256 = _mm256_slli_epi32::<8>(_mm256_add_epi32(_mm256_set1_epi32(min_d), k));
+            let c15 = _mm256_set1_epi32(15);
+            let inner = _mm256_srai_epi32::<4>(_mm256_add_epi32(_mm256_add_epi32(b256, q), c15));
+            let edge = _mm256_srai_epi32::<4>(_mm256_add_epi32(b256, c15));
+            let interior = _mm256_and_si256(
+                _mm256_cmpgt_epi32(k, _mm256_setzero_si256()),
+                _mm256_cmpgt_epi32(_mm256_set1_epi32(nd - 1), k),
+            );
+            let v = _mm256_blendv_epi8(edge, inner, interior);
+            let v = _mm256_blendv_epi8(_mm256_set1_epi32(invalid), v, accept);
+            let c = _mm256_blendv_epi8(_mm256_set1_epi32(-1), mn, accept);
+            (v, c)
+        }
+    }
 
     /// Winner search, uniqueness test and subpixel step of the `n` pixels (columns `xs`) whose
     /// window sums sit in slots `0..n` of `slots` (each `NV + 2` vectors: pad, sums, pad):
@@ -718,20 +822,20 @@ mod simd_avx2_regs {
         xs: &[usize],
         min_d: i32,
         uniq: u32,
+        sc: &mut Scratch,
         orow: &mut [i16],
         crow: &mut [u32],
     ) {
         let nd = 16 * NV;
         let invalid = ((min_d - 1) * DISP_SCALE) as i16;
-        // Two passes over the batch, each with a short dependency chain per pixel, so that the
+        // Passes over the batch, each with a short dependency chain per pixel, so that the
         // out-of-order core overlaps many pixels: the vector part (best cost, threshold mask),
-        // then the scalar part (winner, test, subpixel step).
-        let mut minsads = [0u32; BATCH];
-        let mut masks = [0u128; BATCH];
+        // the scalar part (the mask's ends, the costs near the top one), the winner, test and
+        // subpixel step 8 pixels at a time, the stores.
         // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1;
-        // `at` reads offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd of a slot for d in −2 ..= nd;
-        // xs.len() ≤ BATCH; the outputs are indexed by the caller's checked columns; the quotient
-        // converted unchecked is finite and within ±128 (see there).
+        // `at` reads offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd of a slot for d in −2 ..= nd
+        // (hi ≤ nd − 1); xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
+        // inside the scratch arrays; the outputs are indexed by the caller's checked columns.
         unsafe {
             for i in 0..xs.len() {
                 let slot = slots.add(i * (NV + 2));
@@ -739,12 +843,12 @@ mod simd_avx2_regs {
                 for (c, s) in sad.iter_mut().enumerate() {
                     *s = _mm256_load_si256(slot.add(1 + c));
                 }
-                let mut m = sad[0];
+                let mut mv = sad[0];
                 for s in &sad[1..] {
-                    m = _mm256_min_epu16(m, *s);
+                    mv = _mm256_min_epu16(mv, *s);
                 }
-                let m = _mm_min_epu16(_mm256_castsi256_si128(m), _mm256_extracti128_si256::<1>(m));
-                let mp = _mm_minpos_epu16(m);
+                let mv = _mm_min_epu16(_mm256_castsi256_si128(mv), _mm256_extracti128_si256::<1>(mv));
+                let mp = _mm_minpos_epu16(mv);
                 let minsad = (_mm_cvtsi128_si32(mp) & 0xFFFF) as u32;
                 // Lanes at or below the uniqueness threshold; without the test the threshold is
                 // the minimum itself, so the lanes are those equal to it.
@@ -767,48 +871,48 @@ mod simd_avx2_regs {
                     le |= (_mm256_movemask_epi8(z) as u32 as u128) << (16 * p);
                     p += 2;
                 }
-                *minsads.get_unchecked_mut(i) = minsad;
-                *masks.get_unchecked_mut(i) = le;
+                *sc.minsads.get_unchecked_mut(i) = minsad;
+                *sc.masks.get_unchecked_mut(i) = le;
             }
-            for (i, &x) in xs.iter().enumerate() {
+            for i in 0..xs.len() {
                 let su = slots.add(i * (NV + 2)) as *const u16;
-                let at = |d: usize| *su.add(*SLOT_POS.get_unchecked(d.wrapping_add(2)) as usize) as u32;
-                let minsad = *minsads.get_unchecked(i);
-                let le = *masks.get_unchecked(i);
+                let le = *sc.masks.get_unchecked(i);
                 // `le` holds the minimum's lanes, so it is not empty.
                 let lo = le.trailing_zeros() as usize;
                 let hi = 127 - le.leading_zeros() as usize;
-                // The winner is the largest disparity with the minimum cost (OpenCV keeps the first
-                // strict minimum scanning from the largest disparity down). The test accepts only
-                // when every lane at or below the threshold is within one of the winner, so `hi`
-                // is within two of it; a span wider than two rejects whatever is picked here.
-                // (Index hi − 1 is read below 0 only when hi = 0, where `hi` itself is the winner.)
-                let h1 = hi.wrapping_sub(1);
-                let k = select_unpredictable(
-                    at(hi) == minsad,
-                    hi,
-                    select_unpredictable(at(h1) == minsad, h1, hi.wrapping_sub(2)),
+                // (The disparities hi − 2 and hi − 1 below 0 and hi + 1 = nd fall on pads.)
+                let sp = SLOT_POS.as_ptr().add(hi);
+                let at = |o: usize| *su.add(*sp.add(o) as usize) as i32;
+                *sc.mins.get_unchecked_mut(i) = *sc.minsads.get_unchecked(i) as i32;
+                *sc.los.get_unchecked_mut(i) = lo as i32;
+                *sc.his.get_unchecked_mut(i) = hi as i32;
+                *sc.a2.get_unchecked_mut(i) = at(0);
+                *sc.a1.get_unchecked_mut(i) = at(1);
+                *sc.a0.get_unchecked_mut(i) = at(2);
+                *sc.b1.get_unchecked_mut(i) = at(3);
+            }
+            let any = _mm256_set1_epi32(-((uniq == 0) as i32));
+            let ld = |a: &[i32; BATCH], g: usize| _mm256_loadu_si256(a.as_ptr().add(g) as *const __m256i);
+            for g in (0..xs.len()).step_by(8) {
+                let (v, c) = finish8(
+                    ld(&sc.mins, g),
+                    ld(&sc.los, g),
+                    ld(&sc.his, g),
+                    [ld(&sc.a2, g), ld(&sc.a1, g), ld(&sc.a0, g), ld(&sc.b1, g)],
+                    any,
+                    min_d,
+                    nd as i32,
+                    invalid as i32,
                 );
-                // (`&`, `|`: no branches.)
-                let accept = (uniq == 0) | ((lo + 1 >= k) & (hi <= k + 1));
-                let base = min_d + k as i32;
-                // k − 1 and k + 1 fall on pads at the edges, where `edge` is taken.
-                let p = at(k.wrapping_sub(1)) as i32;
-                let n = at(k + 1) as i32;
-                let d = p + n - 2 * minsad as i32 + (p - n).abs();
-                // d = 0 only when p = n (both equal the minimum): the quotient is then 0. The
-                // quotient truncated toward zero, in `f64` (pipelined, unlike the integer divider):
-                // |(p − n)·256| < 2²⁴ and 0 < d < 2¹⁷, so a non-integer quotient (|q| ≤ 128) is
-                // at least 1/d from an integer, far beyond the division's rounding error, and an
-                // integer one is exact; the finite |q| ≤ 128 converts without the saturating checks.
-                let q = (((p - n) * 256) as f64 / d.max(1) as f64).to_int_unchecked::<i32>();
-                let inner = (base * 256 + q + 15) >> 4;
-                let edge = (base * 256 + 15) >> 4;
-                let v = select_unpredictable((k > 0) & (k + 1 < nd), inner, edge) as i16;
-                // The pixel still holds its initial value (each column is resolved once).
-                *orow.get_unchecked_mut(x) = select_unpredictable(accept, v, invalid);
-                if !crow.is_empty() {
-                    *crow.get_unchecked_mut(x) = select_unpredictable(accept, minsad, u32::MAX);
+                _mm256_storeu_si256(sc.disp.as_mut_ptr().add(g) as *mut __m256i, v);
+                _mm256_storeu_si256(sc.cost.as_mut_ptr().add(g) as *mut __m256i, c);
+            }
+            for (i, &x) in xs.iter().enumerate() {
+                *orow.get_unchecked_mut(x) = *sc.disp.get_unchecked(i) as i16;
+            }
+            if !crow.is_empty() {
+                for (i, &x) in xs.iter().enumerate() {
+                    *crow.get_unchecked_mut(x) = *sc.cost.get_unchecked(i) as u32;
                 }
             }
         }
@@ -819,7 +923,8 @@ mod simd_avx2_regs {
     ///
     /// # Safety
     /// AVX2; `NV` even; `update_col`'s contract for every column; `orow` (and a non-empty `crow`)
-    /// of `ctx.w` values; `slots` holds `BATCH` slots with zero pads.
+    /// of `ctx.w` values, holding their initial values; `slots` holds `BATCH` slots with zero
+    /// pads.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn row<const NV: usize, const SUB: bool>(
@@ -828,6 +933,7 @@ mod simd_avx2_regs {
         cs: *mut u16,
         tex: *mut u32,
         slots: *mut __m256i,
+        sc: &mut Scratch,
         orow: &mut [i16],
         crow: &mut [u32],
     ) {
@@ -849,30 +955,69 @@ mod simd_avx2_regs {
                 }
                 tsum += *tex.add(j);
             }
+            let pm = _mm256_set1_epi16(0xFF01u16 as i16);
+            let zero = _mm256_setzero_si256();
             for x in ctx.cx0..ctx.cx1 {
                 let jn = x - ctx.cx0 + 2 * sw2 + 1;
                 let jo = jn - 2 * sw2 - 1;
-                let v = update_col::<NV, SUB>(ctx, rows, cs, tex, jn);
+                // `update_col` of column jn fused with the window step, one pair of vectors at a
+                // time (fewer live registers: nothing spills).
+                let lc = *ctx.lcol.get_unchecked(jn);
+                let rs = *ctx.rstart.get_unchecked(jn);
+                let lvn = *rows.ln.add(lc);
+                let lvo = if SUB { *rows.lo.add(lc) } else { 0 };
+                let bn = _mm256_set1_epi8(lvn as i8);
+                let bo = _mm256_set1_epi8(lvo as i8);
+                let col = cs.add(jn * nd);
                 let co = cs.add(jo * nd);
-                for (c, (s, v)) in sad.iter_mut().zip(v).enumerate() {
-                    let o = _mm256_loadu_si256(co.add(16 * c) as *const __m256i);
-                    *s = _mm256_sub_epi16(_mm256_add_epi16(*s, v), o);
-                }
-                tsum = tsum + *tex.add(jn) - *tex.add(jo);
-                // Every pixel is written to the next slot, which only a textured one keeps: no
-                // branch on the texture.
+                let (pn, po) = (rows.rn.add(rs), rows.ro.add(rs));
                 let slot = slots.add(n * (NV + 2) + 1);
-                for (c, s) in sad.iter().enumerate() {
-                    _mm256_store_si256(slot.add(c), *s);
+                let mut p = 0;
+                while p < NV {
+                    let dn = absdiff(_mm256_loadu_si256(pn.add(16 * p) as *const __m256i), bn);
+                    let (lo, hi) = if SUB {
+                        let d_o = absdiff(_mm256_loadu_si256(po.add(16 * p) as *const __m256i), bo);
+                        (
+                            _mm256_maddubs_epi16(_mm256_unpacklo_epi8(dn, d_o), pm),
+                            _mm256_maddubs_epi16(_mm256_unpackhi_epi8(dn, d_o), pm),
+                        )
+                    } else {
+                        (_mm256_unpacklo_epi8(dn, zero), _mm256_unpackhi_epi8(dn, zero))
+                    };
+                    let c0 = col.add(16 * p) as *mut __m256i;
+                    let c1 = col.add(16 * p + 16) as *mut __m256i;
+                    let v0 = _mm256_add_epi16(_mm256_loadu_si256(c0), lo);
+                    let v1 = _mm256_add_epi16(_mm256_loadu_si256(c1), hi);
+                    _mm256_storeu_si256(c0, v0);
+                    _mm256_storeu_si256(c1, v1);
+                    let o0 = _mm256_loadu_si256(co.add(16 * p) as *const __m256i);
+                    let o1 = _mm256_loadu_si256(co.add(16 * p + 16) as *const __m256i);
+                    let s0 = _mm256_sub_epi16(_mm256_add_epi16(*sad.get_unchecked(p), v0), o0);
+                    let s1 = _mm256_sub_epi16(_mm256_add_epi16(*sad.get_unchecked(p + 1), v1), o1);
+                    *sad.get_unchecked_mut(p) = s0;
+                    *sad.get_unchecked_mut(p + 1) = s1;
+                    // Every pixel is written to the next slot, which only a textured one keeps: no
+                    // branch on the texture.
+                    _mm256_store_si256(slot.add(p), s0);
+                    _mm256_store_si256(slot.add(p + 1), s1);
+                    p += 2;
                 }
+                let lut = &ctx.tex_tab;
+                let t = tex.add(jn);
+                let mut tv = *t + *lut.get_unchecked(lvn as usize) as u32;
+                if SUB {
+                    tv -= *lut.get_unchecked(lvo as usize) as u32;
+                }
+                *t = tv;
+                tsum = tsum + tv - *tex.add(jo);
                 *xs.get_unchecked_mut(n) = x;
                 n += (tsum >= thr) as usize;
                 if n == BATCH {
-                    resolve::<NV>(slots, &xs, ctx.min_d, ctx.uniqueness, orow, crow);
+                    resolve::<NV>(slots, &xs, ctx.min_d, ctx.uniqueness, sc, orow, crow);
                     n = 0;
                 }
             }
-            resolve::<NV>(slots, &xs[..n], ctx.min_d, ctx.uniqueness, orow, crow);
+            resolve::<NV>(slots, &xs[..n], ctx.min_d, ctx.uniqueness, sc, orow, crow);
         }
     }
 
@@ -899,6 +1044,7 @@ mod simd_avx2_regs {
         // SAFETY: AVX2 (the caller's contract); register operands only.
         let mut slots = vec![unsafe { _mm256_setzero_si256() }; BATCH * (NV + 2)];
         let slots = slots.as_mut_ptr();
+        let mut sc = Scratch::new();
         let cs = colsum.as_mut_ptr();
         let tex = texcol.as_mut_ptr();
         let rows_at = |ynew: usize, yold: usize| Rows {
@@ -929,9 +1075,9 @@ mod simd_avx2_regs {
             // `slots` holds BATCH zeroed slots whose pads are never written.
             unsafe {
                 if y > y0 {
-                    row::<NV, true>(ctx, &rows, cs, tex, slots, orow, crow);
+                    row::<NV, true>(ctx, &rows, cs, tex, slots, &mut sc, orow, crow);
                 } else {
-                    row::<NV, false>(ctx, &rows, cs, tex, slots, orow, crow);
+                    row::<NV, false>(ctx, &rows, cs, tex, slots, &mut sc, orow, crow);
                 }
             }
         }
