@@ -709,7 +709,6 @@ mod simd_avx2_regs {
     /// (as `i32` lanes) the best cost, the lowest and highest lane at or below the threshold, the
     /// costs at disparities hi − 2, hi − 1, hi, hi + 1, and the results.
     struct Scratch {
-        minsads: [u32; BATCH],
         masks: [u128; BATCH],
         mins: [i32; BATCH],
         los: [i32; BATCH],
@@ -726,7 +725,6 @@ mod simd_avx2_regs {
         fn new() -> Self {
             let z = [0i32; BATCH];
             Self {
-                minsads: [0; BATCH],
                 masks: [0; BATCH],
                 mins: z,
                 los: z,
@@ -808,6 +806,46 @@ mod simd_avx2_regs {
         }
     }
 
+    /// The best cost of a pixel's window sums `sad` and the mask of the disparities (natural
+    /// order) whose cost is at or below the uniqueness threshold; without the test (`uniq` 0)
+    /// the threshold is the minimum itself, so the lanes are those equal to it.
+    ///
+    /// # Safety
+    /// AVX2; `NV` even.
+    #[inline(always)]
+    unsafe fn min_and_mask<const NV: usize>(sad: &[__m256i; NV], uniq: u32) -> (u32, u128) {
+        // SAFETY: AVX2 (the caller's contract); register operands only.
+        unsafe {
+            let mut mv = sad[0];
+            for s in &sad[1..] {
+                mv = _mm256_min_epu16(mv, *s);
+            }
+            let mv = _mm_min_epu16(_mm256_castsi256_si128(mv), _mm256_extracti128_si256::<1>(mv));
+            let mp = _mm_minpos_epu16(mv);
+            let minsad = (_mm_cvtsi128_si32(mp) & 0xFFFF) as u32;
+            let vt = if uniq > 0 {
+                let thresh = (minsad + minsad * uniq / 100).min(65535);
+                _mm256_set1_epi16(thresh as u16 as i16)
+            } else {
+                _mm256_broadcastw_epi16(mp)
+            };
+            let mut le = 0u128;
+            let zero = _mm256_setzero_si256();
+            let mut p = 0;
+            while p < NV {
+                // max(s − t, 0) is zero exactly where s ≤ t, and its signed saturation to a byte
+                // keeps every non-zero value non-zero. Packing the pair restores the natural
+                // disparity order.
+                let a = _mm256_subs_epu16(sad[p], vt);
+                let b = _mm256_subs_epu16(sad[p + 1], vt);
+                let z = _mm256_cmpeq_epi8(_mm256_packs_epi16(a, b), zero);
+                le |= (_mm256_movemask_epi8(z) as u32 as u128) << (16 * p);
+                p += 2;
+            }
+            (minsad, le)
+        }
+    }
+
     /// Winner search, uniqueness test and subpixel step of the `n` pixels (columns `xs`) whose
     /// window sums sit in slots `0..n` of `slots` (each `NV + 2` vectors: pad, sums, pad):
     /// writes the fixed-point disparity (and, with a non-empty `crow`, the best cost) of each
@@ -828,8 +866,8 @@ mod simd_avx2_regs {
     ) {
         let nd = 16 * NV;
         let invalid = ((min_d - 1) * DISP_SCALE) as i16;
-        // Passes over the batch, each with a short dependency chain per pixel, so that the
-        // out-of-order core overlaps many pixels: the vector part (best cost, threshold mask),
+        // Passes over the batch (whose best costs and threshold masks [`row`] stored), each with
+        // a short dependency chain per pixel, so that the out-of-order core overlaps many pixels:
         // the scalar part (the mask's ends, the costs near the top one), the winner, test and
         // subpixel step 8 pixels at a time, the stores.
         // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1;
@@ -837,43 +875,6 @@ mod simd_avx2_regs {
         // (hi ≤ nd − 1); xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
         // inside the scratch arrays; the outputs are indexed by the caller's checked columns.
         unsafe {
-            for i in 0..xs.len() {
-                let slot = slots.add(i * (NV + 2));
-                let mut sad = [_mm256_setzero_si256(); NV];
-                for (c, s) in sad.iter_mut().enumerate() {
-                    *s = _mm256_load_si256(slot.add(1 + c));
-                }
-                let mut mv = sad[0];
-                for s in &sad[1..] {
-                    mv = _mm256_min_epu16(mv, *s);
-                }
-                let mv = _mm_min_epu16(_mm256_castsi256_si128(mv), _mm256_extracti128_si256::<1>(mv));
-                let mp = _mm_minpos_epu16(mv);
-                let minsad = (_mm_cvtsi128_si32(mp) & 0xFFFF) as u32;
-                // Lanes at or below the uniqueness threshold; without the test the threshold is
-                // the minimum itself, so the lanes are those equal to it.
-                let vt = if uniq > 0 {
-                    let thresh = (minsad + minsad * uniq / 100).min(65535);
-                    _mm256_set1_epi16(thresh as u16 as i16)
-                } else {
-                    _mm256_broadcastw_epi16(mp)
-                };
-                let mut le = 0u128;
-                let zero = _mm256_setzero_si256();
-                let mut p = 0;
-                while p < NV {
-                    // max(s − t, 0) is zero exactly where s ≤ t, and its signed saturation to a
-                    // byte keeps every non-zero value non-zero. Packing the pair restores the
-                    // natural disparity order.
-                    let a = _mm256_subs_epu16(sad[p], vt);
-                    let b = _mm256_subs_epu16(sad[p + 1], vt);
-                    let z = _mm256_cmpeq_epi8(_mm256_packs_epi16(a, b), zero);
-                    le |= (_mm256_movemask_epi8(z) as u32 as u128) << (16 * p);
-                    p += 2;
-                }
-                *sc.minsads.get_unchecked_mut(i) = minsad;
-                *sc.masks.get_unchecked_mut(i) = le;
-            }
             for i in 0..xs.len() {
                 let su = slots.add(i * (NV + 2)) as *const u16;
                 let le = *sc.masks.get_unchecked(i);
@@ -883,7 +884,6 @@ mod simd_avx2_regs {
                 // (The disparities hi − 2 and hi − 1 below 0 and hi + 1 = nd fall on pads.)
                 let sp = SLOT_POS.as_ptr().add(hi);
                 let at = |o: usize| *su.add(*sp.add(o) as usize) as i32;
-                *sc.mins.get_unchecked_mut(i) = *sc.minsads.get_unchecked(i) as i32;
                 *sc.los.get_unchecked_mut(i) = lo as i32;
                 *sc.his.get_unchecked_mut(i) = hi as i32;
                 *sc.a2.get_unchecked_mut(i) = at(0);
@@ -1010,6 +1010,9 @@ mod simd_avx2_regs {
                 }
                 *t = tv;
                 tsum = tsum + tv - *tex.add(jo);
+                let (minsad, le) = min_and_mask::<NV>(&sad, ctx.uniqueness);
+                *sc.mins.get_unchecked_mut(n) = minsad as i32;
+                *sc.masks.get_unchecked_mut(n) = le;
                 *xs.get_unchecked_mut(n) = x;
                 n += (tsum >= thr) as usize;
                 if n == BATCH {
@@ -1579,6 +1582,70 @@ pub(crate) mod tests {
         }
         assert_eq!(simd_avx2_regs::pos(9), 17);
         assert_eq!(simd_avx2_regs::pos(17), 9);
+    }
+
+    /// The register kernel's batched winner pass (groups of 8 pixels, batches of 32, the span
+    /// rule of the uniqueness test, the `f32` quotient) equals the portable code where it is
+    /// easiest to get wrong: images with 1 to 41 output columns (partial groups and batches),
+    /// shifts that put the winner at disparity 0 or at the largest one (the edge rule), shifts
+    /// beyond the range, uniqueness ratios 0, 1, 15 and 60, with and without the texture test and
+    /// the left–right check, on 1 and 2 threads; and sums near the `u16` limit (block 31, the
+    /// uniqueness threshold clamped) with 128 disparities.
+    #[test]
+    fn register_kernel_winner_pass_equals_the_portable_code_at_the_edges() {
+        let mut checked = 0;
+        for (ci, &nd) in [32i32, 64, 96, 128].iter().enumerate() {
+            for (wi, &extra) in [1usize, 2, 7, 8, 9, 17, 33, 41].iter().enumerate() {
+                let bs = [5i32, 9, 15, 17][(ci + wi) % 4];
+                // Output columns: w − (nd − 1) − (the block's right half) ≈ `extra`.
+                let w = nd as usize + bs as usize / 2 + extra;
+                let h = bs as usize + 3 + wi;
+                for (si, shift) in [0usize, nd as usize - 1, nd as usize + 3, 5].into_iter().enumerate() {
+                    let (l, r) = random_pair(w, h, shift, 1000 + (ci * 64 + wi * 8 + si) as u64);
+                    for (k, &uniq) in [0i32, 1, 15, 60].iter().enumerate() {
+                        let threads = 1 + (k + si) % 2;
+                        let p = StereoBmParams {
+                            min_disparity: [0, -3, 5, 0][k],
+                            num_disparities: nd,
+                            block_size: bs,
+                            texture_threshold: [0, 10][(k + wi) % 2],
+                            uniqueness_ratio: uniq,
+                            disp12_max_diff: [-1, 0, 1][(si + k) % 3],
+                            threads,
+                            ..StereoBmParams::default()
+                        };
+                        let bm = StereoBm::new(p);
+                        let a = bm.compute_at(Level::Portable, &l, &r).expect("portable");
+                        for lv in simd::levels() {
+                            let b = bm.compute_at(lv, &l, &r).expect("level");
+                            assert_eq!(a, b, "level {lv}: nd {nd}, {w}x{h}, shift {shift}, {p:?}");
+                        }
+                        checked += a.valid_count();
+                    }
+                }
+            }
+        }
+        assert!(checked > 1000, "too few valid pixels overall ({checked})");
+        // Unrelated noise with block 31: sums near 65535, thresholds above it.
+        let (l, _) = random_pair(181 + 128, 44, 0, 7);
+        let (r, _) = random_pair(181 + 128, 44, 0, 8);
+        for uniq in [0, 5, 30] {
+            for threads in [1, 2] {
+                let p = StereoBmParams {
+                    num_disparities: 128,
+                    block_size: 31,
+                    texture_threshold: 0,
+                    uniqueness_ratio: uniq,
+                    threads,
+                    ..StereoBmParams::default()
+                };
+                let bm = StereoBm::new(p);
+                let a = bm.compute_at(Level::Portable, &l, &r).expect("portable");
+                for lv in simd::levels() {
+                    assert_eq!(a, bm.compute_at(lv, &l, &r).expect("level"), "level {lv}: {p:?}");
+                }
+            }
+        }
     }
 
     /// A direct implementation of OpenCV's StereoBM (the sum of absolute differences of every
