@@ -824,8 +824,16 @@ mod simd_avx2_regs {
             let mp = _mm_minpos_epu16(mv);
             let minsad = (_mm_cvtsi128_si32(mp) & 0xFFFF) as u32;
             let vt = if uniq > 0 {
-                let thresh = (minsad + minsad * uniq / 100).min(65535);
-                _mm256_set1_epi16(thresh as u16 as i16)
+                // min(minsad + minsad·uniq / 100, 65535) in lane 0, computed in vector registers
+                // (a shorter dependency chain than a round trip through the integer unit): the
+                // product wraps to 32 bits (as `u32` does), the quotient is the product's high
+                // part with 0x51EB851F / 2³⁷ (exact for every 32-bit dividend), the sum is below
+                // 2³² as minsad < 2¹⁶.
+                let m32 = _mm_cvtepu16_epi32(mp);
+                let prod = _mm_mullo_epi32(m32, _mm_set1_epi32(uniq as i32));
+                let quot = _mm_srli_epi64::<37>(_mm_mul_epu32(prod, _mm_set1_epi32(0x51EB851F)));
+                let thresh = _mm_min_epu32(_mm_add_epi32(m32, quot), _mm_set1_epi32(65535));
+                _mm256_broadcastw_epi16(thresh)
             } else {
                 _mm256_broadcastw_epi16(mp)
             };
