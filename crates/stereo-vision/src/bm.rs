@@ -806,14 +806,12 @@ mod simd_avx2_regs {
         }
     }
 
-    /// The best cost of a pixel's window sums `sad` and the mask of the disparities (natural
-    /// order) whose cost is at or below the uniqueness threshold; without the test (`uniq` 0)
-    /// the threshold is the minimum itself, so the lanes are those equal to it.
+    /// The best cost of a pixel's window sums `sad`.
     ///
     /// # Safety
-    /// AVX2; `NV` even.
+    /// AVX2.
     #[inline(always)]
-    unsafe fn min_and_mask<const NV: usize>(sad: &[__m256i; NV], uniq: u32) -> (u32, u128) {
+    unsafe fn min_cost<const NV: usize>(sad: &[__m256i; NV]) -> u32 {
         // SAFETY: AVX2 (the caller's contract); register operands only.
         unsafe {
             let mut mv = sad[0];
@@ -821,24 +819,21 @@ mod simd_avx2_regs {
                 mv = _mm256_min_epu16(mv, *s);
             }
             let mv = _mm_min_epu16(_mm256_castsi256_si128(mv), _mm256_extracti128_si256::<1>(mv));
-            let mp = _mm_minpos_epu16(mv);
-            let minsad = (_mm_cvtsi128_si32(mp) & 0xFFFF) as u32;
-            let vt = if uniq > 0 {
-                // min(minsad + minsad·uniq / 100, 65535) in lane 0, computed in vector registers
-                // (a shorter dependency chain than a round trip through the integer unit): the
-                // product wraps to 32 bits (as `u32` does), the quotient is the product's high
-                // part with 0x51EB851F / 2³⁷ (exact for every 32-bit dividend), the sum is below
-                // 2³² as minsad < 2¹⁶.
-                let m32 = _mm_cvtepu16_epi32(mp);
-                let prod = _mm_mullo_epi32(m32, _mm_set1_epi32(uniq as i32));
-                let quot = _mm_srli_epi64::<37>(_mm_mul_epu32(prod, _mm_set1_epi32(0x51EB851F)));
-                let thresh = _mm_min_epu32(_mm_add_epi32(m32, quot), _mm_set1_epi32(65535));
-                _mm256_broadcastw_epi16(thresh)
-            } else {
-                _mm256_broadcastw_epi16(mp)
-            };
-            let mut le = 0u128;
+            (_mm_cvtsi128_si32(_mm_minpos_epu16(mv)) & 0xFFFF) as u32
+        }
+    }
+
+    /// The mask of the disparities (natural order) whose window sum in `sad` is at most `t`.
+    ///
+    /// # Safety
+    /// AVX2; `NV` even.
+    #[inline(always)]
+    unsafe fn mask_at_most<const NV: usize>(sad: &[__m256i; NV], t: u32) -> u128 {
+        // SAFETY: AVX2 (the caller's contract); register operands only.
+        unsafe {
+            let vt = _mm256_set1_epi16(t as u16 as i16);
             let zero = _mm256_setzero_si256();
+            let mut le = 0u128;
             let mut p = 0;
             while p < NV {
                 // max(s − t, 0) is zero exactly where s ≤ t, and its signed saturation to a byte
@@ -850,7 +845,7 @@ mod simd_avx2_regs {
                 le |= (_mm256_movemask_epi8(z) as u32 as u128) << (16 * p);
                 p += 2;
             }
-            (minsad, le)
+            le
         }
     }
 
@@ -874,15 +869,27 @@ mod simd_avx2_regs {
     ) {
         let nd = 16 * NV;
         let invalid = ((min_d - 1) * DISP_SCALE) as i16;
-        // Passes over the batch (whose best costs and threshold masks [`row`] stored), each with
-        // a short dependency chain per pixel, so that the out-of-order core overlaps many pixels:
-        // the scalar part (the mask's ends, the costs near the top one), the winner, test and
-        // subpixel step 8 pixels at a time, the stores.
+        // Passes over the batch (whose best costs [`row`] stored), each with a short dependency
+        // chain per pixel, so that the out-of-order core overlaps many pixels: the threshold
+        // mask, the scalar part (the mask's ends, the costs near the top one), the winner, test
+        // and subpixel step 8 pixels at a time, the stores.
         // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1;
         // `at` reads offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd of a slot for d in −2 ..= nd
         // (hi ≤ nd − 1); xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
         // inside the scratch arrays; the outputs are indexed by the caller's checked columns.
         unsafe {
+            for i in 0..xs.len() {
+                let slot = slots.add(i * (NV + 2) + 1);
+                let mut sad = [_mm256_setzero_si256(); NV];
+                for (c, v) in sad.iter_mut().enumerate() {
+                    *v = _mm256_load_si256(slot.add(c));
+                }
+                // Lanes at or below the uniqueness threshold; without the test the threshold is
+                // the minimum itself, so the lanes are those equal to it.
+                let minsad = *sc.mins.get_unchecked(i) as u32;
+                let t = if uniq > 0 { (minsad + minsad * uniq / 100).min(65535) } else { minsad };
+                *sc.masks.get_unchecked_mut(i) = mask_at_most::<NV>(&sad, t);
+            }
             for i in 0..xs.len() {
                 let su = slots.add(i * (NV + 2)) as *const u16;
                 let le = *sc.masks.get_unchecked(i);
@@ -1018,9 +1025,7 @@ mod simd_avx2_regs {
                 }
                 *t = tv;
                 tsum = tsum + tv - *tex.add(jo);
-                let (minsad, le) = min_and_mask::<NV>(&sad, ctx.uniqueness);
-                *sc.mins.get_unchecked_mut(n) = minsad as i32;
-                *sc.masks.get_unchecked_mut(n) = le;
+                *sc.mins.get_unchecked_mut(n) = min_cost::<NV>(&sad) as i32;
                 *xs.get_unchecked_mut(n) = x;
                 n += (tsum >= thr) as usize;
                 if n == BATCH {
