@@ -705,12 +705,13 @@ mod simd_avx2_regs {
     };
 
     /// [`resolve`]'s per-batch working arrays, allocated once per band (so no batch initialises
-    /// them), padded to whole groups of 8 pixels: each pixel's best cost and threshold mask, then
-    /// (as `i32` lanes) the best cost, the lowest and highest lane at or below the threshold, the
-    /// costs at disparities hi − 2, hi − 1, hi, hi + 1, and the results.
+    /// them), padded to whole groups of 8 pixels: each pixel's threshold mask, then (as `i32`
+    /// lanes) the best cost, the uniqueness threshold, the lowest and highest lane at or below
+    /// the threshold, the costs at disparities hi − 2, hi − 1, hi, hi + 1, and the results.
     struct Scratch {
         masks: [u128; BATCH],
         mins: [i32; BATCH],
+        thresh: [i32; BATCH],
         los: [i32; BATCH],
         his: [i32; BATCH],
         a2: [i32; BATCH],
@@ -727,6 +728,7 @@ mod simd_avx2_regs {
             Self {
                 masks: [0; BATCH],
                 mins: z,
+                thresh: z,
                 los: z,
                 his: z,
                 a2: z,
@@ -782,7 +784,10 @@ mod simd_avx2_regs {
             let p = _mm256_blendv_epi8(a2, a1, top);
             let n = _mm256_blendv_epi8(a0, b1, top);
             let pn = _mm256_sub_epi32(p, n);
-            let d = _mm256_add_epi32(_mm256_sub_epi32(_mm256_add_epi32(p, n), _mm256_add_epi32(mn, mn)), _mm256_abs_epi32(pn));
+            let d = _mm256_add_epi32(
+                _mm256_sub_epi32(_mm256_add_epi32(p, n), _mm256_add_epi32(mn, mn)),
+                _mm256_abs_epi32(pn),
+            );
             // d = 0 only when p = n: the quotient is then 0. The quotient truncated toward zero,
             // in `f32`: |(p − n)·256| < 2²⁴ and 0 < d < 2¹⁷ are exact; for an accepted pixel
             // (p, n ≥ the minimum) |q| ≤ 128, so a non-integer quotient is at least 1/d > 2⁻¹⁷
@@ -878,17 +883,30 @@ mod simd_avx2_regs {
         // (hi ≤ nd − 1); xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
         // inside the scratch arrays; the outputs are indexed by the caller's checked columns.
         unsafe {
+            // The uniqueness thresholds, 8 pixels at a time: min(m + m·uniq / 100, 65535); the
+            // product wraps to 32 bits (as `u32` does), the quotient is the product's high part
+            // with 0x51EB851F / 2³⁷ (exact for every 32-bit dividend), the sum is below 2³² as
+            // m < 2¹⁶. Without the test the threshold is the minimum itself.
+            let vu = _mm256_set1_epi32(uniq as i32);
+            let magic = _mm256_set1_epi32(0x51EB851F);
+            for g in (0..xs.len()).step_by(8) {
+                let m = _mm256_loadu_si256(sc.mins.as_ptr().add(g) as *const __m256i);
+                let prod = _mm256_mullo_epi32(m, vu);
+                let qe = _mm256_srli_epi64::<37>(_mm256_mul_epu32(prod, magic));
+                let qo = _mm256_srli_epi64::<37>(_mm256_mul_epu32(_mm256_srli_epi64::<32>(prod), magic));
+                let q = _mm256_or_si256(qe, _mm256_slli_epi64::<32>(qo));
+                let t = _mm256_min_epu32(_mm256_add_epi32(m, q), _mm256_set1_epi32(65535));
+                _mm256_storeu_si256(sc.thresh.as_mut_ptr().add(g) as *mut __m256i, t);
+            }
+            let thresh = if uniq > 0 { &sc.thresh } else { &sc.mins };
             for i in 0..xs.len() {
                 let slot = slots.add(i * (NV + 2) + 1);
                 let mut sad = [_mm256_setzero_si256(); NV];
                 for (c, v) in sad.iter_mut().enumerate() {
                     *v = _mm256_load_si256(slot.add(c));
                 }
-                // Lanes at or below the uniqueness threshold; without the test the threshold is
-                // the minimum itself, so the lanes are those equal to it.
-                let minsad = *sc.mins.get_unchecked(i) as u32;
-                let t = if uniq > 0 { (minsad + minsad * uniq / 100).min(65535) } else { minsad };
-                *sc.masks.get_unchecked_mut(i) = mask_at_most::<NV>(&sad, t);
+                // Lanes at or below the uniqueness threshold (without the test: the minimum's).
+                *sc.masks.get_unchecked_mut(i) = mask_at_most::<NV>(&sad, *thresh.get_unchecked(i) as u32);
             }
             for i in 0..xs.len() {
                 let su = slots.add(i * (NV + 2)) as *const u16;
