@@ -588,9 +588,10 @@ mod simd_x86 {
 mod simd_avx2_regs {
     //! The AVX2 `u16` kernel for 32, 64, 96 or 128 disparities (`nd = 16·NV`, `NV` even): the
     //! window sums of all disparities stay in `NV` registers while a row is swept; each cost
-    //! column is updated once per row and added to the window in the same step; the winner search
-    //! and uniqueness test read one bit mask of all disparities and run without data-dependent
-    //! branches.
+    //! column is updated once per row and added to the window in the same step, which also takes
+    //! the minimum; batches of textured pixels then get one bit mask of all disparities each
+    //! (those at or below the uniqueness threshold), and the winner, uniqueness test and subpixel
+    //! step run 8 pixels at a time in vector lanes, without data-dependent branches.
     //!
     //! Lane order: the absolute differences of 32 disparities are taken on bytes and widened by
     //! interleaving, so a pair of vectors `(2p, 2p + 1)` holds disparities `32p + [0..8, 16..24]`
@@ -860,8 +861,9 @@ mod simd_avx2_regs {
     /// accepted pixel, the invalid value (and `u32::MAX`) of the others.
     ///
     /// # Safety
-    /// AVX2; `NV` even; `slots` holds `n` slots with zero pads; every `xs[i] < orow.len()` and,
-    /// when `crow` is not empty, `< crow.len()`.
+    /// AVX2; `NV` even; `slots` holds `n` slots with zero pads (and `sc.mins[i]` the minimum of
+    /// slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
+    /// empty, `< crow.len()`.
     #[inline(always)]
     unsafe fn resolve<const NV: usize>(
         slots: *const __m256i,
@@ -879,8 +881,8 @@ mod simd_avx2_regs {
         // mask, the scalar part (the mask's ends, the costs near the top one), the winner, test
         // and subpixel step 8 pixels at a time, the stores.
         // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1;
-        // `at` reads offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd of a slot for d in −2 ..= nd
-        // (hi ≤ nd − 1); xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
+        // `at` reads offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd of a slot for d in −2 ..= hi + 1
+        // (hi ≤ 127 and hi ≤ nd − 1: no mask bit at or above nd is ever set); xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
         // inside the scratch arrays; the outputs are indexed by the caller's checked columns.
         unsafe {
             // The uniqueness thresholds, 8 pixels at a time: min(m + m·uniq / 100, 65535); the
@@ -911,9 +913,10 @@ mod simd_avx2_regs {
             for i in 0..xs.len() {
                 let su = slots.add(i * (NV + 2)) as *const u16;
                 let le = *sc.masks.get_unchecked(i);
-                // `le` holds the minimum's lanes, so it is not empty.
+                // `le` holds the minimum's lanes, so it is not empty (`| 1` keeps hi ≤ 127 even
+                // if it were: bit 0 is below every other set bit).
                 let lo = le.trailing_zeros() as usize;
-                let hi = 127 - le.leading_zeros() as usize;
+                let hi = 127 - (le | 1).leading_zeros() as usize;
                 // (The disparities hi − 2 and hi − 1 below 0 and hi + 1 = nd fall on pads.)
                 let sp = SLOT_POS.as_ptr().add(hi);
                 let at = |o: usize| *su.add(*sp.add(o) as usize) as i32;
