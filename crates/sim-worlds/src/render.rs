@@ -468,6 +468,13 @@ impl Renderer {
             }
             return;
         };
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the CPU has
+            // AVX2.
+            unsafe { self.band_rgb_avx2(frame, rc, cpos, ty, rows, &span, settings, c, depth_band) };
+            return;
+        }
         let mut tbuf = vec![0f32; wu * band];
         self.trace_band::<AVX2>(frame, ty, rows, &span, &mut tbuf, &mut ibuf);
         if let Some(d) = depth_band {
@@ -501,6 +508,262 @@ impl Renderer {
         depth_band: Option<&mut [f32]>,
     ) {
         self.band::<true>(frame, rc, cpos, ty, settings, spans, rgb_band, depth_band)
+    }
+
+    /// The RGB (and depth) of a band with AVX2, packet by packet: each packet of up to [`LANES`]
+    /// pixels of one tile row is traced ([`trace_packet_avx2`]), then shaded, lit, coloured,
+    /// noised and packed to 8 bits in registers ([`Renderer::shade_packet_avx2`]) and stored, with
+    /// no per-band or per-row intermediate arrays. The pixels get the bits of
+    /// [`Renderer::shade_band`] (the operations of one pixel, lane by lane, in the same order).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    unsafe fn band_rgb_avx2(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        ty: usize,
+        rows: usize,
+        span: &impl Fn(usize) -> (usize, usize),
+        settings: &RenderSettings,
+        out: &mut [u8],
+        mut depth: Option<&mut [f32]>,
+    ) {
+        let cam = frame.cam;
+        let (w, tile, tiles_x) = (cam.width(), cam.tile as usize, cam.tiles_x as usize);
+        let noisy = settings.noise_sigma > 0.0;
+        let key = hash64(settings.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
+        for r in 0..rows {
+            let j = ty * tile + r;
+            let (a, b) = span(r);
+            if a >= b {
+                continue;
+            }
+            // this row's window of the noise table (indexed from the row's start)
+            let noise = noisy.then(|| {
+                (hash64(key ^ (j as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) as usize, settings.noise_sigma)
+            });
+            let orow = &mut out[3 * r * w..3 * (r + 1) * w];
+            for tx in a / tile..=(b - 1) / tile {
+                let t = ty * tiles_x + tx;
+                let cands = &frame.cands[frame.offsets[t] as usize..frame.offsets[t + 1] as usize];
+                let x0 = tx * tile;
+                let (mut i, end) = (x0.max(a), (x0 + tile).min(w).min(b));
+                while i < end {
+                    let n = (end - i).min(LANES);
+                    let rays = &cam.rays[j * w + i..j * w + i + n];
+                    // SAFETY: this function's contract (AVX2).
+                    let (ts, ids) = unsafe { trace_packet_avx2(frame, cands, rays) };
+                    if let Some(d) = depth.as_deref_mut() {
+                        d[r * w + i..r * w + i + n].copy_from_slice(&ts[..n]);
+                    }
+                    // SAFETY: as above.
+                    unsafe {
+                        self.shade_packet_avx2(frame, rc, cpos, rays, &ts, &ids, noise, i, &mut orow[3 * i..3 * (i + n)])
+                    };
+                    i += n;
+                }
+            }
+        }
+    }
+
+    /// The 8-bit colours of a packet of up to [`LANES`] pixels `i ..` of one row (`rays`, their
+    /// depths `ts` and primitives `ids` from [`trace_packet_avx2`], spare lanes repeating the
+    /// last) into `out` (3 bytes a pixel): points, normals and albedos by [`Renderer::shade8`]
+    /// once per primitive in the packet (lanes of other primitives or of background masked out;
+    /// background lanes get the background colour), then the lights, the colour, the noise of the
+    /// row's window `noise` (its offset and σ) and the rounding to 8 bits in AVX2 registers, lane
+    /// by lane the operations of [`Renderer::shade_band`], so its bits.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    unsafe fn shade_packet_avx2(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        rays: &[Vec3],
+        ts: &[f32; LANES],
+        ids: &[u16; LANES],
+        noise: Option<(usize, f32)>,
+        i: usize,
+        out: &mut [u8],
+    ) {
+        use std::arch::x86_64::*;
+        let n = rays.len();
+        assert!(n > 0 && n <= LANES && out.len() == 3 * n);
+        let mut padded = [Vec3::ZERO; LANES];
+        let rays8: &[Vec3] = if n == LANES {
+            rays
+        } else {
+            for (k, d) in padded.iter_mut().enumerate() {
+                *d = rays[k.min(n - 1)];
+            }
+            &padded
+        };
+        let mut fin = 0u32;
+        for (k, t) in ts.iter().enumerate() {
+            fin |= (t.is_finite() as u32) << k;
+        }
+        let bg = self.background;
+        let (p, nrm, alb) = if fin == 0xff && ids.iter().all(|&k| k == ids[0]) {
+            // eight pixels on one primitive (or the floor)
+            // SAFETY: this function's contract (AVX2).
+            unsafe { self.shade8_avx2_lanes(frame, rc, cpos, ids[0], rays8, ts) }
+        } else {
+            // background lanes: the background colour and a zero normal (their light is 1)
+            let mut acc = ([[0f32; LANES]; 3], [[0f32; LANES]; 3], [[bg.x; LANES], [bg.y; LANES], [bg.z; LANES]]);
+            if fin != 0 {
+                // each primitive of the packet over all lanes (other lanes at depth 1 where theirs
+                // is not finite), kept on its own lanes
+                let mut safe = *ts;
+                for t in safe.iter_mut() {
+                    if !t.is_finite() {
+                        *t = 1.0;
+                    }
+                }
+                let mut todo = fin;
+                while todo != 0 {
+                    let id = ids[todo.trailing_zeros() as usize];
+                    // SAFETY: this function's contract (AVX2).
+                    let (pp, nn, aa) = unsafe { self.shade8_avx2_lanes(frame, rc, cpos, id, rays8, &safe) };
+                    for k in 0..LANES {
+                        if todo & (1 << k) != 0 && ids[k] == id {
+                            todo &= !(1 << k);
+                            for c in 0..3 {
+                                (acc.0[c][k], acc.1[c][k], acc.2[c][k]) = (pp[c][k], nn[c][k], aa[c][k]);
+                            }
+                        }
+                    }
+                }
+            }
+            acc
+        };
+        // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
+        // stores are unaligned ones of whole eight-lane arrays, of 24 floats of the noise table
+        // inside its length (checked), and of 16 + 8 bytes of a 32-byte array.
+        unsafe {
+            let s = _mm256_set1_ps;
+            let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
+            let (mn, mx, blend) = (_mm256_min_ps, _mm256_max_ps, _mm256_blendv_ps);
+            let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+            let (zero, one) = (_mm256_setzero_ps(), s(1.0));
+            let (nx, ny, nz) = (ld(&nrm[0]), ld(&nrm[1]), ld(&nrm[2]));
+            let dot = |x, y, z, v: Vec3| add(add(mul(s(v.x), x), mul(s(v.y), y)), mul(s(v.z), z));
+            // the lights in order: ambient + Σ intensity · max(0, n·l)
+            let mut lit = s(self.ambient);
+            for l in &self.lights {
+                match *l {
+                    Light::Directional { direction, intensity } => {
+                        lit = add(lit, mul(s(intensity), mx(dot(nx, ny, nz, -direction), zero)));
+                    }
+                    Light::Point { position, intensity } => {
+                        // (position − p).normalize_or_zero() · n
+                        let vx = sub(s(position.x), ld(&p[0]));
+                        let vy = sub(s(position.y), ld(&p[1]));
+                        let vz = sub(s(position.z), ld(&p[2]));
+                        let len = _mm256_sqrt_ps(add(add(mul(vx, vx), mul(vy, vy)), mul(vz, vz)));
+                        let rcp = div(one, len);
+                        let abs = _mm256_andnot_ps(s(-0.0), rcp);
+                        let ok = _mm256_and_ps(
+                            _mm256_cmp_ps::<_CMP_LT_OQ>(abs, s(f32::INFINITY)),
+                            _mm256_cmp_ps::<_CMP_GT_OQ>(rcp, zero),
+                        );
+                        let (ux, uy, uz) =
+                            (blend(zero, mul(vx, rcp), ok), blend(zero, mul(vy, rcp), ok), blend(zero, mul(vz, rcp), ok));
+                        let d = add(add(mul(ux, nx), mul(uy, ny)), mul(uz, nz));
+                        lit = add(lit, mul(s(intensity), mx(d, zero)));
+                    }
+                }
+            }
+            let finite = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+                _mm256_and_si256(_mm256_set1_epi32(fin as i32), _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128)),
+                _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128),
+            ));
+            let l = mul(blend(one, lit, finite), s(255.0));
+            let (cr, cg, cb) = (mul(ld(&alb[0]), l), mul(ld(&alb[1]), l), mul(ld(&alb[2]), l));
+            // interleaved: r0 g0 b0 r1 … as three vectors of eight (pixel of each float, then the
+            // channel picked by a blend)
+            let perm = |v, idx| _mm256_permutevar8x32_ps(v, idx);
+            let aos = |idx, gm: i32, bm: i32| {
+                let (r, g, b) = (perm(cr, idx), perm(cg, idx), perm(cb, idx));
+                (r, g, b, gm, bm)
+            };
+            let pick = |(r, g, b, gm, bm): (__m256, __m256, __m256, i32, i32)| {
+                // blend masks by value: the immediates of `_mm256_blend_ps` must be constants
+                let m = |bits: i32| {
+                    _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+                        _mm256_and_si256(_mm256_set1_epi32(bits), _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128)),
+                        _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128),
+                    ))
+                };
+                blend(blend(r, g, m(gm)), b, m(bm))
+            };
+            let mut v = [
+                pick(aos(_mm256_setr_epi32(0, 0, 0, 1, 1, 1, 2, 2), 0x92, 0x24)),
+                pick(aos(_mm256_setr_epi32(2, 3, 3, 3, 4, 4, 4, 5), 0x24, 0x49)),
+                pick(aos(_mm256_setr_epi32(5, 5, 6, 6, 6, 7, 7, 7), 0x49, 0x92)),
+            ];
+            if let Some((off, sigma)) = noise {
+                let table = noise_table();
+                let base = off.wrapping_add(3 * i) & (NOISE_LEN - 1);
+                let mut wrapped = [0f32; 3 * LANES];
+                let win: &[f32] = if base + 3 * LANES <= NOISE_LEN {
+                    &table[base..base + 3 * LANES]
+                } else {
+                    for (m, x) in wrapped.iter_mut().enumerate() {
+                        *x = table[(base + m) & (NOISE_LEN - 1)];
+                    }
+                    &wrapped
+                };
+                for (q, x) in v.iter_mut().enumerate() {
+                    *x = add(*x, mul(s(sigma), _mm256_loadu_ps(win[8 * q..8 * q + 8].as_ptr())));
+                }
+            }
+            // to_u8: clamped to 0..=255 (NaN to 0), + 2^23, the low byte of the bits
+            let byte = |x| {
+                _mm256_and_si256(
+                    _mm256_castps_si256(add(mn(mx(x, zero), s(255.0)), s(8_388_608.0))),
+                    _mm256_set1_epi32(0xff),
+                )
+            };
+            let (a, b, c) = (byte(v[0]), byte(v[1]), byte(v[2]));
+            // bytes per 128-bit half: a0..3 b0..3 c0..3 c0..3 | a4..7 b4..7 c4..7 c4..7
+            let packed = _mm256_packus_epi16(_mm256_packus_epi32(a, b), _mm256_packus_epi32(c, c));
+            let ordered = _mm256_permutevar8x32_epi32(packed, _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7));
+            let mut bytes = [0u8; 32];
+            _mm256_storeu_si256(bytes.as_mut_ptr() as *mut __m256i, ordered);
+            out.copy_from_slice(&bytes[..3 * n]);
+        }
+    }
+
+    /// [`Renderer::shade8`] with AVX2 (for [`Renderer::shade_packet_avx2`]).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    #[allow(clippy::type_complexity)]
+    unsafe fn shade8_avx2_lanes(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        id: u16,
+        rays: &[Vec3],
+        ts: &[f32],
+    ) -> ([Lanes; 3], [Lanes; 3], [Lanes; 3]) {
+        self.shade8::<true>(frame, rc, cpos, id, rays, ts)
     }
 
     /// Depths (optical, along rays with d.z = 1) and hit primitives (`u16::MAX` for the floor) of
