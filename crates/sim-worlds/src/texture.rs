@@ -24,6 +24,8 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 const N: usize = 64;
+/// Values repeated after each row of the padded lattice (one AVX2 load's worth).
+const PAD: usize = 8;
 /// Baked noise texels per lattice cell, and the side of a baked tile (the lattice period).
 pub(crate) const BAKE_RES: usize = 8;
 pub(crate) const BAKE: usize = N * BAKE_RES;
@@ -39,6 +41,10 @@ pub struct TextureEval {
     /// 1 / scale.
     inv_scale: f32,
     lattice: Box<[f32; N * N]>,
+    /// `Wood`: the lattice with each row followed by its first `PAD` values (rows of `N + PAD`),
+    /// then the same of its transpose (`[x][y]`): eight values of a row (or column) from any
+    /// start in one load, for the AVX2 lanes; empty for other patterns.
+    padded: Vec<f32>,
     /// `Noise`: the periodic 3-octave noise baked once per seed (contrast applied, 0..=255).
     baked: Option<Baked>,
     brick: [f32; 3],
@@ -128,12 +134,25 @@ impl TextureEval {
             _ => [0.0; 3],
         };
         let baked = (kind == Kind::Noise).then(|| bake_noise(seed, &lattice));
+        let mut padded = Vec::new();
+        if kind == Kind::Wood {
+            padded.reserve(2 * N * (N + PAD));
+            for transposed in [false, true] {
+                for r in 0..N {
+                    for c in 0..N + PAD {
+                        let (y, x) = if transposed { (c % N, r) } else { (r, c % N) };
+                        padded.push(lattice[y * N + x]);
+                    }
+                }
+            }
+        }
         TextureEval {
             color: m.color,
             color2: m.color2,
             kind,
             inv_scale: 1.0 / scale,
             lattice,
+            padded,
             baked,
             brick,
             seed_hash: (seed as u32) ^ ((seed >> 32) as u32).wrapping_mul(0x9e37_79b9),
@@ -475,17 +494,16 @@ impl TextureEval {
         if !matches!(self.kind, Kind::Wood | Kind::Brick) {
             return self.albedo8(p, n);
         }
-        let (u, v) = Self::uv8(p, n);
         // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
-        // stores are unaligned ones of whole eight-lane arrays; the gathers read the lattice
-        // (N · N f32) at indices masked to 0..N · N.
+        // stores are unaligned ones of whole eight-lane arrays; the padded lattice (its length
+        // asserted below) is read at row r < N, columns c0 .. c0 + 8 with c0 < N, of a table of
+        // rows of N + PAD (windows), and by gathers at y · (N + PAD) + x with x, y < N (masked).
         unsafe {
             let s = _mm256_set1_ps;
             let si = _mm256_set1_epi32;
             let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
             let (mn, mx, blend) = (_mm256_min_ps, _mm256_max_ps, _mm256_blendv_ps);
-            let u = _mm256_loadu_ps(u.as_ptr());
-            let v = _mm256_loadu_ps(v.as_ptr());
+            let (u, v) = uv8_avx2(p, n);
             let one = s(1.0);
             let clamp30 = |x| mn(s(1_073_741_824.0), mx(s(-1_073_741_824.0), x));
             // floor_i: truncation of the clamped value, one down for negative non-integers
@@ -536,21 +554,76 @@ impl TextureEval {
                 return out(c(c1.x, c2.x), c(c1.y, c2.y), c(c1.z, c2.z));
             }
             // Wood
-            let lattice = self.lattice.as_ptr();
-            let value_noise = |x, y| {
+            assert_eq!(self.padded.len(), 2 * N * (N + PAD));
+            let rows = self.padded.as_ptr();
+            let cols = rows.add(N * (N + PAD));
+            const STRIDE: i32 = (N + PAD) as i32;
+            // the minimum of the lanes, in every lane
+            let hmin = |v| {
+                let m = _mm256_min_epi32(v, _mm256_permute2x128_si256::<1>(v, v));
+                let m = _mm256_min_epi32(m, _mm256_shuffle_epi32::<0b01_00_11_10>(m));
+                _mm256_min_epi32(m, _mm256_shuffle_epi32::<0b10_11_00_01>(m))
+            };
+            // lanes at most `k` above the minimum `m` (unsigned: no wrapping past it)
+            let within = |v, m, k: i32| {
+                let d = _mm256_sub_epi32(v, m);
+                (_mm256_movemask_epi8(_mm256_cmpeq_epi32(_mm256_max_epu32(d, si(k)), si(k))) == -1, d)
+            };
+            // The lattice values (a, b, c, d) at (x0, y0), (x1, y0), (x0, y1), (x1, y1) of the
+            // cells with corners `ix`, `iy` (floors, not yet wrapped) from one of the padded
+            // tables whose rows are indexed by `major` and run along `minor`, when every lane's
+            // `major` is the lanes' least or one above and its `minor` at most 6 above theirs:
+            // three rows' eight values from the least `minor` on, each lane's picked by a
+            // permute. The same values as the gathers, so the same bits.
+            let window = |table: *const f32, major, minor| {
+                let (mj, mi) = (hmin(major), hmin(minor));
+                let (ok_j, dj) = within(major, mj, 1);
+                let (ok_i, di) = within(minor, mi, 6);
+                if !(ok_j && ok_i) {
+                    return None;
+                }
+                let m = N as i32 - 1;
+                let (r0, c0) = (_mm256_cvtsi256_si32(mj) & m, _mm256_cvtsi256_si32(mi) & m);
+                let row = |r: i32| _mm256_loadu_ps(table.add((((r0 + r) & m) * STRIDE + c0) as usize));
+                let (w0, w1, w2) = (row(0), row(1), row(2));
+                let sel = _mm256_castsi256_ps(_mm256_cmpeq_epi32(dj, si(1)));
+                let di1 = _mm256_add_epi32(di, si(1));
+                let p = _mm256_permutevar8x32_ps;
+                // (lower major, lower minor), (upper, lower), (lower, upper), (upper, upper)
+                let ll = blend(p(w0, di), p(w1, di), sel);
+                let ul = blend(p(w1, di), p(w2, di), sel);
+                let lu = blend(p(w0, di1), p(w1, di1), sel);
+                let uu = blend(p(w1, di1), p(w2, di1), sel);
+                Some((ll, ul, lu, uu))
+            };
+            let value_noise = |x, y, rows_first: bool| {
                 let (ix, fx) = floor_i(x);
                 let (iy, fy) = floor_i(y);
                 let (tx, ty) = (sub(x, fx), sub(y, fy));
-                let m = si(N as i32 - 1);
-                let x0 = _mm256_and_si256(ix, m);
-                let x1 = _mm256_and_si256(_mm256_add_epi32(x0, si(1)), m);
-                let y0 = _mm256_and_si256(iy, m);
-                let y1 = _mm256_and_si256(_mm256_add_epi32(y0, si(1)), m);
-                const { assert!(N == 1 << 6) };
-                let (y0, y1) = (_mm256_slli_epi32::<6>(y0), _mm256_slli_epi32::<6>(y1));
-                let g = |i| _mm256_i32gather_ps::<4>(lattice, i);
-                let (a, b) = (g(_mm256_add_epi32(y0, x0)), g(_mm256_add_epi32(y0, x1)));
-                let (c, d) = (g(_mm256_add_epi32(y1, x0)), g(_mm256_add_epi32(y1, x1)));
+                let by_rows = || window(rows, iy, ix).map(|(ll, ul, lu, uu)| ((ll, lu, ul, uu), 1));
+                let by_cols = || window(cols, ix, iy).map(|(ll, ul, lu, uu)| ((ll, ul, lu, uu), 2));
+                let found = if rows_first { by_rows().or_else(by_cols) } else { by_cols().or_else(by_rows) };
+                #[cfg(test)]
+                WOOD_WINDOWS[found.map_or(0, |f| f.1)].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let found = found.map(|f| f.0);
+                let (a, b, c, d) = match found {
+                    Some(v) => v,
+                    None => {
+                        let m = si(N as i32 - 1);
+                        let x0 = _mm256_and_si256(ix, m);
+                        let x1 = _mm256_and_si256(_mm256_add_epi32(x0, si(1)), m);
+                        let y0 = _mm256_and_si256(iy, m);
+                        let y1 = _mm256_and_si256(_mm256_add_epi32(y0, si(1)), m);
+                        let (y0, y1) = (_mm256_mullo_epi32(y0, si(STRIDE)), _mm256_mullo_epi32(y1, si(STRIDE)));
+                        let g = |i| _mm256_i32gather_ps::<4>(rows, i);
+                        (
+                            g(_mm256_add_epi32(y0, x0)),
+                            g(_mm256_add_epi32(y0, x1)),
+                            g(_mm256_add_epi32(y1, x0)),
+                            g(_mm256_add_epi32(y1, x1)),
+                        )
+                    }
+                };
                 let (two, three) = (s(2.0), s(3.0));
                 let sx = mul(mul(tx, tx), sub(three, mul(two, tx)));
                 let sy = mul(mul(ty, ty), sub(three, mul(two, ty)));
@@ -559,8 +632,9 @@ impl TextureEval {
                 add(ab, mul(sub(cd, ab), sy))
             };
             let (x, y) = (mul(u, s(self.inv_scale)), mul(v, s(self.inv_scale)));
-            let warp = value_noise(mul(x, s(0.15)), mul(y, s(0.6)));
-            let grain = value_noise(add(mul(x, s(0.8)), s(31.0)), mul(y, s(12.0)));
+            // the warp's cells are wide (most packets in one or two), the grain's narrow across v
+            let warp = value_noise(mul(x, s(0.15)), mul(y, s(0.6)), true);
+            let grain = value_noise(add(mul(x, s(0.8)), s(31.0)), mul(y, s(12.0)), false);
             // fract(y + warp · 2.5)
             let q = add(y, mul(warp, s(2.5)));
             let r = sub(q, _mm256_cvtepi32_ps(_mm256_cvttps_epi32(clamp30(q))));
@@ -586,6 +660,41 @@ impl TextureEval {
         }
     }
 }
+
+/// [`TextureEval::uv8`] in AVX2 registers: the same comparisons of the normal's magnitudes and
+/// the same picks, as blends.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn uv8_avx2(
+    p: &[Lanes; 3],
+    n: &[Lanes; 3],
+) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+    use std::arch::x86_64::*;
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); the loads
+    // are unaligned ones of whole eight-lane arrays.
+    unsafe {
+        let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+        let (px, py, pz) = (ld(&p[0]), ld(&p[1]), ld(&p[2]));
+        let abs = |v| _mm256_andnot_ps(_mm256_set1_ps(-0.0), v);
+        let (ax, ay, az) = (abs(ld(&n[0])), abs(ld(&n[1])), abs(ld(&n[2])));
+        let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
+        let zdom = _mm256_and_ps(ge(az, ax), ge(az, ay));
+        let xdom = ge(ax, ay);
+        // z dominant: (x, y); else x dominant: (y, z); else (x, z)
+        let u = _mm256_blendv_ps(_mm256_blendv_ps(px, py, xdom), px, zdom);
+        let v = _mm256_blendv_ps(pz, py, zdom);
+        (u, v)
+    }
+}
+
+/// Value-noise lookups of the AVX2 `Wood` lanes by gathers, row windows and column windows
+/// (tests).
+#[cfg(test)]
+static WOOD_WINDOWS: [std::sync::atomic::AtomicUsize; 3] = [const { std::sync::atomic::AtomicUsize::new(0) }; 3];
 
 /// Value noise on the periodic lattice (`N`-cell torus) at lattice coordinates `p`.
 fn lattice_noise(l: &[f32; N * N], p: Vec2) -> f32 {
@@ -714,6 +823,51 @@ mod tests {
                     assert_eq!(lanes(a), want, "{what} avx2");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn wood_lanes_along_rows_of_pixels_give_the_bits_of_one_point_at_a_time() {
+        // eight points a short step apart (a packet of one surface): the AVX2 lanes read the
+        // lattice by windows of rows or columns where the cells allow, else by gathers
+        #[cfg(target_arch = "x86_64")]
+        if simd::Level::Avx2.supported() {
+            use std::sync::atomic::Ordering::Relaxed;
+            let m = Material {
+                name: "w".into(),
+                color: Vec3::new(0.8, 0.62, 0.4),
+                color2: Vec3::new(0.5, 0.33, 0.18),
+                pattern: Pattern::Wood { scale: 0.05, seed: 9 },
+            };
+            let t = TextureEval::new(&m);
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let before = WOOD_WINDOWS.each_ref().map(|c| c.load(Relaxed));
+            for round in 0..20_000 {
+                // around the origin and far out (the lattice wraps many times, negative too)
+                let r = [0.5f32, 8.0, 300.0][round % 3];
+                let p0 = Vec3::new(rng.random_range(-r..r), rng.random_range(-r..r), rng.random_range(-r..r));
+                let len = [1e-4f32, 3e-3, 2e-2, 0.2][round % 4];
+                let step = Vec3::new(rng.random_range(-len..len), rng.random_range(-len..len), rng.random_range(-len..len));
+                let nrm = [Vec3::Z, Vec3::X, -Vec3::Y, Vec3::new(0.3, -0.5, 0.8)][(round / 4) % 4];
+                let (mut p, mut n) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
+                for k in 0..LANES {
+                    let q = p0 + step * k as f32;
+                    for c in 0..3 {
+                        p[c][k] = q[c];
+                        n[c][k] = nrm[c];
+                    }
+                }
+                // SAFETY: the CPU has AVX2 (checked).
+                let a = unsafe { t.albedo8_avx2(&p, &n) };
+                for k in 0..LANES {
+                    let want = t.albedo(Vec3::new(p[0][k], p[1][k], p[2][k]), nrm);
+                    let got = Vec3::new(a[0][k], a[1][k], a[2][k]);
+                    assert_eq!(got.to_array().map(f32::to_bits), want.to_array().map(f32::to_bits), "{p0} {step}");
+                }
+            }
+            let by = |k: usize| WOOD_WINDOWS[k].load(Relaxed) - before[k];
+            // both ways taken often (the counters are shared with other tests: at least these)
+            assert!(by(0) > 2000 && by(1) > 2000 && by(2) > 2000, "gathers, rows, columns {:?}", [by(0), by(1), by(2)]);
         }
     }
 
