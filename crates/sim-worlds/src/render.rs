@@ -742,7 +742,12 @@ impl Renderer {
             let ordered = _mm256_permutevar8x32_epi32(packed, _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7));
             let mut bytes = [0u8; 32];
             _mm256_storeu_si256(bytes.as_mut_ptr() as *mut __m256i, ordered);
-            out.copy_from_slice(&bytes[..3 * n]);
+            if n == LANES {
+                // a fixed-length copy (no library call)
+                out.copy_from_slice(&bytes[..3 * LANES]);
+            } else {
+                out.copy_from_slice(&bytes[..3 * n]);
+            }
         }
     }
 
