@@ -451,7 +451,6 @@ impl Renderer {
     ) {
         let cam = frame.cam;
         let (wu, band) = (cam.width(), cam.tile as usize);
-        let mut ibuf = vec![u16::MAX; wu * band];
         let rows = band.min(cam.height() - ty * band);
         // the columns of each row of the band to render
         let span = |r: usize| match spans {
@@ -461,9 +460,11 @@ impl Renderer {
             }
             None => (0, wu),
         };
+        let mut ibuf = Vec::new();
         let Some(c) = rgb_band else {
             // depth only: traced straight into the band (only the spans' pixels are written)
             if let Some(d) = depth_band {
+                ibuf.resize(wu * band, u16::MAX);
                 self.trace_band::<AVX2>(frame, ty, rows, &span, d, &mut ibuf);
             }
             return;
@@ -476,6 +477,7 @@ impl Renderer {
             return;
         }
         let mut tbuf = vec![0f32; wu * band];
+        ibuf.resize(wu * band, u16::MAX);
         self.trace_band::<AVX2>(frame, ty, rows, &span, &mut tbuf, &mut ibuf);
         if let Some(d) = depth_band {
             for r in 0..rows {
@@ -560,7 +562,12 @@ impl Renderer {
                     // SAFETY: this function's contract (AVX2).
                     let (ts, ids) = unsafe { trace_packet_avx2(frame, cands, rays) };
                     if let Some(d) = depth.as_deref_mut() {
-                        d[r * w + i..r * w + i + n].copy_from_slice(&ts[..n]);
+                        if n == LANES {
+                            // a fixed-length copy (no library call)
+                            d[r * w + i..r * w + i + LANES].copy_from_slice(&ts);
+                        } else {
+                            d[r * w + i..r * w + i + n].copy_from_slice(&ts[..n]);
+                        }
                     }
                     // SAFETY: as above.
                     unsafe {
@@ -610,12 +617,17 @@ impl Renderer {
             }
             &padded
         };
-        let mut fin = 0u32;
-        for (k, t) in ts.iter().enumerate() {
-            fin |= (t.is_finite() as u32) << k;
-        }
+        // SAFETY: AVX2 is available (this function's contract); the loads are unaligned ones of
+        // whole eight-lane arrays (`ids`: 16 bytes).
+        let (fin, one_id) = unsafe {
+            let t = _mm256_loadu_ps(ts.as_ptr());
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(_mm256_set1_ps(-0.0), t), _mm256_set1_ps(f32::INFINITY));
+            let id = _mm_loadu_si128(ids.as_ptr() as *const __m128i);
+            let same = _mm_cmpeq_epi16(id, _mm_set1_epi16(ids[0] as i16));
+            (_mm256_movemask_ps(finite) as u32, _mm_movemask_epi8(same) == 0xffff)
+        };
         let bg = self.background;
-        let (p, nrm, alb) = if fin == 0xff && ids.iter().all(|&k| k == ids[0]) {
+        let (p, nrm, alb) = if fin == 0xff && one_id {
             // eight pixels on one primitive (or the floor)
             // SAFETY: this function's contract (AVX2).
             unsafe { self.shade8_avx2_lanes(frame, rc, cpos, ids[0], rays8, ts) }
@@ -650,7 +662,8 @@ impl Renderer {
         };
         // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
         // stores are unaligned ones of whole eight-lane arrays, of 24 floats of the noise table
-        // inside its length (checked), and of 16 + 8 bytes of a 32-byte array.
+        // inside its length (checked), of 32 bytes of a 32-byte array and of 16 + 8 bytes of
+        // `out` when it has 24.
         unsafe {
             let s = _mm256_set1_ps;
             let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
@@ -685,34 +698,25 @@ impl Renderer {
                     }
                 }
             }
-            let finite = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
-                _mm256_and_si256(_mm256_set1_epi32(fin as i32), _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128)),
-                _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128),
-            ));
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(
+                _mm256_andnot_ps(s(-0.0), _mm256_loadu_ps(ts.as_ptr())),
+                s(f32::INFINITY),
+            );
             let l = mul(blend(one, lit, finite), s(255.0));
             let (cr, cg, cb) = (mul(ld(&alb[0]), l), mul(ld(&alb[1]), l), mul(ld(&alb[2]), l));
-            // interleaved: r0 g0 b0 r1 … as three vectors of eight (pixel of each float, then the
-            // channel picked by a blend)
-            let perm = |v, idx| _mm256_permutevar8x32_ps(v, idx);
-            let aos = |idx, gm: i32, bm: i32| {
-                let (r, g, b) = (perm(cr, idx), perm(cg, idx), perm(cb, idx));
-                (r, g, b, gm, bm)
+            // interleaved: r0 g0 b0 r1 … as three vectors of eight (the pixel of each float by a
+            // permute, then its channel by blends)
+            let perm = |idx| {
+                let idx = _mm256_loadu_si256(idx as *const [i32; LANES] as *const __m256i);
+                (_mm256_permutevar8x32_ps(cr, idx), _mm256_permutevar8x32_ps(cg, idx), _mm256_permutevar8x32_ps(cb, idx))
             };
-            let pick = |(r, g, b, gm, bm): (__m256, __m256, __m256, i32, i32)| {
-                // blend masks by value: the immediates of `_mm256_blend_ps` must be constants
-                let m = |bits: i32| {
-                    _mm256_castsi256_ps(_mm256_cmpeq_epi32(
-                        _mm256_and_si256(_mm256_set1_epi32(bits), _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128)),
-                        _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128),
-                    ))
-                };
-                blend(blend(r, g, m(gm)), b, m(bm))
-            };
-            let mut v = [
-                pick(aos(_mm256_setr_epi32(0, 0, 0, 1, 1, 1, 2, 2), 0x92, 0x24)),
-                pick(aos(_mm256_setr_epi32(2, 3, 3, 3, 4, 4, 4, 5), 0x24, 0x49)),
-                pick(aos(_mm256_setr_epi32(5, 5, 6, 6, 6, 7, 7, 7), 0x49, 0x92)),
-            ];
+            let (r, g, b) = perm(&[0, 0, 0, 1, 1, 1, 2, 2]);
+            let v0 = _mm256_blend_ps::<0x24>(_mm256_blend_ps::<0x92>(r, g), b);
+            let (r, g, b) = perm(&[2, 3, 3, 3, 4, 4, 4, 5]);
+            let v1 = _mm256_blend_ps::<0x49>(_mm256_blend_ps::<0x24>(r, g), b);
+            let (r, g, b) = perm(&[5, 5, 6, 6, 6, 7, 7, 7]);
+            let v2 = _mm256_blend_ps::<0x92>(_mm256_blend_ps::<0x49>(r, g), b);
+            let mut v = [v0, v1, v2];
             if let Some((off, sigma)) = noise {
                 let table = noise_table();
                 let base = off.wrapping_add(3 * i) & (NOISE_LEN - 1);
@@ -740,12 +744,13 @@ impl Renderer {
             // bytes per 128-bit half: a0..3 b0..3 c0..3 c0..3 | a4..7 b4..7 c4..7 c4..7
             let packed = _mm256_packus_epi16(_mm256_packus_epi32(a, b), _mm256_packus_epi32(c, c));
             let ordered = _mm256_permutevar8x32_epi32(packed, _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7));
-            let mut bytes = [0u8; 32];
-            _mm256_storeu_si256(bytes.as_mut_ptr() as *mut __m256i, ordered);
             if n == LANES {
-                // a fixed-length copy (no library call)
-                out.copy_from_slice(&bytes[..3 * LANES]);
+                // 16 + 8 bytes: `out` has 3 · LANES = 24 (asserted above)
+                _mm_storeu_si128(out.as_mut_ptr() as *mut __m128i, _mm256_castsi256_si128(ordered));
+                _mm_storel_epi64(out.as_mut_ptr().add(16) as *mut __m128i, _mm256_extracti128_si256::<1>(ordered));
             } else {
+                let mut bytes = [0u8; 32];
+                _mm256_storeu_si256(bytes.as_mut_ptr() as *mut __m256i, ordered);
                 out.copy_from_slice(&bytes[..3 * n]);
             }
         }
@@ -1869,17 +1874,20 @@ mod tests {
         let cam = CameraModel::new(
             pinhole(96, 54, 116.0, Distortion::from_array([-0.05, 0.01, 0.0, 0.0, 0.0])).unwrap(),
         );
-        let s = RenderSettings { noise_sigma: 2.0, noise_seed: 5, parallel: false };
         let mut out = Vec::new();
         let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
         for &level in &levels {
             let mut v = Vec::new();
             for (eye, target) in [((3.5, 6.5, 0.25), (2.0, 4.0, 0.3)), ((1.0, 1.0, 1.2), (6.0, 8.0, 0.2))] {
-                let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
-                let mut rgb = rgb_image(96, 54);
-                let mut depth = depth_image(96, 54);
-                r.render_at(level, &cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
-                v.push((rgb, depth.data().iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
+                // with and without pixel noise
+                for noise_sigma in [2.0, 0.0] {
+                    let s = RenderSettings { noise_sigma, noise_seed: 5, parallel: false };
+                    let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
+                    let mut rgb = rgb_image(96, 54);
+                    let mut depth = depth_image(96, 54);
+                    r.render_at(level, &cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
+                    v.push((rgb, depth.data().iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
+                }
             }
             out.push(v);
         }
