@@ -647,7 +647,7 @@ impl Renderer {
                 while todo != 0 {
                     let id = ids[todo.trailing_zeros() as usize];
                     // SAFETY: this function's contract (AVX2).
-                    let (pp, nn, aa) = unsafe { self.shade8_avx2_lanes(frame, rc, cpos, id, rays8, &safe) };
+                    let (pp, nn, aa) = unsafe { self.shade8_avx2_apart(frame, rc, cpos, id, rays8, &safe) };
                     for k in 0..LANES {
                         if todo & (1 << k) != 0 && ids[k] == id {
                             todo &= !(1 << k);
@@ -754,6 +754,28 @@ impl Renderer {
                 out.copy_from_slice(&bytes[..3 * n]);
             }
         }
+    }
+
+    /// [`Renderer::shade8_avx2_lanes`] not inlined: for the mixed packets, so that the packets
+    /// on one primitive have the shading inlined.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    #[allow(clippy::type_complexity)]
+    unsafe fn shade8_avx2_apart(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        id: u16,
+        rays: &[Vec3],
+        ts: &[f32],
+    ) -> ([Lanes; 3], [Lanes; 3], [Lanes; 3]) {
+        // SAFETY: this function's contract (AVX2).
+        unsafe { self.shade8_avx2_lanes(frame, rc, cpos, id, rays, ts) }
     }
 
     /// [`Renderer::shade8`] with AVX2 (for [`Renderer::shade_packet_avx2`]).
