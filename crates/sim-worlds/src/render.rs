@@ -1218,16 +1218,20 @@ unsafe fn trace_packet_avx2(
             let tmax = mn(mx(a_x, b_x), mn(mx(a_y, b_y), mx(a_z, b_z)));
             _mm256_blendv_ps(inf, tmin, and(le(tmin, tmax), ge(tmin, near)))
         };
-        let (wx, wy, wz) = rot(&frame.rc);
-        let (ix, iy, iz) = (div(one, wx), div(one, wy), div(one, wz));
+        // the world ray's reciprocals, for the aligned cuboids (computed at the first)
+        let mut inv_w = None;
         let mut best = inf;
         let mut id = _mm256_set1_epi32(u16::MAX as i32);
         if let Some((fnl, fk)) = frame.floor
             && fk < 0.0
         {
             let nd = add(add(mul(s(fnl.x), dx), mul(s(fnl.y), dy)), s(fnl.z));
-            let tt = div(s(fk), nd);
-            best = _mm256_blendv_ps(best, tt, and(lt(nd, _mm256_setzero_ps()), ge(tt, near)));
+            let down = lt(nd, _mm256_setzero_ps());
+            // (no lane looking down: no lane takes the floor)
+            if _mm256_movemask_ps(down) != 0 {
+                let tt = div(s(fk), nd);
+                best = _mm256_blendv_ps(best, tt, and(down, ge(tt, near)));
+            }
         }
         let sign = s(-0.0);
         for &(zmin, pi) in cands {
@@ -1238,6 +1242,10 @@ unsafe fn trace_packet_avx2(
             }
             let fp = &frame.prims[pi as usize];
             let tt = if fp.aligned {
+                let (ix, iy, iz) = *inv_w.get_or_insert_with(|| {
+                    let (wx, wy, wz) = rot(&frame.rc);
+                    (div(one, wx), div(one, wy), div(one, wz))
+                });
                 slab(fp, ix, iy, iz)
             } else {
                 let (lx, ly, lz) = rot(&fp.rot);
@@ -1252,13 +1260,16 @@ unsafe fn trace_packet_avx2(
                         let a = add(add(mul(lx, lx), mul(ly, ly)), mul(lz, lz));
                         let b = add(add(mul(s(o.x), lx), mul(s(o.y), ly)), mul(s(o.z), lz));
                         let disc = sub(mul(b, b), mul(a, s(c)));
+                        let meets = and(lt(b, _mm256_setzero_ps()), ge(disc, _mm256_setzero_ps()));
+                        if _mm256_movemask_ps(meets) == 0 {
+                            // no lane meets the sphere: no lane takes it
+                            continue;
+                        }
                         let t = div(
                             s(c),
                             add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, _mm256_setzero_ps()))),
                         );
-                        let ok =
-                            and(and(lt(b, _mm256_setzero_ps()), ge(disc, _mm256_setzero_ps())), ge(t, near));
-                        _mm256_blendv_ps(inf, t, ok)
+                        _mm256_blendv_ps(inf, t, and(meets, ge(t, near)))
                     }
                     Shape::Cylinder { radius, half_height } => {
                         let c = o.x * o.x + o.y * o.y - radius * radius;
@@ -1269,14 +1280,15 @@ unsafe fn trace_packet_avx2(
                             let a = add(mul(lx, lx), mul(ly, ly));
                             let b = add(mul(s(o.x), lx), mul(s(o.y), ly));
                             let disc = sub(mul(b, b), mul(a, s(c)));
-                            let t = div(s(c), add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, zero))));
-                            let z = add(s(o.z), mul(t, lz));
-                            let absz = _mm256_andnot_ps(sign, z);
-                            let ok = and(
-                                and(and(gt(a, zero), ge(disc, zero)), and(lt(b, zero), ge(t, near))),
-                                le(absz, s(half_height)),
-                            );
-                            bc = _mm256_blendv_ps(inf, t, ok);
+                            let meets = and(and(gt(a, zero), ge(disc, zero)), lt(b, zero));
+                            // (no lane meets the side: none takes it)
+                            if _mm256_movemask_ps(meets) != 0 {
+                                let t = div(s(c), add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, zero))));
+                                let z = add(s(o.z), mul(t, lz));
+                                let absz = _mm256_andnot_ps(sign, z);
+                                let ok = and(and(meets, ge(t, near)), le(absz, s(half_height)));
+                                bc = _mm256_blendv_ps(inf, t, ok);
+                            }
                         }
                         let cap = if o.z > half_height {
                             Some((half_height, true))
@@ -1285,11 +1297,14 @@ unsafe fn trace_packet_avx2(
                         } else {
                             None
                         };
-                        if let Some((zc, down)) = cap {
+                        if let Some((zc, down)) = cap
+                            && let facing = if down { lt(lz, zero) } else { gt(lz, zero) }
+                            // (no lane facing the cap: none takes it)
+                            && _mm256_movemask_ps(facing) != 0
+                        {
                             let t = div(s(zc - o.z), lz);
                             let x = add(s(o.x), mul(t, lx));
                             let y = add(s(o.y), mul(t, ly));
-                            let facing = if down { lt(lz, zero) } else { gt(lz, zero) };
                             let ok = and(
                                 and(facing, ge(t, near)),
                                 and(le(add(mul(x, x), mul(y, y)), s(rr)), lt(t, bc)),
