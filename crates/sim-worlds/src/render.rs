@@ -674,7 +674,9 @@ impl Renderer {
             let dot = |x, y, z, v: Vec3| add(add(mul(s(v.x), x), mul(s(v.y), y)), mul(s(v.z), z));
             // the lights in order: ambient + Σ intensity · max(0, n·l)
             let mut lit = s(self.ambient);
-            for l in &self.lights {
+            // (no lights where no lane hits: background lanes take light 1)
+            let lights = if fin == 0 { &[][..] } else { &self.lights[..] };
+            for l in lights {
                 match *l {
                     Light::Directional { direction, intensity } => {
                         lit = add(lit, mul(s(intensity), mx(dot(nx, ny, nz, -direction), zero)));
@@ -1184,12 +1186,25 @@ unsafe fn trace_packet_avx2(
     rays: &[Vec3],
 ) -> ([f32; LANES], [u16; LANES]) {
     use std::arch::x86_64::*;
-    let (ax, ay) = ray_lanes(rays);
     // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
-    // stores are unaligned ones of whole `[f32; 8]` / `[i32; 8]` arrays.
+    // stores are unaligned ones of whole `[f32; 8]` / `[i32; 8]` arrays, and of the 24 floats of
+    // eight rays (`Vec3` is `repr(C)`: x, y, z).
     unsafe {
-        let dx = _mm256_loadu_ps(ax.as_ptr());
-        let dy = _mm256_loadu_ps(ay.as_ptr());
+        let (dx, dy) = if rays.len() == LANES {
+            // x and y of the eight rays from their 24 floats: blends, then permutes
+            let f = rays.as_ptr() as *const f32;
+            let (m0, m1, m2) = (_mm256_loadu_ps(f), _mm256_loadu_ps(f.add(8)), _mm256_loadu_ps(f.add(16)));
+            let idx = |v: &[i32; LANES]| _mm256_loadu_si256(v.as_ptr() as *const __m256i);
+            let x = _mm256_blend_ps::<0b0010_0100>(_mm256_blend_ps::<0b1001_0010>(m0, m1), m2);
+            let y = _mm256_blend_ps::<0b0100_1001>(_mm256_blend_ps::<0b0010_0100>(m0, m1), m2);
+            (
+                _mm256_permutevar8x32_ps(x, idx(&[0, 3, 6, 1, 4, 7, 2, 5])),
+                _mm256_permutevar8x32_ps(y, idx(&[1, 4, 7, 2, 5, 0, 3, 6])),
+            )
+        } else {
+            let (ax, ay) = ray_lanes(rays);
+            (_mm256_loadu_ps(ax.as_ptr()), _mm256_loadu_ps(ay.as_ptr()))
+        };
         let s = _mm256_set1_ps;
         let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
         let (mn, mx) = (_mm256_min_ps, _mm256_max_ps);
@@ -1314,6 +1329,9 @@ unsafe fn trace_packet_avx2(
                         bc
                     }
                     Shape::Capsule { .. } => {
+                        let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
+                        _mm256_storeu_ps(ax.as_mut_ptr(), dx);
+                        _mm256_storeu_ps(ay.as_mut_ptr(), dy);
                         let mut v = [f32::INFINITY; LANES];
                         for (k, v) in v.iter_mut().enumerate() {
                             *v = intersect(fp, Vec3::new(ax[k], ay[k], 1.0));
