@@ -15,7 +15,10 @@
 //! stored as 8-bit. Eight pixels of one primitive (or the floor), or of background, are shaded
 //! together: points, normals and albedos as lanes (every shape and material; in AVX2 registers
 //! when the CPU has them), lane by lane with the operations of one pixel alone, so the bits do
-//! not depend on the packets or the SIMD level; the lighting and the colours are row passes.
+//! not depend on the packets or the SIMD level. The portable build lights and colours in row
+//! passes; with AVX2 each packet is traced, shaded (once per primitive it holds, the others'
+//! lanes masked), lit, coloured, noised and packed to 8 bits in registers, with no intermediate
+//! arrays.
 //! Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
 //! uniforms per sample, from a fixed table; each row reads a window of it at an offset hashed from
 //! (seed, row)), so it is identical with or without threads.
@@ -571,7 +574,17 @@ impl Renderer {
                     }
                     // SAFETY: as above.
                     unsafe {
-                        self.shade_packet_avx2(frame, rc, cpos, rays, &ts, &ids, noise, i, &mut orow[3 * i..3 * (i + n)])
+                        self.shade_packet_avx2(
+                            frame,
+                            rc,
+                            cpos,
+                            rays,
+                            &ts,
+                            &ids,
+                            noise,
+                            i,
+                            &mut orow[3 * i..3 * (i + n)],
+                        )
                     };
                     i += n;
                 }
@@ -621,7 +634,10 @@ impl Renderer {
         // whole eight-lane arrays (`ids`: 16 bytes).
         let (fin, one_id) = unsafe {
             let t = _mm256_loadu_ps(ts.as_ptr());
-            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(_mm256_set1_ps(-0.0), t), _mm256_set1_ps(f32::INFINITY));
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(
+                _mm256_andnot_ps(_mm256_set1_ps(-0.0), t),
+                _mm256_set1_ps(f32::INFINITY),
+            );
             let id = _mm_loadu_si128(ids.as_ptr() as *const __m128i);
             let same = _mm_cmpeq_epi16(id, _mm_set1_epi16(ids[0] as i16));
             (_mm256_movemask_ps(finite) as u32, _mm_movemask_epi8(same) == 0xffff)
@@ -633,7 +649,8 @@ impl Renderer {
             unsafe { self.shade8_avx2_lanes(frame, rc, cpos, ids[0], rays8, ts) }
         } else {
             // background lanes: the background colour and a zero normal (their light is 1)
-            let mut acc = ([[0f32; LANES]; 3], [[0f32; LANES]; 3], [[bg.x; LANES], [bg.y; LANES], [bg.z; LANES]]);
+            let mut acc =
+                ([[0f32; LANES]; 3], [[0f32; LANES]; 3], [[bg.x; LANES], [bg.y; LANES], [bg.z; LANES]]);
             if fin != 0 {
                 // each primitive of the packet over all lanes (other lanes at depth 1 where theirs
                 // is not finite), kept on its own lanes
@@ -693,8 +710,11 @@ impl Renderer {
                             _mm256_cmp_ps::<_CMP_LT_OQ>(abs, s(f32::INFINITY)),
                             _mm256_cmp_ps::<_CMP_GT_OQ>(rcp, zero),
                         );
-                        let (ux, uy, uz) =
-                            (blend(zero, mul(vx, rcp), ok), blend(zero, mul(vy, rcp), ok), blend(zero, mul(vz, rcp), ok));
+                        let (ux, uy, uz) = (
+                            blend(zero, mul(vx, rcp), ok),
+                            blend(zero, mul(vy, rcp), ok),
+                            blend(zero, mul(vz, rcp), ok),
+                        );
                         let d = add(add(mul(ux, nx), mul(uy, ny)), mul(uz, nz));
                         lit = add(lit, mul(s(intensity), mx(d, zero)));
                     }
@@ -710,7 +730,11 @@ impl Renderer {
             // permute, then its channel by blends)
             let perm = |idx| {
                 let idx = _mm256_loadu_si256(idx as *const [i32; LANES] as *const __m256i);
-                (_mm256_permutevar8x32_ps(cr, idx), _mm256_permutevar8x32_ps(cg, idx), _mm256_permutevar8x32_ps(cb, idx))
+                (
+                    _mm256_permutevar8x32_ps(cr, idx),
+                    _mm256_permutevar8x32_ps(cg, idx),
+                    _mm256_permutevar8x32_ps(cb, idx),
+                )
             };
             let (r, g, b) = perm(&[0, 0, 0, 1, 1, 1, 2, 2]);
             let v0 = _mm256_blend_ps::<0x24>(_mm256_blend_ps::<0x92>(r, g), b);
@@ -749,7 +773,10 @@ impl Renderer {
             if n == LANES {
                 // 16 + 8 bytes: `out` has 3 · LANES = 24 (asserted above)
                 _mm_storeu_si128(out.as_mut_ptr() as *mut __m128i, _mm256_castsi256_si128(ordered));
-                _mm_storel_epi64(out.as_mut_ptr().add(16) as *mut __m128i, _mm256_extracti128_si256::<1>(ordered));
+                _mm_storel_epi64(
+                    out.as_mut_ptr().add(16) as *mut __m128i,
+                    _mm256_extracti128_si256::<1>(ordered),
+                );
             } else {
                 let mut bytes = [0u8; 32];
                 _mm256_storeu_si256(bytes.as_mut_ptr() as *mut __m256i, ordered);
@@ -1298,7 +1325,8 @@ unsafe fn trace_packet_avx2(
                             let meets = and(and(gt(a, zero), ge(disc, zero)), lt(b, zero));
                             // (no lane meets the side: none takes it)
                             if _mm256_movemask_ps(meets) != 0 {
-                                let t = div(s(c), add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, zero))));
+                                let t =
+                                    div(s(c), add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, zero))));
                                 let z = add(s(o.z), mul(t, lz));
                                 let absz = _mm256_andnot_ps(sign, z);
                                 let ok = and(and(meets, ge(t, near)), le(absz, s(half_height)));

@@ -7,8 +7,9 @@
 //! (ChaCha8), so the same seed gives the same texture on every machine. The 3-octave `Noise`
 //! pattern is periodic over the lattice and baked once per seed into a 512 × 512 tile (8 texels a
 //! cell), looked up bilinearly; wood and brick are evaluated per point. The renderer evaluates
-//! eight points at once (`TextureEval::albedo8`: lanes, in AVX2 registers for wood and brick)
-//! with the bits of one point at a time.
+//! eight points at once (`TextureEval::albedo8`: lanes, in AVX2 registers for wood and brick;
+//! wood reads its lattice by windows of three rows or columns where the eight points' cells
+//! allow, else by gathers) with the bits of one point at a time.
 //!
 //! The chessboard is the one object-mapped material: its squares lie in the local x–y plane of the
 //! one object that wears it (the renderer hands the texture that object's pose, also after
@@ -614,7 +615,8 @@ impl TextureEval {
                         let x1 = _mm256_and_si256(_mm256_add_epi32(x0, si(1)), m);
                         let y0 = _mm256_and_si256(iy, m);
                         let y1 = _mm256_and_si256(_mm256_add_epi32(y0, si(1)), m);
-                        let (y0, y1) = (_mm256_mullo_epi32(y0, si(STRIDE)), _mm256_mullo_epi32(y1, si(STRIDE)));
+                        let (y0, y1) =
+                            (_mm256_mullo_epi32(y0, si(STRIDE)), _mm256_mullo_epi32(y1, si(STRIDE)));
                         let g = |i| _mm256_i32gather_ps::<4>(rows, i);
                         (
                             g(_mm256_add_epi32(y0, x0)),
@@ -694,7 +696,8 @@ pub(crate) unsafe fn uv8_avx2(
 /// Value-noise lookups of the AVX2 `Wood` lanes by gathers, row windows and column windows
 /// (tests).
 #[cfg(test)]
-static WOOD_WINDOWS: [std::sync::atomic::AtomicUsize; 3] = [const { std::sync::atomic::AtomicUsize::new(0) }; 3];
+static WOOD_WINDOWS: [std::sync::atomic::AtomicUsize; 3] =
+    [const { std::sync::atomic::AtomicUsize::new(0) }; 3];
 
 /// Value noise on the periodic lattice (`N`-cell torus) at lattice coordinates `p`.
 fn lattice_noise(l: &[f32; N * N], p: Vec2) -> f32 {
@@ -847,7 +850,11 @@ mod tests {
                 let r = [0.5f32, 8.0, 300.0][round % 3];
                 let p0 = Vec3::new(rng.random_range(-r..r), rng.random_range(-r..r), rng.random_range(-r..r));
                 let len = [1e-4f32, 3e-3, 2e-2, 0.2][round % 4];
-                let step = Vec3::new(rng.random_range(-len..len), rng.random_range(-len..len), rng.random_range(-len..len));
+                let step = Vec3::new(
+                    rng.random_range(-len..len),
+                    rng.random_range(-len..len),
+                    rng.random_range(-len..len),
+                );
                 let nrm = [Vec3::Z, Vec3::X, -Vec3::Y, Vec3::new(0.3, -0.5, 0.8)][(round / 4) % 4];
                 let (mut p, mut n) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
                 for k in 0..LANES {
@@ -862,12 +869,20 @@ mod tests {
                 for k in 0..LANES {
                     let want = t.albedo(Vec3::new(p[0][k], p[1][k], p[2][k]), nrm);
                     let got = Vec3::new(a[0][k], a[1][k], a[2][k]);
-                    assert_eq!(got.to_array().map(f32::to_bits), want.to_array().map(f32::to_bits), "{p0} {step}");
+                    assert_eq!(
+                        got.to_array().map(f32::to_bits),
+                        want.to_array().map(f32::to_bits),
+                        "{p0} {step}"
+                    );
                 }
             }
             let by = |k: usize| WOOD_WINDOWS[k].load(Relaxed) - before[k];
             // both ways taken often (the counters are shared with other tests: at least these)
-            assert!(by(0) > 2000 && by(1) > 2000 && by(2) > 2000, "gathers, rows, columns {:?}", [by(0), by(1), by(2)]);
+            assert!(
+                by(0) > 2000 && by(1) > 2000 && by(2) > 2000,
+                "gathers, rows, columns {:?}",
+                [by(0), by(1), by(2)]
+            );
         }
     }
 
