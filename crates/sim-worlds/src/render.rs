@@ -15,7 +15,10 @@
 //! stored as 8-bit. Eight pixels of one primitive (or the floor), or of background, are shaded
 //! together: points, normals and albedos as lanes (every shape and material; in AVX2 registers
 //! when the CPU has them), lane by lane with the operations of one pixel alone, so the bits do
-//! not depend on the packets or the SIMD level; the lighting and the colours are row passes.
+//! not depend on the packets or the SIMD level. The portable build lights and colours in row
+//! passes; with AVX2 each packet is traced, shaded (once per primitive it holds, the others'
+//! lanes masked), lit, coloured, noised and packed to 8 bits in registers, with no intermediate
+//! arrays.
 //! Optional pixel noise is approximately Gaussian (Irwin–Hall sum of four hashed
 //! uniforms per sample, from a fixed table; each row reads a window of it at an offset hashed from
 //! (seed, row)), so it is identical with or without threads.
@@ -451,7 +454,6 @@ impl Renderer {
     ) {
         let cam = frame.cam;
         let (wu, band) = (cam.width(), cam.tile as usize);
-        let mut ibuf = vec![u16::MAX; wu * band];
         let rows = band.min(cam.height() - ty * band);
         // the columns of each row of the band to render
         let span = |r: usize| match spans {
@@ -461,14 +463,24 @@ impl Renderer {
             }
             None => (0, wu),
         };
+        let mut ibuf = Vec::new();
         let Some(c) = rgb_band else {
             // depth only: traced straight into the band (only the spans' pixels are written)
             if let Some(d) = depth_band {
+                ibuf.resize(wu * band, u16::MAX);
                 self.trace_band::<AVX2>(frame, ty, rows, &span, d, &mut ibuf);
             }
             return;
         };
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that the CPU has
+            // AVX2.
+            unsafe { self.band_rgb_avx2(frame, rc, cpos, ty, rows, &span, settings, c, depth_band) };
+            return;
+        }
         let mut tbuf = vec![0f32; wu * band];
+        ibuf.resize(wu * band, u16::MAX);
         self.trace_band::<AVX2>(frame, ty, rows, &span, &mut tbuf, &mut ibuf);
         if let Some(d) = depth_band {
             for r in 0..rows {
@@ -501,6 +513,318 @@ impl Renderer {
         depth_band: Option<&mut [f32]>,
     ) {
         self.band::<true>(frame, rc, cpos, ty, settings, spans, rgb_band, depth_band)
+    }
+
+    /// The RGB (and depth) of a band with AVX2, packet by packet: each packet of up to [`LANES`]
+    /// pixels of one tile row is traced ([`trace_packet_avx2`]), then shaded, lit, coloured,
+    /// noised and packed to 8 bits in registers ([`Renderer::shade_packet_avx2`]) and stored, with
+    /// no per-band or per-row intermediate arrays. The pixels get the bits of
+    /// [`Renderer::shade_band`] (the operations of one pixel, lane by lane, in the same order).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    unsafe fn band_rgb_avx2(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        ty: usize,
+        rows: usize,
+        span: &impl Fn(usize) -> (usize, usize),
+        settings: &RenderSettings,
+        out: &mut [u8],
+        mut depth: Option<&mut [f32]>,
+    ) {
+        let cam = frame.cam;
+        let (w, tile, tiles_x) = (cam.width(), cam.tile as usize, cam.tiles_x as usize);
+        let noisy = settings.noise_sigma > 0.0;
+        let key = hash64(settings.noise_seed ^ 0x5eed_0f00_d15e_a5e1);
+        for r in 0..rows {
+            let j = ty * tile + r;
+            let (a, b) = span(r);
+            if a >= b {
+                continue;
+            }
+            // this row's window of the noise table (indexed from the row's start)
+            let noise = noisy.then(|| {
+                (hash64(key ^ (j as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) as usize, settings.noise_sigma)
+            });
+            let orow = &mut out[3 * r * w..3 * (r + 1) * w];
+            for tx in a / tile..=(b - 1) / tile {
+                let t = ty * tiles_x + tx;
+                let cands = &frame.cands[frame.offsets[t] as usize..frame.offsets[t + 1] as usize];
+                let x0 = tx * tile;
+                let (mut i, end) = (x0.max(a), (x0 + tile).min(w).min(b));
+                while i < end {
+                    let n = (end - i).min(LANES);
+                    let rays = &cam.rays[j * w + i..j * w + i + n];
+                    // SAFETY: this function's contract (AVX2).
+                    let (ts, ids) = unsafe { trace_packet_avx2(frame, cands, rays) };
+                    if let Some(d) = depth.as_deref_mut() {
+                        if n == LANES {
+                            // a fixed-length copy (no library call)
+                            d[r * w + i..r * w + i + LANES].copy_from_slice(&ts);
+                        } else {
+                            d[r * w + i..r * w + i + n].copy_from_slice(&ts[..n]);
+                        }
+                    }
+                    // SAFETY: as above.
+                    unsafe {
+                        self.shade_packet_avx2(
+                            frame,
+                            rc,
+                            cpos,
+                            rays,
+                            &ts,
+                            &ids,
+                            noise,
+                            i,
+                            &mut orow[3 * i..3 * (i + n)],
+                        )
+                    };
+                    i += n;
+                }
+            }
+        }
+    }
+
+    /// The 8-bit colours of a packet of up to [`LANES`] pixels `i ..` of one row (`rays`, their
+    /// depths `ts` and primitives `ids` from [`trace_packet_avx2`], spare lanes repeating the
+    /// last) into `out` (3 bytes a pixel): points, normals and albedos by [`Renderer::shade8`]
+    /// once per primitive in the packet (lanes of other primitives or of background masked out;
+    /// background lanes get the background colour), then the lights, the colour, the noise of the
+    /// row's window `noise` (its offset and σ) and the rounding to 8 bits in AVX2 registers, lane
+    /// by lane the operations of [`Renderer::shade_band`], so its bits.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    unsafe fn shade_packet_avx2(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        rays: &[Vec3],
+        ts: &[f32; LANES],
+        ids: &[u16; LANES],
+        noise: Option<(usize, f32)>,
+        i: usize,
+        out: &mut [u8],
+    ) {
+        use std::arch::x86_64::*;
+        let n = rays.len();
+        assert!(n > 0 && n <= LANES && out.len() == 3 * n);
+        let mut padded = [Vec3::ZERO; LANES];
+        let rays8: &[Vec3] = if n == LANES {
+            rays
+        } else {
+            for (k, d) in padded.iter_mut().enumerate() {
+                *d = rays[k.min(n - 1)];
+            }
+            &padded
+        };
+        // SAFETY: AVX2 is available (this function's contract); the loads are unaligned ones of
+        // whole eight-lane arrays (`ids`: 16 bytes).
+        let (fin, one_id) = unsafe {
+            let t = _mm256_loadu_ps(ts.as_ptr());
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(
+                _mm256_andnot_ps(_mm256_set1_ps(-0.0), t),
+                _mm256_set1_ps(f32::INFINITY),
+            );
+            let id = _mm_loadu_si128(ids.as_ptr() as *const __m128i);
+            let same = _mm_cmpeq_epi16(id, _mm_set1_epi16(ids[0] as i16));
+            (_mm256_movemask_ps(finite) as u32, _mm_movemask_epi8(same) == 0xffff)
+        };
+        let bg = self.background;
+        let (p, nrm, alb) = if fin == 0xff && one_id {
+            // eight pixels on one primitive (or the floor)
+            // SAFETY: this function's contract (AVX2).
+            unsafe { self.shade8_avx2_lanes(frame, rc, cpos, ids[0], rays8, ts) }
+        } else {
+            // background lanes: the background colour and a zero normal (their light is 1)
+            let mut acc =
+                ([[0f32; LANES]; 3], [[0f32; LANES]; 3], [[bg.x; LANES], [bg.y; LANES], [bg.z; LANES]]);
+            if fin != 0 {
+                // each primitive of the packet over all lanes (other lanes at depth 1 where theirs
+                // is not finite), kept on its own lanes
+                let mut safe = *ts;
+                for t in safe.iter_mut() {
+                    if !t.is_finite() {
+                        *t = 1.0;
+                    }
+                }
+                let mut todo = fin;
+                while todo != 0 {
+                    let id = ids[todo.trailing_zeros() as usize];
+                    // SAFETY: this function's contract (AVX2).
+                    let (pp, nn, aa) = unsafe { self.shade8_avx2_apart(frame, rc, cpos, id, rays8, &safe) };
+                    for k in 0..LANES {
+                        if todo & (1 << k) != 0 && ids[k] == id {
+                            todo &= !(1 << k);
+                            for c in 0..3 {
+                                (acc.0[c][k], acc.1[c][k], acc.2[c][k]) = (pp[c][k], nn[c][k], aa[c][k]);
+                            }
+                        }
+                    }
+                }
+            }
+            acc
+        };
+        // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
+        // stores are unaligned ones of whole eight-lane arrays, of 24 floats of the noise table
+        // inside its length (checked), of 32 bytes of a 32-byte array and of 16 + 8 bytes of
+        // `out` when it has 24.
+        unsafe {
+            let s = _mm256_set1_ps;
+            let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
+            let (mn, mx, blend) = (_mm256_min_ps, _mm256_max_ps, _mm256_blendv_ps);
+            let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+            let (zero, one) = (_mm256_setzero_ps(), s(1.0));
+            let (nx, ny, nz) = (ld(&nrm[0]), ld(&nrm[1]), ld(&nrm[2]));
+            let dot = |x, y, z, v: Vec3| add(add(mul(s(v.x), x), mul(s(v.y), y)), mul(s(v.z), z));
+            // the lights in order: ambient + Σ intensity · max(0, n·l)
+            let mut lit = s(self.ambient);
+            // (no lights where no lane hits: background lanes take light 1)
+            let lights = if fin == 0 { &[][..] } else { &self.lights[..] };
+            for l in lights {
+                match *l {
+                    Light::Directional { direction, intensity } => {
+                        lit = add(lit, mul(s(intensity), mx(dot(nx, ny, nz, -direction), zero)));
+                    }
+                    Light::Point { position, intensity } => {
+                        // (position − p).normalize_or_zero() · n
+                        let vx = sub(s(position.x), ld(&p[0]));
+                        let vy = sub(s(position.y), ld(&p[1]));
+                        let vz = sub(s(position.z), ld(&p[2]));
+                        let len = _mm256_sqrt_ps(add(add(mul(vx, vx), mul(vy, vy)), mul(vz, vz)));
+                        let rcp = div(one, len);
+                        let abs = _mm256_andnot_ps(s(-0.0), rcp);
+                        let ok = _mm256_and_ps(
+                            _mm256_cmp_ps::<_CMP_LT_OQ>(abs, s(f32::INFINITY)),
+                            _mm256_cmp_ps::<_CMP_GT_OQ>(rcp, zero),
+                        );
+                        let (ux, uy, uz) = (
+                            blend(zero, mul(vx, rcp), ok),
+                            blend(zero, mul(vy, rcp), ok),
+                            blend(zero, mul(vz, rcp), ok),
+                        );
+                        let d = add(add(mul(ux, nx), mul(uy, ny)), mul(uz, nz));
+                        lit = add(lit, mul(s(intensity), mx(d, zero)));
+                    }
+                }
+            }
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(
+                _mm256_andnot_ps(s(-0.0), _mm256_loadu_ps(ts.as_ptr())),
+                s(f32::INFINITY),
+            );
+            let l = mul(blend(one, lit, finite), s(255.0));
+            let (cr, cg, cb) = (mul(ld(&alb[0]), l), mul(ld(&alb[1]), l), mul(ld(&alb[2]), l));
+            // interleaved: r0 g0 b0 r1 … as three vectors of eight (the pixel of each float by a
+            // permute, then its channel by blends)
+            let perm = |idx| {
+                let idx = _mm256_loadu_si256(idx as *const [i32; LANES] as *const __m256i);
+                (
+                    _mm256_permutevar8x32_ps(cr, idx),
+                    _mm256_permutevar8x32_ps(cg, idx),
+                    _mm256_permutevar8x32_ps(cb, idx),
+                )
+            };
+            let (r, g, b) = perm(&[0, 0, 0, 1, 1, 1, 2, 2]);
+            let v0 = _mm256_blend_ps::<0x24>(_mm256_blend_ps::<0x92>(r, g), b);
+            let (r, g, b) = perm(&[2, 3, 3, 3, 4, 4, 4, 5]);
+            let v1 = _mm256_blend_ps::<0x49>(_mm256_blend_ps::<0x24>(r, g), b);
+            let (r, g, b) = perm(&[5, 5, 6, 6, 6, 7, 7, 7]);
+            let v2 = _mm256_blend_ps::<0x92>(_mm256_blend_ps::<0x49>(r, g), b);
+            let mut v = [v0, v1, v2];
+            if let Some((off, sigma)) = noise {
+                let table = noise_table();
+                let base = off.wrapping_add(3 * i) & (NOISE_LEN - 1);
+                let mut wrapped = [0f32; 3 * LANES];
+                let win: &[f32] = if base + 3 * LANES <= NOISE_LEN {
+                    &table[base..base + 3 * LANES]
+                } else {
+                    for (m, x) in wrapped.iter_mut().enumerate() {
+                        *x = table[(base + m) & (NOISE_LEN - 1)];
+                    }
+                    &wrapped
+                };
+                for (q, x) in v.iter_mut().enumerate() {
+                    *x = add(*x, mul(s(sigma), _mm256_loadu_ps(win[8 * q..8 * q + 8].as_ptr())));
+                }
+            }
+            // to_u8: clamped to 0..=255 (NaN to 0), + 2^23, the low byte of the bits
+            let byte = |x| {
+                _mm256_and_si256(
+                    _mm256_castps_si256(add(mn(mx(x, zero), s(255.0)), s(8_388_608.0))),
+                    _mm256_set1_epi32(0xff),
+                )
+            };
+            let (a, b, c) = (byte(v[0]), byte(v[1]), byte(v[2]));
+            // bytes per 128-bit half: a0..3 b0..3 c0..3 c0..3 | a4..7 b4..7 c4..7 c4..7
+            let packed = _mm256_packus_epi16(_mm256_packus_epi32(a, b), _mm256_packus_epi32(c, c));
+            let ordered = _mm256_permutevar8x32_epi32(packed, _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7));
+            if n == LANES {
+                // 16 + 8 bytes: `out` has 3 · LANES = 24 (asserted above)
+                _mm_storeu_si128(out.as_mut_ptr() as *mut __m128i, _mm256_castsi256_si128(ordered));
+                _mm_storel_epi64(
+                    out.as_mut_ptr().add(16) as *mut __m128i,
+                    _mm256_extracti128_si256::<1>(ordered),
+                );
+            } else {
+                let mut bytes = [0u8; 32];
+                _mm256_storeu_si256(bytes.as_mut_ptr() as *mut __m256i, ordered);
+                out.copy_from_slice(&bytes[..3 * n]);
+            }
+        }
+    }
+
+    /// [`Renderer::shade8_avx2_lanes`] not inlined: for the mixed packets, so that the packets
+    /// on one primitive have the shading inlined.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    #[allow(clippy::type_complexity)]
+    unsafe fn shade8_avx2_apart(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        id: u16,
+        rays: &[Vec3],
+        ts: &[f32],
+    ) -> ([Lanes; 3], [Lanes; 3], [Lanes; 3]) {
+        // SAFETY: this function's contract (AVX2).
+        unsafe { self.shade8_avx2_lanes(frame, rc, cpos, id, rays, ts) }
+    }
+
+    /// [`Renderer::shade8`] with AVX2 (for [`Renderer::shade_packet_avx2`]).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    #[allow(clippy::type_complexity)]
+    unsafe fn shade8_avx2_lanes(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        id: u16,
+        rays: &[Vec3],
+        ts: &[f32],
+    ) -> ([Lanes; 3], [Lanes; 3], [Lanes; 3]) {
+        self.shade8::<true>(frame, rc, cpos, id, rays, ts)
     }
 
     /// Depths (optical, along rays with d.z = 1) and hit primitives (`u16::MAX` for the floor) of
@@ -889,12 +1213,25 @@ unsafe fn trace_packet_avx2(
     rays: &[Vec3],
 ) -> ([f32; LANES], [u16; LANES]) {
     use std::arch::x86_64::*;
-    let (ax, ay) = ray_lanes(rays);
     // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
-    // stores are unaligned ones of whole `[f32; 8]` / `[i32; 8]` arrays.
+    // stores are unaligned ones of whole `[f32; 8]` / `[i32; 8]` arrays, and of the 24 floats of
+    // eight rays (`Vec3` is `repr(C)`: x, y, z).
     unsafe {
-        let dx = _mm256_loadu_ps(ax.as_ptr());
-        let dy = _mm256_loadu_ps(ay.as_ptr());
+        let (dx, dy) = if rays.len() == LANES {
+            // x and y of the eight rays from their 24 floats: blends, then permutes
+            let f = rays.as_ptr() as *const f32;
+            let (m0, m1, m2) = (_mm256_loadu_ps(f), _mm256_loadu_ps(f.add(8)), _mm256_loadu_ps(f.add(16)));
+            let idx = |v: &[i32; LANES]| _mm256_loadu_si256(v.as_ptr() as *const __m256i);
+            let x = _mm256_blend_ps::<0b0010_0100>(_mm256_blend_ps::<0b1001_0010>(m0, m1), m2);
+            let y = _mm256_blend_ps::<0b0100_1001>(_mm256_blend_ps::<0b0010_0100>(m0, m1), m2);
+            (
+                _mm256_permutevar8x32_ps(x, idx(&[0, 3, 6, 1, 4, 7, 2, 5])),
+                _mm256_permutevar8x32_ps(y, idx(&[1, 4, 7, 2, 5, 0, 3, 6])),
+            )
+        } else {
+            let (ax, ay) = ray_lanes(rays);
+            (_mm256_loadu_ps(ax.as_ptr()), _mm256_loadu_ps(ay.as_ptr()))
+        };
         let s = _mm256_set1_ps;
         let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
         let (mn, mx) = (_mm256_min_ps, _mm256_max_ps);
@@ -923,16 +1260,20 @@ unsafe fn trace_packet_avx2(
             let tmax = mn(mx(a_x, b_x), mn(mx(a_y, b_y), mx(a_z, b_z)));
             _mm256_blendv_ps(inf, tmin, and(le(tmin, tmax), ge(tmin, near)))
         };
-        let (wx, wy, wz) = rot(&frame.rc);
-        let (ix, iy, iz) = (div(one, wx), div(one, wy), div(one, wz));
+        // the world ray's reciprocals, for the aligned cuboids (computed at the first)
+        let mut inv_w = None;
         let mut best = inf;
         let mut id = _mm256_set1_epi32(u16::MAX as i32);
         if let Some((fnl, fk)) = frame.floor
             && fk < 0.0
         {
             let nd = add(add(mul(s(fnl.x), dx), mul(s(fnl.y), dy)), s(fnl.z));
-            let tt = div(s(fk), nd);
-            best = _mm256_blendv_ps(best, tt, and(lt(nd, _mm256_setzero_ps()), ge(tt, near)));
+            let down = lt(nd, _mm256_setzero_ps());
+            // (no lane looking down: no lane takes the floor)
+            if _mm256_movemask_ps(down) != 0 {
+                let tt = div(s(fk), nd);
+                best = _mm256_blendv_ps(best, tt, and(down, ge(tt, near)));
+            }
         }
         let sign = s(-0.0);
         for &(zmin, pi) in cands {
@@ -943,6 +1284,10 @@ unsafe fn trace_packet_avx2(
             }
             let fp = &frame.prims[pi as usize];
             let tt = if fp.aligned {
+                let (ix, iy, iz) = *inv_w.get_or_insert_with(|| {
+                    let (wx, wy, wz) = rot(&frame.rc);
+                    (div(one, wx), div(one, wy), div(one, wz))
+                });
                 slab(fp, ix, iy, iz)
             } else {
                 let (lx, ly, lz) = rot(&fp.rot);
@@ -957,13 +1302,16 @@ unsafe fn trace_packet_avx2(
                         let a = add(add(mul(lx, lx), mul(ly, ly)), mul(lz, lz));
                         let b = add(add(mul(s(o.x), lx), mul(s(o.y), ly)), mul(s(o.z), lz));
                         let disc = sub(mul(b, b), mul(a, s(c)));
+                        let meets = and(lt(b, _mm256_setzero_ps()), ge(disc, _mm256_setzero_ps()));
+                        if _mm256_movemask_ps(meets) == 0 {
+                            // no lane meets the sphere: no lane takes it
+                            continue;
+                        }
                         let t = div(
                             s(c),
                             add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, _mm256_setzero_ps()))),
                         );
-                        let ok =
-                            and(and(lt(b, _mm256_setzero_ps()), ge(disc, _mm256_setzero_ps())), ge(t, near));
-                        _mm256_blendv_ps(inf, t, ok)
+                        _mm256_blendv_ps(inf, t, and(meets, ge(t, near)))
                     }
                     Shape::Cylinder { radius, half_height } => {
                         let c = o.x * o.x + o.y * o.y - radius * radius;
@@ -974,14 +1322,16 @@ unsafe fn trace_packet_avx2(
                             let a = add(mul(lx, lx), mul(ly, ly));
                             let b = add(mul(s(o.x), lx), mul(s(o.y), ly));
                             let disc = sub(mul(b, b), mul(a, s(c)));
-                            let t = div(s(c), add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, zero))));
-                            let z = add(s(o.z), mul(t, lz));
-                            let absz = _mm256_andnot_ps(sign, z);
-                            let ok = and(
-                                and(and(gt(a, zero), ge(disc, zero)), and(lt(b, zero), ge(t, near))),
-                                le(absz, s(half_height)),
-                            );
-                            bc = _mm256_blendv_ps(inf, t, ok);
+                            let meets = and(and(gt(a, zero), ge(disc, zero)), lt(b, zero));
+                            // (no lane meets the side: none takes it)
+                            if _mm256_movemask_ps(meets) != 0 {
+                                let t =
+                                    div(s(c), add(_mm256_xor_ps(b, sign), _mm256_sqrt_ps(mx(disc, zero))));
+                                let z = add(s(o.z), mul(t, lz));
+                                let absz = _mm256_andnot_ps(sign, z);
+                                let ok = and(and(meets, ge(t, near)), le(absz, s(half_height)));
+                                bc = _mm256_blendv_ps(inf, t, ok);
+                            }
                         }
                         let cap = if o.z > half_height {
                             Some((half_height, true))
@@ -990,11 +1340,14 @@ unsafe fn trace_packet_avx2(
                         } else {
                             None
                         };
-                        if let Some((zc, down)) = cap {
+                        if let Some((zc, down)) = cap
+                            && let facing = if down { lt(lz, zero) } else { gt(lz, zero) }
+                            // (no lane facing the cap: none takes it)
+                            && _mm256_movemask_ps(facing) != 0
+                        {
                             let t = div(s(zc - o.z), lz);
                             let x = add(s(o.x), mul(t, lx));
                             let y = add(s(o.y), mul(t, ly));
-                            let facing = if down { lt(lz, zero) } else { gt(lz, zero) };
                             let ok = and(
                                 and(facing, ge(t, near)),
                                 and(le(add(mul(x, x), mul(y, y)), s(rr)), lt(t, bc)),
@@ -1004,6 +1357,9 @@ unsafe fn trace_packet_avx2(
                         bc
                     }
                     Shape::Capsule { .. } => {
+                        let (mut ax, mut ay) = ([0f32; LANES], [0f32; LANES]);
+                        _mm256_storeu_ps(ax.as_mut_ptr(), dx);
+                        _mm256_storeu_ps(ay.as_mut_ptr(), dy);
                         let mut v = [f32::INFINITY; LANES];
                         for (k, v) in v.iter_mut().enumerate() {
                             *v = intersect(fp, Vec3::new(ax[k], ay[k], 1.0));
@@ -1601,17 +1957,20 @@ mod tests {
         let cam = CameraModel::new(
             pinhole(96, 54, 116.0, Distortion::from_array([-0.05, 0.01, 0.0, 0.0, 0.0])).unwrap(),
         );
-        let s = RenderSettings { noise_sigma: 2.0, noise_seed: 5, parallel: false };
         let mut out = Vec::new();
         let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
         for &level in &levels {
             let mut v = Vec::new();
             for (eye, target) in [((3.5, 6.5, 0.25), (2.0, 4.0, 0.3)), ((1.0, 1.0, 1.2), (6.0, 8.0, 0.2))] {
-                let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
-                let mut rgb = rgb_image(96, 54);
-                let mut depth = depth_image(96, 54);
-                r.render_at(level, &cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
-                v.push((rgb, depth.data().iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
+                // with and without pixel noise
+                for noise_sigma in [2.0, 0.0] {
+                    let s = RenderSettings { noise_sigma, noise_seed: 5, parallel: false };
+                    let pose = look_at(Vec3::from(eye), Vec3::from(target), Vec3::Z);
+                    let mut rgb = rgb_image(96, 54);
+                    let mut depth = depth_image(96, 54);
+                    r.render_at(level, &cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
+                    v.push((rgb, depth.data().iter().map(|d| d.to_bits()).collect::<Vec<_>>()));
+                }
             }
             out.push(v);
         }
