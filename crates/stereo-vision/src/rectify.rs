@@ -445,6 +445,67 @@ struct Run {
     at: u32,
 }
 
+/// 16 consecutive inside taps of a run (output pixels `out ..< out + 16`, entries `at ..< at + 16`
+/// of [`RemapPlan`]'s `base`, `fx`, `fy`). When their top-left neighbours lie within 15 columns
+/// and two rows of the source (`src` is the index of the leftmost column in the upper row), the
+/// vector code reads the neighbours with three 16-byte loads and byte shuffles instead of gathers:
+/// lane `k`'s top-left neighbour is byte `idx[k]` of row `src` (`sel[k] == 0`) or of row
+/// `src + 1` (`sel[k] == 0xff`). Otherwise `src` is [`Chunk::GATHER`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Chunk {
+    out: u32,
+    at: u32,
+    src: u32,
+    /// Whether the taps use two upper rows (three source rows are read, else two).
+    two_rows: bool,
+    idx: [u8; 16],
+    sel: [u8; 16],
+}
+
+impl Chunk {
+    /// `src` of a chunk whose neighbours the vector code gathers.
+    const GATHER: u32 = u32::MAX;
+
+    /// The chunk of taps `at ..< at + 16` of `base` (a `sw` × `sh` source) at output `out`.
+    fn new(out: u32, at: u32, base: &[u32], sw: usize, sh: usize) -> Self {
+        let taps = &base[at as usize..at as usize + 16];
+        let xy = |b: u32| ((b as usize) % sw, (b as usize) / sw);
+        let x0 = taps.iter().map(|&b| xy(b).0).min().unwrap_or(0);
+        let x1 = taps.iter().map(|&b| xy(b).0).max().unwrap_or(0);
+        let y0 = taps.iter().map(|&b| xy(b).1).min().unwrap_or(0);
+        let y1 = taps.iter().map(|&b| xy(b).1).max().unwrap_or(0);
+        let two_rows = y1 > y0;
+        let src = y0 * sw + x0;
+        // the right neighbour of the rightmost tap is byte 15 at most; the loads stay in the source
+        let rows_read = if two_rows { 3 } else { 2 };
+        let fits = x1 - x0 <= 14 && y1 - y0 <= 1 && src + (rows_read - 1) * sw + 16 <= sw * sh;
+        let mut c = Chunk { out, at, src: Self::GATHER, two_rows, idx: [0; 16], sel: [0; 16] };
+        if fits {
+            c.src = src as u32;
+            for (k, &b) in taps.iter().enumerate() {
+                let (x, y) = xy(b);
+                c.idx[k] = (x - x0) as u8;
+                c.sel[k] = if y > y0 { 0xff } else { 0 };
+            }
+        }
+        c
+    }
+}
+
+/// The chunks of a run of `len` inside taps (`len ≥ 16`): every 16 taps, and when `len` is not a
+/// multiple of 16, a last one ending at the run's end (overlapping the one before it: those
+/// pixels are written twice with the same values).
+fn run_chunks(r: &Run, base: &[u32], sw: usize, sh: usize, chunks: &mut Vec<Chunk>) {
+    let len = r.len as usize;
+    let mut starts: Vec<usize> = (0..len / 16).map(|k| 16 * k).collect();
+    if !len.is_multiple_of(16) {
+        starts.push(len - 16);
+    }
+    for i in starts {
+        chunks.push(Chunk::new(r.out + i as u32, r.at + i as u32, base, sw, sh));
+    }
+}
+
 /// An output pixel with a [`Tap::Edge`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct EdgeTap {
@@ -471,6 +532,8 @@ pub struct RemapPlan {
     fx: Vec<f32>,
     fy: Vec<f32>,
     edges: Vec<EdgeTap>,
+    /// The chunks of the runs of at least 16 taps, in run order (what the vector code runs).
+    chunks: Vec<Chunk>,
 }
 
 impl RemapPlan {
@@ -493,6 +556,7 @@ impl RemapPlan {
             fx: Vec::new(),
             fy: Vec::new(),
             edges: Vec::new(),
+            chunks: Vec::new(),
         };
         for (i, (&mx, &my)) in map.map_x.iter().zip(&map.map_y).enumerate() {
             let i = i as u32;
@@ -510,6 +574,11 @@ impl RemapPlan {
                 Tap::Border => {}
             }
         }
+        let mut chunks = Vec::new();
+        for r in plan.runs.iter().filter(|r| r.len >= 16) {
+            run_chunks(r, &plan.base, src_width, src_height, &mut chunks);
+        }
+        plan.chunks = chunks;
         plan
     }
 
@@ -574,12 +643,28 @@ impl RemapPlan {
         let (sw, sh) = (self.src.0 as i64, self.src.1 as i64);
         let data = src.data();
         let o = out.data_mut();
-        o.fill(border);
+        // the border where no run writes (the edge taps are written last)
+        let mut end = 0;
+        for r in &self.runs {
+            o[end * c..r.out as usize * c].fill(border);
+            end = (r.out + r.len) as usize;
+        }
+        o[end * c..].fill(border);
         let row = self.src.0;
+        #[cfg(target_arch = "x86_64")]
+        if c == 1 && level >= Level::Avx2 && Level::Avx2.supported() {
+            // SAFETY: AVX2 is supported (checked above); `src` has the plan's source size (asserted
+            // above) and `o` the output size, which is what the chunks were built for.
+            unsafe { simd_x86::chunks_avx2(data, row, &self.base, &self.fx, &self.fy, &self.chunks, o) };
+        }
         for r in &self.runs {
             let (at, len) = (r.at as usize, r.len as usize);
             let (base, fx, fy) = (&self.base[at..at + len], &self.fx[at..at + len], &self.fy[at..at + len]);
             if c == 1 {
+                #[cfg(target_arch = "x86_64")]
+                if len >= 16 && level >= Level::Avx2 && Level::Avx2.supported() {
+                    continue; // done by the chunks
+                }
                 inside_run_at(level, data, row, base, fx, fy, &mut o[r.out as usize..r.out as usize + len]);
                 continue;
             }
@@ -663,8 +748,8 @@ mod simd_x86 {
     //! neighbour row fetched by one 32-bit gather, the arithmetic of [`super::lerp`] lane by lane.
     use std::arch::x86_64::*;
 
-    /// 8 output values (i32 lanes, `-1 ..= 257` before the caller's saturating packs) of the
-    /// taps at `i ..< i + 8`.
+    /// 8 output values (0..=255 in i32 lanes, before the caller's packs) of the taps at
+    /// `i ..< i + 8`.
     ///
     /// # Safety
     /// AVX2; `i + 8 <= base.len()` (and `fx`, `fy`); 4 bytes at `data + base[k]` and at
@@ -681,19 +766,152 @@ mod simd_x86 {
             let bb = _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(top), m));
             let c = _mm256_cvtepi32_ps(_mm256_and_si256(bot, m));
             let d = _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(bot), m));
+            blend(a, bb, c, d, fx, fy, i)
+        }
+    }
+
+    /// [`super::lerp`] of 8 lanes of neighbours `a b / c d` with the fractions at `i ..< i + 8`:
+    /// the values 0..=255 in i32 lanes, before the caller's packs.
+    ///
+    /// # Safety
+    /// AVX2; `i + 8 <= fx.len()` and `fy.len()`.
+    #[inline(always)]
+    unsafe fn blend(
+        a: __m256,
+        bb: __m256,
+        c: __m256,
+        d: __m256,
+        fx: &[f32],
+        fy: &[f32],
+        i: usize,
+    ) -> __m256i {
+        // SAFETY: the caller's contract (AVX2, `i + 8` entries).
+        unsafe {
             let fx = _mm256_loadu_ps(fx.as_ptr().add(i));
             let fy = _mm256_loadu_ps(fy.as_ptr().add(i));
             let t = _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(bb, a), fx));
             let u = _mm256_add_ps(c, _mm256_mul_ps(_mm256_sub_ps(d, c), fx));
             let v = _mm256_add_ps(t, _mm256_mul_ps(_mm256_sub_ps(u, t), fy));
-            // round_u8: clamp, truncate, compare the exact fraction (the pack saturates to 0..=255)
-            let v = _mm256_min_ps(_mm256_max_ps(v, _mm256_set1_ps(-1.0)), _mm256_set1_ps(256.0));
+            // round_u8 without its clamp and its test for −0.5: neighbours in 0..=255 and fractions
+            // in [0, 1] keep t and u in [0, 255] (|round((b − a)·fx)| ≤ |b − a|, the sums stay
+            // between the neighbours) and v within 2⁻²³·255 of [0, 255], where the clamp changes
+            // nothing and the fraction v − trunc(v) is never ≤ −0.5; truncate, compare the exact
+            // fraction (the pack saturates to 0..=255)
             let ti = _mm256_cvttps_epi32(v);
             let f = _mm256_sub_ps(v, _mm256_cvtepi32_ps(ti));
             let up = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(f, _mm256_set1_ps(0.5)));
-            let down = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(f, _mm256_set1_ps(-0.5)));
-            // the masks are −1 where true
-            _mm256_add_epi32(_mm256_sub_epi32(ti, up), down)
+            // the mask is −1 where true
+            _mm256_sub_epi32(ti, up)
+        }
+    }
+
+    /// Bytes 0..8 (`HI` false) or 8..16 (`HI` true) of `v` as 8 f32 lanes.
+    #[inline(always)]
+    unsafe fn widen<const HI: bool>(v: __m128i) -> __m256 {
+        // SAFETY: register operations only; the caller runs with AVX2.
+        unsafe {
+            let v = if HI { _mm_unpackhi_epi64(v, v) } else { v };
+            _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(v))
+        }
+    }
+
+    /// Bytes `i` of `u` where `sel` is 0, of `v` where it is 0xff.
+    #[inline(always)]
+    unsafe fn pick(u: __m128i, v: __m128i, i: __m128i, sel: __m128i) -> __m128i {
+        // SAFETY: register operations only; the caller runs with AVX2.
+        unsafe { _mm_blendv_epi8(_mm_shuffle_epi8(u, i), _mm_shuffle_epi8(v, i), sel) }
+    }
+
+    /// Two 8-lane results of [`eight`] or [`blend`] as 16 bytes at `out`.
+    ///
+    /// # Safety
+    /// AVX2; 16 bytes writable at `out`.
+    #[inline(always)]
+    unsafe fn store16(r0: __m256i, r1: __m256i, out: *mut u8) {
+        // SAFETY: the caller's contract.
+        unsafe {
+            // u16 lanes r0[0..4] r1[0..4] | r0[4..8] r1[4..8] → in order, then to bytes
+            let w = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packus_epi32(r0, r1));
+            let b = _mm_packus_epi16(_mm256_castsi256_si128(w), _mm256_extracti128_si256::<1>(w));
+            _mm_storeu_si128(out as *mut __m128i, b);
+        }
+    }
+
+    /// The plan's chunks (see [`super::Chunk`]) into `out`: a shuffle chunk from three (or two)
+    /// 16-byte row loads, a gather chunk as [`inside_run_avx2`] does; the same arithmetic per pixel
+    /// as [`super::inside_run_portable`].
+    ///
+    /// # Safety
+    /// AVX2; `data` a grey source of row stride `row` and `out` the output that the plan holding
+    /// `base`, `fx`, `fy` and `chunks` was built for (every chunk's entries, its output pixels and
+    /// its loads, or its gathers' 4 bytes, lie inside them).
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn chunks_avx2(
+        data: &[u8],
+        row: usize,
+        base: &[u32],
+        fx: &[f32],
+        fy: &[f32],
+        chunks: &[super::Chunk],
+        out: &mut [u8],
+    ) {
+        let p = data.as_ptr();
+        let one = _mm_set1_epi8(1);
+        for ch in chunks {
+            let (at, o) = (ch.at as usize, ch.out as usize);
+            debug_assert!(at + 16 <= base.len() && o + 16 <= out.len());
+            // SAFETY: AVX2 (target feature); the chunk's entries `at ..< at + 16`, output pixels
+            // `o ..< o + 16` and source bytes (16 from `src` in each row read, or 4 per gather)
+            // lie inside the slices (the caller's contract, `Chunk::new`).
+            unsafe {
+                let (r0, r1) = if ch.src == super::Chunk::GATHER {
+                    (eight(p, row, base, fx, fy, at), eight(p, row, base, fx, fy, at + 8))
+                } else {
+                    let s = p.add(ch.src as usize);
+                    let idx = _mm_loadu_si128(ch.idx.as_ptr() as *const __m128i);
+                    let idx1 = _mm_add_epi8(idx, one);
+                    let l0 = _mm_loadu_si128(s as *const __m128i);
+                    let l1 = _mm_loadu_si128(s.add(row) as *const __m128i);
+                    let (a, b, c, d) = if ch.two_rows {
+                        let sel = _mm_loadu_si128(ch.sel.as_ptr() as *const __m128i);
+                        let l2 = _mm_loadu_si128(s.add(2 * row) as *const __m128i);
+                        (
+                            pick(l0, l1, idx, sel),
+                            pick(l0, l1, idx1, sel),
+                            pick(l1, l2, idx, sel),
+                            pick(l1, l2, idx1, sel),
+                        )
+                    } else {
+                        (
+                            _mm_shuffle_epi8(l0, idx),
+                            _mm_shuffle_epi8(l0, idx1),
+                            _mm_shuffle_epi8(l1, idx),
+                            _mm_shuffle_epi8(l1, idx1),
+                        )
+                    };
+                    (
+                        blend(
+                            widen::<false>(a),
+                            widen::<false>(b),
+                            widen::<false>(c),
+                            widen::<false>(d),
+                            fx,
+                            fy,
+                            at,
+                        ),
+                        blend(
+                            widen::<true>(a),
+                            widen::<true>(b),
+                            widen::<true>(c),
+                            widen::<true>(d),
+                            fx,
+                            fy,
+                            at + 8,
+                        ),
+                    )
+                };
+                store16(r0, r1, out.as_mut_ptr().add(o));
+            }
         }
     }
 
@@ -721,10 +939,7 @@ mod simd_x86 {
             unsafe {
                 let r0 = eight(p, row, base, fx, fy, i);
                 let r1 = eight(p, row, base, fx, fy, i + 8);
-                // u16 lanes r0[0..4] r1[0..4] | r0[4..8] r1[4..8] → in order, then to bytes
-                let w = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packus_epi32(r0, r1));
-                let b = _mm_packus_epi16(_mm256_castsi256_si128(w), _mm256_extracti128_si256::<1>(w));
-                _mm_storeu_si128(out.as_mut_ptr().add(i) as *mut __m128i, b);
+                store16(r0, r1, out.as_mut_ptr().add(i));
             }
             i += 16;
         }
@@ -894,6 +1109,59 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Smooth, slanted and curved maps like a rectification's (rows crossing source rows within a
+    /// chunk, runs of every length, up to the source's last rows): the chunks take every kind
+    /// (one row, two rows, gathered, overlapping the run's end) and every level gives the
+    /// per-frame remap's bits.
+    #[test]
+    fn shuffle_chunks_give_the_per_frame_remap_bits() {
+        let mut next = crate::test_rng::xorshift(0x5eed_1e55_c0de_0042u64);
+        let (mut one, mut two, mut gathered, mut overlapping) = (0, 0, 0, 0);
+        for ((sw, sh), (w, h)) in
+            [((96usize, 48usize), (101usize, 50usize)), ((40, 17), (53, 19)), ((16, 3), (37, 4))]
+        {
+            let noise = Image::from_vec(sw, sh, 1, (0..sw * sh).map(|_| next() as u8).collect()).unwrap();
+            // only 0 and 255: the blends' extremes
+            let stark =
+                Image::from_vec(sw, sh, 1, (0..sw * sh).map(|_| (next() & 1) as u8 * 255).collect()).unwrap();
+            for (trial, src) in (0..16).map(|t| (t % 8, if t < 8 { &noise } else { &stark })) {
+                let (scale, slope, bend) =
+                    (0.7 + 0.1 * trial as f32, 0.04 * trial as f32 - 0.12, 0.002 * trial as f32);
+                let (mut map_x, mut map_y) = (Vec::new(), Vec::new());
+                for y in 0..h {
+                    for x in 0..w {
+                        let u = x as f32 * scale - 3.0 + if trial == 7 { 1.9 * (x % 5) as f32 } else { 0.0 };
+                        let c = x as f32 - w as f32 / 2.0;
+                        map_x.push(u);
+                        map_y.push(y as f32 * sh as f32 / h as f32 + slope * c + bend * c * c - 1.0);
+                    }
+                }
+                let map = RemapTable { width: w, height: h, map_x, map_y };
+                let plan = RemapPlan::new(&map, sw, sh);
+                for ch in &plan.chunks {
+                    match (ch.src == Chunk::GATHER, ch.two_rows) {
+                        (true, _) => gathered += 1,
+                        (false, false) => one += 1,
+                        (false, true) => two += 1,
+                    }
+                }
+                overlapping += plan.runs.iter().filter(|r| r.len > 16 && r.len % 16 != 0).count();
+                for border in [0u8, 131] {
+                    let want = reference_remap(src, &map, border);
+                    for level in simd::levels() {
+                        let mut out = Image::filled(w, h, 1, 3u8);
+                        plan.apply_into_at(level, src, border, &mut out);
+                        assert_eq!(out, want, "{sw}x{sh} trial {trial} border {border} level {level}");
+                    }
+                }
+            }
+        }
+        assert!(
+            one > 0 && two > 0 && gathered > 0 && overlapping > 0,
+            "{one} {two} {gathered} {overlapping}"
+        );
     }
 
     /// The plan's taps: the inside ones end where the lower row's 4-byte read would pass the
