@@ -399,28 +399,77 @@ impl<S: Sensor<Output = Image<f32>>> ColumnCells<S> {
     /// The cell means of a depth image (metres).
     pub fn means(&self, depth: &Image<f32>) -> Vec<f32> {
         let cells = self.quantiser.cells.max(1);
-        let (w, h) = depth.size();
+        let w = depth.width();
         if w < cells || depth.channels() != 1 {
             return vec![0.0; cells];
         }
+        self.means_exact(depth).unwrap_or_else(|| self.means_in_order(depth))
+    }
+
+    /// What a pixel `v` adds to its cell's sum: a dropped pixel adds −0.0, which leaves every
+    /// sum, ±0 included, as it was.
+    #[inline(always)]
+    fn term(&self, v: f32) -> f32 {
+        cell_term(v, self.max_m, self.near_m, self.invalid == InvalidPixels::Near)
+    }
+
+    /// Whether pixel `v` counts in its cell's mean.
+    #[inline(always)]
+    fn kept(&self, v: f32) -> usize {
+        ((v > 0.0) | (self.invalid == InvalidPixels::Near)) as usize // +∞ is > 0; NaN and ≤ 0 only when Near
+    }
+
+    /// [`ColumnCells::means`] with the sums in eight lanes per cell, when they are exact: every
+    /// term is an f32 no smaller (when not zero) than the least non-zero one, `lo`, so a multiple
+    /// of `lo`'s unit in the last place `g`, and a cell's sums (of at most `n` terms up to `hi`)
+    /// stay below `g · 2⁵³`: then every partial sum in f64 is exact, in whatever order, and equal
+    /// to the one [`ColumnCells::means_in_order`] reaches (neither ever holds −0: the sums start
+    /// at +0). `None` when that does not hold (or `max_m`, `near_m` are not finite).
+    fn means_exact(&self, depth: &Image<f32>) -> Option<Vec<f32>> {
+        if !(self.max_m.is_finite() && self.near_m.is_finite()) {
+            return None;
+        }
+        let cells = self.quantiser.cells.max(1);
+        let (w, h) = depth.size();
+        let mut sums = vec![[0f64; 8]; cells];
+        let mut counts = vec![0usize; cells];
+        let mut stats = [u32::MAX, 0u32];
+        let mut terms = vec![0f32; w];
+        let rule = (self.max_m, self.near_m, self.invalid == InvalidPixels::Near);
+        lane_sums(depth.data(), w, rule, &mut terms, &mut sums, &mut counts, &mut stats);
+        // the least non-zero |term| (its bits less one wrap 0 to the largest) and the largest
+        let (lo, hi) = (f32::from_bits(stats[0].wrapping_add(1)), f32::from_bits(stats[1]));
+        let lo = if stats[0] == u32::MAX { f32::INFINITY } else { lo };
+        let cell = |c: usize| c * w / cells..(c + 1) * w / cells;
+        if lo.is_finite() {
+            // lo's ulp: 2^(exponent − 23), subnormals (exponent field 0) on the grid of 2^−149
+            let e = ((lo.to_bits() >> 23) & 0xff).max(1) as i32 - 127;
+            let g = 2f64.powi(e - 23);
+            let n = (0..cells).map(|c| cell(c).len()).max().unwrap_or(0) * h;
+            if n as f64 * hi as f64 * (1.0 + 1e-9) >= g * 2f64.powi(53) {
+                return None;
+            }
+        }
+        Some(
+            sums.iter()
+                .zip(counts)
+                .map(|(s, n)| {
+                    let s = s.iter().sum::<f64>(); // exact in any order
+                    if n > 0 { ((s / n as f64) as f32).clamp(0.0, self.max_m) } else { 0.0 }
+                })
+                .collect(),
+        )
+    }
+
+    /// [`ColumnCells::means`] with each cell's sum taken in pixel order (row by row).
+    fn means_in_order(&self, depth: &Image<f32>) -> Vec<f32> {
+        let cells = self.quantiser.cells.max(1);
+        let (w, h) = depth.size();
         let mut sums = vec![(0f64, 0usize); cells];
-        let near = self.invalid == InvalidPixels::Near;
         // First, per row and without branches (whether a pixel is valid is close to random), what
-        // each pixel adds to its cell's sum: a dropped pixel adds −0.0, which leaves every sum,
-        // ±0 included, as it was. Then each cell's sum in its order.
-        let term = |v: f32| -> f32 {
-            let measured = (v > 0.0) & (v < f32::INFINITY);
-            let far = v == f32::INFINITY;
-            let d = if measured {
-                v.min(self.max_m)
-            } else if far {
-                self.max_m
-            } else {
-                self.near_m
-            };
-            if measured | far | near { d } else { -0.0 }
-        };
-        let kept = |v: f32| ((v > 0.0) | near) as usize; // +∞ is > 0; NaN and ≤ 0 only when Near
+        // each pixel adds to its cell's sum. Then each cell's sum in its order.
+        let term = |v: f32| self.term(v);
+        let kept = |v: f32| self.kept(v);
         let mut terms = vec![0f32; w];
         for y in 0..h {
             let row = depth.row(y);
@@ -438,6 +487,66 @@ impl<S: Sensor<Output = Image<f32>>> ColumnCells<S> {
         sums.into_iter()
             .map(|(s, n)| if n > 0 { ((s / n as f64) as f32).clamp(0.0, self.max_m) } else { 0.0 })
             .collect()
+    }
+}
+
+/// [`ColumnCells::term`] of pixel `v` under `max_m`, `near_m` and whether an invalid pixel counts
+/// as near (without branches: whether a pixel is valid is close to random).
+#[inline(always)]
+fn cell_term(v: f32, max_m: f32, near_m: f32, near: bool) -> f32 {
+    let measured = (v > 0.0) & (v < f32::INFINITY);
+    let far = v == f32::INFINITY;
+    let d = if measured {
+        v.min(max_m)
+    } else if far {
+        max_m
+    } else {
+        near_m
+    };
+    if measured | far | near { d } else { -0.0 }
+}
+
+simd::multiversion! {
+    /// The pass of [`ColumnCells::means_exact`] over a depth image of width `w` (`data` row-major,
+    /// `sums.len()` cells, the rule `(max_m, near_m, invalid counts as near)` of
+    /// [`ColumnCells::term`]): each cell's terms added to its eight lanes (term `k` of a row's
+    /// cell to lane `k % 8`), its kept pixels counted, and in `stats` the least of
+    /// `bits(|term|) − 1` (wrapping: a zero term gives `u32::MAX`) and the largest `bits(|term|)`
+    /// (the terms are finite, so the bits order as the values). `terms` holds one row.
+    fn lane_sums / lane_sums_at(
+        data: &[f32],
+        w: usize,
+        rule: (f32, f32, bool),
+        terms: &mut [f32],
+        sums: &mut [[f64; 8]],
+        counts: &mut [usize],
+        stats: &mut [u32; 2],
+    ) {
+        let (max_m, near_m, near) = rule;
+        let cells = sums.len();
+        let (mut lo, mut hi) = (stats[0], stats[1]);
+        for row in data.chunks_exact(w) {
+            for (t, &v) in terms.iter_mut().zip(row) {
+                *t = cell_term(v, max_m, near_m, near);
+                let b = t.to_bits() & 0x7fff_ffff;
+                lo = lo.min(b.wrapping_sub(1));
+                hi = hi.max(b);
+            }
+            for (c, (s, n)) in sums.iter_mut().zip(counts.iter_mut()).enumerate() {
+                let cell = c * w / cells..(c + 1) * w / cells;
+                *n += row[cell.clone()].iter().map(|&v| ((v > 0.0) | near) as usize).sum::<usize>();
+                let mut lanes = terms[cell].chunks_exact(8);
+                for t in &mut lanes {
+                    for k in 0..8 {
+                        s[k] += t[k] as f64;
+                    }
+                }
+                for (k, &t) in lanes.remainder().iter().enumerate() {
+                    s[k] += t as f64;
+                }
+            }
+        }
+        *stats = [lo, hi];
     }
 }
 
@@ -585,6 +694,62 @@ mod tests {
         sums.into_iter()
             .map(|(s, n)| if n > 0 { ((s / n as f64) as f32).clamp(0.0, c.max_m) } else { 0.0 })
             .collect()
+    }
+
+    /// Depths like the stereo sensor's (Z of a disparity, NaN, +∞) at the MiRo window's size: the
+    /// eight-lane sums are taken (they are exact) and give the cell-by-cell loop's bits; a tiny
+    /// depth beside large ones makes them inexact, and they are not taken.
+    #[test]
+    fn exact_lane_sums_give_the_cell_by_cell_bits() {
+        let mut seed = 0x2468_ace0_1357_9bdfu64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (w, h) in [(517usize, 188usize), (64, 9), (23, 5)] {
+            for trial in 0..4 {
+                let data: Vec<f32> = (0..w * h)
+                    .map(|_| {
+                        let r = next();
+                        match r % 9 {
+                            0 => f32::NAN,
+                            1 if trial != 3 => f32::INFINITY,
+                            // Z = f·T/d of a disparity in 1/16 px
+                            _ => 460.0 * 0.0616 / (((r >> 8) % 1024 + 1) as f32 / 16.0),
+                        }
+                    })
+                    .collect();
+                let mut depth = Image::from_vec(w, h, 1, data).unwrap();
+                for cells in [1usize, 3, 5] {
+                    for invalid in [InvalidPixels::Near, InvalidPixels::Drop] {
+                        let c = ColumnCells {
+                            source: NoSource,
+                            quantiser: CellQuantiser { cells, ..CellQuantiser::default() },
+                            max_m: if trial == 2 { 5.0 } else { 20.0 },
+                            invalid,
+                            near_m: 0.37,
+                        };
+                        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        let want = reference_means(&c, &depth);
+                        let fast = c.means_exact(&depth).expect("exact sums for stereo depths");
+                        assert_eq!(
+                            bits(&fast),
+                            bits(&want),
+                            "{w}x{h} trial {trial} cells {cells} {invalid:?}"
+                        );
+                        assert_eq!(bits(&c.means(&depth)), bits(&want));
+                        // one tiny depth: the lanes would not be exact
+                        let keep = depth.get(0, 0, 0);
+                        depth.set(0, 0, 0, 1e-30);
+                        assert!(c.means_exact(&depth).is_none(), "{w}x{h} trial {trial}");
+                        assert_eq!(bits(&c.means(&depth)), bits(&reference_means(&c, &depth)));
+                        depth.set(0, 0, 0, keep);
+                    }
+                }
+            }
+        }
     }
 
     /// Every cell count, both invalid-pixel rules,
