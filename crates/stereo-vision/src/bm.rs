@@ -173,11 +173,23 @@ pub(crate) fn gray(img: &Image<u8>) -> std::borrow::Cow<'_, Image<u8>> {
 /// OpenCV's x-Sobel prefilter: `clamp(Sobel_x, −cap, cap) + cap` (rows reflected at the top and
 /// bottom, the first and last column and — for odd heights — the last row set to `cap`).
 pub fn prefilter_xsobel(src: &Image<u8>, cap: i32) -> Image<u8> {
+    let mut dst = Image::new(0, 0, 1);
+    prefilter_xsobel_into(src, cap, &mut dst);
+    dst
+}
+
+/// As [`prefilter_xsobel`], into `dst` (reshaped when it is not of `src`'s size, one channel; its
+/// old contents do not matter).
+fn prefilter_xsobel_into(src: &Image<u8>, cap: i32, dst: &mut Image<u8>) {
     let (w, h) = src.size();
     let cap8 = cap as u8;
-    let mut dst = Image::<u8>::filled(w, h, 1, cap8);
+    if dst.size() != (w, h) || dst.channels() != 1 {
+        *dst = Image::<u8>::filled(w, h, 1, cap8);
+    } else {
+        dst.data_mut().fill(cap8);
+    }
     if w < 2 || h < 2 {
-        return dst;
+        return;
     }
     let d = src.data();
     let row = |y: usize| &d[y * w..(y + 1) * w];
@@ -203,7 +215,20 @@ pub fn prefilter_xsobel(src: &Image<u8>, cap: i32) -> Image<u8> {
         }
         y += 2;
     }
-    dst
+}
+
+/// The images [`StereoBm::compute_at`] reuses from call to call on one thread (the prefiltered
+/// pair and the reversed right image): a frame's match then allocates none of them, and the
+/// memory is not handed back to the system and faulted in again every frame.
+#[derive(Default)]
+struct BmBuffers {
+    left: Image<u8>,
+    right: Image<u8>,
+    right_rev: Vec<u8>,
+}
+
+thread_local! {
+    static BUFFERS: std::cell::RefCell<BmBuffers> = std::cell::RefCell::new(BmBuffers::default());
 }
 
 /// Accumulator lane type for the sums (u16 when the maximum sum fits, else u32).
@@ -1093,13 +1118,28 @@ impl StereoBm {
         }
         let lg = gray(left);
         let rg = gray(right);
-        let lp = prefilter_xsobel(&lg, p.pre_filter_cap);
-        let rp = prefilter_xsobel(&rg, p.pre_filter_cap);
-        Ok(self.compute_prefiltered_at(level, &lp, &rp))
+        let run = |b: &mut BmBuffers| {
+            prefilter_xsobel_into(&lg, p.pre_filter_cap, &mut b.left);
+            prefilter_xsobel_into(&rg, p.pre_filter_cap, &mut b.right);
+            self.compute_prefiltered_at(level, &b.left, &b.right, &mut b.right_rev)
+        };
+        // the thread's buffers, or fresh ones when they are in use (not expected: nothing here
+        // calls back into the matcher)
+        Ok(BUFFERS.with(|b| match b.try_borrow_mut() {
+            Ok(mut b) => run(&mut b),
+            Err(_) => run(&mut BmBuffers::default()),
+        }))
     }
 
-    /// Matching on already prefiltered images (sizes checked by the caller) at `level`.
-    fn compute_prefiltered_at(&self, level: Level, lp: &Image<u8>, rp: &Image<u8>) -> Disparity {
+    /// Matching on already prefiltered images (sizes checked by the caller) at `level`, with the
+    /// reversed right image in `right_rev` (its old contents do not matter).
+    fn compute_prefiltered_at(
+        &self,
+        level: Level,
+        lp: &Image<u8>,
+        rp: &Image<u8>,
+        right_rev: &mut Vec<u8>,
+    ) -> Disparity {
         let p = &self.params;
         let (w, h) = lp.size();
         let nd = p.num_disparities as usize;
@@ -1130,11 +1170,9 @@ impl StereoBm {
             lcol.push(l);
             rstart.push(w - 1 - (rb + nd - 1));
         }
-        let mut right_rev = vec![0u8; w * h];
-        for (y, dst) in right_rev.chunks_exact_mut(w).enumerate() {
-            for (d, &s) in dst.iter_mut().zip(rp.row(y).iter().rev()) {
-                *d = s;
-            }
+        right_rev.clear();
+        for y in 0..h {
+            right_rev.extend(rp.row(y).iter().rev());
         }
         let mut tex_tab = [0u8; 256];
         for (v, t) in tex_tab.iter_mut().enumerate() {
@@ -1147,7 +1185,7 @@ impl StereoBm {
             min_d,
             sw2,
             left: lp.data(),
-            right_rev: &right_rev,
+            right_rev,
             cx0,
             cx1,
             lcol,
@@ -1416,6 +1454,29 @@ pub(crate) mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The thread's reused buffers (prefiltered pair, reversed right image) change nothing:
+    /// matches of pairs of other sizes and contents in between, and a match on a fresh thread,
+    /// give a pair's first bits, at every level; the prefilter into a used image gives its bits.
+    #[test]
+    fn reused_buffers_give_the_bits_of_fresh_ones() {
+        let bm = StereoBm::new(StereoBmParams { num_disparities: 32, block_size: 9, ..Default::default() });
+        let (a, b) = (textured_pair(97, 41, 7), textured_pair(64, 30, 8));
+        for level in simd::levels() {
+            let first = bm.compute_at(level, &a.0, &a.1).unwrap().data;
+            let other = bm.compute_at(level, &b.0, &b.1).unwrap().data;
+            assert_eq!(bm.compute_at(level, &a.0, &a.1).unwrap().data, first, "{level}");
+            assert_eq!(bm.compute_at(level, &b.0, &b.1).unwrap().data, other, "{level}");
+            let (bm2, a2) = (bm.clone(), a.clone());
+            let fresh = std::thread::spawn(move || bm2.compute_at(level, &a2.0, &a2.1).unwrap().data);
+            assert_eq!(fresh.join().unwrap(), first, "{level}");
+        }
+        let mut used = Image::filled(97, 41, 1, 200u8);
+        for (img, cap) in [(&a.0, 31), (&b.1, 63), (&a.1, 1)] {
+            prefilter_xsobel_into(img, cap, &mut used);
+            assert_eq!(used, prefilter_xsobel(img, cap));
         }
     }
 
