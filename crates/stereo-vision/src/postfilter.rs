@@ -22,27 +22,87 @@ pub fn filter_speckles(
     // share is (union by size, path halving). One pass in memory order finds every region and
     // its size, a second clears the small ones.
     let near = |a: i16, b: i16| (a as i32 - b as i32).abs() <= max_diff;
-    let mut runs: Vec<(usize, usize)> = Vec::new(); // columns [x0, x1) of each run
-    let mut parent: Vec<usize> = Vec::new();
-    let mut size: Vec<usize> = Vec::new();
-    let mut row_runs: Vec<usize> = vec![0]; // runs of row y: row_runs[y] .. row_runs[y + 1]
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut b) => speckle_regions(disp, width, height, new_val, max_speckle_size, near, &mut b),
+        Err(_) => {
+            speckle_regions(disp, width, height, new_val, max_speckle_size, near, &mut Scratch::default())
+        }
+    });
+}
+
+/// The buffers of [`filter_speckles`], reused from call to call on one thread.
+#[derive(Default)]
+struct Scratch {
+    /// Columns `[x0, x1)` of each run.
+    runs: Vec<(u32, u32)>,
+    parent: Vec<usize>,
+    size: Vec<usize>,
+    /// The runs of row y: `row_runs[y] .. row_runs[y + 1]`.
+    row_runs: Vec<usize>,
+    /// Per pixel of a row: 0 invalid, 1 a run's first pixel, 2 joined to the pixel on its left.
+    code: Vec<u8>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+/// The first `x ≥ from` with `code[x] != k` (`code.len()` when there is none), eight bytes at a time.
+#[inline(always)]
+fn first_not(code: &[u8], from: usize, k: u8) -> usize {
+    let mut x = from;
+    let kk = u64::from_ne_bytes([k; 8]);
+    while x + 8 <= code.len() {
+        let word = u64::from_le_bytes(code[x..x + 8].try_into().expect("8 bytes")) ^ kk;
+        if word != 0 {
+            return x + (word.trailing_zeros() / 8) as usize;
+        }
+        x += 8;
+    }
+    while x < code.len() && code[x] == k {
+        x += 1;
+    }
+    x
+}
+
+/// The body of [`filter_speckles`] with its buffers in `b`.
+fn speckle_regions(
+    disp: &mut [i16],
+    width: usize,
+    height: usize,
+    new_val: i16,
+    max_speckle_size: usize,
+    near: impl Fn(i16, i16) -> bool,
+    b: &mut Scratch,
+) {
+    let Scratch { runs, parent, size, row_runs, code } = b;
+    runs.clear();
+    parent.clear();
+    size.clear();
+    row_runs.clear();
+    row_runs.push(0);
+    code.clear();
+    code.resize(width, 0);
     for y in 0..height {
         let row = &disp[y * width..(y + 1) * width];
+        // each pixel's code without branches, then the runs from the codes eight at a time
+        code[0] = (row[0] != new_val) as u8;
+        for ((c, &d), &l) in code[1..].iter_mut().zip(&row[1..]).zip(row) {
+            let valid = d != new_val;
+            *c = valid as u8 + (valid & (l != new_val) & near(d, l)) as u8;
+        }
         let first = runs.len();
         let mut x = 0;
         while x < width {
-            if row[x] == new_val {
-                x += 1;
-                continue;
+            x = first_not(code, x, 0);
+            if x >= width {
+                break;
             }
             let start = x;
-            x += 1;
-            while x < width && row[x] != new_val && near(row[x], row[x - 1]) {
-                x += 1;
-            }
+            x = first_not(code, x + 1, 2);
             parent.push(runs.len());
             size.push(x - start);
-            runs.push((start, x));
+            runs.push((start as u32, x as u32));
         }
         row_runs.push(runs.len());
         if y > 0 {
@@ -51,9 +111,9 @@ pub fn filter_speckles(
             let (mut i, mut j) = (first, row_runs[y - 1]);
             while i < runs.len() && j < first {
                 let ((s, e), (su, eu)) = (runs[i], runs[j]);
-                let (lo, hi) = (s.max(su), e.min(eu));
+                let (lo, hi) = (s.max(su) as usize, e.min(eu) as usize);
                 if lo < hi && row[lo..hi].iter().zip(&up[lo..hi]).any(|(&d, &u)| near(d, u)) {
-                    union(&mut parent, &mut size, i, j);
+                    union(parent, size, i, j);
                 }
                 if e <= eu {
                     i += 1;
@@ -68,8 +128,8 @@ pub fn filter_speckles(
         while r >= row_runs[y + 1] {
             y += 1;
         }
-        if size[find(&mut parent, r)] <= max_speckle_size {
-            disp[y * width + x0..y * width + x1].fill(new_val);
+        if size[find(parent, r)] <= max_speckle_size {
+            disp[y * width + x0 as usize..y * width + x1 as usize].fill(new_val);
         }
     }
 }
