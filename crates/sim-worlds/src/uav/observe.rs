@@ -136,17 +136,27 @@ pub fn resize_bilinear(img: &Image<u8>, w: usize, h: usize) -> Image<f32> {
         let i1 = (i0 + 1).min(n - 1);
         (i0, i1, s - i0 as f32)
     };
-    // the taps of every column and row once (the same values as per pixel)
+    // the taps of every column and row once (the same values as per pixel), and each column's
+    // weights `1 − fx`, `fx` (what the per-pixel formula computes)
     let cols: Vec<(usize, usize, f32)> = (0..w).map(|x| taps(x, sx, sw)).collect();
     let rows: Vec<(usize, usize, f32)> = (0..h).map(|y| taps(y, sy, sh)).collect();
     let (data, c) = (img.data(), img.channels());
-    let mut out = Vec::with_capacity(w * h);
-    for &(y0, y1, fy) in &rows {
-        let (r0, r1) = (&data[y0 * sw * c..(y0 + 1) * sw * c], &data[y1 * sw * c..(y1 + 1) * sw * c]);
-        for &(x0, x1, fx) in &cols {
-            let top = r0[x0 * c] as f32 * (1.0 - fx) + r0[x1 * c] as f32 * fx;
-            let bot = r1[x0 * c] as f32 * (1.0 - fx) + r1[x1 * c] as f32 * fx;
-            out.push(top * (1.0 - fy) + bot * fy);
+    let (left, right): (Vec<usize>, Vec<usize>) = cols.iter().map(|&(x0, x1, _)| (x0 * c, x1 * c)).unzip();
+    let (wl, wr): (Vec<f32>, Vec<f32>) = cols.iter().map(|&(_, _, fx)| (1.0 - fx, fx)).unzip();
+    // one source row blended along x at every output column
+    let along_x = |r: &[u8], dst: &mut [f32]| {
+        for ((((d, &l), &rr), &a), &b) in dst.iter_mut().zip(&left).zip(&right).zip(&wl).zip(&wr) {
+            *d = r[l] as f32 * a + r[rr] as f32 * b;
+        }
+    };
+    let mut out = vec![0f32; w * h];
+    let (mut top, mut bot) = (vec![0f32; w], vec![0f32; w]);
+    for (&(y0, y1, fy), o) in rows.iter().zip(out.chunks_exact_mut(w)) {
+        along_x(&data[y0 * sw * c..(y0 + 1) * sw * c], &mut top);
+        along_x(&data[y1 * sw * c..(y1 + 1) * sw * c], &mut bot);
+        let (a, b) = (1.0 - fy, fy);
+        for ((o, &t), &u) in o.iter_mut().zip(&top).zip(&bot) {
+            *o = t * a + u * b;
         }
     }
     Image::from_vec(w, h, 1, out).expect("w · h values")
