@@ -185,8 +185,17 @@ fn prefilter_xsobel_into(src: &Image<u8>, cap: i32, dst: &mut Image<u8>) {
     let cap8 = cap as u8;
     if dst.size() != (w, h) || dst.channels() != 1 {
         *dst = Image::<u8>::filled(w, h, 1, cap8);
-    } else {
+    } else if w < 2 || h < 2 {
         dst.data_mut().fill(cap8);
+    } else {
+        // what the loop below does not write: the first and last columns, an odd height's last row
+        for r in dst.data_mut().chunks_exact_mut(w) {
+            r[0] = cap8;
+            r[w - 1] = cap8;
+        }
+        if h % 2 == 1 {
+            dst.row_mut(h - 1).fill(cap8);
+        }
     }
     if w < 2 || h < 2 {
         return;
@@ -1171,8 +1180,9 @@ impl StereoBm {
             rstart.push(w - 1 - (rb + nd - 1));
         }
         right_rev.clear();
-        for y in 0..h {
-            right_rev.extend(rp.row(y).iter().rev());
+        right_rev.extend_from_slice(&rp.data()[..w * h]);
+        for r in right_rev.chunks_exact_mut(w) {
+            r.reverse();
         }
         let mut tex_tab = [0u8; 256];
         for (v, t) in tex_tab.iter_mut().enumerate() {
@@ -1474,7 +1484,7 @@ pub(crate) mod tests {
             assert_eq!(fresh.join().unwrap(), first, "{level}");
         }
         let mut used = Image::filled(97, 41, 1, 200u8);
-        for (img, cap) in [(&a.0, 31), (&b.1, 63), (&a.1, 1)] {
+        for (img, cap) in [(&a.0, 31), (&a.1, 63), (&b.1, 63), (&b.0, 1), (&a.1, 1)] {
             prefilter_xsobel_into(img, cap, &mut used);
             assert_eq!(used, prefilter_xsobel(img, cap));
         }
