@@ -174,13 +174,13 @@ pub(crate) fn gray(img: &Image<u8>) -> std::borrow::Cow<'_, Image<u8>> {
 /// bottom, the first and last column and — for odd heights — the last row set to `cap`).
 pub fn prefilter_xsobel(src: &Image<u8>, cap: i32) -> Image<u8> {
     let mut dst = Image::new(0, 0, 1);
-    prefilter_xsobel_into(src, cap, &mut dst);
+    prefilter_xsobel_into(simd::level(), src, cap, &mut dst);
     dst
 }
 
 /// As [`prefilter_xsobel`], into `dst` (reshaped when it is not of `src`'s size, one channel; its
-/// old contents do not matter).
-fn prefilter_xsobel_into(src: &Image<u8>, cap: i32, dst: &mut Image<u8>) {
+/// old contents do not matter), with the row kernel of `level` (every level gives the same bits).
+fn prefilter_xsobel_into(level: Level, src: &Image<u8>, cap: i32, dst: &mut Image<u8>) {
     let (w, h) = src.size();
     let cap8 = cap as u8;
     if dst.size() != (w, h) || dst.channels() != 1 {
@@ -209,20 +209,25 @@ fn prefilter_xsobel_into(src: &Image<u8>, cap: i32, dst: &mut Image<u8>) {
         let r2 = row(y + 1);
         let r3 = if y + 2 < h { row(y + 2) } else { r1 };
         for (dy, (a, b, c)) in [(0usize, (r0, r1, r2)), (1, (r1, r2, r3))] {
-            let out = &mut dst.row_mut(y + dy)[1..w - 1];
-            let (a0, a2) = (&a[..w - 2], &a[2..]);
-            let (b0, b2) = (&b[..w - 2], &b[2..]);
-            let (c0, c2) = (&c[..w - 2], &c[2..]);
-            // In `i16` (|v| ≤ 4·255), so the loop vectorises on 16-bit lanes.
-            let cap16 = cap as i16;
-            for (x, o) in out.iter_mut().enumerate() {
-                let v = (a2[x] as i16 - a0[x] as i16)
-                    + 2 * (b2[x] as i16 - b0[x] as i16)
-                    + (c2[x] as i16 - c0[x] as i16);
-                *o = (v.clamp(-cap16, cap16) + cap16) as u8;
-            }
+            sobel_row_at(level, a, b, c, cap as i16, &mut dst.row_mut(y + dy)[1..w - 1]);
         }
         y += 2;
+    }
+}
+
+simd::multiversion! {
+    /// One output row of the prefilter: columns 1 ..< w − 1 (`out`) from the rows above (`a`),
+    /// at (`b`) and below (`c`), each `w` wide. In `i16` (|v| ≤ 4·255), so the loop vectorises on
+    /// 16-bit lanes; integer arithmetic, the same bits at every level.
+    fn sobel_row / sobel_row_at(a: &[u8], b: &[u8], c: &[u8], cap16: i16, out: &mut [u8]) {
+        let w = out.len() + 2;
+        let (a0, a2) = (&a[..w - 2], &a[2..w]);
+        let (b0, b2) = (&b[..w - 2], &b[2..w]);
+        let (c0, c2) = (&c[..w - 2], &c[2..w]);
+        for (x, o) in out.iter_mut().enumerate() {
+            let v = (a2[x] as i16 - a0[x] as i16) + 2 * (b2[x] as i16 - b0[x] as i16) + (c2[x] as i16 - c0[x] as i16);
+            *o = (v.clamp(-cap16, cap16) + cap16) as u8;
+        }
     }
 }
 
@@ -1128,8 +1133,8 @@ impl StereoBm {
         let lg = gray(left);
         let rg = gray(right);
         let run = |b: &mut BmBuffers| {
-            prefilter_xsobel_into(&lg, p.pre_filter_cap, &mut b.left);
-            prefilter_xsobel_into(&rg, p.pre_filter_cap, &mut b.right);
+            prefilter_xsobel_into(level, &lg, p.pre_filter_cap, &mut b.left);
+            prefilter_xsobel_into(level, &rg, p.pre_filter_cap, &mut b.right);
             self.compute_prefiltered_at(level, &b.left, &b.right, &mut b.right_rev)
         };
         // the thread's buffers, or fresh ones when they are in use (not expected: nothing here
@@ -1483,10 +1488,12 @@ pub(crate) mod tests {
             let fresh = std::thread::spawn(move || bm2.compute_at(level, &a2.0, &a2.1).unwrap().data);
             assert_eq!(fresh.join().unwrap(), first, "{level}");
         }
-        let mut used = Image::filled(97, 41, 1, 200u8);
-        for (img, cap) in [(&a.0, 31), (&a.1, 63), (&b.1, 63), (&b.0, 1), (&a.1, 1)] {
-            prefilter_xsobel_into(img, cap, &mut used);
-            assert_eq!(used, prefilter_xsobel(img, cap));
+        for level in simd::levels() {
+            let mut used = Image::filled(97, 41, 1, 200u8);
+            for (img, cap) in [(&a.0, 31), (&a.1, 63), (&b.1, 63), (&b.0, 1), (&a.1, 1)] {
+                prefilter_xsobel_into(level, img, cap, &mut used);
+                assert_eq!(used, prefilter_xsobel(img, cap), "{level}");
+            }
         }
     }
 
