@@ -214,23 +214,28 @@ impl Summary {
             c(PCor, Generic).mean >= 9.0,
         ));
         let best = self.best_gamma();
+        // A sweep of one γ compares nothing: the claim is then not tested (and not reproduced).
+        let swept = self.gammas.iter().filter(|g| g.dueling && g.test_mean.is_finite()).count();
         // best by mean, and its interval clear of every other γ's interval
-        let clear = best.is_some_and(|b| {
-            let top = self.gammas.iter().find(|g| g.dueling && g.gamma == b);
-            top.is_some_and(|t| {
-                self.gammas
-                    .iter()
-                    .filter(|g| g.dueling && g.gamma != b)
-                    .all(|g| t.test_mean - t.test_ci95.max(0.0) > g.test_mean + g.test_ci95.max(0.0))
-            })
-        });
+        let clear = swept >= 2
+            && best.is_some_and(|b| {
+                let top = self.gammas.iter().find(|g| g.dueling && g.gamma == b);
+                top.is_some_and(|t| {
+                    self.gammas
+                        .iter()
+                        .filter(|g| g.dueling && g.gamma != b)
+                        .all(|g| t.test_mean - t.test_ci95.max(0.0) > g.test_mean + g.test_ci95.max(0.0))
+                })
+            });
         v.push((
             "gamma_095_best",
             "γ = 0.95 gives the best test reward of the sweep, its interval clear of the others'".to_string(),
             "0.95".to_string(),
-            best.map_or("none".into(), |g| {
-                format!("{g} (intervals {})", if clear { "apart" } else { "overlapping" })
-            }),
+            match best {
+                None => "none".into(),
+                Some(g) if swept < 2 => format!("{g} only (a sweep of one γ: not tested)"),
+                Some(g) => format!("{g} (intervals {})", if clear { "apart" } else { "overlapping" }),
+            },
             best == Some(PAPER_BEST_GAMMA) && clear,
         ));
         v
@@ -386,4 +391,61 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], wall_s: f64, git: &
         }
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn summary(gammas: &[(f32, f64, f64)]) -> Summary {
+        let cells = PAPER
+            .iter()
+            .map(|&(policy, map, paper_mean, paper_sd)| Cell {
+                policy,
+                map,
+                per_seed: vec![0.0, 0.0],
+                mean: 0.0,
+                ci95: 0.0,
+                sd_episodes: 0.0,
+                collision_share: 0.0,
+                forward_share: 0.0,
+                paper_mean,
+                paper_sd,
+            })
+            .collect();
+        let gammas = gammas
+            .iter()
+            .map(|&(gamma, test_mean, test_ci95)| GammaRow {
+                gamma,
+                dueling: true,
+                test_mean,
+                test_ci95,
+                late_train_return: 0.0,
+                late_train_ci95: 0.0,
+            })
+            .collect();
+        Summary { cells, gammas, ideal_episode: 10.0 }
+    }
+
+    fn gamma_claim(s: &Summary) -> (String, bool) {
+        let c = s.claims().into_iter().find(|c| c.0 == "gamma_095_best").expect("the γ claim");
+        (c.3, c.4)
+    }
+
+    #[test]
+    fn the_gamma_claim_needs_a_sweep_of_several_gammas_with_intervals_apart() {
+        // one γ: nothing is compared, so the claim is not reproduced whatever its value
+        let (ours, ok) = gamma_claim(&summary(&[(0.95, 5.0, 0.1)]));
+        assert!(!ok, "a sweep of one γ must not reproduce the claim");
+        assert!(ours.contains("not tested"), "{ours}");
+        // 0.95 best with its interval clear of the others: reproduced
+        let (ours, ok) = gamma_claim(&summary(&[(0.9, 1.0, 0.5), (0.95, 5.0, 0.5), (0.99, 2.0, 0.5)]));
+        assert!(ok, "{ours}");
+        // 0.95 best by mean but overlapping: not reproduced
+        let (ours, ok) = gamma_claim(&summary(&[(0.9, 4.8, 0.5), (0.95, 5.0, 0.5), (0.99, 2.0, 0.5)]));
+        assert!(!ok && ours.contains("overlapping"), "{ours}");
+        // another γ best: not reproduced
+        let (_, ok) = gamma_claim(&summary(&[(0.9, 1.0, 0.1), (0.95, 5.0, 0.1), (0.99, 9.0, 0.1)]));
+        assert!(!ok);
+    }
 }
