@@ -667,6 +667,100 @@ mod simd_avx2_regs {
         unsafe { _mm256_sub_epi8(_mm256_max_epu8(a, b), _mm256_min_epu8(a, b)) }
     }
 
+    /// The entering (and, with `SUB`, leaving) row's pixels of one cost column: what
+    /// [`ColStep::pair`] adds to the column's sums.
+    struct ColStep {
+        bn: __m256i,
+        bo: __m256i,
+        pn: *const u8,
+        po: *const u8,
+        col: *mut u16,
+        lvn: u8,
+        lvo: u8,
+    }
+
+    impl ColStep {
+        /// The step of cost column `j`.
+        ///
+        /// # Safety
+        /// AVX2; [`update_col`]'s contract.
+        #[inline(always)]
+        unsafe fn new<const NV: usize, const SUB: bool>(
+            ctx: &BmCtx,
+            rows: &Rows,
+            cs: *mut u16,
+            j: usize,
+        ) -> Self {
+            // SAFETY: the caller's contract bounds every index and pointer offset below.
+            unsafe {
+                let lc = *ctx.lcol.get_unchecked(j);
+                let rs = *ctx.rstart.get_unchecked(j);
+                let lvn = *rows.ln.add(lc);
+                let lvo = if SUB { *rows.lo.add(lc) } else { 0 };
+                ColStep {
+                    bn: _mm256_set1_epi8(lvn as i8),
+                    bo: _mm256_set1_epi8(lvo as i8),
+                    pn: rows.rn.add(rs),
+                    po: rows.ro.add(rs),
+                    col: cs.add(j * 16 * NV),
+                    lvn,
+                    lvo,
+                }
+            }
+        }
+
+        /// Vectors `p` and `p + 1` of the column's sums updated to the current row (stored, and
+        /// returned).
+        ///
+        /// # Safety
+        /// AVX2; `p + 1 < NV` of the `new` call.
+        #[inline(always)]
+        unsafe fn pair<const SUB: bool>(&self, p: usize) -> (__m256i, __m256i) {
+            // SAFETY: the caller's contract bounds every pointer offset below.
+            unsafe {
+                let dn = absdiff(_mm256_loadu_si256(self.pn.add(16 * p) as *const __m256i), self.bn);
+                let (lo, hi) = if SUB {
+                    // Byte pairs (new, old) · (1, −1): new − old in 16 bits.
+                    let pm = _mm256_set1_epi16(0xFF01u16 as i16);
+                    let d_o = absdiff(_mm256_loadu_si256(self.po.add(16 * p) as *const __m256i), self.bo);
+                    (
+                        _mm256_maddubs_epi16(_mm256_unpacklo_epi8(dn, d_o), pm),
+                        _mm256_maddubs_epi16(_mm256_unpackhi_epi8(dn, d_o), pm),
+                    )
+                } else {
+                    let zero = _mm256_setzero_si256();
+                    (_mm256_unpacklo_epi8(dn, zero), _mm256_unpackhi_epi8(dn, zero))
+                };
+                let c0 = self.col.add(16 * p) as *mut __m256i;
+                let c1 = self.col.add(16 * p + 16) as *mut __m256i;
+                let v0 = _mm256_add_epi16(_mm256_loadu_si256(c0), lo);
+                let v1 = _mm256_add_epi16(_mm256_loadu_si256(c1), hi);
+                _mm256_storeu_si256(c0, v0);
+                _mm256_storeu_si256(c1, v1);
+                (v0, v1)
+            }
+        }
+
+        /// The column's texture sum `tex[j]` updated to the current row; returns it.
+        ///
+        /// # Safety
+        /// `j < ctx.lcol.len()` and `tex` at `ctx.lcol.len()` values.
+        #[inline(always)]
+        unsafe fn texture<const SUB: bool>(&self, ctx: &BmCtx, tex: *mut u32, j: usize) -> u32 {
+            // SAFETY: the caller's contract; the table has an entry for every byte.
+            unsafe {
+                let lut = &ctx.tex_tab;
+                let t = tex.add(j);
+                let mut tv = *t + *lut.get_unchecked(self.lvn as usize) as u32;
+                if SUB {
+                    tv -= *lut.get_unchecked(self.lvo as usize) as u32;
+                }
+                *t = tv;
+                tv
+            }
+        }
+    }
+
     /// Updates cost column `j` to the current row (adds the entering row's absolute differences
     /// and, with `SUB`, subtracts the leaving row's) and returns its `NV` vectors of sums.
     ///
@@ -682,48 +776,16 @@ mod simd_avx2_regs {
         tex: *mut u32,
         j: usize,
     ) -> [__m256i; NV] {
-        // SAFETY: the caller's contract bounds every index and pointer offset below.
+        // SAFETY: the caller's contract (the same as `ColStep`'s).
         unsafe {
-            let lc = *ctx.lcol.get_unchecked(j);
-            let rs = *ctx.rstart.get_unchecked(j);
-            let lvn = *rows.ln.add(lc);
-            let lvo = if SUB { *rows.lo.add(lc) } else { 0 };
-            let bn = _mm256_set1_epi8(lvn as i8);
-            let bo = _mm256_set1_epi8(lvo as i8);
-            // Byte pairs (new, old) · (1, −1): new − old in 16 bits.
-            let pm = _mm256_set1_epi16(0xFF01u16 as i16);
-            let zero = _mm256_setzero_si256();
-            let col = cs.add(j * 16 * NV);
-            let (pn, po) = (rows.rn.add(rs), rows.ro.add(rs));
-            let mut out = [zero; NV];
+            let step = ColStep::new::<NV, SUB>(ctx, rows, cs, j);
+            let mut out = [_mm256_setzero_si256(); NV];
             let mut p = 0;
             while p < NV {
-                let dn = absdiff(_mm256_loadu_si256(pn.add(16 * p) as *const __m256i), bn);
-                let (lo, hi) = if SUB {
-                    let d_o = absdiff(_mm256_loadu_si256(po.add(16 * p) as *const __m256i), bo);
-                    (
-                        _mm256_maddubs_epi16(_mm256_unpacklo_epi8(dn, d_o), pm),
-                        _mm256_maddubs_epi16(_mm256_unpackhi_epi8(dn, d_o), pm),
-                    )
-                } else {
-                    (_mm256_unpacklo_epi8(dn, zero), _mm256_unpackhi_epi8(dn, zero))
-                };
-                let c0 = col.add(16 * p) as *mut __m256i;
-                let c1 = col.add(16 * p + 16) as *mut __m256i;
-                let v0 = _mm256_add_epi16(_mm256_loadu_si256(c0), lo);
-                let v1 = _mm256_add_epi16(_mm256_loadu_si256(c1), hi);
-                _mm256_storeu_si256(c0, v0);
-                _mm256_storeu_si256(c1, v1);
-                out[p] = v0;
-                out[p + 1] = v1;
+                (out[p], out[p + 1]) = step.pair::<SUB>(p);
                 p += 2;
             }
-            let lut = &ctx.tex_tab;
-            let t = tex.add(j);
-            *t += *lut.get_unchecked(lvn as usize) as u32;
-            if SUB {
-                *t -= *lut.get_unchecked(lvo as usize) as u32;
-            }
+            step.texture::<SUB>(ctx, tex, j);
             out
         }
     }
@@ -1030,41 +1092,17 @@ mod simd_avx2_regs {
                 }
                 tsum += *tex.add(j);
             }
-            let pm = _mm256_set1_epi16(0xFF01u16 as i16);
-            let zero = _mm256_setzero_si256();
             for x in ctx.cx0..ctx.cx1 {
                 let jn = x - ctx.cx0 + 2 * sw2 + 1;
                 let jo = jn - 2 * sw2 - 1;
                 // `update_col` of column jn fused with the window step, one pair of vectors at a
                 // time (fewer live registers: nothing spills).
-                let lc = *ctx.lcol.get_unchecked(jn);
-                let rs = *ctx.rstart.get_unchecked(jn);
-                let lvn = *rows.ln.add(lc);
-                let lvo = if SUB { *rows.lo.add(lc) } else { 0 };
-                let bn = _mm256_set1_epi8(lvn as i8);
-                let bo = _mm256_set1_epi8(lvo as i8);
-                let col = cs.add(jn * nd);
+                let step = ColStep::new::<NV, SUB>(ctx, rows, cs, jn);
                 let co = cs.add(jo * nd);
-                let (pn, po) = (rows.rn.add(rs), rows.ro.add(rs));
                 let slot = slots.add(n * (NV + 2) + 1);
                 let mut p = 0;
                 while p < NV {
-                    let dn = absdiff(_mm256_loadu_si256(pn.add(16 * p) as *const __m256i), bn);
-                    let (lo, hi) = if SUB {
-                        let d_o = absdiff(_mm256_loadu_si256(po.add(16 * p) as *const __m256i), bo);
-                        (
-                            _mm256_maddubs_epi16(_mm256_unpacklo_epi8(dn, d_o), pm),
-                            _mm256_maddubs_epi16(_mm256_unpackhi_epi8(dn, d_o), pm),
-                        )
-                    } else {
-                        (_mm256_unpacklo_epi8(dn, zero), _mm256_unpackhi_epi8(dn, zero))
-                    };
-                    let c0 = col.add(16 * p) as *mut __m256i;
-                    let c1 = col.add(16 * p + 16) as *mut __m256i;
-                    let v0 = _mm256_add_epi16(_mm256_loadu_si256(c0), lo);
-                    let v1 = _mm256_add_epi16(_mm256_loadu_si256(c1), hi);
-                    _mm256_storeu_si256(c0, v0);
-                    _mm256_storeu_si256(c1, v1);
+                    let (v0, v1) = step.pair::<SUB>(p);
                     let o0 = _mm256_loadu_si256(co.add(16 * p) as *const __m256i);
                     let o1 = _mm256_loadu_si256(co.add(16 * p + 16) as *const __m256i);
                     let s0 = _mm256_sub_epi16(_mm256_add_epi16(*sad.get_unchecked(p), v0), o0);
@@ -1077,13 +1115,7 @@ mod simd_avx2_regs {
                     _mm256_store_si256(slot.add(p + 1), s1);
                     p += 2;
                 }
-                let lut = &ctx.tex_tab;
-                let t = tex.add(jn);
-                let mut tv = *t + *lut.get_unchecked(lvn as usize) as u32;
-                if SUB {
-                    tv -= *lut.get_unchecked(lvo as usize) as u32;
-                }
-                *t = tv;
+                let tv = step.texture::<SUB>(ctx, tex, jn);
                 tsum = tsum + tv - *tex.add(jo);
                 *sc.mins.get_unchecked_mut(n) = min_cost::<NV>(&sad) as i32;
                 *xs.get_unchecked_mut(n) = x;
