@@ -1245,10 +1245,6 @@ impl Lstm {
 mod tests {
     use super::*;
 
-    /// The 2 × 2 / stride 2 max-pool kernel gives the window scan's values (bits) and argmax (so
-    /// the same input gradient) at every SIMD level: ties (a small set of values, `0.0` against
-    /// `-0.0`), NaNs (one or several per window), `-∞` windows, odd sizes whose last row or column
-    /// no window reads, rows shorter and longer than a vector.
     /// `plane_sum` against a sum in f64 on lengths around its 8 lanes (the CNNs' planes of 400,
     /// 25 and 81 included), and the same bits on every call.
     #[test]
@@ -1266,6 +1262,10 @@ mod tests {
         }
     }
 
+    /// The 2 × 2 / stride 2 max-pool kernel gives the window scan's values (bits) and argmax (so
+    /// the same input gradient) at every SIMD level: ties (a small set of values, `0.0` against
+    /// `-0.0`), NaNs (one or several per window), `-∞` windows, odd sizes whose last row or column
+    /// no window reads, rows shorter and longer than a vector.
     #[test]
     fn max_pool_2x2_matches_the_window_scan() {
         let mut seed = 17u64;
