@@ -310,7 +310,7 @@ fn sample_ranges(g: &S2dGeo) -> impl Iterator<Item = (usize, usize)> {
 /// `bias`. A range of samples at a time, rearranged and then multiplied while in cache, by one
 /// product for all the shifts, `z [r·t·cout, m] = [W_00; W_01; …] · S[:, range]`; each output is
 /// then the sum over the shifts of `z_pq` read at its grid point moved by `(p, q)`, plus the
-/// bias.
+/// bias (then `max(·, 0)` with `relu`: a following ReLU taken into the pass).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn forward(
     g: &S2dGeo,
@@ -321,6 +321,7 @@ pub(crate) fn forward(
     prow: &mut Vec<f32>,
     z: &mut Vec<f32>,
     y: &mut [f32],
+    relu: bool,
 ) {
     let (d, n, ld, hw) = (g.depth(), g.grid(), g.ld(), g.hs() * g.ws());
     let (rc, oh, ow) = (g.r * g.t * g.cout, g.oh, g.ow);
@@ -356,6 +357,7 @@ pub(crate) fn forward(
                     bias[o],
                     out,
                     true,
+                    relu,
                 );
             }
         }
@@ -364,9 +366,10 @@ pub(crate) fn forward(
 
 /// One output plane `out` (`oh × ow`) = the sum over the shifts of `z` from `start(p, q)` (a run
 /// of grid rows of `ws` values, the first `ow` of each read), `z_00 + z_01 + … + z_(r−1)(t−1)`
-/// in that order, plus `bias`. With `fused` and a 2 × 2 kernel in strides (the simnav CNN's), one
-/// pass adds all four (the same operations in the same order, so the same bits as the general
-/// loop: a pass per shift, then one for the bias).
+/// in that order, plus `bias`, then with `relu` `max(·, 0)`. With `fused` and a 2 × 2 kernel in
+/// strides (the simnav CNN's), one pass adds all four (the same operations in the same order, so
+/// the same bits as the general loop: a pass per shift, then one for the bias and the ReLU).
+#[allow(clippy::too_many_arguments)]
 fn shift_sums(
     g: &S2dGeo,
     z: &[f32],
@@ -374,6 +377,7 @@ fn shift_sums(
     bias: f32,
     out: &mut [f32],
     fused: bool,
+    relu: bool,
 ) {
     let (ws, ow) = (g.ws(), g.ow);
     if fused && (g.r, g.t) == (2, 2) {
@@ -382,8 +386,14 @@ fn shift_sums(
             let r = oy * ws;
             let (z0, z1, z2, z3) =
                 (&zr[0][r..r + ow], &zr[1][r..r + ow], &zr[2][r..r + ow], &zr[3][r..r + ow]);
-            for (x, v) in orow.iter_mut().enumerate() {
-                *v = z0[x] + z1[x] + z2[x] + z3[x] + bias;
+            if relu {
+                for (x, v) in orow.iter_mut().enumerate() {
+                    *v = (z0[x] + z1[x] + z2[x] + z3[x] + bias).max(0.0);
+                }
+            } else {
+                for (x, v) in orow.iter_mut().enumerate() {
+                    *v = z0[x] + z1[x] + z2[x] + z3[x] + bias;
+                }
             }
         }
         return;
@@ -401,40 +411,38 @@ fn shift_sums(
             }
         }
     }
-    out.iter_mut().for_each(|v| *v += bias);
+    if relu {
+        out.iter_mut().for_each(|v| *v = (*v + bias).max(0.0));
+    } else {
+        out.iter_mut().for_each(|v| *v += bias);
+    }
 }
 
 /// Weight gradient of the split weights from the output gradient `gy` (`[batch, cout, oh, ow]`)
 /// and the kept `S`: `gpq[pq] = G_pq · Sᵀ`, written (not added), where `G_pq` is `gy` placed on
 /// each sample's grid moved by `(p, q)` (zero elsewhere), since `dW_pq[o, c'] = Σ gy[o, oy, ox] ·
 /// S[c'][oy + p, ox + q]`. A range of samples at a time, one product for all the shifts:
-/// `gpq [r·t·cout, depth] (+)= [G_00; G_01; …] · S[:, range]ᵀ`, with `gs` the stacked `G_pq`.
-pub(crate) fn weight_grad(g: &S2dGeo, gy: &[f32], s: &[f32], gs: &mut Vec<f32>, gpq: &mut Vec<f32>) {
+/// `gpq [r·t·cout, depth] (+)= [G_00; G_01; …] · S[:, range]ᵀ`, with `gs` the stacked `G_pq`
+/// (see [`stack_shifted`]). Adds each output plane's sum to the bias gradient `gb` (samples in
+/// order). With `relu_y` (the output of the ReLU fused into the forward pass) `gy` is masked to
+/// `relu_y > 0` first, as the ReLU's backward pass would have.
+pub(crate) fn weight_grad(
+    g: &S2dGeo,
+    gy: &[f32],
+    relu_y: Option<&[f32]>,
+    s: &[f32],
+    gs: &mut Vec<f32>,
+    gpq: &mut Vec<f32>,
+    gb: &mut [f32],
+) {
     let (d, ld, hw) = (g.depth(), g.ld(), g.hs() * g.ws());
-    let (rc, ws, oh, ow) = (g.r * g.t * g.cout, g.ws(), g.oh, g.ow);
+    let rc = g.r * g.t * g.cout;
     gpq.resize(rc * d, 0.0); // the first range writes every value
+    let mut plane = Vec::new();
     for (b0, b1) in sample_ranges(g) {
         let (j0, m) = (b0 * hw, (b1 - b0) * hw);
         gs.resize(rc * m, 0.0);
-        for p in 0..g.r {
-            for q in 0..g.t {
-                for o in 0..g.cout {
-                    for b in b0..b1 {
-                        let src = &gy[(b * g.cout + o) * oh * ow..(b * g.cout + o + 1) * oh * ow];
-                        let dst = &mut gs[((p * g.t + q) * g.cout + o) * m + (b - b0) * hw..][..hw];
-                        for (yy, row) in dst.chunks_exact_mut(ws).enumerate() {
-                            if yy < p || yy - p >= oh {
-                                row.fill(0.0);
-                                continue;
-                            }
-                            row[..q].fill(0.0);
-                            row[q..q + ow].copy_from_slice(&src[(yy - p) * ow..(yy - p + 1) * ow]);
-                            row[q + ow..].fill(0.0);
-                        }
-                    }
-                }
-            }
-        }
+        stack_shifted(g, gy, relu_y, b0, b1, gs, &mut plane, gb);
         // gpq [r·t·cout, d] (+)= G_stack [r·t·cout, m] · (S[:, j0..j0 + m] [d, m])ᵀ
         gemm_faer_strided(
             rc,
@@ -448,6 +456,59 @@ pub(crate) fn weight_grad(g: &S2dGeo, gy: &[f32], s: &[f32], gs: &mut Vec<f32>, 
             d,
             b0 > 0,
         );
+    }
+}
+
+/// `gs [r·t·cout, m]` = the stacked `G_pq` of samples `b0..b1` (`m` = their grid points): block
+/// `(pq, o)`, sample `b`, holds `gy[b, o]` (masked to `relu_y > 0` when given) placed on the
+/// `hs × ws` grid moved by `(p, q)`, zero elsewhere; adds each plane's sum to `gb[o]`. The
+/// unmoved block `G_00` is the plane with zero columns `ow..ws` and zero rows `oh..hs`; every
+/// other block is `G_00` moved `p·ws + q` places along the flat grid, zeros before it: grid point
+/// `(Y, X)` reads `G_00` at `(Y − p, X − q)`, and where `X < q` the flat index lands in a zero
+/// column `ws − q + X ≥ ow` of the row above (or before the grid). So one pass per plane and
+/// contiguous copies, not a row-by-row build of every block (small `memcpy` / `memset` calls).
+#[allow(clippy::too_many_arguments)]
+fn stack_shifted(
+    g: &S2dGeo,
+    gy: &[f32],
+    relu_y: Option<&[f32]>,
+    b0: usize,
+    b1: usize,
+    gs: &mut [f32],
+    plane: &mut Vec<f32>,
+    gb: &mut [f32],
+) {
+    let (ws, oh, ow, hw) = (g.ws(), g.oh, g.ow, g.hs() * g.ws());
+    let m = (b1 - b0) * hw;
+    let blk = |pq: usize, o: usize, b: usize| (pq * g.cout + o) * m + (b - b0) * hw;
+    plane.resize(oh * ow, 0.0);
+    for b in b0..b1 {
+        for o in 0..g.cout {
+            let at = (b * g.cout + o) * oh * ow..(b * g.cout + o + 1) * oh * ow;
+            let src: &[f32] = match relu_y {
+                Some(ry) => {
+                    crate::layers::relu_mask_into(plane, &gy[at.clone()], &ry[at]);
+                    plane
+                }
+                None => &gy[at],
+            };
+            gb[o] += crate::layers::plane_sum(src);
+            let g00 = &mut gs[blk(0, o, b)..blk(0, o, b) + hw];
+            for (yy, row) in g00.chunks_exact_mut(ws).enumerate() {
+                if yy < oh {
+                    row[..ow].copy_from_slice(&src[yy * ow..(yy + 1) * ow]);
+                    row[ow..].fill(0.0);
+                } else {
+                    row.fill(0.0);
+                }
+            }
+            for pq in 1..g.r * g.t {
+                let sh = g.shift(pq / g.t, pq % g.t).min(hw);
+                let (from, to) = (blk(0, o, b), blk(pq, o, b));
+                gs.copy_within(from..from + hw - sh, to + sh);
+                gs[to..to + sh].fill(0.0);
+            }
+        }
     }
 }
 
@@ -540,8 +601,8 @@ mod tests {
             let start = |p: usize, q: usize| ((p * 2 + q) * g.cout + o) * m + b * hw + g.shift(p, q);
             let mut want = vec![0.0f32; g.oh * g.ow];
             let mut got = vec![1.0f32; g.oh * g.ow];
-            shift_sums(&g, &z, start, bias, &mut want, false);
-            shift_sums(&g, &z, start, bias, &mut got, true);
+            shift_sums(&g, &z, start, bias, &mut want, false, false);
+            shift_sums(&g, &z, start, bias, &mut got, true, false);
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&got), bits(&want), "sample {b} output {o}");
         }
@@ -563,5 +624,76 @@ mod tests {
         // every value read is a value of x or a zero of the padding
         let nonzero = s.iter().filter(|&&v| v != 0.0).count();
         assert!(nonzero <= x.len() && nonzero > x.len() / 2, "{nonzero} of {}", x.len());
+    }
+
+    /// `stack_shifted` (one masked pass per plane, the other shifts as moved copies) gives the bits
+    /// of the row-by-row build of every shifted block it replaced, and the bias sums of the masked
+    /// planes, on the simnav geometry and a non-square one with a 3 × 2 kernel in strides; with
+    /// and without a ReLU mask (zeros, negative values and a NaN among the ReLU outputs).
+    #[test]
+    fn stacked_shifts_match_the_row_by_row_build() {
+        let geos = [
+            S2dGeo::new(4, 16, [8, 8], [4, 4], [0, 0], 3, [84, 84], [20, 20]).expect("simnav"),
+            S2dGeo::new(16, 3, [6, 4], [2, 2], [1, 2], 3, [60, 41], [29, 21]).expect("geometry"),
+        ];
+        for g in geos {
+            let (hw, ws, oh, ow) = (g.hs() * g.ws(), g.ws(), g.oh, g.ow);
+            let mut seed = 7u64;
+            let len = g.batch * g.cout * oh * ow;
+            let gy: Vec<f32> = (0..len).map(|_| crate::gemm::lcg(&mut seed)).collect();
+            let ry: Vec<f32> = (0..len)
+                .map(|i| match i % 11 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    2 if i % 7 == 0 => f32::NAN,
+                    _ => crate::gemm::lcg(&mut seed).max(0.0),
+                })
+                .collect();
+            for relu in [false, true] {
+                let (b0, b1) = (1, 3);
+                let m = (b1 - b0) * hw;
+                let rc = g.r * g.t * g.cout;
+                let masked: Vec<f32> = gy
+                    .iter()
+                    .zip(&ry)
+                    .map(|(&v, &y)| if relu && (y.is_nan() || y <= 0.0) { 0.0 } else { v })
+                    .collect();
+                // the row-by-row build
+                let mut want = vec![1.0f32; rc * m];
+                let mut want_b = vec![0.5f32; g.cout];
+                for b in b0..b1 {
+                    for o in 0..g.cout {
+                        want_b[o] +=
+                            crate::layers::plane_sum(&masked[(b * g.cout + o) * oh * ow..][..oh * ow]);
+                    }
+                }
+                for p in 0..g.r {
+                    for q in 0..g.t {
+                        for o in 0..g.cout {
+                            for b in b0..b1 {
+                                let src = &masked[(b * g.cout + o) * oh * ow..][..oh * ow];
+                                let dst = &mut want[((p * g.t + q) * g.cout + o) * m + (b - b0) * hw..][..hw];
+                                for (yy, row) in dst.chunks_exact_mut(ws).enumerate() {
+                                    if yy < p || yy - p >= oh {
+                                        row.fill(0.0);
+                                        continue;
+                                    }
+                                    row[..q].fill(0.0);
+                                    row[q..q + ow].copy_from_slice(&src[(yy - p) * ow..(yy - p + 1) * ow]);
+                                    row[q + ow..].fill(0.0);
+                                }
+                            }
+                        }
+                    }
+                }
+                let mut got = vec![2.0f32; rc * m];
+                let mut got_b = vec![0.5f32; g.cout];
+                let mask = relu.then_some(&ry[..]);
+                stack_shifted(&g, &gy, mask, b0, b1, &mut got, &mut Vec::new(), &mut got_b);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "relu {relu}: stacked gradients");
+                assert_eq!(bits(&got_b), bits(&want_b), "relu {relu}: bias sums");
+            }
+        }
     }
 }

@@ -283,11 +283,31 @@ impl Layer {
             Layer::Relu => crate::elementwise::relu_slice(&mut y.data, &x.data),
             Layer::Tanh => crate::elementwise::tanh_slice(&mut y.data, &x.data),
             Layer::Flatten | Layer::FoldTime | Layer::UnfoldTime(_) => y.data.copy_from_slice(&x.data),
-            Layer::Conv2d(c) => c.forward(p, x, y),
+            Layer::Conv2d(c) => c.forward(p, x, y, false),
             Layer::MaxPool2d(m) => m.forward(x, y),
             Layer::Dropout(d) => d.forward(x, y, mode),
             Layer::Dueling(d) => d.forward(p, x, y),
             Layer::Lstm(l) => l.forward(p, x, y),
+        }
+    }
+
+    /// Whether this layer can take a following ReLU into its own passes ([`Layer::forward_relu`],
+    /// the `relu_y` of [`Layer::backward`]): a Conv2d, whose output pass and output-gradient
+    /// rearrangement touch every value anyway.
+    pub(crate) fn fuses_relu(&self) -> bool {
+        matches!(self, Layer::Conv2d(_))
+    }
+
+    /// `y = max(layer(x), 0)`: this layer followed by a ReLU, in one pass over the output where
+    /// [`Layer::fuses_relu`] (the same bits as the two layers: each output is the value the layer
+    /// writes, then `f32::max(v, 0.0)`).
+    pub(crate) fn forward_relu(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor, mode: Mode) {
+        match self {
+            Layer::Conv2d(c) => c.forward(p, x, y, true),
+            _ => {
+                self.forward(p, x, y, mode);
+                y.data.iter_mut().for_each(|v| *v = v.max(0.0));
+            }
         }
     }
 
@@ -311,7 +331,10 @@ impl Layer {
     }
 
     /// Accumulates parameter gradients into `g` (stores them instead when `store` and
-    /// [`Layer::stores_grads`]) and, when `gx` is given, writes the input gradient.
+    /// [`Layer::stores_grads`]) and, when `gx` is given, writes the input gradient. With `relu_y`
+    /// (after [`Layer::forward_relu`], which wrote it) `gy` is the gradient of `relu_y` = the
+    /// output of the fused ReLU, and the layer's own output gradient is `gy` where `relu_y > 0`,
+    /// else 0, as the ReLU's backward pass would have written it.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn backward(
         &mut self,
@@ -322,7 +345,22 @@ impl Layer {
         gy: &Tensor,
         gx: Option<&mut Tensor>,
         store: bool,
+        relu_y: Option<&Tensor>,
     ) {
+        if let (Some(ry), Layer::Conv2d(c)) = (relu_y, &mut *self) {
+            return c.backward(p, x, g, gy, Some(&ry.data), gx);
+        }
+        let masked;
+        let gy = match relu_y {
+            Some(ry) => {
+                // no fused path: the ReLU's backward pass, then the layer's
+                let mut t = Tensor::zeros(&gy.shape);
+                crate::elementwise::relu_back_slice(&mut t.data, &gy.data, &ry.data);
+                masked = t;
+                &masked
+            }
+            None => gy,
+        };
         match self {
             Layer::Linear(l) => l.backward(p, g, x, gy, gx, store),
             Layer::Relu => {
@@ -342,7 +380,7 @@ impl Layer {
                     gx.data.copy_from_slice(&gy.data);
                 }
             }
-            Layer::Conv2d(c) => c.backward(p, x, g, gy, gx),
+            Layer::Conv2d(c) => c.backward(p, x, g, gy, None, gx),
             Layer::MaxPool2d(m) => {
                 if let Some(gx) = gx {
                     m.backward(gy, gx)
@@ -480,6 +518,15 @@ pub(crate) fn plane_sum(v: &[f32]) -> f32 {
     }
     let s = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
     tail.iter().fold(s, |s, &x| s + x)
+}
+
+/// `dst[i] = src[i]` where `y[i] > 0`, else 0: a ReLU's backward pass (the same values as
+/// [`crate::elementwise::relu_back_slice`]) into a layer's own buffer.
+#[inline]
+pub(crate) fn relu_mask_into(dst: &mut [f32], src: &[f32], y: &[f32]) {
+    for ((d, &s), &v) in dst.iter_mut().zip(src).zip(y) {
+        *d = if v > 0.0 { s } else { 0.0 };
+    }
 }
 
 /// Copies `src` to `dst` (the same length): the common kernel widths as 16-byte moves (a copy of
@@ -631,7 +678,7 @@ impl Conv2d {
     }
 
     /// [`Conv2d::forward`] by space-to-depth (see [`conv_s2d::forward`]).
-    fn forward_s2d(&mut self, g: S2dGeo, p: &[f32], x: &Tensor, y: &mut Tensor) {
+    fn forward_s2d(&mut self, g: S2dGeo, p: &[f32], x: &Tensor, y: &mut Tensor, relu: bool) {
         let kk = self.cin * self.k[0] * self.k[1];
         conv_s2d::split_weights(&g, &p[self.w..self.w + self.cout * kk], &mut self.wpq);
         let bias = &p[self.b..self.b + self.cout];
@@ -644,20 +691,39 @@ impl Conv2d {
             &mut self.pbuf,
             &mut self.ybuf,
             &mut y.data,
+            relu,
         );
     }
 
     /// [`Conv2d::backward`] by space-to-depth: the weight gradient from the kept `S` (see
     /// [`conv_s2d::weight_grad`]) and, when asked, the input gradient from the output gradient
     /// on the grid (zero outside the outputs) in the rearranged layout, put back in place.
-    fn backward_s2d(&mut self, g: S2dGeo, p: &[f32], gr: &mut [f32], gy: &Tensor, gx: Option<&mut Tensor>) {
+    /// With `relu_y` the output gradient is masked on its way into the stacked shifted
+    /// gradients (see [`conv_s2d::weight_grad`]); the input gradient (a first layer's, asked for
+    /// in tests) then starts from a masked copy.
+    fn backward_s2d(
+        &mut self,
+        g: S2dGeo,
+        p: &[f32],
+        gr: &mut [f32],
+        gy: &Tensor,
+        relu_y: Option<&[f32]>,
+        gx: Option<&mut Tensor>,
+    ) {
+        let masked;
+        let (gy, relu_y) = match (relu_y, gx.is_some()) {
+            (Some(ry), true) => {
+                let mut t = Tensor::zeros(&gy.shape);
+                relu_mask_into(&mut t.data, &gy.data, ry);
+                masked = t;
+                (&masked, None)
+            }
+            _ => (gy, relu_y),
+        };
         let kk = self.cin * self.k[0] * self.k[1];
         let (n, hw, ws, ow) = (g.grid(), g.hs() * g.ws(), g.ws(), g.ow);
         let gb = &mut gr[self.b..self.b + self.cout];
-        for (bo, src) in gy.data.chunks_exact(g.oh * ow).enumerate() {
-            gb[bo % self.cout] += plane_sum(src);
-        }
-        conv_s2d::weight_grad(&g, &gy.data, &self.cols, &mut self.ybuf, &mut self.dcols);
+        conv_s2d::weight_grad(&g, &gy.data, relu_y, &self.cols, &mut self.ybuf, &mut self.dcols, gb);
         conv_s2d::add_merged_weights(&g, &self.dcols, &mut gr[self.w..self.w + self.cout * kk]);
         if let Some(gx) = gx {
             self.ybuf.resize(self.cout * n, 0.0);
@@ -760,12 +826,14 @@ impl Conv2d {
         self.pbuf = pbuf;
     }
 
-    fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor) {
+    /// `y = conv(x) + b`, or `max(conv(x) + b, 0)` with `relu` (a following ReLU taken into the
+    /// output pass: the same bits as the ReLU layer's pass over `y`).
+    fn forward(&mut self, p: &[f32], x: &Tensor, y: &mut Tensor, relu: bool) {
         let (bsz, h, w) = (x.shape[0], x.shape[2], x.shape[3]);
         let (oh, ow) = (y.shape[2], y.shape[3]);
         self.geo = ConvGeo { batch: bsz, h, w, oh, ow };
         if let Some(g) = self.s2d() {
-            return self.forward_s2d(g, p, x, y);
+            return self.forward_s2d(g, p, x, y, relu);
         }
         let kk = self.cin * self.k[0] * self.k[1];
         let plane = oh * ow;
@@ -789,8 +857,14 @@ impl Conv2d {
                     let src = &self.ybuf[o * n + (b - b0) * plane..o * n + (b - b0 + 1) * plane];
                     let dst = &mut y.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
                     let bo = bias[o];
-                    for (d, &s) in dst.iter_mut().zip(src) {
-                        *d = s + bo;
+                    if relu {
+                        for (d, &s) in dst.iter_mut().zip(src) {
+                            *d = (s + bo).max(0.0);
+                        }
+                    } else {
+                        for (d, &s) in dst.iter_mut().zip(src) {
+                            *d = s + bo;
+                        }
                     }
                 }
             }
@@ -798,9 +872,21 @@ impl Conv2d {
         self.cols = cols;
     }
 
-    fn backward(&mut self, p: &[f32], x: &Tensor, g: &mut [f32], gy: &Tensor, mut gx: Option<&mut Tensor>) {
+    /// The gradients from the output gradient `gy`; with `relu_y` (the output of
+    /// `forward(.., relu = true)`) `gy` is that of the fused ReLU's output, masked here to
+    /// `relu_y > 0` on its way into the products' layout (the same values as the ReLU's backward
+    /// pass).
+    fn backward(
+        &mut self,
+        p: &[f32],
+        x: &Tensor,
+        g: &mut [f32],
+        gy: &Tensor,
+        relu_y: Option<&[f32]>,
+        mut gx: Option<&mut Tensor>,
+    ) {
         if let Some(s2d) = self.s2d() {
-            return self.backward_s2d(s2d, p, g, gy, gx);
+            return self.backward_s2d(s2d, p, g, gy, relu_y, gx);
         }
         let ConvGeo { batch: bsz, oh, ow, .. } = self.geo;
         let kk = self.cin * self.k[0] * self.k[1];
@@ -822,9 +908,19 @@ impl Conv2d {
             let gb = &mut g[self.b..self.b + self.cout];
             for b in b0..b1 {
                 for o in 0..self.cout {
-                    let src = &gy.data[(b * self.cout + o) * plane..(b * self.cout + o + 1) * plane];
-                    self.ybuf[o * n + (b - b0) * plane..o * n + (b - b0 + 1) * plane].copy_from_slice(src);
-                    gb[o] += plane_sum(src);
+                    let at = (b * self.cout + o) * plane..(b * self.cout + o + 1) * plane;
+                    let src = &gy.data[at.clone()];
+                    let dst = &mut self.ybuf[o * n + (b - b0) * plane..o * n + (b - b0 + 1) * plane];
+                    match relu_y {
+                        Some(ry) => {
+                            relu_mask_into(dst, src, &ry[at]);
+                            gb[o] += plane_sum(dst);
+                        }
+                        None => {
+                            dst.copy_from_slice(src);
+                            gb[o] += plane_sum(src);
+                        }
+                    }
                 }
             }
             let off = if kept { kk * b0 * plane } else { 0 };

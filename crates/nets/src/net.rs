@@ -53,6 +53,10 @@ pub struct Sequential {
     shapes: Vec<Vec<usize>>,
     /// Each layer's range of the flat parameter vector.
     ranges: Vec<std::ops::Range<usize>>,
+    /// `fused[i]`: layer `i` takes the ReLU at `i + 1` into its passes ([`Layer::fuses_relu`]):
+    /// its forward pass writes the ReLU's output `acts[i + 2]` (`acts[i + 1]` stays empty), and
+    /// its backward pass reads `gacts[i + 2]` and masks it (`gacts[i + 1]` is not written).
+    fused: Vec<bool>,
     ready: bool,
 }
 
@@ -80,6 +84,9 @@ impl Sequential {
             }
         }
         let n = layers.len();
+        let fused = (0..n)
+            .map(|i| layers[i].fuses_relu() && matches!(layers.get(i + 1), Some(Layer::Relu)))
+            .collect();
         Ok(Self {
             specs: specs.to_vec(),
             layers,
@@ -90,6 +97,7 @@ impl Sequential {
             gacts: vec![Tensor::default(); n + 1],
             shapes: vec![Vec::new(); n + 1],
             ranges,
+            fused,
             ready: false,
         })
     }
@@ -330,23 +338,33 @@ impl Sequential {
         }
         // The input is copied into `acts[0]` only when the backward pass reads it: the first
         // layer's backward pass needs it, or there is no layer (the input is the output).
-        let Some(first) = self.layers.first_mut() else {
+        if self.layers.is_empty() {
             self.acts[0].assign(x);
             self.ready = true;
             return Ok(&self.acts[0]);
-        };
-        self.acts[1].set_shape(&self.shapes[1]);
-        first.forward(&self.params, x, &mut self.acts[1], mode);
-        if first.reads_input_in_backward() {
-            self.acts[0].assign(x);
-        } else {
-            self.acts[0].set_shape(&[0]); // not read: its layer keeps what its backward pass needs
         }
-        for i in 1..self.layers.len() {
+        let mut i = 0;
+        while i < self.layers.len() {
+            // a layer with a fused ReLU writes the ReLU's output
+            let out = if self.fused[i] { i + 2 } else { i + 1 };
             let (lo, hi) = self.acts.split_at_mut(i + 1);
-            let y = &mut hi[0];
-            y.set_shape(&self.shapes[i + 1]);
-            self.layers[i].forward(&self.params, &lo[i], y, mode);
+            let y = &mut hi[out - i - 1];
+            y.set_shape(&self.shapes[out]);
+            let xi = if i == 0 { x } else { &lo[i] };
+            if self.fused[i] {
+                self.layers[i].forward_relu(&self.params, xi, y, mode);
+                hi[0].set_shape(&[0]); // the layer's own output is not kept
+            } else {
+                self.layers[i].forward(&self.params, xi, y, mode);
+            }
+            if i == 0 {
+                if self.layers[0].reads_input_in_backward() {
+                    self.acts[0].assign(x);
+                } else {
+                    self.acts[0].set_shape(&[0]); // not read: its layer keeps what its backward pass needs
+                }
+            }
+            i = out;
         }
         self.ready = true;
         Ok(&self.acts[self.layers.len()])
@@ -394,8 +412,13 @@ impl Sequential {
         }
         self.gacts[n].assign(grad_out);
         for i in (0..n).rev() {
+            if i > 0 && self.fused[i - 1] {
+                continue; // a ReLU taken into layer i − 1's backward pass
+            }
+            // a layer with a fused ReLU reads the ReLU's output gradient and output
+            let (out, relu_y) = if self.fused[i] { (i + 2, Some(&self.acts[i + 2])) } else { (i + 1, None) };
             let (lo, hi) = self.gacts.split_at_mut(i + 1);
-            let gy = &hi[0];
+            let gy = &hi[out - i - 1];
             let gx = if i > 0 || input_grad {
                 lo[i].set_shape(&self.shapes[i]);
                 Some(&mut lo[i])
@@ -408,8 +431,89 @@ impl Sequential {
                 self.grads[self.ranges[i].clone()].fill(0.0);
             }
             let store = replace && layer.stores_grads();
-            layer.backward(&self.params, &mut self.grads, &self.acts[i], &self.acts[i + 1], gy, gx, store);
+            let (x, y) = (&self.acts[i], &self.acts[i + 1]);
+            layer.backward(&self.params, &mut self.grads, x, y, gy, gx, store, relu_y);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Mode;
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// The CNNs of the benchmarks (batch cut down) and a space-to-depth layer with its input
+    /// gradient asked for: every Conv2d + ReLU pair fused (the default) gives the bits of the
+    /// two layers run apart — outputs in training and evaluation mode, every parameter gradient
+    /// over two steps into used buffers, and the input gradient. Inputs with exact zeros and
+    /// negative values, so the ReLUs cut and the masks matter.
+    #[test]
+    fn fused_conv_relu_matches_the_layers_apart() {
+        let simnav = vec![
+            LayerSpec::conv2d(4, 16, [8, 8], [4, 4], [0, 0]),
+            LayerSpec::Relu,
+            LayerSpec::conv2d(16, 32, [4, 4], [2, 2], [0, 0]),
+            LayerSpec::Relu,
+            LayerSpec::Flatten,
+            LayerSpec::linear(32 * 9 * 9, 64),
+            LayerSpec::Relu,
+            LayerSpec::Dropout { p: 0.2 },
+            LayerSpec::Dueling { inputs: 64, actions: 5 },
+        ];
+        let uav = vec![
+            LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [2, 2]),
+            LayerSpec::Relu,
+            LayerSpec::MaxPool2d { kernel: [2, 2], stride: [2, 2] },
+            LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [1, 1]),
+            LayerSpec::Relu,
+            LayerSpec::conv2d(64, 64, [3, 3], [1, 1], [1, 1]),
+            LayerSpec::Relu,
+        ];
+        let last = vec![LayerSpec::conv2d(4, 8, [8, 8], [4, 4], [2, 2]), LayerSpec::Relu];
+        for (specs, shape) in
+            [(simnav, vec![3, 4, 84, 84]), (uav, vec![5, 1, 81, 80]), (last, vec![2, 4, 36, 40])]
+        {
+            let fused = Sequential::new(&specs, 9).expect("spec");
+            assert!(fused.fused.iter().any(|&f| f));
+            let mut apart = fused.clone();
+            apart.fused.iter_mut().for_each(|f| *f = false);
+            let mut fused = fused;
+            let n: usize = shape.iter().product();
+            let mut seed = 17u64;
+            let x = Tensor::new(
+                shape.clone(),
+                (0..n).map(|i| if i % 13 == 0 { 0.0 } else { crate::gemm::lcg(&mut seed) }).collect(),
+            )
+            .expect("input");
+            for step in 0..2 {
+                let mut outs = Vec::new();
+                for net in [&mut fused, &mut apart] {
+                    let e = net.forward(&x, Mode::Eval).expect("eval");
+                    let y = net.forward(&x, Mode::Train).expect("train");
+                    let mut s = 5u64 + step;
+                    let gy = Tensor::new(
+                        y.shape.clone(),
+                        (0..y.data.len()).map(|_| crate::gemm::lcg(&mut s)).collect(),
+                    )
+                    .expect("grad");
+                    let gx = if step == 0 {
+                        net.backward_params_replace(&gy).expect("backward");
+                        Tensor::default()
+                    } else {
+                        net.backward(&gy).expect("backward")
+                    };
+                    outs.push([bits(&e.data), bits(&y.data), bits(net.grads()), bits(&gx.data)]);
+                }
+                if matches!(specs.last(), Some(LayerSpec::Relu)) {
+                    assert!(outs[0][1].contains(&0), "some outputs cut by the last ReLU");
+                }
+                assert_eq!(outs[0], outs[1], "{shape:?} step {step}");
+            }
+        }
     }
 }
