@@ -46,18 +46,64 @@ pub struct Sequential {
     infos: Vec<ParamInfo>,
     params: Vec<f32>,
     grads: Vec<f32>,
-    /// `acts[0]` = input, `acts[i + 1]` = output of layer `i`.
+    /// `acts[0]` = input, `acts[i + 1]` = output of layer `i` (empty where [`Plan`] skips it).
     acts: Vec<Tensor>,
     /// Gradients with respect to `acts`.
     gacts: Vec<Tensor>,
     shapes: Vec<Vec<usize>>,
     /// Each layer's range of the flat parameter vector.
     ranges: Vec<std::ops::Range<usize>>,
-    /// `fused[i]`: layer `i` takes the ReLU at `i + 1` into its passes ([`Layer::fuses_relu`]):
-    /// its forward pass writes the ReLU's output `acts[i + 2]` (`acts[i + 1]` stays empty), and
-    /// its backward pass reads `gacts[i + 2]` and masks it (`gacts[i + 1]` is not written).
-    fused: Vec<bool>,
+    /// Which activations each layer reads and writes (fused ReLUs, skipped flattens).
+    plan: Plan,
     ready: bool,
+}
+
+/// Which activation tensors each layer reads and writes. Layer `i` reads `acts[inp[i]]` and
+/// writes `acts[out[i]]` (its gradients likewise), normally `i` and `i + 1`; `run[i]` is false
+/// for a layer whose pass another takes:
+///
+/// - a ReLU after a layer that [`Layer::fuses_relu`] (`fused[i]`): layer `i` writes the ReLU's
+///   output `acts[i + 2]` in its own output pass and masks the ReLU's output gradient on its way
+///   into its products; `acts[i + 1]` and `gacts[i + 1]` stay empty;
+/// - a Flatten (not the first layer) before a Linear, which reads only its input's values (the
+///   same in the flat layout): the Linear reads the Flatten's input and writes its input
+///   gradient there, so neither pass copies the values.
+#[derive(Clone, Debug)]
+struct Plan {
+    inp: Vec<usize>,
+    out: Vec<usize>,
+    run: Vec<bool>,
+    fused: Vec<bool>,
+}
+
+impl Plan {
+    /// Every layer reads `acts[i]` and writes `acts[i + 1]`.
+    fn apart(n: usize) -> Self {
+        Self { inp: (0..n).collect(), out: (1..=n).collect(), run: vec![true; n], fused: vec![false; n] }
+    }
+
+    fn new(layers: &[Layer]) -> Self {
+        let n = layers.len();
+        let mut p = Self::apart(n);
+        let mut cur = 0; // the activation holding the current values
+        for i in 0..n {
+            if !p.run[i] {
+                continue;
+            }
+            let next = layers.get(i + 1);
+            p.inp[i] = cur;
+            if layers[i].fuses_relu() && matches!(next, Some(Layer::Relu)) {
+                p.fused[i] = true;
+                p.run[i + 1] = false;
+                p.out[i] = i + 2;
+            } else if i > 0 && matches!(layers[i], Layer::Flatten) && matches!(next, Some(Layer::Linear(_))) {
+                p.run[i] = false;
+                continue;
+            }
+            cur = p.out[i];
+        }
+        p
+    }
 }
 
 impl Sequential {
@@ -84,9 +130,7 @@ impl Sequential {
             }
         }
         let n = layers.len();
-        let fused = (0..n)
-            .map(|i| layers[i].fuses_relu() && matches!(layers.get(i + 1), Some(Layer::Relu)))
-            .collect();
+        let plan = Plan::new(&layers);
         Ok(Self {
             specs: specs.to_vec(),
             layers,
@@ -97,7 +141,7 @@ impl Sequential {
             gacts: vec![Tensor::default(); n + 1],
             shapes: vec![Vec::new(); n + 1],
             ranges,
-            fused,
+            plan,
             ready: false,
         })
     }
@@ -343,28 +387,29 @@ impl Sequential {
             self.ready = true;
             return Ok(&self.acts[0]);
         }
-        let mut i = 0;
-        while i < self.layers.len() {
-            // a layer with a fused ReLU writes the ReLU's output
-            let out = if self.fused[i] { i + 2 } else { i + 1 };
-            let (lo, hi) = self.acts.split_at_mut(i + 1);
-            let y = &mut hi[out - i - 1];
+        for i in 0..self.layers.len() {
+            if !self.plan.run[i] {
+                if !(i > 0 && self.plan.fused[i - 1]) {
+                    self.acts[i + 1].set_shape(&[0]); // a skipped Flatten: its values are its input
+                }
+                continue;
+            }
+            let (inp, out) = (self.plan.inp[i], self.plan.out[i]);
+            let (lo, hi) = self.acts.split_at_mut(out);
+            let y = &mut hi[0];
             y.set_shape(&self.shapes[out]);
-            let xi = if i == 0 { x } else { &lo[i] };
-            if self.fused[i] {
+            let xi = if inp == 0 { x } else { &lo[inp] };
+            if self.plan.fused[i] {
                 self.layers[i].forward_relu(&self.params, xi, y, mode);
-                hi[0].set_shape(&[0]); // the layer's own output is not kept
+                self.acts[i + 1].set_shape(&[0]); // the layer's own output is not kept
             } else {
                 self.layers[i].forward(&self.params, xi, y, mode);
             }
-            if i == 0 {
-                if self.layers[0].reads_input_in_backward() {
-                    self.acts[0].assign(x);
-                } else {
-                    self.acts[0].set_shape(&[0]); // not read: its layer keeps what its backward pass needs
-                }
-            }
-            i = out;
+        }
+        if self.layers[0].reads_input_in_backward() {
+            self.acts[0].assign(x);
+        } else {
+            self.acts[0].set_shape(&[0]); // not read: its layer keeps what its backward pass needs
         }
         self.ready = true;
         Ok(&self.acts[self.layers.len()])
@@ -412,16 +457,17 @@ impl Sequential {
         }
         self.gacts[n].assign(grad_out);
         for i in (0..n).rev() {
-            if i > 0 && self.fused[i - 1] {
-                continue; // a ReLU taken into layer i − 1's backward pass
+            if !self.plan.run[i] {
+                continue; // taken into another layer's passes
             }
+            let (inp, out) = (self.plan.inp[i], self.plan.out[i]);
             // a layer with a fused ReLU reads the ReLU's output gradient and output
-            let (out, relu_y) = if self.fused[i] { (i + 2, Some(&self.acts[i + 2])) } else { (i + 1, None) };
-            let (lo, hi) = self.gacts.split_at_mut(i + 1);
-            let gy = &hi[out - i - 1];
+            let relu_y = self.plan.fused[i].then(|| &self.acts[out]);
+            let (lo, hi) = self.gacts.split_at_mut(inp + 1);
+            let gy = &hi[out - inp - 1];
             let gx = if i > 0 || input_grad {
-                lo[i].set_shape(&self.shapes[i]);
-                Some(&mut lo[i])
+                lo[inp].set_shape(&self.shapes[inp]);
+                Some(&mut lo[inp])
             } else {
                 None
             };
@@ -431,7 +477,7 @@ impl Sequential {
                 self.grads[self.ranges[i].clone()].fill(0.0);
             }
             let store = replace && layer.stores_grads();
-            let (x, y) = (&self.acts[i], &self.acts[i + 1]);
+            let (x, y) = (&self.acts[inp], &self.acts[out]);
             layer.backward(&self.params, &mut self.grads, x, y, gy, gx, store, relu_y);
         }
         Ok(())
@@ -447,13 +493,14 @@ mod tests {
         v.iter().map(|x| x.to_bits()).collect()
     }
 
-    /// The CNNs of the benchmarks (batch cut down) and a space-to-depth layer with its input
-    /// gradient asked for: every Conv2d + ReLU pair fused (the default) gives the bits of the
-    /// two layers run apart — outputs in training and evaluation mode, every parameter gradient
-    /// over two steps into used buffers, and the input gradient. Inputs with exact zeros and
-    /// negative values, so the ReLUs cut and the masks matter.
+    /// The CNNs of the benchmarks (batch and FC widths cut down) and a space-to-depth layer with
+    /// its input gradient asked for: the plan (every Conv2d + ReLU pair fused, each Flatten
+    /// before a Linear skipped) gives the bits of every layer run apart — outputs in training and
+    /// evaluation mode, every parameter gradient over two steps into used buffers, and the input
+    /// gradient. Inputs with exact zeros and negative values, so the ReLUs cut and the masks
+    /// matter.
     #[test]
-    fn fused_conv_relu_matches_the_layers_apart() {
+    fn planned_passes_match_the_layers_apart() {
         let simnav = vec![
             LayerSpec::conv2d(4, 16, [8, 8], [4, 4], [0, 0]),
             LayerSpec::Relu,
@@ -473,15 +520,23 @@ mod tests {
             LayerSpec::Relu,
             LayerSpec::conv2d(64, 64, [3, 3], [1, 1], [1, 1]),
             LayerSpec::Relu,
+            LayerSpec::Flatten,
+            LayerSpec::linear(64 * 5 * 5, 16),
+            LayerSpec::Relu,
         ];
         let last = vec![LayerSpec::conv2d(4, 8, [8, 8], [4, 4], [2, 2]), LayerSpec::Relu];
         for (specs, shape) in
             [(simnav, vec![3, 4, 84, 84]), (uav, vec![5, 1, 81, 80]), (last, vec![2, 4, 36, 40])]
         {
             let fused = Sequential::new(&specs, 9).expect("spec");
-            assert!(fused.fused.iter().any(|&f| f));
+            assert!(fused.plan.fused.iter().any(|&f| f));
+            assert_eq!(
+                fused.plan.run.iter().filter(|&&r| !r).count(),
+                specs.iter().filter(|s| matches!(s, LayerSpec::Flatten)).count()
+                    + fused.plan.fused.iter().filter(|&&f| f).count()
+            );
             let mut apart = fused.clone();
-            apart.fused.iter_mut().for_each(|f| *f = false);
+            apart.plan = Plan::apart(specs.len());
             let mut fused = fused;
             let n: usize = shape.iter().product();
             let mut seed = 17u64;
