@@ -786,10 +786,10 @@ impl Conv2d {
         self.pbuf = pbuf;
     }
 
-    /// The transpose of [`Conv2d::im2col`] for samples `b0..b1`: adds `dcols` (a row per output
-    /// pixel) into `gx`, which must be zero there first. A padded layer adds into the zeroed
-    /// buffer `self.pbuf` and copies its interior out (the same sums: each starts from zero), so
-    /// it writes every value of the samples and `gx` need not be zeroed.
+    /// The transpose of [`Conv2d::im2col`] for samples `b0..b1`: writes `gx` there as the sums of
+    /// `dcols` (a row per output pixel), each started from zero. Each sample is zeroed just before
+    /// its sums (in cache, rather than a pass over the whole batch first); a padded layer adds
+    /// into the zeroed buffer `self.pbuf` and copies its interior out.
     fn col2im(&mut self, dcols: &[f32], b0: usize, b1: usize, gx: &mut [f32]) {
         let ConvGeo { h, w, oh, ow, .. } = self.geo;
         let g = self.windows();
@@ -806,6 +806,7 @@ impl Conv2d {
                 pbuf.resize(self.cin * g.hp * g.wp, 0.0);
                 &mut pbuf[..]
             } else {
+                sample.fill(0.0);
                 &mut sample[..]
             };
             match self.k[1] {
@@ -894,12 +895,8 @@ impl Conv2d {
         let cb = self.chunk();
         let kept = self.keeps_cols();
         let mut cols = std::mem::take(&mut self.cols);
-        if let Some(gx) = gx.as_deref_mut() {
-            if !self.padded() {
-                // col2im adds into it; a padded layer's col2im writes every value of each sample
-                gx.data.fill(0.0);
-            }
-            self.dcols.resize(kk * cb * plane, 0.0);
+        if gx.is_some() {
+            self.dcols.resize(kk * cb * plane, 0.0); // col2im writes every value of `gx`
         }
         for b0 in (0..bsz).step_by(cb) {
             let b1 = (b0 + cb).min(bsz);
