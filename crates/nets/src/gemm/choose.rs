@@ -99,11 +99,41 @@ pub(crate) fn linear_forward_at(
     if let Some(Some(path)) = packed {
         return path;
     }
+    if rows <= FWD_T_ROWS && o * i >= FWD_T_WEIGHTS {
+        return FWD_T.with(|cell| {
+            // yᵀ [o, rows] = bias + W [o, i] · xᵀ, then put back
+            let yt = &mut *cell.borrow_mut();
+            yt.clear();
+            yt.resize(o * rows, 0.0);
+            for (row, &b) in yt.chunks_exact_mut(rows).zip(bias) {
+                row.fill(b);
+            }
+            gemm(o, rows, i, w, false, x, true, yt, true);
+            for (r, yr) in y.chunks_exact_mut(o).enumerate() {
+                for (j, v) in yr.iter_mut().enumerate() {
+                    *v = yt[j * rows + r];
+                }
+            }
+            Path::Faer
+        });
+    }
     for r in 0..rows {
         y[r * o..(r + 1) * o].copy_from_slice(bias);
     }
     gemm(rows, o, i, x, false, w, true, y, true);
     Path::Faer
+}
+
+/// The most rows (batch) and the fewest weights for which [`linear_forward_at`]'s `faer` path
+/// computes `yᵀ = W · xᵀ` and transposes it back: on the CNNs' FC layers (2592 → 256, 1600 → 512,
+/// batch 32) ≈ 10 % faster than `y = x · Wᵀ` (`faer` packs the small `x` rather than the large
+/// `W`), with the same bits (tested).
+const FWD_T_ROWS: usize = 64;
+const FWD_T_WEIGHTS: usize = 1 << 18;
+
+thread_local! {
+    /// `yᵀ` of [`linear_forward_at`]'s transposed path.
+    static FWD_T: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// The products of the backward pass of [`linear_forward`] at [`simd::level()`]; see
@@ -384,6 +414,37 @@ mod tests {
                     // 40 % of the inputs, half the output gradients zero: both past AVX2's thresholds
                     assert_eq!(paths, (Path::PackedSkipping, Path::PackedSkipping), "{rows}x{i}x{o}");
                 }
+            }
+        }
+    }
+
+    /// The forward pass of the CNNs' FC layers (and other large, short products) as `yᵀ = W ·
+    /// xᵀ` gives the bits of `y = bias + x · Wᵀ` through `faer`, at every level (the AVX levels
+    /// leave out the zero inputs where a third of them are zero, with the same bits).
+    #[test]
+    fn transposed_forward_gives_the_direct_bits() {
+        let mut seed = 47u64;
+        for (rows, i, o, dead) in [
+            (32usize, 2592usize, 256usize, false),
+            (32, 1600, 512, false),
+            (32, 1600, 512, true),
+            (7, 1600, 512, false),
+            (1, 2592, 256, false),
+            (64, 4096, 64, false),
+        ] {
+            assert!(rows <= FWD_T_ROWS && o * i >= FWD_T_WEIGHTS);
+            let x = with_dead_columns(&mut seed, rows, i, |c| dead && c % 5 < 2);
+            let w: Vec<f32> = (0..o * i).map(|_| lcg(&mut seed)).collect();
+            let bias: Vec<f32> = (0..o).map(|_| lcg(&mut seed)).collect();
+            let mut want = vec![0.0f32; rows * o];
+            for r in 0..rows {
+                want[r * o..(r + 1) * o].copy_from_slice(&bias);
+            }
+            gemm(rows, o, i, &x, false, &w, true, &mut want, true);
+            for lv in std::iter::once(Level::Portable).chain(simd::levels()) {
+                let mut y = vec![f32::NAN; rows * o];
+                let path = linear_forward_at(lv, rows, i, o, &x, &w, &bias, &mut y);
+                assert!(bits(&y) == bits(&want), "{lv} {rows}x{i}x{o} dead {dead}: path {path:?}");
             }
         }
     }
