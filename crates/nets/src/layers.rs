@@ -311,6 +311,14 @@ impl Layer {
         }
     }
 
+    /// A max-pool's argmax of its last forward pass (empty for the other layers).
+    pub(crate) fn pool_argmax(&self) -> &[u32] {
+        match self {
+            Layer::MaxPool2d(m) => &m.argmax,
+            _ => &[],
+        }
+    }
+
     /// Whether [`Layer::backward`] reads its input `x` (after this layer's last forward pass):
     /// else the network need not keep a copy of its input for the first layer.
     pub(crate) fn reads_input_in_backward(&self) -> bool {
@@ -331,10 +339,10 @@ impl Layer {
     }
 
     /// Accumulates parameter gradients into `g` (stores them instead when `store` and
-    /// [`Layer::stores_grads`]) and, when `gx` is given, writes the input gradient. With `relu_y`
-    /// (after [`Layer::forward_relu`], which wrote it) `gy` is the gradient of `relu_y` = the
-    /// output of the fused ReLU, and the layer's own output gradient is `gy` where `relu_y > 0`,
-    /// else 0, as the ReLU's backward pass would have written it.
+    /// [`Layer::stores_grads`]) and, when `gx` is given, writes the input gradient. With `fused`
+    /// other than [`Fused::None`] (after [`Layer::forward_relu`]) `gy` is the gradient of what
+    /// follows the layer, and the layer's own output gradient is what those layers' backward
+    /// passes would have written (see [`Fused`]).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn backward(
         &mut self,
@@ -345,21 +353,19 @@ impl Layer {
         gy: &Tensor,
         gx: Option<&mut Tensor>,
         store: bool,
-        relu_y: Option<&Tensor>,
+        fused: Fused<'_>,
     ) {
-        if let (Some(ry), Layer::Conv2d(c)) = (relu_y, &mut *self) {
-            return c.backward(p, x, g, gy, Some(&ry.data), gx);
+        if let Layer::Conv2d(c) = self {
+            return c.backward(p, x, g, gy, fused, gx);
         }
-        let masked;
-        let gy = match relu_y {
-            Some(ry) => {
-                // no fused path: the ReLU's backward pass, then the layer's
-                let mut t = Tensor::zeros(&gy.shape);
-                crate::elementwise::relu_back_slice(&mut t.data, &gy.data, &ry.data);
-                masked = t;
-                &masked
+        let own;
+        let gy = match fused {
+            Fused::None => gy,
+            _ => {
+                // no fused path: the followers' backward passes, then the layer's
+                own = fused.own_grad(gy);
+                &own
             }
-            None => gy,
         };
         match self {
             Layer::Linear(l) => l.backward(p, g, x, gy, gx, store),
@@ -380,7 +386,7 @@ impl Layer {
                     gx.data.copy_from_slice(&gy.data);
                 }
             }
-            Layer::Conv2d(c) => c.backward(p, x, g, gy, None, gx),
+            Layer::Conv2d(c) => c.backward(p, x, g, gy, Fused::None, gx),
             Layer::MaxPool2d(m) => {
                 if let Some(gx) = gx {
                     m.backward(gy, gx)
@@ -518,6 +524,63 @@ pub(crate) fn plane_sum(v: &[f32]) -> f32 {
     }
     let s = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
     tail.iter().fold(s, |s, &x| s + x)
+}
+
+/// The layers after a layer that its backward pass takes in ([`Layer::backward`]'s `fused`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Fused<'a> {
+    /// None: `gy` is the layer's own output gradient.
+    None,
+    /// A ReLU with output `y`: `gy` is the ReLU's output gradient; the layer's own is `gy` where
+    /// `y > 0`, else 0.
+    Relu(&'a Tensor),
+    /// A ReLU with output `y`, then a max-pool with `argmax` (indices into `y`): `gy` is the
+    /// pool's output gradient; the layer's own is the pool's gradient (each of `gy` added at its
+    /// argmax into zeros) where `y > 0`, else 0.
+    ReluPool(&'a Tensor, &'a [u32]),
+}
+
+impl Fused<'_> {
+    /// The layer's own output gradient, plane `q` (`len` values, the layer's output in planes of
+    /// `len`), from `gy` into `dst`: the same values as the followers' backward passes.
+    fn plane_into(&self, gy: &[f32], q: usize, len: usize, dst: &mut [f32]) {
+        let at = q * len..(q + 1) * len;
+        match *self {
+            Fused::None => dst.copy_from_slice(&gy[at]),
+            Fused::Relu(y) => relu_mask_into(dst, &gy[at.clone()], &y.data[at]),
+            Fused::ReluPool(y, argmax) => {
+                // the pool's windows of plane q are its outputs of plane q, in order
+                let pooled = gy.len() / (y.data.len() / len).max(1);
+                let (ks, yv) = (q * pooled..(q + 1) * pooled, &y.data[at.clone()]);
+                dst.fill(0.0);
+                for (&a, &g) in argmax[ks.clone()].iter().zip(&gy[ks.clone()]) {
+                    dst[a as usize - at.start] += g;
+                }
+                for &a in &argmax[ks] {
+                    let a = a as usize - at.start;
+                    if yv[a].is_nan() || yv[a] <= 0.0 {
+                        dst[a] = 0.0; // the ReLU's mask: only the argmax can be non-zero
+                    }
+                }
+            }
+        }
+    }
+
+    /// The layer's own output gradient from `gy` as a tensor (for the paths without a fused
+    /// pass).
+    fn own_grad(&self, gy: &Tensor) -> Tensor {
+        match *self {
+            Fused::None => gy.clone(),
+            Fused::Relu(y) | Fused::ReluPool(y, _) => {
+                let mut t = Tensor::zeros(&y.shape);
+                let len = y.shape.get(2..).map_or(1, |s| s.iter().product::<usize>()).max(1);
+                for (q, dst) in t.data.chunks_exact_mut(len).enumerate() {
+                    self.plane_into(&gy.data, q, len, dst);
+                }
+                t
+            }
+        }
+    }
 }
 
 /// `dst[i] = src[i]` where `y[i] > 0`, else 0: a ReLU's backward pass (the same values as
@@ -698,27 +761,27 @@ impl Conv2d {
     /// [`Conv2d::backward`] by space-to-depth: the weight gradient from the kept `S` (see
     /// [`conv_s2d::weight_grad`]) and, when asked, the input gradient from the output gradient
     /// on the grid (zero outside the outputs) in the rearranged layout, put back in place.
-    /// With `relu_y` the output gradient is masked on its way into the stacked shifted
-    /// gradients (see [`conv_s2d::weight_grad`]); the input gradient (a first layer's, asked for
-    /// in tests) then starts from a masked copy.
+    /// With a fused ReLU the output gradient is masked on its way into the stacked shifted
+    /// gradients (see [`conv_s2d::weight_grad`]); with a fused max-pool too, or when the input
+    /// gradient (a first layer's, asked for in tests) is asked for, the layer's own output
+    /// gradient is built first.
     fn backward_s2d(
         &mut self,
         g: S2dGeo,
         p: &[f32],
         gr: &mut [f32],
         gy: &Tensor,
-        relu_y: Option<&[f32]>,
+        fused: Fused<'_>,
         gx: Option<&mut Tensor>,
     ) {
-        let masked;
-        let (gy, relu_y) = match (relu_y, gx.is_some()) {
-            (Some(ry), true) => {
-                let mut t = Tensor::zeros(&gy.shape);
-                relu_mask_into(&mut t.data, &gy.data, ry);
-                masked = t;
-                (&masked, None)
+        let own;
+        let (gy, relu_y) = match (fused, gx.is_some()) {
+            (Fused::None, _) => (gy, None),
+            (Fused::Relu(y), false) => (gy, Some(&y.data[..])),
+            _ => {
+                own = fused.own_grad(gy);
+                (&own, None)
             }
-            _ => (gy, relu_y),
         };
         let kk = self.cin * self.k[0] * self.k[1];
         let (n, hw, ws, ow) = (g.grid(), g.hs() * g.ws(), g.ws(), g.ow);
@@ -873,21 +936,21 @@ impl Conv2d {
         self.cols = cols;
     }
 
-    /// The gradients from the output gradient `gy`; with `relu_y` (the output of
-    /// `forward(.., relu = true)`) `gy` is that of the fused ReLU's output, masked here to
-    /// `relu_y > 0` on its way into the products' layout (the same values as the ReLU's backward
-    /// pass).
+    /// The gradients from the output gradient `gy`; with `fused` (after `forward(.., relu =
+    /// true)`) `gy` is that of the fused layers' output, turned into the layer's own output
+    /// gradient plane by plane on its way into the products' layout (the same values as the
+    /// fused layers' backward passes; see [`Fused`]).
     fn backward(
         &mut self,
         p: &[f32],
         x: &Tensor,
         g: &mut [f32],
         gy: &Tensor,
-        relu_y: Option<&[f32]>,
+        fused: Fused<'_>,
         mut gx: Option<&mut Tensor>,
     ) {
         if let Some(s2d) = self.s2d() {
-            return self.backward_s2d(s2d, p, g, gy, relu_y, gx);
+            return self.backward_s2d(s2d, p, g, gy, fused, gx);
         }
         let ConvGeo { batch: bsz, oh, ow, .. } = self.geo;
         let kk = self.cin * self.k[0] * self.k[1];
@@ -905,19 +968,9 @@ impl Conv2d {
             let gb = &mut g[self.b..self.b + self.cout];
             for b in b0..b1 {
                 for o in 0..self.cout {
-                    let at = (b * self.cout + o) * plane..(b * self.cout + o + 1) * plane;
-                    let src = &gy.data[at.clone()];
                     let dst = &mut self.ybuf[o * n + (b - b0) * plane..o * n + (b - b0 + 1) * plane];
-                    match relu_y {
-                        Some(ry) => {
-                            relu_mask_into(dst, src, &ry[at]);
-                            gb[o] += plane_sum(dst);
-                        }
-                        None => {
-                            dst.copy_from_slice(src);
-                            gb[o] += plane_sum(src);
-                        }
-                    }
+                    fused.plane_into(&gy.data, b * self.cout + o, plane, dst);
+                    gb[o] += plane_sum(dst);
                 }
             }
             let off = if kept { kk * b0 * plane } else { 0 };

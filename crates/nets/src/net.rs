@@ -1,6 +1,6 @@
 //! `Sequential`: a chain of layers over one flat parameter vector, built from a serde spec.
 
-use crate::layers::{Layer, ParamAlloc, ParamInfo};
+use crate::layers::{Fused, Layer, ParamAlloc, ParamInfo};
 use crate::{LayerSpec, NetError, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -68,18 +68,32 @@ pub struct Sequential {
 /// - a Flatten (not the first layer) before a Linear, which reads only its input's values (the
 ///   same in the flat layout): the Linear reads the Flatten's input and writes its input
 ///   gradient there, so neither pass copies the values.
+///
+/// `back[i]` is false for the layers whose backward pass another takes: those above, and a
+/// MaxPool2d after a fused ReLU (`pooled[i]` for the layer `i` before the ReLU): layer `i`'s
+/// backward pass reads the pool's output gradient and argmax and builds its own output gradient
+/// plane by plane (`gacts[i + 2]` is not written).
 #[derive(Clone, Debug)]
 struct Plan {
     inp: Vec<usize>,
     out: Vec<usize>,
     run: Vec<bool>,
+    back: Vec<bool>,
     fused: Vec<bool>,
+    pooled: Vec<bool>,
 }
 
 impl Plan {
     /// Every layer reads `acts[i]` and writes `acts[i + 1]`.
     fn apart(n: usize) -> Self {
-        Self { inp: (0..n).collect(), out: (1..=n).collect(), run: vec![true; n], fused: vec![false; n] }
+        Self {
+            inp: (0..n).collect(),
+            out: (1..=n).collect(),
+            run: vec![true; n],
+            back: vec![true; n],
+            fused: vec![false; n],
+            pooled: vec![false; n],
+        }
     }
 
     fn new(layers: &[Layer]) -> Self {
@@ -101,6 +115,17 @@ impl Plan {
                 continue;
             }
             cur = p.out[i];
+        }
+        for i in 0..n {
+            p.back[i] = p.run[i];
+            if p.fused[i] && matches!(layers.get(i + 2), Some(Layer::MaxPool2d(_))) {
+                p.pooled[i] = true;
+            }
+        }
+        for i in 0..n {
+            if p.pooled[i] {
+                p.back[i + 2] = false;
+            }
         }
         p
     }
@@ -457,28 +482,36 @@ impl Sequential {
         }
         self.gacts[n].assign(grad_out);
         for i in (0..n).rev() {
-            if !self.plan.run[i] {
-                continue; // taken into another layer's passes
+            if !self.plan.back[i] {
+                continue; // taken into another layer's backward pass
             }
             let (inp, out) = (self.plan.inp[i], self.plan.out[i]);
-            // a layer with a fused ReLU reads the ReLU's output gradient and output
-            let relu_y = self.plan.fused[i].then(|| &self.acts[out]);
+            // a layer with a fused ReLU (and max-pool) reads the last fused layer's output
+            // gradient, the ReLU's output (and the pool's argmax)
+            let (ls, rest) = self.layers.split_at_mut(i + 1);
+            let (fused, gy_at) = if self.plan.pooled[i] {
+                (Fused::ReluPool(&self.acts[out], rest[1].pool_argmax()), self.plan.out[i + 2])
+            } else if self.plan.fused[i] {
+                (Fused::Relu(&self.acts[out]), out)
+            } else {
+                (Fused::None, out)
+            };
             let (lo, hi) = self.gacts.split_at_mut(inp + 1);
-            let gy = &hi[out - inp - 1];
+            let gy = &hi[gy_at - inp - 1];
             let gx = if i > 0 || input_grad {
                 lo[inp].set_shape(&self.shapes[inp]);
                 Some(&mut lo[inp])
             } else {
                 None
             };
-            let layer = &mut self.layers[i];
+            let layer = &mut ls[i];
             let replace = replace && !self.ranges[i].is_empty();
             if replace && !layer.stores_grads() {
                 self.grads[self.ranges[i].clone()].fill(0.0);
             }
             let store = replace && layer.stores_grads();
             let (x, y) = (&self.acts[inp], &self.acts[out]);
-            layer.backward(&self.params, &mut self.grads, x, y, gy, gx, store, relu_y);
+            layer.backward(&self.params, &mut self.grads, x, y, gy, gx, store, fused);
         }
         Ok(())
     }
@@ -498,7 +531,8 @@ mod tests {
     /// before a Linear skipped) gives the bits of every layer run apart — outputs in training and
     /// evaluation mode, every parameter gradient over two steps into used buffers, and the input
     /// gradient. Inputs with exact zeros and negative values, so the ReLUs cut and the masks
-    /// matter.
+    /// matter; a max-pool after a fused ReLU taken into the backward pass, with windows apart and
+    /// overlapping (an input the argmax of two outputs).
     #[test]
     fn planned_passes_match_the_layers_apart() {
         let simnav = vec![
@@ -525,11 +559,24 @@ mod tests {
             LayerSpec::Relu,
         ];
         let last = vec![LayerSpec::conv2d(4, 8, [8, 8], [4, 4], [2, 2]), LayerSpec::Relu];
-        for (specs, shape) in
-            [(simnav, vec![3, 4, 84, 84]), (uav, vec![5, 1, 81, 80]), (last, vec![2, 4, 36, 40])]
-        {
+        // overlapping pool windows (an input can be the argmax of two outputs), odd sizes
+        let overlap = vec![
+            LayerSpec::conv2d(2, 6, [3, 3], [1, 1], [1, 1]),
+            LayerSpec::Relu,
+            LayerSpec::MaxPool2d { kernel: [3, 3], stride: [2, 2] },
+            LayerSpec::conv2d(6, 4, [3, 3], [1, 1], [0, 0]),
+            LayerSpec::Relu,
+        ];
+        for (specs, shape) in [
+            (simnav, vec![3, 4, 84, 84]),
+            (uav, vec![5, 1, 81, 80]),
+            (last, vec![2, 4, 36, 40]),
+            (overlap, vec![3, 2, 15, 13]),
+        ] {
             let fused = Sequential::new(&specs, 9).expect("spec");
             assert!(fused.plan.fused.iter().any(|&f| f));
+            let pools = specs.iter().filter(|s| matches!(s, LayerSpec::MaxPool2d { .. })).count();
+            assert_eq!(fused.plan.pooled.iter().filter(|&&p| p).count(), pools);
             assert_eq!(
                 fused.plan.run.iter().filter(|&&r| !r).count(),
                 specs.iter().filter(|s| matches!(s, LayerSpec::Flatten)).count()
