@@ -229,18 +229,16 @@ simd::multiversion! {
         #[inline(always)]
         #[allow(clippy::too_many_arguments)]
         fn one(p: &mut f32, g: f32, m: &mut f32, v: &mut f32, b1: f32, b2: f32, step_size: f32, inv_bc2_sqrt: f32, eps: f32) {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            let denom = v.sqrt() * inv_bc2_sqrt + eps;
-            *p -= step_size * *m / denom;
+            let mn = b1 * *m + (1.0 - b1) * g;
+            let vn = b2 * *v + (1.0 - b2) * g * g;
+            let denom = vn.sqrt() * inv_bc2_sqrt + eps;
+            *p -= step_size * mn / denom;
             // Flush subnormal moments to zero (their contribution is below 1e-30 of a step) so
-            // long-dead units do not slow every step down by an order of magnitude.
-            if m.abs() < f32::MIN_POSITIVE {
-                *m = 0.0;
-            }
-            if *v < f32::MIN_POSITIVE {
-                *v = 0.0;
-            }
+            // long-dead units do not slow every step down by an order of magnitude. Selected
+            // and stored once: a conditional store after the plain one compiled to masked
+            // stores (`vmaskmovps`), microcoded on AMD Zen, ≈ half of the update's time.
+            *m = if mn.abs() < f32::MIN_POSITIVE { 0.0 } else { mn };
+            *v = if vn < f32::MIN_POSITIVE { 0.0 } else { vn };
         }
         // Where the gradient (with decay) and the first moment are both zero — units inactive
         // for long — the step is exactly `m = +0`, `p` unchanged, `v = b2·v` (flushed): the same
@@ -495,7 +493,8 @@ mod tests {
     }
 
     /// Adam's shortcut for runs of zero gradient and zero first moment gives the bits of the plain
-    /// per-element update (written out here), at every level, with and without weight decay.
+    /// per-element update (written out here, with the flush of subnormal moments as a
+    /// conditional store after the plain one), at every level, with and without weight decay.
     #[test]
     fn adam_quiet_runs_match_the_plain_update() {
         let mut seed = 3u64;
@@ -504,7 +503,7 @@ mod tests {
             let p0 = vec(&mut seed, n);
             let mut g0 = vec(&mut seed, n);
             let mut m0 = vec(&mut seed, n);
-            let v0: Vec<f32> = vec(&mut seed, n).iter().map(|x| x.abs() * 1e-3).collect();
+            let mut v0: Vec<f32> = vec(&mut seed, n).iter().map(|x| x.abs() * 1e-3).collect();
             for i in 0..n {
                 // quiet runs: chunks 1, 3, 4 (all zero), chunk 6 zero but one m; the tail zero
                 let c = i / 16;
@@ -514,6 +513,12 @@ mod tests {
                 }
             }
             m0[6 * 16 + 3] = 1e-3;
+            // moments that turn subnormal in loud runs (flushed to zero), one of them negative
+            for j in [2usize, 5, 2 * 16 + 7, 5 * 16] {
+                g0[j] = 0.0;
+                m0[j] = if j % 2 == 0 { 1.2e-38 } else { -1.2e-38 };
+                v0[j] = 1.1e-38;
+            }
             let (b1, b2, step, c, eps) = (0.9f32, 0.999f32, 1e-3f32, 1.3f32, 1e-8f32);
             let (mut pw, mut mw, mut vw) = (p0.clone(), m0.clone(), v0.clone());
             for i in 0..n {
@@ -528,6 +533,9 @@ mod tests {
                 if vw[i] < f32::MIN_POSITIVE {
                     vw[i] = 0.0;
                 }
+            }
+            if wd == 0.0 {
+                assert!(mw[2] == 0.0 && mw[5] == 0.0 && vw[2] == 0.0, "the flush is exercised");
             }
             for lv in simd::levels() {
                 let (mut p, mut m, mut v) = (p0.clone(), m0.clone(), v0.clone());
