@@ -8,7 +8,7 @@
 
 use crate::conv_s2d::{self, S2dGeo};
 use crate::gemm::choose::{strided_product, strided_product_nt};
-use crate::gemm::{Strided, choose, gemm};
+use crate::gemm::{Strided, choose, gemm, gemm_faer_strided};
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -477,6 +477,11 @@ struct ConvGeo {
 /// (a whole batch's matrix, 13 MiB for the simnav CNN's first layer, went to memory and back
 /// three times).
 pub(crate) const CONV_CHUNK_VALUES: usize = 196_608;
+
+/// The most values of the input-gradient matrix (`dcols`) that [`Conv2d`]'s backward pass
+/// computes at once before adding them back (col2im): 256 KiB, so they stay in L2 (512 KiB on
+/// Zen 3) between the product and col2im.
+pub(crate) const DX_SUB_VALUES: usize = 65_536;
 
 /// The most im2col values of a whole batch that [`Conv2d`] keeps from the forward pass for the
 /// backward one (each chunk's matrix in its own part of `cols`) rather than building them again.
@@ -982,11 +987,19 @@ impl Conv2d {
             let gw = &mut g[self.w..self.w + self.cout * kk];
             gemm(self.cout, kk, n, &self.ybuf, false, c, false, gw, true);
             if let Some(gx) = gx.as_deref_mut() {
-                // dcols [n, kk] = gy'ᵀ [n, o] · W [o, kk]
-                let wt = &p[self.w..self.w + self.cout * kk];
+                // dcols [n', kk] = gy'ᵀ [n', o] · W [o, kk] for sub-ranges of the chunk's samples
+                // (each value's sum over `o` alone, so the same bits), each added back at once
+                // while `dcols` is in L2
+                let wt = Strided { data: &p[self.w..self.w + self.cout * kk], ld: kk };
                 let mut dcols = std::mem::take(&mut self.dcols);
-                gemm(n, kk, self.cout, &self.ybuf, true, wt, false, &mut dcols, false);
-                self.col2im(&dcols[..kk * n], b0, b1, &mut gx.data);
+                let sub = (DX_SUB_VALUES / (kk * plane).max(1)).max(1);
+                for s0 in (b0..b1).step_by(sub) {
+                    let s1 = (s0 + sub).min(b1);
+                    let (j0, ns) = ((s0 - b0) * plane, (s1 - s0) * plane);
+                    let gys = Strided { data: &self.ybuf[j0..], ld: n };
+                    gemm_faer_strided(ns, kk, self.cout, gys, true, wt, false, &mut dcols, kk, false);
+                    self.col2im(&dcols[..kk * ns], s0, s1, &mut gx.data);
+                }
                 self.dcols = dcols;
             }
         }
@@ -1459,5 +1472,35 @@ mod tests {
             }
         }
         assert!(checked_nan_windows > 10, "{checked_nan_windows} windows with several NaNs");
+    }
+
+    /// The input-gradient product of a Conv2d chunk by sub-ranges of its samples (strided views
+    /// of the chunk's output gradient) gives the bits of the one product over the chunk, on the
+    /// benchmark CNNs' shapes (simnav conv 2: 9 samples of 81 pixels, 256 = 16·4·4; UAV conv 2
+    /// and 3) and an odd one.
+    #[test]
+    fn input_gradient_by_sub_ranges_matches_the_whole_chunk() {
+        let mut seed = 23u64;
+        for (cout, kk, plane, samples) in
+            [(32usize, 256usize, 81usize, 9usize), (64, 512, 25, 15), (64, 576, 25, 13), (5, 27, 7, 11)]
+        {
+            let n = plane * samples;
+            let ybuf: Vec<f32> = (0..cout * n).map(|_| crate::gemm::lcg(&mut seed)).collect();
+            let w: Vec<f32> = (0..cout * kk).map(|_| crate::gemm::lcg(&mut seed)).collect();
+            let mut want = vec![0.0f32; n * kk];
+            gemm(n, kk, cout, &ybuf, true, &w, false, &mut want, false);
+            for sub in [1usize, 3, (DX_SUB_VALUES / (kk * plane)).max(1)] {
+                let mut got = vec![f32::NAN; n * kk];
+                for s0 in (0..samples).step_by(sub) {
+                    let s1 = (s0 + sub).min(samples);
+                    let (j0, ns) = (s0 * plane, (s1 - s0) * plane);
+                    let gys = Strided { data: &ybuf[j0..], ld: n };
+                    let wt = Strided { data: &w, ld: kk };
+                    gemm_faer_strided(ns, kk, cout, gys, true, wt, false, &mut got[j0 * kk..], kk, false);
+                }
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert!(bits(&got) == bits(&want), "{cout}x{kk}, {plane} pixels, {samples} samples by {sub}");
+            }
+        }
     }
 }
