@@ -1,5 +1,5 @@
 //! A loop over one of the renderer's perf workloads, for profilers (`perf record`, callgrind):
-//! `render_profile depth|uav|uav-rgb|uav-depth|stereo|env-stereo|env-stereo-320 [seconds]` prints the frames
+//! `render_profile depth|uav|uav-rgb|uav-depth|stereo|stereo-depth|env-stereo|env-stereo-320 [seconds|xN]` prints the frames
 //! (or, for `env-stereo`, the MiRo stereo environment's steps at 640 × 360; `-320`: 320 × 180) per
 //! second on one thread.
 //! The workloads are those of `perf --only render` (`crates/bench/src/perf/work.rs`).
@@ -16,7 +16,11 @@ use stereo_vision::Distortion;
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let what = args.get(1).map(String::as_str).unwrap_or("depth");
-    let secs: f64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(3.0);
+    // `[seconds]`, or `xN` for exactly N frames (for instruction counts)
+    let (secs, count): (f64, Option<u64>) = match args.get(2).and_then(|s| s.strip_prefix('x')) {
+        Some(n) => (f64::INFINITY, n.parse().ok()),
+        None => (args.get(2).and_then(|s| s.parse().ok()).unwrap_or(3.0), None),
+    };
     let scene = Scene::builtin("miro_room").unwrap();
     let r = Renderer::new(&scene);
     let env = MiroEnv::new(MiroConfig::room(ObsMode::Stereo), 1).unwrap();
@@ -31,15 +35,23 @@ fn main() {
                 black_box(&d);
             })
         }
-        "stereo" => {
+        "stereo" | "stereo-depth" => {
+            // the MiRo eyes at 640 x 360 (RGB with noise; `-depth`: depth only, the tracing alone)
+            let rgb = what == "stereo";
             let cfg = MiroConfig { width: 640, height: 360, ..MiroConfig::room(ObsMode::Stereo) };
             let cam = CameraModel::new(sim_worlds::miro::eye_camera(&cfg).unwrap());
             let s = RenderSettings { noise_sigma: 2.0, noise_seed: 1, parallel: false };
             let (mut a, mut b) = (rgb_image(640, 360), rgb_image(640, 360));
+            let (mut da, mut db) = (depth_image(640, 360), depth_image(640, 360));
             Box::new(move || {
-                r.render(&cam, &left, &s, Some(&mut a), None);
-                r.render(&cam, &right, &s, Some(&mut b), None);
-                black_box((&a, &b));
+                if rgb {
+                    r.render(&cam, &left, &s, Some(&mut a), None);
+                    r.render(&cam, &right, &s, Some(&mut b), None);
+                } else {
+                    r.render(&cam, &left, &s, None, Some(&mut da));
+                    r.render(&cam, &right, &s, None, Some(&mut db));
+                }
+                black_box((&a, &b, &da, &db));
             })
         }
         "uav" => {
@@ -97,13 +109,13 @@ fn main() {
                 black_box(s.obs);
             })
         }
-        _ => panic!("depth, uav, uav-rgb, uav-depth, stereo, env-stereo or env-stereo-320"),
+        _ => panic!("depth, uav, uav-rgb, uav-depth, stereo, stereo-depth, env-stereo or env-stereo-320"),
     };
     work();
     let t = Instant::now();
     let cpu0 = thread_cpu_seconds();
     let mut n = 0u64;
-    while t.elapsed().as_secs_f64() < secs {
+    while t.elapsed().as_secs_f64() < secs && count.is_none_or(|c| n < c) {
         work();
         n += 1;
     }

@@ -117,6 +117,9 @@ pub struct CameraModel {
     camera: Camera,
     /// Per pixel (row-major) ray (x, y, 1) in the camera frame.
     pub(crate) rays: Vec<Vec3>,
+    /// The same rays' x and y as two arrays (row-major), for loading a packet's lanes at once.
+    pub(crate) rays_x: Vec<f32>,
+    pub(crate) rays_y: Vec<f32>,
     pub(crate) tile: u32,
     pub(crate) tiles_x: u32,
     pub(crate) tiles_y: u32,
@@ -157,7 +160,9 @@ impl CameraModel {
                 tile_rects.push([r[0] - e, r[1] + e, r[2] - e, r[3] + e]);
             }
         }
-        CameraModel { camera, rays, tile, tiles_x, tiles_y, tile_rects }
+        let rays_x = rays.iter().map(|d| d.x).collect();
+        let rays_y = rays.iter().map(|d| d.y).collect();
+        CameraModel { camera, rays, rays_x, rays_y, tile, tiles_x, tiles_y, tile_rects }
     }
 
     /// The camera (intrinsics, distortion, image size).

@@ -561,6 +561,24 @@ impl Renderer {
                 let (mut i, end) = (x0.max(a), (x0 + tile).min(w).min(b));
                 while i < end {
                     let n = (end - i).min(LANES);
+                    if n == LANES {
+                        // SAFETY: this function's contract (AVX2).
+                        unsafe {
+                            self.packet_rgb_avx2(
+                                frame,
+                                rc,
+                                cpos,
+                                cands,
+                                j * w + i,
+                                noise,
+                                i,
+                                &mut orow[3 * i..3 * (i + LANES)],
+                                depth.as_deref_mut().map(|d| &mut d[r * w + i..r * w + i + LANES]),
+                            )
+                        };
+                        i += LANES;
+                        continue;
+                    }
                     let rays = &cam.rays[j * w + i..j * w + i + n];
                     // SAFETY: this function's contract (AVX2).
                     let (ts, ids) = unsafe { trace_packet_avx2(frame, cands, rays) };
@@ -589,6 +607,86 @@ impl Renderer {
                     i += n;
                 }
             }
+        }
+    }
+
+    /// A whole packet of [`LANES`] pixels `i ..` of one row (rays `o ..` of the camera) in
+    /// registers: traced ([`trace8_avx2`]), and where its lanes hit one primitive (not a
+    /// capsule) or nothing, shaded, lit, coloured, noised and packed into `out` (24 bytes) with
+    /// no arrays between the steps; the depths into `depth` (8) if given. Other packets take
+    /// [`Renderer::shade_packet_avx2`]. The same functions on the same values as that path,
+    /// so its bits.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    unsafe fn packet_rgb_avx2(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        cands: &[(f32, u16)],
+        o: usize,
+        noise: Option<(usize, f32)>,
+        i: usize,
+        out: &mut [u8],
+        depth: Option<&mut [f32]>,
+    ) {
+        use std::arch::x86_64::*;
+        let cam = frame.cam;
+        let (rx, ry) = (&cam.rays_x[o..o + LANES], &cam.rays_y[o..o + LANES]);
+        assert_eq!(out.len(), 3 * LANES);
+        // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
+        // stores are unaligned ones of eight floats of slices of length `LANES` (the ray slices
+        // above, `depth`: asserted) and of whole eight-lane arrays.
+        unsafe {
+            let s = _mm256_set1_ps;
+            let (dx, dy) = (_mm256_loadu_ps(rx.as_ptr()), _mm256_loadu_ps(ry.as_ptr()));
+            let (t, id) = trace8_avx2(frame, cands, dx, dy);
+            if let Some(d) = depth {
+                assert_eq!(d.len(), LANES);
+                _mm256_storeu_ps(d.as_mut_ptr(), t);
+            }
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(s(-0.0), t), s(f32::INFINITY));
+            let fin = _mm256_movemask_ps(finite) as u32;
+            let id0 = _mm256_cvtsi256_si32(id);
+            let one_id = _mm256_movemask_epi8(_mm256_cmpeq_epi32(id, _mm256_set1_epi32(id0))) == -1;
+            if fin == 0 {
+                // background lanes: the background colour, zero points and normals (light 1)
+                let (z, bg) = (_mm256_setzero_ps(), self.background);
+                self.light_pack_avx2([z; 3], [z; 3], [s(bg.x), s(bg.y), s(bg.z)], t, 0, noise, i, out);
+                return;
+            }
+            let id0 = id0 as u16;
+            let (fp, mat) = if id0 == u16::MAX {
+                (None, self.floor.map(|f| f.1).unwrap_or(0))
+            } else {
+                let p = &self.prims[id0 as usize];
+                (Some((&frame.prims[id0 as usize], p)), p.material)
+            };
+            if fin == 0xff && one_id && !fp.is_some_and(|(f, _)| matches!(f.shape, Shape::Capsule { .. })) {
+                // eight pixels on one primitive (or the floor): `shade8`'s steps in registers
+                let (p, n) = geometry8_avx2_regs(rc, cpos, fp, dx, dy, t);
+                let alb = if let Some(tex) = self.textures[mat].baked_noise_parts()
+                    && let Some(wrapped) = self.noise_rows[mat].as_deref()
+                {
+                    noise8_avx2_regs(tex, wrapped, p, n)
+                } else {
+                    self.textures[mat].albedo8_avx2_regs(p, n)
+                };
+                self.light_pack_avx2(p, n, alb, t, fin, noise, i, out);
+                return;
+            }
+            // edges between primitives (and capsules): through the arrays
+            let mut ts = [0f32; LANES];
+            let mut ids32 = [0i32; LANES];
+            _mm256_storeu_ps(ts.as_mut_ptr(), t);
+            _mm256_storeu_si256(ids32.as_mut_ptr() as *mut __m256i, id);
+            let ids = ids32.map(|v| v as u16);
+            self.shade_packet_avx2(frame, rc, cpos, &cam.rays[o..o + LANES], &ts, &ids, noise, i, out);
         }
     }
 
@@ -677,17 +775,57 @@ impl Renderer {
             }
             acc
         };
+        // SAFETY: AVX2 is available (this function's contract); the loads are unaligned ones of
+        // whole eight-lane arrays.
+        unsafe {
+            let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+            self.light_pack_avx2(
+                [ld(&p[0]), ld(&p[1]), ld(&p[2])],
+                [ld(&nrm[0]), ld(&nrm[1]), ld(&nrm[2])],
+                [ld(&alb[0]), ld(&alb[1]), ld(&alb[2])],
+                _mm256_loadu_ps(ts.as_ptr()),
+                fin,
+                noise,
+                i,
+                out,
+            )
+        }
+    }
+
+    /// The end of [`Renderer::shade_packet_avx2`] in registers: from the world points `p`,
+    /// normals `nrm` and albedos `alb` of a packet's lanes, its depths `ts` (finite where a lane
+    /// hit, `fin` their mask), the lights in order, the colour, the noise of the row's window
+    /// `noise` (its offset and σ) at pixel `i` and the rounding to 8 bits, stored as the packet's
+    /// `out.len() / 3` pixels (3 bytes each).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    unsafe fn light_pack_avx2(
+        &self,
+        p: [std::arch::x86_64::__m256; 3],
+        [nx, ny, nz]: [std::arch::x86_64::__m256; 3],
+        alb: [std::arch::x86_64::__m256; 3],
+        ts: std::arch::x86_64::__m256,
+        fin: u32,
+        noise: Option<(usize, f32)>,
+        i: usize,
+        out: &mut [u8],
+    ) {
+        use std::arch::x86_64::*;
+        let n = out.len() / 3;
+        assert!(n > 0 && n <= LANES && out.len() == 3 * n);
         // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
-        // stores are unaligned ones of whole eight-lane arrays, of 24 floats of the noise table
-        // inside its length (checked), of 32 bytes of a 32-byte array and of 16 + 8 bytes of
-        // `out` when it has 24.
+        // stores are unaligned ones of 24 floats of the noise table inside its length (checked),
+        // of 32 bytes of a 32-byte array and of 16 + 8 bytes of `out` when it has 24.
         unsafe {
             let s = _mm256_set1_ps;
             let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
             let (mn, mx, blend) = (_mm256_min_ps, _mm256_max_ps, _mm256_blendv_ps);
-            let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
             let (zero, one) = (_mm256_setzero_ps(), s(1.0));
-            let (nx, ny, nz) = (ld(&nrm[0]), ld(&nrm[1]), ld(&nrm[2]));
             let dot = |x, y, z, v: Vec3| add(add(mul(s(v.x), x), mul(s(v.y), y)), mul(s(v.z), z));
             // the lights in order: ambient + Σ intensity · max(0, n·l)
             let mut lit = s(self.ambient);
@@ -700,9 +838,9 @@ impl Renderer {
                     }
                     Light::Point { position, intensity } => {
                         // (position − p).normalize_or_zero() · n
-                        let vx = sub(s(position.x), ld(&p[0]));
-                        let vy = sub(s(position.y), ld(&p[1]));
-                        let vz = sub(s(position.z), ld(&p[2]));
+                        let vx = sub(s(position.x), p[0]);
+                        let vy = sub(s(position.y), p[1]);
+                        let vz = sub(s(position.z), p[2]);
                         let len = _mm256_sqrt_ps(add(add(mul(vx, vx), mul(vy, vy)), mul(vz, vz)));
                         let rcp = div(one, len);
                         let abs = _mm256_andnot_ps(s(-0.0), rcp);
@@ -720,12 +858,9 @@ impl Renderer {
                     }
                 }
             }
-            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(
-                _mm256_andnot_ps(s(-0.0), _mm256_loadu_ps(ts.as_ptr())),
-                s(f32::INFINITY),
-            );
+            let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(s(-0.0), ts), s(f32::INFINITY));
             let l = mul(blend(one, lit, finite), s(255.0));
-            let (cr, cg, cb) = (mul(ld(&alb[0]), l), mul(ld(&alb[1]), l), mul(ld(&alb[2]), l));
+            let (cr, cg, cb) = (mul(alb[0], l), mul(alb[1], l), mul(alb[2], l));
             // interleaved: r0 g0 b0 r1 … as three vectors of eight (the pixel of each float by a
             // permute, then its channel by blends)
             let perm = |idx| {
@@ -1232,6 +1367,38 @@ unsafe fn trace_packet_avx2(
             let (ax, ay) = ray_lanes(rays);
             (_mm256_loadu_ps(ax.as_ptr()), _mm256_loadu_ps(ay.as_ptr()))
         };
+        let (best, id) = trace8_avx2(frame, cands, dx, dy);
+        let mut t = [0f32; LANES];
+        let mut ids = [0i32; LANES];
+        _mm256_storeu_ps(t.as_mut_ptr(), best);
+        _mm256_storeu_si256(ids.as_mut_ptr() as *mut __m256i, id);
+        let mut out = [0u16; LANES];
+        for k in 0..LANES {
+            out[k] = ids[k] as u16;
+        }
+        (t, out)
+    }
+}
+
+/// The lanes of [`trace_packet_avx2`] in registers: the rays' x and y `dx`, `dy` (d.z = 1) in,
+/// the depths (+∞ for none) and the primitives (`u16::MAX` for the floor or none, in 32-bit
+/// lanes) out.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn trace8_avx2(
+    frame: &Frame,
+    cands: &[(f32, u16)],
+    dx: std::arch::x86_64::__m256,
+    dy: std::arch::x86_64::__m256,
+) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256i) {
+    use std::arch::x86_64::*;
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); the one
+    // load is of a whole `[f32; 8]` array (capsules).
+    unsafe {
         let s = _mm256_set1_ps;
         let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
         let (mn, mx) = (_mm256_min_ps, _mm256_max_ps);
@@ -1376,15 +1543,7 @@ unsafe fn trace_packet_avx2(
                 take,
             ));
         }
-        let mut t = [0f32; LANES];
-        let mut ids = [0i32; LANES];
-        _mm256_storeu_ps(t.as_mut_ptr(), best);
-        _mm256_storeu_si256(ids.as_mut_ptr() as *mut __m256i, id);
-        let mut out = [0u16; LANES];
-        for k in 0..LANES {
-            out[k] = ids[k] as u16;
-        }
-        (t, out)
+        (best, id)
     }
 }
 
@@ -1532,6 +1691,40 @@ unsafe fn geometry8_avx2(
     // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
     // stores are unaligned ones of whole eight-lane arrays (`ts`: length asserted above).
     unsafe {
+        let dx = _mm256_loadu_ps(ax.as_ptr());
+        let dy = _mm256_loadu_ps(ay.as_ptr());
+        let t = _mm256_loadu_ps(ts.as_ptr());
+        let ([px, py, pz], [nx, ny, nz]) = geometry8_avx2_regs(rc, cpos, fp, dx, dy, t);
+        let mut o = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
+        _mm256_storeu_ps(o.0[0].as_mut_ptr(), px);
+        _mm256_storeu_ps(o.0[1].as_mut_ptr(), py);
+        _mm256_storeu_ps(o.0[2].as_mut_ptr(), pz);
+        _mm256_storeu_ps(o.1[0].as_mut_ptr(), nx);
+        _mm256_storeu_ps(o.1[1].as_mut_ptr(), ny);
+        _mm256_storeu_ps(o.1[2].as_mut_ptr(), nz);
+        o
+    }
+}
+
+/// The registers of [`geometry8_avx2`]: the rays' x and y `dx`, `dy` and the depths `t` in,
+/// the world points and normals out. Not for capsules.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn geometry8_avx2_regs(
+    rc: &Mat3,
+    cpos: Vec3,
+    fp: Option<(&FramePrim, &Prim)>,
+    dx: std::arch::x86_64::__m256,
+    dy: std::arch::x86_64::__m256,
+    t: std::arch::x86_64::__m256,
+) -> ([std::arch::x86_64::__m256; 3], [std::arch::x86_64::__m256; 3]) {
+    use std::arch::x86_64::*;
+    // (register arithmetic only: the intrinsics are safe with AVX2 enabled)
+    {
         let s = _mm256_set1_ps;
         let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
         let (and, or, blend) = (_mm256_and_ps, _mm256_or_ps, _mm256_blendv_ps);
@@ -1540,9 +1733,6 @@ unsafe fn geometry8_avx2(
         let sign = s(-0.0);
         let abs = |v| _mm256_andnot_ps(sign, v);
         let (zero, one) = (_mm256_setzero_ps(), s(1.0));
-        let dx = _mm256_loadu_ps(ax.as_ptr());
-        let dy = _mm256_loadu_ps(ay.as_ptr());
-        let t = _mm256_loadu_ps(ts.as_ptr());
         let m3 = |m: &Mat3, x, y, z| {
             (
                 add(add(mul(s(m.x_axis.x), x), mul(s(m.y_axis.x), y)), mul(s(m.z_axis.x), z)),
@@ -1609,14 +1799,7 @@ unsafe fn geometry8_avx2(
                 }
             }
         };
-        let mut o = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
-        _mm256_storeu_ps(o.0[0].as_mut_ptr(), px);
-        _mm256_storeu_ps(o.0[1].as_mut_ptr(), py);
-        _mm256_storeu_ps(o.0[2].as_mut_ptr(), pz);
-        _mm256_storeu_ps(o.1[0].as_mut_ptr(), nx);
-        _mm256_storeu_ps(o.1[1].as_mut_ptr(), ny);
-        _mm256_storeu_ps(o.1[2].as_mut_ptr(), nz);
-        o
+        ([px, py, pz], [nx, ny, nz])
     }
 }
 
@@ -1637,23 +1820,52 @@ unsafe fn noise8_avx2(
     p: &[Lanes; 3],
     n: &[Lanes; 3],
 ) -> [Lanes; 3] {
+    use std::arch::x86_64::*;
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
+    // stores are unaligned ones of whole eight-lane arrays.
+    unsafe {
+        let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+        let [r, g, b] = noise8_avx2_regs(
+            tex,
+            wrapped,
+            [ld(&p[0]), ld(&p[1]), ld(&p[2])],
+            [ld(&n[0]), ld(&n[1]), ld(&n[2])],
+        );
+        let mut o = [[0f32; LANES]; 3];
+        _mm256_storeu_ps(o[0].as_mut_ptr(), r);
+        _mm256_storeu_ps(o[1].as_mut_ptr(), g);
+        _mm256_storeu_ps(o[2].as_mut_ptr(), b);
+        o
+    }
+}
+
+/// The registers of [`noise8_avx2`]: points and normals in, red, green and blue out.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn noise8_avx2_regs(
+    tex: (&[u8], f32, Vec3, Vec3),
+    wrapped: &[u8],
+    [px, py, pz]: [std::arch::x86_64::__m256; 3],
+    [nx, ny, nz]: [std::arch::x86_64::__m256; 3],
+) -> [std::arch::x86_64::__m256; 3] {
     use crate::texture::{BAKE, BAKE_RES};
     use std::arch::x86_64::*;
     let (baked, inv_scale, c1, c2) = tex;
     assert_eq!(baked.len(), BAKE * BAKE);
     assert_eq!(wrapped.len(), (BAKE + 1) * BAKE + 4);
-    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
-    // stores are unaligned ones of whole eight-lane arrays; the gathers read 4 bytes of `wrapped`
-    // at byte offsets y·(BAKE + 1) + x with x, y < BAKE (masked below), so at most
-    // (BAKE + 1)·BAKE − 2 + 4 bytes in: inside its length (asserted above).
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); the gathers
+    // read 4 bytes of `wrapped` at byte offsets y·(BAKE + 1) + x with x, y < BAKE (masked below),
+    // so at most (BAKE + 1)·BAKE − 2 + 4 bytes in: inside its length (asserted above).
     unsafe {
         let s = _mm256_set1_ps;
         let (add, mul, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_sub_ps);
-        let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
-        let (px, py, pz) = (ld(&p[0]), ld(&p[1]), ld(&p[2]));
         // solid projection: the two world axes across the normal's dominant axis
         let abs = |v| _mm256_andnot_ps(s(-0.0), v);
-        let (bx, by, bz) = (abs(ld(&n[0])), abs(ld(&n[1])), abs(ld(&n[2])));
+        let (bx, by, bz) = (abs(nx), abs(ny), abs(nz));
         let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
         let zdom = _mm256_and_ps(ge(bz, bx), ge(bz, by));
         let xdom = ge(bx, by);
@@ -1695,11 +1907,11 @@ unsafe fn noise8_avx2(
         let tt = mul(add(ab, mul(sub(cd, ab), ty)), s(1.0 / 255.0));
         // colour.lerp(colour2, t) = colour · (1 − t) + colour2 · t
         let omt = sub(s(1.0), tt);
-        let mut o = [[0f32; LANES]; 3];
-        _mm256_storeu_ps(o[0].as_mut_ptr(), add(mul(s(c1.x), omt), mul(s(c2.x), tt)));
-        _mm256_storeu_ps(o[1].as_mut_ptr(), add(mul(s(c1.y), omt), mul(s(c2.y), tt)));
-        _mm256_storeu_ps(o[2].as_mut_ptr(), add(mul(s(c1.z), omt), mul(s(c2.z), tt)));
-        o
+        [
+            add(mul(s(c1.x), omt), mul(s(c2.x), tt)),
+            add(mul(s(c1.y), omt), mul(s(c2.y), tt)),
+            add(mul(s(c1.z), omt), mul(s(c2.z), tt)),
+        ]
     }
 }
 
@@ -2012,6 +2224,62 @@ mod tests {
                 for (level, img) in levels.iter().zip(&imgs).skip(1) {
                     assert!(*img == imgs[0], "level {level} differs from the portable build at {eye:?}");
                 }
+            }
+        }
+    }
+
+    /// The whole-size workloads of `perf --only render` and more: both MiRo eyes at 640 × 360
+    /// (pixel noise, depth too) at poses in the open, facing a wall from 0.4 m, in a corner and
+    /// next to the table, and the UAV camera at 256 × 256 at its start and along the course; every
+    /// level the CPU has gives the portable build's bits (the register packets against the
+    /// row passes).
+    #[test]
+    fn the_full_size_workloads_give_the_portable_bits_at_every_level() {
+        use crate::miro::{MiroConfig, MiroEnv, ObsMode};
+        let scene = Scene::builtin("miro_room").unwrap();
+        let r = Renderer::new(&scene);
+        let cfg = MiroConfig { width: 640, height: 360, ..MiroConfig::room(ObsMode::Stereo) };
+        let env = MiroEnv::new(cfg.clone(), 1).unwrap();
+        let eye = CameraModel::new(crate::miro::eye_camera(&cfg).unwrap());
+        let mut views = Vec::new();
+        for (x, y, th) in
+            [(3.5, 6.5, -2.0), (0.4, 4.5, 3.14), (0.45, 0.45, -2.4), (6.6, 8.6, 0.8), (2.2, 5.2, -1.57)]
+        {
+            let (left, right) = env.eye_poses(crate::Pose2::new(x, y, th));
+            views.push((&r, &eye, left, 2.0));
+            views.push((&r, &eye, right, 2.0));
+        }
+        let ucfg = crate::uav::UavConfig { parallel_render: false, ..Default::default() };
+        let mut uenv = crate::uav::UavEnv::new(ucfg, 1).unwrap();
+        rl_core::Env::reset(&mut uenv, Some(1)).unwrap();
+        let ur = Renderer::new(&uenv.course().scene);
+        let ucam = uenv.observer().camera.model.clone();
+        views.push((&ur, &ucam, uenv.observer().camera.pose(&uenv.flight().pose()), 0.0));
+        for (e, t) in [
+            ((3.0, 0.0, 2.0), (8.0, -0.5, 1.0)),
+            ((13.0, 0.5, 2.0), (16.0, 0.5, 2.5)),
+            ((21.0, 1.5, 2.0), (24.0, 1.5, 2.0)),
+            ((29.0, 0.0, 3.0), (32.0, -3.5, 0.5)),
+        ] {
+            views.push((&ur, &ucam, look_at(Vec3::from(e), Vec3::from(t), Vec3::Z), 0.0));
+        }
+        for (k, (r, cam, pose, noise_sigma)) in views.iter().enumerate() {
+            let s = RenderSettings { noise_sigma: *noise_sigma, noise_seed: 7 + k as u64, parallel: false };
+            let render = |level| {
+                let mut rgb = rgb_image(cam.width(), cam.height());
+                let mut depth = depth_image(cam.width(), cam.height());
+                r.render_at(level, cam, pose, &s, Some(&mut rgb), Some(&mut depth));
+                let mut rgb_only = rgb_image(cam.width(), cam.height());
+                r.render_at(level, cam, pose, &s, Some(&mut rgb_only), None);
+                assert!(rgb_only == rgb, "view {k}: the colour depends on the depth output");
+                (rgb, depth.data().iter().map(|d| d.to_bits()).collect::<Vec<_>>())
+            };
+            let want = render(simd::Level::Portable);
+            assert!(want.0.data().iter().any(|&c| c > 0), "view {k}: blank image");
+            for level in simd::levels() {
+                let got = render(level);
+                assert!(got.1 == want.1, "view {k}: level {level} depth differs from the portable build");
+                assert!(got.0 == want.0, "view {k}: level {level} colour differs from the portable build");
             }
         }
     }

@@ -495,11 +495,53 @@ impl TextureEval {
         if !matches!(self.kind, Kind::Wood | Kind::Brick) {
             return self.albedo8(p, n);
         }
+        // SAFETY: AVX2 is available (this function's contract); the loads and stores are
+        // unaligned ones of whole eight-lane arrays.
+        unsafe {
+            let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+            let c =
+                self.albedo8_avx2_regs([ld(&p[0]), ld(&p[1]), ld(&p[2])], [ld(&n[0]), ld(&n[1]), ld(&n[2])]);
+            let mut o = [[0f32; LANES]; 3];
+            for (o, c) in o.iter_mut().zip(c) {
+                _mm256_storeu_ps(o.as_mut_ptr(), c);
+            }
+            o
+        }
+    }
+
+    /// [`TextureEval::albedo8_avx2`] in registers: points `p` and normals `n` in, red, green
+    /// and blue out (the patterns other than `Wood` and `Brick` through the portable lanes).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(crate) unsafe fn albedo8_avx2_regs(
+        &self,
+        p: [std::arch::x86_64::__m256; 3],
+        n: [std::arch::x86_64::__m256; 3],
+    ) -> [std::arch::x86_64::__m256; 3] {
+        use std::arch::x86_64::*;
         // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
         // stores are unaligned ones of whole eight-lane arrays; the padded lattice (its length
         // asserted below) is read at row r < N, columns c0 .. c0 + 8 with c0 < N, of a table of
         // rows of N + PAD (windows), and by gathers at y · (N + PAD) + x with x, y < N (masked).
         unsafe {
+            if !matches!(self.kind, Kind::Wood | Kind::Brick) {
+                let mut pa = [[0f32; LANES]; 3];
+                let mut na = [[0f32; LANES]; 3];
+                for k in 0..3 {
+                    _mm256_storeu_ps(pa[k].as_mut_ptr(), p[k]);
+                    _mm256_storeu_ps(na[k].as_mut_ptr(), n[k]);
+                }
+                let a = self.albedo8(&pa, &na);
+                return [
+                    _mm256_loadu_ps(a[0].as_ptr()),
+                    _mm256_loadu_ps(a[1].as_ptr()),
+                    _mm256_loadu_ps(a[2].as_ptr()),
+                ];
+            }
             let s = _mm256_set1_ps;
             let si = _mm256_set1_epi32;
             let (add, mul, div, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sub_ps);
@@ -516,13 +558,7 @@ impl TextureEval {
                 (_mm256_add_epi32(ti, _mm256_castps_si256(mk)), blend(tf, sub(tf, one), mk))
             };
             let (c1, c2) = (self.color, self.color2);
-            let out = |r, g, b| {
-                let mut o = [[0f32; LANES]; 3];
-                _mm256_storeu_ps(o[0].as_mut_ptr(), r);
-                _mm256_storeu_ps(o[1].as_mut_ptr(), g);
-                _mm256_storeu_ps(o[2].as_mut_ptr(), b);
-                o
-            };
+            let out = |r, g, b| [r, g, b];
             if self.kind == Kind::Brick {
                 let [bl, bh, mortar] = self.brick;
                 let (row_i, row) = floor_i(div(v, s(bh)));
@@ -672,17 +708,14 @@ impl TextureEval {
 #[target_feature(enable = "avx2")]
 #[inline]
 pub(crate) unsafe fn uv8_avx2(
-    p: &[Lanes; 3],
-    n: &[Lanes; 3],
+    [px, py, pz]: [std::arch::x86_64::__m256; 3],
+    n: [std::arch::x86_64::__m256; 3],
 ) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
     use std::arch::x86_64::*;
-    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); the loads
-    // are unaligned ones of whole eight-lane arrays.
-    unsafe {
-        let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
-        let (px, py, pz) = (ld(&p[0]), ld(&p[1]), ld(&p[2]));
+    // (register arithmetic only: the intrinsics are safe with AVX2 enabled)
+    {
         let abs = |v| _mm256_andnot_ps(_mm256_set1_ps(-0.0), v);
-        let (ax, ay, az) = (abs(ld(&n[0])), abs(ld(&n[1])), abs(ld(&n[2])));
+        let (ax, ay, az) = (abs(n[0]), abs(n[1]), abs(n[2]));
         let ge = |a, b| _mm256_cmp_ps::<_CMP_GE_OQ>(a, b);
         let zdom = _mm256_and_ps(ge(az, ax), ge(az, ay));
         let xdom = ge(ax, ay);
