@@ -121,6 +121,9 @@ struct Frame<'a> {
     /// candidates per tile: offsets into `cands`
     offsets: Vec<u32>,
     cands: Vec<(f32, u16)>,
+    /// per tile: whether a candidate is an aligned cuboid (which needs the world ray's
+    /// reciprocals)
+    aligned: Vec<bool>,
     /// floor plane in camera frame: n·p = k
     floor: Option<(Vec3, f32)>,
     /// world_from_camera rotation.
@@ -307,17 +310,21 @@ impl Renderer {
         seen.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut offsets = Vec::with_capacity(ntiles + 1);
         let mut cands = Vec::with_capacity(ntiles * seen.len().min(8));
+        let mut aligned = Vec::with_capacity(ntiles);
         offsets.push(0);
         for tr in &cam.tile_rects {
+            let mut any = false;
             for &(zmin, idx, r) in &seen {
                 if tr[1] >= r[0] && tr[0] <= r[1] && tr[3] >= r[2] && tr[2] <= r[3] {
                     cands.push((zmin, idx));
+                    any |= prims[idx as usize].aligned;
                 }
             }
             offsets.push(cands.len() as u32);
+            aligned.push(any);
         }
         let floor = self.floor.map(|(h, _)| (rc_t * Vec3::Z, h - cpos.z));
-        Frame { cam, prims, offsets, cands, floor, rc }
+        Frame { cam, prims, offsets, cands, aligned, floor, rc }
     }
 
     /// Render RGB and/or depth from a camera at `pose` (`world_from_camera`, optical frame).
@@ -568,7 +575,7 @@ impl Renderer {
                                 frame,
                                 rc,
                                 cpos,
-                                cands,
+                                (cands, frame.aligned[t]),
                                 j * w + i,
                                 noise,
                                 i,
@@ -581,7 +588,7 @@ impl Renderer {
                     }
                     let rays = &cam.rays[j * w + i..j * w + i + n];
                     // SAFETY: this function's contract (AVX2).
-                    let (ts, ids) = unsafe { trace_packet_avx2(frame, cands, rays) };
+                    let (ts, ids) = unsafe { trace_packet_avx2(frame, cands, frame.aligned[t], rays) };
                     if let Some(d) = depth.as_deref_mut() {
                         if n == LANES {
                             // a fixed-length copy (no library call)
@@ -628,7 +635,7 @@ impl Renderer {
         frame: &Frame,
         rc: &Mat3,
         cpos: Vec3,
-        cands: &[(f32, u16)],
+        (cands, aligned): (&[(f32, u16)], bool),
         o: usize,
         noise: Option<(usize, f32)>,
         i: usize,
@@ -645,7 +652,7 @@ impl Renderer {
         unsafe {
             let s = _mm256_set1_ps;
             let (dx, dy) = (_mm256_loadu_ps(rx.as_ptr()), _mm256_loadu_ps(ry.as_ptr()));
-            let (t, id) = trace8_avx2(frame, cands, dx, dy);
+            let (t, id) = trace8_avx2::<0>(frame, cands, aligned, dx, dy);
             if let Some(d) = depth {
                 assert_eq!(d.len(), LANES);
                 _mm256_storeu_ps(d.as_mut_ptr(), t);
@@ -657,7 +664,7 @@ impl Renderer {
             if fin == 0 {
                 // background lanes: the background colour, zero points and normals (light 1)
                 let (z, bg) = (_mm256_setzero_ps(), self.background);
-                self.light_pack_avx2([z; 3], [z; 3], [s(bg.x), s(bg.y), s(bg.z)], t, 0, noise, i, out);
+                self.light_pack_avx2::<1>([z; 3], [z; 3], [s(bg.x), s(bg.y), s(bg.z)], t, 0, noise, i, out);
                 return;
             }
             let id0 = id0 as u16;
@@ -677,7 +684,7 @@ impl Renderer {
                 } else {
                     self.textures[mat].albedo8_avx2_regs(p, n)
                 };
-                self.light_pack_avx2(p, n, alb, t, fin, noise, i, out);
+                self.light_pack_avx2::<0>(p, n, alb, t, fin, noise, i, out);
                 return;
             }
             // edges between primitives (and capsules): through the arrays
@@ -779,7 +786,7 @@ impl Renderer {
         // whole eight-lane arrays.
         unsafe {
             let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
-            self.light_pack_avx2(
+            self.light_pack_avx2::<2>(
                 [ld(&p[0]), ld(&p[1]), ld(&p[2])],
                 [ld(&nrm[0]), ld(&nrm[1]), ld(&nrm[2])],
                 [ld(&alb[0]), ld(&alb[1]), ld(&alb[2])],
@@ -796,7 +803,7 @@ impl Renderer {
     /// normals `nrm` and albedos `alb` of a packet's lanes, its depths `ts` (finite where a lane
     /// hit, `fin` their mask), the lights in order, the colour, the noise of the row's window
     /// `noise` (its offset and σ) at pixel `i` and the rounding to 8 bits, stored as the packet's
-    /// `out.len() / 3` pixels (3 bytes each).
+    /// `out.len() / 3` pixels (3 bytes each). `SITE`: one copy per caller (so each is inlined).
     ///
     /// # Safety
     /// The CPU must support AVX2.
@@ -804,7 +811,7 @@ impl Renderer {
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
     #[inline]
-    unsafe fn light_pack_avx2(
+    unsafe fn light_pack_avx2<const SITE: u8>(
         &self,
         p: [std::arch::x86_64::__m256; 3],
         [nx, ny, nz]: [std::arch::x86_64::__m256; 3],
@@ -994,7 +1001,7 @@ impl Renderer {
                     let (t, id) = if AVX2 {
                         // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that
                         // the CPU has AVX2.
-                        unsafe { trace_packet_avx2(frame, cands, rays) }
+                        unsafe { trace_packet_avx2(frame, cands, frame.aligned[t], rays) }
                     } else {
                         trace_packet(frame, cands, rays)
                     };
@@ -1335,7 +1342,8 @@ fn trace_packet(frame: &Frame, cands: &[(f32, u16)], rays: &[Vec3]) -> ([f32; LA
 
 /// [`trace_packet`] in AVX2 registers: the same operations lane by lane in the same order
 /// (`_mm256_min_ps(a, b)` is `if a < b { a } else { b }` and `_mm256_max_ps` its mirror, as the
-/// portable lanes spell them; no FMA), so the same bits.
+/// portable lanes spell them; no FMA), so the same bits. `aligned`: whether a candidate is an
+/// aligned cuboid (`Frame::aligned` of the tile).
 ///
 /// # Safety
 /// The CPU must support AVX2.
@@ -1345,6 +1353,7 @@ fn trace_packet(frame: &Frame, cands: &[(f32, u16)], rays: &[Vec3]) -> ([f32; LA
 unsafe fn trace_packet_avx2(
     frame: &Frame,
     cands: &[(f32, u16)],
+    aligned: bool,
     rays: &[Vec3],
 ) -> ([f32; LANES], [u16; LANES]) {
     use std::arch::x86_64::*;
@@ -1367,7 +1376,7 @@ unsafe fn trace_packet_avx2(
             let (ax, ay) = ray_lanes(rays);
             (_mm256_loadu_ps(ax.as_ptr()), _mm256_loadu_ps(ay.as_ptr()))
         };
-        let (best, id) = trace8_avx2(frame, cands, dx, dy);
+        let (best, id) = trace8_avx2::<1>(frame, cands, aligned, dx, dy);
         let mut t = [0f32; LANES];
         let mut ids = [0i32; LANES];
         _mm256_storeu_ps(t.as_mut_ptr(), best);
@@ -1382,16 +1391,20 @@ unsafe fn trace_packet_avx2(
 
 /// The lanes of [`trace_packet_avx2`] in registers: the rays' x and y `dx`, `dy` (d.z = 1) in,
 /// the depths (+∞ for none) and the primitives (`u16::MAX` for the floor or none, in 32-bit
-/// lanes) out.
+/// lanes) out. The world ray's reciprocals (for aligned cuboids) are computed only where
+/// `aligned` says a candidate needs them.
+///
+/// `SITE` makes one copy per caller, each with one call site, which the compiler inlines.
 ///
 /// # Safety
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn trace8_avx2(
+unsafe fn trace8_avx2<const SITE: u8>(
     frame: &Frame,
     cands: &[(f32, u16)],
+    aligned: bool,
     dx: std::arch::x86_64::__m256,
     dy: std::arch::x86_64::__m256,
 ) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256i) {
@@ -1427,8 +1440,14 @@ unsafe fn trace8_avx2(
             let tmax = mn(mx(a_x, b_x), mn(mx(a_y, b_y), mx(a_z, b_z)));
             _mm256_blendv_ps(inf, tmin, and(le(tmin, tmax), ge(tmin, near)))
         };
-        // the world ray's reciprocals, for the aligned cuboids (computed at the first)
-        let mut inv_w = None;
+        // the world ray's reciprocals, for the aligned cuboids, where the tile has one (ahead of
+        // the loop: a lazy computation measured no better)
+        let inv_w = if aligned {
+            let (wx, wy, wz) = rot(&frame.rc);
+            (div(one, wx), div(one, wy), div(one, wz))
+        } else {
+            (inf, inf, inf)
+        };
         let mut best = inf;
         let mut id = _mm256_set1_epi32(u16::MAX as i32);
         if let Some((fnl, fk)) = frame.floor
@@ -1451,10 +1470,8 @@ unsafe fn trace8_avx2(
             }
             let fp = &frame.prims[pi as usize];
             let tt = if fp.aligned {
-                let (ix, iy, iz) = *inv_w.get_or_insert_with(|| {
-                    let (wx, wy, wz) = rot(&frame.rc);
-                    (div(one, wx), div(one, wy), div(one, wz))
-                });
+                debug_assert!(aligned, "an aligned cuboid in a tile not marked so");
+                let (ix, iy, iz) = inv_w;
                 slab(fp, ix, iy, iz)
             } else {
                 let (lx, ly, lz) = rot(&fp.rot);
