@@ -580,7 +580,12 @@ impl Renderer {
                                 noise,
                                 i,
                                 &mut orow[3 * i..3 * (i + LANES)],
-                                depth.as_deref_mut().map(|d| &mut d[r * w + i..r * w + i + LANES]),
+                                // (a match: `Option::map` here was a call, not inlined)
+                                #[allow(clippy::manual_map)]
+                                match depth.as_deref_mut() {
+                                    Some(d) => Some(&mut d[r * w + i..r * w + i + LANES]),
+                                    None => None,
+                                },
                             )
                         };
                         i += LANES;

@@ -633,13 +633,33 @@ impl TextureEval {
                 let uu = blend(p(w1, di1), p(w2, di1), sel);
                 Some((ll, ul, lu, uu))
             };
-            let value_noise = |x, y, rows_first: bool| {
+            // Every lane in one cell (the warp's wide cells, most packets): its four corners (a, b,
+            // c, d) broadcast from the rows table, the values the gathers read.
+            let one_cell = |ix, iy| {
+                let same = |v| {
+                    let v0 = _mm256_broadcastd_epi32(_mm256_castsi256_si128(v));
+                    _mm256_movemask_epi8(_mm256_cmpeq_epi32(v, v0)) == -1
+                };
+                if !(same(ix) && same(iy)) {
+                    return None;
+                }
+                let m = N as i32 - 1;
+                let (x0, y0) = (_mm256_cvtsi256_si32(ix) & m, _mm256_cvtsi256_si32(iy) & m);
+                let (x1, y1) = ((x0 + 1) & m, (y0 + 1) & m);
+                let at = |x: i32, y: i32| s(*rows.add((y * STRIDE + x) as usize));
+                Some((at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1)))
+            };
+            let value_noise = |x, y, warp: bool| {
                 let (ix, fx) = floor_i(x);
                 let (iy, fy) = floor_i(y);
                 let (tx, ty) = (sub(x, fx), sub(y, fy));
                 let by_rows = || window(rows, iy, ix).map(|(ll, ul, lu, uu)| ((ll, lu, ul, uu), 1));
                 let by_cols = || window(cols, ix, iy).map(|(ll, ul, lu, uu)| ((ll, ul, lu, uu), 2));
-                let found = if rows_first { by_rows().or_else(by_cols) } else { by_cols().or_else(by_rows) };
+                let found = if warp {
+                    one_cell(ix, iy).map(|v| (v, 3)).or_else(by_rows).or_else(by_cols)
+                } else {
+                    by_cols().or_else(by_rows)
+                };
                 #[cfg(test)]
                 WOOD_WINDOWS[found.map_or(0, |f| f.1)].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let found = found.map(|f| f.0);
@@ -726,11 +746,11 @@ pub(crate) unsafe fn uv8_avx2(
     }
 }
 
-/// Value-noise lookups of the AVX2 `Wood` lanes by gathers, row windows and column windows
+/// Value-noise lookups of the AVX2 `Wood` lanes by gathers, row windows, column windows and one cell
 /// (tests).
 #[cfg(test)]
-static WOOD_WINDOWS: [std::sync::atomic::AtomicUsize; 3] =
-    [const { std::sync::atomic::AtomicUsize::new(0) }; 3];
+static WOOD_WINDOWS: [std::sync::atomic::AtomicUsize; 4] =
+    [const { std::sync::atomic::AtomicUsize::new(0) }; 4];
 
 /// Value noise on the periodic lattice (`N`-cell torus) at lattice coordinates `p`.
 fn lattice_noise(l: &[f32; N * N], p: Vec2) -> f32 {
@@ -912,9 +932,9 @@ mod tests {
             let by = |k: usize| WOOD_WINDOWS[k].load(Relaxed) - before[k];
             // both ways taken often (the counters are shared with other tests: at least these)
             assert!(
-                by(0) > 2000 && by(1) > 2000 && by(2) > 2000,
-                "gathers, rows, columns {:?}",
-                [by(0), by(1), by(2)]
+                by(0) > 2000 && by(1) > 2000 && by(2) > 2000 && by(3) > 2000,
+                "gathers, rows, columns, one cell {:?}",
+                [by(0), by(1), by(2), by(3)]
             );
         }
     }
