@@ -2265,7 +2265,7 @@ mod tests {
         let eye = CameraModel::new(crate::miro::eye_camera(&cfg).unwrap());
         let mut views = Vec::new();
         for (x, y, th) in
-            [(3.5, 6.5, -2.0), (0.4, 4.5, 3.14), (0.45, 0.45, -2.4), (6.6, 8.6, 0.8), (2.2, 5.2, -1.57)]
+            [(3.5, 6.5, -2.0), (0.4, 4.5, 3.1), (0.45, 0.45, -2.4), (6.6, 8.6, 0.8), (2.2, 5.2, -1.6)]
         {
             let (left, right) = env.eye_poses(crate::Pose2::new(x, y, th));
             views.push((&r, &eye, left, 2.0));
