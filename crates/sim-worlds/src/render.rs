@@ -564,6 +564,7 @@ impl Renderer {
             for tx in a / tile..=(b - 1) / tile {
                 let t = ty * tiles_x + tx;
                 let cands = &frame.cands[frame.offsets[t] as usize..frame.offsets[t + 1] as usize];
+                let aligned = frame.aligned[t];
                 let x0 = tx * tile;
                 let (mut i, end) = (x0.max(a), (x0 + tile).min(w).min(b));
                 while i < end {
@@ -575,7 +576,7 @@ impl Renderer {
                                 frame,
                                 rc,
                                 cpos,
-                                (cands, frame.aligned[t]),
+                                (cands, aligned),
                                 j * w + i,
                                 noise,
                                 i,
@@ -593,7 +594,7 @@ impl Renderer {
                     }
                     let rays = &cam.rays[j * w + i..j * w + i + n];
                     // SAFETY: this function's contract (AVX2).
-                    let (ts, ids) = unsafe { trace_packet_avx2(frame, cands, frame.aligned[t], rays) };
+                    let (ts, ids) = unsafe { trace_packet_avx2(frame, cands, aligned, rays) };
                     if let Some(d) = depth.as_deref_mut() {
                         if n == LANES {
                             // a fixed-length copy (no library call)
@@ -992,6 +993,7 @@ impl Renderer {
         for tx in 0..cam.tiles_x as usize {
             let t = ty * cam.tiles_x as usize + tx;
             let cands = &frame.cands[frame.offsets[t] as usize..frame.offsets[t + 1] as usize];
+            let aligned = frame.aligned[t];
             let x0 = tx * tile;
             let x1 = (x0 + tile).min(w);
             for r in 0..rows {
@@ -1006,12 +1008,15 @@ impl Renderer {
                     let (t, id) = if AVX2 {
                         // SAFETY: `AVX2` is true only in `band_avx2`, whose caller checked that
                         // the CPU has AVX2.
-                        unsafe { trace_packet_avx2(frame, cands, frame.aligned[t], rays) }
+                        unsafe { trace_packet_avx2(frame, cands, aligned, rays) }
                     } else {
                         trace_packet(frame, cands, rays)
                     };
                     #[cfg(not(target_arch = "x86_64"))]
-                    let (t, id) = trace_packet(frame, cands, rays);
+                    let (t, id) = {
+                        let _ = aligned;
+                        trace_packet(frame, cands, rays)
+                    };
                     if n == LANES {
                         // fixed-length copies (no library call)
                         tbuf[p..p + LANES].copy_from_slice(&t);
