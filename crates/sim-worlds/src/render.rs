@@ -693,11 +693,54 @@ impl Renderer {
                 self.light_pack_avx2::<0>(p, n, alb, t, fin, noise, i, out);
                 return;
             }
-            // edges between primitives (and capsules): through the arrays
-            let mut ts = [0f32; LANES];
             let mut ids32 = [0i32; LANES];
-            _mm256_storeu_ps(ts.as_mut_ptr(), t);
             _mm256_storeu_si256(ids32.as_mut_ptr() as *mut __m256i, id);
+            let prim = |id: u16| {
+                if id == u16::MAX {
+                    (None, self.floor.map(|f| f.1).unwrap_or(0))
+                } else {
+                    let p = &self.prims[id as usize];
+                    (Some((&frame.prims[id as usize], p)), p.material)
+                }
+            };
+            let capsule =
+                |id: i32| prim(id as u16).0.is_some_and(|(f, _)| matches!(f.shape, Shape::Capsule { .. }));
+            if !(0..LANES).any(|k| fin & (1 << k) != 0 && capsule(ids32[k])) {
+                // edges between primitives: each primitive of the packet over all lanes (at
+                // depth 1 where a lane's is not finite), kept on its own lanes, as
+                // `shade_packet_avx2`'s mixed packets
+                let safe = _mm256_blendv_ps(s(1.0), t, finite);
+                let (z, bg) = (_mm256_setzero_ps(), self.background);
+                let (mut pa, mut na, mut aa) = ([z; 3], [z; 3], [s(bg.x), s(bg.y), s(bg.z)]);
+                let mut todo = fin;
+                while todo != 0 {
+                    let idk = ids32[todo.trailing_zeros() as usize];
+                    let lanes = _mm256_and_ps(
+                        _mm256_castsi256_ps(_mm256_cmpeq_epi32(id, _mm256_set1_epi32(idk))),
+                        finite,
+                    );
+                    let (fp, mat) = prim(idk as u16);
+                    let (p, n) = geometry8_avx2_regs(rc, cpos, fp, dx, dy, safe);
+                    let alb = if let Some(tex) = self.textures[mat].baked_noise_parts()
+                        && let Some(wrapped) = self.noise_rows[mat].as_deref()
+                    {
+                        noise8_avx2_regs(tex, wrapped, p, n)
+                    } else {
+                        self.textures[mat].albedo8_avx2_regs(p, n)
+                    };
+                    for c in 0..3 {
+                        pa[c] = _mm256_blendv_ps(pa[c], p[c], lanes);
+                        na[c] = _mm256_blendv_ps(na[c], n[c], lanes);
+                        aa[c] = _mm256_blendv_ps(aa[c], alb[c], lanes);
+                    }
+                    todo &= !(_mm256_movemask_ps(lanes) as u32);
+                }
+                self.light_pack_avx2::<3>(pa, na, aa, t, fin, noise, i, out);
+                return;
+            }
+            // capsules: through the arrays
+            let mut ts = [0f32; LANES];
+            _mm256_storeu_ps(ts.as_mut_ptr(), t);
             let ids = ids32.map(|v| v as u16);
             self.shade_packet_avx2(frame, rc, cpos, &cam.rays[o..o + LANES], &ts, &ids, noise, i, out);
         }
