@@ -167,11 +167,14 @@ pub struct StereoCamera {
     pub left: RgbCamera,
     pub right: RgbCamera,
     rig: StereoRig,
+    /// The rig whose left rectification computes only the columns the matcher reads
+    /// ([`StereoBm::left_columns_read`]): what the observation runs (the same disparities).
+    matched: StereoRig,
     bm: StereoBm,
     columns: (usize, usize),
     rows: (usize, usize),
-    /// Per row of each eye's image, the columns the rectification reads (left, right): the
-    /// observation renders only these.
+    /// Per row of each eye's image, the columns `matched`'s rectification reads (left, right):
+    /// the observation renders only these.
     spans: (stereo_vision::Spans, stereo_vision::Spans),
     /// The observation's images, reused from step to step.
     scratch: Scratch,
@@ -275,7 +278,8 @@ impl StereoCamera {
             ));
         }
         bm.params.validate()?;
-        let spans = rig.source_spans();
+        let matched = rig.with_left_columns(bm.left_columns_read(w, h));
+        let spans = matched.source_spans();
         if spans.0.len() != left.model.height() || spans.1.len() != right.model.height() {
             return Err(SimError::config(
                 "stereo rig",
@@ -283,7 +287,7 @@ impl StereoCamera {
                 &format!("cameras of the eyes' size {}x{}", left.model.width(), left.model.height()),
             ));
         }
-        Ok(StereoCamera { left, right, rig, bm, columns, rows, spans, scratch: Scratch::default() })
+        Ok(StereoCamera { left, right, rig, matched, bm, columns, rows, spans, scratch: Scratch::default() })
     }
     /// The rig (eye cameras, rectification).
     pub fn rig(&self) -> &StereoRig {
@@ -300,6 +304,11 @@ impl StereoCamera {
     /// The reported rows `[v0, v1)` of the rectified left view.
     pub fn rows(&self) -> (usize, usize) {
         self.rows
+    }
+    /// Per row of each eye's image, the columns the observation renders (left, right): what the
+    /// rectification of the columns the matcher reads takes.
+    pub fn source_spans(&self) -> &(stereo_vision::Spans, stereo_vision::Spans) {
+        &self.spans
     }
 
     /// The rectified left camera restricted to the reported window (no distortion) and its mount
@@ -327,8 +336,9 @@ impl StereoCamera {
     }
 
     /// The observation with the images in `b`: only the pixels the rectification reads are
-    /// rendered and converted to grey (the same rectified pair as full images give), and only the
-    /// reported window's depth is computed.
+    /// rendered and converted to grey, the left image is rectified only in the columns the
+    /// matcher reads (the same disparities as whole images give), and only the reported window's
+    /// depth is computed.
     fn sense_with(
         &self,
         at: &Surroundings,
@@ -338,7 +348,7 @@ impl StereoCamera {
         let (l, r) = &mut b.eyes;
         self.left.render_spans_into(at.renderer, base, at.noise_seed, &self.spans.0, l);
         self.right.render_spans_into(at.renderer, base, at.noise_seed ^ RIGHT_EYE_KEY, &self.spans.1, r);
-        self.rig.rectify_into(l, r, &mut b.grey, &mut b.rectified)?;
+        self.matched.rectify_into(l, r, &mut b.grey, &mut b.rectified)?;
         let disp = b.rectified.disparity_bm(&self.bm)?;
         Ok(self.rig.depth_window(&disp, self.columns, self.rows)?)
     }

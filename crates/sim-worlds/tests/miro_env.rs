@@ -225,3 +225,38 @@ fn stereo_observation_renders_only_the_pixels_rectification_reads_and_gives_the_
         }
     }
 }
+
+/// The observation rectifies only the left columns the matcher reads, so it renders fewer left
+/// eye pixels than the rig's whole rectification reads (the right eye's the same), and gives
+/// the bits of the whole-image pipeline (`capture`) at 100 poses along a turning, advancing
+/// path with a fresh noise key each.
+#[test]
+fn stereo_observation_renders_only_the_left_columns_the_matcher_reads() {
+    use sim_worlds::render::Renderer;
+    use sim_worlds::scene::Scene;
+    use sim_worlds::sensors::{Sensor, Surroundings};
+    let renderer = Renderer::new(&Scene::builtin("miro_room").unwrap());
+    let count = |s: &stereo_vision::Spans| s.iter().map(|s| (s.1 - s.0) as usize).sum::<usize>();
+    for (w, h, poses) in [(320, 180, 100), (640, 360, 4)] {
+        let cfg =
+            MiroConfig { width: w, height: h, parallel_render: false, ..MiroConfig::room(ObsMode::Stereo) };
+        let env = MiroEnv::new(cfg, 1).unwrap();
+        let (rig_l, rig_r) = env.rig().source_spans();
+        let (obs_l, obs_r) = env.stereo().source_spans();
+        assert_eq!(obs_r, &rig_r, "{w}x{h}");
+        assert!(count(obs_l) < count(&rig_l) * 95 / 100, "{w}x{h}: {} of {}", count(obs_l), count(&rig_l));
+        let bits = |i: &stereo_vision::Image<f32>| i.data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let mut finite = 0;
+        for k in 0..poses {
+            let t = k as f64 / poses as f64;
+            let p = Pose2::new(1.5 + 4.0 * t, 1.5 + 5.5 * t, -3.0 + 6.0 * t * 7.0 % 6.3);
+            let base = sim_worlds::world::base_pose(&p, 0.0);
+            let at = Surroundings { world: env.world(), renderer: &renderer, noise_seed: 100 + k as u64 };
+            let sensed = env.stereo().sense(&at, &base).unwrap();
+            let full = env.stereo().capture(&at, &base).unwrap().depth;
+            assert!(bits(&sensed) == bits(&full), "{w}x{h} pose {k} {p:?}: differs from whole images");
+            finite += sensed.data().iter().filter(|v| v.is_finite()).count();
+        }
+        assert!(finite > poses * (w * h) as usize / 10, "{w}x{h}: too few depths ({finite})");
+    }
+}

@@ -1326,6 +1326,25 @@ impl StereoBm {
         Self { params }
     }
 
+    /// The columns `[c0, c1)` of a `width` × `height` left image on which the disparities
+    /// depend: pixels of the left image outside them may hold anything without changing a bit
+    /// of [`StereoBm::compute`]'s output (the right image is read across its whole width).
+    /// Without the left–right check these are the valid ROI's windows and the prefilter's
+    /// neighbours; with it, every column.
+    pub fn left_columns_read(&self, width: usize, height: usize) -> (usize, usize) {
+        let p = &self.params;
+        let roi = valid_disparity_roi(width, height, p.min_disparity, p.num_disparities, p.block_size);
+        match roi {
+            Some((rx0, rx1, _, _)) if p.disp12_max_diff < 0 => {
+                // The cost columns of the ROI's windows (`compute_prefiltered_at`): image columns
+                // rx0 − sw2 − 1 ..< rx1 + sw2; the prefilter reads one more on each side.
+                let sw2 = (p.block_size / 2) as usize;
+                (rx0.saturating_sub(sw2 + 2), (rx1 + sw2 + 1).min(width))
+            }
+            _ => (0, width),
+        }
+    }
+
     /// Disparity of a rectified pair (grey or RGB; RGB is converted with OpenCV's weights).
     pub fn compute(&self, left: &Image<u8>, right: &Image<u8>) -> Result<Disparity> {
         self.compute_at(simd::level(), left, right)
@@ -1386,8 +1405,15 @@ impl StereoBm {
             return disp;
         };
         let sw2 = (p.block_size / 2) as usize;
-        let cx0 = lofs as usize;
-        let cx1 = ((lofs + width1) as usize).min(w);
+        // Without the left–right check a pixel's disparity depends only on its own window, and
+        // the columns outside the valid ROI are made invalid below: match only the ROI's columns.
+        // (With the check, the disparities outside it take part in the check of those inside.)
+        let (cx0, cx1) = if p.disp12_max_diff < 0 {
+            let x0 = rx0.max(lofs as usize);
+            (x0, rx1.min((lofs + width1) as usize).min(w).max(x0))
+        } else {
+            (lofs as usize, ((lofs + width1) as usize).min(w))
+        };
         // Cost columns cover image columns cx0 - sw2 - 1 ..= cx1 - 1 + sw2, clamped like OpenCV.
         let mut lcol = Vec::new();
         let mut rstart = Vec::new();
@@ -1726,6 +1752,69 @@ pub(crate) mod tests {
         }
         assert_eq!(simd_avx2_regs::pos(9), 17);
         assert_eq!(simd_avx2_regs::pos(17), 9);
+    }
+
+    /// [`StereoBm::left_columns_read`] bounds what the match reads: left images scrambled
+    /// outside those columns give the same disparities at every level (with and without the
+    /// speckle filter, negative and positive minimum disparities, 1 and 2 threads), and with the
+    /// left–right check every column counts.
+    #[test]
+    fn left_pixels_outside_the_columns_read_change_nothing() {
+        let mut checked = 0;
+        for (i, &(min_d, nd, bs, d12, speckle)) in [
+            (0, 128, 17, -1, 100),
+            (0, 64, 15, -1, 0),
+            (-5, 32, 9, -1, 30),
+            (3, 48, 7, -1, 0),
+            (0, 64, 9, 1, 0),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let w = 120 + nd as usize + 13 * i;
+            let h = 30 + bs as usize;
+            let (l, r) = random_pair(w, h, 4 + 3 * i, 500 + i as u64);
+            let p = StereoBmParams {
+                min_disparity: min_d,
+                num_disparities: nd,
+                block_size: bs,
+                disp12_max_diff: d12,
+                speckle_window_size: speckle,
+                speckle_range: 16,
+                threads: 1 + i % 2,
+                ..StereoBmParams::default()
+            };
+            let bm = StereoBm::new(p);
+            let (c0, c1) = bm.left_columns_read(w, h);
+            if d12 >= 0 {
+                assert_eq!((c0, c1), (0, w), "{p:?}");
+            } else {
+                assert!(c0 > 0 && c1 == w, "{p:?}: columns {c0}..{c1}");
+            }
+            let mut scrambled = l.clone();
+            for y in 0..h {
+                for x in (0..c0).chain(c1..w) {
+                    scrambled.row_mut(y)[x] = ((x * 37 + y * 101) % 251) as u8;
+                }
+            }
+            let want = bm.compute_at(Level::Portable, &l, &r).expect("portable");
+            assert!(want.valid_count() > w * h / 10, "case {i}: {} valid", want.valid_count());
+            checked += want.valid_count();
+            for lv in simd::levels() {
+                assert_eq!(bm.compute_at(lv, &scrambled, &r).expect("level"), want, "level {lv}: {p:?}");
+            }
+            // The bound is tight up to one column (the cost column that only leaves the first
+            // window): the one after it counts.
+            if c0 > 0 {
+                let mut inner = l.clone();
+                for y in 0..h {
+                    inner.row_mut(y)[c0 + 1] = inner.row(y)[c0 + 1].wrapping_add(97);
+                }
+                let changed = bm.compute_at(Level::Portable, &inner, &r).expect("portable") != want;
+                assert!(changed, "{p:?}: column {} does not count", c0 + 1);
+            }
+        }
+        assert!(checked > 10_000, "{checked}");
     }
 
     /// The register kernel's batched winner pass (groups of 8 pixels, batches of 32, the span

@@ -73,6 +73,26 @@ impl StereoRig {
         Self { left, right, rect, map_left, map_right, plan_left, plan_right, spans }
     }
 
+    /// The same rig whose rectification ([`StereoRig::rectify`], [`StereoRig::rectify_into`])
+    /// computes only the columns `[c0, c1)` of the rectified left image (the others get the
+    /// border value 0) and whose [`StereoRig::source_spans`] of the left eye cover only the
+    /// pixels those columns read: for a matcher that reads no other left column (see
+    /// [`StereoBm::left_columns_read`]). The maps ([`StereoRig::maps`]) stay whole.
+    pub fn with_left_columns(&self, columns: (usize, usize)) -> StereoRig {
+        let (c0, c1) = columns;
+        let mut map = self.map_left.clone();
+        let w = map.width;
+        for (x, (mx, my)) in map.map_x.iter_mut().zip(map.map_y.iter_mut()).enumerate() {
+            let x = x % w;
+            if x < c0 || x >= c1 {
+                (*mx, *my) = (f32::NAN, f32::NAN); // a border tap
+            }
+        }
+        let plan_left = RemapPlan::new(&map, self.left.width, self.left.height);
+        let spans = (plan_left.source_spans(), self.spans.1.clone());
+        StereoRig { plan_left, spans, ..self.clone() }
+    }
+
     /// A rig from the relative pose `x_right = r·x_left + t` (OpenCV's `R`, `T`).
     pub fn new(left: Camera, right: Camera, r: DMat3, t: DVec3, opts: &RectifyOptions) -> Result<Self> {
         let rect = stereo_rectify(&left, &right, r, t, opts)?;
@@ -357,6 +377,38 @@ mod tests {
         }
         let wrong = image(95, 64, 3, 1);
         assert!(rig.rectify_into(&wrong, &wrong, &mut scratch, &mut out).is_err());
+    }
+
+    /// A rig restricted to some left columns rectifies those columns as the whole rig does (0
+    /// elsewhere), the right image as before, and reads a part of the left eye's pixels.
+    #[test]
+    fn left_columns_rectify_as_the_whole_rig() {
+        let rig = rig();
+        let (w, _) = rig.rect.size;
+        for (k, cols) in [(10usize, w), (0, w - 7), (w / 3, 2 * w / 3), (0, w)].into_iter().enumerate() {
+            let part = rig.with_left_columns(cols);
+            let (l, r) = (image(96, 64, 3, 21 + k as u64), image(96, 64, 3, 31 + k as u64));
+            let (whole, cut) = (rig.rectify(&l, &r).unwrap(), part.rectify(&l, &r).unwrap());
+            assert_eq!(cut.right, whole.right, "{cols:?}");
+            for y in 0..whole.left.height() {
+                for x in 0..w {
+                    let want = if (cols.0..cols.1).contains(&x) { whole.left.row(y)[x] } else { 0 };
+                    assert_eq!(cut.left.row(y)[x], want, "{cols:?} at ({x}, {y})");
+                }
+            }
+            let (sw, sp) = (rig.source_spans(), part.source_spans());
+            assert_eq!(sp.1, sw.1);
+            let count = |s: &Spans| s.iter().map(|&(a, b)| (b - a) as usize).sum::<usize>();
+            for (a, b) in sp.0.iter().zip(&sw.0) {
+                assert!(a.0 >= a.1 || (a.0 >= b.0 && a.1 <= b.1), "{cols:?}: span {a:?} outside {b:?}");
+            }
+            if cols == (0, w) {
+                assert_eq!(sp.0, sw.0);
+            } else {
+                assert!(count(&sp.0) < count(&sw.0), "{cols:?}");
+            }
+            assert_eq!(part.maps().0, rig.maps().0);
+        }
     }
 
     /// The depth window holds the whole depth image's values of its pixels (NaN where it is).
