@@ -649,50 +649,54 @@ impl TextureEval {
                 let at = |x: i32, y: i32| s(*rows.add((y * STRIDE + x) as usize));
                 Some((at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1)))
             };
-            let value_noise = |x, y, warp: bool| {
-                let (ix, fx) = floor_i(x);
-                let (iy, fy) = floor_i(y);
-                let (tx, ty) = (sub(x, fx), sub(y, fy));
-                let by_rows = || window(rows, iy, ix).map(|(ll, ul, lu, uu)| ((ll, lu, ul, uu), 1));
-                let by_cols = || window(cols, ix, iy).map(|(ll, ul, lu, uu)| ((ll, ul, lu, uu), 2));
-                let found = if warp {
-                    one_cell(ix, iy).map(|v| (v, 3)).or_else(by_rows).or_else(by_cols)
-                } else {
-                    by_cols().or_else(by_rows)
-                };
-                #[cfg(test)]
-                WOOD_WINDOWS[found.map_or(0, |f| f.1)].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let found = found.map(|f| f.0);
-                let (a, b, c, d) = match found {
-                    Some(v) => v,
-                    None => {
-                        let m = si(N as i32 - 1);
-                        let x0 = _mm256_and_si256(ix, m);
-                        let x1 = _mm256_and_si256(_mm256_add_epi32(x0, si(1)), m);
-                        let y0 = _mm256_and_si256(iy, m);
-                        let y1 = _mm256_and_si256(_mm256_add_epi32(y0, si(1)), m);
-                        let (y0, y1) =
-                            (_mm256_mullo_epi32(y0, si(STRIDE)), _mm256_mullo_epi32(y1, si(STRIDE)));
-                        let g = |i| _mm256_i32gather_ps::<4>(rows, i);
-                        (
-                            g(_mm256_add_epi32(y0, x0)),
-                            g(_mm256_add_epi32(y0, x1)),
-                            g(_mm256_add_epi32(y1, x0)),
-                            g(_mm256_add_epi32(y1, x1)),
-                        )
-                    }
-                };
-                let (two, three) = (s(2.0), s(3.0));
-                let sx = mul(mul(tx, tx), sub(three, mul(two, tx)));
-                let sy = mul(mul(ty, ty), sub(three, mul(two, ty)));
-                let ab = add(a, mul(sub(b, a), sx));
-                let cd = add(c, mul(sub(d, c), sx));
-                add(ab, mul(sub(cd, ab), sy))
-            };
+            // (a macro, not a closure: inlined at both lookups, with `warp` known at each)
+            macro_rules! value_noise {
+                ($x:expr, $y:expr, $warp:literal) => {{
+                    let (x, y) = ($x, $y);
+                    let (ix, fx) = floor_i(x);
+                    let (iy, fy) = floor_i(y);
+                    let (tx, ty) = (sub(x, fx), sub(y, fy));
+                    let by_rows = || window(rows, iy, ix).map(|(ll, ul, lu, uu)| ((ll, lu, ul, uu), 1));
+                    let by_cols = || window(cols, ix, iy).map(|(ll, ul, lu, uu)| ((ll, ul, lu, uu), 2));
+                    let found = if $warp {
+                        one_cell(ix, iy).map(|v| (v, 3)).or_else(by_rows).or_else(by_cols)
+                    } else {
+                        by_cols().or_else(by_rows)
+                    };
+                    #[cfg(test)]
+                    WOOD_WINDOWS[found.map_or(0, |f| f.1)].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let found = found.map(|f| f.0);
+                    let (a, b, c, d) = match found {
+                        Some(v) => v,
+                        None => {
+                            let m = si(N as i32 - 1);
+                            let x0 = _mm256_and_si256(ix, m);
+                            let x1 = _mm256_and_si256(_mm256_add_epi32(x0, si(1)), m);
+                            let y0 = _mm256_and_si256(iy, m);
+                            let y1 = _mm256_and_si256(_mm256_add_epi32(y0, si(1)), m);
+                            let (y0, y1) =
+                                (_mm256_mullo_epi32(y0, si(STRIDE)), _mm256_mullo_epi32(y1, si(STRIDE)));
+                            let g = |i| _mm256_i32gather_ps::<4>(rows, i);
+                            (
+                                g(_mm256_add_epi32(y0, x0)),
+                                g(_mm256_add_epi32(y0, x1)),
+                                g(_mm256_add_epi32(y1, x0)),
+                                g(_mm256_add_epi32(y1, x1)),
+                            )
+                        }
+                    };
+                    let (two, three) = (s(2.0), s(3.0));
+                    let sx = mul(mul(tx, tx), sub(three, mul(two, tx)));
+                    let sy = mul(mul(ty, ty), sub(three, mul(two, ty)));
+                    let ab = add(a, mul(sub(b, a), sx));
+                    let cd = add(c, mul(sub(d, c), sx));
+                    add(ab, mul(sub(cd, ab), sy))
+                }};
+            }
             let (x, y) = (mul(u, s(self.inv_scale)), mul(v, s(self.inv_scale)));
             // the warp's cells are wide (most packets in one or two), the grain's narrow across v
-            let warp = value_noise(mul(x, s(0.15)), mul(y, s(0.6)), true);
-            let grain = value_noise(add(mul(x, s(0.8)), s(31.0)), mul(y, s(12.0)), false);
+            let warp = value_noise!(mul(x, s(0.15)), mul(y, s(0.6)), true);
+            let grain = value_noise!(add(mul(x, s(0.8)), s(31.0)), mul(y, s(12.0)), false);
             // fract(y + warp · 2.5)
             let q = add(y, mul(warp, s(2.5)));
             let r = sub(q, _mm256_cvtepi32_ps(_mm256_cvttps_epi32(clamp30(q))));
