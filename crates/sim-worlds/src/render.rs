@@ -673,28 +673,8 @@ impl Renderer {
                 self.light_pack_avx2::<1>([z; 3], [z; 3], [s(bg.x), s(bg.y), s(bg.z)], t, 0, noise, i, out);
                 return;
             }
-            let id0 = id0 as u16;
-            let (fp, mat) = if id0 == u16::MAX {
-                (None, self.floor.map(|f| f.1).unwrap_or(0))
-            } else {
-                let p = &self.prims[id0 as usize];
-                (Some((&frame.prims[id0 as usize], p)), p.material)
-            };
-            if fin == 0xff && one_id && !fp.is_some_and(|(f, _)| matches!(f.shape, Shape::Capsule { .. })) {
-                // eight pixels on one primitive (or the floor): `shade8`'s steps in registers
-                let (p, n) = geometry8_avx2_regs(rc, cpos, fp, dx, dy, t);
-                let alb = if let Some(tex) = self.textures[mat].baked_noise_parts()
-                    && let Some(wrapped) = self.noise_rows[mat].as_deref()
-                {
-                    noise8_avx2_regs(tex, wrapped, p, n)
-                } else {
-                    self.textures[mat].albedo8_avx2_regs(p, n)
-                };
-                self.light_pack_avx2::<0>(p, n, alb, t, fin, noise, i, out);
-                return;
-            }
-            let mut ids32 = [0i32; LANES];
-            _mm256_storeu_si256(ids32.as_mut_ptr() as *mut __m256i, id);
+            // a primitive's frame data and material (the floor: `u16::MAX`), and a material's
+            // albedo at eight points
             let prim = |id: u16| {
                 if id == u16::MAX {
                     (None, self.floor.map(|f| f.1).unwrap_or(0))
@@ -703,6 +683,25 @@ impl Renderer {
                     (Some((&frame.prims[id as usize], p)), p.material)
                 }
             };
+            let albedo = |mat: usize, p: [__m256; 3], n: [__m256; 3]| {
+                if let Some(tex) = self.textures[mat].baked_noise_parts()
+                    && let Some(wrapped) = self.noise_rows[mat].as_deref()
+                {
+                    noise8_avx2_regs(tex, wrapped, p, n)
+                } else {
+                    self.textures[mat].albedo8_avx2_regs(p, n)
+                }
+            };
+            let (fp, mat) = prim(id0 as u16);
+            if fin == 0xff && one_id && !fp.is_some_and(|(f, _)| matches!(f.shape, Shape::Capsule { .. })) {
+                // eight pixels on one primitive (or the floor): `shade8`'s steps in registers
+                let (p, n) = geometry8_avx2_regs(rc, cpos, fp, dx, dy, t);
+                let alb = albedo(mat, p, n);
+                self.light_pack_avx2::<0>(p, n, alb, t, fin, noise, i, out);
+                return;
+            }
+            let mut ids32 = [0i32; LANES];
+            _mm256_storeu_si256(ids32.as_mut_ptr() as *mut __m256i, id);
             let capsule =
                 |id: i32| prim(id as u16).0.is_some_and(|(f, _)| matches!(f.shape, Shape::Capsule { .. }));
             if !(0..LANES).any(|k| fin & (1 << k) != 0 && capsule(ids32[k])) {
@@ -721,13 +720,7 @@ impl Renderer {
                     );
                     let (fp, mat) = prim(idk as u16);
                     let (p, n) = geometry8_avx2_regs(rc, cpos, fp, dx, dy, safe);
-                    let alb = if let Some(tex) = self.textures[mat].baked_noise_parts()
-                        && let Some(wrapped) = self.noise_rows[mat].as_deref()
-                    {
-                        noise8_avx2_regs(tex, wrapped, p, n)
-                    } else {
-                        self.textures[mat].albedo8_avx2_regs(p, n)
-                    };
+                    let alb = albedo(mat, p, n);
                     for c in 0..3 {
                         pa[c] = _mm256_blendv_ps(pa[c], p[c], lanes);
                         na[c] = _mm256_blendv_ps(na[c], n[c], lanes);
