@@ -317,6 +317,79 @@ struct BmCtx<'a> {
     want_cost: bool,
 }
 
+/// The texture test of a band's rows, a row at a time ahead of the matching: per image column
+/// the vertical window sum of |prefiltered − cap| (at most 255·255, so `u16`), and per output
+/// column x in `cx0..cx1` whether the block's sum (over the cost columns of `x`'s window,
+/// `lcol`'s clamped columns included) is at least the threshold. Without a threshold every pixel
+/// passes and nothing is summed. Plain loops over whole rows, which the compiler vectorises
+/// (apart from the running sum over the cost columns).
+struct TextureRows {
+    /// Vertical sums per image column.
+    col: Vec<u16>,
+    /// Running sums over the cost columns: `pre[j]` is the sum of columns `0..j`.
+    pre: Vec<u32>,
+    /// 1 where output column `cx0 + i` passes the test, else 0.
+    pass: Vec<u8>,
+}
+
+impl TextureRows {
+    fn new(ctx: &BmCtx) -> Self {
+        let on = ctx.texture_threshold > 0;
+        TextureRows {
+            col: if on { vec![0; ctx.w] } else { Vec::new() },
+            pre: if on { vec![0; ctx.lcol.len() + 1] } else { Vec::new() },
+            pass: vec![u8::from(!on); ctx.cx1 - ctx.cx0],
+        }
+    }
+
+    /// Adds row `ynew`'s values to the vertical sums and subtracts row `yold`'s.
+    #[inline(always)]
+    fn add_row(&mut self, ctx: &BmCtx, ynew: usize, yold: Option<usize>) {
+        if ctx.texture_threshold == 0 {
+            return;
+        }
+        let w = ctx.w;
+        // |v − cap| for every byte v, as `tex_tab` holds it (its entry 0 is cap).
+        let cap = ctx.tex_tab[0];
+        let rn = &ctx.left[ynew * w..(ynew + 1) * w];
+        match yold {
+            Some(yo) => {
+                let ro = &ctx.left[yo * w..(yo + 1) * w];
+                for ((c, &a), &b) in self.col.iter_mut().zip(rn).zip(ro) {
+                    *c = c.wrapping_add(a.abs_diff(cap) as u16).wrapping_sub(b.abs_diff(cap) as u16);
+                }
+            }
+            None => {
+                for (c, &a) in self.col.iter_mut().zip(rn) {
+                    *c = c.wrapping_add(a.abs_diff(cap) as u16);
+                }
+            }
+        }
+    }
+
+    /// The current row's pass flags (see `pass`).
+    #[inline(always)]
+    fn textured(&mut self, ctx: &BmCtx) -> &[u8] {
+        if ctx.texture_threshold > 0 {
+            let mut acc = 0u32;
+            self.pre[0] = 0;
+            for (p, &lc) in self.pre[1..].iter_mut().zip(&ctx.lcol) {
+                acc += self.col[lc] as u32;
+                *p = acc;
+            }
+            // Output column cx0 + i: cost columns i + 1 ..= i + 2·sw2 + 1.
+            let bs = 2 * ctx.sw2 + 1;
+            let thr = ctx.texture_threshold;
+            let n = self.pass.len();
+            let (lo, hi) = (&self.pre[1..1 + n], &self.pre[1 + bs..1 + bs + n]);
+            for ((f, &a), &b) in self.pass.iter_mut().zip(lo).zip(hi) {
+                *f = u8::from(b - a >= thr);
+            }
+        }
+        &self.pass
+    }
+}
+
 /// A band's outputs before matching: rows `y0..y1` of disparities, all invalid, and (when the
 /// left–right check needs them) of best costs, all `u32::MAX`.
 fn band_outputs(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
@@ -675,8 +748,6 @@ mod simd_avx2_regs {
         pn: *const u8,
         po: *const u8,
         col: *mut u16,
-        lvn: u8,
-        lvo: u8,
     }
 
     impl ColStep {
@@ -703,8 +774,6 @@ mod simd_avx2_regs {
                     pn: rows.rn.add(rs),
                     po: rows.ro.add(rs),
                     col: cs.add(j * 16 * NV),
-                    lvn,
-                    lvo,
                 }
             }
         }
@@ -740,40 +809,20 @@ mod simd_avx2_regs {
                 (v0, v1)
             }
         }
-
-        /// The column's texture sum `tex[j]` updated to the current row; returns it.
-        ///
-        /// # Safety
-        /// `j < ctx.lcol.len()` and `tex` at `ctx.lcol.len()` values.
-        #[inline(always)]
-        unsafe fn texture<const SUB: bool>(&self, ctx: &BmCtx, tex: *mut u32, j: usize) -> u32 {
-            // SAFETY: the caller's contract; the table has an entry for every byte.
-            unsafe {
-                let lut = &ctx.tex_tab;
-                let t = tex.add(j);
-                let mut tv = *t + *lut.get_unchecked(self.lvn as usize) as u32;
-                if SUB {
-                    tv -= *lut.get_unchecked(self.lvo as usize) as u32;
-                }
-                *t = tv;
-                tv
-            }
-        }
     }
 
     /// Updates cost column `j` to the current row (adds the entering row's absolute differences
     /// and, with `SUB`, subtracts the leaving row's) and returns its `NV` vectors of sums.
     ///
     /// # Safety
-    /// AVX2; `j < ctx.lcol.len()`, `cs` points at `ctx.lcol.len() · 16·NV` sums, `tex` at
-    /// `ctx.lcol.len()` values, the row pointers at rows of `ctx.w` bytes, and every
+    /// AVX2; `j < ctx.lcol.len()`, `cs` points at `ctx.lcol.len() · 16·NV` sums, the row
+    /// pointers at rows of `ctx.w` bytes, and every
     /// `ctx.lcol[j] < w`, `ctx.rstart[j] + 16·NV <= w`.
     #[inline(always)]
     unsafe fn update_col<const NV: usize, const SUB: bool>(
         ctx: &BmCtx,
         rows: &Rows,
         cs: *mut u16,
-        tex: *mut u32,
         j: usize,
     ) -> [__m256i; NV] {
         // SAFETY: the caller's contract (the same as `ColStep`'s).
@@ -785,7 +834,6 @@ mod simd_avx2_regs {
                 (out[p], out[p + 1]) = step.pair::<SUB>(p);
                 p += 2;
             }
-            step.texture::<SUB>(ctx, tex, j);
             out
         }
     }
@@ -1055,20 +1103,20 @@ mod simd_avx2_regs {
         }
     }
 
-    /// One output row: every cost column updated to it, the window swept across it; the
-    /// textured pixels' sums go to `slots` for [`resolve`].
+    /// One output row: every cost column updated to it, the window swept across it; the sums of
+    /// the textured pixels (`textured[x − cx0]` is 1, else 0) go to `slots` for [`resolve`].
     ///
     /// # Safety
     /// AVX2; `NV` even; `update_col`'s contract for every column; `orow` (and a non-empty `crow`)
     /// of `ctx.w` values, holding their initial values; `slots` holds `BATCH` slots with zero
-    /// pads.
+    /// pads; `textured` holds `cx1 − cx0` values.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn row<const NV: usize, const SUB: bool>(
         ctx: &BmCtx,
         rows: &Rows,
         cs: *mut u16,
-        tex: *mut u32,
+        textured: *const u8,
         slots: *mut __m256i,
         sc: &mut Scratch,
         orow: &mut [i16],
@@ -1076,21 +1124,18 @@ mod simd_avx2_regs {
     ) {
         let sw2 = ctx.sw2;
         let nd = 16 * NV;
-        let thr = ctx.texture_threshold;
         let mut xs = [0usize; BATCH];
         let mut n = 0;
         // SAFETY: the caller's contract; the columns jn, jo of output column x are below
         // `ctx.lcol.len()` and x below w (checked by the caller); n < BATCH before each store.
         unsafe {
             let mut sad = [_mm256_setzero_si256(); NV];
-            let mut tsum = 0u32;
             // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
             for j in 0..=2 * sw2 {
-                let v = update_col::<NV, SUB>(ctx, rows, cs, tex, j);
+                let v = update_col::<NV, SUB>(ctx, rows, cs, j);
                 for (s, v) in sad.iter_mut().zip(v) {
                     *s = _mm256_add_epi16(*s, v);
                 }
-                tsum += *tex.add(j);
             }
             for x in ctx.cx0..ctx.cx1 {
                 let jn = x - ctx.cx0 + 2 * sw2 + 1;
@@ -1115,11 +1160,9 @@ mod simd_avx2_regs {
                     _mm256_store_si256(slot.add(p + 1), s1);
                     p += 2;
                 }
-                let tv = step.texture::<SUB>(ctx, tex, jn);
-                tsum = tsum + tv - *tex.add(jo);
                 *sc.mins.get_unchecked_mut(n) = min_cost::<NV>(&sad) as i32;
                 *xs.get_unchecked_mut(n) = x;
-                n += (tsum >= thr) as usize;
+                n += *textured.add(x - ctx.cx0) as usize;
                 if n == BATCH {
                     resolve::<NV>(slots, &xs, ctx.min_d, ctx.uniqueness, sc, orow, crow);
                     n = 0;
@@ -1142,7 +1185,7 @@ mod simd_avx2_regs {
         let (mut out, mut costs) = super::band_outputs(ctx, y0, y1);
         let ncols = ctx.lcol.len();
         let mut colsum = vec![0u16; ncols * nd];
-        let mut texcol = vec![0u32; ncols];
+        let mut tex = super::TextureRows::new(ctx);
         for (&lc, &rs) in ctx.lcol.iter().zip(&ctx.rstart) {
             assert!(lc < w && rs + nd <= w, "cost column outside the row");
         }
@@ -1154,7 +1197,6 @@ mod simd_avx2_regs {
         let slots = slots.as_mut_ptr();
         let mut sc = Scratch::new();
         let cs = colsum.as_mut_ptr();
-        let tex = texcol.as_mut_ptr();
         let rows_at = |ynew: usize, yold: usize| Rows {
             ln: ctx.left[ynew * w..].as_ptr(),
             lo: ctx.left[yold * w..].as_ptr(),
@@ -1167,8 +1209,9 @@ mod simd_avx2_regs {
             for j in 0..ncols {
                 // SAFETY: AVX2 (the caller's contract); row yy < h holds w bytes, j < ncols, and
                 // every cost column's left column and right run lie inside the row (checked above).
-                unsafe { update_col::<NV, false>(ctx, &rows, cs, tex, j) };
+                unsafe { update_col::<NV, false>(ctx, &rows, cs, j) };
             }
+            tex.add_row(ctx, yy, None);
         }
         for y in y0..y1 {
             let ynew = y + sw2;
@@ -1176,16 +1219,18 @@ mod simd_avx2_regs {
             let rows = rows_at(ynew, yold);
             let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
             let crow = if ctx.want_cost { &mut costs[(y - y0) * w..(y - y0 + 1) * w] } else { &mut [][..] };
+            tex.add_row(ctx, ynew, (y > y0).then_some(yold));
+            let textured = tex.textured(ctx).as_ptr();
             // SAFETY: AVX2 (the caller's contract); rows ynew, yold < h hold w bytes each, every
             // cost column's left column and right run lie inside the row, `colsum` holds
-            // ncols·nd sums and `texcol` ncols values, the last window column cx1 − 1 − cx0 + 2·sw2
-            // + 1 is below ncols, cx1 <= w, `orow`, `crow` hold w values (all checked above), and
-            // `slots` holds BATCH zeroed slots whose pads are never written.
+            // ncols·nd sums, the last window column cx1 − 1 − cx0 + 2·sw2 + 1 is below ncols,
+            // cx1 <= w, `orow`, `crow` hold w values (all checked above), `textured` holds
+            // cx1 − cx0 values, and `slots` holds BATCH zeroed slots whose pads are never written.
             unsafe {
                 if y > y0 {
-                    row::<NV, true>(ctx, &rows, cs, tex, slots, &mut sc, orow, crow);
+                    row::<NV, true>(ctx, &rows, cs, textured, slots, &mut sc, orow, crow);
                 } else {
-                    row::<NV, false>(ctx, &rows, cs, tex, slots, &mut sc, orow, crow);
+                    row::<NV, false>(ctx, &rows, cs, textured, slots, &mut sc, orow, crow);
                 }
             }
         }
@@ -1688,6 +1733,60 @@ pub(crate) mod tests {
     /// The prefilter equals its formula evaluated directly in `i32` (rows reflected at the top and
     /// bottom, border columns and — for odd heights — the last row at `cap`), on random images of
     /// even and odd sizes with the smallest, default and largest caps.
+    /// The texture test taken a row at a time ahead of the register kernel (`TextureRows`)
+    /// gives the bits of the portable code's per-pixel test (and of the direct reference): block
+    /// sizes 5..=31, every register disparity count, disparity offsets that clamp the cost
+    /// columns at the left edge and ranges reaching the right edge, with and without the
+    /// left–right check, thresholds off, 1 (flat patches fail), in between, exactly a block's
+    /// sum (the test is `>=`), and above every sum (nothing passes).
+    #[test]
+    fn texture_rows_equal_the_per_pixel_test() {
+        let mut case = 0usize;
+        for bs in (5..=31).step_by(2) {
+            for (k, nd) in [32usize, 64, 96, 128].into_iter().enumerate() {
+                case += 1;
+                let min_d = [0, 2 - nd as i32, 3, -5][(k + bs as usize / 2) % 4];
+                let cap = [31, 15, 63, 31][(k + case) % 4];
+                let w = 2 * nd + 37 + case % 7;
+                let h = bs as usize + 9 + case % 3;
+                let (l, r) = random_pair(w, h, 2 + case % 11, 900 + case as u64);
+                // A block's texture sum, centred mid-image, as the test computes it.
+                let lp = prefilter_xsobel(&l, cap);
+                let half = bs as usize / 2;
+                let (cx, cy) = (w / 2 + case % 5, h / 2);
+                let mut exact = 0i32;
+                for y in cy - half..=cy + half {
+                    for x in cx - half..=cx + half {
+                        exact += (lp.row(y)[x] as i32 - cap).abs();
+                    }
+                }
+                for tex in [0, 1, exact / 3 + 1, exact, exact + 1, 255 * 255 * 31 + 1] {
+                    let p = StereoBmParams {
+                        min_disparity: min_d,
+                        num_disparities: nd as i32,
+                        block_size: bs,
+                        pre_filter_cap: cap,
+                        texture_threshold: tex,
+                        uniqueness_ratio: [0, 15][case % 2],
+                        disp12_max_diff: [-1, 1][(case / 2) % 2],
+                        speckle_window_size: 0,
+                        threads: 1 + case % 2,
+                        ..StereoBmParams::default()
+                    };
+                    let bm = StereoBm::new(p.clone());
+                    let a = bm.compute_at(Level::Portable, &l, &r).expect("portable");
+                    for lv in simd::levels() {
+                        let b = bm.compute_at(lv, &l, &r).expect("level");
+                        assert_eq!(a, b, "level {lv}: bs {bs} nd {nd} min_d {min_d} cap {cap} tex {tex}");
+                    }
+                    if tex == exact || tex == exact + 1 {
+                        assert_eq!(a, reference_bm(&p, &l, &r), "reference: bs {bs} nd {nd} tex {tex}");
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn prefilter_equals_the_direct_formula() {
         for (w, h, seed) in [(37usize, 20usize, 1u64), (64, 33, 2), (5, 3, 3)] {
