@@ -330,6 +330,9 @@ struct TextureRows {
     pre: Vec<u32>,
     /// 1 where output column `cx0 + i` passes the test, else 0.
     pass: Vec<u8>,
+    /// Cost columns `run.0..run.1` read consecutive image columns from `lcol[run.0]` on (the
+    /// others are clamped at the edges).
+    run: (usize, usize),
 }
 
 impl TextureRows {
@@ -339,7 +342,22 @@ impl TextureRows {
             col: if on { vec![0; ctx.w] } else { Vec::new() },
             pre: if on { vec![0; ctx.lcol.len() + 1] } else { Vec::new() },
             pass: vec![u8::from(!on); ctx.cx1 - ctx.cx0],
+            run: Self::run(&ctx.lcol),
         }
+    }
+
+    /// The longest stretch of cost columns reading consecutive image columns, the first found.
+    fn run(lcol: &[usize]) -> (usize, usize) {
+        let (mut best, mut start) = ((0, 0), 0);
+        for j in 0..lcol.len() {
+            if j > start && lcol[j] != lcol[j - 1] + 1 {
+                start = j;
+            }
+            if j + 1 - start > best.1 - best.0 {
+                best = (start, j + 1);
+            }
+        }
+        best
     }
 
     /// Adds row `ynew`'s values to the vertical sums and subtracts row `yold`'s.
@@ -373,7 +391,20 @@ impl TextureRows {
         if ctx.texture_threshold > 0 {
             let mut acc = 0u32;
             self.pre[0] = 0;
-            for (p, &lc) in self.pre[1..].iter_mut().zip(&ctx.lcol) {
+            let (j0, j1) = self.run;
+            let pre = &mut self.pre[1..];
+            for (p, &lc) in pre[..j0].iter_mut().zip(&ctx.lcol) {
+                acc += self.col[lc] as u32;
+                *p = acc;
+            }
+            if j1 > j0 {
+                let c0 = ctx.lcol[j0];
+                for (p, &c) in pre[j0..j1].iter_mut().zip(&self.col[c0..c0 + (j1 - j0)]) {
+                    acc += c as u32;
+                    *p = acc;
+                }
+            }
+            for (p, &lc) in pre[j1..].iter_mut().zip(&ctx.lcol[j1..]) {
                 acc += self.col[lc] as u32;
                 *p = acc;
             }
