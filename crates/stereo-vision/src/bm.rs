@@ -1804,7 +1804,7 @@ pub(crate) mod tests {
                         threads: 1 + case % 2,
                         ..StereoBmParams::default()
                     };
-                    let bm = StereoBm::new(p.clone());
+                    let bm = StereoBm::new(p);
                     let a = bm.compute_at(Level::Portable, &l, &r).expect("portable");
                     for lv in simd::levels() {
                         let b = bm.compute_at(lv, &l, &r).expect("level");
