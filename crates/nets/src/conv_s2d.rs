@@ -487,7 +487,7 @@ fn stack_shifted(
             let at = (b * g.cout + o) * oh * ow..(b * g.cout + o + 1) * oh * ow;
             let src: &[f32] = match relu_y {
                 Some(ry) => {
-                    crate::layers::relu_mask_into(plane, &gy[at.clone()], &ry[at]);
+                    crate::elementwise::relu_back_slice(plane, &gy[at.clone()], &ry[at]);
                     plane
                 }
                 None => &gy[at],

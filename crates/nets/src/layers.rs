@@ -355,12 +355,10 @@ impl Layer {
         store: bool,
         fused: Fused<'_>,
     ) {
-        if let Layer::Conv2d(c) = self {
-            return c.backward(p, x, g, gy, fused, gx);
-        }
         let own;
-        let gy = match fused {
-            Fused::None => gy,
+        let gy = match (&*self, fused) {
+            // a Conv2d takes its followers into its own passes
+            (Layer::Conv2d(_), _) | (_, Fused::None) => gy,
             _ => {
                 // no fused path: the followers' backward passes, then the layer's
                 own = fused.own_grad(gy);
@@ -386,7 +384,7 @@ impl Layer {
                     gx.data.copy_from_slice(&gy.data);
                 }
             }
-            Layer::Conv2d(c) => c.backward(p, x, g, gy, Fused::None, gx),
+            Layer::Conv2d(c) => c.backward(p, x, g, gy, fused, gx),
             Layer::MaxPool2d(m) => {
                 if let Some(gx) = gx {
                     m.backward(gy, gx)
@@ -552,7 +550,7 @@ impl Fused<'_> {
         let at = q * len..(q + 1) * len;
         match *self {
             Fused::None => dst.copy_from_slice(&gy[at]),
-            Fused::Relu(y) => relu_mask_into(dst, &gy[at.clone()], &y.data[at]),
+            Fused::Relu(y) => crate::elementwise::relu_back_slice(dst, &gy[at.clone()], &y.data[at]),
             Fused::ReluPool(y, argmax) => {
                 // the pool's windows of plane q are its outputs of plane q, in order
                 let pooled = gy.len() / (y.data.len() / len).max(1);
@@ -585,15 +583,6 @@ impl Fused<'_> {
                 t
             }
         }
-    }
-}
-
-/// `dst[i] = src[i]` where `y[i] > 0`, else 0: a ReLU's backward pass (the same values as
-/// [`crate::elementwise::relu_back_slice`]) into a layer's own buffer.
-#[inline]
-pub(crate) fn relu_mask_into(dst: &mut [f32], src: &[f32], y: &[f32]) {
-    for ((d, &s), &v) in dst.iter_mut().zip(src).zip(y) {
-        *d = if v > 0.0 { s } else { 0.0 };
     }
 }
 
