@@ -757,6 +757,7 @@ mod simd_avx2_regs {
 
     /// Storage position of disparity index `d` (bits 3 and 4 swapped).
     #[inline(always)]
+    #[cfg_attr(not(test), allow(dead_code))]
     pub(super) const fn pos(d: usize) -> usize {
         (d & !24) | ((d & 8) << 1) | ((d & 16) >> 1)
     }
@@ -875,7 +876,9 @@ mod simd_avx2_regs {
 
     /// Offset in a batch slot (`u16` units; a slot is 16 pad lanes, the `16·NV` sums in storage
     /// order, 16 pad lanes) of disparity index `i − 2`: disparities −2, −1 and `nd` fall on pads.
-    const SLOT_POS: [u8; 131] = {
+    /// (The reference of [`slot_pos8`], which [`resolve`] uses.)
+    #[cfg(test)]
+    pub(super) const SLOT_POS: [u8; 131] = {
         let mut t = [0u8; 131];
         let mut i = 0;
         while i < 131 {
@@ -886,19 +889,18 @@ mod simd_avx2_regs {
     };
 
     /// [`resolve`]'s per-batch working arrays, allocated once per band (so no batch initialises
-    /// them), padded to whole groups of 8 pixels: each pixel's threshold mask, then (as `i32`
-    /// lanes) the best cost, the uniqueness threshold, the lowest and highest lane at or below
-    /// the threshold, the costs at disparities hi − 2, hi − 1, hi, hi + 1, and the results.
+    /// them), padded to whole groups of 8 pixels: each pixel's threshold mask as 32-bit words
+    /// (word `c` holds disparities `32c .. 32c + 32`, one array per word, so that a group's
+    /// words load as one vector), then (as `i32` lanes) the best cost, the uniqueness threshold
+    /// and the results.
     struct Scratch {
-        masks: [u128; BATCH],
+        words: [[u32; BATCH]; 4],
         mins: [i32; BATCH],
         thresh: [i32; BATCH],
         los: [i32; BATCH],
         his: [i32; BATCH],
-        a2: [i32; BATCH],
-        a1: [i32; BATCH],
-        a0: [i32; BATCH],
-        b1: [i32; BATCH],
+        idx: [[i32; BATCH]; 4],
+        near: [[i32; BATCH]; 4],
         disp: [i32; BATCH],
         cost: [i32; BATCH],
     }
@@ -907,18 +909,77 @@ mod simd_avx2_regs {
         fn new() -> Self {
             let z = [0i32; BATCH];
             Self {
-                masks: [0; BATCH],
+                words: [[0; BATCH]; 4],
                 mins: z,
                 thresh: z,
                 los: z,
                 his: z,
-                a2: z,
-                a1: z,
-                a0: z,
-                b1: z,
+                idx: [z; 4],
+                near: [z; 4],
                 disp: z,
                 cost: z,
             }
+        }
+    }
+
+    /// Per lane: the index of the lowest and of the highest set bit of `w`, or `empty` (both)
+    /// where `w` is zero.
+    ///
+    /// The lowest set bit `w & −w` is a power of two, so its `f32` conversion is exact and its
+    /// exponent is the index (bit 31 converts to −2³¹, whose exponent is 31 as well). For the
+    /// highest, the rounded conversion of `w` has the exponent of its top bit `b` or, rounded up,
+    /// `b + 1`; `w >> e` is zero exactly in the second case, which is corrected; a negative `w`
+    /// (bit 31 set) gives 31 directly.
+    ///
+    /// # Safety
+    /// AVX2.
+    #[inline(always)]
+    pub(super) unsafe fn bit_ends8(w: __m256i, empty: __m256i) -> (__m256i, __m256i) {
+        // SAFETY: AVX2 (the caller's contract); register operands only.
+        unsafe {
+            let zero = _mm256_setzero_si256();
+            let c127 = _mm256_set1_epi32(127);
+            let ff = _mm256_set1_epi32(0xFF);
+            // The exponent of each lane's `f32` conversion (a macro, not a closure: a closure
+            // would not inherit the target features, and its intrinsics would become calls).
+            macro_rules! exp {
+                ($v:expr) => {
+                    _mm256_sub_epi32(
+                        _mm256_and_si256(
+                            _mm256_srli_epi32::<23>(_mm256_castps_si256(_mm256_cvtepi32_ps($v))),
+                            ff,
+                        ),
+                        c127,
+                    )
+                };
+            }
+            let is_zero = _mm256_cmpeq_epi32(w, zero);
+            let lo = exp!(_mm256_and_si256(w, _mm256_sub_epi32(zero, w)));
+            let e = exp!(w);
+            // (for w = 0, e = −127 shifts everything out: the result is replaced below)
+            let up = _mm256_cmpeq_epi32(_mm256_srlv_epi32(w, e), zero);
+            let hi = _mm256_add_epi32(e, up);
+            let hi = _mm256_blendv_epi8(hi, _mm256_set1_epi32(31), _mm256_srai_epi32::<31>(w));
+            (_mm256_blendv_epi8(lo, empty, is_zero), _mm256_blendv_epi8(hi, empty, is_zero))
+        }
+    }
+
+    /// Per lane: the slot offset of disparity index `d` ∈ −2 ..= 127 + 1 (`SLOT_POS[d + 2]`):
+    /// `14`, `15` for −2, −1, else `16 + pos(d)`.
+    ///
+    /// # Safety
+    /// AVX2.
+    #[inline(always)]
+    pub(super) unsafe fn slot_pos8(d: __m256i) -> __m256i {
+        // SAFETY: AVX2 (the caller's contract); register operands only.
+        unsafe {
+            let keep = _mm256_and_si256(d, _mm256_set1_epi32(!24));
+            let b3 = _mm256_slli_epi32::<1>(_mm256_and_si256(d, _mm256_set1_epi32(8)));
+            let b4 = _mm256_srli_epi32::<1>(_mm256_and_si256(d, _mm256_set1_epi32(16)));
+            let p = _mm256_or_si256(_mm256_or_si256(keep, b3), b4);
+            // d < 0: the pads just before the sums (16 + d)
+            let neg = _mm256_cmpgt_epi32(_mm256_setzero_si256(), d);
+            _mm256_add_epi32(_mm256_set1_epi32(16), _mm256_blendv_epi8(p, d, neg))
         }
     }
 
@@ -1009,17 +1070,23 @@ mod simd_avx2_regs {
         }
     }
 
-    /// The mask of the disparities (natural order) whose window sum in `sad` is at most `t`.
+    /// The mask of the disparities (natural order) whose window sum in `sad` is at most `t`, as
+    /// `NV / 2` words of 32 disparities each, stored at `words[c][i]`.
     ///
     /// # Safety
-    /// AVX2; `NV` even.
+    /// AVX2; `NV` even, at most 8; `i < BATCH`.
     #[inline(always)]
-    unsafe fn mask_at_most<const NV: usize>(sad: &[__m256i; NV], t: u32) -> u128 {
-        // SAFETY: AVX2 (the caller's contract); register operands only.
+    unsafe fn mask_at_most<const NV: usize>(
+        sad: &[__m256i; NV],
+        t: u32,
+        words: &mut [[u32; BATCH]; 4],
+        i: usize,
+    ) {
+        // SAFETY: AVX2 (the caller's contract); register operands, and stores at word
+        // p / 2 < 4 and pixel i < BATCH.
         unsafe {
             let vt = _mm256_set1_epi16(t as u16 as i16);
             let zero = _mm256_setzero_si256();
-            let mut le = 0u128;
             let mut p = 0;
             while p < NV {
                 // max(s − t, 0) is zero exactly where s ≤ t, and its signed saturation to a byte
@@ -1028,10 +1095,9 @@ mod simd_avx2_regs {
                 let a = _mm256_subs_epu16(sad[p], vt);
                 let b = _mm256_subs_epu16(sad[p + 1], vt);
                 let z = _mm256_cmpeq_epi8(_mm256_packs_epi16(a, b), zero);
-                le |= (_mm256_movemask_epi8(z) as u32 as u128) << (16 * p);
+                *words.get_unchecked_mut(p / 2).get_unchecked_mut(i) = _mm256_movemask_epi8(z) as u32;
                 p += 2;
             }
-            le
         }
     }
 
@@ -1041,8 +1107,8 @@ mod simd_avx2_regs {
     /// accepted pixel, the invalid value (and `u32::MAX`) of the others.
     ///
     /// # Safety
-    /// AVX2; `NV` even; `slots` holds `n` slots with zero pads (and `sc.mins[i]` the minimum of
-    /// slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
+    /// AVX2; `NV` even, at most 8; `slots` holds `BATCH` slots with zero pads, the first `n`
+    /// filled (and `sc.mins[i]` the minimum of slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
     /// empty, `< crow.len()`.
     #[inline(always)]
     unsafe fn resolve<const NV: usize>(
@@ -1057,13 +1123,16 @@ mod simd_avx2_regs {
         let nd = 16 * NV;
         let invalid = ((min_d - 1) * DISP_SCALE) as i16;
         // Passes over the batch (whose best costs [`row`] stored), each with a short dependency
-        // chain per pixel, so that the out-of-order core overlaps many pixels: the threshold
-        // mask, the scalar part (the mask's ends, the costs near the top one), the winner, test
-        // and subpixel step 8 pixels at a time, the stores.
-        // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1;
-        // `at` reads offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd of a slot for d in −2 ..= hi + 1
-        // (hi ≤ 127 and hi ≤ nd − 1: no mask bit at or above nd is ever set); xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
-        // inside the scratch arrays; the outputs are indexed by the caller's checked columns.
+        // chain per pixel, so that the out-of-order core overlaps many pixels: the thresholds 8
+        // pixels at a time, the threshold mask a pixel at a time, then 8 pixels at a time in
+        // vector lanes the mask's ends, the costs near the top one (gathered from the slots), the
+        // winner, test and subpixel step; the stores.
+        // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1
+        // for i < BATCH; xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
+        // inside the scratch arrays and gather from slots g + lane < BATCH; hi is clamped to
+        // 0 ..= nd − 1, so each gather reads the `u16` lanes SLOT_POS[d + 2] and SLOT_POS[d + 2] + 1
+        // ≤ 17 + nd < 32 + nd of its slot for d in −2 ..= hi + 1; the outputs are indexed by the
+        // caller's checked columns.
         unsafe {
             // The uniqueness thresholds, 8 pixels at a time: min(m + m·uniq / 100, 65535); the
             // product wraps to 32 bits (as `u32` does), the quotient is the product's high part
@@ -1088,33 +1157,57 @@ mod simd_avx2_regs {
                     *v = _mm256_load_si256(slot.add(c));
                 }
                 // Lanes at or below the uniqueness threshold (without the test: the minimum's).
-                *sc.masks.get_unchecked_mut(i) = mask_at_most::<NV>(&sad, *thresh.get_unchecked(i) as u32);
-            }
-            for i in 0..xs.len() {
-                let su = slots.add(i * (NV + 2)) as *const u16;
-                let le = *sc.masks.get_unchecked(i);
-                // `le` holds the minimum's lanes, so it is not empty (`| 1` keeps hi ≤ 127 even
-                // if it were: bit 0 is below every other set bit).
-                let lo = le.trailing_zeros() as usize;
-                let hi = 127 - (le | 1).leading_zeros() as usize;
-                // (The disparities hi − 2 and hi − 1 below 0 and hi + 1 = nd fall on pads.)
-                let sp = SLOT_POS.as_ptr().add(hi);
-                let at = |o: usize| *su.add(*sp.add(o) as usize) as i32;
-                *sc.los.get_unchecked_mut(i) = lo as i32;
-                *sc.his.get_unchecked_mut(i) = hi as i32;
-                *sc.a2.get_unchecked_mut(i) = at(0);
-                *sc.a1.get_unchecked_mut(i) = at(1);
-                *sc.a0.get_unchecked_mut(i) = at(2);
-                *sc.b1.get_unchecked_mut(i) = at(3);
+                mask_at_most::<NV>(&sad, *thresh.get_unchecked(i) as u32, &mut sc.words, i);
             }
             let any = _mm256_set1_epi32(-((uniq == 0) as i32));
             let ld = |a: &[i32; BATCH], g: usize| _mm256_loadu_si256(a.as_ptr().add(g) as *const __m256i);
+            let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            let slot_len = _mm256_set1_epi32((16 * (NV + 2)) as i32);
             for g in (0..xs.len()).step_by(8) {
+                // The lowest and highest disparity at or below the threshold, over the words
+                // (an empty mask, which does not occur, would give lo = 128 and hi = 0, as
+                // `u128::trailing_zeros` and `127 − leading_zeros(le | 1)`).
+                let mut lo = _mm256_set1_epi32(128);
+                let mut hi = _mm256_setzero_si256();
+                for c in 0..NV / 2 {
+                    let w = _mm256_loadu_si256(sc.words.get_unchecked(c).as_ptr().add(g) as *const __m256i);
+                    let (l, h) = bit_ends8(w, _mm256_set1_epi32(-1 - 32 * c as i32));
+                    let off = _mm256_set1_epi32(32 * c as i32);
+                    // an empty word gives −1 − 32c + 32c = −1: below every lane, never the max;
+                    // as an unsigned minimum it is above every lane
+                    lo = _mm256_min_epu32(lo, _mm256_add_epi32(l, off));
+                    hi = _mm256_max_epi32(hi, _mm256_add_epi32(h, off));
+                }
+                // (hi ≤ nd − 1 already: no word bit at or above nd is ever set; the clamp bounds
+                // the reads below whatever the words hold)
+                let hi = _mm256_min_epi32(hi, _mm256_set1_epi32(nd as i32 - 1));
+                _mm256_storeu_si256(sc.los.as_mut_ptr().add(g) as *mut __m256i, lo);
+                _mm256_storeu_si256(sc.his.as_mut_ptr().add(g) as *mut __m256i, hi);
+                // Where the costs at hi − 2, hi − 1, hi, hi + 1 sit (in `u16` units from `slots`:
+                // slot g + lane starts at (g + lane)·16·(NV + 2)).
+                let first =
+                    _mm256_mullo_epi32(_mm256_add_epi32(_mm256_set1_epi32(g as i32), lanes), slot_len);
+                for o in 0..4 {
+                    let d = _mm256_add_epi32(hi, _mm256_set1_epi32(o as i32 - 2));
+                    let idx = _mm256_add_epi32(first, slot_pos8(d));
+                    _mm256_storeu_si256(sc.idx.get_unchecked_mut(o).as_mut_ptr().add(g) as *mut __m256i, idx);
+                }
+            }
+            // The four costs of every pixel, by scalar loads (faster than gathers here).
+            let su = slots as *const u16;
+            for i in 0..xs.len() {
+                for o in 0..4 {
+                    let at = *sc.idx.get_unchecked(o).get_unchecked(i) as usize;
+                    *sc.near.get_unchecked_mut(o).get_unchecked_mut(i) = *su.add(at) as i32;
+                }
+            }
+            for g in (0..xs.len()).step_by(8) {
+                let near = [ld(&sc.near[0], g), ld(&sc.near[1], g), ld(&sc.near[2], g), ld(&sc.near[3], g)];
                 let (v, c) = finish8(
                     ld(&sc.mins, g),
                     ld(&sc.los, g),
                     ld(&sc.his, g),
-                    [ld(&sc.a2, g), ld(&sc.a1, g), ld(&sc.a0, g), ld(&sc.b1, g)],
+                    near,
                     any,
                     min_d,
                     nd as i32,
@@ -1882,6 +1975,177 @@ pub(crate) mod tests {
         }
         assert_eq!(simd_avx2_regs::pos(9), 17);
         assert_eq!(simd_avx2_regs::pos(17), 9);
+    }
+
+    /// The register kernel's vector bit scan gives, for every word, `trailing_zeros` and
+    /// `31 − leading_zeros` (the `f32` exponent tricks: powers of two, words whose conversion
+    /// rounds up to the next power of two, bit 31 set), and the given value for zero; its slot
+    /// offsets are `SLOT_POS`'s.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn register_kernel_bit_scans_and_slot_offsets_equal_the_scalar_ones() {
+        use std::arch::x86_64::*;
+        if !Level::Avx2.supported() {
+            return;
+        }
+        let mut words = vec![0u32, 1, 2, 3, u32::MAX, 1 << 31, (1 << 31) | 1, 0x7FFF_FFFF, 0x00FF_FFFF];
+        words.extend([0x01FF_FFFF, 0x0100_0001, 0x0180_0000, 0xFFFF_FF80, 0x00FF_FFFF << 7, 0x1FFF_FFFF]);
+        for b in 0..32 {
+            words.push(1 << b);
+            words.push(((1u64 << (b + 1)) - 1) as u32);
+            words.push(u32::MAX << b);
+            words.push((1u32 << b) | 1);
+            words.push(((1u64 << (b + 1)) - 1) as u32 & !1);
+        }
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        for i in 0..4000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            // dense, sparse and short runs of bits
+            let w = match i % 3 {
+                0 => x as u32,
+                1 => (x as u32) & ((x >> 32) as u32) & ((x >> 16) as u32),
+                _ => (((1u64 << (x % 7 + 1)) - 1) << ((x >> 8) % 26)) as u32,
+            };
+            words.push(w);
+        }
+        while words.len() % 8 != 0 {
+            words.push(0);
+        }
+        for chunk in words.chunks_exact(8) {
+            let (mut lo, mut hi) = ([0i32; 8], [0i32; 8]);
+            // SAFETY: AVX2 checked above; the loads and stores are of 8-lane arrays.
+            unsafe {
+                let w = _mm256_loadu_si256(chunk.as_ptr() as *const __m256i);
+                let (l, h) = simd_avx2_regs::bit_ends8(w, _mm256_set1_epi32(-7));
+                _mm256_storeu_si256(lo.as_mut_ptr() as *mut __m256i, l);
+                _mm256_storeu_si256(hi.as_mut_ptr() as *mut __m256i, h);
+            }
+            for (k, &w) in chunk.iter().enumerate() {
+                let (wl, wh) = if w == 0 {
+                    (-7, -7)
+                } else {
+                    (w.trailing_zeros() as i32, 31 - w.leading_zeros() as i32)
+                };
+                assert_eq!((lo[k], hi[k]), (wl, wh), "word {w:#010x}");
+            }
+        }
+        let ds: Vec<i32> = (-2..=129).collect();
+        for chunk in ds.chunks(8) {
+            let mut d = [0i32; 8];
+            d[..chunk.len()].copy_from_slice(chunk);
+            let mut got = [0i32; 8];
+            // SAFETY: AVX2 checked above; the loads and stores are of 8-lane arrays.
+            unsafe {
+                let v = simd_avx2_regs::slot_pos8(_mm256_loadu_si256(d.as_ptr() as *const __m256i));
+                _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, v);
+            }
+            for (k, &dk) in chunk.iter().enumerate() {
+                if dk <= 128 {
+                    assert_eq!(got[k], simd_avx2_regs::SLOT_POS[(dk + 2) as usize] as i32, "d {dk}");
+                }
+            }
+        }
+    }
+
+    /// A pair with exactly periodic rows (period `period`, random values per period and row; the
+    /// right image the left one shifted by `shift`, no noise), so that costs tie exactly between
+    /// disparities a period apart, and flat bands where every disparity ties.
+    fn periodic_pair(w: usize, h: usize, period: usize, shift: usize, seed: u64) -> (Image<u8>, Image<u8>) {
+        let (noise, _) = random_pair(period.max(1), h, 0, seed);
+        let mut l = Image::<u8>::filled(w, h, 1, 0);
+        let mut r = Image::<u8>::filled(w, h, 1, 0);
+        for y in 0..h {
+            let flat = (y / 9) % 4 == 3;
+            let v = |x: usize| if flat { 77 } else { noise.row(y)[x % period] };
+            for x in 0..w {
+                l.row_mut(y)[x] = v(x);
+                r.row_mut(y)[x] = v(x + shift);
+            }
+        }
+        (l, r)
+    }
+
+    /// The register kernel (32, 64, 96, 128 disparities) against the portable code on random,
+    /// structured (banded shifts), exactly periodic (ties a period apart, flat rows where all
+    /// disparities tie) and real (the slanted scene) pairs, across block sizes 5 … 21, uniqueness
+    /// ratios 0 and above, texture thresholds 0, 10 and high, with and without the speckle filter
+    /// and the left–right check, minimum disparities 0 and ≠ 0, 1 and 2 threads; on the small
+    /// pairs also against `reference_bm`. A change of the tie-break (largest disparity among equal
+    /// costs) or of the subpixel rounding makes it fail.
+    #[test]
+    fn register_kernel_equals_the_portable_code_across_parameters() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/scenes");
+        let scene = (
+            crate::image::read_png_u8(format!("{dir}/slanted_left.png")).expect("scene"),
+            crate::image::read_png_u8(format!("{dir}/slanted_right.png")).expect("scene"),
+        );
+        let (mut checked, mut ties) = (0usize, 0usize);
+        for (ci, &nd) in [32i32, 64, 96, 128].iter().enumerate() {
+            for (bi, &bs) in [5i32, 9, 15, 17, 21].iter().enumerate() {
+                let w = nd as usize + bs as usize + 41 + 7 * bi;
+                let h = bs as usize + 14;
+                let seed = (ci * 16 + bi) as u64;
+                let pairs = [
+                    random_pair(w, h, (7 * ci + 3 * bi) % nd as usize, 300 + seed),
+                    textured_pair(w, h, 400 + seed),
+                    periodic_pair(w, h, [6, 8, 11, 16][ci], 5 + bi, 500 + seed),
+                ];
+                for (pi, (l, r)) in pairs.iter().enumerate() {
+                    for k in 0..4 {
+                        let j = ci + bi + pi + k;
+                        let p = StereoBmParams {
+                            min_disparity: [0, 0, -3, 4][j % 4],
+                            num_disparities: nd,
+                            block_size: bs,
+                            texture_threshold: [0, 10, 0, 600][(j / 2) % 4],
+                            uniqueness_ratio: [0, 15, 0, 5, 40][j % 5],
+                            speckle_window_size: [0, 0, 30][j % 3],
+                            speckle_range: 16,
+                            disp12_max_diff: [-1, -1, 1, 0][(j / 3) % 4],
+                            threads: 1 + k % 2,
+                            ..StereoBmParams::default()
+                        };
+                        let bm = StereoBm::new(p);
+                        let a = bm.compute_at(Level::Portable, l, r).expect("portable");
+                        for lv in simd::levels() {
+                            let b = bm.compute_at(lv, l, r).expect("level");
+                            assert_eq!(a, b, "level {lv}: pair {pi}, {w}x{h}, {p:?}");
+                        }
+                        if k == 0 && (nd <= 64 || bs <= 9) {
+                            assert_eq!(a, reference_bm(&p, l, r), "reference: pair {pi}, {p:?}");
+                        }
+                        checked += a.valid_count();
+                        if pi == 2 && p.uniqueness_ratio == 0 {
+                            ties += a.valid_count();
+                        }
+                    }
+                }
+            }
+            // the real scene, cropped to keep the test short
+            let p = StereoBmParams {
+                num_disparities: nd,
+                block_size: [9, 15, 17, 21][ci],
+                uniqueness_ratio: [15, 0, 10, 15][ci],
+                speckle_window_size: [0, 40, 0, 100][ci],
+                speckle_range: 16,
+                disp12_max_diff: [-1, -1, 1, -1][ci],
+                ..StereoBmParams::default()
+            };
+            let bm = StereoBm::new(p);
+            let a = bm.compute_at(Level::Portable, &scene.0, &scene.1).expect("portable");
+            assert!(a.valid_count() > 1000, "scene: {} valid", a.valid_count());
+            for lv in simd::levels() {
+                assert_eq!(
+                    a,
+                    bm.compute_at(lv, &scene.0, &scene.1).expect("level"),
+                    "scene, level {lv}: {p:?}"
+                );
+            }
+            checked += a.valid_count();
+        }
+        assert!(checked > 100_000 && ties > 2000, "{checked} valid, {ties} on periodic pairs");
     }
 
     /// [`StereoBm::left_columns_read`] bounds what the match reads: left images scrambled
