@@ -757,7 +757,6 @@ mod simd_avx2_regs {
 
     /// Storage position of disparity index `d` (bits 3 and 4 swapped).
     #[inline(always)]
-    #[cfg_attr(not(test), allow(dead_code))]
     pub(super) const fn pos(d: usize) -> usize {
         (d & !24) | ((d & 8) << 1) | ((d & 16) >> 1)
     }
@@ -876,9 +875,7 @@ mod simd_avx2_regs {
 
     /// Offset in a batch slot (`u16` units; a slot is 16 pad lanes, the `16·NV` sums in storage
     /// order, 16 pad lanes) of disparity index `i − 2`: disparities −2, −1 and `nd` fall on pads.
-    /// (The reference of [`slot_pos8`], which [`resolve`] uses.)
-    #[cfg(test)]
-    pub(super) const SLOT_POS: [u8; 131] = {
+    const SLOT_POS: [u8; 131] = {
         let mut t = [0u8; 131];
         let mut i = 0;
         while i < 131 {
@@ -899,7 +896,6 @@ mod simd_avx2_regs {
         thresh: [i32; BATCH],
         los: [i32; BATCH],
         his: [i32; BATCH],
-        idx: [[i32; BATCH]; 4],
         near: [[i32; BATCH]; 4],
         disp: [i32; BATCH],
         cost: [i32; BATCH],
@@ -914,7 +910,6 @@ mod simd_avx2_regs {
                 thresh: z,
                 los: z,
                 his: z,
-                idx: [z; 4],
                 near: [z; 4],
                 disp: z,
                 cost: z,
@@ -922,64 +917,37 @@ mod simd_avx2_regs {
         }
     }
 
-    /// Per lane: the index of the lowest and of the highest set bit of `w`, or `empty` (both)
-    /// where `w` is zero.
+    /// Per lane: `off` plus the index of the lowest and of the highest set bit of `w`, where `w`
+    /// is not zero; where it is, the first is above 2³¹ as `u32` and the second below 0 as `i32`
+    /// (for `off` in 0 ..= 126), so that neither wins an unsigned minimum or a signed maximum.
     ///
     /// The lowest set bit `w & −w` is a power of two, so its `f32` conversion is exact and its
     /// exponent is the index (bit 31 converts to −2³¹, whose exponent is 31 as well). For the
-    /// highest, the rounded conversion of `w` has the exponent of its top bit `b` or, rounded up,
-    /// `b + 1`; `w >> e` is zero exactly in the second case, which is corrected; a negative `w`
-    /// (bit 31 set) gives 31 directly.
+    /// highest, `w & !(w >> 1)` keeps the top bit and has no two adjacent set bits, so it is below
+    /// 4/3 of the top bit and its rounded conversion keeps the top bit's exponent; a negative `w`
+    /// (bit 31 set) gives 31 directly. Zero converts to 0.0, exponent field 0: `off − 127`.
     ///
     /// # Safety
     /// AVX2.
     #[inline(always)]
-    pub(super) unsafe fn bit_ends8(w: __m256i, empty: __m256i) -> (__m256i, __m256i) {
+    pub(super) unsafe fn bit_ends8(w: __m256i, off: i32) -> (__m256i, __m256i) {
         // SAFETY: AVX2 (the caller's contract); register operands only.
         unsafe {
-            let zero = _mm256_setzero_si256();
-            let c127 = _mm256_set1_epi32(127);
-            let ff = _mm256_set1_epi32(0xFF);
-            // The exponent of each lane's `f32` conversion (a macro, not a closure: a closure
-            // would not inherit the target features, and its intrinsics would become calls).
-            macro_rules! exp {
+            let bias = _mm256_set1_epi32(off - 127);
+            // (a macro, not a closure: a closure would not inherit the target features, and its
+            // intrinsics would become calls)
+            macro_rules! field {
                 ($v:expr) => {
-                    _mm256_sub_epi32(
-                        _mm256_and_si256(
-                            _mm256_srli_epi32::<23>(_mm256_castps_si256(_mm256_cvtepi32_ps($v))),
-                            ff,
-                        ),
-                        c127,
-                    )
+                    _mm256_castps_si256(_mm256_cvtepi32_ps($v))
                 };
             }
-            let is_zero = _mm256_cmpeq_epi32(w, zero);
-            let lo = exp!(_mm256_and_si256(w, _mm256_sub_epi32(zero, w)));
-            let e = exp!(w);
-            // (for w = 0, e = −127 shifts everything out: the result is replaced below)
-            let up = _mm256_cmpeq_epi32(_mm256_srlv_epi32(w, e), zero);
-            let hi = _mm256_add_epi32(e, up);
-            let hi = _mm256_blendv_epi8(hi, _mm256_set1_epi32(31), _mm256_srai_epi32::<31>(w));
-            (_mm256_blendv_epi8(lo, empty, is_zero), _mm256_blendv_epi8(hi, empty, is_zero))
-        }
-    }
-
-    /// Per lane: the slot offset of disparity index `d` ∈ −2 ..= 127 + 1 (`SLOT_POS[d + 2]`):
-    /// `14`, `15` for −2, −1, else `16 + pos(d)`.
-    ///
-    /// # Safety
-    /// AVX2.
-    #[inline(always)]
-    pub(super) unsafe fn slot_pos8(d: __m256i) -> __m256i {
-        // SAFETY: AVX2 (the caller's contract); register operands only.
-        unsafe {
-            let keep = _mm256_and_si256(d, _mm256_set1_epi32(!24));
-            let b3 = _mm256_slli_epi32::<1>(_mm256_and_si256(d, _mm256_set1_epi32(8)));
-            let b4 = _mm256_srli_epi32::<1>(_mm256_and_si256(d, _mm256_set1_epi32(16)));
-            let p = _mm256_or_si256(_mm256_or_si256(keep, b3), b4);
-            // d < 0: the pads just before the sums (16 + d)
-            let neg = _mm256_cmpgt_epi32(_mm256_setzero_si256(), d);
-            _mm256_add_epi32(_mm256_set1_epi32(16), _mm256_blendv_epi8(p, d, neg))
+            let low = _mm256_and_si256(w, _mm256_sub_epi32(_mm256_setzero_si256(), w));
+            let lo = _mm256_and_si256(_mm256_srli_epi32::<23>(field!(low)), _mm256_set1_epi32(0xFF));
+            // (the top bit's conversion is non-negative unless bit 31 is set, replaced below)
+            let top = _mm256_andnot_si256(_mm256_srli_epi32::<1>(w), w);
+            let hi = _mm256_add_epi32(_mm256_srli_epi32::<23>(field!(top)), bias);
+            let hi = _mm256_blendv_epi8(hi, _mm256_set1_epi32(31 + off), _mm256_srai_epi32::<31>(w));
+            (_mm256_add_epi32(lo, bias), hi)
         }
     }
 
@@ -1107,8 +1075,7 @@ mod simd_avx2_regs {
     /// accepted pixel, the invalid value (and `u32::MAX`) of the others.
     ///
     /// # Safety
-    /// AVX2; `NV` even, at most 8; `slots` holds `BATCH` slots with zero pads, the first `n`
-    /// filled (and `sc.mins[i]` the minimum of slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
+    /// AVX2; `NV` even, at most 8; `slots` holds `n` slots with zero pads (and `sc.mins[i]` the minimum of slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
     /// empty, `< crow.len()`.
     #[inline(always)]
     unsafe fn resolve<const NV: usize>(
@@ -1124,15 +1091,14 @@ mod simd_avx2_regs {
         let invalid = ((min_d - 1) * DISP_SCALE) as i16;
         // Passes over the batch (whose best costs [`row`] stored), each with a short dependency
         // chain per pixel, so that the out-of-order core overlaps many pixels: the thresholds 8
-        // pixels at a time, the threshold mask a pixel at a time, then 8 pixels at a time in
-        // vector lanes the mask's ends, the costs near the top one (gathered from the slots), the
-        // winner, test and subpixel step; the stores.
-        // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1
-        // for i < BATCH; xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write
-        // inside the scratch arrays and gather from slots g + lane < BATCH; hi is clamped to
-        // 0 ..= nd − 1, so each gather reads the `u16` lanes SLOT_POS[d + 2] and SLOT_POS[d + 2] + 1
-        // ≤ 17 + nd < 32 + nd of its slot for d in −2 ..= hi + 1; the outputs are indexed by the
-        // caller's checked columns.
+        // pixels at a time, the threshold mask a pixel at a time, the mask's ends 8 pixels at a
+        // time in vector lanes, the costs near the top one a pixel at a time, the winner, test
+        // and subpixel step 8 pixels at a time, the stores.
+        // SAFETY: AVX2 (the caller's contract); slot i's NV vectors are at slots + i·(NV + 2) + 1;
+        // xs.len() ≤ BATCH, a multiple of 8, so the groups of 8 read and write inside the
+        // scratch arrays; hi is clamped to 0 ..= nd − 1 ≤ 127, so the lookups read SLOT_POS[hi ..
+        // hi + 4] (131 entries) and slot offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd for d in
+        // −2 ..= hi + 1; the outputs are indexed by the caller's checked columns.
         unsafe {
             // The uniqueness thresholds, 8 pixels at a time: min(m + m·uniq / 100, 65535); the
             // product wraps to 32 bits (as `u32` does), the quotient is the product's high part
@@ -1161,8 +1127,6 @@ mod simd_avx2_regs {
             }
             let any = _mm256_set1_epi32(-((uniq == 0) as i32));
             let ld = |a: &[i32; BATCH], g: usize| _mm256_loadu_si256(a.as_ptr().add(g) as *const __m256i);
-            let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-            let slot_len = _mm256_set1_epi32((16 * (NV + 2)) as i32);
             for g in (0..xs.len()).step_by(8) {
                 // The lowest and highest disparity at or below the threshold, over the words
                 // (an empty mask, which does not occur, would give lo = 128 and hi = 0, as
@@ -1171,34 +1135,23 @@ mod simd_avx2_regs {
                 let mut hi = _mm256_setzero_si256();
                 for c in 0..NV / 2 {
                     let w = _mm256_loadu_si256(sc.words.get_unchecked(c).as_ptr().add(g) as *const __m256i);
-                    let (l, h) = bit_ends8(w, _mm256_set1_epi32(-1 - 32 * c as i32));
-                    let off = _mm256_set1_epi32(32 * c as i32);
-                    // an empty word gives −1 − 32c + 32c = −1: below every lane, never the max;
-                    // as an unsigned minimum it is above every lane
-                    lo = _mm256_min_epu32(lo, _mm256_add_epi32(l, off));
-                    hi = _mm256_max_epi32(hi, _mm256_add_epi32(h, off));
+                    let (l, h) = bit_ends8(w, 32 * c as i32);
+                    lo = _mm256_min_epu32(lo, l);
+                    hi = _mm256_max_epi32(hi, h);
                 }
                 // (hi ≤ nd − 1 already: no word bit at or above nd is ever set; the clamp bounds
                 // the reads below whatever the words hold)
                 let hi = _mm256_min_epi32(hi, _mm256_set1_epi32(nd as i32 - 1));
                 _mm256_storeu_si256(sc.los.as_mut_ptr().add(g) as *mut __m256i, lo);
                 _mm256_storeu_si256(sc.his.as_mut_ptr().add(g) as *mut __m256i, hi);
-                // Where the costs at hi − 2, hi − 1, hi, hi + 1 sit (in `u16` units from `slots`:
-                // slot g + lane starts at (g + lane)·16·(NV + 2)).
-                let first =
-                    _mm256_mullo_epi32(_mm256_add_epi32(_mm256_set1_epi32(g as i32), lanes), slot_len);
-                for o in 0..4 {
-                    let d = _mm256_add_epi32(hi, _mm256_set1_epi32(o as i32 - 2));
-                    let idx = _mm256_add_epi32(first, slot_pos8(d));
-                    _mm256_storeu_si256(sc.idx.get_unchecked_mut(o).as_mut_ptr().add(g) as *mut __m256i, idx);
-                }
             }
-            // The four costs of every pixel, by scalar loads (faster than gathers here).
-            let su = slots as *const u16;
+            // The costs at hi − 2, hi − 1, hi, hi + 1 of every pixel, by scalar loads (faster
+            // than gathers here; the disparities −2, −1 and nd fall on the slot's pads).
             for i in 0..xs.len() {
+                let su = slots.add(i * (NV + 2)) as *const u16;
+                let sp = SLOT_POS.as_ptr().add(*sc.his.get_unchecked(i) as usize);
                 for o in 0..4 {
-                    let at = *sc.idx.get_unchecked(o).get_unchecked(i) as usize;
-                    *sc.near.get_unchecked_mut(o).get_unchecked_mut(i) = *su.add(at) as i32;
+                    *sc.near.get_unchecked_mut(o).get_unchecked_mut(i) = *su.add(*sp.add(o) as usize) as i32;
                 }
             }
             for g in (0..xs.len()).step_by(8) {
@@ -1978,12 +1931,12 @@ pub(crate) mod tests {
     }
 
     /// The register kernel's vector bit scan gives, for every word, `trailing_zeros` and
-    /// `31 − leading_zeros` (the `f32` exponent tricks: powers of two, words whose conversion
-    /// rounds up to the next power of two, bit 31 set), and the given value for zero; its slot
-    /// offsets are `SLOT_POS`'s.
+    /// `31 − leading_zeros` plus the offset (the `f32` exponent tricks: powers of two, words
+    /// whose plain conversion would round up to the next power of two, bit 31 set), and values
+    /// that lose every minimum and maximum for zero.
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn register_kernel_bit_scans_and_slot_offsets_equal_the_scalar_ones() {
+    fn register_kernel_bit_scans_equal_the_scalar_ones() {
         use std::arch::x86_64::*;
         if !Level::Avx2.supported() {
             return;
@@ -2013,37 +1966,28 @@ pub(crate) mod tests {
         while words.len() % 8 != 0 {
             words.push(0);
         }
-        for chunk in words.chunks_exact(8) {
-            let (mut lo, mut hi) = ([0i32; 8], [0i32; 8]);
-            // SAFETY: AVX2 checked above; the loads and stores are of 8-lane arrays.
-            unsafe {
-                let w = _mm256_loadu_si256(chunk.as_ptr() as *const __m256i);
-                let (l, h) = simd_avx2_regs::bit_ends8(w, _mm256_set1_epi32(-7));
-                _mm256_storeu_si256(lo.as_mut_ptr() as *mut __m256i, l);
-                _mm256_storeu_si256(hi.as_mut_ptr() as *mut __m256i, h);
-            }
-            for (k, &w) in chunk.iter().enumerate() {
-                let (wl, wh) = if w == 0 {
-                    (-7, -7)
-                } else {
-                    (w.trailing_zeros() as i32, 31 - w.leading_zeros() as i32)
-                };
-                assert_eq!((lo[k], hi[k]), (wl, wh), "word {w:#010x}");
-            }
-        }
-        let ds: Vec<i32> = (-2..=129).collect();
-        for chunk in ds.chunks(8) {
-            let mut d = [0i32; 8];
-            d[..chunk.len()].copy_from_slice(chunk);
-            let mut got = [0i32; 8];
-            // SAFETY: AVX2 checked above; the loads and stores are of 8-lane arrays.
-            unsafe {
-                let v = simd_avx2_regs::slot_pos8(_mm256_loadu_si256(d.as_ptr() as *const __m256i));
-                _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, v);
-            }
-            for (k, &dk) in chunk.iter().enumerate() {
-                if dk <= 128 {
-                    assert_eq!(got[k], simd_avx2_regs::SLOT_POS[(dk + 2) as usize] as i32, "d {dk}");
+        for off in [0i32, 32, 96] {
+            for chunk in words.chunks_exact(8) {
+                let (mut lo, mut hi) = ([0i32; 8], [0i32; 8]);
+                // SAFETY: AVX2 checked above; the loads and stores are of 8-lane arrays.
+                unsafe {
+                    let w = _mm256_loadu_si256(chunk.as_ptr() as *const __m256i);
+                    let (l, h) = simd_avx2_regs::bit_ends8(w, off);
+                    _mm256_storeu_si256(lo.as_mut_ptr() as *mut __m256i, l);
+                    _mm256_storeu_si256(hi.as_mut_ptr() as *mut __m256i, h);
+                }
+                for (k, &w) in chunk.iter().enumerate() {
+                    if w == 0 {
+                        assert!(
+                            lo[k] as u32 > 1 << 31 && hi[k] < 0,
+                            "zero word at {off}: {} {}",
+                            lo[k],
+                            hi[k]
+                        );
+                    } else {
+                        let want = (w.trailing_zeros() as i32 + off, 31 - w.leading_zeros() as i32 + off);
+                        assert_eq!((lo[k], hi[k]), want, "word {w:#010x} at {off}");
+                    }
                 }
             }
         }
