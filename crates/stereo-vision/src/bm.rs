@@ -761,14 +761,16 @@ mod simd_avx2_regs {
         (d & !24) | ((d & 8) << 1) | ((d & 16) >> 1)
     }
 
-    /// `|a − b|` per byte.
+    /// `|a − b|` per byte, for bytes of at most 127 (prefiltered values: at most 2·63 = 126, as
+    /// [`band`] checks): the wrapping difference is then the signed one, and its absolute value
+    /// (two instructions, not the three of max − min).
     ///
     /// # Safety
     /// AVX2.
     #[inline(always)]
     unsafe fn absdiff(a: __m256i, b: __m256i) -> __m256i {
         // SAFETY: AVX2 (the caller's contract); register operands only.
-        unsafe { _mm256_sub_epi8(_mm256_max_epu8(a, b), _mm256_min_epu8(a, b)) }
+        unsafe { _mm256_abs_epi8(_mm256_sub_epi8(a, b)) }
     }
 
     /// The entering (and, with `SUB`, leaving) row's pixels of one cost column: what
@@ -1268,6 +1270,8 @@ mod simd_avx2_regs {
         }
         assert!(ctx.cx0 <= ctx.cx1 && ctx.cx1 + 2 * sw2 < ncols + ctx.cx0, "window outside the cost columns");
         assert!(ctx.cx1 <= w, "output columns outside the row");
+        // Prefiltered values are at most 2·cap ≤ 126 (`absdiff` relies on it); tex_tab[0] is cap.
+        assert!(ctx.tex_tab[0] <= 63, "prefilter cap above 63");
         assert!(ctx.left.len() >= ctx.h * w && ctx.right_rev.len() >= ctx.h * w, "image size");
         // SAFETY: AVX2 (the caller's contract); register operands only.
         let mut slots = vec![unsafe { _mm256_setzero_si256() }; BATCH * (NV + 2)];
