@@ -104,9 +104,9 @@ struct FramePrim {
 pub struct Renderer {
     prims: Vec<Prim>,
     textures: Vec<TextureEval>,
-    /// Per texture, a `Noise` material's baked tile with each row followed by its first texel
-    /// (rows of `BAKE + 1`) and 4 spare bytes: one 4-byte read at a texel gives it and its right
-    /// neighbour (wrapping), for the AVX2 shading packets.
+    /// Per texture, a `Noise` material's baked tile as texel pairs ([`noise_quads`]): one 4-byte
+    /// read at a texel gives it, the one below and their right neighbours (wrapping), for the
+    /// AVX2 shading packets.
     noise_rows: Vec<Option<std::sync::Arc<[u8]>>>,
     floor: Option<(f32, usize)>,
     lights: Vec<Light>,
@@ -186,16 +186,7 @@ impl Renderer {
         let noise_rows = textures
             .iter()
             .map(|t| {
-                t.baked_noise_parts().map(|(b, ..)| {
-                    use crate::texture::BAKE;
-                    let mut v = Vec::with_capacity((BAKE + 1) * BAKE + 4);
-                    for row in b.chunks_exact(BAKE) {
-                        v.extend_from_slice(row);
-                        v.push(row[0]);
-                    }
-                    v.extend_from_slice(&[0; 4]);
-                    std::sync::Arc::from(v)
-                })
+                t.baked_noise_parts().map(|(b, ..)| noise_quads(b))
             })
             .collect();
         Renderer {
@@ -561,6 +552,8 @@ impl Renderer {
                 (hash64(key ^ (j as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) as usize, settings.noise_sigma)
             });
             let orow = &mut out[3 * r * w..3 * (r + 1) * w];
+            // the baked-noise texel words of the row's last noise packet (`noise8_avx2_regs`)
+            let mut ahead = std::arch::x86_64::_mm256_setzero_si256();
             for tx in a / tile..=(b - 1) / tile {
                 let t = ty * tiles_x + tx;
                 let cands = &frame.cands[frame.offsets[t] as usize..frame.offsets[t + 1] as usize];
@@ -580,6 +573,7 @@ impl Renderer {
                                 j * w + i,
                                 noise,
                                 i,
+                                &mut ahead,
                                 &mut orow[3 * i..3 * (i + LANES)],
                                 // (a match: `Option::map` here was a call, not inlined)
                                 #[allow(clippy::manual_map)]
@@ -645,6 +639,7 @@ impl Renderer {
         o: usize,
         noise: Option<(usize, f32)>,
         i: usize,
+        ahead: &mut std::arch::x86_64::__m256i,
         out: &mut [u8],
         depth: Option<&mut [f32]>,
     ) {
@@ -683,11 +678,11 @@ impl Renderer {
                     (Some((&frame.prims[id as usize], p)), p.material)
                 }
             };
-            let albedo = |mat: usize, p: [__m256; 3], n: [__m256; 3]| {
+            let mut albedo = |mat: usize, p: [__m256; 3], n: [__m256; 3]| {
                 if let Some(tex) = self.textures[mat].baked_noise_parts()
                     && let Some(wrapped) = self.noise_rows[mat].as_deref()
                 {
-                    noise8_avx2_regs(tex, wrapped, p, n)
+                    noise8_avx2_regs(tex, wrapped, p, n, Some(&mut *ahead))
                 } else {
                     self.textures[mat].albedo8_avx2_regs(p, n)
                 }
@@ -1867,10 +1862,10 @@ unsafe fn geometry8_avx2_regs(
 }
 
 /// The albedos of [`TextureEval::albedo8`] for a `Noise` material (`tex`:
-/// [`TextureEval::baked_noise_parts`]; `wrapped`: its tile with each row followed by its first
-/// texel) at eight points `p` with normals `n`, in AVX2 registers: the solid projection, the baked
-/// bilinear lookup (one gather of a texel and its right neighbour per row) and `lerp`, lane by
-/// lane in the same order, so the same bits.
+/// [`TextureEval::baked_noise_parts`]; `wrapped`: its tile as texel pairs, [`noise_quads`]) at
+/// eight points `p` with normals `n`, in AVX2 registers: the solid projection, the baked bilinear
+/// lookup (one gather of a texel's four-texel square) and `lerp`, lane by lane in the same
+/// order, so the same bits.
 ///
 /// # Safety
 /// The CPU must support AVX2.
@@ -1893,6 +1888,7 @@ unsafe fn noise8_avx2(
             wrapped,
             [ld(&p[0]), ld(&p[1]), ld(&p[2])],
             [ld(&n[0]), ld(&n[1]), ld(&n[2])],
+            None,
         );
         let mut o = [[0f32; LANES]; 3];
         _mm256_storeu_ps(o[0].as_mut_ptr(), r);
@@ -1900,6 +1896,26 @@ unsafe fn noise8_avx2(
         _mm256_storeu_ps(o[2].as_mut_ptr(), b);
         o
     }
+}
+
+/// Bytes per row of [`noise_quads`]: `BAKE + 1` texel pairs.
+const QUAD_ROW: usize = 2 * (crate::texture::BAKE + 1);
+
+/// A baked noise tile (`BAKE` × `BAKE`, row-major) as rows of texel pairs: row `y` holds, for
+/// `x` in `0..=BAKE`, the texel (x, y) and the one below it, (x, y + 1), both wrapping, so that
+/// the 4 bytes at `y · QUAD_ROW + 2 · x` are the bilinear lookup's four texels (x, y),
+/// (x, y + 1), (x + 1, y), (x + 1, y + 1).
+fn noise_quads(baked: &[u8]) -> std::sync::Arc<[u8]> {
+    use crate::texture::BAKE;
+    assert_eq!(baked.len(), BAKE * BAKE);
+    let mut v = Vec::with_capacity(QUAD_ROW * BAKE);
+    for y in 0..BAKE {
+        for x in 0..=BAKE {
+            v.push(baked[y * BAKE + x % BAKE]);
+            v.push(baked[((y + 1) % BAKE) * BAKE + x % BAKE]);
+        }
+    }
+    std::sync::Arc::from(v)
 }
 
 /// The registers of [`noise8_avx2`]: points and normals in, red, green and blue out.
@@ -1914,15 +1930,17 @@ unsafe fn noise8_avx2_regs(
     wrapped: &[u8],
     [px, py, pz]: [std::arch::x86_64::__m256; 3],
     [nx, ny, nz]: [std::arch::x86_64::__m256; 3],
+    ahead: Option<&mut std::arch::x86_64::__m256i>,
 ) -> [std::arch::x86_64::__m256; 3] {
     use crate::texture::{BAKE, BAKE_RES};
     use std::arch::x86_64::*;
     let (baked, inv_scale, c1, c2) = tex;
     assert_eq!(baked.len(), BAKE * BAKE);
-    assert_eq!(wrapped.len(), (BAKE + 1) * BAKE + 4);
-    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); the gathers
-    // read 4 bytes of `wrapped` at byte offsets y·(BAKE + 1) + x with x, y < BAKE (masked below),
-    // so at most (BAKE + 1)·BAKE − 2 + 4 bytes in: inside its length (asserted above).
+    assert_eq!(wrapped.len(), QUAD_ROW * BAKE);
+    // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); the reads
+    // take 4 bytes of `wrapped` at byte offsets 2·(y·(BAKE + 1) + x) = y·QUAD_ROW + 2·x with
+    // x, y < BAKE (masked below), so at most (BAKE − 1)·QUAD_ROW + 2·BAKE + 2 = BAKE·QUAD_ROW
+    // bytes in: inside its length (asserted above).
     unsafe {
         let s = _mm256_set1_ps;
         let (add, mul, sub) = (_mm256_add_ps, _mm256_mul_ps, _mm256_sub_ps);
@@ -1937,13 +1955,11 @@ unsafe fn noise8_avx2_regs(
         let v = _mm256_blendv_ps(pz, py, zdom);
         let (qx, qy) =
             (mul(mul(u, s(inv_scale)), s(BAKE_RES as f32)), mul(mul(v, s(inv_scale)), s(BAKE_RES as f32)));
-        // floor_i: clamp (NaN kept), truncate, one down for negative non-integers
+        // floor_i: the floor of the clamped value (NaN kept; −0.0 stays −0.0, only subtracted
+        // from the value: the same bits) and its conversion (exact)
         let floor_i = |x| {
-            let c = _mm256_min_ps(s(1_073_741_824.0), _mm256_max_ps(s(-1_073_741_824.0), x));
-            let ti = _mm256_cvttps_epi32(c);
-            let tf = _mm256_cvtepi32_ps(ti);
-            let mk = _mm256_cmp_ps::<_CMP_GT_OQ>(tf, c);
-            (_mm256_add_epi32(ti, _mm256_castps_si256(mk)), _mm256_blendv_ps(tf, sub(tf, s(1.0)), mk))
+            let f = _mm256_floor_ps(_mm256_min_ps(s(1_073_741_824.0), _mm256_max_ps(s(-1_073_741_824.0), x)));
+            (_mm256_cvttps_epi32(f), f)
         };
         let (ix, fx) = floor_i(qx);
         let (iy, fy) = floor_i(qy);
@@ -1951,20 +1967,30 @@ unsafe fn noise8_avx2_regs(
         let mask = _mm256_set1_epi32(BAKE as i32 - 1);
         let x0 = _mm256_and_si256(ix, mask);
         let y0 = _mm256_and_si256(iy, mask);
-        let y1 = _mm256_and_si256(_mm256_add_epi32(y0, _mm256_set1_epi32(1)), mask);
         const { assert!(BAKE == 1 << 9) };
-        // texel (x0, y) and its right neighbour (wrapping): bytes y·(BAKE + 1) + x0 and the next
-        let pair = |y| {
-            let idx = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<9>(y), y), x0);
-            let g = _mm256_i32gather_epi32::<1>(wrapped.as_ptr() as *const i32, idx);
-            let ff = _mm256_set1_epi32(0xff);
-            (
-                _mm256_cvtepi32_ps(_mm256_and_si256(g, ff)),
-                _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(g), ff)),
-            )
-        };
-        let (a, b) = pair(y0);
-        let (c, d) = pair(y1);
+        // texels (x0, y0), (x0, y1), (x1, y0), (x1, y1) (wrapping) in the bytes of one word at
+        // y0·QUAD_ROW + 2·x0
+        let idx = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32::<9>(y0), y0), x0);
+        let g = _mm256_i32gather_epi32::<2>(wrapped.as_ptr() as *const i32, idx);
+        if let Some(prev) = ahead {
+            // Prefetch the words the next packet along the row is likely to read (each lane one
+            // more step like its step since the row's last noise packet, clamped into the
+            // table): the texels of far surfaces are apart and not in L1. Values unchanged.
+            let last = (BAKE as i32 - 1) * (BAKE as i32 + 1) + BAKE as i32 - 1;
+            let next = _mm256_sub_epi32(_mm256_add_epi32(idx, idx), *prev);
+            let next = _mm256_min_epi32(_mm256_max_epi32(next, _mm256_setzero_si256()), _mm256_set1_epi32(last));
+            *prev = idx;
+            let mut at = [0i32; LANES];
+            _mm256_storeu_si256(at.as_mut_ptr() as *mut __m256i, next);
+            for k in at {
+                // (0 ≤ k ≤ last: 2·k + 4 bytes inside the table, as the reads above)
+                _mm_prefetch::<_MM_HINT_T0>(wrapped.as_ptr().add(2 * k as usize) as *const i8);
+            }
+        }
+        let ff = _mm256_set1_epi32(0xff);
+        let byte = |g| _mm256_cvtepi32_ps(_mm256_and_si256(g, ff));
+        let (a, c) = (byte(g), byte(_mm256_srli_epi32::<8>(g)));
+        let (b, d) = (byte(_mm256_srli_epi32::<16>(g)), _mm256_cvtepi32_ps(_mm256_srli_epi32::<24>(g)));
         let ab = add(a, mul(sub(b, a), tx));
         let cd = add(c, mul(sub(d, c), tx));
         let tt = mul(add(ab, mul(sub(cd, ab), ty)), s(1.0 / 255.0));
@@ -2224,6 +2250,131 @@ mod tests {
     use super::*;
     use crate::camera::{look_at, pinhole};
     use stereo_vision::Distortion;
+
+    #[test]
+    fn noise_quads_hold_each_texel_with_its_neighbours() {
+        use crate::texture::BAKE;
+        let baked: Vec<u8> = (0..BAKE * BAKE).map(|k| (hash64(k as u64) >> 7) as u8).collect();
+        let q = noise_quads(&baked);
+        assert_eq!(q.len(), QUAD_ROW * BAKE);
+        let t = |x: usize, y: usize| baked[(y % BAKE) * BAKE + x % BAKE];
+        for y in 0..BAKE {
+            for x in 0..BAKE {
+                let o = y * QUAD_ROW + 2 * x;
+                assert_eq!(q[o..o + 4], [t(x, y), t(x, y + 1), t(x + 1, y), t(x + 1, y + 1)], "({x}, {y})");
+            }
+        }
+    }
+
+    /// The AVX2 baked-noise packets (with and without the prefetch of the next packet's words)
+    /// against the scalar bilinear lookup, lane by lane, at random points and at the texels of the
+    /// tile's edges and wrap (negative, 0, BAKE − 1, BAKE, multiples), fractions 0 and near 1,
+    /// all three projections; on a tile of random bytes (neighbours differ: one texel read
+    /// wrong changes the colour) and on the real tiles of the MiRo room. Every level.
+    #[test]
+    fn baked_noise_packets_give_the_bits_of_the_scalar_lookup_at_every_level() {
+        use crate::texture::{BAKE, BAKE_RES, baked_bilinear};
+        use glam::Vec2;
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let random: Vec<u8> = (0..BAKE * BAKE).map(|_| rng.random::<u8>()).collect();
+        let mut tiles: Vec<(Vec<u8>, f32, Vec3, Vec3)> =
+            vec![(random, 1.0 / 0.05, Vec3::new(0.9, 0.5, 0.1), Vec3::new(0.1, 0.4, 0.8))];
+        let room = Renderer::new(&Scene::builtin("miro_room").unwrap());
+        for t in &room.textures {
+            if let Some((b, inv, c1, c2)) = t.baked_noise_parts() {
+                tiles.push((b.to_vec(), inv, c1, c2));
+            }
+        }
+        assert!(tiles.len() >= 3);
+        let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
+        let b = BAKE as i32;
+        let edges = [-2 * b - 1, -b, -1, 0, 1, b - 1, b, 3 * b - 1];
+        let mut checked = 0usize;
+        for (baked, inv, c1, c2) in &tiles {
+            let tile: &[u8; BAKE * BAKE] = baked.as_slice().try_into().unwrap();
+            let quads = noise_quads(baked);
+            // a texture coordinate whose texel is `i` and fraction `f` (world units)
+            let at = |i: i32, f: f32| (i as f32 + f) / (BAKE_RES as f32 * inv);
+            for round in 0..600 {
+                let (mut p, mut n) = ([[0f32; LANES]; 3], [[0f32; LANES]; 3]);
+                for k in 0..LANES {
+                    let mut coord = || {
+                        let i = if rng.random::<f32>() < 0.5 {
+                            edges[rng.random_range(0..edges.len())]
+                        } else {
+                            rng.random_range(-3 * BAKE as i32..3 * BAKE as i32)
+                        };
+                        let f = match rng.random_range(0..4) {
+                            0 => 0.0,
+                            1 => 0.999_9,
+                            _ => rng.random::<f32>(),
+                        };
+                        at(i, f)
+                    };
+                    (p[0][k], p[1][k], p[2][k]) = (coord(), coord(), coord());
+                    // dominant axis by lane and round; random signs and small other components
+                    let mut v = [rng.random::<f32>() * 0.5 - 0.25, rng.random::<f32>() * 0.5 - 0.25, 0.0];
+                    v[2] = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                    let axis = (k + round) % 3;
+                    v.swap(2, axis);
+                    (n[0][k], n[1][k], n[2][k]) = (v[0], v[1], v[2]);
+                }
+                let want: Vec<Vec3> = (0..LANES)
+                    .map(|k| {
+                        let (pk, nk) = (Vec3::new(p[0][k], p[1][k], p[2][k]), Vec3::new(n[0][k], n[1][k], n[2][k]));
+                        let a = nk.abs();
+                        let uv = if a.z >= a.x && a.z >= a.y {
+                            Vec2::new(pk.x, pk.y)
+                        } else if a.x >= a.y {
+                            Vec2::new(pk.y, pk.z)
+                        } else {
+                            Vec2::new(pk.x, pk.z)
+                        };
+                        c1.lerp(*c2, baked_bilinear(tile, uv * *inv))
+                    })
+                    .collect();
+                for &level in &levels {
+                    #[cfg(target_arch = "x86_64")]
+                    if level >= simd::Level::Avx2 && simd::Level::Avx2.supported() {
+                        let tex = (&baked[..], *inv, *c1, *c2);
+                        // SAFETY: the CPU has AVX2 (checked above).
+                        let (plain, ahead) = unsafe {
+                            use std::arch::x86_64::*;
+                            let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+                            let mut prev = _mm256_set1_epi32(round as i32 * 977 - 200_000);
+                            let c = noise8_avx2_regs(
+                                tex,
+                                &quads,
+                                [ld(&p[0]), ld(&p[1]), ld(&p[2])],
+                                [ld(&n[0]), ld(&n[1]), ld(&n[2])],
+                                Some(&mut prev),
+                            );
+                            let mut o = [[0f32; LANES]; 3];
+                            for (o, c) in o.iter_mut().zip(c) {
+                                _mm256_storeu_ps(o.as_mut_ptr(), c);
+                            }
+                            (noise8_avx2(tex, &quads, &p, &n), o)
+                        };
+                        for k in 0..LANES {
+                            for (c, w) in [want[k].x, want[k].y, want[k].z].into_iter().enumerate() {
+                                assert_eq!(plain[c][k].to_bits(), w.to_bits(), "{level:?} lane {k} {p:?} {n:?}");
+                                assert_eq!(ahead[c][k].to_bits(), w.to_bits(), "{level:?} lane {k} (prefetching)");
+                            }
+                        }
+                        checked += 1;
+                        continue;
+                    }
+                    // the portable build reads the tile by the scalar lookup itself
+                    let _ = level;
+                }
+            }
+        }
+        let vector_levels = levels.iter().filter(|&&l| l >= simd::Level::Avx2).count();
+        if cfg!(target_arch = "x86_64") && simd::Level::Avx2.supported() {
+            assert_eq!(checked, 600 * tiles.len() * vector_levels);
+        }
+    }
 
     #[test]
     fn every_level_gives_the_portable_images() {

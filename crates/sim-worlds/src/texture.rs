@@ -215,21 +215,7 @@ impl TextureEval {
     /// The baked noise at lattice coordinates `p` (bilinear between texels), in [0, 1].
     #[inline(always)]
     fn baked_noise(&self, baked: &[u8; BAKE * BAKE], p: Vec2) -> f32 {
-        let q = p * BAKE_RES as f32;
-        let (ix, fx) = floor_i(q.x);
-        let (iy, fy) = floor_i(q.y);
-        let tx = q.x - fx;
-        let ty = q.y - fy;
-        let m = BAKE as i32 - 1;
-        let (x0, x1) = ((ix & m) as usize, ((ix & m) as usize + 1) & (BAKE - 1));
-        let (y0, y1) = ((iy & m) as usize * BAKE, (((iy & m) as usize + 1) & (BAKE - 1)) * BAKE);
-        let a = baked[y0 + x0] as f32;
-        let b = baked[y0 + x1] as f32;
-        let c = baked[y1 + x0] as f32;
-        let d = baked[y1 + x1] as f32;
-        let ab = a + (b - a) * tx;
-        let cd = c + (d - c) * tx;
-        (ab + (cd - ab) * ty) * (1.0 / 255.0)
+        baked_bilinear(baked, p)
     }
 
     /// A `Noise` material's baked tile (`BAKE` × `BAKE` texels, row-major), `1 / scale` and its
@@ -302,6 +288,27 @@ impl TextureEval {
             }
         }
     }
+}
+
+/// The bilinear lookup of a baked tile (`BAKE` × `BAKE` texels, row-major, wrapping) at lattice
+/// coordinates `p`, in [0, 1]: the `Noise` pattern's value ([`TextureEval::albedo`]).
+#[inline(always)]
+pub(crate) fn baked_bilinear(baked: &[u8; BAKE * BAKE], p: Vec2) -> f32 {
+    let q = p * BAKE_RES as f32;
+    let (ix, fx) = floor_i(q.x);
+    let (iy, fy) = floor_i(q.y);
+    let tx = q.x - fx;
+    let ty = q.y - fy;
+    let m = BAKE as i32 - 1;
+    let (x0, x1) = ((ix & m) as usize, ((ix & m) as usize + 1) & (BAKE - 1));
+    let (y0, y1) = ((iy & m) as usize * BAKE, (((iy & m) as usize + 1) & (BAKE - 1)) * BAKE);
+    let a = baked[y0 + x0] as f32;
+    let b = baked[y0 + x1] as f32;
+    let c = baked[y1 + x0] as f32;
+    let d = baked[y1 + x1] as f32;
+    let ab = a + (b - a) * tx;
+    let cd = c + (d - c) * tx;
+    (ab + (cd - ab) * ty) * (1.0 / 255.0)
 }
 
 /// Pixels of one shading packet ([`TextureEval::albedo8`]).
@@ -480,8 +487,8 @@ impl TextureEval {
 
 impl TextureEval {
     /// [`TextureEval::albedo8`] with the `Wood` and `Brick` patterns in AVX2 registers: the same
-    /// operations lane by lane in the same order (no FMA; `floor_i` and `fract` by truncation of
-    /// the clamped value, the lattice read by gathers, `clamp` and `min` as `_mm256_max_ps` /
+    /// operations lane by lane in the same order (no FMA; `floor_i` and `fract` as `vroundps`
+    /// (floor, truncation) of the clamped value, the lattice read by gathers, `clamp` and `min` as `_mm256_max_ps` /
     /// `_mm256_min_ps` with the bound first, which keep the value's bits as `f32::clamp` does),
     /// so the same bits; the other patterns take the portable lanes.
     ///
@@ -549,13 +556,12 @@ impl TextureEval {
             let (u, v) = uv8_avx2(p, n);
             let one = s(1.0);
             let clamp30 = |x| mn(s(1_073_741_824.0), mx(s(-1_073_741_824.0), x));
-            // floor_i: truncation of the clamped value, one down for negative non-integers
+            // floor_i: the floor of the clamped value (`vroundps`; its bits but for −0.0, which
+            // stays −0.0 where `floor_i` gives +0.0: only ever subtracted from the value or
+            // compared, where the two give the same bits) and its conversion (exact)
             let floor_i = |x| {
-                let c = clamp30(x);
-                let ti = _mm256_cvttps_epi32(c);
-                let tf = _mm256_cvtepi32_ps(ti);
-                let mk = _mm256_cmp_ps::<_CMP_GT_OQ>(tf, c);
-                (_mm256_add_epi32(ti, _mm256_castps_si256(mk)), blend(tf, sub(tf, one), mk))
+                let f = _mm256_floor_ps(clamp30(x));
+                (_mm256_cvttps_epi32(f), f)
             };
             let (c1, c2) = (self.color, self.color2);
             let out = |r, g, b| [r, g, b];
@@ -699,7 +705,7 @@ impl TextureEval {
             let grain = value_noise!(add(mul(x, s(0.8)), s(31.0)), mul(y, s(12.0)), false);
             // fract(y + warp · 2.5)
             let q = add(y, mul(warp, s(2.5)));
-            let r = sub(q, _mm256_cvtepi32_ps(_mm256_cvttps_epi32(clamp30(q))));
+            let r = sub(q, _mm256_round_ps::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(clamp30(q)));
             // sin_turns(r)
             let big = s(12_582_912.0);
             let mut st = sub(r, sub(add(r, big), big));
