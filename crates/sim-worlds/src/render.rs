@@ -183,12 +183,8 @@ impl Renderer {
                 t.set_object_pose(o.position, Mat3::from_quat(o.rotation));
             }
         }
-        let noise_rows = textures
-            .iter()
-            .map(|t| {
-                t.baked_noise_parts().map(|(b, ..)| noise_quads(b))
-            })
-            .collect();
+        let noise_rows =
+            textures.iter().map(|t| t.baked_noise_parts().map(|(b, ..)| noise_quads(b))).collect();
         Renderer {
             prims,
             textures,
@@ -1978,7 +1974,8 @@ unsafe fn noise8_avx2_regs(
             // table): the texels of far surfaces are apart and not in L1. Values unchanged.
             let last = (BAKE as i32 - 1) * (BAKE as i32 + 1) + BAKE as i32 - 1;
             let next = _mm256_sub_epi32(_mm256_add_epi32(idx, idx), *prev);
-            let next = _mm256_min_epi32(_mm256_max_epi32(next, _mm256_setzero_si256()), _mm256_set1_epi32(last));
+            let next =
+                _mm256_min_epi32(_mm256_max_epi32(next, _mm256_setzero_si256()), _mm256_set1_epi32(last));
             *prev = idx;
             let mut at = [0i32; LANES];
             _mm256_storeu_si256(at.as_mut_ptr() as *mut __m256i, next);
@@ -2322,7 +2319,8 @@ mod tests {
                 }
                 let want: Vec<Vec3> = (0..LANES)
                     .map(|k| {
-                        let (pk, nk) = (Vec3::new(p[0][k], p[1][k], p[2][k]), Vec3::new(n[0][k], n[1][k], n[2][k]));
+                        let (pk, nk) =
+                            (Vec3::new(p[0][k], p[1][k], p[2][k]), Vec3::new(n[0][k], n[1][k], n[2][k]));
                         let a = nk.abs();
                         let uv = if a.z >= a.x && a.z >= a.y {
                             Vec2::new(pk.x, pk.y)
@@ -2358,8 +2356,16 @@ mod tests {
                         };
                         for k in 0..LANES {
                             for (c, w) in [want[k].x, want[k].y, want[k].z].into_iter().enumerate() {
-                                assert_eq!(plain[c][k].to_bits(), w.to_bits(), "{level:?} lane {k} {p:?} {n:?}");
-                                assert_eq!(ahead[c][k].to_bits(), w.to_bits(), "{level:?} lane {k} (prefetching)");
+                                assert_eq!(
+                                    plain[c][k].to_bits(),
+                                    w.to_bits(),
+                                    "{level:?} lane {k} {p:?} {n:?}"
+                                );
+                                assert_eq!(
+                                    ahead[c][k].to_bits(),
+                                    w.to_bits(),
+                                    "{level:?} lane {k} (prefetching)"
+                                );
                             }
                         }
                         checked += 1;
