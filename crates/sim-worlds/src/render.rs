@@ -2267,12 +2267,17 @@ mod tests {
     /// against the scalar bilinear lookup, lane by lane, at random points and at the texels of the
     /// tile's edges and wrap (negative, 0, BAKE − 1, BAKE, multiples), fractions 0 and near 1,
     /// all three projections; on a tile of random bytes (neighbours differ: one texel read
-    /// wrong changes the colour) and on the real tiles of the MiRo room. Every level.
+    /// wrong changes the colour) and on the real tiles of the MiRo room. (The AVX2 kernel is
+    /// one function whatever the level above AVX2; the portable level is the scalar lookup.)
     #[test]
-    fn baked_noise_packets_give_the_bits_of_the_scalar_lookup_at_every_level() {
-        use crate::texture::{BAKE, BAKE_RES, baked_bilinear};
-        use glam::Vec2;
+    #[cfg(target_arch = "x86_64")]
+    fn baked_noise_packets_give_the_bits_of_the_scalar_lookup() {
+        use crate::texture::{BAKE, BAKE_RES, baked_bilinear, solid_uv};
         use rand::{Rng, SeedableRng};
+        if !simd::Level::Avx2.supported() {
+            eprintln!("no AVX2 on this CPU: the AVX2 noise kernel is not run");
+            return;
+        }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let random: Vec<u8> = (0..BAKE * BAKE).map(|_| rng.random::<u8>()).collect();
         let mut tiles: Vec<(Vec<u8>, f32, Vec3, Vec3)> =
@@ -2284,7 +2289,6 @@ mod tests {
             }
         }
         assert!(tiles.len() >= 3);
-        let levels: Vec<_> = std::iter::once(simd::Level::Portable).chain(simd::levels()).collect();
         let b = BAKE as i32;
         let edges = [-2 * b - 1, -b, -1, 0, 1, b - 1, b, 3 * b - 1];
         let mut checked = 0usize;
@@ -2321,65 +2325,38 @@ mod tests {
                     .map(|k| {
                         let (pk, nk) =
                             (Vec3::new(p[0][k], p[1][k], p[2][k]), Vec3::new(n[0][k], n[1][k], n[2][k]));
-                        let a = nk.abs();
-                        let uv = if a.z >= a.x && a.z >= a.y {
-                            Vec2::new(pk.x, pk.y)
-                        } else if a.x >= a.y {
-                            Vec2::new(pk.y, pk.z)
-                        } else {
-                            Vec2::new(pk.x, pk.z)
-                        };
-                        c1.lerp(*c2, baked_bilinear(tile, uv * *inv))
+                        c1.lerp(*c2, baked_bilinear(tile, solid_uv(pk, nk) * *inv))
                     })
                     .collect();
-                for &level in &levels {
-                    #[cfg(target_arch = "x86_64")]
-                    if level >= simd::Level::Avx2 && simd::Level::Avx2.supported() {
-                        let tex = (&baked[..], *inv, *c1, *c2);
-                        // SAFETY: the CPU has AVX2 (checked above).
-                        let (plain, ahead) = unsafe {
-                            use std::arch::x86_64::*;
-                            let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
-                            let mut prev = _mm256_set1_epi32(round as i32 * 977 - 200_000);
-                            let c = noise8_avx2_regs(
-                                tex,
-                                &quads,
-                                [ld(&p[0]), ld(&p[1]), ld(&p[2])],
-                                [ld(&n[0]), ld(&n[1]), ld(&n[2])],
-                                Some(&mut prev),
-                            );
-                            let mut o = [[0f32; LANES]; 3];
-                            for (o, c) in o.iter_mut().zip(c) {
-                                _mm256_storeu_ps(o.as_mut_ptr(), c);
-                            }
-                            (noise8_avx2(tex, &quads, &p, &n), o)
-                        };
-                        for k in 0..LANES {
-                            for (c, w) in [want[k].x, want[k].y, want[k].z].into_iter().enumerate() {
-                                assert_eq!(
-                                    plain[c][k].to_bits(),
-                                    w.to_bits(),
-                                    "{level:?} lane {k} {p:?} {n:?}"
-                                );
-                                assert_eq!(
-                                    ahead[c][k].to_bits(),
-                                    w.to_bits(),
-                                    "{level:?} lane {k} (prefetching)"
-                                );
-                            }
-                        }
-                        checked += 1;
-                        continue;
+                let tex = (&baked[..], *inv, *c1, *c2);
+                // SAFETY: the CPU has AVX2 (checked at the start).
+                let (plain, ahead) = unsafe {
+                    use std::arch::x86_64::*;
+                    let ld = |v: &Lanes| _mm256_loadu_ps(v.as_ptr());
+                    let mut prev = _mm256_set1_epi32(round as i32 * 977 - 200_000);
+                    let c = noise8_avx2_regs(
+                        tex,
+                        &quads,
+                        [ld(&p[0]), ld(&p[1]), ld(&p[2])],
+                        [ld(&n[0]), ld(&n[1]), ld(&n[2])],
+                        Some(&mut prev),
+                    );
+                    let mut o = [[0f32; LANES]; 3];
+                    for (o, c) in o.iter_mut().zip(c) {
+                        _mm256_storeu_ps(o.as_mut_ptr(), c);
                     }
-                    // the portable build reads the tile by the scalar lookup itself
-                    let _ = level;
+                    (noise8_avx2(tex, &quads, &p, &n), o)
+                };
+                for k in 0..LANES {
+                    for (c, w) in [want[k].x, want[k].y, want[k].z].into_iter().enumerate() {
+                        assert_eq!(plain[c][k].to_bits(), w.to_bits(), "lane {k} {p:?} {n:?}");
+                        assert_eq!(ahead[c][k].to_bits(), w.to_bits(), "lane {k} (prefetching)");
+                    }
                 }
+                checked += 1;
             }
         }
-        let vector_levels = levels.iter().filter(|&&l| l >= simd::Level::Avx2).count();
-        if cfg!(target_arch = "x86_64") && simd::Level::Avx2.supported() {
-            assert_eq!(checked, 600 * tiles.len() * vector_levels);
-        }
+        assert_eq!(checked, 600 * tiles.len());
     }
 
     #[test]

@@ -238,14 +238,7 @@ impl TextureEval {
             let q = self.frame.0 * (p - self.frame.1);
             return self.chessboard(q.x, q.y);
         }
-        let a = n.abs();
-        let uv = if a.z >= a.x && a.z >= a.y {
-            Vec2::new(p.x, p.y)
-        } else if a.x >= a.y {
-            Vec2::new(p.y, p.z)
-        } else {
-            Vec2::new(p.x, p.z)
-        };
+        let uv = solid_uv(p, n);
         match self.kind {
             Kind::Flat | Kind::Chessboard => self.color,
             Kind::Checker => {
@@ -287,6 +280,20 @@ impl TextureEval {
                 }
             }
         }
+    }
+}
+
+/// The solid projection of the world point `p` with normal `n` onto texture coordinates: the
+/// plane across the normal's dominant axis (z first, then x, then y on ties).
+#[inline(always)]
+pub(crate) fn solid_uv(p: Vec3, n: Vec3) -> Vec2 {
+    let a = n.abs();
+    if a.z >= a.x && a.z >= a.y {
+        Vec2::new(p.x, p.y)
+    } else if a.x >= a.y {
+        Vec2::new(p.y, p.z)
+    } else {
+        Vec2::new(p.x, p.z)
     }
 }
 
