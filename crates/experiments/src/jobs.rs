@@ -138,6 +138,13 @@ impl JobStore {
     }
 }
 
+/// A running job's folder and the hash of its key (what its checkpoint must belong to).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct JobDir {
+    pub path: PathBuf,
+    pub fingerprint: String,
+}
+
 /// A study's jobs against its store: each job is either finished (its result loaded from a
 /// `complete.json`-marked folder with the same key) or still to run.
 #[derive(Debug)]
@@ -197,6 +204,19 @@ impl<'a, J: Sync, R: Serialize + DeserializeOwned + Send> JobPlan<'a, J, R> {
         label: impl Fn(&J) -> String + Sync,
         run: impl Fn(&J, &AtomicU64) -> Result<R> + Sync,
     ) -> Result<Vec<R>> {
+        self.run_in(params, steps, label, |j, _dir, p| run(j, p))
+    }
+
+    /// [`JobPlan::run`], giving `run` the job's folder too (created, with `job.json`) for what a
+    /// job keeps while it runs: its checkpoint ([`crate::job_checkpoint`]), removed once the
+    /// job's result is saved.
+    pub fn run_in(
+        self,
+        params: PoolParams,
+        steps: impl Fn(&J) -> u64,
+        label: impl Fn(&J) -> String + Sync,
+        run: impl Fn(&J, &JobDir, &AtomicU64) -> Result<R> + Sync,
+    ) -> Result<Vec<R>> {
         use rayon::prelude::*;
         let JobPlan { store, jobs, keys, mut done } = self;
         let todo: Vec<usize> = (0..jobs.len()).filter(|&i| done[i].is_none()).collect();
@@ -225,8 +245,16 @@ impl<'a, J: Sync, R: Serialize + DeserializeOwned + Send> JobPlan<'a, J, R> {
                 todo.par_iter()
                     .with_max_len(1)
                     .map(|&i| {
-                        let res = run(&jobs[i], &progress).and_then(|r| {
+                        let res = store.begin(&keys[i], &Value::Null).and_then(|path| {
+                            let dir = JobDir { path, fingerprint: hash_key(&keys[i]) };
+                            let r = run(&jobs[i], &dir, &progress)?;
                             store.save(&keys[i], &r)?;
+                            let ckpt = dir.path.join(crate::job_checkpoint::CHECKPOINT);
+                            if ckpt.exists() {
+                                std::fs::remove_file(&ckpt).with_context(|| {
+                                    format!("removing the finished job's {}", ckpt.display())
+                                })?;
+                            }
                             Ok(r)
                         });
                         (i, res.with_context(|| format!("job {}", label(&jobs[i]))))

@@ -16,6 +16,7 @@ use std::path::PathBuf;
 
 pub mod brabo;
 pub mod envs;
+pub mod job_checkpoint;
 pub mod jobs;
 pub mod plot;
 pub mod q_vs_dqn;
@@ -89,6 +90,31 @@ pub struct RunArgs {
     /// No progress bars (tests, logs).
     #[arg(long)]
     pub no_progress: bool,
+    /// Write a job's checkpoint every this many minutes of its training (0: only when stopping),
+    /// so that a stopped run continues mid-job; results do not depend on it.
+    /// (Default 30; simnav and uav, whose jobs are long.)
+    #[arg(long, value_parser = parse_minutes)]
+    #[serde(default)]
+    pub checkpoint_minutes: Option<f64>,
+    /// Stop training after this many minutes: every running job writes its checkpoint and stops;
+    /// the same command continues the run (e.g. inside a batch system's time limit).
+    #[arg(long, value_parser = parse_minutes)]
+    #[serde(default)]
+    pub stop_after_minutes: Option<f64>,
+    /// Stop every job after this many training steps, with a checkpoint (tests).
+    #[arg(long, hide = true)]
+    #[serde(default)]
+    pub stop_at_step: Option<u64>,
+}
+
+/// Minutes between a job's checkpoints when `--checkpoint-minutes` is not given.
+pub const DEFAULT_CHECKPOINT_MINUTES: f64 = 30.0;
+
+fn parse_minutes(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(m) if m.is_finite() && (0.0..=1e6).contains(&m) => Ok(m),
+        _ => Err(format!("`{s}`: expected minutes, a number in [0, 1000000]")),
+    }
 }
 
 impl RunArgs {
@@ -114,6 +140,39 @@ impl RunArgs {
     /// Whether to draw progress bars.
     pub fn progress(&self) -> bool {
         !self.no_progress
+    }
+
+    /// The checkpoint of a job in `dir` as the flags ask (`started`: when the command started,
+    /// from which `--stop-after-minutes` counts).
+    pub fn job_checkpoint(
+        &self,
+        dir: &jobs::JobDir,
+        started: std::time::Instant,
+    ) -> job_checkpoint::JobCheckpoint {
+        use job_checkpoint::StopAt;
+        let stop = match (self.stop_at_step, self.stop_after_minutes) {
+            (Some(s), _) => Some(StopAt::Step(s)),
+            (None, Some(m)) => Some(StopAt::Time(started + std::time::Duration::from_secs_f64(m * 60.0))),
+            (None, None) => None,
+        };
+        let every_s = self.checkpoint_minutes.unwrap_or(DEFAULT_CHECKPOINT_MINUTES) * 60.0;
+        job_checkpoint::JobCheckpoint::in_dir(&dir.path, &dir.fingerprint, every_s, stop)
+    }
+
+    /// Refuse the checkpoint flags in a study whose jobs do not checkpoint mid-job (they take
+    /// minutes; a stopped run redoes only its unfinished jobs).
+    pub fn refuse_job_checkpoints(&self, study: &str) -> anyhow::Result<()> {
+        let given = [
+            ("--checkpoint-minutes", self.checkpoint_minutes.is_some()),
+            ("--stop-after-minutes", self.stop_after_minutes.is_some()),
+            ("--stop-at-step", self.stop_at_step.is_some()),
+        ];
+        if let Some((flag, _)) = given.iter().find(|(_, g)| *g) {
+            anyhow::bail!(
+                "{flag}: {study}'s jobs do not checkpoint mid-job (only simnav's and uav's do); a stopped {study} run redoes its unfinished jobs"
+            );
+        }
+        Ok(())
     }
 
     /// The output folder: `--out`, or [`crate::results::default_out`] under the workspace (the

@@ -210,7 +210,7 @@ pub struct LossRow {
 
 /// Mean TD loss and Q over bins of `every` environment steps (a bin closes at a multiple of
 /// `every` and at the end of the run, if it holds any gradient step).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LossBins {
     pub every: u64,
     /// `(end step, mean loss, mean Q)` per closed bin.
@@ -296,7 +296,27 @@ pub fn save_run<O: ObsBytes + Clone>(
     obs: &O,
     fingerprint: &str,
 ) -> Result<(), TrainError> {
-    let mut s = Sections::default();
+    save_run_with(path, agent, env, counters, obs, fingerprint, Sections::default())
+}
+
+/// [`save_run`] with `extra` sections of the caller's beside the run's (e.g. the state of its
+/// callbacks, read back by [`load_run_with`]). Their names must start with `extra.`, so that they
+/// cannot overwrite the run's own sections.
+pub fn save_run_with<O: ObsBytes + Clone>(
+    path: &Path,
+    agent: &dyn Agent<O>,
+    env: &dyn Env<Obs = O, Action = usize>,
+    counters: &Counters,
+    obs: &O,
+    fingerprint: &str,
+    extra: Sections,
+) -> Result<(), TrainError> {
+    if let Some(name) = extra.map.keys().find(|k| !k.starts_with("extra.")) {
+        return Err(TrainError::Config(format!(
+            "checkpoint section `{name}`: a caller's section must be named `extra.*`"
+        )));
+    }
+    let mut s = extra;
     let meta = serde_json::json!({
         "version": 2,
         "fingerprint": fingerprint,
@@ -327,7 +347,21 @@ where
     E: Env<Action = usize>,
     E::Obs: ObsBytes,
 {
-    let s = Sections::read(path)?;
+    load_run_with(path, agent, env, fingerprint).map(|(r, _)| r)
+}
+
+/// [`load_run`] of a [`save_run_with`] checkpoint: also returns its `extra.*` sections.
+pub fn load_run_with<E>(
+    path: &Path,
+    agent: &mut dyn Agent<E::Obs>,
+    env: &mut E,
+    fingerprint: &str,
+) -> Result<(Resume<E::Obs>, Sections), TrainError>
+where
+    E: Env<Action = usize>,
+    E::Obs: ObsBytes,
+{
+    let mut s = Sections::read(path)?;
     let bad = |msg: String| CheckpointError::Malformed { path: path.to_path_buf(), msg };
     let meta: serde_json::Value =
         serde_json::from_slice(s.get(path, "meta")?).map_err(|e| bad(format!("meta: {e}")))?;
@@ -348,7 +382,8 @@ where
     agent.load(&s, path)?;
     env.restore(s.get(path, "env")?)?;
     let obs = E::Obs::from_bytes(s.get(path, "obs")?).ok_or_else(|| bad("obs".into()))?;
-    Ok(Resume { counters, obs })
+    s.map.retain(|k, _| k.starts_with("extra."));
+    Ok((Resume { counters, obs }, s))
 }
 
 /// Resume a run into `dir`: read and validate the checkpoint at `path` into `agent` and `env`

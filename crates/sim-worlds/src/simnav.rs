@@ -32,6 +32,7 @@ use glam::{Quat, Vec2, Vec3};
 use parry3d::math::Pose;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rl_core::checkpoint::EpisodeLog;
 use rl_core::{Env, EnvError, Space, Step};
 use robots::Pose2;
 use serde::{Deserialize, Serialize};
@@ -508,6 +509,8 @@ pub struct SimnavEnv {
     steps: usize,
     live: bool,
     route: Route,
+    /// The episode's stream and actions, for snapshots.
+    log: EpisodeLog,
 }
 
 impl std::fmt::Debug for SimnavEnv {
@@ -577,6 +580,7 @@ impl SimnavEnv {
             pose: Pose2::default(),
             steps: 0,
             live: false,
+            log: EpisodeLog::default(),
         };
         // a start pose must exist
         let mut probe = ChaCha8Rng::seed_from_u64(seed ^ 0xabcd);
@@ -711,6 +715,7 @@ impl Env for SimnavEnv {
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
+        self.log.begin(&self.rng);
         if self.config.map == MapKind::Generic && self.config.map_per_episode {
             let map_seed = self.rng.random::<u64>();
             let m = generate_map(&self.config.generic, map_seed)
@@ -755,6 +760,41 @@ impl Env for SimnavEnv {
         if terminated || truncated {
             self.live = false;
         }
+        self.log.push(action);
         Ok(Step { obs: self.observe(), reward, terminated, truncated })
+    }
+
+    /// The stream at the episode's reset and its actions: a reset draws the map (Generic, one per
+    /// episode) and the start from the stream, and a step is a function of the pose and the
+    /// action, so replaying them restores the episode bit for bit.
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        Some(self.log.to_bytes(&self.rng))
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        let r = EpisodeLog::decode(bytes)
+            .ok_or_else(|| EnvError::Other("simnav snapshot is malformed (not an episode log)".into()))?;
+        match r.episode {
+            None => {
+                self.rng = r.rng.clone();
+                self.log = EpisodeLog::default();
+                self.live = false;
+                self.steps = 0;
+            }
+            Some((start, actions)) => {
+                self.rng = start;
+                self.reset(None)?;
+                for &a in &actions {
+                    self.step(a as usize)?;
+                }
+            }
+        }
+        if self.rng != r.rng {
+            return Err(EnvError::Other(
+                "simnav snapshot does not replay to its stream: it was taken from another configuration"
+                    .into(),
+            ));
+        }
+        Ok(())
     }
 }

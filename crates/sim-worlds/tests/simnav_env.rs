@@ -242,3 +242,44 @@ fn bad_scenes_and_settings_are_clear_errors() {
     let e = generate_map(&tight, 0).unwrap_err().to_string();
     assert!(e.contains("generic.block_m"), "{e}");
 }
+
+#[test]
+fn a_snapshot_restores_the_episode_bit_for_bit_with_a_map_per_episode() {
+    // short episodes with collisions: the cut falls inside the second or third map
+    let conf = SimnavConfig {
+        map: MapKind::Generic,
+        image: 12,
+        max_steps: 9,
+        map_per_episode: true,
+        generic: GenericMapConfig { blocks: 5, ..GenericMapConfig::default() },
+        ..SimnavConfig::default()
+    };
+    let n = conf.n_actions();
+    let actions: Vec<usize> = (0..60).map(|i| (i * 5 + 1) % n).collect();
+    let drive = |env: &mut FrameStack<SimnavEnv>, acts: &[usize], live: &mut bool| {
+        let mut out = Vec::new();
+        for &a in acts {
+            if !*live {
+                out.extend(env.reset(None).expect("reset").iter().map(|v| u64::from(v.to_bits())));
+                *live = true;
+            }
+            let s = env.step(a).expect("step");
+            out.extend(s.obs.iter().map(|v| u64::from(v.to_bits())));
+            out.push(s.reward.to_bits());
+            *live = !(s.terminated || s.truncated);
+        }
+        out
+    };
+    for cut in [0, 13, 31] {
+        let mut a = FrameStack::new(SimnavEnv::new(conf.clone(), 21).unwrap(), 4);
+        a.reset(Some(21)).expect("reset");
+        let mut live_a = true;
+        drive(&mut a, &actions[..cut], &mut live_a);
+        let snap = a.snapshot().expect("a snapshot");
+        let mut b = FrameStack::new(SimnavEnv::new(conf.clone(), 21).unwrap(), 4);
+        b.restore(&snap).expect("restore");
+        let mut live_b = live_a;
+        let rest = &actions[cut..];
+        assert_eq!(drive(&mut b, rest, &mut live_b), drive(&mut a, rest, &mut live_a), "cut {cut}");
+    }
+}

@@ -149,3 +149,47 @@ fn bad_config_is_a_clear_error() {
         UavEnv::new(UavConfig { course: "no_such_course".into(), ..small_config() }, 0).expect_err("course");
     assert!(e.to_string().contains("no_such_course"), "{e}");
 }
+
+/// Step `env` through `actions` (resetting after each episode's end), recording every
+/// observation and reward as bits.
+fn drive<E: Env<Obs = Vec<f32>, Action = usize>>(
+    env: &mut E,
+    actions: &[usize],
+    live: &mut bool,
+) -> Vec<u64> {
+    let mut out = Vec::new();
+    for &a in actions {
+        if !*live {
+            out.extend(env.reset(None).expect("reset").iter().map(|v| u64::from(v.to_bits())));
+            *live = true;
+        }
+        let s = env.step(a).expect("step");
+        out.extend(s.obs.iter().map(|v| u64::from(v.to_bits())));
+        out.push(s.reward.to_bits());
+        *live = !(s.terminated || s.truncated);
+    }
+    out
+}
+
+#[test]
+fn a_snapshot_restores_the_flight_mid_episode_bit_for_bit() {
+    let actions: Vec<usize> = (0..40).map(|i| (i * 7 + 3) % 9).collect();
+    for cut in [0, 5, 17] {
+        let mut a = UavEnv::new(small_config(), 4).expect("env");
+        a.reset(Some(4)).expect("reset");
+        let mut live_a = true;
+        drive(&mut a, &actions[..cut], &mut live_a);
+        let snap = a.snapshot().expect("a snapshot");
+        let mut b = UavEnv::new(small_config(), 4).expect("env");
+        b.restore(&snap).expect("restore");
+        assert_eq!(b.steps(), a.steps(), "cut {cut}");
+        assert_eq!(b.route(), a.route(), "cut {cut}: the replayed route");
+        assert_eq!(b.flight().pose(), a.flight().pose(), "cut {cut}");
+        let mut live_b = live_a;
+        let rest = &actions[cut..];
+        assert_eq!(drive(&mut b, rest, &mut live_b), drive(&mut a, rest, &mut live_a), "cut {cut}");
+    }
+    let mut fresh = UavEnv::new(small_config(), 4).expect("env");
+    let e = fresh.restore(&[1, 2, 3]).expect_err("garbage");
+    assert!(e.to_string().contains("uav snapshot is malformed"), "{e}");
+}

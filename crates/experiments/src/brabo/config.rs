@@ -268,6 +268,7 @@ impl BraboConfig {
 
     /// The configuration for `args`: the size's preset, then every value the arguments set.
     pub fn from_args(args: &Args) -> Result<Self> {
+        args.run.refuse_job_checkpoints("brabo")?;
         let size = args.run.size().as_str();
         let mut c = BraboConfig::for_size(size)?;
         c.seeds = args.run.seed_list(c.seeds.len() as u64);

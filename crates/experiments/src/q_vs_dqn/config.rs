@@ -269,6 +269,7 @@ impl Plan {
 
     /// The plan for `args`: the size's preset, then every value the arguments set.
     pub fn from_args(args: &Args) -> Result<Plan> {
+        args.run.refuse_job_checkpoints("q-vs-dqn")?;
         let mut plan = Plan::for_size(args.run.size().as_str())?;
         plan.obs = args.obs.modes();
         plan.seeds = args.run.seed_list(plan.seeds.len() as u64);

@@ -324,6 +324,7 @@ impl Plan {
 
     /// The plan for `args`: the size's preset, then every value the arguments set.
     pub fn from_args(args: &Args) -> Result<Plan> {
+        args.run.refuse_job_checkpoints("robobo")?;
         let mut p = Plan::for_size(args.run.size().as_str())?;
         p.tasks = args.task.tasks();
         p.seeds = args.run.seed_list(p.seeds.len() as u64);

@@ -3,6 +3,7 @@
 //! thread, so its result does not depend on how many jobs run at once.
 
 use super::config::{Plan, Policy, stream};
+use crate::job_checkpoint::{JobCheckpoint, PersistentCallback, train_job};
 use anyhow::{Context, Result};
 use rl_core::FrameStack;
 use rl_core::agent::Transition;
@@ -10,7 +11,7 @@ use rl_core::callbacks::{LossBins, LossRow};
 use rl_core::dqn::Dqn;
 use rl_core::train::{
     Budget, Callback, Control, Ctx, EpisodeEnd, EvalHook, EvalPlan, EvalSeeds, Explore, Plan as RunPlan,
-    TrainError, evaluate_with, mean_std, train,
+    TrainError, evaluate_with, mean_std,
 };
 use serde::{Deserialize, Serialize};
 use sim_worlds::record::Route;
@@ -77,8 +78,13 @@ pub struct JobResult {
     pub episodes: Vec<EpisodeRow>,
     pub loss: Vec<LossRow>,
     pub tests: Vec<MapTest>,
+    /// Training seconds, over every process that worked on the job (see `resumed_at`).
     pub train_s: f64,
+    /// Training and test seconds.
     pub wall_s: f64,
+    /// Training steps at which the job continued from its checkpoint (none: trained in one go).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub resumed_at: Vec<u64>,
 }
 
 impl JobResult {
@@ -90,6 +96,16 @@ impl JobResult {
 struct Recorder<'a> {
     episodes: Vec<EpisodeRow>,
     progress: &'a AtomicU64,
+}
+
+impl PersistentCallback<Vec<f32>> for Recorder<'_> {
+    fn save_state(&self) -> Vec<u8> {
+        serde_json::to_vec(&self.episodes).unwrap_or_default()
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        self.episodes = serde_json::from_slice(bytes).map_err(|e| format!("training episodes: {e}"))?;
+        Ok(())
+    }
 }
 
 impl Callback<Vec<f32>> for Recorder<'_> {
@@ -182,8 +198,7 @@ pub fn test_policy(
 }
 
 /// Train, then test.
-pub fn run_job(plan: &Plan, spec: JobSpec, progress: &AtomicU64) -> Result<JobResult> {
-    let t0 = Instant::now();
+pub fn run_job(plan: &Plan, spec: JobSpec, ckpt: &JobCheckpoint, progress: &AtomicU64) -> Result<JobResult> {
     let pol = spec.policy;
     let mut env = make_env(plan, pol.train_map(), pol, false, stream(spec.seed, 1))?;
     let cfg = plan.agent(pol, spec.gamma, spec.dueling)?;
@@ -196,8 +211,16 @@ pub fn run_job(plan: &Plan, spec: JobSpec, progress: &AtomicU64) -> Result<JobRe
     };
     let mut rec = Recorder { episodes: Vec::new(), progress };
     let mut loss = LossBins::new(plan.curve_every);
-    train(&mut agent, &mut env, &run, &mut [&mut rec, &mut loss])?;
-    let train_s = t0.elapsed().as_secs_f64();
+    let trained = train_job(
+        &mut agent,
+        &mut env,
+        &run,
+        &mut [("episodes", &mut rec), ("loss", &mut loss)],
+        ckpt,
+        progress,
+    )?;
+    let train_s = trained.train_s;
+    let tested = Instant::now();
     let mut tests = Vec::new();
     for map in spec.test_maps() {
         tests.push(test_policy(plan, pol, map, &mut agent, progress)?);
@@ -208,7 +231,8 @@ pub fn run_job(plan: &Plan, spec: JobSpec, progress: &AtomicU64) -> Result<JobRe
         loss: loss.to_rows(),
         tests,
         train_s,
-        wall_s: t0.elapsed().as_secs_f64(),
+        wall_s: train_s + tested.elapsed().as_secs_f64(),
+        resumed_at: trained.resumed_at,
     })
 }
 

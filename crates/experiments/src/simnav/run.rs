@@ -78,11 +78,11 @@ pub fn run(args: &Args) -> Result<()> {
         plan.eval_episodes,
         plan.eval_steps
     );
-    let jobs = pool.run(
+    let jobs = pool.run_in(
         PoolParams { threads: plan.threads, progress: args.run.progress() },
         |s| job::job_steps(&plan, s),
         |s| s.key(),
-        |&s, progress| job::run_job(&plan, s, progress),
+        |&s, dir, progress| job::run_job(&plan, s, &args.run.job_checkpoint(dir, t0), progress),
     )?;
 
     let sum = report::Summary::of(&plan, &jobs);

@@ -4,14 +4,13 @@
 //! does not depend on how many jobs run at once.
 
 use super::config::{Learner, Plan, SceneKey, stream};
+use crate::job_checkpoint::{JobCheckpoint, PersistentCallback, train_job};
 use anyhow::{Context, Result, anyhow};
 use rl_core::Env;
 use rl_core::agent::{Agent, Phase, Transition};
 use rl_core::callbacks::{LossBins, LossRow};
 use rl_core::dqn::{Dqn, argmax};
-use rl_core::train::{
-    Budget, Callback, Control, Ctx, EpisodeEnd, Explore, Plan as RunPlan, TrainError, train,
-};
+use rl_core::train::{Budget, Callback, Control, Ctx, EpisodeEnd, Explore, Plan as RunPlan, TrainError};
 use serde::{Deserialize, Serialize};
 use sim_worlds::uav::{Outcome, UavEnv};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -124,8 +123,13 @@ pub struct JobResult {
     pub episodes: Vec<EpisodeRow>,
     pub loss: Vec<LossRow>,
     pub tests: Vec<SceneTest>,
+    /// Training seconds, over every process that worked on the job (see `resumed_at`).
     pub train_s: f64,
+    /// Training and test seconds.
     pub wall_s: f64,
+    /// Training steps at which the job continued from its checkpoint (none: trained in one go).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub resumed_at: Vec<u64>,
 }
 
 impl JobResult {
@@ -138,6 +142,17 @@ struct Recorder<'a> {
     episodes: Vec<EpisodeRow>,
     last_positive: bool,
     progress: &'a AtomicU64,
+}
+
+impl PersistentCallback<Vec<f32>> for Recorder<'_> {
+    fn save_state(&self) -> Vec<u8> {
+        serde_json::to_vec(&(&self.episodes, self.last_positive)).unwrap_or_default()
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
+        (self.episodes, self.last_positive) =
+            serde_json::from_slice(bytes).map_err(|e| format!("training episodes: {e}"))?;
+        Ok(())
+    }
 }
 
 impl Callback<Vec<f32>> for Recorder<'_> {
@@ -236,8 +251,7 @@ pub fn new_agent(plan: &Plan, spec: &JobSpec) -> Result<Dqn> {
 }
 
 /// Train, then test in the three scenes.
-pub fn run_job(plan: &Plan, spec: JobSpec, progress: &AtomicU64) -> Result<JobResult> {
-    let t0 = Instant::now();
+pub fn run_job(plan: &Plan, spec: JobSpec, ckpt: &JobCheckpoint, progress: &AtomicU64) -> Result<JobResult> {
     let mut env = make_env(plan, SceneKey::Train, stream(spec.seed, 1))?;
     let mut agent = new_agent(plan, &spec)?;
     let schedule = agent.cfg.epsilon_schedule(plan.train_steps);
@@ -248,8 +262,16 @@ pub fn run_job(plan: &Plan, spec: JobSpec, progress: &AtomicU64) -> Result<JobRe
     };
     let mut rec = Recorder { episodes: Vec::new(), last_positive: false, progress };
     let mut loss = LossBins::new(plan.curve_every);
-    train(&mut agent, &mut env, &run, &mut [&mut rec, &mut loss])?;
-    let train_s = t0.elapsed().as_secs_f64();
+    let trained = train_job(
+        &mut agent,
+        &mut env,
+        &run,
+        &mut [("episodes", &mut rec), ("loss", &mut loss)],
+        ckpt,
+        progress,
+    )?;
+    let train_s = trained.train_s;
+    let tested = Instant::now();
     let mut tests = Vec::new();
     for scene in SceneKey::ALL {
         tests.push(test_scene(plan, scene, &mut agent, progress)?);
@@ -260,7 +282,8 @@ pub fn run_job(plan: &Plan, spec: JobSpec, progress: &AtomicU64) -> Result<JobRe
         loss: loss.to_rows(),
         tests,
         train_s,
-        wall_s: t0.elapsed().as_secs_f64(),
+        wall_s: train_s + tested.elapsed().as_secs_f64(),
+        resumed_at: trained.resumed_at,
     })
 }
 

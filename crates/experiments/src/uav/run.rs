@@ -65,11 +65,11 @@ pub fn run(args: &Args) -> Result<()> {
         plan.train_steps,
         plan.eval_episodes,
     );
-    let jobs = pool.run(
+    let jobs = pool.run_in(
         PoolParams { threads: plan.threads, progress: args.run.progress() },
         |_| job::job_steps(&plan),
         |s| s.key(),
-        |&s, progress| job::run_job(&plan, s, progress),
+        |&s, dir, progress| job::run_job(&plan, s, &args.run.job_checkpoint(dir, t0), progress),
     )?;
 
     let sum = report::Summary::of(&plan, &jobs);

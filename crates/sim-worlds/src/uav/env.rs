@@ -25,6 +25,7 @@ use crate::uav::observe::{Observation, UavObserver};
 use crate::world::World;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rl_core::checkpoint::EpisodeLog;
 use rl_core::{Env, EnvError, Space, Step};
 use robots::quadrotor::UavState;
 
@@ -177,6 +178,8 @@ pub struct UavEnv {
     outcome: Option<Outcome>,
     /// Poses of the body at each step end of the current episode (start first).
     route: Vec<glam::Vec3>,
+    /// The episode's stream and actions, for snapshots.
+    log: EpisodeLog,
 }
 
 impl std::fmt::Debug for UavEnv {
@@ -212,6 +215,7 @@ impl UavEnv {
             live: false,
             outcome: None,
             route: Vec::new(),
+            log: EpisodeLog::default(),
         })
     }
 
@@ -287,6 +291,7 @@ impl Env for UavEnv {
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
+        self.log.begin(&self.rng);
         let j = self.config.start_jitter_m;
         let jy = self.config.start_yaw_jitter_deg.to_radians();
         let dy = if j > 0.0 { self.rng.random_range(-j..=j) } else { 0.0 };
@@ -327,6 +332,42 @@ impl Env for UavEnv {
             self.outcome = Some(Outcome::TimeLimit);
         }
         self.live = !(terminated || truncated);
+        self.log.push(action);
         Ok(Step { obs: self.obs()?, reward, terminated, truncated })
+    }
+
+    /// The stream at the episode's reset and its actions: a flight is rebuilt at each reset
+    /// ([`Flight::reset`]) and then a pure function of its actions, so replaying them restores the
+    /// rapier world bit for bit.
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        Some(self.log.to_bytes(&self.rng))
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
+        let r = EpisodeLog::decode(bytes)
+            .ok_or_else(|| EnvError::Other("uav snapshot is malformed (not an episode log)".into()))?;
+        match r.episode {
+            None => {
+                self.rng = r.rng.clone();
+                self.log = EpisodeLog::default();
+                self.live = false;
+                self.steps = 0;
+                self.outcome = None;
+                self.route.clear();
+            }
+            Some((start, actions)) => {
+                self.rng = start;
+                self.reset(None)?;
+                for &a in &actions {
+                    self.step(a as usize)?;
+                }
+            }
+        }
+        if self.rng != r.rng {
+            return Err(EnvError::Other(
+                "uav snapshot does not replay to its stream: it was taken from another configuration".into(),
+            ));
+        }
+        Ok(())
     }
 }
