@@ -108,8 +108,13 @@ struct Saving<'h, 'a, O> {
     interrupted: Option<u64>,
 }
 
+/// One checkpoint written at a time in a process: writing one holds a second copy of the job's
+/// replay for a moment, and parallel jobs reach their checkpoints together.
+static WRITING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 impl<O: ObsBytes + Clone> Saving<'_, '_, O> {
     fn save(&mut self, cx: &Ctx<'_, O>) -> Result<(), TrainError> {
+        let _one_at_a_time = WRITING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         let mut extra = Sections::default();
         for (name, hook) in self.hooks.iter() {
             extra.put(&hook_section(name), hook.save_state());

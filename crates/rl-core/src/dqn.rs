@@ -699,12 +699,14 @@ impl Agent<Vec<f32>> for Dqn {
         let opt = serde_json::to_vec(&self.opt).map_err(|e| AgentError::Other(format!("optimizer: {e}")))?;
         s.put("optimizer", opt);
         s.put("rng.agent", checkpoint::rng_bytes(&self.rng));
-        let rp = self.replay.to_parts();
+        // the observations straight from the buffer: one copy of a replay that can be gigabytes
+        let rp = self.replay.to_parts_without_observations();
         let rmeta =
             serde_json::json!({"capacity": rp.capacity, "obs_dim": rp.obs_dim, "pos": rp.pos, "len": rp.len});
         s.put("replay.meta", rmeta.to_string().into_bytes());
-        s.put("replay.obs", checkpoint::f32_bytes(&rp.obs));
-        s.put("replay.next_obs", checkpoint::f32_bytes(&rp.next_obs));
+        let (obs, next_obs) = self.replay.observations();
+        s.put("replay.obs", checkpoint::f32_bytes(obs));
+        s.put("replay.next_obs", checkpoint::f32_bytes(next_obs));
         s.put("replay.actions", checkpoint::u32_bytes(&rp.actions));
         s.put("replay.rewards", checkpoint::f32_bytes(&rp.rewards));
         s.put("replay.flags", rp.flags);

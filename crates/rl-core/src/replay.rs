@@ -241,6 +241,28 @@ impl ReplayBuffer {
         self.sample_with(batch, seq_len, out);
     }
 
+    /// The stored observations and next observations (`len × obs_dim` each, ring order), for
+    /// checkpoints that should not copy a large buffer twice.
+    pub fn observations(&self) -> (&[f32], &[f32]) {
+        (&self.obs, &self.next_obs)
+    }
+
+    /// [`ReplayBuffer::to_parts`] without the observations ([`ReplayBuffer::observations`]).
+    pub fn to_parts_without_observations(&self) -> ReplayParts {
+        ReplayParts {
+            capacity: self.capacity,
+            obs_dim: self.obs_dim,
+            pos: self.pos,
+            len: self.len,
+            obs: Vec::new(),
+            next_obs: Vec::new(),
+            actions: self.actions.clone(),
+            rewards: self.rewards.clone(),
+            flags: self.flags.clone(),
+            rng: self.rng.clone(),
+        }
+    }
+
     /// Take the buffer apart (for checkpoints).
     pub fn to_parts(&self) -> ReplayParts {
         ReplayParts {
