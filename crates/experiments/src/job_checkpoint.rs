@@ -207,6 +207,14 @@ where
 {
     use anyhow::Context;
     let t0 = Instant::now();
+    if let Some(StopAt::Time(t)) = ckpt.stop
+        && t0 >= t
+    {
+        // a job the pool reaches after the stop time does not start (nor write a checkpoint)
+        anyhow::bail!(
+            "not started: the run's stop time (--stop-after-minutes) had passed; run the same command again to continue"
+        );
+    }
     let mut earlier_s = 0.0;
     let mut resumed_at = Vec::new();
     let resume = if ckpt.path.exists() {

@@ -154,3 +154,13 @@ fn studies_without_mid_job_checkpoints_refuse_the_flags() {
     assert!(format!("{e:#}").contains("--checkpoint-minutes: robobo's jobs"), "{e:#}");
     assert!(!d.exists(), "nothing was written");
 }
+
+#[test]
+fn jobs_reached_after_the_stop_time_do_not_start() {
+    let d = tmp("late");
+    let run = RunArgs { stop_after_minutes: Some(0.0), ..run_args(&d, None) };
+    let e = simnav::run(&simnav::Args { run, ..simnav::Args::default() }).expect_err("past its stop time");
+    assert!(format!("{e:#}").contains("not started: the run's stop time"), "{e:#}");
+    assert_eq!(checkpoints(&d), 0, "no job wrote a checkpoint");
+    std::fs::remove_dir_all(&d).ok();
+}
