@@ -592,7 +592,7 @@ impl Dqn {
             if !self.cfg.continue_on_non_finite {
                 let what = if !loss.is_finite() {
                     Some("loss")
-                } else if !self.online.params().iter().all(|v| v.is_finite()) {
+                } else if !all_finite(self.online.params()) {
                     Some("parameter")
                 } else {
                     None
@@ -780,6 +780,14 @@ impl Agent<Vec<f32>> for Dqn {
 /// Returns the norm before clipping.
 pub fn clip_grad_norm(grads: &mut [f32], max_norm: f32) -> f32 {
     nets::clip_grad_norm_slice(grads, max_norm)
+}
+
+/// Whether every value is finite (what `v.iter().all(|x| x.is_finite())` says), by blocks of 256
+/// values scanned without a branch per value (the loop vectorises; the per-value form does not,
+/// and it ran over every parameter after each gradient step).
+pub fn all_finite(v: &[f32]) -> bool {
+    const EXP: u32 = 0x7f80_0000;
+    v.chunks(256).all(|c| c.iter().fold(0u32, |m, x| m | u32::from(x.to_bits() & EXP == EXP)) == 0)
 }
 
 /// Index of the largest value (lowest index on ties; NaN never wins).

@@ -155,8 +155,9 @@ impl ReplayBuffer {
                 out.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
             }
         } else {
+            out.obs.reserve(idx.len() * seq_len * d);
             for &i in idx {
-                self.window(i, seq_len, &mut out.obs);
+                self.window_frames(i, seq_len, 0, &mut out.obs);
             }
         }
         out.actions.extend(idx.iter().map(|&i| self.actions[i] as usize));
@@ -174,10 +175,9 @@ impl ReplayBuffer {
                 out.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
             }
         } else {
+            out.reserve(idx.len() * seq_len * d);
             for &i in idx {
-                let start = out.len();
-                self.window(i, seq_len, out);
-                out.drain(start..start + d);
+                self.window_frames(i, seq_len, 1, out);
                 out.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
             }
         }
@@ -202,30 +202,25 @@ impl ReplayBuffer {
 
     /// The observation window of `seq_len` steps ending at transition `i` (oldest first), padded at
     /// the episode's (or the buffer's) start by repeating the first available observation — the
-    /// same windows the acting loop builds (see [`History`]).
-    fn window(&self, i: usize, seq_len: usize, out: &mut Vec<f32>) {
+    /// same windows the acting loop builds (see [`History`]) — appended to `out` from its frame
+    /// `skip` on (`skip == 1`: all but the oldest, for the next-state window).
+    fn window_frames(&self, i: usize, seq_len: usize, skip: usize, out: &mut Vec<f32>) {
         let d = self.obs_dim;
         let oldest = self.oldest();
-        // Walk back while the previous transition is stored and did not end an episode.
-        let mut idx = Vec::with_capacity(seq_len);
-        let mut j = i;
-        idx.push(j);
-        while idx.len() < seq_len {
-            if j == oldest {
-                break;
-            }
-            let prev = (j + self.capacity - 1) % self.capacity;
+        // Walk back while the previous transition is stored and did not end an episode: `first`
+        // is the window's oldest stored transition, `stored` how many it holds (`first..=i`).
+        let (mut first, mut stored) = (i, 1);
+        while stored < seq_len && first != oldest {
+            let prev = (first + self.capacity - 1) % self.capacity;
             if self.flags[prev] & EPISODE_END != 0 {
                 break;
             }
-            j = prev;
-            idx.push(j);
+            first = prev;
+            stored += 1;
         }
-        let first = *idx.last().unwrap_or(&i);
-        for _ in idx.len()..seq_len {
-            out.extend_from_slice(&self.obs[first * d..(first + 1) * d]);
-        }
-        for &k in idx.iter().rev() {
+        let pad = seq_len - stored;
+        for t in skip..seq_len {
+            let k = if t < pad { first } else { (first + t - pad) % self.capacity };
             out.extend_from_slice(&self.obs[k * d..(k + 1) * d]);
         }
     }

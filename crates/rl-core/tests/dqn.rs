@@ -198,6 +198,75 @@ fn replay_ring_and_sequences() {
     assert_eq!(x, y);
 }
 
+/// The windows of `gather` and `gather_next` against the rule they implement, computed here from
+/// a record of every push (the reference: walk back from the sampled transition while the
+/// previous one is still stored and did not end an episode, pad with the oldest frame found; the
+/// next-state window drops its oldest frame and ends at the next observation): random episode
+/// lengths (1 to 9 steps), a ring of 23 transitions overwritten several times, window lengths 1
+/// to 6, observations of 3 values, every stored index.
+#[test]
+fn replay_windows_match_the_reference_rule() {
+    let (cap, d) = (23usize, 3usize);
+    let mut rb = ReplayBuffer::new(cap, d, 1);
+    // (obs, next_obs, episode_end) of every push, oldest first
+    let mut log: Vec<(Vec<f32>, Vec<f32>, bool)> = Vec::new();
+    let mut seed = 77u64;
+    let mut rnd = |n: u64| {
+        seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (seed >> 33) % n
+    };
+    let mut t = 0u32;
+    for round in 0..5 {
+        while log.len() < (round + 1) * 19 + 3 {
+            let len = 1 + rnd(9) as usize;
+            for s in 0..len {
+                let o: Vec<f32> = (0..d).map(|c| (t * 10 + c as u32) as f32).collect();
+                let n: Vec<f32> = o.iter().map(|v| v + 0.5).collect();
+                let end = s + 1 == len;
+                rb.push(&o, s, 0.0, &n, end && rnd(2) == 0, end).unwrap();
+                log.push((o, n, end));
+                t += 1;
+            }
+        }
+        // the stored transitions: the last `len` pushes; ring slot of push `p` is `p % cap`
+        let len = rb.len();
+        let first_push = log.len() - len;
+        for seq in 1..=6usize {
+            let slots: Vec<usize> = (0..len).map(|q| (first_push + q) % cap).collect();
+            let mut b = Batch::default();
+            rb.gather(&slots, seq, &mut b);
+            let mut next = Vec::new();
+            rb.gather_next(&slots, seq, &mut next);
+            for (q, _) in slots.iter().enumerate() {
+                let p = first_push + q;
+                let mut frames = vec![p];
+                while frames.len() < seq {
+                    let j = *frames.last().unwrap();
+                    if j == first_push || log[j - 1].2 {
+                        break;
+                    }
+                    frames.push(j - 1);
+                }
+                let oldest = *frames.last().unwrap();
+                while frames.len() < seq {
+                    frames.push(oldest);
+                }
+                frames.reverse();
+                let want: Vec<f32> = frames.iter().flat_map(|&j| log[j].0.clone()).collect();
+                let mut want_next: Vec<f32> = frames[1..].iter().flat_map(|&j| log[j].0.clone()).collect();
+                want_next.extend_from_slice(&log[p].1);
+                let w = seq * d;
+                assert_eq!(&b.obs[q * w..(q + 1) * w], want.as_slice(), "window of push {p}, seq {seq}");
+                assert_eq!(
+                    &next[q * w..(q + 1) * w],
+                    want_next.as_slice(),
+                    "next window of push {p}, seq {seq}"
+                );
+            }
+        }
+    }
+}
+
 fn cartpole_cfg() -> DqnConfig {
     DqnConfig {
         hidden: vec![16],
@@ -434,4 +503,24 @@ fn a_bad_history_is_refused_before_the_metrics_are_truncated() {
     assert!(e.to_string().contains("history"), "{e}");
     assert_eq!(std::fs::read(out.join("metrics.jsonl")).unwrap(), before, "metrics untouched");
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// `all_finite` says what `iter().all(is_finite)` says: one non-finite value (NaN of either
+/// sign, ±∞) at every position of lengths around its blocks of 256, subnormals and ±0 finite.
+#[test]
+fn all_finite_matches_the_per_value_check() {
+    use rl_core::dqn::all_finite;
+    for n in [0usize, 1, 7, 255, 256, 257, 600] {
+        let base: Vec<f32> =
+            (0..n).map(|i| [1.5, -0.0, 0.0, f32::MIN_POSITIVE / 4.0, f32::MAX][i % 5]).collect();
+        assert!(all_finite(&base));
+        for bad in [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            for at in 0..n {
+                let mut v = base.clone();
+                v[at] = bad;
+                assert_eq!(all_finite(&v), v.iter().all(|x| x.is_finite()));
+                assert!(!all_finite(&v), "{bad} at {at} of {n}");
+            }
+        }
+    }
 }
