@@ -189,6 +189,7 @@ impl Layer {
                     bhh,
                     bt: 0,
                     tt: 0,
+                    skip_dead: true,
                     buf: LstmBuffers::default(),
                 })
             }
@@ -335,7 +336,7 @@ impl Layer {
     /// Whether [`Layer::backward`] with `store` writes (rather than adds) every one of the layer's
     /// parameter gradients; for the other layers the caller zeroes the range first.
     pub(crate) fn stores_grads(&self) -> bool {
-        matches!(self, Layer::Linear(_))
+        matches!(self, Layer::Linear(_) | Layer::Lstm(_))
     }
 
     /// Accumulates parameter gradients into `g` (stores them instead when `store` and
@@ -396,7 +397,7 @@ impl Layer {
                 }
             }
             Layer::Dueling(d) => d.backward(p, g, x, gy, gx),
-            Layer::Lstm(l) => l.backward(p, g, gy, gx),
+            Layer::Lstm(l) => l.backward(p, g, gy, gx, store),
         }
     }
 }
@@ -1204,7 +1205,19 @@ struct LstmBuffers {
     dc: Vec<f32>,
     /// Input gradient `[I, T·B]`.
     dxs: Vec<f32>,
+    /// Each input's column in the compact input weight gradient `gl` (`[4H, live + 1]`, the last
+    /// column +0 for the inputs that are zero at every step of every sample), the live inputs'
+    /// rows of `xs` (`xl`, `[live, T·B]`), for [`Lstm::input_weight_grad`].
+    live: Vec<u32>,
+    xl: Vec<f32>,
+    gl: Vec<f32>,
 }
+
+/// The most sum terms (`T·B`) for which every kernel [`strided_product_nt`] may take sums each
+/// weight gradient in one chain over the terms in order, whatever the other columns of the product
+/// (`faer` for up to 256 terms, see `gemm::pk::pk_forward_ok_at`; `gemm_nt` always): below it the
+/// LSTM's input weight gradient may leave out its dead inputs' columns and keep the bits.
+const ONE_CHAIN_TERMS: usize = 256;
 
 /// Single-layer LSTM, PyTorch gate order (i, f, g, o), zero initial state, BPTT over the sequence.
 #[derive(Clone, Debug)]
@@ -1218,6 +1231,9 @@ pub(crate) struct Lstm {
     bhh: usize,
     bt: usize,
     tt: usize,
+    /// Leave the inputs that are zero throughout the batch out of the input weight gradient's
+    /// product ([`Lstm::input_weight_grad`]; `false` only in tests, for the dense reference).
+    skip_dead: bool,
     buf: LstmBuffers,
 }
 
@@ -1298,10 +1314,20 @@ impl Lstm {
         }
     }
 
-    fn backward(&mut self, p: &[f32], g: &mut [f32], gy: &Tensor, gx: Option<&mut Tensor>) {
+    /// The gradients after [`Lstm::forward`]: BPTT from `gy` (the last hidden state's gradient
+    /// `[B, H]`, or every step's `[B, T, H]`), the parameter gradients added to `g` (written when
+    /// `store`: the same bits as the network's zeroing the range before adding) and, when `gx` is
+    /// given, the input gradient written there.
+    fn backward(&mut self, p: &[f32], g: &mut [f32], gy: &Tensor, gx: Option<&mut Tensor>, store: bool) {
         let (bsz, t_len, ni, h) = (self.bt, self.tt, self.input, self.hidden);
         let g4 = 4 * h;
         let tb = t_len * bsz;
+        if store {
+            // every gradient but the input weights' (which `input_weight_grad` writes) from +0
+            g[self.whh..self.whh + g4 * h].fill(0.0);
+            g[self.bih..self.bih + g4].fill(0.0);
+            g[self.bhh..self.bhh + g4].fill(0.0);
+        }
         let bf = &mut self.buf;
         let wih = Strided { data: &p[self.wih..self.wih + g4 * ni], ld: ni };
         let whh = Strided { data: &p[self.whh..self.whh + g4 * h], ld: h };
@@ -1345,9 +1371,7 @@ impl Lstm {
             }
         }
         // dW_ih [4H, I] += dZ [4H, TB] · Xᵀ; dW_hh [4H, H] += dZ · Hsᵀ
-        let dz = Strided { data: &bf.dz, ld: tb };
-        let xs = Strided { data: &bf.xs, ld: tb };
-        strided_product_nt(g4 * ni, g4, ni, tb, dz, xs, &mut g[self.wih..self.wih + g4 * ni], ni, true);
+        Self::input_weight_grad(bf, g4, ni, tb, self.skip_dead, store, &mut g[self.wih..self.wih + g4 * ni]);
         if t_len > 1 {
             // block 0 of Hs (the zero initial state) adds nothing: start at step 1
             let dz1 = Strided { data: &bf.dz[bsz..], ld: tb };
@@ -1384,6 +1408,68 @@ impl Lstm {
                         *o = bf.dxs[i * tb + t * bsz + b];
                     }
                 }
+            }
+        }
+    }
+
+    /// `gw [4H, I] (+)= dZ [4H, TB] · Xᵀ` (written when `store`). An input that is zero at every
+    /// step of every sample (a ReLU unit of the trunk inactive for the whole batch: about a third
+    /// of the UAV DRQN's 1600) adds `dz · 0 = ±0` terms only, a sum of +0, to its column. When
+    /// storing, with one chain per sum (`T·B ≤` [`ONE_CHAIN_TERMS`]) and an eighth of the inputs
+    /// or more dead, the product runs over the live inputs' rows of `X` alone, added to a +0
+    /// compact block `[4H, live]` (each sum as the whole product's, added to the zeroed range),
+    /// which is then spread over the row (the dead columns +0). The same bits as the whole
+    /// product, except that a non-finite `dZ` facing a dead input does not turn its column NaN.
+    #[allow(clippy::too_many_arguments)]
+    fn input_weight_grad(
+        bf: &mut LstmBuffers,
+        g4: usize,
+        ni: usize,
+        tb: usize,
+        skip_dead: bool,
+        store: bool,
+        gw: &mut [f32],
+    ) {
+        let dz = Strided { data: &bf.dz, ld: tb };
+        bf.live.clear();
+        let mut dead = 0;
+        if skip_dead && store && tb <= ONE_CHAIN_TERMS {
+            // `live[i]`: the input's column of the compact block, or `nl` (a +0 column) when dead
+            for row in bf.xs.chunks_exact(tb) {
+                let on = row.iter().any(|&v| v != 0.0);
+                bf.live.push(if on { (bf.live.len() - dead) as u32 } else { u32::MAX });
+                dead += usize::from(!on);
+            }
+        }
+        if dead * 8 < ni || dead == ni {
+            // dense: the whole product, added to +0 when storing (as the network's zeroing did)
+            if store {
+                gw.fill(0.0);
+            }
+            let xs = Strided { data: &bf.xs, ld: tb };
+            strided_product_nt(g4 * ni, g4, ni, tb, dz, xs, gw, ni, true);
+            return;
+        }
+        let nl = ni - dead;
+        bf.xl.clear();
+        for (row, &q) in bf.xs.chunks_exact(tb).zip(&bf.live) {
+            if q != u32::MAX {
+                bf.xl.extend_from_slice(row);
+            }
+        }
+        for q in bf.live.iter_mut() {
+            *q = (*q).min(nl as u32);
+        }
+        // compact rows of nl + 1 columns, the last +0
+        let ld = nl + 1;
+        bf.gl.clear();
+        bf.gl.resize(g4 * ld, 0.0);
+        let xl = Strided { data: &bf.xl, ld: tb };
+        // the same kernel as the whole product (the choice goes by the weights' size)
+        strided_product_nt(g4 * ni, g4, nl, tb, dz, xl, &mut bf.gl, ld, true);
+        for (row, src) in gw.chunks_exact_mut(ni).zip(bf.gl.chunks_exact(ld)) {
+            for (o, &q) in row.iter_mut().zip(&bf.live) {
+                *o = src[q as usize];
             }
         }
     }
@@ -1461,6 +1547,85 @@ mod tests {
             }
         }
         assert!(checked_nan_windows > 10, "{checked_nan_windows} windows with several NaNs");
+    }
+
+    /// The LSTM's input weight gradient over its live inputs alone (when storing) gives the bits of
+    /// the whole product added to the zeroed range, every other gradient and the input gradient
+    /// unchanged, and accumulating (the dense path) the old bits too: the UAV DRQN's
+    /// shape (1600 → 512 over 4 steps × 32, a third of the inputs zero throughout the batch, as
+    /// on the study's frames after its trunk) and small ones with T·B up to 256 and above it (the
+    /// dense path), at the process's SIMD level (run with `VISION_AVOID_SIMD=avx2`, `portable`).
+    #[test]
+    fn lstm_input_weight_grad_over_live_inputs_matches_the_whole_product() {
+        let mut seed = 41u64;
+        for &(ni, h, t_len, bsz, dead_every) in &[
+            (1600usize, 512usize, 4usize, 32usize, 3usize),
+            (37, 16, 3, 5, 2),
+            (20, 8, 5, 60, 4),
+            (9, 4, 1, 7, 3),
+        ] {
+            let g4 = 4 * h;
+            let wih = 0;
+            let whh = g4 * ni;
+            let bih = whh + g4 * h;
+            let bhh = bih + g4;
+            let n = bhh + g4;
+            let p: Vec<f32> = (0..n).map(|_| crate::gemm::lcg(&mut seed) * 0.1).collect();
+            // inputs ≥ 0 (a ReLU's), every `dead_every`-th feature and a few others zero throughout
+            let xd: Vec<f32> = (0..bsz * t_len * ni)
+                .map(|q| {
+                    let i = q % ni;
+                    let v = crate::gemm::lcg(&mut seed);
+                    if i % dead_every == 0 || i % 7 == 1 || v < -0.5 { 0.0 } else { v.abs() }
+                })
+                .collect();
+            let x = Tensor::new(vec![bsz, t_len, ni], xd).unwrap();
+            let gyd: Vec<f32> = (0..bsz * h).map(|_| crate::gemm::lcg(&mut seed)).collect();
+            let gy = Tensor::new(vec![bsz, h], gyd).unwrap();
+            let g0: Vec<f32> = (0..n).map(|_| crate::gemm::lcg(&mut seed)).collect();
+            let run = |skip_dead: bool, store: bool| {
+                let mut l = Lstm {
+                    input: ni,
+                    hidden: h,
+                    all_steps: false,
+                    wih,
+                    whh,
+                    bih,
+                    bhh,
+                    bt: 0,
+                    tt: 0,
+                    skip_dead,
+                    buf: LstmBuffers::default(),
+                };
+                let mut y = Tensor::zeros(&[bsz, h]);
+                l.forward(&p, &x, &mut y);
+                let mut g = g0.clone();
+                if store {
+                    // what the network did before the layer stored its gradients: zero, then add
+                    if !skip_dead {
+                        g.fill(0.0);
+                    }
+                }
+                let mut gx = Tensor::zeros(&[bsz, t_len, ni]);
+                // the reference accumulates into the zeroed range, the new path stores
+                l.backward(&p, &mut g, &gy, Some(&mut gx), store && skip_dead);
+                let live = l.buf.xl.len() / (t_len * bsz);
+                (g, gx.data, live)
+            };
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            for store in [false, true] {
+                let (want_g, want_gx, _) = run(false, store);
+                let (got_g, got_gx, live) = run(true, store);
+                let tb = t_len * bsz;
+                if tb <= ONE_CHAIN_TERMS && store {
+                    assert!(live > 0 && live < ni - ni / 8, "{ni}x{h}: {live} live inputs, the compact path");
+                } else {
+                    assert_eq!(live, 0, "T·B {tb}: the dense path");
+                }
+                assert!(bits(&got_g) == bits(&want_g), "{ni}x{h} T{t_len} B{bsz} store {store}: gradients");
+                assert!(bits(&got_gx) == bits(&want_gx), "{ni}x{h} T{t_len} B{bsz}: input gradient");
+            }
+        }
     }
 
     /// The input-gradient product of a Conv2d chunk by sub-ranges of its samples (strided views
