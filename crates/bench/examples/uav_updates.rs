@@ -293,6 +293,15 @@ fn parts(reps: usize) -> Result<()> {
         net.backward_ref(&g)?;
         Ok(())
     })?;
+    // as in the DRQN: the LSTM after the trunk's ReLU (here a ReLU alone, the identity on these
+    // inputs), its gradients stored, its input gradient computed
+    let after_relu = [LayerSpec::Relu, head[0].clone(), head[1].clone()];
+    let mut drqn_head = Sequential::new(&after_relu, 1)?;
+    time("lstm after relu fwd+bwd (replace)", &mut || {
+        drqn_head.forward_ref(&x, Mode::Train)?;
+        drqn_head.backward_params_replace(&g)?;
+        Ok(())
+    })?;
     let mut opt = nets::Adam::new(AdamConfig { lr: 3e-6, ..AdamConfig::default() });
     use nets::Optimizer;
     time("adam over lstm+linear", &mut || {
