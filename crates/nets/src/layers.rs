@@ -8,7 +8,7 @@
 
 use crate::conv_s2d::{self, S2dGeo};
 use crate::gemm::choose::{strided_product, strided_product_nt};
-use crate::gemm::{Strided, choose, gemm, gemm_faer_strided};
+use crate::gemm::{Strided, choose, gemm, gemm_column_blocks, gemm_faer_strided};
 use crate::{LayerSpec, Mode, NetError, Tensor};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -973,8 +973,10 @@ impl Conv2d {
                 self.im2col(&x.data, b0, b1, c);
             }
             // dW [o, kk] += gy' [o, n] · cols [n, kk]
+            // in four blocks of weight columns (the same bits; ≈ 1 % of the simnav CNN's step)
             let gw = &mut g[self.w..self.w + self.cout * kk];
-            gemm(self.cout, kk, n, &self.ybuf, false, c, false, gw, true);
+            let (ys, cs) = (Strided { data: &self.ybuf, ld: n }, Strided { data: c, ld: kk });
+            gemm_column_blocks(kk.div_ceil(4), self.cout, kk, n, ys, false, cs, false, gw, kk, true);
             if let Some(gx) = gx.as_deref_mut() {
                 // dcols [n', kk] = gy'ᵀ [n', o] · W [o, kk] for sub-ranges of the chunk's samples
                 // (each value's sum over `o` alone, so the same bits), each added back at once

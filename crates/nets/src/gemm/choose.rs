@@ -21,7 +21,7 @@ use super::bc::gemm_bc_at;
 use super::columns::{gather_columns_at, nonzero_columns_at};
 use super::nt::gemm_nt_at;
 use super::pk::{PkIndex, gemm_pk_at, pk_fast_at, pk_forward_ok_at};
-use super::{BOp, Strided, gemm, gemm_faer_strided};
+use super::{BOp, Strided, gemm, gemm_column_blocks, gemm_faer_strided};
 use simd::Level;
 
 /// The largest weight matrix (in values: 256 KiB of `f32`, e.g. 256 × 256) whose backward products
@@ -108,7 +108,10 @@ pub(crate) fn linear_forward_at(
             for (row, &b) in yt.chunks_exact_mut(rows).zip(bias) {
                 row.fill(b);
             }
-            gemm(o, rows, i, w, false, x, true, yt, true);
+            // the batch in two halves of columns (the same bits; ≈ 1.5 % of the simnav CNN's
+            // step, a tenth of this product alone)
+            let (ws, xs) = (Strided { data: w, ld: i }, Strided { data: x, ld: i });
+            gemm_column_blocks(rows.div_ceil(2), o, rows, i, ws, false, xs, true, yt, rows, true);
             for (r, yr) in y.chunks_exact_mut(o).enumerate() {
                 for (j, v) in yr.iter_mut().enumerate() {
                     *v = yt[j * rows + r];
@@ -123,6 +126,12 @@ pub(crate) fn linear_forward_at(
     gemm(rows, o, i, x, false, w, true, y, true);
     Path::Faer
 }
+
+/// The weight columns per block of a large Linear layer's input-gradient product `gy · W`
+/// (more than [`L2_WEIGHTS`] weights, through `faer`; see [`gemm_column_blocks`]): the simnav
+/// CNN's `32 × 2592 × 256` ran ≈ 2 % of its train step faster as 192-column blocks (96–432 all
+/// within noise of it) than whole.
+const DX_BLOCK_COLUMNS: usize = 192;
 
 /// The most rows (batch) and the fewest weights for which [`linear_forward_at`]'s `faer` path
 /// computes `yᵀ = W · xᵀ` and transposes it back: on the CNNs' FC layers (2592 → 256, 1600 → 512,
@@ -194,6 +203,10 @@ pub(crate) fn linear_backward_at(
         // dx [rows, i] = gy [rows, o] · W [o, i]
         if unpacked {
             gemm_bc_at(lv, rows, i, o, gys, false, Strided { data: w, ld: i }, gx, i, false);
+        } else if o * i > L2_WEIGHTS {
+            // in blocks of weight columns (the same bits; ≈ 2 % of the simnav CNN's step)
+            let ws = Strided { data: w, ld: i };
+            gemm_column_blocks(DX_BLOCK_COLUMNS, rows, i, o, gys, false, ws, false, gx, i, false);
         } else {
             gemm(rows, i, o, gy, false, w, false, gx, false);
         }
@@ -445,6 +458,36 @@ mod tests {
                 let mut y = vec![f32::NAN; rows * o];
                 let path = linear_forward_at(lv, rows, i, o, &x, &w, &bias, &mut y);
                 assert!(bits(&y) == bits(&want), "{lv} {rows}x{i}x{o} dead {dead}: path {path:?}");
+            }
+        }
+    }
+
+    /// A large Linear layer's backward products (its input gradient in column blocks, see
+    /// [`DX_BLOCK_COLUMNS`]) give, at every level, the bits of the whole `faer` products they
+    /// were before: the CNNs' FC layers at their batch, other batches and odd widths, weight
+    /// gradients written and accumulated, output gradients with rows and columns of zeros.
+    #[test]
+    fn large_linear_backward_gives_the_whole_products_bits() {
+        let mut seed = 53u64;
+        for (rows, i, o) in
+            [(32usize, 2592usize, 256usize), (32, 1600, 512), (3, 1000, 300), (1, 2592, 256), (64, 700, 128)]
+        {
+            assert!(o * i > L2_WEIGHTS);
+            let x: Vec<f32> = (0..rows * i).map(|_| lcg(&mut seed)).collect();
+            let w: Vec<f32> = (0..o * i).map(|_| lcg(&mut seed)).collect();
+            let gy = with_dead_columns(&mut seed, rows, o, |c| c % 7 == 3);
+            let gw0: Vec<f32> = (0..o * i).map(|_| lcg(&mut seed)).collect();
+            for store in [true, false] {
+                let (mut want_gw, mut want_gx) = (gw0.clone(), vec![0.0f32; rows * i]);
+                gemm(o, i, rows, &gy, true, &x, false, &mut want_gw, !store);
+                gemm(rows, i, o, &gy, false, &w, false, &mut want_gx, false);
+                for lv in std::iter::once(Level::Portable).chain(simd::levels()) {
+                    let (mut gw, mut gx) = (gw0.clone(), vec![f32::NAN; rows * i]);
+                    let path = linear_backward_at(lv, rows, i, o, &x, &w, &gy, &mut gw, Some(&mut gx), store);
+                    let what = format!("{lv} {rows}x{i}x{o} store {store}: path {path:?}");
+                    assert!(bits(&gw) == bits(&want_gw), "{what}: weight gradient");
+                    assert!(bits(&gx) == bits(&want_gx), "{what}: input gradient");
+                }
             }
         }
     }

@@ -288,6 +288,47 @@ pub(crate) fn gemm_faer_strided(
     faer::linalg::matmul::matmul(ct, beta, bt, at, 1.0f32, Par::Seq);
 }
 
+/// `C (+)= op(A) · op(B)` as [`gemm_faer_strided`], in blocks of at most `width` columns of `C`
+/// (and of `op(B)`), one `faer` product each: the same bits as the whole product. `faer`'s
+/// packed kernels sum each value over `k` alone — in runs of 512 from the start, each a chain
+/// of FMAs from zero, then added to the destination — whatever the columns, and every block
+/// here is past its small-product (`m·n·k` ≤ 16³) and matrix-vector paths (at least 2 rows,
+/// columns and `k`); where a block would not be, the whole product is taken (tested:
+/// `column_blocks_give_the_whole_products_bits`). Some products in `faer`'s cache-blocked
+/// path (a side of 512 or more) ran faster inside a train step as blocks that stay on its
+/// single-panel path (e.g. the FC input gradient `32 × 2592 × 256` of the simnav CNN).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn gemm_column_blocks(
+    width: usize,
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Strided<'_>,
+    ta: bool,
+    b: Strided<'_>,
+    tb: bool,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    let width = width.max(1);
+    let last = match n % width {
+        0 => width.min(n),
+        r => r,
+    };
+    let blocks_ok = n > width && m >= 2 && k >= 2 && last >= 2 && m * last * k > 4096;
+    if !blocks_ok {
+        gemm_faer_strided(m, n, k, a, ta, b, tb, c, ldc, accumulate);
+        return;
+    }
+    for j0 in (0..n).step_by(width) {
+        let nb = width.min(n - j0);
+        // op(B)'s columns j0.. : stored [k, n] they start at column j0, stored [n, k] at row j0
+        let bj = if tb { &b.data[j0 * b.ld..] } else { &b.data[j0..] };
+        gemm_faer_strided(m, nb, k, a, ta, Strided { data: bj, ld: b.ld }, tb, &mut c[j0..], ldc, accumulate);
+    }
+}
+
 thread_local! {
     /// `B` transposed into rows, for the backends that need it (`Broadcast`, the plain loops).
     static PACK: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
@@ -303,6 +344,62 @@ pub(crate) fn lcg(seed: &mut u64) -> f32 {
 #[cfg(test)]
 mod strided_faer_tests {
     use super::*;
+
+    /// `gemm_column_blocks` gives the bits of the whole product (`gemm_faer_strided` and the
+    /// dense `gemm` the layers called before) on the shapes and block widths the layers use —
+    /// the simnav and UAV CNNs' FC input gradients (192-column blocks) and forward products
+    /// (`yᵀ`, the batch in halves), their convolutions' weight gradients (quarters of the
+    /// columns) — and on odd shapes, every transpose, written and accumulated, with exact
+    /// zeros, negative zeros and large values among the operands; and on shapes where blocks
+    /// would reach `faer`'s small-product paths (then it takes the whole product).
+    #[test]
+    fn column_blocks_give_the_whole_products_bits() {
+        let mut seed = 11u64;
+        // (m, n, k, ta, tb, width)
+        let shapes = [
+            (32, 2592, 256, false, false, 192), // simnav FC dx
+            (32, 1600, 512, false, false, 192), // UAV FC dx
+            (256, 32, 2592, false, true, 16),   // simnav FC forward yᵀ
+            (512, 32, 1600, false, true, 16),   // UAV FC forward yᵀ
+            (32, 256, 729, false, false, 64),   // simnav conv 2 dW
+            (32, 256, 405, false, false, 64),
+            (64, 512, 375, false, false, 128), // UAV conv 2 and 3 dW
+            (64, 576, 325, false, false, 144),
+            (32, 64, 2800, false, false, 16), // UAV conv 1 dW
+            (7, 1000, 600, true, true, 130),
+            (5, 333, 17, true, false, 100),
+            (3, 50, 9, false, true, 16), // blocks of small products: whole
+            (2, 40, 2, false, false, 3),
+            (1, 300, 64, false, false, 64),  // one row: whole
+            (9, 301, 1, false, false, 100),  // k = 1: whole
+            (16, 257, 64, false, true, 128), // last block of 1 column: whole
+        ];
+        for &(m, n, k, ta, tb, width) in &shapes {
+            let val = |seed: &mut u64, i: usize| match i % 29 {
+                0 => 0.0,
+                1 => -0.0,
+                2 => 1e30 * lcg(seed),
+                _ => lcg(seed),
+            };
+            let a: Vec<f32> = (0..m * k).map(|i| val(&mut seed, i)).collect();
+            let b: Vec<f32> = (0..k * n).map(|i| val(&mut seed, i)).collect();
+            let sa = Strided { data: &a, ld: if ta { m } else { k } };
+            let sb = Strided { data: &b, ld: if tb { k } else { n } };
+            for accumulate in [false, true] {
+                let c0: Vec<f32> = (0..m * n).map(|i| val(&mut seed, i)).collect();
+                let mut dense = c0.clone();
+                gemm(m, n, k, &a, ta, &b, tb, &mut dense, accumulate);
+                let mut whole = c0.clone();
+                gemm_faer_strided(m, n, k, sa, ta, sb, tb, &mut whole, n, accumulate);
+                let mut blocks = c0.clone();
+                gemm_column_blocks(width, m, n, k, sa, ta, sb, tb, &mut blocks, n, accumulate);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let what = format!("{m}x{n}x{k} ta {ta} tb {tb} width {width} accumulate {accumulate}");
+                assert_eq!(bits(&whole), bits(&dense), "{what}: strided vs dense");
+                assert_eq!(bits(&blocks), bits(&whole), "{what}: blocks vs whole");
+            }
+        }
+    }
 
     /// `gemm_faer_strided` against the plain loops on operands inside larger buffers (row strides
     /// wider than the rows, a destination with a stride and untouched padding), every transpose
