@@ -973,10 +973,13 @@ impl Conv2d {
                 self.im2col(&x.data, b0, b1, c);
             }
             // dW [o, kk] += gy' [o, n] · cols [n, kk]
-            // in four blocks of weight columns (the same bits; ≈ 1 % of the simnav CNN's step)
+            // in four blocks of weight columns where there are 128 or more (the same bits; ≈ 1 %
+            // of the simnav CNN's step; the UAV CNN's first layer, 64 columns, was ≈ 1 % slower
+            // of its backward pass in blocks)
             let gw = &mut g[self.w..self.w + self.cout * kk];
             let (ys, cs) = (Strided { data: &self.ybuf, ld: n }, Strided { data: c, ld: kk });
-            gemm_column_blocks(kk.div_ceil(4), self.cout, kk, n, ys, false, cs, false, gw, kk, true);
+            let width = if kk >= 128 { kk.div_ceil(4) } else { kk };
+            gemm_column_blocks(width, self.cout, kk, n, ys, false, cs, false, gw, kk, true);
             if let Some(gx) = gx.as_deref_mut() {
                 // dcols [n', kk] = gy'ᵀ [n', o] · W [o, kk] for sub-ranges of the chunk's samples
                 // (each value's sum over `o` alone, so the same bits), each added back at once
