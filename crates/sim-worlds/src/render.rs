@@ -35,6 +35,10 @@ use stereo_vision::Image;
 /// One band of rows: its index and its slices of the outputs.
 type Band<'a> = (usize, Option<&'a mut [u8]>, Option<&'a mut [f32]>);
 
+/// Whole packets of one tile row traced together before they are shaded
+/// ([`Renderer::packet_rgb_avx2`]).
+const PAIR: usize = 2;
+
 /// Nearest depth rendered (m).
 pub const NEAR: f32 = 1e-3;
 
@@ -559,6 +563,8 @@ impl Renderer {
                 while i < end {
                     let n = (end - i).min(LANES);
                     if n == LANES {
+                        // the tile row's whole packets at once (up to `PAIR`)
+                        let c = ((end - i) / LANES).min(PAIR);
                         // SAFETY: this function's contract (AVX2).
                         unsafe {
                             self.packet_rgb_avx2(
@@ -570,16 +576,16 @@ impl Renderer {
                                 noise,
                                 i,
                                 &mut ahead,
-                                &mut orow[3 * i..3 * (i + LANES)],
+                                &mut orow[3 * i..3 * (i + c * LANES)],
                                 // (a match: `Option::map` here was a call, not inlined)
                                 #[allow(clippy::manual_map)]
                                 match depth.as_deref_mut() {
-                                    Some(d) => Some(&mut d[r * w + i..r * w + i + LANES]),
+                                    Some(d) => Some(&mut d[r * w + i..r * w + i + c * LANES]),
                                     None => None,
                                 },
                             )
                         };
-                        i += LANES;
+                        i += c * LANES;
                         continue;
                     }
                     let rays = &cam.rays[j * w + i..j * w + i + n];
@@ -613,10 +619,12 @@ impl Renderer {
         }
     }
 
-    /// A whole packet of [`LANES`] pixels `i ..` of one row (rays `o ..` of the camera) in
-    /// registers: traced ([`trace8_avx2`]), and where its lanes hit one primitive (not a
-    /// capsule) or nothing, shaded, lit, coloured, noised and packed into `out` (24 bytes) with
-    /// no arrays between the steps; the depths into `depth` (8) if given. Other packets take
+    /// One or two ([`PAIR`]) whole packets of [`LANES`] pixels `i ..` of one tile row (rays
+    /// `o ..` of the camera) in registers: all traced first ([`trace8_avx2`]; the second
+    /// packet's trace then overlaps the first one's shading), the depths into `depth` (8 a
+    /// packet) if given, then each shaded ([`Renderer::shade_regs_avx2`]): where its lanes hit
+    /// one primitive (not a capsule) or nothing, shaded, lit, coloured, noised and packed into
+    /// its 24 bytes of `out` with no arrays between the steps. Other packets take
     /// [`Renderer::shade_packet_avx2`]. The same functions on the same values as that path,
     /// so its bits.
     ///
@@ -641,19 +649,73 @@ impl Renderer {
     ) {
         use std::arch::x86_64::*;
         let cam = frame.cam;
-        let (rx, ry) = (&cam.rays_x[o..o + LANES], &cam.rays_y[o..o + LANES]);
-        assert_eq!(out.len(), 3 * LANES);
+        let count = out.len() / (3 * LANES);
+        assert!((1..=PAIR).contains(&count) && out.len() == 3 * LANES * count);
+        let (rx, ry) = (&cam.rays_x[o..o + count * LANES], &cam.rays_y[o..o + count * LANES]);
         // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); loads and
-        // stores are unaligned ones of eight floats of slices of length `LANES` (the ray slices
-        // above, `depth`: asserted) and of whole eight-lane arrays.
+        // stores are unaligned ones of eight floats at `LANES · k`, k < `count`, of slices of
+        // length `count · LANES` (the ray slices above, `depth`: asserted).
+        unsafe {
+            let z = _mm256_setzero_ps();
+            let (mut dx, mut dy) = ([z; PAIR], [z; PAIR]);
+            let (mut ts, mut ids) = ([z; PAIR], [_mm256_setzero_si256(); PAIR]);
+            for k in 0..count {
+                dx[k] = _mm256_loadu_ps(rx.as_ptr().add(k * LANES));
+                dy[k] = _mm256_loadu_ps(ry.as_ptr().add(k * LANES));
+                (ts[k], ids[k]) = trace8_avx2::<0>(frame, cands, aligned, dx[k], dy[k]);
+            }
+            if let Some(d) = depth {
+                assert_eq!(d.len(), count * LANES);
+                for (k, t) in ts.iter().enumerate().take(count) {
+                    _mm256_storeu_ps(d.as_mut_ptr().add(k * LANES), *t);
+                }
+            }
+            for k in 0..count {
+                self.shade_regs_avx2(
+                    frame,
+                    rc,
+                    cpos,
+                    (dx[k], dy[k]),
+                    (ts[k], ids[k]),
+                    o + k * LANES,
+                    noise,
+                    i + k * LANES,
+                    ahead,
+                    &mut out[3 * LANES * k..3 * LANES * (k + 1)],
+                );
+            }
+        }
+    }
+
+    /// The shading of [`Renderer::packet_rgb_avx2`]: one traced packet (rays `dx`, `dy`, depths
+    /// `t` and primitives `id`) of pixels `i ..` (rays `o ..`) into `out` (24 bytes).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    unsafe fn shade_regs_avx2(
+        &self,
+        frame: &Frame,
+        rc: &Mat3,
+        cpos: Vec3,
+        (dx, dy): (std::arch::x86_64::__m256, std::arch::x86_64::__m256),
+        (t, id): (std::arch::x86_64::__m256, std::arch::x86_64::__m256i),
+        o: usize,
+        noise: Option<(usize, f32)>,
+        i: usize,
+        ahead: &mut std::arch::x86_64::__m256i,
+        out: &mut [u8],
+    ) {
+        use std::arch::x86_64::*;
+        let cam = frame.cam;
+        assert_eq!(out.len(), 3 * LANES);
+        // SAFETY: (every intrinsic below) AVX2 is available (this function's contract); stores are
+        // unaligned ones of whole eight-lane arrays.
         unsafe {
             let s = _mm256_set1_ps;
-            let (dx, dy) = (_mm256_loadu_ps(rx.as_ptr()), _mm256_loadu_ps(ry.as_ptr()));
-            let (t, id) = trace8_avx2::<0>(frame, cands, aligned, dx, dy);
-            if let Some(d) = depth {
-                assert_eq!(d.len(), LANES);
-                _mm256_storeu_ps(d.as_mut_ptr(), t);
-            }
             let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(s(-0.0), t), s(f32::INFINITY));
             let fin = _mm256_movemask_ps(finite) as u32;
             let id0 = _mm256_cvtsi256_si32(id);
@@ -2706,6 +2768,83 @@ mod tests {
             };
         }
         o
+    }
+
+    #[test]
+    fn paired_packets_give_the_portable_bits_at_every_level() {
+        // 16-pixel tiles (images wider than 200): each tile row's two whole packets are traced
+        // together, then shaded; spans that start and end inside tiles leave single and partial
+        // packets beside them
+        let mut scenes = material_scenes();
+        scenes.push(Scene::builtin("miro_room").unwrap());
+        let (w, h) = (250usize, 72usize);
+        let cam = CameraModel::new(
+            pinhole(w, h, 110.0, Distortion::from_array([-0.2, 0.05, 0.001, -0.001, 0.0])).unwrap(),
+        );
+        assert_eq!(cam.tile, 16);
+        let spans: Vec<(u32, u32)> = (0..h as u32)
+            .map(|j| match j % 4 {
+                0 => (0, w as u32),
+                1 => (j % 17, w as u32 - j % 23),
+                2 => (8, 24 + j % 9),
+                _ => (3 + j % 13, 40 + (j * 7) % 200),
+            })
+            .collect();
+        let eyes = [
+            (Vec3::new(0.0, 0.0, 0.6), Vec3::new(2.0, 0.0, 0.4)),
+            (Vec3::new(0.3, 1.8, 1.5), Vec3::new(2.0, 0.0, 0.4)),
+            (Vec3::new(4.5, 1.0, 0.25), Vec3::new(2.0, 0.0, 0.4)),
+            (Vec3::new(3.5, 6.5, 0.25), Vec3::new(2.0, 4.0, 0.3)),
+            (Vec3::new(1.0, 1.0, 1.2), Vec3::new(6.0, 8.0, 0.2)),
+        ];
+        let levels: Vec<_> = simd::levels();
+        let mut pixels = 0usize;
+        for (si, scene) in scenes.iter().enumerate() {
+            let r = Renderer::new(scene);
+            for (ei, (eye, target)) in eyes.iter().enumerate() {
+                let pose = look_at(*eye, *target + Vec3::new(0.01, 0.0, 0.0), Vec3::Z);
+                let s = RenderSettings { noise_sigma: 2.0, noise_seed: 3 + ei as u64, parallel: false };
+                let mut want = rgb_image(w, h);
+                let mut want_d = depth_image(w, h);
+                r.render_at(simd::Level::Portable, &cam, &pose, &s, Some(&mut want), Some(&mut want_d));
+                pixels += want.data().chunks(3).filter(|c| c.iter().any(|&v| v > 0)).count();
+                for &level in &levels {
+                    let what = format!("scene {si}, eye {ei}, level {level}");
+                    let mut rgb = rgb_image(w, h);
+                    let mut depth = depth_image(w, h);
+                    r.render_at(level, &cam, &pose, &s, Some(&mut rgb), Some(&mut depth));
+                    assert!(rgb == want, "{what}: colour differs from the portable build");
+                    let bits = |d: &DepthImage| d.data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                    assert!(bits(&depth) == bits(&want_d), "{what}: depth differs from the portable build");
+                    let mut rgb_only = rgb_image(w, h);
+                    r.render_at(level, &cam, &pose, &s, Some(&mut rgb_only), None);
+                    assert!(rgb_only == want, "{what}: colour without depth differs");
+                    let mut srgb = Image::filled(w, h, 3, 7u8);
+                    let mut sdepth = Image::filled(w, h, 1, -1.0f32);
+                    r.render_spans_at(
+                        level,
+                        &cam,
+                        &pose,
+                        &s,
+                        Some(&spans),
+                        Some(&mut srgb),
+                        Some(&mut sdepth),
+                    );
+                    for (j, &(a, b)) in spans.iter().enumerate() {
+                        for i in 0..w {
+                            let inside = (a as usize..b as usize).contains(&i);
+                            for c in 0..3 {
+                                let v = if inside { want.get(i, j, c) } else { 7 };
+                                assert_eq!(srgb.get(i, j, c), v, "{what}: span rgb ({i}, {j})");
+                            }
+                            let v = if inside { want_d.get(i, j, 0).to_bits() } else { (-1.0f32).to_bits() };
+                            assert_eq!(sdepth.get(i, j, 0).to_bits(), v, "{what}: span depth ({i}, {j})");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(pixels > scenes.len() * eyes.len() * w * h / 2, "mostly blank images");
     }
 
     #[test]
