@@ -372,6 +372,12 @@ pub fn run(quick: bool, peers: bool, only: &[String]) -> Result<()> {
             Ok(())
         })?;
         figs.push(f.with_peaks(&p, None).extra("camera", "80x60"));
+        let mut uav = work::UavSteps::new()?;
+        let (f, _) = timed_figure(&plan, "env/uav-course-256x256", "steps/s", 1, 1.0, || {
+            black_box(uav.step()?);
+            Ok(())
+        })?;
+        figs.push(f.with_peaks(&p, None).extra("state", "81x80 from a 256x256 camera and 16 laser beams"));
     }
     let simnav: &[(&str, sim_worlds::simnav::MapKind)] = if want("env") {
         &[

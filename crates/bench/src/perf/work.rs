@@ -490,6 +490,31 @@ impl SimnavSteps {
     }
 }
 
+/// Steps of the UAV course as the study trains in it: the 256 × 256 camera (one thread), grey,
+/// resize, the laser row and one rapier-flown primitive a step, cycling through the nine actions.
+pub struct UavSteps {
+    env: sim_worlds::uav::UavEnv,
+    k: usize,
+}
+
+impl UavSteps {
+    pub fn new() -> Result<Self> {
+        let cfg = sim_worlds::uav::UavConfig { parallel_render: false, ..Default::default() };
+        let mut env = sim_worlds::uav::UavEnv::new(cfg, 1).map_err(|e| anyhow!("uav env: {e}"))?;
+        env.reset(Some(1)).map_err(|e| anyhow!("uav reset: {e}"))?;
+        Ok(UavSteps { env, k: 0 })
+    }
+    /// One env step; returns the reward.
+    pub fn step(&mut self) -> Result<f64> {
+        self.k += 1;
+        let s = self.env.step(self.k % 9).map_err(|e| anyhow!("uav step: {e}"))?;
+        if s.done() {
+            self.env.reset(None).map_err(|e| anyhow!("uav reset: {e}"))?;
+        }
+        Ok(s.reward)
+    }
+}
+
 /// Renders of the MiRo room from the eye poses at a fixed robot pose (as sim-worlds' bench).
 pub struct RenderWork {
     renderer: Renderer,
