@@ -1,8 +1,8 @@
 //! Times the UAV study's gradient steps for profiling (`perf record`) and A/B runs:
 //! `cargo run --release -p bench --example uav_updates -- <dqn|dueling|drqn> [updates] [warm-up]`.
 //!
-//! The agent is the study's (`crates/experiments/src/uav/config.rs`, rebuilt here as `bench` does
-//! not depend on `experiments`): the CNN trunk on `1 × 81 × 80` states, FC 1600 → 512 (or, for
+//! The agent is the study's (`crates/experiments/src/uav/config.rs`, as perf's `cnn_uav_81x80`, from
+//! `bench::perf::work::uav_trunk`): the CNN trunk on `1 × 81 × 80` states, FC 1600 → 512 (or, for
 //! DRQN, the trunk on each frame of a 4-step window and an LSTM of 512 units), nine Q-values, Adam
 //! 3e-6, batch 32, MSE, the target copied every 300 updates. The replay holds 3000 transitions of
 //! seeded synthetic episodes (smooth random images, 20–150 steps each), or with `UAV_REAL=1` 800
@@ -21,18 +21,7 @@ const W: usize = 80;
 const H: usize = 81;
 const ACTIONS: usize = 9;
 
-fn trunk() -> Vec<LayerSpec> {
-    vec![
-        LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [2, 2]),
-        LayerSpec::Relu,
-        LayerSpec::MaxPool2d { kernel: [2, 2], stride: [2, 2] },
-        LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [1, 1]),
-        LayerSpec::Relu,
-        LayerSpec::conv2d(64, 64, [3, 3], [1, 1], [1, 1]),
-        LayerSpec::Relu,
-        LayerSpec::Flatten,
-    ]
-}
+use bench::perf::work::uav_trunk as trunk;
 
 fn config(learner: &str, buffer: usize) -> Result<DqnConfig> {
     let (layers, recurrent) = match learner {

@@ -399,6 +399,43 @@ pub struct EpisodeReplay {
     pub episode: Option<(ChaCha8Rng, Vec<u32>)>,
 }
 
+impl EpisodeReplay {
+    /// Restore `env` by replaying: with an episode, set its stream (`rng`) to the one its reset
+    /// found, reset and step the actions; before any reset, set the stream and `clear` the env to
+    /// "no episode yet". Afterwards the env's stream must equal the snapshot's, else the
+    /// snapshot came from another configuration (`what` names the env in the error).
+    pub fn replay_into<E>(
+        self,
+        env: &mut E,
+        what: &str,
+        rng: fn(&mut E) -> &mut ChaCha8Rng,
+        clear: impl FnOnce(&mut E),
+    ) -> Result<(), crate::env::EnvError>
+    where
+        E: crate::env::Env<Action = usize>,
+    {
+        match self.episode {
+            None => {
+                *rng(env) = self.rng.clone();
+                clear(env);
+            }
+            Some((start, actions)) => {
+                *rng(env) = start;
+                env.reset(None)?;
+                for &a in &actions {
+                    env.step(a as usize)?;
+                }
+            }
+        }
+        if *rng(env) != self.rng {
+            return Err(crate::env::EnvError::Other(format!(
+                "{what} snapshot does not replay to its stream: it was taken from another configuration"
+            )));
+        }
+        Ok(())
+    }
+}
+
 impl EpisodeLog {
     const VERSION: u8 = 1;
 

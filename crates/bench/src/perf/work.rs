@@ -153,19 +153,11 @@ pub fn net_shapes() -> Vec<NetShape> {
         },
         NetShape {
             name: "cnn_uav_81x80",
-            layers: vec![
-                LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [2, 2]),
-                LayerSpec::Relu,
-                LayerSpec::MaxPool2d { kernel: [2, 2], stride: [2, 2] },
-                LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [1, 1]),
-                LayerSpec::Relu,
-                LayerSpec::conv2d(64, 64, [3, 3], [1, 1], [1, 1]),
-                LayerSpec::Relu,
-                LayerSpec::Flatten,
-                LayerSpec::linear(64 * 5 * 5, 512),
-                LayerSpec::Relu,
-                LayerSpec::linear(512, 9),
-            ],
+            layers: [
+                uav_trunk(),
+                vec![LayerSpec::linear(64 * 5 * 5, 512), LayerSpec::Relu, LayerSpec::linear(512, 9)],
+            ]
+            .concat(),
             input: vec![1, 81, 80],
             batch: 32,
         },
@@ -193,6 +185,22 @@ pub fn net_shapes() -> Vec<NetShape> {
             input: vec![8, 1],
             batch: 64,
         },
+    ]
+}
+
+/// The UAV study's convolutional trunk on one `1 × 81 × 80` state (as
+/// `experiments::uav::config::trunk`, which `bench` does not depend on): conv 8×8×32 s4 pad 2,
+/// max-pool 2×2 s2, conv 4×4×64 s2 pad 1, conv 3×3×64 s1 pad 1, ReLUs, flattened to 1600.
+pub fn uav_trunk() -> Vec<LayerSpec> {
+    vec![
+        LayerSpec::conv2d(1, 32, [8, 8], [4, 4], [2, 2]),
+        LayerSpec::Relu,
+        LayerSpec::MaxPool2d { kernel: [2, 2], stride: [2, 2] },
+        LayerSpec::conv2d(32, 64, [4, 4], [2, 2], [1, 1]),
+        LayerSpec::Relu,
+        LayerSpec::conv2d(64, 64, [3, 3], [1, 1], [1, 1]),
+        LayerSpec::Relu,
+        LayerSpec::Flatten,
     ]
 }
 

@@ -346,28 +346,17 @@ impl Env for UavEnv {
     fn restore(&mut self, bytes: &[u8]) -> Result<(), EnvError> {
         let r = EpisodeLog::decode(bytes)
             .ok_or_else(|| EnvError::Other("uav snapshot is malformed (not an episode log)".into()))?;
-        match r.episode {
-            None => {
-                self.rng = r.rng.clone();
-                self.log = EpisodeLog::default();
-                self.live = false;
-                self.steps = 0;
-                self.outcome = None;
-                self.route.clear();
-            }
-            Some((start, actions)) => {
-                self.rng = start;
-                self.reset(None)?;
-                for &a in &actions {
-                    self.step(a as usize)?;
-                }
-            }
-        }
-        if self.rng != r.rng {
-            return Err(EnvError::Other(
-                "uav snapshot does not replay to its stream: it was taken from another configuration".into(),
-            ));
-        }
-        Ok(())
+        r.replay_into(
+            self,
+            "uav",
+            |e| &mut e.rng,
+            |e| {
+                e.log = EpisodeLog::default();
+                e.live = false;
+                e.steps = 0;
+                e.outcome = None;
+                e.route.clear();
+            },
+        )
     }
 }
