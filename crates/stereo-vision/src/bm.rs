@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, VisionError};
 use crate::image::{Image, check_same_shape};
-use crate::postfilter::{filter_speckles, validate_disparity_row};
+use crate::postfilter::{filter_speckles_within, validate_disparity_row};
 use simd::Level;
 
 /// Fixed-point scale of [`Disparity`] (OpenCV's `StereoMatcher::DISP_SCALE`).
@@ -315,6 +315,8 @@ struct BmCtx<'a> {
     texture_threshold: u32,
     uniqueness: u32,
     want_cost: bool,
+    /// A single band, whose outputs hold the whole image (no copy into it afterwards).
+    whole_image: bool,
 }
 
 /// The texture test of a band's rows, a row at a time ahead of the matching: per image column
@@ -422,11 +424,19 @@ impl TextureRows {
 }
 
 /// A band's outputs before matching: rows `y0..y1` of disparities, all invalid, and (when the
-/// left–right check needs them) of best costs, all `u32::MAX`.
+/// left–right check needs them) of best costs, all `u32::MAX`; with `ctx.whole_image`, every row
+/// of the image (the band's at their own rows, the others left so): see [`out_row0`].
 fn band_outputs(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
-    let n = (y1 - y0) * ctx.w;
+    let n = if ctx.whole_image { ctx.h * ctx.w } else { (y1 - y0) * ctx.w };
     let invalid = ((ctx.min_d - 1) * DISP_SCALE) as i16;
     (vec![invalid; n], if ctx.want_cost { vec![u32::MAX; n] } else { Vec::new() })
+}
+
+/// The image row that a band's outputs from [`band_outputs`] start at: row `y` of the band is
+/// output row `y − out_row0`.
+#[inline(always)]
+fn out_row0(ctx: &BmCtx, y0: usize) -> usize {
+    if ctx.whole_image { 0 } else { y0 }
 }
 
 /// One band of rows `[y0, y1)`: fixed-point disparities (full width) and costs. Portable code;
@@ -435,6 +445,7 @@ fn band_outputs(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
 fn bm_band<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     let (w, nd, sw2) = (ctx.w, ctx.nd, ctx.sw2);
     let (mut out, mut costs) = band_outputs(ctx, y0, y1);
+    let r0 = out_row0(ctx, y0);
     let ncols = ctx.lcol.len();
     let mut colsum = vec![A::default(); ncols * nd];
     let mut texcol = vec![0u32; ncols];
@@ -446,8 +457,8 @@ fn bm_band<A: Acc>(ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     for y in y0..y1 {
         let old = if y > y0 { Some(y - sw2 - 1) } else { None };
         add_row_impl::<A>(ctx, y + sw2, old, &mut colsum, &mut texcol);
-        let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
-        let crow = if ctx.want_cost { &mut costs[(y - y0) * w..(y - y0 + 1) * w] } else { &mut [][..] };
+        let orow = &mut out[(y - r0) * w..(y - r0 + 1) * w];
+        let crow = if ctx.want_cost { &mut costs[(y - r0) * w..(y - r0 + 1) * w] } else { &mut [][..] };
         match_row_impl::<A>(ctx, &colsum, &texcol, &mut sad, orow, crow);
     }
     (out, costs)
@@ -591,6 +602,7 @@ mod simd_x86 {
         debug_assert!(y0 >= sw2 && y1 + sw2 <= ctx.h && y0 <= y1, "band {y0}..{y1} outside the image");
         debug_assert_eq!(ctx.lcol.len(), ctx.rstart.len());
         let (mut out, mut costs) = super::band_outputs(ctx, y0, y1);
+        let r0 = super::out_row0(ctx, y0);
         let ncols = ctx.lcol.len();
         let mut colsum = vec![0u16; ncols * nd];
         let mut texcol = vec![0u32; ncols];
@@ -619,9 +631,9 @@ mod simd_x86 {
                 let rn = &ctx.right_rev[ynew * w..(ynew + 1) * w];
                 let lo = &ctx.left[yold * w..(yold + 1) * w];
                 let ro = &ctx.right_rev[yold * w..(yold + 1) * w];
-                let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
+                let orow = &mut out[(y - r0) * w..(y - r0 + 1) * w];
                 let mut crow =
-                    if ctx.want_cost { Some(&mut costs[(y - y0) * w..(y - y0 + 1) * w]) } else { None };
+                    if ctx.want_cost { Some(&mut costs[(y - r0) * w..(y - r0 + 1) * w]) } else { None };
                 let cs = colsum.as_mut_ptr();
                 let sp = sad.as_mut_ptr();
                 let rows = Rows { ln, lo, rn, ro, sub };
@@ -1262,6 +1274,7 @@ mod simd_avx2_regs {
         assert!(y0 >= sw2 && y1 + sw2 <= ctx.h && y0 <= y1, "band {y0}..{y1} outside the image");
         assert_eq!(ctx.lcol.len(), ctx.rstart.len());
         let (mut out, mut costs) = super::band_outputs(ctx, y0, y1);
+        let r0 = super::out_row0(ctx, y0);
         let ncols = ctx.lcol.len();
         let mut colsum = vec![0u16; ncols * nd];
         let mut tex = super::TextureRows::new(ctx);
@@ -1298,8 +1311,8 @@ mod simd_avx2_regs {
             let ynew = y + sw2;
             let yold = if y > y0 { y - sw2 - 1 } else { ynew };
             let rows = rows_at(ynew, yold);
-            let orow = &mut out[(y - y0) * w..(y - y0 + 1) * w];
-            let crow = if ctx.want_cost { &mut costs[(y - y0) * w..(y - y0 + 1) * w] } else { &mut [][..] };
+            let orow = &mut out[(y - r0) * w..(y - r0 + 1) * w];
+            let crow = if ctx.want_cost { &mut costs[(y - r0) * w..(y - r0 + 1) * w] } else { &mut [][..] };
             tex.add_row(ctx, ynew, (y > y0).then_some(yold));
             let textured = tex.textured(ctx).as_ptr();
             // SAFETY: AVX2 (the caller's contract); rows ynew, yold < h hold w bytes each, every
@@ -1519,16 +1532,17 @@ impl StereoBm {
         let nd = p.num_disparities as usize;
         let min_d = p.min_disparity;
         let invalid = ((min_d - 1) * DISP_SCALE) as i16;
-        let mut disp = Disparity { width: w, height: h, data: vec![invalid; w * h], min_disparity: min_d };
+        // (all invalid; its pixels are filled in below, or by the matcher's own image)
+        let blank = || Disparity { width: w, height: h, data: vec![invalid; w * h], min_disparity: min_d };
         let lofs = (nd as i32 - 1 + min_d).max(0);
         let rofs = -(nd as i32 - 1 + min_d).min(0);
         let width1 = w as i32 - rofs - nd as i32 + 1;
         if lofs >= w as i32 || rofs >= w as i32 || width1 < 1 {
-            return disp;
+            return blank();
         }
         let Some((rx0, rx1, ry0, ry1)) = valid_disparity_roi(w, h, min_d, p.num_disparities, p.block_size)
         else {
-            return disp;
+            return blank();
         };
         let sw2 = (p.block_size / 2) as usize;
         // Without the left–right check a pixel's disparity depends only on its own window, and
@@ -1551,11 +1565,15 @@ impl StereoBm {
             lcol.push(l);
             rstart.push(w - 1 - (rb + nd - 1));
         }
-        right_rev.clear();
-        right_rev.extend_from_slice(&rp.data()[..w * h]);
-        for r in right_rev.chunks_exact_mut(w) {
-            r.reverse();
+        // Each row reversed in one pass (no copy first).
+        right_rev.resize(w * h, 0);
+        for (r, s) in right_rev.chunks_exact_mut(w).zip(rp.data()[..w * h].chunks_exact(w)) {
+            for (d, &v) in r.iter_mut().zip(s.iter().rev()) {
+                *d = v;
+            }
         }
+        let rows = ry1 - ry0;
+        let nb = p.threads.clamp(1, rows);
         let mut tex_tab = [0u8; 256];
         for (v, t) in tex_tab.iter_mut().enumerate() {
             *t = (v as i32 - p.pre_filter_cap).unsigned_abs() as u8;
@@ -1576,11 +1594,10 @@ impl StereoBm {
             texture_threshold: p.texture_threshold as u32,
             uniqueness: p.uniqueness_ratio as u32,
             want_cost: p.disp12_max_diff >= 0,
+            whole_image: nb == 1,
         };
         let _ = ctx.h;
         let use_u16 = 2 * p.pre_filter_cap as u64 * (p.block_size as u64).pow(2) < 65536;
-        let rows = ry1 - ry0;
-        let nb = p.threads.clamp(1, rows);
         let bands: Vec<(usize, usize)> =
             (0..nb).map(|b| (ry0 + rows * b / nb, ry0 + rows * (b + 1) / nb)).collect();
         let run = |&(a, b): &(usize, usize)| {
@@ -1602,13 +1619,22 @@ impl StereoBm {
             }
             d
         };
-        let results: Vec<Vec<i16>> =
-            if nb == 1 { bands.iter().map(run).collect() } else { bands.par_iter().map(run).collect() };
-        for ((a, b), d) in bands.iter().zip(results) {
-            disp.data[a * w..b * w].copy_from_slice(&d);
+        let mut disp;
+        if nb == 1 {
+            // the one band's outputs are the whole image (its other rows invalid)
+            disp = Disparity { width: w, height: h, data: run(&bands[0]), min_disparity: min_d };
+        } else {
+            disp = blank();
+            let results: Vec<Vec<i16>> = bands.par_iter().map(run).collect();
+            for ((a, b), d) in bands.iter().zip(results) {
+                disp.data[a * w..b * w].copy_from_slice(&d);
+            }
         }
         if p.speckle_window_size > 0 && p.speckle_range >= 0 {
-            filter_speckles(&mut disp.data, w, h, invalid, p.speckle_window_size as usize, p.speckle_range);
+            // Everything outside the valid ROI is invalid (above): only the ROI is scanned.
+            let roi = (rx0, rx1, ry0, ry1);
+            let size = p.speckle_window_size as usize;
+            filter_speckles_within(&mut disp.data, w, h, roi, invalid, size, p.speckle_range);
         }
         disp
     }
@@ -2295,7 +2321,14 @@ pub(crate) mod tests {
             drow[rx1..].fill(invalid);
         }
         if p.speckle_window_size > 0 && p.speckle_range >= 0 {
-            filter_speckles(&mut data, w, h, invalid, p.speckle_window_size as usize, p.speckle_range);
+            crate::postfilter::filter_speckles(
+                &mut data,
+                w,
+                h,
+                invalid,
+                p.speckle_window_size as usize,
+                p.speckle_range,
+            );
         }
         Disparity { width: w, height: h, data, min_disparity: min_d }
     }

@@ -21,11 +21,38 @@ pub fn filter_speckles(
     // neighbours are all joined; two runs of neighbouring rows are joined when any column they
     // share is (union by size, path halving). One pass in memory order finds every region and
     // its size, a second clears the small ones.
+    filter_speckles_within(disp, width, height, (0, width, 0, height), new_val, max_speckle_size, max_diff);
+}
+
+/// [`filter_speckles`] for an image whose pixels outside the window `[x0, x1) × [y0, y1)` all
+/// equal `new_val`: only the window is scanned, with the same result (such pixels belong to no
+/// region, join none, and are left as they are). Pixels outside the window that are not
+/// `new_val` are left unchanged and joined to nothing.
+///
+/// # Panics
+/// If the window does not lie inside the `width` × `height` image, or `disp` holds fewer than
+/// `width · height` values.
+pub fn filter_speckles_within(
+    disp: &mut [i16],
+    width: usize,
+    height: usize,
+    (x0, x1, y0, y1): (usize, usize, usize, usize),
+    new_val: i16,
+    max_speckle_size: usize,
+    max_diff: i32,
+) {
+    assert!(x0 <= x1 && x1 <= width && y0 <= y1 && y1 <= height, "speckle window outside the image");
+    if max_speckle_size == 0 || x0 == x1 || y0 == y1 {
+        return;
+    }
+    // The window's rows, `width` apart, from its top-left pixel on.
+    let disp = &mut disp[y0 * width + x0..(y1 - 1) * width + x1];
     let near = |a: i16, b: i16| (a as i32 - b as i32).abs() <= max_diff;
+    let (w, h) = (x1 - x0, y1 - y0);
     SCRATCH.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut b) => speckle_regions(disp, width, height, new_val, max_speckle_size, near, &mut b),
+        Ok(mut b) => speckle_regions(disp, w, h, width, new_val, max_speckle_size, near, &mut b),
         Err(_) => {
-            speckle_regions(disp, width, height, new_val, max_speckle_size, near, &mut Scratch::default())
+            speckle_regions(disp, w, h, width, new_val, max_speckle_size, near, &mut Scratch::default())
         }
     });
 }
@@ -65,11 +92,14 @@ fn first_not(code: &[u8], from: usize, k: u8) -> usize {
     x
 }
 
-/// The body of [`filter_speckles`] with its buffers in `b`.
+/// The body of [`filter_speckles`] with its buffers in `b`: row `y` of the `width` × `height`
+/// image is `disp[y · stride ..][..width]`.
+#[allow(clippy::too_many_arguments)]
 fn speckle_regions(
     disp: &mut [i16],
     width: usize,
     height: usize,
+    stride: usize,
     new_val: i16,
     max_speckle_size: usize,
     near: impl Fn(i16, i16) -> bool,
@@ -84,7 +114,7 @@ fn speckle_regions(
     code.clear();
     code.resize(width, 0);
     for y in 0..height {
-        let row = &disp[y * width..(y + 1) * width];
+        let row = &disp[y * stride..y * stride + width];
         // each pixel's code without branches, then the runs from the codes eight at a time
         code[0] = (row[0] != new_val) as u8;
         for ((c, &d), &l) in code[1..].iter_mut().zip(&row[1..]).zip(row) {
@@ -107,7 +137,7 @@ fn speckle_regions(
         row_runs.push(runs.len());
         if y > 0 {
             // the two rows' runs in column order, pair by overlapping pair
-            let up = &disp[(y - 1) * width..y * width];
+            let up = &disp[(y - 1) * stride..(y - 1) * stride + width];
             let (mut i, mut j) = (first, row_runs[y - 1]);
             while i < runs.len() && j < first {
                 let ((s, e), (su, eu)) = (runs[i], runs[j]);
@@ -129,7 +159,7 @@ fn speckle_regions(
             y += 1;
         }
         if size[find(parent, r)] <= max_speckle_size {
-            disp[y * width + x0 as usize..y * width + x1 as usize].fill(new_val);
+            disp[y * stride + x0 as usize..y * stride + x1 as usize].fill(new_val);
         }
     }
 }
@@ -309,6 +339,45 @@ mod tests {
                         filter_speckles(&mut got, w, h, new_val, max_size, max_diff);
                         reference_filter_speckles(&mut want, w, h, new_val, max_size, max_diff);
                         assert_eq!(got, want, "{w}x{h} trial {trial} size {max_size} diff {max_diff}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The same random maps with everything outside a random window invalid: filtering only the
+    /// window gives the whole image's bits (the windows include empty ones, single rows and
+    /// columns, and the whole image).
+    #[test]
+    fn filtering_the_window_equals_filtering_the_image() {
+        let mut next = crate::test_rng::xorshift(0x5eed_1234_abcd_0002u64);
+        for (w, h) in [(1usize, 1usize), (1, 17), (23, 1), (31, 19), (64, 48), (97, 61)] {
+            for trial in 0..12 {
+                let new_val: i16 = if trial % 2 == 0 { -16 } else { i16::MIN };
+                let (x0, y0) = ((next() as usize) % (w + 1), (next() as usize) % (h + 1));
+                let (x1, y1) = (x0 + (next() as usize) % (w + 1 - x0), y0 + (next() as usize) % (h + 1 - y0));
+                let (x0, x1, y0, y1) = if trial == 0 { (0, w, 0, h) } else { (x0, x1, y0, y1) };
+                let cell = 2 + trial % 5;
+                let grid: Vec<i16> =
+                    (0..(w / cell + 2) * (h / cell + 2)).map(|_| (next() % 1024) as i16).collect();
+                let disp: Vec<i16> = (0..w * h)
+                    .map(|i| {
+                        let (x, y) = (i % w, i / w);
+                        let r = next();
+                        if x < x0 || x >= x1 || y < y0 || y >= y1 || r % 17 == 0 {
+                            new_val
+                        } else {
+                            grid[(y / cell) * (w / cell + 2) + x / cell] + (r >> 8) as i16 % 24
+                        }
+                    })
+                    .collect();
+                for max_size in [0usize, 1, 3, 10, 40, 500, w * h] {
+                    for max_diff in [-1, 0, 8, 16, 40] {
+                        let mut got = disp.clone();
+                        let mut want = disp.clone();
+                        filter_speckles_within(&mut got, w, h, (x0, x1, y0, y1), new_val, max_size, max_diff);
+                        filter_speckles(&mut want, w, h, new_val, max_size, max_diff);
+                        assert_eq!(got, want, "{w}x{h} window {x0}..{x1} x {y0}..{y1} size {max_size}");
                     }
                 }
             }
