@@ -364,7 +364,7 @@ mod tests {
                     .map(|i| {
                         let (x, y) = (i % w, i / w);
                         let r = next();
-                        if x < x0 || x >= x1 || y < y0 || y >= y1 || r % 17 == 0 {
+                        if x < x0 || x >= x1 || y < y0 || y >= y1 || r.is_multiple_of(17) {
                             new_val
                         } else {
                             grid[(y / cell) * (w / cell + 2) + x / cell] + (r >> 8) as i16 % 24
