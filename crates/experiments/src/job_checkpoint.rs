@@ -24,15 +24,15 @@ use std::time::Instant;
 
 /// A callback whose state is part of a job's result and so goes into its checkpoints.
 pub trait PersistentCallback<O>: Callback<O> {
-    /// The state as bytes.
-    fn save_state(&self) -> Vec<u8>;
+    /// The state as bytes; a message says what could not be written.
+    fn save_state(&self) -> Result<Vec<u8>, String>;
     /// Restore [`PersistentCallback::save_state`]'s bytes; a message says what is wrong.
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String>;
 }
 
 impl<O> PersistentCallback<O> for LossBins {
-    fn save_state(&self) -> Vec<u8> {
-        serde_json::to_vec(self).unwrap_or_default()
+    fn save_state(&self) -> Result<Vec<u8>, String> {
+        serde_json::to_vec(self).map_err(|e| format!("loss bins: {e}"))
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         *self = serde_json::from_slice(bytes).map_err(|e| format!("loss bins: {e}"))?;
@@ -117,7 +117,10 @@ impl<O: ObsBytes + Clone> Saving<'_, '_, O> {
         let _one_at_a_time = WRITING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         let mut extra = Sections::default();
         for (name, hook) in self.hooks.iter() {
-            extra.put(&hook_section(name), hook.save_state());
+            let state = hook.save_state().map_err(|e| {
+                TrainError::Config(format!("checkpoint {}: callback `{name}`: {e}", self.ckpt.path.display()))
+            })?;
+            extra.put(&hook_section(name), state);
         }
         let train_s = self.earlier_s + self.t0.elapsed().as_secs_f64();
         extra.put(EXTRA_ELAPSED, train_s.to_bits().to_le_bytes().to_vec());

@@ -2,6 +2,9 @@
 //! obstacle per block, same seed → same map), the Env contract in both worlds, the reward's
 //! maximum, collisions, and clear errors for bad scene files and settings.
 
+mod common;
+
+use common::drive;
 use rl_core::{CheckConfig, Env, FrameStack, check_env};
 use robots::Pose2;
 use sim_worlds::simnav::{
@@ -256,20 +259,6 @@ fn a_snapshot_restores_the_episode_bit_for_bit_with_a_map_per_episode() {
     };
     let n = conf.n_actions();
     let actions: Vec<usize> = (0..60).map(|i| (i * 5 + 1) % n).collect();
-    let drive = |env: &mut FrameStack<SimnavEnv>, acts: &[usize], live: &mut bool| {
-        let mut out = Vec::new();
-        for &a in acts {
-            if !*live {
-                out.extend(env.reset(None).expect("reset").iter().map(|v| u64::from(v.to_bits())));
-                *live = true;
-            }
-            let s = env.step(a).expect("step");
-            out.extend(s.obs.iter().map(|v| u64::from(v.to_bits())));
-            out.push(s.reward.to_bits());
-            *live = !(s.terminated || s.truncated);
-        }
-        out
-    };
     for cut in [0, 13, 31] {
         let mut a = FrameStack::new(SimnavEnv::new(conf.clone(), 21).unwrap(), 4);
         a.reset(Some(21)).expect("reset");

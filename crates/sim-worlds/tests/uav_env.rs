@@ -2,6 +2,9 @@
 //! layout, the bilinear resize on a linear ramp, rl-core's env checker, the terminal rewards and
 //! the determinism of a whole episode.
 
+mod common;
+
+use common::drive;
 use parry3d::query::Ray;
 use rl_core::Env;
 use rl_core::check::{CheckConfig, check_env};
@@ -148,27 +151,6 @@ fn bad_config_is_a_clear_error() {
     let e =
         UavEnv::new(UavConfig { course: "no_such_course".into(), ..small_config() }, 0).expect_err("course");
     assert!(e.to_string().contains("no_such_course"), "{e}");
-}
-
-/// Step `env` through `actions` (resetting after each episode's end), recording every
-/// observation and reward as bits.
-fn drive<E: Env<Obs = Vec<f32>, Action = usize>>(
-    env: &mut E,
-    actions: &[usize],
-    live: &mut bool,
-) -> Vec<u64> {
-    let mut out = Vec::new();
-    for &a in actions {
-        if !*live {
-            out.extend(env.reset(None).expect("reset").iter().map(|v| u64::from(v.to_bits())));
-            *live = true;
-        }
-        let s = env.step(a).expect("step");
-        out.extend(s.obs.iter().map(|v| u64::from(v.to_bits())));
-        out.push(s.reward.to_bits());
-        *live = !(s.terminated || s.truncated);
-    }
-    out
 }
 
 #[test]

@@ -99,8 +99,8 @@ struct Recorder<'a> {
 }
 
 impl PersistentCallback<Vec<f32>> for Recorder<'_> {
-    fn save_state(&self) -> Vec<u8> {
-        serde_json::to_vec(&self.episodes).unwrap_or_default()
+    fn save_state(&self) -> Result<Vec<u8>, String> {
+        serde_json::to_vec(&self.episodes).map_err(|e| format!("training episodes: {e}"))
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         self.episodes = serde_json::from_slice(bytes).map_err(|e| format!("training episodes: {e}"))?;

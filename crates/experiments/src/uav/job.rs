@@ -145,8 +145,9 @@ struct Recorder<'a> {
 }
 
 impl PersistentCallback<Vec<f32>> for Recorder<'_> {
-    fn save_state(&self) -> Vec<u8> {
-        serde_json::to_vec(&(&self.episodes, self.last_positive)).unwrap_or_default()
+    fn save_state(&self) -> Result<Vec<u8>, String> {
+        serde_json::to_vec(&(&self.episodes, self.last_positive))
+            .map_err(|e| format!("training episodes: {e}"))
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), String> {
         (self.episodes, self.last_positive) =
