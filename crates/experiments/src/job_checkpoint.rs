@@ -134,6 +134,13 @@ impl<O: ObsBytes + Clone> Saving<'_, '_, O> {
             &self.ckpt.fingerprint,
             extra,
         )?;
+        let step = cx.counters.global_step;
+        tracing::info!(
+            "checkpoint {}: step {step}, {:.0} s of training, {:.0} steps/s",
+            self.ckpt.path.display(),
+            train_s,
+            step as f64 / train_s.max(1e-9)
+        );
         self.last = Instant::now();
         Ok(())
     }
@@ -238,6 +245,11 @@ where
         resumed_at =
             r_at.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or_default())).collect();
         resumed_at.push(r.counters.global_step);
+        tracing::info!(
+            "continuing {} at step {} after {earlier_s:.0} s of training",
+            ckpt.path.display(),
+            r.counters.global_step
+        );
         progress.fetch_add(r.counters.global_step, Ordering::Relaxed);
         Some(r)
     } else {
