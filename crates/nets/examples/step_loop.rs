@@ -71,11 +71,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mean = t0.elapsed().as_secs_f64() / (windows.len() * 10) as f64 * 1e6;
     windows.sort_by(f64::total_cmp);
+    // FNV-1a over the parameters' and gradients' bits: equal hashes show a change kept the bits.
+    let hash = |v: &[f32]| {
+        v.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, x| {
+            (h ^ u64::from(x.to_bits())).wrapping_mul(0x100_0000_01b3)
+        })
+    };
     println!(
-        "{which}: {} steps, µs/step min {:.2} median {:.2} mean {mean:.2}, final loss {loss}",
+        "{which}: {} steps, µs/step min {:.2} median {:.2} mean {mean:.2}, final loss {loss}, params {:016x} grads {:016x}",
         windows.len() * 10,
         windows[0],
-        windows[windows.len() / 2]
+        windows[windows.len() / 2],
+        hash(net.params()),
+        hash(net.grads())
     );
     Ok(())
 }
