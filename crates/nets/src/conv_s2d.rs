@@ -14,8 +14,10 @@
 //! then, while in cache, multiplied by all the split weights at once: one `faer` product
 //! `z = [W_00; W_01; …] · S[:, range]` (`k = cin·sh·sw`), each output being the sum over the
 //! shifts of `z_pq` read at its grid point moved by `(p, q)`. The weight gradient is one product
-//! per range too, `[G_00; G_01; …] · S[:, range]ᵀ`, with `G_pq` the output gradient placed on the
-//! grid moved by `(p, q)` (zero elsewhere). The input gradient (a first layer's, asked for in
+//! per range too, its transpose `S[:, range] · [G_00; G_01; …]ᵀ`, with `G_pq` the output gradient
+//! placed on the grid moved by `(p, q)` (zero elsewhere), built by grid-point rows
+//! ([`stack_shifted_rows`]) so that `faer` reads it with unit stride instead of packing `S`
+//! (its rows `ld` apart) by a transposing copy. The input gradient (a first layer's, asked for in
 //! tests) is `W_pqᵀ · G` added into a shifted copy of `S`'s layout and rearranged back. The sums
 //! are those of the im2col path in another order (the same values up to rounding, not the same
 //! bits). A non-finite input value is also multiplied by the zeros of `G_pq` outside the outputs,
@@ -131,7 +133,8 @@ fn space_to_depth_samples(g: &S2dGeo, x: &[f32], b0: usize, b1: usize, s: &mut [
                         continue;
                     }
                     let src = if pw == 0 && inside == ws * sw {
-                        &plane[iy * g.w..iy * g.w + inside] // no padding in the row: dealt out as it is
+                        // no padding in the row: dealt out as it is (input row `iy − ph`)
+                        &plane[(iy - ph) * g.w..(iy - ph) * g.w + inside]
                     } else {
                         prow[pw.min(ws * sw)..pw.min(ws * sw) + inside]
                             .copy_from_slice(&plane[(iy - ph) * g.w..(iy - ph) * g.w + inside]);
@@ -268,20 +271,21 @@ pub(crate) fn split_weights(g: &S2dGeo, wt: &[f32], wpq: &mut Vec<f32>) {
     }
 }
 
-/// The transpose of [`split_weights`] for gradients: adds the `W_pq`-shaped `gpq` into `gw`
-/// (`[cout, cin, kh, kw]`).
-pub(crate) fn add_merged_weights(g: &S2dGeo, gpq: &[f32], gw: &mut [f32]) {
+/// The transpose of [`split_weights`] for gradients: adds the split weight gradients into `gw`
+/// (`[cout, cin, kh, kw]`) from [`weight_grad`]'s transposed layout, `gpqt[c'·r·t·cout + pq·cout
+/// + o] = dW_pq[o, c']`.
+pub(crate) fn add_merged_weights(g: &S2dGeo, gpqt: &[f32], gw: &mut [f32]) {
     let [sh, sw] = g.s;
-    let (kh, kw, d) = (g.r * sh, g.t * sw, g.depth());
+    let (kh, kw, rc) = (g.r * sh, g.t * sw, g.r * g.t * g.cout);
     for p in 0..g.r {
         for q in 0..g.t {
-            let m = &gpq[(p * g.t + q) * g.cout * d..(p * g.t + q + 1) * g.cout * d];
+            let pq = p * g.t + q;
             for o in 0..g.cout {
                 for c in 0..g.cin {
                     for a in 0..sh {
                         for e in 0..sw {
                             gw[((o * g.cin + c) * kh + p * sh + a) * kw + q * sw + e] +=
-                                m[o * d + (c * sh + a) * sw + e];
+                                gpqt[((c * sh + a) * sw + e) * rc + pq * g.cout + o];
                         }
                     }
                 }
@@ -419,44 +423,219 @@ fn shift_sums(
 }
 
 /// Weight gradient of the split weights from the output gradient `gy` (`[batch, cout, oh, ow]`)
-/// and the kept `S`: `gpq[pq] = G_pq · Sᵀ`, written (not added), where `G_pq` is `gy` placed on
-/// each sample's grid moved by `(p, q)` (zero elsewhere), since `dW_pq[o, c'] = Σ gy[o, oy, ox] ·
-/// S[c'][oy + p, ox + q]`. A range of samples at a time, one product for all the shifts:
-/// `gpq [r·t·cout, depth] (+)= [G_00; G_01; …] · S[:, range]ᵀ`, with `gs` the stacked `G_pq`
-/// (see [`stack_shifted`]). Adds each output plane's sum to the bias gradient `gb` (samples in
-/// order). With `relu_y` (the output of the ReLU fused into the forward pass) `gy` is masked to
-/// `relu_y > 0` first, as the ReLU's backward pass would have.
+/// and the kept `S`, in the transposed layout `gpqt [depth, r·t·cout]` (`gpqt[c'·r·t·cout +
+/// pq·cout + o] = dW_pq[o, c']`, see [`add_merged_weights`]), written (not added): `dW_pq[o, c']
+/// = Σ gy[o, oy, ox] · S[c'][oy + p, ox + q]`. A range of samples at a time, one product for all
+/// the shifts: `gpqt (+)= S[:, range] · Gᵀ`, with `gt` the stacked `G_pq` by grid-point rows
+/// (`Gᵀ`, see [`stack_shifted_rows`]). Each value is `faer`'s sum over the range's grid points in
+/// order, as the product `G · S[:, range]ᵀ` it replaced (the same bits, tested:
+/// `tests::weight_grad_by_rows_matches_the_stacked_planes`). Adds each output plane's sum to the
+/// bias gradient `gb` (samples in order). With `relu_y` (the output of the ReLU fused into the
+/// forward pass) `gy` is masked to `relu_y > 0` first, as the ReLU's backward pass would have.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn weight_grad(
     g: &S2dGeo,
     gy: &[f32],
     relu_y: Option<&[f32]>,
     s: &[f32],
-    gs: &mut Vec<f32>,
-    gpq: &mut Vec<f32>,
+    gt: &mut Vec<f32>,
+    planes: &mut Vec<f32>,
+    gpqt: &mut Vec<f32>,
+    gb: &mut [f32],
+) {
+    weight_grad_at(simd::level(), g, gy, relu_y, s, gt, planes, gpqt, gb)
+}
+
+/// [`weight_grad`] with the stacked gradients built at level `lv`.
+#[allow(clippy::too_many_arguments)]
+fn weight_grad_at(
+    lv: simd::Level,
+    g: &S2dGeo,
+    gy: &[f32],
+    relu_y: Option<&[f32]>,
+    s: &[f32],
+    gt: &mut Vec<f32>,
+    planes: &mut Vec<f32>,
+    gpqt: &mut Vec<f32>,
     gb: &mut [f32],
 ) {
     let (d, ld, hw) = (g.depth(), g.ld(), g.hs() * g.ws());
     let rc = g.r * g.t * g.cout;
-    gpq.resize(rc * d, 0.0); // the first range writes every value
-    let mut plane = Vec::new();
+    gpqt.resize(d * rc, 0.0); // the first range writes every value
     for (b0, b1) in sample_ranges(g) {
         let (j0, m) = (b0 * hw, (b1 - b0) * hw);
-        gs.resize(rc * m, 0.0);
-        stack_shifted(g, gy, relu_y, b0, b1, gs, &mut plane, gb);
-        // gpq [r·t·cout, d] (+)= G_stack [r·t·cout, m] · (S[:, j0..j0 + m] [d, m])ᵀ
-        gemm_faer_strided(
-            rc,
-            d,
-            m,
-            Strided { data: gs, ld: m },
-            false,
-            Strided { data: &s[j0..], ld },
-            true,
-            gpq,
-            d,
-            b0 > 0,
-        );
+        gt.resize(m * rc, 0.0);
+        stack_shifted_rows(lv, g, gy, relu_y, b0, b1, gt, planes, gb);
+        // gpqt [d, r·t·cout] (+)= S[:, j0..j0 + m] [d, m] · Gᵀ [m, r·t·cout]
+        let (sv, gv) = (Strided { data: &s[j0..], ld }, Strided { data: gt, ld: rc });
+        gemm_faer_strided(d, rc, m, sv, false, gv, false, gpqt, rc, b0 > 0);
     }
+}
+
+/// `gt [m, r·t·cout]` = the stacked `G_pq` of samples `b0..b1` by grid-point rows (`m` = their
+/// grid points; the transpose of the `[r·t·cout, m]` layout the tests' `stack_shifted` builds):
+/// grid point `j = (b − b0)·hs·ws + Y·ws + X` has in block `pq·cout + o` the value of `gy[b, o]`
+/// (masked to `relu_y > 0` when given) at `(Y − p, X − q)` where that is an output, else zero;
+/// adds each plane's sum to `gb[o]` (samples, then planes, in order). The sample's masked planes
+/// go to `planes` first; the unmoved block of each row is then written from them — at AVX2 and
+/// above, for `cout` a multiple of 8 and `ow ≥ 8`, eight planes by eight columns at a time through
+/// an 8 × 8 transpose in registers — and every other block of row `j` is the unmoved block of row
+/// `j − (p·ws + q)`, zero before the sample's first row (where `X < q` that row's unmoved block is
+/// in a zero column `ws − q + X ≥ ow`). Only values move, so every level gives the same bits.
+#[allow(clippy::too_many_arguments)]
+fn stack_shifted_rows(
+    lv: simd::Level,
+    g: &S2dGeo,
+    gy: &[f32],
+    relu_y: Option<&[f32]>,
+    b0: usize,
+    b1: usize,
+    gt: &mut [f32],
+    planes: &mut Vec<f32>,
+    gb: &mut [f32],
+) {
+    let (ws, oh, ow, hw, cout) = (g.ws(), g.oh, g.ow, g.hs() * g.ws(), g.cout);
+    let (rc, pl) = (g.r * g.t * cout, oh * ow);
+    planes.resize(cout * pl, 0.0);
+    for b in b0..b1 {
+        for (o, dst) in planes.chunks_exact_mut(pl).enumerate() {
+            let at = (b * cout + o) * pl..(b * cout + o + 1) * pl;
+            match relu_y {
+                Some(ry) => crate::elementwise::relu_back_slice(dst, &gy[at.clone()], &ry[at]),
+                None => dst.copy_from_slice(&gy[at]),
+            }
+            gb[o] += crate::layers::plane_sum(dst);
+        }
+        let rows = &mut gt[(b - b0) * hw * rc..(b - b0 + 1) * hw * rc];
+        #[cfg(target_arch = "x86_64")]
+        if lv >= simd::Level::Avx2 && simd::Level::Avx2.supported() && cout.is_multiple_of(8) && ow >= 8 {
+            // SAFETY: `supported()` checked that the CPU has AVX2; `rows` holds the sample's
+            // `hs·ws` rows of `r·t·cout` values and `planes` its `cout` planes of `oh·ow`.
+            unsafe { stack_rows_avx2(g, planes, rows) };
+            continue;
+        }
+        let _ = lv;
+        for (j, row) in rows.chunks_exact_mut(rc).enumerate() {
+            let (yy, xx) = (j / ws, j % ws);
+            for pq in 0..g.r * g.t {
+                let (p, q) = (pq / g.t, pq % g.t);
+                let block = &mut row[pq * cout..(pq + 1) * cout];
+                if yy >= p && xx >= q && yy - p < oh && xx - q < ow {
+                    let at = (yy - p) * ow + xx - q;
+                    for (o, v) in block.iter_mut().enumerate() {
+                        *v = planes[o * pl + at];
+                    }
+                } else {
+                    block.fill(0.0);
+                }
+            }
+        }
+    }
+}
+
+/// The vector body of [`stack_shifted_rows`] for one sample: the unmoved block of each grid row
+/// from the masked `planes` (eight planes by eight columns per 8 × 8 transpose, the column blocks
+/// at `0, 8, …` and `ow − 8` for the rest, some values written twice, the same each time; zero
+/// in the columns `ow..ws` and the rows `oh..hs`), then each moved block of row `j` as a copy of
+/// the unmoved block of row `j − (p·ws + q)`, or zero before the first row.
+///
+/// # Safety
+///
+/// The CPU has AVX2; `rows` holds `hs·ws` rows of `r·t·cout` values, `planes` `cout` planes of
+/// `oh·ow` values; `cout` is a multiple of 8 and `ow ≥ 8`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn stack_rows_avx2(g: &S2dGeo, planes: &[f32], rows: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let (ws, oh, ow, hw, cout) = (g.ws(), g.oh, g.ow, g.hs() * g.ws(), g.cout);
+    let (rc, pl) = (g.r * g.t * cout, oh * ow);
+    assert!(rows.len() >= hw * rc && planes.len() >= cout * pl && cout.is_multiple_of(8) && ow >= 8);
+    assert!(g.hs() >= oh && ws >= ow);
+    let (pp, rp) = (planes.as_ptr(), rows.as_mut_ptr());
+    let zero = _mm256_setzero_ps();
+    for yy in 0..g.hs() {
+        if yy >= oh {
+            for xx in 0..ws {
+                for v in 0..cout / 8 {
+                    // SAFETY: row `yy·ws + xx < hw`, values `v·8..v·8 + 8` of its first block.
+                    unsafe { _mm256_storeu_ps(rp.add((yy * ws + xx) * rc + v * 8), zero) };
+                }
+            }
+            continue;
+        }
+        let mut x0 = 0;
+        loop {
+            let x = x0.min(ow - 8);
+            for v in 0..cout / 8 {
+                // SAFETY: planes `v·8 + i < cout`, columns `x..x + 8` (`x + 8 ≤ ow`) of row
+                // `yy < oh`: inside `planes`; grid rows `yy·ws + x + k < hw`, values `v·8..v·8 + 8`
+                // of their first block: inside `rows` (asserted above).
+                unsafe {
+                    let src: [__m256; 8] =
+                        std::array::from_fn(|i| _mm256_loadu_ps(pp.add((v * 8 + i) * pl + yy * ow + x)));
+                    for (k, col) in transpose8(src).into_iter().enumerate() {
+                        _mm256_storeu_ps(rp.add((yy * ws + x + k) * rc + v * 8), col);
+                    }
+                }
+            }
+            if x + 8 >= ow {
+                break;
+            }
+            x0 += 8;
+        }
+        for xx in ow..ws {
+            for v in 0..cout / 8 {
+                // SAFETY: row `yy·ws + xx < hw`, values `v·8..v·8 + 8` of its first block.
+                unsafe { _mm256_storeu_ps(rp.add((yy * ws + xx) * rc + v * 8), zero) };
+            }
+        }
+    }
+    for j in 0..hw {
+        for pq in 1..g.r * g.t {
+            let sh = (pq / g.t) * ws + pq % g.t;
+            for v in 0..cout / 8 {
+                // SAFETY: rows `j − sh < j < hw`; block `pq < r·t`, values `v·8..v·8 + 8`: inside
+                // `rows`; the read (first block) and the write (block `pq ≥ 1`) do not overlap.
+                unsafe {
+                    let val = if j >= sh { _mm256_loadu_ps(rp.add((j - sh) * rc + v * 8)) } else { zero };
+                    _mm256_storeu_ps(rp.add(j * rc + pq * cout + v * 8), val);
+                }
+            }
+        }
+    }
+}
+
+/// The 8 × 8 transpose of `r` (vector `i` of the result holds element `i` of every `r[k]`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 8] {
+    use std::arch::x86_64::*;
+    let t0 = _mm256_unpacklo_ps(r[0], r[1]); // r00 r10 r01 r11 | r04 r14 r05 r15
+    let t1 = _mm256_unpackhi_ps(r[0], r[1]); // r02 r12 r03 r13 | r06 r16 r07 r17
+    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+    let u0 = _mm256_shuffle_ps::<0x44>(t0, t2); // r00 r10 r20 r30 | r04 r14 r24 r34
+    let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2); // r01 r11 r21 r31 | r05 …
+    let u2 = _mm256_shuffle_ps::<0x44>(t1, t3); // r02 … | r06 …
+    let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3); // r03 … | r07 …
+    let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+    let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+    let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+    let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+    [
+        _mm256_permute2f128_ps::<0x20>(u0, u4),
+        _mm256_permute2f128_ps::<0x20>(u1, u5),
+        _mm256_permute2f128_ps::<0x20>(u2, u6),
+        _mm256_permute2f128_ps::<0x20>(u3, u7),
+        _mm256_permute2f128_ps::<0x31>(u0, u4),
+        _mm256_permute2f128_ps::<0x31>(u1, u5),
+        _mm256_permute2f128_ps::<0x31>(u2, u6),
+        _mm256_permute2f128_ps::<0x31>(u3, u7),
+    ]
 }
 
 /// `gs [r·t·cout, m]` = the stacked `G_pq` of samples `b0..b1` (`m` = their grid points): block
@@ -467,6 +646,8 @@ pub(crate) fn weight_grad(
 /// `(Y, X)` reads `G_00` at `(Y − p, X − q)`, and where `X < q` the flat index lands in a zero
 /// column `ws − q + X ≥ ow` of the row above (or before the grid). So one pass per plane and
 /// contiguous copies, not a row-by-row build of every block (small `memcpy` / `memset` calls).
+/// The layout before [`stack_shifted_rows`], kept as the tests' reference.
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 fn stack_shifted(
     g: &S2dGeo,
@@ -535,6 +716,119 @@ pub(crate) fn input_grad(g: &S2dGeo, wpq: &[f32], gg: &[f32], ds: &mut Vec<f32>)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// The geometries of the by-rows tests: the simnav CNN's first layer (five samples: ranges of
+    /// two and a short last one), a padded one with 32 outputs, one with 8 outputs onto 44 × 10
+    /// (the vector blocks overlapping), one padded only in height onto 31 × 31, and two the vector
+    /// body leaves to the loop (6 outputs; 3 outputs of a 3 × 2 kernel in strides).
+    fn rows_geometries() -> Vec<S2dGeo> {
+        let out = |h: usize, k: usize, s: usize, p: usize| (h + 2 * p - k) / s + 1;
+        let geo = |cin, cout, k: [usize; 2], st: [usize; 2], pad: [usize; 2], batch, h: usize, w: usize| {
+            let (oh, ow) = (out(h, k[0], st[0], pad[0]), out(w, k[1], st[1], pad[1]));
+            S2dGeo::new(cin, cout, k, st, pad, batch, [h, w], [oh, ow]).expect("geometry takes the path")
+        };
+        vec![
+            geo(4, 16, [8, 8], [4, 4], [0, 0], 5, 84, 84),
+            geo(4, 32, [8, 8], [4, 4], [2, 2], 3, 81, 80),
+            geo(4, 8, [8, 8], [4, 4], [2, 2], 2, 176, 40),
+            geo(16, 8, [4, 4], [2, 2], [1, 0], 2, 62, 64),
+            geo(11, 6, [6, 4], [3, 2], [1, 2], 2, 60, 41),
+            geo(16, 3, [6, 4], [2, 2], [1, 2], 3, 60, 41),
+        ]
+    }
+
+    /// An output gradient and a ReLU output for `g` (zeros, negative values and NaN among the
+    /// latter, so the mask cuts).
+    fn grads_and_mask(g: &S2dGeo, seed: &mut u64) -> (Vec<f32>, Vec<f32>) {
+        let len = g.batch * g.cout * g.oh * g.ow;
+        let gy: Vec<f32> = (0..len).map(|_| crate::gemm::lcg(seed)).collect();
+        let ry: Vec<f32> = (0..len)
+            .map(|i| match i % 11 {
+                0 => 0.0,
+                1 => -0.0,
+                2 if i % 7 == 0 => f32::NAN,
+                _ => crate::gemm::lcg(seed).max(0.0),
+            })
+            .collect();
+        (gy, ry)
+    }
+
+    /// [`stack_shifted_rows`] at every level is the transpose of [`stack_shifted`] (bits, zero
+    /// regions included) and adds the same bias sums, with and without the ReLU mask, for a range
+    /// of samples not starting at the first, into buffers holding other values.
+    #[test]
+    fn stacked_rows_are_the_stacked_planes_transposed() {
+        for g in rows_geometries() {
+            let mut seed = 41u64;
+            let (gy, ry) = grads_and_mask(&g, &mut seed);
+            let (b0, b1) = (1, g.batch);
+            let (m, rc) = ((b1 - b0) * g.hs() * g.ws(), g.r * g.t * g.cout);
+            for relu in [false, true] {
+                let mask = relu.then_some(&ry[..]);
+                let (mut want, mut want_b) = (vec![1.0f32; rc * m], vec![0.5f32; g.cout]);
+                stack_shifted(&g, &gy, mask, b0, b1, &mut want, &mut Vec::new(), &mut want_b);
+                let want_t: Vec<f32> = (0..m * rc).map(|i| want[(i % rc) * m + i / rc]).collect();
+                for lv in simd::levels() {
+                    let (mut got, mut got_b, mut planes) =
+                        (vec![2.0f32; m * rc], vec![0.5f32; g.cout], vec![3.0; 5]);
+                    stack_shifted_rows(lv, &g, &gy, mask, b0, b1, &mut got, &mut planes, &mut got_b);
+                    assert_eq!(bits(&got), bits(&want_t), "{g:?} {lv:?} relu {relu}: stacked rows");
+                    assert_eq!(bits(&got_b), bits(&want_b), "{g:?} {lv:?} relu {relu}: bias sums");
+                }
+            }
+        }
+    }
+
+    /// [`weight_grad`] (the product `S · Gᵀ` over the stacked rows) gives at every level the bits
+    /// of the product `G · Sᵀ` over the stacked planes it replaced, transposed, and the same bias
+    /// sums, over two passes into used buffers, with and without the ReLU mask; inputs with exact
+    /// and negative zeros.
+    #[test]
+    fn weight_grad_by_rows_matches_the_stacked_planes() {
+        for g in rows_geometries() {
+            let mut seed = 43u64;
+            let (d, ld, hw, rc) = (g.depth(), g.ld(), g.hs() * g.ws(), g.r * g.t * g.cout);
+            for step in 0..2 {
+                let x: Vec<f32> = (0..g.batch * g.cin * g.h * g.w)
+                    .map(|i| match i % 17 {
+                        0 => 0.0,
+                        1 => -0.0,
+                        _ => crate::gemm::lcg(&mut seed),
+                    })
+                    .collect();
+                let mut s = Vec::new();
+                space_to_depth(&g, &x, &mut s);
+                let (gy, ry) = grads_and_mask(&g, &mut seed);
+                for relu in [false, true] {
+                    let mask = relu.then_some(&ry[..]);
+                    // the product over the stacked planes, range by range
+                    let (mut want, mut want_b) = (vec![1.5f32; rc * d], vec![0.25f32; g.cout]);
+                    let (mut gs, mut plane) = (Vec::new(), Vec::new());
+                    for (b0, b1) in sample_ranges(&g) {
+                        let (j0, m) = (b0 * hw, (b1 - b0) * hw);
+                        gs.resize(rc * m, 0.0);
+                        stack_shifted(&g, &gy, mask, b0, b1, &mut gs, &mut plane, &mut want_b);
+                        let (gv, sv) = (Strided { data: &gs, ld: m }, Strided { data: &s[j0..], ld });
+                        gemm_faer_strided(rc, d, m, gv, false, sv, true, &mut want, d, b0 > 0);
+                    }
+                    let want_t: Vec<f32> = (0..d * rc).map(|i| want[(i % rc) * d + i / rc]).collect();
+                    for lv in simd::levels() {
+                        let (mut gt, mut planes, mut got) =
+                            (vec![9.0f32; 3], vec![3.0f32; 2], vec![2.5f32; 7]);
+                        let mut got_b = vec![0.25f32; g.cout];
+                        weight_grad_at(lv, &g, &gy, mask, &s, &mut gt, &mut planes, &mut got, &mut got_b);
+                        let what = format!("{g:?} {lv:?} step {step} relu {relu}");
+                        assert_eq!(bits(&got), bits(&want_t), "{what}: weight gradients");
+                        assert_eq!(bits(&got_b), bits(&want_b), "{what}: bias sums");
+                    }
+                }
+            }
+        }
+    }
 
     /// The simnav CNN's first layer takes this path; the UAV CNN's (one input plane), the second
     /// layers (4 × 4, stride 2, onto 9 × 9 and 5 × 5) and stride-1 layers do not.

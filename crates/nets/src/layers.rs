@@ -506,7 +506,8 @@ pub(crate) struct Conv2d {
     /// `[cout, chunk·oh·ow]` GEMM output / output gradient of the chunk in hand.
     ybuf: Vec<f32>,
     dcols: Vec<f32>,
-    /// One sample's input planes with a zero border (padded layers), or its gradient.
+    /// One sample's input planes with a zero border (padded layers), or its gradient; on the
+    /// space-to-depth path a padded input row, or a sample's masked output-gradient planes.
     pbuf: Vec<f32>,
     /// The weights split by shift (the space-to-depth path, [`crate::conv_s2d`]).
     wpq: Vec<f32>,
@@ -781,7 +782,8 @@ impl Conv2d {
         let kk = self.cin * self.k[0] * self.k[1];
         let (n, hw, ws, ow) = (g.grid(), g.hs() * g.ws(), g.ws(), g.ow);
         let gb = &mut gr[self.b..self.b + self.cout];
-        conv_s2d::weight_grad(&g, &gy.data, relu_y, &self.cols, &mut self.ybuf, &mut self.dcols, gb);
+        let gt = &mut self.ybuf;
+        conv_s2d::weight_grad(&g, &gy.data, relu_y, &self.cols, gt, &mut self.pbuf, &mut self.dcols, gb);
         conv_s2d::add_merged_weights(&g, &self.dcols, &mut gr[self.w..self.w + self.cout * kk]);
         if let Some(gx) = gx {
             self.ybuf.resize(self.cout * n, 0.0);
