@@ -114,6 +114,8 @@ fn conv_matches_direct_sums_across_chunks() {
         // and a non-square one with unequal strides and paddings
         Case { batch: 2, cin: 4, cout: 32, h: 81, w: 80, k: [8, 8], s: [4, 4], p: [2, 2] },
         Case { batch: 2, cin: 11, cout: 5, h: 60, w: 41, k: [6, 4], s: [3, 2], p: [1, 2] },
+        // padded in height only (the rows without column padding read from the input itself)
+        Case { batch: 2, cin: 16, cout: 8, h: 62, w: 64, k: [4, 4], s: [2, 2], p: [1, 0] },
         // not a whole number of strides, more than 2^20 im2col values: built again in the
         // backward pass from the input, which the network must then have kept
         Case { batch: 9, cin: 4, cout: 4, h: 84, w: 84, k: [7, 7], s: [3, 3], p: [0, 0] },
