@@ -187,6 +187,11 @@ impl<'a, J: Sync, R: Serialize + DeserializeOwned + Send> JobPlan<'a, J, R> {
         self.jobs.is_empty()
     }
 
+    /// The finished jobs' results, in the plan's order.
+    pub fn finished(&self) -> Vec<&R> {
+        self.done.iter().flatten().collect()
+    }
+
     /// How many were finished before this command started.
     pub fn reused(&self) -> usize {
         self.done.iter().filter(|d| d.is_some()).count()

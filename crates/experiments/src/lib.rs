@@ -24,6 +24,7 @@ pub mod registry;
 pub mod results;
 pub mod robobo;
 pub mod simnav;
+pub mod so_far;
 pub mod stats;
 pub mod sweep;
 pub mod train;
@@ -105,6 +106,11 @@ pub struct RunArgs {
     #[arg(long, hide = true)]
     #[serde(default)]
     pub stop_at_step: Option<u64>,
+    /// Train nothing: write `report_so_far.md` and `summary_so_far.json` over the jobs of the run
+    /// this command would continue that have finished (while it runs, too; simnav and uav).
+    #[arg(long, conflicts_with_all = ["fresh", "force", "checkpoint_minutes", "stop_after_minutes", "stop_at_step"])]
+    #[serde(default)]
+    pub report_so_far: bool,
 }
 
 /// Minutes between a job's checkpoints when `--checkpoint-minutes` is not given.
@@ -159,13 +165,14 @@ impl RunArgs {
         job_checkpoint::JobCheckpoint::in_dir(&dir.path, &dir.fingerprint, every_s, stop)
     }
 
-    /// Refuse the checkpoint flags in a study whose jobs do not checkpoint mid-job (they take
-    /// minutes; a stopped run redoes only its unfinished jobs).
+    /// Refuse the checkpoint flags and `--report-so-far` in a study whose jobs do not checkpoint
+    /// mid-job (they take minutes; a stopped run redoes only its unfinished jobs).
     pub fn refuse_job_checkpoints(&self, study: &str) -> anyhow::Result<()> {
         let given = [
             ("--checkpoint-minutes", self.checkpoint_minutes.is_some()),
             ("--stop-after-minutes", self.stop_after_minutes.is_some()),
             ("--stop-at-step", self.stop_at_step.is_some()),
+            ("--report-so-far", self.report_so_far),
         ];
         if let Some((flag, _)) = given.iter().find(|(_, g)| *g) {
             anyhow::bail!(
@@ -173,6 +180,26 @@ impl RunArgs {
             );
         }
         Ok(())
+    }
+
+    /// The folder of the run this command would continue (`--out`, or the newest unfinished one
+    /// with this plan), for `--report-so-far`: it must hold a run of `name` with `plan` (without
+    /// its thread count, as [`RunArgs::open_study_folder`] writes it). The folder is not locked.
+    pub fn existing_study_folder(&self, name: &str, plan: &impl serde::Serialize) -> anyhow::Result<PathBuf> {
+        use anyhow::Context;
+        let mut plan_json = serde_json::to_value(plan).context("serialising the plan")?;
+        if let Some(o) = plan_json.as_object_mut() {
+            o.remove("threads");
+        }
+        let out = self.out_dir(name, &plan_json);
+        if !crate::results::holds_run_of(&out, name, &plan_json) {
+            anyhow::bail!(
+                "--report-so-far: no run of {name} ({} size) with this plan at {}; start it with the same command without --report-so-far",
+                self.size().as_str(),
+                out.display()
+            );
+        }
+        Ok(out)
     }
 
     /// The output folder: `--out`, or [`crate::results::default_out`] under the workspace (the

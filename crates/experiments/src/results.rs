@@ -270,6 +270,13 @@ impl RunFolder {
 
     /// Mark the run finished: `complete.json` (with `info` and the time), written last, atomically.
     pub fn complete(&self, info: &Value) -> Result<()> {
+        // the whole report replaces a partial one
+        for name in [SO_FAR_REPORT, SO_FAR_SUMMARY] {
+            let p = self.dir.join(name);
+            if p.exists() {
+                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
+            }
+        }
         let mut v = serde_json::json!({"finished_utc": now_stamp()});
         if let (Some(o), Value::Object(i)) = (v.as_object_mut(), info) {
             o.extend(i.clone());
@@ -343,17 +350,24 @@ pub fn newest_unfinished(parent: &Path, prefix: &str, experiment: &str, plan: &V
         })
         .unwrap_or_default();
     dirs.sort();
-    dirs.into_iter().rev().find(|d| {
-        !d.join(COMPLETE).exists()
-            && std::fs::read_to_string(d.join("config.json"))
-                .ok()
-                .and_then(|t| serde_json::from_str::<Value>(&t).ok())
-                .is_some_and(|c| {
-                    c.get("experiment").and_then(Value::as_str) == Some(experiment)
-                        && c.get("plan") == Some(&plan)
-                })
-    })
+    dirs.into_iter().rev().find(|d| !d.join(COMPLETE).exists() && holds_run_of(d, experiment, &plan))
 }
+
+/// Whether `dir/config.json` holds a run of `experiment` with `plan`.
+pub fn holds_run_of(dir: &Path, experiment: &str, plan: &Value) -> bool {
+    let plan = normalised(plan);
+    std::fs::read_to_string(dir.join("config.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .is_some_and(|c| {
+            c.get("experiment").and_then(Value::as_str) == Some(experiment) && c.get("plan") == Some(&plan)
+        })
+}
+
+/// `--report-so-far`'s files in a run folder (removed when the run completes).
+pub const SO_FAR_REPORT: &str = "report_so_far.md";
+/// See [`SO_FAR_REPORT`].
+pub const SO_FAR_SUMMARY: &str = "summary_so_far.json";
 
 /// Write `bytes` to `path` atomically: rl-core's [`rl_core::checkpoint::write_atomic`] (a synced
 /// temporary file in the same folder, renamed; removed again when anything fails).

@@ -152,6 +152,12 @@ fn studies_without_mid_job_checkpoints_refuse_the_flags() {
     })
     .expect_err("robobo refuses --checkpoint-minutes");
     assert!(format!("{e:#}").contains("--checkpoint-minutes: robobo's jobs"), "{e:#}");
+    let e = experiments::brabo::run(&experiments::brabo::Args {
+        run: RunArgs { report_so_far: true, ..run_args(&d, None) },
+        ..experiments::brabo::Args::default()
+    })
+    .expect_err("brabo refuses --report-so-far");
+    assert!(format!("{e:#}").contains("--report-so-far: brabo's jobs"), "{e:#}");
     assert!(!d.exists(), "nothing was written");
 }
 
@@ -162,5 +168,70 @@ fn jobs_reached_after_the_stop_time_do_not_start() {
     let e = simnav::run(&simnav::Args { run, ..simnav::Args::default() }).expect_err("past its stop time");
     assert!(format!("{e:#}").contains("not started: the run's stop time"), "{e:#}");
     assert_eq!(checkpoints(&d), 0, "no job wrote a checkpoint");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// The folder of a job whose `job.json` spec satisfies `pick`.
+fn job_dir_where(dir: &Path, pick: impl Fn(&Value) -> bool) -> PathBuf {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
+    dirs.sort();
+    dirs.into_iter()
+        .find(|p| {
+            let j: Value = serde_json::from_str(&std::fs::read_to_string(p.join("job.json")).unwrap()).unwrap();
+            pick(&j["key"]["spec"])
+        })
+        .expect("a job of that kind")
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+#[test]
+fn a_long_run_reports_its_finished_jobs_so_far() {
+    let d = tmp("so-far");
+    let args = |stop, so_far| simnav::Args {
+        run: RunArgs { report_so_far: so_far, ..run_args(&d, stop) },
+        ..simnav::Args::default()
+    };
+    let e = simnav::run(&args(None, true)).expect_err("nothing to report on");
+    assert!(format!("{e:#}").contains("--report-so-far: no run of simnav"), "{e:#}");
+
+    simnav::run(&args(Some(60), false)).expect_err("stopped");
+    let e = simnav::run(&args(None, true)).expect_err("no job finished");
+    assert!(format!("{e:#}").contains("none of the 5 jobs"), "{e:#}");
+    assert!(!d.join("report_so_far.md").exists());
+
+    simnav::run(&args(None, false)).expect("the continued run");
+    let whole = read_json(&d.join("summary.json"));
+    // take back one γ-sweep job (not in Table 3.1) and the run's completion
+    let sweep_job = job_dir_where(&d, |s| s["both_maps"] == Value::Bool(false));
+    std::fs::remove_file(sweep_job.join("complete.json")).unwrap();
+    std::fs::remove_file(d.join("complete.json")).unwrap();
+    let jobs_before: Vec<_> = std::fs::read_dir(d.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
+
+    simnav::run(&args(None, true)).expect("a report of the finished jobs");
+    let so_far = read_json(&d.join("summary_so_far.json"));
+    assert_eq!((so_far["jobs"].as_u64(), so_far["jobs_finished"].as_u64()), (Some(5), Some(4)));
+    assert_eq!(so_far["table"], whole["table"], "Table 3.1's jobs all finished: the same table");
+    let gamma_rows = |s: &Value| s["gamma_sweep"]["rows"].as_array().unwrap().clone();
+    let (rows_whole, rows_so_far) = (gamma_rows(&whole), gamma_rows(&so_far));
+    assert_eq!(rows_whole.len(), rows_so_far.len());
+    let changed = rows_whole.iter().zip(&rows_so_far).filter(|(a, b)| a != b).count();
+    assert_eq!(changed, 1, "only the γ row of the unfinished job changes: {rows_so_far:?}");
+    let md = std::fs::read_to_string(d.join("report_so_far.md")).unwrap();
+    assert!(md.contains("so far: 4 of 5 jobs finished"), "{md}");
+    assert!(!d.join("complete.json").exists(), "a report so far does not complete the run");
+    let jobs_after: Vec<_> = std::fs::read_dir(d.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
+    assert_eq!(jobs_before, jobs_after, "and trains nothing");
+    assert!(!sweep_job.join("complete.json").exists());
+
+    simnav::run(&args(None, false)).expect("the run finished");
+    assert!(d.join("complete.json").exists());
+    assert!(
+        !d.join("report_so_far.md").exists() && !d.join("summary_so_far.json").exists(),
+        "the whole report replaces the partial one"
+    );
+    assert_eq!(read_json(&d.join("summary.json"))["table"], whole["table"]);
     std::fs::remove_dir_all(&d).ok();
 }

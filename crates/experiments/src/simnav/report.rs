@@ -337,12 +337,12 @@ pub fn text_table(plan: &Plan, s: &Summary) -> String {
 }
 
 /// `report.md`.
-pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], wall_s: f64, git: &str) -> String {
+pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: &str) -> String {
     let mut r = String::from("# simnav — Table 3.1 reproduced on the embedded simulator\n\n");
     let n = plan.corridor.image;
     r += &format!(
         "Size `{}` (git {git}): {} seeds, {} training steps per policy, {} test episodes of {} steps per \
-         policy and world, depth images {n}×{n}; wall time {wall_s:.1} s. Best possible episode: {:.2}.\n\n",
+         policy and world, depth images {n}×{n}; {timing}. Best possible episode: {:.2}.\n\n",
         plan.size,
         plan.seeds.len(),
         plan.train_steps,

@@ -395,11 +395,11 @@ pub fn text_table(plan: &Plan, s: &Summary) -> String {
 }
 
 /// `report.md`.
-pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], wall_s: f64, git: &str) -> String {
+pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: &str) -> String {
     let mut r = String::from("# uav — Form 5 on the embedded simulator\n\n");
     r += &format!(
         "Size `{}` (git {git}): {} seeds, {} training steps per learner (ε 0.3 → 0.01 over {}), {} greedy \
-         test flights per scene and seed; reward reading `{:?}` (w0 {}, w1 {}, w2 {}); wall time {wall_s:.1} s.\n\n",
+         test flights per scene and seed; reward reading `{:?}` (w0 {}, w1 {}, w2 {}); {timing}.\n\n",
         plan.size,
         plan.seeds.len(),
         plan.train_steps,

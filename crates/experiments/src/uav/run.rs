@@ -8,6 +8,7 @@ use super::job::{self, JobResult, JobSpec};
 use super::report;
 use crate::jobs::{JobPlan, JobStore, PoolParams};
 use crate::results::{git_describe, write_atomic, write_json};
+use crate::so_far::SoFar;
 use anyhow::Result;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -47,6 +48,9 @@ pub fn run(args: &Args) -> Result<()> {
     let t0 = Instant::now();
     let plan = Plan::from_args(args)?;
     let git = git_describe();
+    if args.run.report_so_far {
+        return report_so_far(args, &plan, &git);
+    }
     let folder = args.run.open_study_folder(NAME, &plan, plan.threads, args)?;
     folder.incomplete()?;
     let out = folder.dir().to_path_buf();
@@ -84,10 +88,23 @@ pub fn run(args: &Args) -> Result<()> {
     summary["figures"] =
         json!(figs.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy()).collect::<Vec<_>>());
     write_json(&out.join("summary.json"), &summary)?;
-    write_atomic(&out.join("report.md"), report::report_md(&plan, &sum, &figs, wall_s, &git).as_bytes())?;
+    write_atomic(&out.join("report.md"), report::report_md(&plan, &sum, &figs, &format!("wall time {wall_s:.1} s"), &git).as_bytes())?;
     folder.complete(&json!({"experiment": NAME, "jobs": n_jobs, "jobs_reused": reused, "wall_s": wall_s}))?;
     println!("{}wall time {wall_s:.1} s; results in {}", report::text_table(&plan, &sum), out.display());
     Ok(())
+}
+
+/// `--report-so-far`: the table of the run's finished jobs ([`crate::so_far`]).
+fn report_so_far(args: &Args, plan: &Plan, git: &str) -> Result<()> {
+    let so_far =
+        SoFar::load(&args.run, NAME, plan, jobs(plan), |s| fingerprint(plan, s), |j: &JobResult| j.train_s)?;
+    let sum = report::Summary::of(plan, &so_far.done);
+    let mut summary = sum.json(plan);
+    summary["experiment"] = json!(NAME);
+    summary["size"] = json!(plan.size);
+    summary["git_describe"] = json!(git);
+    let md = report::report_md(plan, &sum, &[], &so_far.timing(), git);
+    so_far.write(summary, &md, &report::text_table(plan, &sum))
 }
 
 fn write_csvs(out: &Path, jobs: &[JobResult]) -> Result<()> {
