@@ -1091,7 +1091,9 @@ mod simd_avx2_regs {
     /// # Safety
     /// AVX2; `NV` even, at most 8; `slots` holds `n` slots with zero pads (and `sc.mins[i]` the minimum of slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
     /// empty, `< crow.len()`.
-    #[inline(always)]
+    // (not inlined into the row: measured ≈ 3 % faster, its registers apart from the sweep's)
+    #[inline(never)]
+    #[target_feature(enable = "avx2")]
     unsafe fn resolve<const NV: usize>(
         slots: *const __m256i,
         xs: &[usize],
@@ -1214,11 +1216,9 @@ mod simd_avx2_regs {
         crow: &mut [u32],
     ) {
         let sw2 = ctx.sw2;
-        let nd = 16 * NV;
         let mut xs = [0usize; BATCH];
-        let mut n = 0;
-        // SAFETY: the caller's contract; the columns jn, jo of output column x are below
-        // `ctx.lcol.len()` and x below w (checked by the caller); n < BATCH before each store.
+        // SAFETY: the caller's contract, which is `sweep`'s; resolve reads the n ≤ BATCH slots
+        // and columns the sweep filled.
         unsafe {
             let mut sad = [_mm256_setzero_si256(); NV];
             // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
@@ -1228,7 +1228,52 @@ mod simd_avx2_regs {
                     *s = _mm256_add_epi16(*s, v);
                 }
             }
-            for x in ctx.cx0..ctx.cx1 {
+            let mut x = ctx.cx0;
+            loop {
+                let n;
+                (x, n) = sweep::<NV, SUB>(ctx, rows, cs, textured, slots, sc, &mut sad, x, &mut xs);
+                if n < BATCH {
+                    // (the row's end: x = cx1)
+                    resolve::<NV>(slots, &xs[..n], ctx.min_d, ctx.uniqueness, sc, orow, crow);
+                    break;
+                }
+                resolve::<NV>(slots, &xs, ctx.min_d, ctx.uniqueness, sc, orow, crow);
+            }
+        }
+    }
+
+    /// The window swept from output column `x` on (its sums `sad` are the window of column
+    /// `x − 1`'s step, and are left at the last column swept) until `BATCH` textured pixels fill
+    /// the slots or the row ends: returns the next column and the number of pixels in the slots
+    /// (with their columns in `xs` and their best costs in `sc.mins`). The winner pass is called
+    /// after this loop, not inside it: with the call inside, two of the sums and the `(1, −1)`
+    /// constant were kept on the stack through the whole row (5 more vector loads and stores a
+    /// pixel).
+    ///
+    /// # Safety
+    /// AVX2; [`row`]'s contract; `ctx.cx0 <= x <= ctx.cx1`.
+    #[inline(never)]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn sweep<const NV: usize, const SUB: bool>(
+        ctx: &BmCtx,
+        rows: &Rows,
+        cs: *mut u16,
+        textured: *const u8,
+        slots: *mut __m256i,
+        sc: &mut Scratch,
+        sad_io: &mut [__m256i; NV],
+        mut x: usize,
+        xs: &mut [usize; BATCH],
+    ) -> (usize, usize) {
+        let sw2 = ctx.sw2;
+        let nd = 16 * NV;
+        let mut n = 0;
+        let mut sad = *sad_io;
+        // SAFETY: the caller's contract; the columns jn, jo of output column x are below
+        // `ctx.lcol.len()` and x below w (checked by the caller); n < BATCH before each store.
+        unsafe {
+            while x < ctx.cx1 {
                 let jn = x - ctx.cx0 + 2 * sw2 + 1;
                 let jo = jn - 2 * sw2 - 1;
                 // `update_col` of column jn fused with the window step, one pair of vectors at a
@@ -1254,13 +1299,14 @@ mod simd_avx2_regs {
                 *sc.mins.get_unchecked_mut(n) = min_cost::<NV>(&sad) as i32;
                 *xs.get_unchecked_mut(n) = x;
                 n += *textured.add(x - ctx.cx0) as usize;
+                x += 1;
                 if n == BATCH {
-                    resolve::<NV>(slots, &xs, ctx.min_d, ctx.uniqueness, sc, orow, crow);
-                    n = 0;
+                    break;
                 }
             }
-            resolve::<NV>(slots, &xs[..n], ctx.min_d, ctx.uniqueness, sc, orow, crow);
         }
+        *sad_io = sad;
+        (x, n)
     }
 
     /// One band of rows `[y0, y1)` (see `bm_band`) with `nd = 16·NV`, `NV` even.
@@ -2247,6 +2293,54 @@ pub(crate) mod tests {
                 }
             }
         }
+    }
+
+    /// The register kernel's sweep hands the winner pass batches of `BATCH` (32) textured
+    /// pixels and the rest at a row's end: rows of 31 … 97 output columns (a batch filled
+    /// exactly at the row's end, one pixel short of it or past it, several batches a row), with
+    /// untextured patches so that batches end at varying columns (and some rows hold none),
+    /// every disparity count, minimum disparities −2 … 3, uniqueness 0 and 15, 1 and 2 threads;
+    /// every level against the portable code, the smaller cases also against `reference_bm`.
+    #[test]
+    fn register_kernel_batches_equal_the_portable_code_at_every_row_end() {
+        let (mut checked, mut partial) = (0, 0);
+        for (ci, &nd) in [32i32, 64, 96, 128].iter().enumerate() {
+            for (wi, &extra) in [31usize, 32, 33, 63, 64, 65, 97].iter().enumerate() {
+                let bs = [5i32, 7, 9, 17][(ci + wi) % 4];
+                let w = nd as usize + bs as usize / 2 + extra;
+                let h = bs as usize + 4 + wi % 3;
+                let (l, r) = random_pair(w, h, (ci * 7 + wi) % 9, 5000 + (ci * 16 + wi) as u64);
+                for k in 0..3 {
+                    let p = StereoBmParams {
+                        min_disparity: [0, -2, 3][k],
+                        num_disparities: nd,
+                        block_size: bs,
+                        texture_threshold: [0, 10, 300][(k + wi) % 3],
+                        uniqueness_ratio: [0, 15][(k + ci) % 2],
+                        threads: 1 + (k + wi) % 2,
+                        ..StereoBmParams::default()
+                    };
+                    let bm = StereoBm::new(p);
+                    let a = bm.compute_at(Level::Portable, &l, &r).expect("portable");
+                    for lv in simd::levels() {
+                        let b = bm.compute_at(lv, &l, &r).expect("level");
+                        assert_eq!(a, b, "level {lv}: nd {nd}, {w}x{h}, {p:?}");
+                    }
+                    if nd <= 64 && k == 0 {
+                        assert_eq!(a, reference_bm(&p, &l, &r), "reference: nd {nd}, {w}x{h}, {p:?}");
+                    }
+                    checked += a.valid_count();
+                    // Rows whose valid pixels do not fill whole batches (textured pixels skipped).
+                    partial += (0..h)
+                        .filter(|&y| (0..w).filter(|&x| a.get(x, y).is_some()).count() % 32 != 0)
+                        .count();
+                }
+            }
+        }
+        assert!(
+            checked > 5000 && partial > 100,
+            "too few valid pixels ({checked}) or partial rows ({partial})"
+        );
     }
 
     /// A direct implementation of OpenCV's StereoBM (the sum of absolute differences of every
