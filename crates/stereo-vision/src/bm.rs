@@ -753,6 +753,11 @@ mod simd_avx2_regs {
     //! and `32p + [8..16, 24..32]`; packing the pair's comparison masks back to bytes restores the
     //! natural order. Sums sit in memory in the same order: position `32p + q` holds disparity
     //! `32p + q` with bits 3 and 4 of `q` swapped ([`pos`]).
+    //!
+    //! The window sums are kept biased by 2¹⁵ (they start at `0x8000` and are only added to and
+    //! subtracted from, wrapping): as `i16` a biased sum's signed order is the sum's unsigned
+    //! order, so the threshold mask is one signed comparison a vector. Every sum is at most
+    //! 2·cap·block² ≤ 65534 ([`band`] checks it).
 
     use std::arch::x86_64::*;
 
@@ -1035,7 +1040,7 @@ mod simd_avx2_regs {
         }
     }
 
-    /// The best cost of a pixel's window sums `sad`.
+    /// The best cost of a pixel's biased window sums `sad` (the sum itself, not biased).
     ///
     /// # Safety
     /// AVX2.
@@ -1045,38 +1050,39 @@ mod simd_avx2_regs {
         unsafe {
             let mut mv = sad[0];
             for s in &sad[1..] {
-                mv = _mm256_min_epu16(mv, *s);
+                mv = _mm256_min_epi16(mv, *s);
             }
-            let mv = _mm_min_epu16(_mm256_castsi256_si128(mv), _mm256_extracti128_si256::<1>(mv));
+            let mv = _mm_min_epi16(_mm256_castsi256_si128(mv), _mm256_extracti128_si256::<1>(mv));
+            let mv = _mm_xor_si128(mv, _mm_set1_epi16(i16::MIN));
             (_mm_cvtsi128_si32(_mm_minpos_epu16(mv)) & 0xFFFF) as u32
         }
     }
 
-    /// The mask of the disparities (natural order) whose window sum in `sad` is at most `t`, as
-    /// `NV / 2` words of 32 disparities each, stored at `words[c][i]`.
+    /// The mask of the disparities (natural order) whose window sum, biased at `sad`, is at most
+    /// `t`, as `NV / 2` words of 32 disparities each, stored at `words[c][i]`; `t1b` is
+    /// `min(t, 65534) + 1` biased (`^ 0x8000`, as `i16`). As every sum is at most 65534, s ≤ t
+    /// exactly where s < min(t, 65534) + 1, which is where `t1b` is greater than the biased sum.
     ///
     /// # Safety
-    /// AVX2; `NV` even, at most 8; `i < BATCH`.
+    /// AVX2; `NV` even, at most 8; `sad` points at `NV` readable vectors; `i < BATCH`.
     #[inline(always)]
     unsafe fn mask_at_most<const NV: usize>(
-        sad: &[__m256i; NV],
-        t: u32,
+        sad: *const __m256i,
+        t1b: i16,
         words: &mut [[u32; BATCH]; 4],
         i: usize,
     ) {
-        // SAFETY: AVX2 (the caller's contract); register operands, and stores at word
-        // p / 2 < 4 and pixel i < BATCH.
+        // SAFETY: AVX2 (the caller's contract); loads of the caller's NV vectors, and stores at
+        // word p / 2 < 4 and pixel i < BATCH.
         unsafe {
-            let vt = _mm256_set1_epi16(t as u16 as i16);
-            let zero = _mm256_setzero_si256();
+            let vt = _mm256_set1_epi16(t1b);
             let mut p = 0;
             while p < NV {
-                // max(s − t, 0) is zero exactly where s ≤ t, and its signed saturation to a byte
-                // keeps every non-zero value non-zero. Packing the pair restores the natural
-                // disparity order.
-                let a = _mm256_subs_epu16(sad[p], vt);
-                let b = _mm256_subs_epu16(sad[p + 1], vt);
-                let z = _mm256_cmpeq_epi8(_mm256_packs_epi16(a, b), zero);
+                // All ones where the sum is at most t; packing the pair (signed saturation keeps
+                // 0 and −1) restores the natural disparity order.
+                let a = _mm256_cmpgt_epi16(vt, _mm256_load_si256(sad.add(p)));
+                let b = _mm256_cmpgt_epi16(vt, _mm256_load_si256(sad.add(p + 1)));
+                let z = _mm256_packs_epi16(a, b);
                 *words.get_unchecked_mut(p / 2).get_unchecked_mut(i) = _mm256_movemask_epi8(z) as u32;
                 p += 2;
             }
@@ -1089,7 +1095,7 @@ mod simd_avx2_regs {
     /// accepted pixel, the invalid value (and `u32::MAX`) of the others.
     ///
     /// # Safety
-    /// AVX2; `NV` even, at most 8; `slots` holds `n` slots with zero pads (and `sc.mins[i]` the minimum of slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
+    /// AVX2; `NV` even, at most 8; `slots` holds `n` slots with pads of 0x8000 (a biased 0) (and `sc.mins[i]` the minimum of slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
     /// empty, `< crow.len()`.
     // (not inlined into the row: measured ≈ 3 % faster, its registers apart from the sweep's)
     #[inline(never)]
@@ -1116,10 +1122,11 @@ mod simd_avx2_regs {
         // hi + 4] (131 entries) and slot offsets SLOT_POS[d + 2] ≤ 16 + nd < 32 + nd for d in
         // −2 ..= hi + 1; the outputs are indexed by the caller's checked columns.
         unsafe {
-            // The uniqueness thresholds, 8 pixels at a time: min(m + m·uniq / 100, 65535); the
-            // product wraps to 32 bits (as `u32` does), the quotient is the product's high part
-            // with 0x51EB851F / 2³⁷ (exact for every 32-bit dividend), the sum is below 2³² as
-            // m < 2¹⁶. Without the test the threshold is the minimum itself.
+            // The uniqueness thresholds, 8 pixels at a time: m + m·uniq / 100; the product wraps
+            // to 32 bits (as `u32` does), the quotient is the product's high part with
+            // 0x51EB851F / 2³⁷ (exact for every 32-bit dividend), the sum is below 2³² as
+            // m < 2¹⁶. Without the test (uniq = 0) the threshold is the minimum itself. Stored
+            // as [`mask_at_most`] takes it: min(t, 65534) + 1, biased.
             let vu = _mm256_set1_epi32(uniq as i32);
             let magic = _mm256_set1_epi32(0x51EB851F);
             for g in (0..xs.len()).step_by(8) {
@@ -1128,18 +1135,15 @@ mod simd_avx2_regs {
                 let qe = _mm256_srli_epi64::<37>(_mm256_mul_epu32(prod, magic));
                 let qo = _mm256_srli_epi64::<37>(_mm256_mul_epu32(_mm256_srli_epi64::<32>(prod), magic));
                 let q = _mm256_or_si256(qe, _mm256_slli_epi64::<32>(qo));
-                let t = _mm256_min_epu32(_mm256_add_epi32(m, q), _mm256_set1_epi32(65535));
-                _mm256_storeu_si256(sc.thresh.as_mut_ptr().add(g) as *mut __m256i, t);
+                let t = _mm256_min_epu32(_mm256_add_epi32(m, q), _mm256_set1_epi32(65534));
+                let t1b =
+                    _mm256_xor_si256(_mm256_add_epi32(t, _mm256_set1_epi32(1)), _mm256_set1_epi32(0x8000));
+                _mm256_storeu_si256(sc.thresh.as_mut_ptr().add(g) as *mut __m256i, t1b);
             }
-            let thresh = if uniq > 0 { &sc.thresh } else { &sc.mins };
             for i in 0..xs.len() {
-                let slot = slots.add(i * (NV + 2) + 1);
-                let mut sad = [_mm256_setzero_si256(); NV];
-                for (c, v) in sad.iter_mut().enumerate() {
-                    *v = _mm256_load_si256(slot.add(c));
-                }
                 // Lanes at or below the uniqueness threshold (without the test: the minimum's).
-                mask_at_most::<NV>(&sad, *thresh.get_unchecked(i) as u32, &mut sc.words, i);
+                let t1b = *sc.thresh.get_unchecked(i) as i16;
+                mask_at_most::<NV>(slots.add(i * (NV + 2) + 1), t1b, &mut sc.words, i);
             }
             let any = _mm256_set1_epi32(-((uniq == 0) as i32));
             let ld = |a: &[i32; BATCH], g: usize| _mm256_loadu_si256(a.as_ptr().add(g) as *const __m256i);
@@ -1162,12 +1166,14 @@ mod simd_avx2_regs {
                 _mm256_storeu_si256(sc.his.as_mut_ptr().add(g) as *mut __m256i, hi);
             }
             // The costs at hi − 2, hi − 1, hi, hi + 1 of every pixel, by scalar loads (faster
-            // than gathers here; the disparities −2, −1 and nd fall on the slot's pads).
+            // than gathers here; the disparities −2, −1 and nd fall on the slot's pads, which
+            // hold 0x8000: 0 once unbiased).
             for i in 0..xs.len() {
                 let su = slots.add(i * (NV + 2)) as *const u16;
                 let sp = SLOT_POS.as_ptr().add(*sc.his.get_unchecked(i) as usize);
                 for o in 0..4 {
-                    *sc.near.get_unchecked_mut(o).get_unchecked_mut(i) = *su.add(*sp.add(o) as usize) as i32;
+                    *sc.near.get_unchecked_mut(o).get_unchecked_mut(i) =
+                        (*su.add(*sp.add(o) as usize) ^ 0x8000) as i32;
                 }
             }
             for g in (0..xs.len()).step_by(8) {
@@ -1201,8 +1207,8 @@ mod simd_avx2_regs {
     ///
     /// # Safety
     /// AVX2; `NV` even; `update_col`'s contract for every column; `orow` (and a non-empty `crow`)
-    /// of `ctx.w` values, holding their initial values; `slots` holds `BATCH` slots with zero
-    /// pads; `textured` holds `cx1 − cx0` values.
+    /// of `ctx.w` values, holding their initial values; `slots` holds `BATCH` slots with pads of
+    /// 0x8000; `textured` holds `cx1 − cx0` values.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn row<const NV: usize, const SUB: bool>(
@@ -1220,7 +1226,8 @@ mod simd_avx2_regs {
         // SAFETY: the caller's contract, which is `sweep`'s; resolve reads the n ≤ BATCH slots
         // and columns the sweep filled.
         unsafe {
-            let mut sad = [_mm256_setzero_si256(); NV];
+            // (biased: see the module's notes)
+            let mut sad = [_mm256_set1_epi16(i16::MIN); NV];
             // Window of the first output column: cost columns 0 ..= 2·sw2 (column 0 leaves first).
             for j in 0..=2 * sw2 {
                 let v = update_col::<NV, SUB>(ctx, rows, cs, j);
@@ -1332,8 +1339,13 @@ mod simd_avx2_regs {
         // Prefiltered values are at most 2·cap ≤ 126 (`absdiff` relies on it); tex_tab[0] is cap.
         assert!(ctx.tex_tab[0] <= 63, "prefilter cap above 63");
         assert!(ctx.left.len() >= ctx.h * w && ctx.right_rev.len() >= ctx.h * w, "image size");
+        // Every window sum is at most 2·cap·block², an even number: below 65536 means at most
+        // 65534, as `mask_at_most` needs.
+        let bs = 2 * sw2 + 1;
+        assert!(2 * ctx.tex_tab[0] as usize * bs * bs < 65536, "window sums above 65534");
+        // Biased zeros (the pads are read as 0 once unbiased).
         // SAFETY: AVX2 (the caller's contract); register operands only.
-        let mut slots = vec![unsafe { _mm256_setzero_si256() }; BATCH * (NV + 2)];
+        let mut slots = vec![unsafe { _mm256_set1_epi16(i16::MIN) }; BATCH * (NV + 2)];
         let slots = slots.as_mut_ptr();
         let mut sc = Scratch::new();
         let cs = colsum.as_mut_ptr();
@@ -1365,7 +1377,7 @@ mod simd_avx2_regs {
             // cost column's left column and right run lie inside the row, `colsum` holds
             // ncols·nd sums, the last window column cx1 − 1 − cx0 + 2·sw2 + 1 is below ncols,
             // cx1 <= w, `orow`, `crow` hold w values (all checked above), `textured` holds
-            // cx1 − cx0 values, and `slots` holds BATCH zeroed slots whose pads are never written.
+            // cx1 − cx0 values, and `slots` holds BATCH slots whose pads (0x8000) are never written.
             unsafe {
                 if y > y0 {
                     row::<NV, true>(ctx, &rows, cs, textured, slots, &mut sc, orow, crow);
