@@ -1097,7 +1097,9 @@ mod simd_avx2_regs {
     /// # Safety
     /// AVX2; `NV` even, at most 8; `slots` holds `n` slots with pads of 0x8000 (a biased 0) (and `sc.mins[i]` the minimum of slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
     /// empty, `< crow.len()`.
-    // (not inlined into the row: measured ≈ 3 % faster, its registers apart from the sweep's)
+    // (`inline(never)` with `target_feature` rather than `inline(always)`: rustc emits no
+    // `noinline` for a target-feature function, so LLVM inlines or calls it by its own costs,
+    // which measured ≈ 3 % faster than forcing it inline)
     #[inline(never)]
     #[target_feature(enable = "avx2")]
     unsafe fn resolve<const NV: usize>(
@@ -1259,6 +1261,8 @@ mod simd_avx2_regs {
     ///
     /// # Safety
     /// AVX2; [`row`]'s contract; `ctx.cx0 <= x <= ctx.cx1`.
+    // (LLVM inlines it into the band all the same, see `resolve`; `inline(always)` measured no
+    // faster)
     #[inline(never)]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
