@@ -1095,8 +1095,9 @@ mod simd_avx2_regs {
     /// accepted pixel, the invalid value (and `u32::MAX`) of the others.
     ///
     /// # Safety
-    /// AVX2; `NV` even, at most 8; `slots` holds `n` slots with pads of 0x8000 (a biased 0) (and `sc.mins[i]` the minimum of slot i, for the results to be right); every `xs[i] < orow.len()` and, when `crow` is not
-    /// empty, `< crow.len()`.
+    /// AVX2; `NV` even, at most 8; `slots` holds `n` slots with pads of 0x8000, a biased 0 (and,
+    /// for the results to be right, `sc.mins[i]` the minimum of slot i); every
+    /// `xs[i] < orow.len()` and, when `crow` is not empty, `< crow.len()`.
     // (`inline(never)` with `target_feature` rather than `inline(always)`: rustc emits no
     // `noinline` for a target-feature function, so LLVM inlines or calls it by its own costs,
     // which measured ≈ 3 % faster than forcing it inline)
