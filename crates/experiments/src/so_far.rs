@@ -41,7 +41,11 @@ impl<R: Serialize + DeserializeOwned + Send + Clone> SoFar<R> {
         let pool = JobPlan::<_, R>::load(&store, jobs, key);
         let done: Vec<R> = pool.finished().into_iter().cloned().collect();
         if done.is_empty() {
-            anyhow::bail!("--report-so-far: none of the {} jobs in {} has finished yet", pool.len(), out.display());
+            anyhow::bail!(
+                "--report-so-far: none of the {} jobs in {} has finished yet",
+                pool.len(),
+                out.display()
+            );
         }
         let train_s = done.iter().map(train_s).sum();
         Ok(SoFar { out, done, jobs: pool.len(), train_s })

@@ -173,18 +173,21 @@ fn jobs_reached_after_the_stop_time_do_not_start() {
 
 /// The folder of a job whose `job.json` spec satisfies `pick`.
 fn job_dir_where(dir: &Path, pick: impl Fn(&Value) -> bool) -> PathBuf {
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
+    let mut dirs: Vec<PathBuf> =
+        std::fs::read_dir(dir.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
     dirs.sort();
     dirs.into_iter()
         .find(|p| {
-            let j: Value = serde_json::from_str(&std::fs::read_to_string(p.join("job.json")).unwrap()).unwrap();
+            let j: Value =
+                serde_json::from_str(&std::fs::read_to_string(p.join("job.json")).unwrap()).unwrap();
             pick(&j["key"]["spec"])
         })
         .expect("a job of that kind")
 }
 
 fn read_json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+        .unwrap()
 }
 
 #[test]
@@ -208,7 +211,8 @@ fn a_long_run_reports_its_finished_jobs_so_far() {
     let sweep_job = job_dir_where(&d, |s| s["both_maps"] == Value::Bool(false));
     std::fs::remove_file(sweep_job.join("complete.json")).unwrap();
     std::fs::remove_file(d.join("complete.json")).unwrap();
-    let jobs_before: Vec<_> = std::fs::read_dir(d.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
+    let jobs_before: Vec<_> =
+        std::fs::read_dir(d.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
 
     simnav::run(&args(None, true)).expect("a report of the finished jobs");
     let so_far = read_json(&d.join("summary_so_far.json"));

@@ -295,8 +295,20 @@ fn decimal(x: f32) -> f64 {
     x.to_string().parse().unwrap_or(x as f64)
 }
 
+/// "—" where no finished job has a value (a report so far).
 fn pm(m: f64, ci: f64) -> String {
-    if ci.is_finite() { format!("{m:.2} ± {ci:.2}") } else { format!("{m:.2}") }
+    if !m.is_finite() {
+        "—".into()
+    } else if ci.is_finite() {
+        format!("{m:.2} ± {ci:.2}")
+    } else {
+        format!("{m:.2}")
+    }
+}
+
+/// A value to two decimals, "—" where there is none.
+fn num(x: f64) -> String {
+    if x.is_finite() { format!("{x:.2}") } else { "—".into() }
 }
 
 /// The text table printed at the end of a run.
@@ -315,11 +327,11 @@ pub fn text_table(plan: &Plan, s: &Summary) -> String {
     );
     for c in &s.cells {
         t += &format!(
-            "{:<8} {:<9} {:>16} {:>8.2} {:>8.2} {:>8.3}\n",
+            "{:<8} {:<9} {:>16} {:>8} {:>8.2} {:>8.3}\n",
             c.policy.label(),
             c.map.key(),
             pm(c.mean, c.ci95),
-            c.sd_episodes,
+            num(c.sd_episodes),
             c.paper_mean,
             c.paper_sd
         );
@@ -354,15 +366,15 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
     for c in &s.cells {
         let per: Vec<String> = c.per_seed.iter().map(|v| format!("{v:.2}")).collect();
         r += &format!(
-            "| {} | {} | {:.2} | {:.3} | {} | {:.2} | {:.0} % | {} |\n",
+            "| {} | {} | {:.2} | {:.3} | {} | {} | {} | {} |\n",
             c.policy.label(),
             c.map.key(),
             c.paper_mean,
             c.paper_sd,
             pm(c.mean, c.ci95),
-            c.sd_episodes,
-            100.0 * c.collision_share,
-            per.join(", ")
+            num(c.sd_episodes),
+            if per.is_empty() { "—".to_string() } else { format!("{:.0} %", 100.0 * c.collision_share) },
+            if per.is_empty() { "no finished job".to_string() } else { per.join(", ") }
         );
     }
     r += &format!(
@@ -381,7 +393,18 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
     }
     r += "\n## The paper's claims\n\n| claim | paper | ours | reproduced |\n|---|---|---|---|\n";
     for (_, what, paper, ours, ok) in s.claims() {
-        r += &format!("| {what} | {paper} | {ours} | {} |\n", if ok { "yes" } else { "no" });
+        // one seed has no interval; a report so far may lack a value a claim compares, which
+        // leaves the claim undecided, not "no"
+        let ours = ours.replace(" ± NaN", "");
+        let verdict = if ours.contains("NaN") {
+            "not yet: a job it needs has not finished"
+        } else if ok {
+            "yes"
+        } else {
+            "no"
+        };
+        let ours = ours.replace("NaN", "—");
+        r += &format!("| {what} | {paper} | {ours} | {verdict} |\n");
     }
     r += "\nWhere a claim is not reproduced, the likely reasons are discussed in `docs/studies/simnav.md` \
           (training length far below the paper's, our choices of the corridor, block and CNN sizes).\n\n## Figures\n\n";
@@ -425,6 +448,27 @@ mod tests {
             })
             .collect();
         Summary { cells, gammas, ideal_episode: 10.0 }
+    }
+
+    #[test]
+    fn a_claim_missing_a_value_is_undecided_and_one_seed_is_not_missing() {
+        let plan = Plan::for_size("quick").expect("the quick plan");
+        let mut s = summary(&[(0.95, 5.0, 0.1)]);
+        // one seed: no interval, yet every value is there
+        for c in &mut s.cells {
+            (c.per_seed, c.mean, c.ci95) = (vec![1.0], 1.0, f64::NAN);
+        }
+        let md = report_md(&plan, &s, &[], "t", "g");
+        assert!(!md.contains("not yet") && !md.contains("NaN"), "{md}");
+        // P_Gen4 with no finished job (a report so far)
+        for c in s.cells.iter_mut().filter(|c| c.policy == Policy::PGen4) {
+            (c.per_seed, c.mean, c.sd_episodes) = (Vec::new(), f64::NAN, f64::NAN);
+        }
+        let md = report_md(&plan, &s, &[], "t", "g");
+        let undecided: Vec<&str> = md.lines().filter(|l| l.contains("not yet: a job it needs")).collect();
+        assert_eq!(undecided.len(), 3, "the three claims that compare P_Gen4: {md}");
+        assert!(undecided.iter().all(|l| l.contains("P_Gen4")), "{undecided:?}");
+        assert!(md.contains("no finished job") && !md.contains("NaN"), "{md}");
     }
 
     fn gamma_claim(s: &Summary) -> (String, bool) {

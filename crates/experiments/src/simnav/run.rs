@@ -101,7 +101,10 @@ pub fn run(args: &Args) -> Result<()> {
     summary["figures"] =
         json!(figs.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy()).collect::<Vec<_>>());
     write_json(&out.join("summary.json"), &summary)?;
-    write_atomic(&out.join("report.md"), report::report_md(&plan, &sum, &figs, &format!("wall time {wall_s:.1} s"), &git).as_bytes())?;
+    write_atomic(
+        &out.join("report.md"),
+        report::report_md(&plan, &sum, &figs, &format!("wall time {wall_s:.1} s"), &git).as_bytes(),
+    )?;
     folder.complete(&json!({"experiment": NAME, "jobs": n_jobs, "jobs_reused": reused, "wall_s": wall_s}))?;
     println!("{}wall time {wall_s:.1} s; results in {}", report::text_table(&plan, &sum), out.display());
     Ok(())
