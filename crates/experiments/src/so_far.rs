@@ -15,6 +15,10 @@ use std::path::PathBuf;
 /// The finished jobs of the run a command would continue.
 #[derive(Debug)]
 pub struct SoFar<R> {
+    /// The experiment's name.
+    pub name: String,
+    /// The size's name (`quick`, `default`, `full`).
+    pub size: String,
     /// The run folder.
     pub out: PathBuf,
     /// The finished jobs' results, in the plan's order.
@@ -48,7 +52,14 @@ impl<R: Serialize + DeserializeOwned + Send + Clone> SoFar<R> {
             );
         }
         let train_s = done.iter().map(train_s).sum();
-        Ok(SoFar { out, done, jobs: pool.len(), train_s })
+        Ok(SoFar {
+            name: name.into(),
+            size: run.size().as_str().into(),
+            out,
+            done,
+            jobs: pool.len(),
+            train_s,
+        })
     }
 
     /// What the report says in place of a whole run's wall time.
@@ -62,8 +73,12 @@ impl<R: Serialize + DeserializeOwned + Send + Clone> SoFar<R> {
         )
     }
 
-    /// Write the study's `summary` (with the counts added) and report `md`, then print `table`.
-    pub fn write(&self, mut summary: Value, md: &str, table: &str) -> Result<()> {
+    /// Write the study's `summary` (with the experiment, size, `git` and the counts added) and
+    /// report `md`, then print `table`.
+    pub fn write(&self, mut summary: Value, md: &str, table: &str, git: &str) -> Result<()> {
+        summary["experiment"] = json!(self.name);
+        summary["size"] = json!(self.size);
+        summary["git_describe"] = json!(git);
         summary["jobs"] = json!(self.jobs);
         summary["jobs_finished"] = json!(self.done.len());
         summary["train_s_finished"] = json!(self.train_s);

@@ -546,6 +546,7 @@ fn stack_shifted_rows(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn stack_rows_avx2(g: &S2dGeo, planes: &[f32], rows: &mut [f32]) {
+    use crate::gemm::pk_avx2::transpose8;
     use std::arch::x86_64::*;
     let (ws, oh, ow, hw, cout) = (g.ws(), g.oh, g.ow, g.hs() * g.ws(), g.cout);
     let (rc, pl) = (g.r * g.t * cout, oh * ow);
@@ -571,9 +572,10 @@ unsafe fn stack_rows_avx2(g: &S2dGeo, planes: &[f32], rows: &mut [f32]) {
                 // `yy < oh`: inside `planes`; grid rows `yy·ws + x + k < hw`, values `v·8..v·8 + 8`
                 // of their first block: inside `rows` (asserted above).
                 unsafe {
-                    let src: [__m256; 8] =
+                    let mut cols: [__m256; 8] =
                         std::array::from_fn(|i| _mm256_loadu_ps(pp.add((v * 8 + i) * pl + yy * ow + x)));
-                    for (k, col) in transpose8(src).into_iter().enumerate() {
+                    transpose8(&mut cols);
+                    for (k, col) in cols.into_iter().enumerate() {
                         _mm256_storeu_ps(rp.add((yy * ws + x + k) * rc + v * 8), col);
                     }
                 }
@@ -603,39 +605,6 @@ unsafe fn stack_rows_avx2(g: &S2dGeo, planes: &[f32], rows: &mut [f32]) {
             }
         }
     }
-}
-
-/// The 8 × 8 transpose of `r` (vector `i` of the result holds element `i` of every `r[k]`).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 8] {
-    use std::arch::x86_64::*;
-    let t0 = _mm256_unpacklo_ps(r[0], r[1]); // r00 r10 r01 r11 | r04 r14 r05 r15
-    let t1 = _mm256_unpackhi_ps(r[0], r[1]); // r02 r12 r03 r13 | r06 r16 r07 r17
-    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
-    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
-    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
-    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
-    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
-    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
-    let u0 = _mm256_shuffle_ps::<0x44>(t0, t2); // r00 r10 r20 r30 | r04 r14 r24 r34
-    let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2); // r01 r11 r21 r31 | r05 …
-    let u2 = _mm256_shuffle_ps::<0x44>(t1, t3); // r02 … | r06 …
-    let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3); // r03 … | r07 …
-    let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
-    let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
-    let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
-    let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
-    [
-        _mm256_permute2f128_ps::<0x20>(u0, u4),
-        _mm256_permute2f128_ps::<0x20>(u1, u5),
-        _mm256_permute2f128_ps::<0x20>(u2, u6),
-        _mm256_permute2f128_ps::<0x20>(u3, u7),
-        _mm256_permute2f128_ps::<0x31>(u0, u4),
-        _mm256_permute2f128_ps::<0x31>(u1, u5),
-        _mm256_permute2f128_ps::<0x31>(u2, u6),
-        _mm256_permute2f128_ps::<0x31>(u3, u7),
-    ]
 }
 
 /// `gs [r·t·cout, m]` = the stacked `G_pq` of samples `b0..b1` (`m` = their grid points): block

@@ -115,12 +115,8 @@ fn report_so_far(args: &Args, plan: &Plan, git: &str) -> Result<()> {
     let so_far =
         SoFar::load(&args.run, NAME, plan, jobs(plan), |s| fingerprint(plan, s), |j: &JobResult| j.train_s)?;
     let sum = report::Summary::of(plan, &so_far.done);
-    let mut summary = sum.json(plan);
-    summary["experiment"] = json!(NAME);
-    summary["size"] = json!(plan.size);
-    summary["git_describe"] = json!(git);
     let md = report::report_md(plan, &sum, &[], &so_far.timing(), git);
-    so_far.write(summary, &md, &report::text_table(plan, &sum))
+    so_far.write(sum.json(plan), &md, &report::text_table(plan, &sum), git)
 }
 
 fn write_csvs(out: &Path, jobs: &[JobResult]) -> Result<()> {

@@ -31,7 +31,7 @@ mod loops;
 mod nt;
 mod pk;
 #[cfg(target_arch = "x86_64")]
-mod pk_avx2;
+pub(crate) mod pk_avx2;
 #[cfg(target_arch = "x86_64")]
 mod pk_avx512;
 

@@ -92,7 +92,7 @@ impl Lanes for Avx2 {
 
 /// In-register transpose of an 8 × 8 block: lane `j` of `r[i]` moves to lane `i` of `r[j]`.
 #[inline(always)]
-unsafe fn transpose8(r: &mut [__m256; 8]) {
+pub(crate) unsafe fn transpose8(r: &mut [__m256; 8]) {
     // SAFETY: register-only operations, run where the caller enables AVX (with AVX2).
     unsafe {
         let t0 = _mm256_unpacklo_ps(r[0], r[1]);
