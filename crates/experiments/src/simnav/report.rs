@@ -241,6 +241,19 @@ impl Summary {
         v
     }
 
+    /// [`Summary::claims`] as reported: one seed has no interval (shown without one), and a claim
+    /// comparing a value no finished job gave (a report so far) is undecided (`None`, "—"), not "no".
+    pub fn verdicts(&self) -> Vec<(&'static str, String, String, String, Option<bool>)> {
+        self.claims()
+            .into_iter()
+            .map(|(k, what, paper, ours, ok)| {
+                let ours = ours.replace(" ± NaN", "");
+                let ok = if ours.contains("NaN") { None } else { Some(ok) };
+                (k, what, paper, ours.replace("NaN", "—"), ok)
+            })
+            .collect()
+    }
+
     pub fn json(&self, plan: &Plan) -> Value {
         let mut table = serde_json::Map::new();
         for p in Policy::ALL {
@@ -268,7 +281,7 @@ impl Summary {
             })
             .collect();
         let claims: serde_json::Map<String, Value> = self
-            .claims()
+            .verdicts()
             .into_iter()
             .map(|(k, what, paper, ours, ok)| {
                 (k.to_string(), json!({"claim": what, "paper": paper, "ours": ours, "reproduced": ok}))
@@ -392,18 +405,12 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
         );
     }
     r += "\n## The paper's claims\n\n| claim | paper | ours | reproduced |\n|---|---|---|---|\n";
-    for (_, what, paper, ours, ok) in s.claims() {
-        // one seed has no interval; a report so far may lack a value a claim compares, which
-        // leaves the claim undecided, not "no"
-        let ours = ours.replace(" ± NaN", "");
-        let verdict = if ours.contains("NaN") {
-            "not yet: a job it needs has not finished"
-        } else if ok {
-            "yes"
-        } else {
-            "no"
+    for (_, what, paper, ours, ok) in s.verdicts() {
+        let verdict = match ok {
+            None => "not yet: a job it needs has not finished",
+            Some(true) => "yes",
+            Some(false) => "no",
         };
-        let ours = ours.replace("NaN", "—");
         r += &format!("| {what} | {paper} | {ours} | {verdict} |\n");
     }
     r += "\nWhere a claim is not reproduced, the likely reasons are discussed in `docs/studies/simnav.md` \
@@ -469,6 +476,9 @@ mod tests {
         assert_eq!(undecided.len(), 3, "the three claims that compare P_Gen4: {md}");
         assert!(undecided.iter().all(|l| l.contains("P_Gen4")), "{undecided:?}");
         assert!(md.contains("no finished job") && !md.contains("NaN"), "{md}");
+        let claims = &s.json(&plan)["claims"];
+        let undecided = claims.as_object().unwrap().values().filter(|c| c["reproduced"].is_null()).count();
+        assert_eq!(undecided, 3, "the summary says the same: {claims}");
     }
 
     fn gamma_claim(s: &Summary) -> (String, bool) {
