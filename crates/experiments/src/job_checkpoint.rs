@@ -10,8 +10,9 @@
 //! the wall times differ). The job store removes the file once the job's result is saved.
 //!
 //! When checkpoints are written is not part of a result: every `every_s` seconds of training
-//! (`--checkpoint-minutes`), and when the run is told to stop (`--stop-after-minutes`, or a step,
-//! for tests), after which the job ends with [`Interrupted`] and is not marked complete.
+//! (`--checkpoint-minutes`), and when the run is told to stop (`--stop-after-minutes`, SIGINT or
+//! SIGTERM once [`stop_on_signals`] is on, or a step, for tests), after which the job ends with
+//! [`Interrupted`] and is not marked complete.
 
 use rl_core::agent::{Agent, TrainStats, Transition};
 use rl_core::callbacks::{LossBins, ObsBytes, load_run_with, save_run_with};
@@ -19,8 +20,45 @@ use rl_core::checkpoint::Sections;
 use rl_core::env::Env;
 use rl_core::train::{Callback, Control, Ctx, EpisodeEnd, Plan, RunSummary, TrainError, train_from};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, LazyLock};
 use std::time::Instant;
+
+/// Set by the first SIGINT or SIGTERM once [`stop_on_signals`] is on: every running job writes
+/// its checkpoint at its next step and stops, and no further job starts.
+static STOP_SIGNAL: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
+
+/// Whether the process was asked to stop by a signal ([`stop_on_signals`]).
+pub fn stop_requested() -> bool {
+    STOP_SIGNAL.load(Ordering::Relaxed)
+}
+
+/// From now on the first SIGINT (Ctrl-C) or SIGTERM (a batch system's time limit, `kill`) does
+/// not end the process: it sets the flag that makes every running job write its checkpoint and
+/// stop (as `--stop-after-minutes` does), so a run loses no training; a second one ends the
+/// process at once (exit status 130 or 143), as the signal would have. For the commands whose
+/// jobs checkpoint mid-job (the runner turns it on for those only; elsewhere a first Ctrl-C would
+/// do nothing). Calling it again changes nothing.
+pub fn stop_on_signals() -> std::io::Result<()> {
+    static ON: std::sync::OnceLock<std::io::Result<()>> = std::sync::OnceLock::new();
+    let r = ON.get_or_init(|| {
+        #[cfg(unix)]
+        {
+            use signal_hook::consts::{SIGINT, SIGTERM};
+            use signal_hook::flag;
+            for (sig, code) in [(SIGINT, 130), (SIGTERM, 143)] {
+                // (in this order: the second signal finds the flag set by the first and exits)
+                flag::register_conditional_shutdown(sig, code, Arc::clone(&STOP_SIGNAL))?;
+                flag::register(sig, Arc::clone(&STOP_SIGNAL))?;
+            }
+        }
+        Ok(())
+    });
+    match r {
+        Ok(()) => Ok(()),
+        Err(e) => Err(std::io::Error::new(e.kind(), e.to_string())),
+    }
+}
 
 /// A callback whose state is part of a job's result and so goes into its checkpoints.
 pub trait PersistentCallback<O>: Callback<O> {
@@ -172,11 +210,19 @@ impl<O: ObsBytes + Clone> Callback<O> for Saving<'_, '_, O> {
             }
         }
         let step = cx.counters.global_step;
-        let stop = match self.ckpt.stop {
-            Some(StopAt::Step(s)) => step >= s,
-            Some(StopAt::Time(t)) => Instant::now() >= t,
-            None => false,
-        };
+        let signalled = stop_requested();
+        let stop = signalled
+            || match self.ckpt.stop {
+                Some(StopAt::Step(s)) => step >= s,
+                Some(StopAt::Time(t)) => Instant::now() >= t,
+                None => false,
+            };
+        if signalled {
+            tracing::warn!(
+                "asked to stop (SIGINT or SIGTERM): writing {} at step {step}; a second signal quits at once, losing it",
+                self.ckpt.path.display()
+            );
+        }
         let due = self.ckpt.every_s > 0.0 && self.last.elapsed().as_secs_f64() >= self.ckpt.every_s;
         if stop || due {
             self.save(cx)?;
@@ -223,6 +269,11 @@ where
         // a job the pool reaches after the stop time does not start (nor write a checkpoint)
         anyhow::bail!(
             "not started: the run's stop time (--stop-after-minutes) had passed; run the same command again to continue"
+        );
+    }
+    if stop_requested() {
+        anyhow::bail!(
+            "not started: the run was asked to stop (SIGINT or SIGTERM); run the same command again to continue"
         );
     }
     let mut earlier_s = 0.0;

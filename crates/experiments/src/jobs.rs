@@ -8,8 +8,9 @@
 //! - `job.json` (`{"key": ...}`), written first;
 //! - the job's result files (`result.json` for a study's own jobs; a whole run folder `run/` for a
 //!   sweep's), each written atomically (temporary file + rename);
-//! - `complete.json`, written last: only then does the job count as finished. A job that failed
-//!   has `failed.json` instead (exit code, the tail of its stderr).
+//! - `complete.json`, written last: only then does the job count as finished (with the time and
+//!   the `git_describe` of the code that finished it). A job that failed has `failed.json`
+//!   instead (exit code, the tail of its stderr).
 //!
 //! "N reused" means everywhere: N jobs whose `complete.json` existed, with the same key, when
 //! the command started.
@@ -290,9 +291,10 @@ impl<'a, J: Sync, R: Serialize + DeserializeOwned + Send> JobPlan<'a, J, R> {
     }
 }
 
-/// Write `complete.json` (with `info` and the time) into the job folder `dir`.
+/// Write `complete.json` (with `info`, the time and the `git_describe` of the code that ran it)
+/// into the job folder `dir`.
 pub fn mark_complete(dir: &Path, info: &Value) -> Result<()> {
-    let mut v = json!({"finished_utc": now_stamp()});
+    let mut v = json!({"finished_utc": now_stamp(), "git_describe": crate::results::git_describe()});
     if let (Some(o), Value::Object(i)) = (v.as_object_mut(), info) {
         o.extend(i.clone());
     }

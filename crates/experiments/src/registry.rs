@@ -30,6 +30,13 @@ pub fn run(name: &str, argv: &[String]) -> Result<()> {
     }
 }
 
+/// Whether the jobs of experiment `name` write checkpoints mid-job (`--checkpoint-minutes`,
+/// `--stop-after-minutes`, `--report-so-far`; the others' jobs take minutes and refuse these
+/// flags): the runner then turns on [`crate::job_checkpoint::stop_on_signals`].
+pub fn checkpoints_mid_job(name: &str) -> bool {
+    matches!(name, "simnav" | "uav")
+}
+
 /// The [`crate::RunArgs`] fields a sweep sets for each job itself (a sweep file may not).
 pub const SWEEP_OWNED: &[&str] = &["out", "fresh", "force", "no_progress", "seeds", "first_seed"];
 

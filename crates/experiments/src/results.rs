@@ -163,6 +163,24 @@ fn is_blank(dir: &Path) -> bool {
     })
 }
 
+/// A run continued by code other than the one that started it: say so (each job's
+/// `complete.json` records its own `git_describe`, and the long studies' reports list them).
+fn warn_of_other_code(cfg_path: &Path, provenance: &Value) {
+    let started = std::fs::read_to_string(cfg_path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .and_then(|c| c.get("git_describe").and_then(Value::as_str).map(str::to_string));
+    let now = provenance.get("git_describe").and_then(Value::as_str);
+    if let (Some(started), Some(now)) = (started, now)
+        && started != now
+    {
+        tracing::warn!(
+            "continuing {}, started at git {started}, with git {now}: its finished jobs are reused as they are, so the run mixes the two (sound only if nothing between them changed a number)",
+            cfg_path.parent().unwrap_or(cfg_path).display()
+        );
+    }
+}
+
 impl RunFolder {
     /// Open `out` for a run of `experiment` with the resolved `plan` (see the module doc).
     /// `provenance` (time, command, git, threads) is written next to the plan but not compared.
@@ -212,7 +230,12 @@ impl RunFolder {
             None
         };
         match (conflict, force) {
-            (None, _) => folder.resumed = cfg_path.exists(),
+            (None, _) => {
+                folder.resumed = cfg_path.exists();
+                if folder.resumed {
+                    warn_of_other_code(&cfg_path, provenance);
+                }
+            }
             (Some(msg), false) => {
                 folder.release();
                 bail!(
@@ -413,16 +436,52 @@ pub fn run_name(env: &str, algo: &str, seed: u64) -> String {
     format!("{env}__{algo}__{seed}__{}", now_stamp())
 }
 
-/// `git describe --always --dirty` of the workspace, or `"unknown"` outside a git checkout.
+/// `git describe --always --dirty` of the workspace, or `"unknown"` outside a git checkout (asked
+/// once a process: every job's `complete.json` records it).
 pub fn git_describe() -> String {
-    std::process::Command::new("git")
-        .args(["describe", "--always", "--dirty", "--tags"])
-        .current_dir(workspace_root())
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into())
+    static DESCRIBE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    DESCRIBE
+        .get_or_init(|| {
+            std::process::Command::new("git")
+                .args(["describe", "--always", "--dirty", "--tags"])
+                .current_dir(workspace_root())
+                .output()
+                .ok()
+                .filter(|o| o.status.success())
+                .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+                .unwrap_or_else(|| "unknown".into())
+        })
+        .clone()
+}
+
+/// What a job's `complete.json` without `git_describe` counts as in [`jobs_git_describe`] (a
+/// job finished before it was recorded).
+pub const GIT_NOT_RECORDED: &str = "not recorded";
+
+/// How many of the finished jobs under `run_dir/jobs/` each `git_describe` (from their
+/// `complete.json`) trained: a run continued over several sittings may hold jobs of several
+/// commits, which is only sound where the code between them changed no number.
+pub fn jobs_git_describe(run_dir: &Path) -> std::collections::BTreeMap<String, usize> {
+    let mut n = std::collections::BTreeMap::new();
+    let Ok(rd) = std::fs::read_dir(run_dir.join("jobs")) else { return n };
+    for e in rd.flatten() {
+        let Ok(text) = std::fs::read_to_string(e.path().join(crate::jobs::COMPLETE)) else { continue };
+        let v: Value = serde_json::from_str(&text).unwrap_or(Value::Null);
+        let g = v.get("git_describe").and_then(Value::as_str).unwrap_or(GIT_NOT_RECORDED);
+        *n.entry(g.to_string()).or_insert(0) += 1;
+    }
+    n
+}
+
+/// The run's `git` as a report's header gives it: alone when every finished job in `jobs`
+/// ([`jobs_git_describe`]) was trained at `git`, else with the count of each, e.g.
+/// `6e25d72; jobs trained at 821dc53 (3), 6e25d72 (2), not recorded (8)`.
+pub fn git_with_jobs(git: &str, jobs: &std::collections::BTreeMap<String, usize>) -> String {
+    if jobs.keys().all(|g| g == git) {
+        return git.to_string();
+    }
+    let list: Vec<String> = jobs.iter().map(|(g, n)| format!("{g} ({n})")).collect();
+    format!("{git}; jobs trained at {}", list.join(", "))
 }
 
 /// The workspace root (two levels above this crate's manifest).

@@ -73,12 +73,14 @@ impl<R: Serialize + DeserializeOwned + Send + Clone> SoFar<R> {
         )
     }
 
-    /// Write the study's `summary` (with the experiment, size, `git` and the counts added) and
+    /// Write the study's `summary` (with the experiment, size, `git`, the finished jobs' `git` and the
+    /// counts added) and
     /// report `md`, then print `table`.
     pub fn write(&self, mut summary: Value, md: &str, table: &str, git: &str) -> Result<()> {
         summary["experiment"] = json!(self.name);
         summary["size"] = json!(self.size);
         summary["git_describe"] = json!(git);
+        summary["jobs_git_describe"] = json!(crate::results::jobs_git_describe(&self.out));
         summary["jobs"] = json!(self.jobs);
         summary["jobs_finished"] = json!(self.done.len());
         summary["train_s_finished"] = json!(self.train_s);

@@ -159,6 +159,17 @@ fn studies_without_mid_job_checkpoints_refuse_the_flags() {
     .expect_err("brabo refuses --report-so-far");
     assert!(format!("{e:#}").contains("--report-so-far: brabo's jobs"), "{e:#}");
     assert!(!d.exists(), "nothing was written");
+    // the registry's list of the studies that checkpoint mid-job (the runner stops those on a
+    // signal with their checkpoints) is the list of those that take the flags
+    use experiments::registry::{EXPERIMENTS, Status};
+    for name in EXPERIMENTS.iter().filter(|e| matches!(e.status, Status::Runs)).map(|e| e.name) {
+        let argv: Vec<String> =
+            ["--tiny", "--report-so-far", "--out", d.to_str().unwrap()].map(String::from).into();
+        let e = experiments::registry::run(name, &argv).expect_err("nothing to report on");
+        let refused = format!("{e:#}").contains("do not checkpoint mid-job");
+        assert_eq!(refused, !experiments::registry::checkpoints_mid_job(name), "{name}: {e:#}");
+    }
+    assert!(!d.exists(), "nothing was written");
 }
 
 #[test]
@@ -207,10 +218,21 @@ fn a_long_run_reports_its_finished_jobs_so_far() {
 
     simnav::run(&args(None, false)).expect("the continued run");
     let whole = read_json(&d.join("summary.json"));
+    let git = experiments::results::git_describe();
+    assert_eq!(
+        whole["jobs_git_describe"],
+        serde_json::json!({ git.as_str(): 5 }),
+        "each job records its code"
+    );
     // take back one γ-sweep job (not in Table 3.1) and the run's completion
     let sweep_job = job_dir_where(&d, |s| s["both_maps"] == Value::Bool(false));
     std::fs::remove_file(sweep_job.join("complete.json")).unwrap();
     std::fs::remove_file(d.join("complete.json")).unwrap();
+    // and one finished job's record of its code (as jobs finished before it was recorded)
+    let table_job = job_dir_where(&d, |s| s["both_maps"] == Value::Bool(true));
+    let mut done = read_json(&table_job.join("complete.json"));
+    assert_eq!(done.as_object_mut().unwrap().remove("git_describe"), Some(Value::String(git.clone())));
+    std::fs::write(table_job.join("complete.json"), done.to_string()).unwrap();
     let jobs_before: Vec<_> =
         std::fs::read_dir(d.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
 
@@ -225,6 +247,8 @@ fn a_long_run_reports_its_finished_jobs_so_far() {
     assert_eq!(changed, 1, "only the γ row of the unfinished job changes: {rows_so_far:?}");
     let md = std::fs::read_to_string(d.join("report_so_far.md")).unwrap();
     assert!(md.contains("so far: 4 of 5 jobs finished"), "{md}");
+    assert_eq!(so_far["jobs_git_describe"], serde_json::json!({ git.as_str(): 3, "not recorded": 1 }));
+    assert!(md.contains(&format!("(git {git}; jobs trained at {git} (3), not recorded (1))")), "{md}");
     assert!(!d.join("complete.json").exists(), "a report so far does not complete the run");
     let jobs_after: Vec<_> = std::fs::read_dir(d.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
     assert_eq!(jobs_before, jobs_after, "and trains nothing");

@@ -127,16 +127,18 @@ fn main() -> Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.task {
-        Task::Experiment(a) => match experiments::registry::run(&a.name, &a.args) {
-            Err(e) if e.downcast_ref::<clap::Error>().is_some() => {
-                // `--help`, or flags the study's parser refused: clap prints and picks the exit code.
-                if let Some(ce) = e.downcast_ref::<clap::Error>() {
-                    ce.exit()
+        Task::Experiment(a) => {
+            match stop_on_signals_for(&a.name).and_then(|()| experiments::registry::run(&a.name, &a.args)) {
+                Err(e) if e.downcast_ref::<clap::Error>().is_some() => {
+                    // `--help`, or flags the study's parser refused: clap prints and picks the exit code.
+                    if let Some(ce) = e.downcast_ref::<clap::Error>() {
+                        ce.exit()
+                    }
+                    Err(e)
                 }
-                Err(e)
+                r => r,
             }
-            r => r,
-        },
+        }
         Task::Train(t) => train(t),
         Task::Sweep(s) => sweep(s),
         Task::SweepJob(j) => match j.failed {
@@ -155,6 +157,17 @@ fn main() -> Result<()> {
             }
         },
     }
+}
+
+/// A study whose jobs checkpoint mid-job stops on the first SIGINT or SIGTERM with every running
+/// job's checkpoint written (a second signal quits at once).
+fn stop_on_signals_for(name: &str) -> Result<()> {
+    use anyhow::Context;
+    if experiments::registry::checkpoints_mid_job(name) {
+        experiments::job_checkpoint::stop_on_signals()
+            .context("installing the SIGINT/SIGTERM handlers that checkpoint the running jobs")?;
+    }
+    Ok(())
 }
 
 /// `cargo xtask sweep ...`.

@@ -7,7 +7,7 @@ use super::figures;
 use super::job::{self, JobResult, JobSpec};
 use super::report;
 use crate::jobs::{JobPlan, JobStore, PoolParams};
-use crate::results::{git_describe, write_atomic, write_json};
+use crate::results::{git_describe, git_with_jobs, jobs_git_describe, write_atomic, write_json};
 use crate::so_far::SoFar;
 use anyhow::Result;
 use serde_json::{Value, json};
@@ -98,12 +98,21 @@ pub fn run(args: &Args) -> Result<()> {
     summary["size"] = json!(plan.size);
     summary["wall_s"] = json!(wall_s);
     summary["git_describe"] = json!(git);
+    let jobs_git = jobs_git_describe(&out);
+    summary["jobs_git_describe"] = json!(jobs_git);
     summary["figures"] =
         json!(figs.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy()).collect::<Vec<_>>());
     write_json(&out.join("summary.json"), &summary)?;
     write_atomic(
         &out.join("report.md"),
-        report::report_md(&plan, &sum, &figs, &format!("wall time {wall_s:.1} s"), &git).as_bytes(),
+        report::report_md(
+            &plan,
+            &sum,
+            &figs,
+            &format!("wall time {wall_s:.1} s"),
+            &git_with_jobs(&git, &jobs_git),
+        )
+        .as_bytes(),
     )?;
     folder.complete(&json!({"experiment": NAME, "jobs": n_jobs, "jobs_reused": reused, "wall_s": wall_s}))?;
     println!("{}wall time {wall_s:.1} s; results in {}", report::text_table(&plan, &sum), out.display());
@@ -115,7 +124,13 @@ fn report_so_far(args: &Args, plan: &Plan, git: &str) -> Result<()> {
     let so_far =
         SoFar::load(&args.run, NAME, plan, jobs(plan), |s| fingerprint(plan, s), |j: &JobResult| j.train_s)?;
     let sum = report::Summary::of(plan, &so_far.done);
-    let md = report::report_md(plan, &sum, &[], &so_far.timing(), git);
+    let md = report::report_md(
+        plan,
+        &sum,
+        &[],
+        &so_far.timing(),
+        &git_with_jobs(git, &jobs_git_describe(&so_far.out)),
+    );
     so_far.write(sum.json(plan), &md, &report::text_table(plan, &sum), git)
 }
 
