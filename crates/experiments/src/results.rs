@@ -473,6 +473,31 @@ pub fn jobs_git_describe(run_dir: &Path) -> std::collections::BTreeMap<String, u
     n
 }
 
+/// Add to a long study's `summary` what every such summary carries: the experiment `name`, the
+/// `size`, the wall time, the run's `git`, the finished jobs' code in `out` ([`jobs_git_describe`])
+/// and the file names of `figs`. Returns the git line for the report's header ([`git_with_jobs`]).
+pub fn stamp_summary(
+    summary: &mut Value,
+    (name, size): (&str, &str),
+    wall_s: f64,
+    git: &str,
+    out: &Path,
+    figs: &[PathBuf],
+) -> String {
+    let jobs_git = jobs_git_describe(out);
+    summary["experiment"] = Value::from(name);
+    summary["size"] = Value::from(size);
+    summary["wall_s"] = Value::from(wall_s);
+    summary["git_describe"] = Value::from(git);
+    summary["jobs_git_describe"] = serde_json::json!(jobs_git);
+    summary["figures"] = figs
+        .iter()
+        .filter_map(|p| p.file_name())
+        .map(|n| Value::from(n.to_string_lossy().into_owned()))
+        .collect();
+    git_with_jobs(git, &jobs_git)
+}
+
 /// The run's `git` as a report's header gives it: alone when every finished job in `jobs`
 /// ([`jobs_git_describe`]) was trained at `git`, else with the count of each, e.g.
 /// `6e25d72; jobs trained at 821dc53 (3), 6e25d72 (2), not recorded (8)`.

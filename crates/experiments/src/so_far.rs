@@ -73,6 +73,12 @@ impl<R: Serialize + DeserializeOwned + Send + Clone> SoFar<R> {
         )
     }
 
+    /// The report header's git: `git`, with the finished jobs' code when it differs
+    /// ([`crate::results::git_with_jobs`]).
+    pub fn git_line(&self, git: &str) -> String {
+        crate::results::git_with_jobs(git, &crate::results::jobs_git_describe(&self.out))
+    }
+
     /// Write the study's `summary` (with the experiment, size, `git`, the finished jobs' `git` and the
     /// counts added) and
     /// report `md`, then print `table`.

@@ -7,7 +7,7 @@ use super::figures;
 use super::job::{self, JobResult, JobSpec};
 use super::report;
 use crate::jobs::{JobPlan, JobStore, PoolParams};
-use crate::results::{git_describe, git_with_jobs, jobs_git_describe, write_atomic, write_json};
+use crate::results::{git_describe, stamp_summary, write_atomic, write_json};
 use crate::so_far::SoFar;
 use anyhow::Result;
 use serde_json::{Value, json};
@@ -94,26 +94,10 @@ pub fn run(args: &Args) -> Result<()> {
     let figs = figures::all(&out, &plan, &jobs, &sum)?;
     let wall_s = t0.elapsed().as_secs_f64();
     let mut summary = sum.json(&plan);
-    summary["experiment"] = json!(NAME);
-    summary["size"] = json!(plan.size);
-    summary["wall_s"] = json!(wall_s);
-    summary["git_describe"] = json!(git);
-    let jobs_git = jobs_git_describe(&out);
-    summary["jobs_git_describe"] = json!(jobs_git);
-    summary["figures"] =
-        json!(figs.iter().filter_map(|p| p.file_name()).map(|n| n.to_string_lossy()).collect::<Vec<_>>());
+    let git_line = stamp_summary(&mut summary, (NAME, &plan.size), wall_s, &git, &out, &figs);
     write_json(&out.join("summary.json"), &summary)?;
-    write_atomic(
-        &out.join("report.md"),
-        report::report_md(
-            &plan,
-            &sum,
-            &figs,
-            &format!("wall time {wall_s:.1} s"),
-            &git_with_jobs(&git, &jobs_git),
-        )
-        .as_bytes(),
-    )?;
+    let md = report::report_md(&plan, &sum, &figs, &format!("wall time {wall_s:.1} s"), &git_line);
+    write_atomic(&out.join("report.md"), md.as_bytes())?;
     folder.complete(&json!({"experiment": NAME, "jobs": n_jobs, "jobs_reused": reused, "wall_s": wall_s}))?;
     println!("{}wall time {wall_s:.1} s; results in {}", report::text_table(&plan, &sum), out.display());
     Ok(())
@@ -124,13 +108,7 @@ fn report_so_far(args: &Args, plan: &Plan, git: &str) -> Result<()> {
     let so_far =
         SoFar::load(&args.run, NAME, plan, jobs(plan), |s| fingerprint(plan, s), |j: &JobResult| j.train_s)?;
     let sum = report::Summary::of(plan, &so_far.done);
-    let md = report::report_md(
-        plan,
-        &sum,
-        &[],
-        &so_far.timing(),
-        &git_with_jobs(git, &jobs_git_describe(&so_far.out)),
-    );
+    let md = report::report_md(plan, &sum, &[], &so_far.timing(), &so_far.git_line(git));
     so_far.write(sum.json(plan), &md, &report::text_table(plan, &sum), git)
 }
 
