@@ -28,9 +28,16 @@ use std::time::Instant;
 /// its checkpoint at its next step and stops, and no further job starts.
 static STOP_SIGNAL: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
 
-/// Whether the process was asked to stop by a signal ([`stop_on_signals`]).
+/// Whether the process was asked to stop ([`stop_on_signals`], [`request_stop`]).
 pub fn stop_requested() -> bool {
     STOP_SIGNAL.load(Ordering::Relaxed)
+}
+
+/// Ask every running job of this process to write its checkpoint at its next step and stop, and
+/// no further job to start (what a first SIGINT or SIGTERM does once [`stop_on_signals`] is on;
+/// a sweep job whose worker pool is gone does it too). For the whole process: it is not undone.
+pub fn request_stop() {
+    STOP_SIGNAL.store(true, Ordering::Relaxed);
 }
 
 /// From now on the first SIGINT (Ctrl-C) or SIGTERM (a batch system's time limit, `kill`) does
@@ -219,7 +226,7 @@ impl<O: ObsBytes + Clone> Callback<O> for Saving<'_, '_, O> {
             };
         if signalled {
             tracing::warn!(
-                "asked to stop (SIGINT or SIGTERM): writing {} at step {step}; a second signal quits at once, losing it",
+                "asked to stop (SIGINT, SIGTERM, or the sweep's worker pool gone): writing {} at step {step}; a second signal quits at once, losing it",
                 self.ckpt.path.display()
             );
         }
@@ -273,7 +280,7 @@ where
     }
     if stop_requested() {
         anyhow::bail!(
-            "not started: the run was asked to stop (SIGINT or SIGTERM); run the same command again to continue"
+            "not started: the run was asked to stop (SIGINT, SIGTERM, or the sweep's worker pool gone); run the same command again to continue"
         );
     }
     let mut earlier_s = 0.0;

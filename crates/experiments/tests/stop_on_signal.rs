@@ -70,7 +70,7 @@ fn a_simnav_run_sent_sigterm_checkpoints_its_jobs_and_continues_from_them() {
     // each running job says where it writes its last checkpoint
     let stopped: Vec<u64> = err
         .lines()
-        .filter(|l| l.contains("asked to stop (SIGINT or SIGTERM): writing"))
+        .filter(|l| l.contains("asked to stop (SIGINT, SIGTERM, or the sweep's worker pool gone): writing"))
         .map(|l| l.split(" at step ").nth(1).unwrap().split(';').next().unwrap().parse().unwrap())
         .collect();
     assert_eq!(stopped.len(), 2, "both running jobs stopped: {err}");

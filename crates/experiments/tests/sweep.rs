@@ -300,3 +300,70 @@ fn a_folder_in_use_and_bad_sweep_files_are_refused_before_any_job() {
     );
     std::fs::remove_dir_all(&root).ok();
 }
+
+/// One tiny simnav job trained long (so that the pool dies mid-job), checkpointing often (so that
+/// the test sees the training under way).
+const SIMNAV_LONG: &str = r#"
+experiment = "simnav"
+name = "tiny-orphan"
+seeds = 1
+metrics = ["train_steps"]
+[base]
+tiny = true
+steps = 1000000
+checkpoint_minutes = 0.002
+threads = 1
+[axes]
+gamma = [0.95]
+"#;
+
+/// A sweep's worker pool killed (the pool alone, SIGKILL) while a simnav job trains: the orphaned
+/// worker does not just end (as a brabo worker does, losing nothing of note), it writes its job's
+/// checkpoint and stops, so the rerun continues the job from there.
+#[test]
+fn an_orphaned_simnav_worker_checkpoints_its_job_before_it_stops() {
+    let root = tmp("orphan");
+    let file = write_sweep(&root, SIMNAV_LONG);
+    let f = file.to_string_lossy().into_owned();
+    let out = root.join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    let job = out.join("jobs").join(&plan_of(&file).jobs[0].hash);
+    let ckpt_dir = job.join("run/jobs");
+    let checkpoints = || -> Vec<PathBuf> {
+        std::fs::read_dir(&ckpt_dir)
+            .map(|d| d.flatten().map(|e| e.path().join("checkpoint.bin")).filter(|p| p.exists()).collect())
+            .unwrap_or_default()
+    };
+    let mut pool = runner(&["sweep", &f, "--out", &out_s, "--jobs", "1", "--no-progress"]).spawn().unwrap();
+    let t0 = Instant::now();
+    while checkpoints().is_empty() {
+        assert!(pool.try_wait().unwrap().is_none(), "the sweep ended before its job trained");
+        assert!(t0.elapsed() < Duration::from_secs(120), "no checkpoint within 2 minutes");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    pool.kill().unwrap();
+    pool.wait().unwrap();
+    // the worker says it stops, then that it wrote its last checkpoint, then ends
+    let log = job.join("stderr.log");
+    let t1 = Instant::now();
+    let text = loop {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        if text.contains("stopped at training step") {
+            break text;
+        }
+        assert!(t1.elapsed() < Duration::from_secs(120), "the orphaned worker did not stop:\n{text}");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(text.contains("the worker pool (process") && text.contains("is gone; stopping once"), "{text}");
+    let step: u64 = text
+        .split("asked to stop (SIGINT, SIGTERM, or the sweep's worker pool gone): writing ")
+        .nth(1)
+        .and_then(|t| t.split(" at step ").nth(1))
+        .and_then(|t| t.split(';').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no checkpoint step in:\n{text}"));
+    assert!(step > 0 && step < 1_000_000, "mid-job: {step}");
+    assert_eq!(checkpoints().len(), 1, "the job's checkpoint is left for the rerun");
+    assert!(!job.join("complete.json").exists() && !job.join("failed.json").exists());
+    std::fs::remove_dir_all(&root).ok();
+}

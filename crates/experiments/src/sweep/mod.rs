@@ -213,13 +213,13 @@ pub fn run_job(dir: &Path) -> Result<()> {
         eprintln!("{}: already complete", dir.display());
         return Ok(());
     }
-    watch_parent();
+    let exp =
+        key["experiment"].as_str().ok_or_else(|| anyhow!("{}: job.json has no experiment", dir.display()))?;
+    watch_parent(crate::registry::checkpoints_mid_job(exp));
     let failed = dir.join(jobs::FAILED);
     if failed.exists() {
         std::fs::remove_file(&failed).with_context(|| format!("removing {}", failed.display()))?;
     }
-    let exp =
-        key["experiment"].as_str().ok_or_else(|| anyhow!("{}: job.json has no experiment", dir.display()))?;
     let seed = key["seed"].as_u64().ok_or_else(|| anyhow!("{}: job.json has no seed", dir.display()))?;
     if crate::registry::checkpoints_mid_job(exp) {
         // (a batch system's SIGTERM at the time limit leaves the running job's checkpoint, so
@@ -233,13 +233,22 @@ pub fn run_job(dir: &Path) -> Result<()> {
     jobs::mark_complete(dir, &json!({"run_s": t.elapsed().as_secs_f64()}))
 }
 
-/// Under the local executor: end this process when the pool that started it is gone.
-fn watch_parent() {
+/// Under the local executor: end this process when the pool that started it is gone — at once,
+/// or, for a job that checkpoints mid-job (`checkpoints`), once its running training has written
+/// its checkpoint ([`crate::job_checkpoint::request_stop`]; a job past its training finishes).
+fn watch_parent(checkpoints: bool) {
     #[cfg(unix)]
     if let Some(pool) = std::env::var(PARENT_ENV).ok().and_then(|p| p.parse::<u32>().ok()) {
         std::thread::spawn(move || {
             loop {
                 if std::os::unix::process::parent_id() != pool {
+                    if checkpoints {
+                        eprintln!(
+                            "sweep job: the worker pool (process {pool}) is gone; stopping once the running job has written its checkpoint"
+                        );
+                        crate::job_checkpoint::request_stop();
+                        return;
+                    }
                     eprintln!("sweep job: the worker pool (process {pool}) is gone; stopping");
                     std::process::exit(137);
                 }
