@@ -436,22 +436,11 @@ pub fn run_name(env: &str, algo: &str, seed: u64) -> String {
     format!("{env}__{algo}__{seed}__{}", now_stamp())
 }
 
-/// `git describe --always --dirty` of the workspace, or `"unknown"` outside a git checkout (asked
-/// once a process: every job's `complete.json` records it).
+/// `git describe --always --dirty --tags` of the sources this binary was compiled from (recorded
+/// by the build script; `"unknown"` when built outside a git checkout): every run's `config.json`,
+/// summary and every job's `complete.json` carry it.
 pub fn git_describe() -> String {
-    static DESCRIBE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-    DESCRIBE
-        .get_or_init(|| {
-            std::process::Command::new("git")
-                .args(["describe", "--always", "--dirty", "--tags"])
-                .current_dir(workspace_root())
-                .output()
-                .ok()
-                .filter(|o| o.status.success())
-                .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-                .unwrap_or_else(|| "unknown".into())
-        })
-        .clone()
+    env!("VISION_AVOID_GIT_DESCRIBE").to_string()
 }
 
 /// What a job's `complete.json` without `git_describe` counts as in [`jobs_git_describe`] (a
