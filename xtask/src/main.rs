@@ -59,12 +59,14 @@ fn workspace_root() -> PathBuf {
 /// A binary killed by a signal is said so (not just "exit 1").
 fn run_release(package: &str, bin: &str, args: &[String]) -> Result<ExitCode> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let status = Command::new(cargo)
+    let mut child = Command::new(cargo)
         .current_dir(workspace_root())
         .args(["run", "--quiet", "--release", "-p", package, "--bin", bin, "--"])
         .args(args)
-        .status()
+        .spawn()
         .with_context(|| format!("launching the release `{bin}` binary of `{package}` through cargo"))?;
+    let status = status::wait_passing_signals(&mut child)
+        .with_context(|| format!("waiting for the release `{bin}` binary of `{package}`"))?;
     if status.success() {
         return Ok(ExitCode::SUCCESS);
     }

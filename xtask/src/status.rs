@@ -33,3 +33,38 @@ pub fn killed_by_signal(bin: &str, status: &ExitStatus) -> Option<String> {
     let _ = (bin, status, signal_name);
     None
 }
+
+/// Wait for `child` (the release binary, through `cargo run`, which becomes it) while it handles
+/// the stop signals: Ctrl-C's SIGINT reaches the child from the terminal itself, so this process
+/// only does not die of it (and so waits while a long study writes its checkpoints, then reports);
+/// a SIGTERM sent to this process alone is passed on to the child.
+pub fn wait_passing_signals(child: &mut std::process::Child) -> std::io::Result<ExitStatus> {
+    #[cfg(unix)]
+    {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        use std::sync::Arc;
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let (int, term) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicBool::new(false)));
+        let ids = [
+            signal_hook::flag::register(SIGINT, int)?,
+            signal_hook::flag::register(SIGTERM, Arc::clone(&term))?,
+        ];
+        let pid = child.id().to_string();
+        let status = loop {
+            if let Some(st) = child.try_wait()? {
+                break st;
+            }
+            if term.swap(false, Ordering::Relaxed) {
+                // (`kill`, not a libc call: this crate stays dependency-light)
+                std::process::Command::new("kill").args(["-TERM", &pid]).status().ok();
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        };
+        for id in ids {
+            signal_hook::low_level::unregister(id);
+        }
+        Ok(status)
+    }
+    #[cfg(not(unix))]
+    child.wait()
+}
