@@ -79,9 +79,8 @@ impl<R: Serialize + DeserializeOwned + Send + Clone> SoFar<R> {
         crate::results::git_with_jobs(git, &crate::results::jobs_git_describe(&self.out))
     }
 
-    /// Write the study's `summary` (with the experiment, size, `git`, the finished jobs' `git` and the
-    /// counts added) and
-    /// report `md`, then print `table`.
+    /// Write the study's `summary` (with the experiment, size, `git`, the finished jobs' `git` and
+    /// the counts added) and report `md`, then print `table`.
     pub fn write(&self, mut summary: Value, md: &str, table: &str, git: &str) -> Result<()> {
         summary["experiment"] = json!(self.name);
         summary["size"] = json!(self.size);
