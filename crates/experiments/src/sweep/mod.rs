@@ -215,18 +215,19 @@ pub fn run_job(dir: &Path) -> Result<()> {
     }
     let exp =
         key["experiment"].as_str().ok_or_else(|| anyhow!("{}: job.json has no experiment", dir.display()))?;
-    watch_parent(crate::registry::checkpoints_mid_job(exp));
-    let failed = dir.join(jobs::FAILED);
-    if failed.exists() {
-        std::fs::remove_file(&failed).with_context(|| format!("removing {}", failed.display()))?;
-    }
-    let seed = key["seed"].as_u64().ok_or_else(|| anyhow!("{}: job.json has no seed", dir.display()))?;
-    if crate::registry::checkpoints_mid_job(exp) {
+    let checkpoints = crate::registry::checkpoints_mid_job(exp);
+    watch_parent(checkpoints);
+    if checkpoints {
         // (a batch system's SIGTERM at the time limit leaves the running job's checkpoint, so
         // `--retry-failed` continues it)
         crate::job_checkpoint::stop_on_signals()
             .context("installing the SIGINT/SIGTERM handlers that checkpoint the running job")?;
     }
+    let failed = dir.join(jobs::FAILED);
+    if failed.exists() {
+        std::fs::remove_file(&failed).with_context(|| format!("removing {}", failed.display()))?;
+    }
+    let seed = key["seed"].as_u64().ok_or_else(|| anyhow!("{}: job.json has no seed", dir.display()))?;
     let t = Instant::now();
     crate::registry::run_config(exp, &key["config"], seed, &dir.join("run"))
         .with_context(|| format!("sweep job {hash} ({exp}, seed {seed})"))?;
