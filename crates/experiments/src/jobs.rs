@@ -294,7 +294,11 @@ impl<'a, J: Sync, R: Serialize + DeserializeOwned + Send> JobPlan<'a, J, R> {
 /// Write `complete.json` (with `info`, the time and the `git_describe` of the code that ran it)
 /// into the job folder `dir`.
 pub fn mark_complete(dir: &Path, info: &Value) -> Result<()> {
-    let mut v = json!({"finished_utc": now_stamp(), "git_describe": crate::results::git_describe()});
+    let mut v = json!({
+        "finished_utc": now_stamp(),
+        "git_describe": crate::results::git_describe(),
+        "machine": crate::results::machine(),
+    });
     if let (Some(o), Value::Object(i)) = (v.as_object_mut(), info) {
         o.extend(i.clone());
     }

@@ -235,6 +235,7 @@ impl RunArgs {
             "size": plan_json.get("size"),
             "seeds": plan_json.get("seeds"),
             "git_describe": crate::results::git_describe(),
+            "machine": crate::results::machine(),
             "started_utc": crate::results::now_stamp(),
             "threads": if threads > 0 { threads } else { rayon::current_num_threads() },
             "command": std::env::args().collect::<Vec<_>>(),

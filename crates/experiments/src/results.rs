@@ -451,15 +451,48 @@ pub const GIT_NOT_RECORDED: &str = "not recorded";
 /// `complete.json`) trained: a run continued over several sittings may hold jobs of several
 /// commits, which is only sound where the code between them changed no number.
 pub fn jobs_git_describe(run_dir: &Path) -> std::collections::BTreeMap<String, usize> {
+    jobs_count_by(run_dir, |v| v.get("git_describe").and_then(Value::as_str).map(str::to_string))
+}
+
+/// How many of the finished jobs under `run_dir/jobs/` ran at each SIMD level (from the `machine`
+/// of their `complete.json`, [`machine`]): a run continued on other machines may mix levels, and
+/// kernels of different levels need not agree bit for bit.
+pub fn jobs_simd(run_dir: &Path) -> std::collections::BTreeMap<String, usize> {
+    jobs_count_by(run_dir, |v| v.pointer("/machine/simd").and_then(Value::as_str).map(str::to_string))
+}
+
+/// Count the finished jobs under `run_dir/jobs/` by what `field` reads from their `complete.json`
+/// ([`GIT_NOT_RECORDED`] where it reads nothing).
+fn jobs_count_by(
+    run_dir: &Path,
+    field: impl Fn(&Value) -> Option<String>,
+) -> std::collections::BTreeMap<String, usize> {
     let mut n = std::collections::BTreeMap::new();
     let Ok(rd) = std::fs::read_dir(run_dir.join("jobs")) else { return n };
     for e in rd.flatten() {
         let Ok(text) = std::fs::read_to_string(e.path().join(crate::jobs::COMPLETE)) else { continue };
         let v: Value = serde_json::from_str(&text).unwrap_or(Value::Null);
-        let g = v.get("git_describe").and_then(Value::as_str).unwrap_or(GIT_NOT_RECORDED);
-        *n.entry(g.to_string()).or_insert(0) += 1;
+        let g = field(&v).unwrap_or_else(|| GIT_NOT_RECORDED.to_string());
+        *n.entry(g).or_insert(0) += 1;
     }
     n
+}
+
+/// The machine this process runs on, as every job's `complete.json` and every run's
+/// `config.json` record it: `{"cpu": <the first "model name" of /proc/cpuinfo, or "unknown">,
+/// "simd": <the SIMD level the kernels run at>, "cores": <available parallelism>}`.
+pub fn machine() -> Value {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".to_string());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
+    serde_json::json!({"cpu": cpu, "simd": simd::level().as_str(), "cores": cores})
 }
 
 /// Add to a long study's `summary` what every such summary carries: the experiment `name`, the
@@ -479,6 +512,7 @@ pub fn stamp_summary(
     summary["wall_s"] = Value::from(wall_s);
     summary["git_describe"] = Value::from(git);
     summary["jobs_git_describe"] = serde_json::json!(jobs_git);
+    summary["jobs_simd"] = serde_json::json!(jobs_simd(out));
     summary["figures"] = figs
         .iter()
         .filter_map(|p| p.file_name())

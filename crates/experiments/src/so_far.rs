@@ -86,6 +86,7 @@ impl<R: Serialize + DeserializeOwned + Send + Clone> SoFar<R> {
         summary["size"] = json!(self.size);
         summary["git_describe"] = json!(git);
         summary["jobs_git_describe"] = json!(crate::results::jobs_git_describe(&self.out));
+        summary["jobs_simd"] = json!(crate::results::jobs_simd(&self.out));
         summary["jobs"] = json!(self.jobs);
         summary["jobs_finished"] = json!(self.done.len());
         summary["train_s_finished"] = json!(self.train_s);

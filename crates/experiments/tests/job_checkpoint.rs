@@ -224,6 +224,8 @@ fn a_long_run_reports_its_finished_jobs_so_far() {
         serde_json::json!({ git.as_str(): 5 }),
         "each job records its code"
     );
+    let level = simd::level().as_str();
+    assert_eq!(whole["jobs_simd"], serde_json::json!({ level: 5 }), "and the SIMD level it ran at");
     // take back one γ-sweep job (not in Table 3.1) and the run's completion
     let sweep_job = job_dir_where(&d, |s| s["both_maps"] == Value::Bool(false));
     std::fs::remove_file(sweep_job.join("complete.json")).unwrap();
@@ -232,6 +234,9 @@ fn a_long_run_reports_its_finished_jobs_so_far() {
     let table_job = job_dir_where(&d, |s| s["both_maps"] == Value::Bool(true));
     let mut done = read_json(&table_job.join("complete.json"));
     assert_eq!(done.as_object_mut().unwrap().remove("git_describe"), Some(Value::String(git.clone())));
+    assert_eq!(done["machine"]["simd"], Value::from(level));
+    assert!(done["machine"]["cpu"].as_str().is_some_and(|c| !c.is_empty()), "{done}");
+    done.as_object_mut().unwrap().remove("machine");
     std::fs::write(table_job.join("complete.json"), done.to_string()).unwrap();
     let jobs_before: Vec<_> =
         std::fs::read_dir(d.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
@@ -248,6 +253,7 @@ fn a_long_run_reports_its_finished_jobs_so_far() {
     let md = std::fs::read_to_string(d.join("report_so_far.md")).unwrap();
     assert!(md.contains("so far: 4 of 5 jobs finished"), "{md}");
     assert_eq!(so_far["jobs_git_describe"], serde_json::json!({ git.as_str(): 3, "not recorded": 1 }));
+    assert_eq!(so_far["jobs_simd"], serde_json::json!({ level: 3, "not recorded": 1 }));
     assert!(md.contains(&format!("(git {git}; jobs trained at {git} (3), not recorded (1))")), "{md}");
     assert!(!d.join("complete.json").exists(), "a report so far does not complete the run");
     let jobs_after: Vec<_> = std::fs::read_dir(d.join("jobs")).unwrap().flatten().map(|e| e.path()).collect();
