@@ -492,23 +492,26 @@ fn bm_band_at<A: Acc>(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i
 }
 
 /// One band with `u16` sums (the caller checked that every sum stays below 65536) at `level`:
-/// the explicit AVX-512BW kernel (32 disparities per instruction, `nd % 32 == 0`) or an AVX2
-/// kernel (the register kernel for `nd` ∈ {32, 64, 96, 128}, else the 16-lane one for
-/// `nd % 16 == 0`), else [`bm_band_at`].
+/// for `nd` ∈ {32, 64, 96, 128} at AVX2 and up the AVX2 register kernel (it keeps every window sum
+/// of a row in registers; on a Zen 5 EPYC, the one AVX-512 machine it was compared on, it took
+/// 0.47 of the 32-lane AVX-512BW kernel's time: docs/PERFORMANCE.md), for other `nd % 32 == 0` at AVX-512 the
+/// AVX-512BW kernel (32 disparities per instruction), for `nd % 16 == 0` at AVX2 the 16-lane one,
+/// else [`bm_band_at`]. Every kernel gives the same bits.
 fn bm_band_u16_at(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     #[cfg(target_arch = "x86_64")]
     {
+        let avx2 = level >= Level::Avx2 && Level::Avx2.supported();
+        if avx2 && ctx.nd <= 128 && ctx.nd.is_multiple_of(32) {
+            // SAFETY: `supported()` checked AVX2; nd is one of 32, 64, 96, 128; sums below
+            // 65536 (the caller's contract).
+            return unsafe { simd_avx2_regs::bm_band_u16_avx2_regs(ctx, y0, y1) };
+        }
         if level >= Level::Avx512 && Level::Avx512.supported() && ctx.nd.is_multiple_of(32) {
             // SAFETY: `supported()` checked AVX-512F/BW and AVX2; nd % 32 == 0; sums below 65536
-            // (the caller's contract).
+            // (as above).
             return unsafe { simd_x86::bm_band_u16_avx512(ctx, y0, y1) };
         }
-        if level >= Level::Avx2 && Level::Avx2.supported() && ctx.nd.is_multiple_of(16) {
-            if ctx.nd <= 128 && ctx.nd.is_multiple_of(32) {
-                // SAFETY: `supported()` checked AVX2; nd is one of 32, 64, 96, 128; sums below
-                // 65536 (as above).
-                return unsafe { simd_avx2_regs::bm_band_u16_avx2_regs(ctx, y0, y1) };
-            }
+        if avx2 && ctx.nd.is_multiple_of(16) {
             // SAFETY: `supported()` checked AVX2; nd % 16 == 0; sums below 65536 (as above).
             return unsafe { simd_x86::bm_band_u16_avx2(ctx, y0, y1) };
         }
