@@ -1,7 +1,8 @@
 //! Runs one perf workload in a loop for profiling (`perf record`, callgrind):
 //! `cargo run --release -p bench --example hot -- <workload> [seconds]`, workloads:
 //! `env640` (`env/miro-room-stereo-640x360`), `env320`, `render640` (one thread),
-//! `depth84`, `simnav-cnn` (`nets/train_step/cnn_simnav_4x84x84`), `bm640`.
+//! `depth84`, `simnav-cnn` (`nets/train_step/cnn_simnav_4x84x84`), `bm640`; `bm-levels [ND
+//! BLOCK]` compares BM at every SIMD level in one process (alternated windows).
 
 use anyhow::{Result, bail};
 use bench::perf::work;
@@ -49,6 +50,58 @@ fn main() -> Result<()> {
                     black_box(st.step()?);
                     Ok(())
                 })
+            }
+            "bm-levels" => {
+                // BM on the 640 × 360 pair at each SIMD level this CPU runs, alternated in windows
+                // of 4 calls in one process (wall time; the thread CPU time of schedstat moves by
+                // whole scheduler ticks on some VMs), so that a noisy machine's phases
+                // fall on both alike: the median ratio of each level's window to the AVX2 one.
+                let nd: i32 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(64);
+                let block: i32 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(15);
+                let sw = work::StereoWork::new(640, 360);
+                let bm = stereo_vision::bm::StereoBm::new(stereo_vision::bm::StereoBmParams {
+                    num_disparities: nd,
+                    block_size: block,
+                    threads: 1,
+                    ..Default::default()
+                });
+                let levels = simd::levels();
+                let base = bm.compute_at(simd::Level::Avx2, &sw.left, &sw.right)?;
+                for &lv in &levels {
+                    anyhow::ensure!(
+                        bm.compute_at(lv, &sw.left, &sw.right)? == base,
+                        "{} differs from avx2",
+                        lv.as_str()
+                    );
+                }
+                let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); levels.len()];
+                let t0 = Instant::now();
+                while t0.elapsed().as_secs_f64() < secs {
+                    let mut w = Vec::new();
+                    for &lv in &levels {
+                        let c = Instant::now();
+                        for _ in 0..4 {
+                            black_box(bm.compute_at(lv, &sw.left, &sw.right)?);
+                        }
+                        w.push(c.elapsed().as_secs_f64());
+                    }
+                    let a2 = levels.iter().position(|l| *l == simd::Level::Avx2).unwrap_or(0);
+                    for (k, x) in w.iter().enumerate() {
+                        ratios[k].push(x / w[a2]);
+                    }
+                }
+                for (lv, mut r) in levels.iter().zip(ratios) {
+                    r.sort_by(f64::total_cmp);
+                    println!(
+                        "nd {nd} block {block}: {} / avx2 median {:.3} (quartiles {:.3}–{:.3}, {} windows)",
+                        lv.as_str(),
+                        r[r.len() / 2],
+                        r[r.len() / 4],
+                        r[3 * r.len() / 4],
+                        r.len()
+                    );
+                }
+                return Ok(());
             }
             "bm640" => {
                 let sw = work::StereoWork::new(640, 360);
