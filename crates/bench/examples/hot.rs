@@ -1,8 +1,8 @@
 //! Runs one perf workload in a loop for profiling (`perf record`, callgrind):
 //! `cargo run --release -p bench --example hot -- <workload> [seconds]`, workloads:
 //! `env640` (`env/miro-room-stereo-640x360`), `env320`, `render640` (one thread),
-//! `depth84`, `simnav-cnn` (`nets/train_step/cnn_simnav_4x84x84`), `bm640`; `bm-levels [ND
-//! BLOCK]` compares BM at every SIMD level in one process (alternated windows).
+//! `depth84`, `simnav-cnn` (`nets/train_step/cnn_simnav_4x84x84`), `bm640`; `bm-levels [seconds [ND
+//! BLOCK]]` compares BM at every SIMD level in one process (alternated windows).
 
 use anyhow::{Result, bail};
 use bench::perf::work;
