@@ -74,6 +74,7 @@ fn main() -> Result<()> {
                         lv.as_str()
                     );
                 }
+                let a2 = levels.iter().position(|l| *l == simd::Level::Avx2).unwrap_or(0);
                 let mut ratios: Vec<Vec<f64>> = vec![Vec::new(); levels.len()];
                 let t0 = Instant::now();
                 while t0.elapsed().as_secs_f64() < secs {
@@ -85,7 +86,6 @@ fn main() -> Result<()> {
                         }
                         w.push(c.elapsed().as_secs_f64());
                     }
-                    let a2 = levels.iter().position(|l| *l == simd::Level::Avx2).unwrap_or(0);
                     for (k, x) in w.iter().enumerate() {
                         ratios[k].push(x / w[a2]);
                     }

@@ -38,10 +38,8 @@ fn results(dir: &Path) -> (BTreeMap<String, Value>, Vec<String>) {
 
 #[test]
 fn a_simnav_run_gives_the_same_numbers_at_every_simd_level() {
-    let mut levels = vec![simd::Level::Portable];
-    levels.extend(simd::levels().into_iter().filter(|l| *l != simd::Level::Portable));
     let mut first: Option<(simd::Level, BTreeMap<String, Value>)> = None;
-    for level in levels {
+    for level in simd::levels() {
         let d = tmp(level.as_str());
         let run = Command::new(env!("CARGO_BIN_EXE_runner"))
             .args(["experiment", "simnav", "--tiny", "--no-progress", "--threads", "2", "--out"])

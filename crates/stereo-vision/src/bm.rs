@@ -492,11 +492,11 @@ fn bm_band_at<A: Acc>(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i
 }
 
 /// One band with `u16` sums (the caller checked that every sum stays below 65536) at `level`:
-/// for `nd` ∈ {32, 64, 96, 128} at AVX2 and up the AVX2 register kernel (it keeps every window sum
-/// of a row in registers; on a Zen 5 EPYC, the one AVX-512 machine it was compared on, it took
-/// 0.47 of the 32-lane AVX-512BW kernel's time: docs/PERFORMANCE.md), for other `nd % 32 == 0` at AVX-512 the
-/// AVX-512BW kernel (32 disparities per instruction), for `nd % 16 == 0` at AVX2 the 16-lane one,
-/// else [`bm_band_at`]. Every kernel gives the same bits.
+/// for `nd` ∈ {32, 64, 96, 128} at AVX2 and up the AVX2 register kernel (it keeps every window
+/// sum of a row in registers; on a Zen 5 EPYC, the one AVX-512 machine it was compared on, it took
+/// 0.47 of the 32-lane AVX-512BW kernel's time: docs/PERFORMANCE.md), for other `nd % 32 == 0` at
+/// AVX-512 the AVX-512BW kernel (32 disparities per instruction), for `nd % 16 == 0` at AVX2 the
+/// 16-lane one, else [`bm_band_at`]. Every kernel gives the same bits.
 fn bm_band_u16_at(level: Level, ctx: &BmCtx, y0: usize, y1: usize) -> (Vec<i16>, Vec<u32>) {
     #[cfg(target_arch = "x86_64")]
     {
