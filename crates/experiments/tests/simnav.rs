@@ -30,6 +30,13 @@ fn tiny_simnav_end_to_end() {
         }
     }
     assert_eq!(s["table"]["p_cor"]["corridor"]["paper"]["mean"], 9.84);
+    for p in ["p_cor", "p_gen4", "p_gen1"] {
+        let t = &s["training"][p];
+        assert_eq!(t["jobs"].as_u64(), Some(seeds as u64), "training.{p}: {t}");
+        for k in ["late_collided_share", "late_episode_steps", "last_td_loss", "last_q_mean"] {
+            assert!(t[k].as_f64().is_some_and(f64::is_finite), "training.{p}.{k}: {t}");
+        }
+    }
     let rows = s["gamma_sweep"]["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 3);
     for r in rows {

@@ -53,11 +53,32 @@ pub struct GammaRow {
     pub late_train_ci95: f64,
 }
 
+/// How a Table 3.1 policy trained, over the last fifth of its training: what the greedy test
+/// scores alone do not show (a policy that turns in place scores near 0 whether it could drive or
+/// not). Means over the seeds' jobs; the TD loss and Q are in the run's reward units, beside the
+/// best reward a step can earn, so the loss's scale reads against the signal it must resolve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainingRow {
+    pub policy: Policy,
+    /// Seeds' jobs behind the row.
+    pub jobs: usize,
+    /// Share of the training episodes ending in the last fifth that ended in a collision.
+    pub late_collided_share: f64,
+    /// Mean length (steps) of those episodes.
+    pub late_episode_steps: f64,
+    /// The last TD-loss bin's mean loss and mean Q-value of the taken actions.
+    pub last_td_loss: f64,
+    pub last_q_mean: f64,
+}
+
 /// Everything the report says.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Summary {
     pub cells: Vec<Cell>,
     pub gammas: Vec<GammaRow>,
+    pub training: Vec<TrainingRow>,
+    /// The best reward one collision-free step earns (straight ahead, forward).
+    pub best_step_reward: f64,
     pub ideal_episode: f64,
 }
 
@@ -70,6 +91,33 @@ pub fn late_return(j: &JobResult, train_steps: u64) -> f64 {
     let from = train_steps - train_steps / 5;
     let r: Vec<f64> = j.episodes.iter().filter(|e| e.end_step > from).map(|e| e.total_reward).collect();
     if r.is_empty() { f64::NAN } else { mean(&r) }
+}
+
+/// The training diagnostics of one policy over its seeds' jobs (NaN where no job has finished).
+fn training_row(policy: Policy, js: &[&JobResult], train_steps: u64) -> TrainingRow {
+    let from = train_steps - train_steps / 5;
+    let (mut shares, mut lengths, mut losses, mut qs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for j in js {
+        let late: Vec<_> = j.episodes.iter().filter(|e| e.end_step > from).collect();
+        if !late.is_empty() {
+            let n = late.len() as f64;
+            shares.push(late.iter().filter(|e| e.collided).count() as f64 / n);
+            lengths.push(late.iter().map(|e| e.steps as f64).sum::<f64>() / n);
+        }
+        if let Some(l) = j.loss.last() {
+            losses.push(l.td_loss);
+            qs.push(l.q_mean);
+        }
+    }
+    let m = |xs: &[f64]| if xs.is_empty() { f64::NAN } else { mean(xs) };
+    TrainingRow {
+        policy,
+        jobs: js.len(),
+        late_collided_share: m(&shares),
+        late_episode_steps: m(&lengths),
+        last_td_loss: m(&losses),
+        last_q_mean: m(&qs),
+    }
 }
 
 impl Summary {
@@ -137,7 +185,22 @@ impl Summary {
                 late_train_ci95,
             });
         }
-        Summary { cells, gammas, ideal_episode }
+        let training = Policy::ALL
+            .iter()
+            .map(|&policy| {
+                let js: Vec<&JobResult> = jobs
+                    .iter()
+                    .filter(|j| {
+                        j.spec.policy == policy
+                            && j.spec.gamma == plan.gamma
+                            && j.spec.dueling
+                            && j.spec.both_maps
+                    })
+                    .collect();
+                training_row(policy, &js, plan.train_steps)
+            })
+            .collect();
+        Summary { cells, gammas, training, best_step_reward: c.step_reward(0), ideal_episode }
     }
 
     pub fn cell(&self, p: Policy, m: MapKind) -> &Cell {
@@ -287,8 +350,22 @@ impl Summary {
                 (k.to_string(), json!({"claim": what, "paper": paper, "ours": ours, "reproduced": ok}))
             })
             .collect();
+        let training: serde_json::Map<String, Value> = self
+            .training
+            .iter()
+            .map(|t| {
+                (
+                    t.policy.key().to_string(),
+                    json!({"jobs": t.jobs, "late_collided_share": t.late_collided_share,
+                        "late_episode_steps": t.late_episode_steps, "last_td_loss": t.last_td_loss,
+                        "last_q_mean": t.last_q_mean}),
+                )
+            })
+            .collect();
         json!({
             "table": table,
+            "training": training,
+            "best_step_reward": self.best_step_reward,
             "gamma_sweep": {"policy": plan.sweep_policy.key(), "world": plan.sweep_policy.train_map().key(), "rows": gammas,
                 "best_gamma": self.best_gamma().map(decimal), "paper_best_gamma": decimal(PAPER_BEST_GAMMA)},
             "claims": claims,
@@ -322,6 +399,11 @@ fn pm(m: f64, ci: f64) -> String {
 /// A value to two decimals, "—" where there is none.
 fn num(x: f64) -> String {
     if x.is_finite() { format!("{x:.2}") } else { "—".into() }
+}
+
+/// A loss or Q-value to four decimals, "—" where there is none.
+fn sig(x: f64) -> String {
+    if x.is_finite() { format!("{x:.4}") } else { "—".into() }
 }
 
 /// The text table printed at the end of a run.
@@ -375,11 +457,11 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
         plan.eval_steps,
         s.ideal_episode,
     );
-    r += "| policy | tested in | paper mean | paper SD | ours: mean ± 95 % CI over seeds | ours: SD over episodes | collided episodes | per seed |\n|---|---|---|---|---|---|---|---|\n";
+    r += "| policy | tested in | paper mean | paper SD | ours: mean ± 95 % CI over seeds | ours: SD over episodes | collided episodes | forward steps | per seed |\n|---|---|---|---|---|---|---|---|---|\n";
     for c in &s.cells {
         let per: Vec<String> = c.per_seed.iter().map(|v| format!("{v:.2}")).collect();
         r += &format!(
-            "| {} | {} | {:.2} | {:.3} | {} | {} | {} | {} |\n",
+            "| {} | {} | {:.2} | {:.3} | {} | {} | {} | {} | {} |\n",
             c.policy.label(),
             c.map.key(),
             c.paper_mean,
@@ -387,6 +469,7 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
             pm(c.mean, c.ci95),
             num(c.sd_episodes),
             if per.is_empty() { "—".to_string() } else { format!("{:.0} %", 100.0 * c.collision_share) },
+            if per.is_empty() { "—".to_string() } else { format!("{:.0} %", 100.0 * c.forward_share) },
             if per.is_empty() { "no finished job".to_string() } else { per.join(", ") }
         );
     }
@@ -404,6 +487,32 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
             pm(g.late_train_return, g.late_train_ci95)
         );
     }
+    r += &format!(
+        "\n## How the Table 3.1 policies trained (training episodes ending in the last fifth of training; \
+         means over seeds)\n\nThe last TD-loss bin and mean Q are in the run's reward units; the best \
+         collision-free step earns {:.4}, a collision {:.1}.\n\n\
+         | policy | jobs | training episodes ended by a collision | mean episode length (steps) | last TD loss | last mean Q |\n|---|---|---|---|---|---|\n",
+        s.best_step_reward, plan.corridor.reward_collision,
+    );
+    for t in &s.training {
+        r += &format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            t.policy.label(),
+            t.jobs,
+            if t.late_collided_share.is_finite() {
+                format!("{:.0} %", 100.0 * t.late_collided_share)
+            } else {
+                "—".into()
+            },
+            if t.late_episode_steps.is_finite() {
+                format!("{:.0}", t.late_episode_steps)
+            } else {
+                "—".into()
+            },
+            sig(t.last_td_loss),
+            sig(t.last_q_mean),
+        );
+    }
     r += "\n## The paper's claims\n\n| claim | paper | ours | reproduced |\n|---|---|---|---|\n";
     for (_, what, paper, ours, ok) in s.verdicts() {
         let verdict = match ok {
@@ -414,7 +523,8 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
         r += &format!("| {what} | {paper} | {ours} | {verdict} |\n");
     }
     r += "\nWhere a claim is not reproduced, the likely reasons are discussed in `docs/studies/simnav.md` \
-          (training length far below the paper's, our choices of the corridor, block and CNN sizes).\n\n## Figures\n\n";
+          (the reward's scale, \
+          the training length, our choices of the corridor, block and CNN sizes).\n\n## Figures\n\n";
     for f in figs {
         if let Some(n) = f.file_name() {
             r += &format!("- `{}`\n", n.to_string_lossy());
@@ -454,7 +564,18 @@ mod tests {
                 late_train_ci95: 0.0,
             })
             .collect();
-        Summary { cells, gammas, ideal_episode: 10.0 }
+        let training = Policy::ALL
+            .iter()
+            .map(|&policy| TrainingRow {
+                policy,
+                jobs: 0,
+                late_collided_share: f64::NAN,
+                late_episode_steps: f64::NAN,
+                last_td_loss: f64::NAN,
+                last_q_mean: f64::NAN,
+            })
+            .collect();
+        Summary { cells, gammas, training, best_step_reward: 0.02, ideal_episode: 10.0 }
     }
 
     #[test]
@@ -479,6 +600,70 @@ mod tests {
         let claims = &s.json(&plan)["claims"];
         let undecided = claims.as_object().unwrap().values().filter(|c| c["reproduced"].is_null()).count();
         assert_eq!(undecided, 3, "the summary says the same: {claims}");
+    }
+
+    fn job(
+        policy: Policy,
+        gamma: f32,
+        seed: u64,
+        episodes: &[(u64, u64, bool)],
+        loss: (f64, f64),
+    ) -> JobResult {
+        JobResult {
+            spec: super::super::job::JobSpec { policy, gamma, dueling: true, seed, both_maps: true },
+            episodes: episodes
+                .iter()
+                .map(|&(end_step, steps, collided)| super::super::job::EpisodeRow {
+                    end_step,
+                    steps,
+                    total_reward: 0.0,
+                    collided,
+                })
+                .collect(),
+            loss: vec![
+                rl_core::callbacks::LossRow { step: 10, td_loss: 99.0, q_mean: 99.0 },
+                rl_core::callbacks::LossRow { step: 100, td_loss: loss.0, q_mean: loss.1 },
+            ],
+            tests: Vec::new(),
+            train_s: 0.0,
+            wall_s: 0.0,
+            resumed_at: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn training_rows_read_the_last_fifth_and_the_last_loss_bin_of_the_table_jobs() {
+        let mut plan = Plan::for_size("quick").expect("the quick plan");
+        plan.train_steps = 100; // the last fifth: episodes ending after step 80
+        let jobs = vec![
+            // seed 0: of its late episodes (ending at 90 and 100) one collided; lengths 10 and 30
+            job(
+                Policy::PCor,
+                plan.gamma,
+                0,
+                &[(50, 50, true), (80, 30, true), (90, 10, true), (100, 30, false)],
+                (0.5, 1.0),
+            ),
+            // seed 1: one late episode, collided, 20 steps
+            job(Policy::PCor, plan.gamma, 1, &[(60, 60, false), (100, 20, true)], (1.5, 3.0)),
+            // another γ (a sweep job): not a Table 3.1 job, so not in the row
+            job(Policy::PCor, 0.5, 0, &[(100, 100, false)], (7.0, 7.0)),
+        ];
+        let s = Summary::of(&plan, &jobs);
+        let t = s.training.iter().find(|t| t.policy == Policy::PCor).expect("a P_Cor row");
+        assert_eq!(t.jobs, 2);
+        assert!((t.late_collided_share - 0.75).abs() < 1e-12, "(1/2 + 1) / 2: {t:?}");
+        assert!((t.late_episode_steps - 20.0).abs() < 1e-12, "(20 + 20) / 2: {t:?}");
+        assert!((t.last_td_loss - 1.0).abs() < 1e-12 && (t.last_q_mean - 2.0).abs() < 1e-12, "{t:?}");
+        let g = s.training.iter().find(|t| t.policy == Policy::PGen1).expect("a P_Gen1 row");
+        assert!(g.jobs == 0 && g.late_collided_share.is_nan(), "no job: no value, {g:?}");
+        let md = report_md(&plan, &s, &[], "t", "g");
+        assert!(md.contains("| P_Cor | 2 | 75 % | 20 | 1.0000 | 2.0000 |"), "{md}");
+        assert!(md.contains("| P_Gen1 | 0 | — | — | — | — |"), "{md}");
+        let j = s.json(&plan);
+        assert_eq!(j["training"]["p_cor"]["late_collided_share"], 0.75);
+        assert!(j["training"]["p_gen1"]["last_td_loss"].is_null(), "{}", j["training"]);
+        assert!((j["best_step_reward"].as_f64().unwrap() - plan.corridor.step_reward(0)).abs() < 1e-15);
     }
 
     fn gamma_claim(s: &Summary) -> (String, bool) {
