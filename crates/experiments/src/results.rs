@@ -521,6 +521,20 @@ pub fn stamp_summary(
     git_with_jobs(git, &jobs_git)
 }
 
+/// The timing a long run's report gives: this sitting's wall time, and, since finished jobs of
+/// earlier sittings are reused, the training time of all the run's jobs (`jobs_train_s`, summed
+/// over the jobs; each job trains on one thread, beside the others on their own cores).
+pub fn run_timing(wall_s: f64, reused: usize, jobs: usize, jobs_train_s: f64) -> String {
+    if reused == 0 {
+        format!("wall time {wall_s:.1} s; the jobs' training {jobs_train_s:.0} s in all")
+    } else {
+        format!(
+            "wall time {wall_s:.1} s in the last sitting, which reused {reused} of the {jobs} jobs from \
+             earlier ones; the jobs' training {jobs_train_s:.0} s in all"
+        )
+    }
+}
+
 /// The run's `git` as a report's header gives it: alone when every finished job in `jobs`
 /// ([`jobs_git_describe`]) was trained at `git`, else with the count of each, e.g.
 /// `6e25d72; jobs trained at 821dc53 (3), 6e25d72 (2), not recorded (8)`.

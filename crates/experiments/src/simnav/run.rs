@@ -7,7 +7,7 @@ use super::figures;
 use super::job::{self, JobResult, JobSpec};
 use super::report;
 use crate::jobs::{JobPlan, JobStore, PoolParams};
-use crate::results::{git_describe, stamp_summary, write_atomic, write_json};
+use crate::results::{git_describe, run_timing, stamp_summary, write_atomic, write_json};
 use crate::so_far::SoFar;
 use anyhow::Result;
 use serde_json::{Value, json};
@@ -93,13 +93,22 @@ pub fn run(args: &Args) -> Result<()> {
     write_csvs(&out, &jobs)?;
     let figs = figures::all(&out, &plan, &jobs, &sum)?;
     let wall_s = t0.elapsed().as_secs_f64();
+    let jobs_train_s: f64 = jobs.iter().map(|j| j.train_s).sum();
     let mut summary = sum.json(&plan);
     let git_line = stamp_summary(&mut summary, (NAME, &plan.size), wall_s, &git, &out, &figs);
+    summary["jobs_train_s"] = json!(jobs_train_s);
     write_json(&out.join("summary.json"), &summary)?;
-    let md = report::report_md(&plan, &sum, &figs, &format!("wall time {wall_s:.1} s"), &git_line);
+    let md =
+        report::report_md(&plan, &sum, &figs, &run_timing(wall_s, reused, n_jobs, jobs_train_s), &git_line);
     write_atomic(&out.join("report.md"), md.as_bytes())?;
-    folder.complete(&json!({"experiment": NAME, "jobs": n_jobs, "jobs_reused": reused, "wall_s": wall_s}))?;
-    println!("{}wall time {wall_s:.1} s; results in {}", report::text_table(&plan, &sum), out.display());
+    folder.complete(&json!({"experiment": NAME, "jobs": n_jobs, "jobs_reused": reused, "wall_s": wall_s,
+        "jobs_train_s": jobs_train_s}))?;
+    println!(
+        "{}{}; results in {}",
+        report::text_table(&plan, &sum),
+        run_timing(wall_s, reused, n_jobs, jobs_train_s),
+        out.display()
+    );
     Ok(())
 }
 
