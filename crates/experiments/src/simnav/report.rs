@@ -409,7 +409,7 @@ fn sig(x: f64) -> String {
 /// The text table printed at the end of a run.
 pub fn text_table(plan: &Plan, s: &Summary) -> String {
     let mut t = format!(
-        "simnav, {} seeds × {} training steps, {} test episodes × {} steps (best possible {:.2})\n",
+        "simnav, {} seeds × {} training steps, {} test episodes × {} steps (the best possible episode, {:.2} in reward, scores 10)\n",
         plan.seeds.len(),
         plan.train_steps,
         plan.eval_episodes,
@@ -449,7 +449,8 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
     let n = plan.corridor.image;
     r += &format!(
         "Size `{}` (git {git}): {} seeds, {} training steps per policy, {} test episodes of {} steps per \
-         policy and world, depth images {n}×{n}; {timing}. Best possible episode: {:.2}.\n\n",
+         policy and world, depth images {n}×{n}; {timing}. The best possible episode totals {:.2} in reward and scores 10; the \
+         table's scores are episode totals on that scale.\n\n",
         plan.size,
         plan.seeds.len(),
         plan.train_steps,
