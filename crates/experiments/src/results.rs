@@ -521,17 +521,51 @@ pub fn stamp_summary(
     git_with_jobs(git, &jobs_git)
 }
 
-/// The timing a long run's report gives: this sitting's wall time, and, since finished jobs of
-/// earlier sittings are reused, the training time of all the run's jobs (`jobs_train_s`, summed
-/// over the jobs; each job trains on one thread, beside the others on their own cores).
-pub fn run_timing(wall_s: f64, reused: usize, jobs: usize, jobs_train_s: f64) -> String {
-    if reused == 0 {
-        format!("wall time {wall_s:.1} s; the jobs' training {jobs_train_s:.0} s in all")
-    } else {
-        format!(
-            "wall time {wall_s:.1} s in the last sitting, which reused {reused} of the {jobs} jobs from \
-             earlier ones; the jobs' training {jobs_train_s:.0} s in all"
-        )
+/// The end of a long run (simnav, uav), whose finished jobs of earlier sittings are reused: this
+/// sitting's wall time and the training time of all the run's jobs (`jobs_train_s`, summed over
+/// the jobs; each job trains on one thread, beside the others on their own cores).
+#[derive(Debug, Clone, Copy)]
+pub struct LongRunTiming {
+    pub wall_s: f64,
+    pub jobs: usize,
+    pub reused: usize,
+    pub jobs_train_s: f64,
+}
+
+impl LongRunTiming {
+    /// The timing the report's header and the printed table give.
+    pub fn line(&self) -> String {
+        let (wall_s, reused, jobs, train_s) = (self.wall_s, self.reused, self.jobs, self.jobs_train_s);
+        if reused == 0 {
+            format!("wall time {wall_s:.1} s; the jobs' training {train_s:.0} s in all")
+        } else {
+            format!(
+                "wall time {wall_s:.1} s in the last sitting, which reused {reused} of the {jobs} jobs from \
+                 earlier ones; the jobs' training {train_s:.0} s in all"
+            )
+        }
+    }
+
+    /// Finish the run of study `name` at `size` in `folder`: `summary.json` (stamped by
+    /// [`stamp_summary`], with `jobs_train_s`), `report.md` from `report_md(timing line, git line)`,
+    /// then `complete.json`.
+    pub fn finish(
+        &self,
+        folder: &RunFolder,
+        (name, size): (&str, &str),
+        git: &str,
+        figs: &[PathBuf],
+        mut summary: Value,
+        report_md: impl FnOnce(&str, &str) -> String,
+    ) -> Result<()> {
+        let out = folder.dir();
+        let git_line = stamp_summary(&mut summary, (name, size), self.wall_s, git, out, figs);
+        summary["jobs_train_s"] = Value::from(self.jobs_train_s);
+        write_json(&out.join("summary.json"), &summary)?;
+        write_atomic(&out.join("report.md"), report_md(&self.line(), &git_line).as_bytes())?;
+        folder
+            .complete(&serde_json::json!({"experiment": name, "jobs": self.jobs, "jobs_reused": self.reused,
+            "wall_s": self.wall_s, "jobs_train_s": self.jobs_train_s}))
     }
 }
 

@@ -58,6 +58,12 @@ fn tiny_simnav_end_to_end() {
     let done: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("complete.json")).unwrap()).unwrap();
     assert_eq!(done["jobs_reused"], done["jobs"], "{done}");
+    // the reused jobs' training time carries over: the run's total, not this sitting's
+    let train_s = s["jobs_train_s"].as_f64().expect("summary.jobs_train_s");
+    assert!(train_s > 0.0, "{train_s}");
+    assert_eq!(done["jobs_train_s"].as_f64(), Some(train_s), "{done}");
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains(&format!("reused {} of the {} jobs", done["jobs"], done["jobs"])), "{report}");
     let s2: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["table"], s2["table"]);

@@ -93,6 +93,14 @@ pub fn late_return(j: &JobResult, train_steps: u64) -> f64 {
     if r.is_empty() { f64::NAN } else { mean(&r) }
 }
 
+/// The Table 3.1 jobs of `policy`: the plan's γ, the dueling head, tested in both worlds.
+fn table_jobs<'a>(plan: &Plan, jobs: &'a [JobResult], policy: Policy) -> impl Iterator<Item = &'a JobResult> {
+    let gamma = plan.gamma;
+    jobs.iter().filter(move |j| {
+        j.spec.policy == policy && j.spec.gamma == gamma && j.spec.dueling && j.spec.both_maps
+    })
+}
+
 /// The training diagnostics of one policy over its seeds' jobs (NaN where no job has finished).
 fn training_row(policy: Policy, js: &[&JobResult], train_steps: u64) -> TrainingRow {
     let from = train_steps - train_steps / 5;
@@ -131,16 +139,7 @@ impl Summary {
         let scale = 10.0 / ideal_episode;
         let mut cells = Vec::new();
         for &(policy, map, paper_mean, paper_sd) in &PAPER {
-            let tests: Vec<_> = jobs
-                .iter()
-                .filter(|j| {
-                    j.spec.policy == policy
-                        && j.spec.gamma == plan.gamma
-                        && j.spec.dueling
-                        && j.spec.both_maps
-                })
-                .filter_map(|j| j.test(map))
-                .collect();
+            let tests: Vec<_> = table_jobs(plan, jobs, policy).filter_map(|j| j.test(map)).collect();
             let per_seed: Vec<f64> = tests.iter().map(|t| t.mean * scale).collect();
             let (m, ci) = interval(&per_seed);
             let eps: u64 = tests.iter().map(|t| t.returns.len() as u64).sum();
@@ -188,15 +187,7 @@ impl Summary {
         let training = Policy::ALL
             .iter()
             .map(|&policy| {
-                let js: Vec<&JobResult> = jobs
-                    .iter()
-                    .filter(|j| {
-                        j.spec.policy == policy
-                            && j.spec.gamma == plan.gamma
-                            && j.spec.dueling
-                            && j.spec.both_maps
-                    })
-                    .collect();
+                let js: Vec<&JobResult> = table_jobs(plan, jobs, policy).collect();
                 training_row(policy, &js, plan.train_steps)
             })
             .collect();

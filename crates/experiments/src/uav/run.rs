@@ -7,7 +7,7 @@ use super::figures;
 use super::job::{self, JobResult, JobSpec};
 use super::report;
 use crate::jobs::{JobPlan, JobStore, PoolParams};
-use crate::results::{git_describe, run_timing, stamp_summary, write_atomic, write_json};
+use crate::results::{LongRunTiming, git_describe, write_atomic};
 use crate::so_far::SoFar;
 use anyhow::Result;
 use serde_json::{Value, json};
@@ -79,23 +79,16 @@ pub fn run(args: &Args) -> Result<()> {
     let sum = report::Summary::of(&plan, &jobs);
     write_csvs(&out, &jobs)?;
     let figs = figures::all(&out, &plan, &jobs)?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    let jobs_train_s: f64 = jobs.iter().map(|j| j.train_s).sum();
-    let mut summary = sum.json(&plan);
-    let git_line = stamp_summary(&mut summary, (NAME, &plan.size), wall_s, &git, &out, &figs);
-    summary["jobs_train_s"] = json!(jobs_train_s);
-    write_json(&out.join("summary.json"), &summary)?;
-    let md =
-        report::report_md(&plan, &sum, &figs, &run_timing(wall_s, reused, n_jobs, jobs_train_s), &git_line);
-    write_atomic(&out.join("report.md"), md.as_bytes())?;
-    folder.complete(&json!({"experiment": NAME, "jobs": n_jobs, "jobs_reused": reused, "wall_s": wall_s,
-        "jobs_train_s": jobs_train_s}))?;
-    println!(
-        "{}{}; results in {}",
-        report::text_table(&plan, &sum),
-        run_timing(wall_s, reused, n_jobs, jobs_train_s),
-        out.display()
-    );
+    let timing = LongRunTiming {
+        wall_s: t0.elapsed().as_secs_f64(),
+        jobs: n_jobs,
+        reused,
+        jobs_train_s: jobs.iter().map(|j| j.train_s).sum(),
+    };
+    timing.finish(&folder, (NAME, &plan.size), &git, &figs, sum.json(&plan), |t, g| {
+        report::report_md(&plan, &sum, &figs, t, g)
+    })?;
+    println!("{}{}; results in {}", report::text_table(&plan, &sum), timing.line(), out.display());
     Ok(())
 }
 
