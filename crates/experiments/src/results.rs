@@ -533,6 +533,17 @@ pub struct LongRunTiming {
 }
 
 impl LongRunTiming {
+    /// The run started at `t0` with `jobs` jobs, `reused` of them from earlier sittings, whose
+    /// training seconds are `train_s`.
+    pub fn since(
+        t0: std::time::Instant,
+        jobs: usize,
+        reused: usize,
+        train_s: impl Iterator<Item = f64>,
+    ) -> Self {
+        LongRunTiming { wall_s: t0.elapsed().as_secs_f64(), jobs, reused, jobs_train_s: train_s.sum() }
+    }
+
     /// The timing the report's header and the printed table give.
     pub fn line(&self) -> String {
         let (wall_s, reused, jobs, train_s) = (self.wall_s, self.reused, self.jobs, self.jobs_train_s);

@@ -92,12 +92,7 @@ pub fn run(args: &Args) -> Result<()> {
     let sum = report::Summary::of(&plan, &jobs);
     write_csvs(&out, &jobs)?;
     let figs = figures::all(&out, &plan, &jobs, &sum)?;
-    let timing = LongRunTiming {
-        wall_s: t0.elapsed().as_secs_f64(),
-        jobs: n_jobs,
-        reused,
-        jobs_train_s: jobs.iter().map(|j| j.train_s).sum(),
-    };
+    let timing = LongRunTiming::since(t0, n_jobs, reused, jobs.iter().map(|j| j.train_s));
     timing.finish(&folder, (NAME, &plan.size), &git, &figs, sum.json(&plan), |t, g| {
         report::report_md(&plan, &sum, &figs, t, g)
     })?;
