@@ -2,7 +2,7 @@
 //! `summary.json`, the text table printed at the end and `report.md`.
 
 use super::config::{Plan, Policy};
-use super::job::JobResult;
+use super::job::{EpisodeRow, JobResult};
 use crate::stats::{ci95_half_width, mean};
 use serde_json::{Value, json};
 use sim_worlds::simnav::MapKind;
@@ -86,10 +86,15 @@ fn interval(xs: &[f64]) -> (f64, f64) {
     (mean(xs), ci95_half_width(xs))
 }
 
+/// The training episodes of `j` ending in the last fifth of training.
+fn late_episodes(j: &JobResult, train_steps: u64) -> impl Iterator<Item = &EpisodeRow> {
+    let from = train_steps - train_steps / 5;
+    j.episodes.iter().filter(move |e| e.end_step > from)
+}
+
 /// The mean return of training episodes ending in the last fifth of training.
 pub fn late_return(j: &JobResult, train_steps: u64) -> f64 {
-    let from = train_steps - train_steps / 5;
-    let r: Vec<f64> = j.episodes.iter().filter(|e| e.end_step > from).map(|e| e.total_reward).collect();
+    let r: Vec<f64> = late_episodes(j, train_steps).map(|e| e.total_reward).collect();
     if r.is_empty() { f64::NAN } else { mean(&r) }
 }
 
@@ -103,10 +108,9 @@ fn table_jobs<'a>(plan: &Plan, jobs: &'a [JobResult], policy: Policy) -> impl It
 
 /// The training diagnostics of one policy over its seeds' jobs (NaN where no job has finished).
 fn training_row(policy: Policy, js: &[&JobResult], train_steps: u64) -> TrainingRow {
-    let from = train_steps - train_steps / 5;
     let (mut shares, mut lengths, mut losses, mut qs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for j in js {
-        let late: Vec<_> = j.episodes.iter().filter(|e| e.end_step > from).collect();
+        let late: Vec<_> = late_episodes(j, train_steps).collect();
         if !late.is_empty() {
             let n = late.len() as f64;
             shares.push(late.iter().filter(|e| e.collided).count() as f64 / n);
@@ -393,7 +397,7 @@ fn num(x: f64) -> String {
 }
 
 /// A loss or Q-value to four decimals, "—" where there is none.
-fn sig(x: f64) -> String {
+fn num4(x: f64) -> String {
     if x.is_finite() { format!("{x:.4}") } else { "—".into() }
 }
 
@@ -501,8 +505,8 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
             } else {
                 "—".into()
             },
-            sig(t.last_td_loss),
-            sig(t.last_q_mean),
+            num4(t.last_td_loss),
+            num4(t.last_q_mean),
         );
     }
     r += "\n## The paper's claims\n\n| claim | paper | ours | reproduced |\n|---|---|---|---|\n";
@@ -527,6 +531,7 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
 
 #[cfg(test)]
 mod tests {
+    use super::super::job::JobSpec;
     use super::*;
 
     fn summary(gammas: &[(f32, f64, f64)]) -> Summary {
@@ -602,10 +607,10 @@ mod tests {
         loss: (f64, f64),
     ) -> JobResult {
         JobResult {
-            spec: super::super::job::JobSpec { policy, gamma, dueling: true, seed, both_maps: true },
+            spec: JobSpec { policy, gamma, dueling: true, seed, both_maps: true },
             episodes: episodes
                 .iter()
-                .map(|&(end_step, steps, collided)| super::super::job::EpisodeRow {
+                .map(|&(end_step, steps, collided)| EpisodeRow {
                     end_step,
                     steps,
                     total_reward: 0.0,
