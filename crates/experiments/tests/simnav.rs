@@ -30,6 +30,50 @@ fn tiny_simnav_end_to_end() {
         }
     }
     assert_eq!(s["table"]["p_cor"]["corridor"]["paper"]["mean"], 9.84);
+    // how the test episodes ended: the contacts the env recorded agree with the terminations the
+    // evaluation counted, and only Generic maps have blocks
+    let eval_episodes = s["eval_episodes"].as_u64().unwrap();
+    let eval_steps = s["eval_steps"].as_u64().unwrap();
+    let mut contacts = std::collections::HashMap::<(String, String), u64>::new();
+    let csv = std::fs::read_to_string(dir.join("test_episodes.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("job,policy,gamma,dueling,seed,map,episode,steps,total_reward,struck,block")
+    );
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 11, "{line}");
+        let steps: u64 = f[7].parse().unwrap();
+        assert!(["", "wall", "obstacle"].contains(&f[9]), "{line}");
+        assert!(f[9].is_empty() || steps <= eval_steps, "{line}");
+        assert!(
+            !f[9].is_empty() || steps == eval_steps,
+            "an episode short of its steps struck something: {line}"
+        );
+        assert_eq!(f[10].is_empty(), f[5] == "corridor", "{line}");
+        if f[9] == "obstacle" {
+            assert_eq!(f[5], "generic", "the Corridor has no obstacles: {line}");
+        }
+        if f[0].contains("_g0.95_dueling_") {
+            *contacts.entry((f[1].to_string(), f[5].to_string())).or_default() += u64::from(!f[9].is_empty());
+        }
+    }
+    for p in ["p_cor", "p_gen4", "p_gen1"] {
+        for m in ["corridor", "generic"] {
+            let e = &s["table"][p][m]["ends"];
+            let n = e["episodes"].as_u64().unwrap();
+            assert_eq!(n, eval_episodes * seeds as u64, "table.{p}.{m}.ends: {e}");
+            let share = s["table"][p][m]["collision_share"].as_f64().unwrap();
+            let col = e["collisions"].as_u64().unwrap();
+            assert_eq!(col, (share * n as f64).round() as u64, "table.{p}.{m}: {e}");
+            assert_eq!(contacts.get(&(p.to_string(), m.to_string())).copied().unwrap_or(0), col, "{p} {m}");
+            let blocks: u64 =
+                e["collision_blocks"].as_array().unwrap().iter().map(|b| b.as_u64().unwrap()).sum();
+            assert_eq!(blocks, if m == "generic" { col } else { 0 }, "table.{p}.{m}: {e}");
+            assert_eq!(e["end_block_mean"].as_f64().is_some(), m == "generic", "table.{p}.{m}: {e}");
+        }
+    }
     for p in ["p_cor", "p_gen4", "p_gen1"] {
         let t = &s["training"][p];
         assert_eq!(t["jobs"].as_u64(), Some(seeds as u64), "training.{p}: {t}");

@@ -19,6 +19,8 @@
 //!   Z, a pinhole of `hfov_deg` at `camera_height` on the robot's front) divided by `max_depth_m` and
 //!   clamped to [0, 1] (nothing hit reads 1), rows top first. Stack frames with
 //!   [`rl_core::wrappers::FrameStack`].
+//! - After a collision, [`SimnavEnv::last_contact`] says what was struck (a wall or an obstacle)
+//!   and where: the contact pose and, in a Generic map, the block along the track.
 //! - Same seed (`reset(Some(seed))`), same episode and same map, bit for bit.
 
 use crate::camera::{link_from_optical, pinhole};
@@ -170,6 +172,12 @@ pub struct GenericMap {
 }
 
 impl GenericMap {
+    /// The track index of the block whose floor holds `(x, y)` (blocks share edges; the first in
+    /// track order wins), `None` outside the track.
+    pub fn block_at(&self, x: f32, y: f32) -> Option<usize> {
+        (0..self.blocks.len()).find(|&i| self.block_rect(i).contains(Vec2::new(x, y)))
+    }
+
     /// The floor rectangle of block `i`.
     pub fn block_rect(&self, i: usize) -> Rect {
         let c = self.blocks[i].cell;
@@ -495,6 +503,36 @@ impl SimnavConfig {
     }
 }
 
+/// What a collision struck: a scene object tagged `obstacle` (the Generic maps' cylinders), or
+/// anything else (the walls; the Corridor has nothing else).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Struck {
+    Wall,
+    Obstacle,
+}
+
+impl Struck {
+    pub fn key(self) -> &'static str {
+        match self {
+            Struck::Wall => "wall",
+            Struck::Obstacle => "obstacle",
+        }
+    }
+}
+
+/// The collision that ended an episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Contact {
+    pub struck: Struck,
+    /// The scene object's name (`wall_3`, `obstacle_0`, …).
+    pub object: String,
+    /// Where the robot stopped, at the contact.
+    pub pose: Pose2,
+    /// In a Generic map: the track index of the block the robot stood in (0 = the begin block).
+    pub block: Option<usize>,
+}
+
 /// The environment.
 pub struct SimnavEnv {
     pub config: SimnavConfig,
@@ -509,6 +547,8 @@ pub struct SimnavEnv {
     steps: usize,
     live: bool,
     route: Route,
+    /// The current episode's collision, once it has happened.
+    contact: Option<Contact>,
     /// The episode's stream and actions, for snapshots.
     log: EpisodeLog,
 }
@@ -580,6 +620,7 @@ impl SimnavEnv {
             pose: Pose2::default(),
             steps: 0,
             live: false,
+            contact: None,
             log: EpisodeLog::default(),
         };
         // a start pose must exist
@@ -662,6 +703,17 @@ impl SimnavEnv {
     pub fn steps(&self) -> usize {
         self.steps
     }
+    /// The collision that ended the current (or last) episode; `None` while it runs and when it
+    /// was truncated.
+    pub fn last_contact(&self) -> Option<&Contact> {
+        self.contact.as_ref()
+    }
+
+    /// In a Generic map, the track index of the block the robot stands in.
+    pub fn block(&self) -> Option<usize> {
+        self.map.as_ref().and_then(|m| m.block_at(self.pose.x as f32, self.pose.y as f32))
+    }
+
     /// The current (or last) episode's route (when `record`).
     pub fn route(&self) -> &Route {
         &self.route
@@ -727,6 +779,7 @@ impl Env for SimnavEnv {
         self.rng = rng;
         self.steps = 0;
         self.live = true;
+        self.contact = None;
         self.route = Route::new(&self.world.scene.name);
         self.record(None, 0.0, false);
         Ok(self.observe())
@@ -754,6 +807,15 @@ impl Env for SimnavEnv {
             None => (to, self.config.step_reward(action), false),
         };
         self.pose = at_f32(Pose2::new(pose.x, pose.y, robots::drive::wrap_angle(pose.yaw)));
+        if let Some((_, which)) = hit {
+            let object = self.world.scene.objects.get(which);
+            let struck = match object.and_then(|o| o.tag.as_deref()) {
+                Some("obstacle") => Struck::Obstacle,
+                _ => Struck::Wall,
+            };
+            let object = object.map(|o| o.name.clone()).unwrap_or_default();
+            self.contact = Some(Contact { struck, object, pose: self.pose, block: self.block() });
+        }
         self.steps += 1;
         let truncated = !terminated && self.steps >= self.config.max_steps;
         self.record(Some(action), reward, terminated);
@@ -782,6 +844,7 @@ impl Env for SimnavEnv {
                 e.log = EpisodeLog::default();
                 e.live = false;
                 e.steps = 0;
+                e.contact = None;
             },
         )
     }

@@ -8,7 +8,7 @@ use common::drive;
 use rl_core::{CheckConfig, Env, FrameStack, check_env};
 use robots::Pose2;
 use sim_worlds::simnav::{
-    BlockKind, GenericMap, GenericMapConfig, MapKind, SimnavConfig, SimnavEnv, generate_map,
+    BlockKind, Contact, GenericMap, GenericMapConfig, MapKind, SimnavConfig, SimnavEnv, Struck, generate_map,
 };
 use sim_worlds::world::{Body, World};
 use std::collections::{HashSet, VecDeque};
@@ -214,7 +214,67 @@ fn a_collision_costs_ten_and_ends_the_episode() {
     // 1.05 m to the wall minus the 0.2 m radius: four free steps, the fifth touches it
     assert_eq!(t, 4, "hit at step {}", t + 1);
     assert!(env.pose().y > 0.19 && env.pose().y < 0.21, "stopped at the contact, y = {}", env.pose().y);
+    let c = env.last_contact().expect("the contact is recorded").clone();
+    assert_eq!((c.struck, c.object.as_str(), c.block), (Struck::Wall, "wall_south", None), "{c:?}");
+    assert_eq!(c.pose, env.pose());
     assert!(env.step(0).is_err(), "a step after the end needs a reset");
+    env.reset(Some(1)).unwrap();
+    assert!(env.last_contact().is_none(), "a reset clears the contact");
+}
+
+/// Drive straight ahead from `from` until the episode ends; the contact it ended with.
+fn drive_into(env: &mut SimnavEnv, from: Pose2) -> Option<Contact> {
+    env.reset(Some(3)).unwrap();
+    env.set_pose(from);
+    for _ in 0..200 {
+        let s = env.step(0).unwrap();
+        if s.terminated || s.truncated {
+            break;
+        }
+        assert!(env.last_contact().is_none(), "no contact before the collision");
+    }
+    env.last_contact().cloned()
+}
+
+#[test]
+fn a_contact_names_what_was_struck_and_the_block_along_the_track() {
+    let conf =
+        SimnavConfig { map: MapKind::Generic, image: 8, map_per_episode: false, ..SimnavConfig::default() };
+    let mut env = SimnavEnv::new(conf, 7).unwrap();
+    env.reset(Some(3)).unwrap();
+    let map = env.map().unwrap().clone();
+    let mut hit = Vec::new();
+    for k in [0, 1, 5, 9] {
+        // from the block's centre line, 1 m short of the obstacle, facing it
+        let ([ox, oy], r) = map.blocks[k].obstacle;
+        let rect = map.block_rect(k);
+        let (cx, cy) = ((rect.min.x + rect.max.x) / 2.0, (rect.min.y + rect.max.y) / 2.0);
+        let (dx, dy) = (ox - cx, oy - cy);
+        let yaw = if dx.abs() + dy.abs() < 1e-3 { 0.0 } else { dy.atan2(dx) as f64 };
+        let back = (r + 1.0) as f64;
+        let from = Pose2::new(ox as f64 - back * yaw.cos(), oy as f64 - back * yaw.sin(), yaw);
+        if map.block_at(from.x as f32, from.y as f32) != Some(k)
+            || env.world().body_collides(env.body(), from, 0.0)
+        {
+            continue;
+        }
+        let c = drive_into(&mut env, from).expect("the obstacle ahead is hit");
+        assert_eq!(
+            (c.struck, c.object.clone(), c.block),
+            (Struck::Obstacle, format!("obstacle_{k}"), Some(k)),
+            "{c:?}"
+        );
+        assert_eq!(env.block(), Some(k));
+        hit.push(k);
+    }
+    assert!(hit.len() >= 3, "obstacles approached: {hit:?}");
+    // the begin block is closed behind the spawn: turned round, the robot drives into its wall
+    let s = map.spawn;
+    let c = drive_into(&mut env, Pose2::new(s.x, s.y, s.yaw + std::f64::consts::PI))
+        .expect("the back wall is hit");
+    assert_eq!((c.struck, c.block), (Struck::Wall, Some(0)), "{c:?}");
+    assert!(c.object.starts_with("wall"), "{c:?}");
+    assert_eq!(map.block_at(-1e4, -1e4), None);
 }
 
 #[test]

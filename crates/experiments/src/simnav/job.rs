@@ -15,7 +15,7 @@ use rl_core::train::{
 };
 use serde::{Deserialize, Serialize};
 use sim_worlds::record::Route;
-use sim_worlds::simnav::{MapKind, SimnavEnv};
+use sim_worlds::simnav::{MapKind, SimnavEnv, Struck};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
@@ -53,6 +53,15 @@ pub struct EpisodeRow {
     pub collided: bool,
 }
 
+/// How a test episode ended: what it struck if it collided, and the block it ended in.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TestEnd {
+    /// What the collision struck (`None`: the episode ran its 500 steps).
+    pub struck: Option<Struck>,
+    /// In a Generic map: the track index of the block the episode ended in (0 = the begin block).
+    pub block: Option<u32>,
+}
+
 /// A greedy test in one world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapTest {
@@ -69,6 +78,9 @@ pub struct MapTest {
     pub forward_share: f64,
     /// The first test episode's route.
     pub route: Route,
+    /// Every test episode's end (empty in results written before it was recorded).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ends: Vec<TestEnd>,
 }
 
 /// Everything one job produces.
@@ -150,6 +162,7 @@ struct TestHook<'a> {
     forward: u64,
     steps: u64,
     first_route: Option<Route>,
+    ends: Vec<TestEnd>,
     progress: &'a AtomicU64,
 }
 
@@ -165,9 +178,14 @@ impl EvalHook<FrameStack<SimnavEnv>> for TestHook<'_> {
         Ok(Control::Continue)
     }
     fn on_episode_end(&mut self, env: &FrameStack<SimnavEnv>, _ep: &EpisodeEnd) -> Result<(), TrainError> {
+        let env = env.inner();
         if self.first_route.is_none() {
-            self.first_route = Some(env.inner().route().clone());
+            self.first_route = Some(env.route().clone());
         }
+        self.ends.push(TestEnd {
+            struck: env.last_contact().map(|c| c.struck),
+            block: env.block().map(|b| b as u32),
+        });
         Ok(())
     }
 }
@@ -181,7 +199,7 @@ pub fn test_policy(
     progress: &AtomicU64,
 ) -> Result<MapTest> {
     let mut env = make_env(plan, map, pol, true, stream(plan.eval_seed, 1))?;
-    let mut hook = TestHook { forward: 0, steps: 0, first_route: None, progress };
+    let mut hook = TestHook { forward: 0, steps: 0, first_route: None, ends: Vec::new(), progress };
     let eval = EvalPlan { seeds: EvalSeeds::Given(eval_seeds(plan)), max_steps: plan.eval_steps as u64 };
     let s = evaluate_with(agent, &mut env, &eval, &mut hook)?;
     let (mean, sd) = mean_std(&s.returns);
@@ -194,6 +212,7 @@ pub fn test_policy(
         sd,
         forward_share: hook.forward as f64 / hook.steps.max(1) as f64,
         route: hook.first_route.unwrap_or_default(),
+        ends: hook.ends,
     })
 }
 

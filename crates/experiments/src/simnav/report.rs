@@ -2,10 +2,10 @@
 //! `summary.json`, the text table printed at the end and `report.md`.
 
 use super::config::{Plan, Policy};
-use super::job::{EpisodeRow, JobResult};
+use super::job::{EpisodeRow, JobResult, MapTest};
 use crate::stats::{ci95_half_width, mean};
 use serde_json::{Value, json};
-use sim_worlds::simnav::MapKind;
+use sim_worlds::simnav::{MapKind, Struck};
 use std::path::PathBuf;
 
 /// Table 3.1 of the paper: (policy, world) → (mean, SD over 100 episodes).
@@ -36,8 +36,74 @@ pub struct Cell {
     /// Share of test episodes ended by a collision.
     pub collision_share: f64,
     pub forward_share: f64,
+    pub ends: Ends,
     pub paper_mean: f64,
     pub paper_sd: f64,
+}
+
+/// How a cell's test episodes ended, over the jobs that recorded it (results written before the
+/// ends were recorded have none): what the collisions struck, and in a Generic map where along the
+/// track the episodes ended.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Ends {
+    /// Test episodes with a recorded end.
+    pub episodes: usize,
+    pub collisions: usize,
+    /// Collisions that struck an obstacle (the rest struck a wall).
+    pub struck_obstacle: usize,
+    /// Generic maps: collisions by the track block they happened in (index 0 = the begin block).
+    pub collision_blocks: Vec<usize>,
+    /// Generic maps: the mean track block the episodes ended in (NaN elsewhere).
+    pub end_block_mean: f64,
+}
+
+impl Ends {
+    fn of(tests: &[&MapTest]) -> Ends {
+        let mut e = Ends { end_block_mean: f64::NAN, ..Ends::default() };
+        let mut blocks = Vec::new();
+        for end in tests.iter().flat_map(|t| &t.ends) {
+            e.episodes += 1;
+            if let Some(b) = end.block {
+                blocks.push(b as f64);
+            }
+            if let Some(struck) = end.struck {
+                e.collisions += 1;
+                e.struck_obstacle += usize::from(struck == Struck::Obstacle);
+                if let Some(b) = end.block {
+                    let b = b as usize;
+                    if e.collision_blocks.len() <= b {
+                        e.collision_blocks.resize(b + 1, 0);
+                    }
+                    e.collision_blocks[b] += 1;
+                }
+            }
+        }
+        if !blocks.is_empty() {
+            e.end_block_mean = mean(&blocks);
+        }
+        e
+    }
+
+    /// Share of the collisions that struck an obstacle (NaN without collisions).
+    pub fn obstacle_share(&self) -> f64 {
+        if self.collisions == 0 { f64::NAN } else { self.struck_obstacle as f64 / self.collisions as f64 }
+    }
+
+    /// The median track block of the collisions (the lower middle one; NaN without any).
+    pub fn collision_block_median(&self) -> f64 {
+        let n: usize = self.collision_blocks.iter().sum();
+        if n == 0 {
+            return f64::NAN;
+        }
+        let mut seen = 0;
+        for (b, &c) in self.collision_blocks.iter().enumerate() {
+            seen += c;
+            if 2 * seen >= n {
+                return b as f64;
+            }
+        }
+        f64::NAN
+    }
 }
 
 /// One γ of the sweep.
@@ -156,6 +222,7 @@ impl Summary {
                 sd_episodes: mean(&tests.iter().map(|t| t.sd * scale).collect::<Vec<_>>()),
                 collision_share: col as f64 / eps.max(1) as f64,
                 forward_share: mean(&tests.iter().map(|t| t.forward_share).collect::<Vec<_>>()),
+                ends: Ends::of(&tests),
                 per_seed,
                 paper_mean,
                 paper_sd,
@@ -323,6 +390,11 @@ impl Summary {
                     json!({
                         "mean": c.mean, "ci95": c.ci95, "sd_episodes": c.sd_episodes, "per_seed": c.per_seed,
                         "collision_share": c.collision_share, "forward_share": c.forward_share,
+                        "ends": {"episodes": c.ends.episodes, "collisions": c.ends.collisions,
+                            "struck_obstacle_share": c.ends.obstacle_share(),
+                            "collision_blocks": c.ends.collision_blocks,
+                            "collision_block_median": c.ends.collision_block_median(),
+                            "end_block_mean": c.ends.end_block_mean},
                         "paper": {"mean": c.paper_mean, "sd": c.paper_sd},
                     }),
                 );
@@ -509,6 +581,28 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
             num4(t.last_q_mean),
         );
     }
+    if s.cells.iter().any(|c| c.ends.episodes > 0) {
+        r += "\n## How the test episodes ended\n\nOver the test episodes of the jobs that recorded their ends; \
+              blocks are counted along the Generic map's track from the begin block (0).\n\n\
+              | policy | tested in | episodes | collisions | struck an obstacle | collisions in the begin block | median collision block | mean block reached |\n|---|---|---|---|---|---|---|---|\n";
+        for c in s.cells.iter().filter(|c| c.ends.episodes > 0) {
+            let e = &c.ends;
+            let share = |x: f64| if x.is_finite() { format!("{:.0} %", 100.0 * x) } else { "—".into() };
+            let first = e.collision_blocks.first().map(|&n| n as f64 / e.collisions.max(1) as f64);
+            let generic = c.map == MapKind::Generic;
+            r += &format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                c.policy.label(),
+                c.map.key(),
+                e.episodes,
+                e.collisions,
+                share(e.obstacle_share()),
+                if generic { share(first.unwrap_or(f64::NAN)) } else { "—".into() },
+                num(e.collision_block_median()),
+                num(e.end_block_mean),
+            );
+        }
+    }
     r += "\n## The paper's claims\n\n| claim | paper | ours | reproduced |\n|---|---|---|---|\n";
     for (_, what, paper, ours, ok) in s.verdicts() {
         let verdict = match ok {
@@ -546,6 +640,7 @@ mod tests {
                 sd_episodes: 0.0,
                 collision_share: 0.0,
                 forward_share: 0.0,
+                ends: Ends::default(),
                 paper_mean,
                 paper_sd,
             })
@@ -661,6 +756,46 @@ mod tests {
         assert_eq!(j["training"]["p_cor"]["late_collided_share"], 0.75);
         assert!(j["training"]["p_gen1"]["last_td_loss"].is_null(), "{}", j["training"]);
         assert!((j["best_step_reward"].as_f64().unwrap() - plan.corridor.step_reward(0)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn ends_count_what_the_collisions_struck_and_where() {
+        use super::super::job::TestEnd;
+        let end = |struck, block| TestEnd { struck, block };
+        let mut t = MapTest {
+            map: MapKind::Generic,
+            returns: Vec::new(),
+            lengths: Vec::new(),
+            collisions: 0,
+            mean: 0.0,
+            sd: 0.0,
+            forward_share: 0.0,
+            route: Default::default(),
+            ends: Vec::new(),
+        };
+        t.ends = vec![
+            end(Some(Struck::Obstacle), Some(0)),
+            end(Some(Struck::Wall), Some(3)),
+            end(None, Some(15)),
+            end(Some(Struck::Obstacle), Some(3)),
+            end(Some(Struck::Obstacle), Some(0)),
+            end(Some(Struck::Obstacle), None),
+        ];
+        let e = Ends::of(&[&t]);
+        assert_eq!((e.episodes, e.collisions, e.struck_obstacle), (6, 5, 4));
+        assert_eq!(e.collision_blocks, vec![2, 0, 0, 2]);
+        assert_eq!(e.obstacle_share(), 0.8);
+        // collisions by block 0, 0, 3, 3: the lower middle is block 0; one more at 3 moves it
+        assert_eq!(e.collision_block_median(), 0.0);
+        t.ends.push(end(Some(Struck::Wall), Some(3)));
+        assert_eq!(Ends::of(&[&t]).collision_block_median(), 3.0);
+        assert_eq!(e.end_block_mean, 21.0 / 5.0);
+        let none = Ends::of(&[]);
+        assert!(
+            none.obstacle_share().is_nan()
+                && none.collision_block_median().is_nan()
+                && none.end_block_mean.is_nan()
+        );
     }
 
     fn gamma_claim(s: &Summary) -> (String, bool) {

@@ -113,7 +113,8 @@ fn write_csvs(out: &Path, jobs: &[JobResult]) -> Result<()> {
     let mut eps =
         String::from("job,policy,gamma,dueling,seed,episode,end_step,steps,total_reward,collided\n");
     let mut loss = String::from("job,step,td_loss,q_mean\n");
-    let mut test = String::from("job,policy,gamma,dueling,seed,map,episode,steps,total_reward\n");
+    let mut test =
+        String::from("job,policy,gamma,dueling,seed,map,episode,steps,total_reward,struck,block\n");
     for j in jobs {
         let s = &j.spec;
         let head = format!("{},{},{},{},{}", s.key(), s.policy.key(), s.gamma, s.dueling, s.seed);
@@ -126,7 +127,11 @@ fn write_csvs(out: &Path, jobs: &[JobResult]) -> Result<()> {
         }
         for t in &j.tests {
             for (e, (r, l)) in t.returns.iter().zip(&t.lengths).enumerate() {
-                test += &format!("{head},{},{e},{l},{r}\n", t.map.key());
+                // struck: wall, obstacle, or empty (the episode ran its steps); block: Generic only
+                let end = t.ends.get(e);
+                let struck = end.and_then(|x| x.struck).map_or("", |x| x.key());
+                let block = end.and_then(|x| x.block).map_or(String::new(), |b| b.to_string());
+                test += &format!("{head},{},{e},{l},{r},{struck},{block}\n", t.map.key());
             }
             let p = out.join("routes").join(format!("{}_{}_ep0.csv", s.key(), t.map.key()));
             write_atomic(&p, t.route.to_csv().as_bytes())?;
