@@ -97,6 +97,26 @@ fn tiny_simnav_end_to_end() {
     }
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(report.contains("| P_Gen1 | generic | 6.90 |"), "{report}");
+    // every job keeps its trained policy, loadable into the network its layer spec describes
+    let mut policies = 0;
+    for job in std::fs::read_dir(dir.join("jobs")).unwrap() {
+        let p = job.unwrap().path().join("policy.safetensors");
+        let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+        let layers = &meta.metadata().as_ref().unwrap()["layers"];
+        let specs: Vec<nets::LayerSpec> = serde_json::from_str(layers).unwrap();
+        let mut net = nets::Sequential::new(&specs, 0).unwrap();
+        let before = net.params().to_vec();
+        net.load_safetensors(&p).unwrap();
+        assert_ne!(
+            net.params(),
+            &before[..],
+            "{}: the trained weights differ from a fresh net's",
+            p.display()
+        );
+        policies += 1;
+    }
+    assert_eq!(policies, 5 * seeds, "3 Table 3.1 jobs and 2 more γ values per seed");
     // the same plan again: every job reused, the same table bit for bit
     simnav::run(&args).expect("the rerun succeeds");
     let done: Value =

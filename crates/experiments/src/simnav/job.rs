@@ -140,6 +140,10 @@ impl Callback<Vec<f32>> for Recorder<'_> {
     }
 }
 
+/// The trained online network's weights in a job's folder (safetensors, PyTorch names; the layer
+/// spec in the metadata under `"layers"`).
+pub const POLICY_FILE: &str = "policy.safetensors";
+
 /// The environment of `map` as `pol` sees it: its turn set and its frame stack.
 pub fn make_env(
     plan: &Plan,
@@ -239,6 +243,11 @@ pub fn run_job(plan: &Plan, spec: JobSpec, ckpt: &JobCheckpoint, progress: &Atom
         progress,
     )?;
     let train_s = trained.train_s;
+    // the trained policy beside the job's result, for later tests or use (PyTorch-loadable)
+    if let Some(dir) = ckpt.path.parent() {
+        let path = dir.join(POLICY_FILE);
+        agent.online.save_safetensors(&path).with_context(|| format!("saving {}", path.display()))?;
+    }
     let tested = Instant::now();
     let mut tests = Vec::new();
     for map in spec.test_maps() {
