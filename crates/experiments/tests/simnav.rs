@@ -89,7 +89,13 @@ fn tiny_simnav_end_to_end() {
     for k in ["p_gen4_generalises", "single_frame_worse", "gamma_095_best"] {
         assert!(s["claims"][k]["reproduced"].is_boolean(), "claims.{k}");
     }
-    for f in ["training_curves.png", "gamma_sweep.png", "route_p_cor_generic.png", "depth_corridor.png"] {
+    for f in [
+        "training_curves.png",
+        "gamma_sweep.png",
+        "route_p_cor_generic.png",
+        "depth_corridor.png",
+        "collisions_by_block.png",
+    ] {
         assert!(dir.join(f).is_file(), "{f}");
     }
     for f in ["config.json", "complete.json", "report.md", "train_episodes.csv", "test_episodes.csv"] {

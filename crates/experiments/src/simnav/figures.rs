@@ -1,6 +1,6 @@
 //! Figures: Fig. 3.5-style training curves (mean training-episode return over training, per policy
 //! and per γ), Fig. 3.6-style top views of each policy's first test route in each world, and depth
-//! frames as the robot sees them.
+//! frames as the robot sees them, and where along the Generic track the test episodes collided.
 
 use super::config::{Plan, Policy};
 use super::job::{self, JobResult};
@@ -42,7 +42,7 @@ fn series(label: String, points: Vec<(f64, f64)>, k: usize) -> Series {
 }
 
 /// Every figure; returns their paths.
-pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], _s: &Summary) -> Result<Vec<PathBuf>> {
+pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], s: &Summary) -> Result<Vec<PathBuf>> {
     let mut figs = Vec::new();
     // training curves of the three policies
     let mut ser = Vec::new();
@@ -85,6 +85,36 @@ pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], _s: &Summary) -> Result<
     let title = format!("γ sweep: {} training-episode return", sweep.label());
     line_chart(&path, &title, "training step", "episode return", &ser, (900, 560))?;
     figs.push(path);
+    // where along the Generic track the test episodes collided (when the jobs recorded it)
+    let ser: Vec<Series> = Policy::ALL
+        .into_iter()
+        .enumerate()
+        .filter_map(|(k, p)| {
+            let e = &s.cell(p, MapKind::Generic).ends;
+            (e.episodes > 0).then(|| {
+                let mut seen = 0;
+                let points = (0..plan.generic.generic.blocks)
+                    .map(|b| {
+                        seen += e.collision_blocks.get(b).copied().unwrap_or(0);
+                        (b as f64, seen as f64 / e.episodes as f64)
+                    })
+                    .collect();
+                series(p.label().to_string(), points, k)
+            })
+        })
+        .collect();
+    if !ser.is_empty() {
+        let path = out.join("collisions_by_block.png");
+        line_chart(
+            &path,
+            "Generic maps: share of test episodes ended by a collision by each block",
+            "track block (0 = the begin block)",
+            "share of test episodes",
+            &ser,
+            (900, 560),
+        )?;
+        figs.push(path);
+    }
     // routes of the first seed's first test episode
     let first = plan.seeds.first().copied().unwrap_or(0);
     let seed0 = job::eval_seeds(plan).first().copied().unwrap_or(0);
