@@ -584,7 +584,7 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
     if s.cells.iter().any(|c| c.ends.episodes > 0) {
         r += "\n## How the test episodes ended\n\nOver the test episodes of the jobs that recorded their ends; \
               blocks are counted along the Generic map's track from the begin block (0).\n\n\
-              | policy | tested in | episodes | collisions | struck an obstacle | collisions in the begin block | median collision block | mean block reached |\n|---|---|---|---|---|---|---|---|\n";
+              | policy | tested in | episodes | collisions | of them on an obstacle | of them in the begin block | median collision block | mean block reached |\n|---|---|---|---|---|---|---|---|\n";
         for c in s.cells.iter().filter(|c| c.ends.episodes > 0) {
             let e = &c.ends;
             let share = |x: f64| if x.is_finite() { format!("{:.0} %", 100.0 * x) } else { "—".into() };
