@@ -152,4 +152,12 @@ fn bad_flags_are_refused_before_work() {
     assert!(mk(|a| a.dropout = Some(1.0)).contains("--dropout"));
     assert!(mk(|a| a.image = Some(16)).contains("cnn.conv[1]"));
     assert!(mk(|a| a.explore_fraction = Some(2.0)).contains("--explore-fraction"));
+    assert!(mk(|a| a.spawn_gap = Some(-1.0)).contains("spawn_gap_m"));
+    assert!(mk(|a| a.spawn_gap = Some(1.5)).contains("spawn_gap_m"), "no room for a 0.5 m obstacle");
+    let ok = simnav::Args {
+        run: RunArgs { tiny: true, ..RunArgs::default() },
+        spawn_gap: Some(1.2),
+        ..simnav::Args::default()
+    };
+    assert_eq!(simnav::Plan::from_args(&ok).unwrap().generic.generic.spawn_gap_m, 1.2);
 }

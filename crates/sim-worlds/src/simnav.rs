@@ -133,6 +133,37 @@ impl GenericMapConfig {
                 "room for the largest obstacle and its wall gaps inside a block",
             ));
         }
+        // the begin block's obstacle is drawn by rejection (up to 1 000 centres): for every radius
+        // at least a twentieth of the centres must clear the spawn gap, so that no map fails to
+        // draw (at most 0.95^1000 ≈ 5e-23 a map)
+        let (b, t) = (self.block_m, self.wall_thickness_m);
+        let (sx, sy) = (0.25 * b, 0.5 * b);
+        for i in 0..=8 {
+            let [r0, r1] = self.obstacle_radius_m;
+            let r = r0 + (r1 - r0) * i as f32 / 8.0;
+            let lo = 0.5 * t + self.obstacle_wall_gap_m + r;
+            let span = b - 2.0 * lo;
+            let n = 64;
+            let mut clear = 0;
+            for gx in 0..n {
+                for gy in 0..n {
+                    let x = lo + span * (gx as f32 + 0.5) / n as f32;
+                    let y = lo + span * (gy as f32 + 0.5) / n as f32;
+                    clear += usize::from((x - sx).hypot(y - sy) >= r + self.spawn_gap_m);
+                }
+            }
+            if clear * 20 < n * n {
+                return Err(SimError::config(
+                    "generic.spawn_gap_m",
+                    self.spawn_gap_m,
+                    &format!(
+                        "a gap that leaves the begin block's obstacle of radius {r:.2} m room past the spawn \
+                         (a twentieth of its places or more; {:.1} % here)",
+                        100.0 * clear as f64 / (n * n) as f64
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 }

@@ -301,6 +301,17 @@ fn bad_scenes_and_settings_are_clear_errors() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("generic.blocks"), "{e}");
+    // a spawn gap that leaves the largest obstacle no place in the begin block is refused before
+    // any map is drawn, not at the first unlucky radius
+    // (1.5 m: 2.3 % of the places clear it for a 0.5 m obstacle; with obstacles up to 0.4 m, 12 %)
+    let far = GenericMapConfig { spawn_gap_m: 1.5, ..GenericMapConfig::default() };
+    let e = generate_map(&far, 0).unwrap_err().to_string();
+    assert!(e.contains("generic.spawn_gap_m") && e.contains("radius 0.50"), "{e}");
+    let small =
+        GenericMapConfig { spawn_gap_m: 1.5, obstacle_radius_m: [0.15, 0.4], ..GenericMapConfig::default() };
+    for seed in 0..200 {
+        generate_map(&small, seed).expect("obstacles up to 0.4 m have room past a 1.5 m gap");
+    }
     let tight = GenericMapConfig { block_m: 1.0, ..GenericMapConfig::default() };
     let e = generate_map(&tight, 0).unwrap_err().to_string();
     assert!(e.contains("generic.block_m"), "{e}");

@@ -183,6 +183,10 @@ pub struct Args {
     /// Blocks per Generic map (begin and end included).
     #[arg(long, value_parser = clap::value_parser!(u64).range(2..=400))]
     pub blocks: Option<u64>,
+    /// Least gap (m) between the begin block's obstacle and the spawn point of a Generic map
+    /// (default 1: the obstacle's near side at least 0.8 m from the robot's side).
+    #[arg(long)]
+    pub spawn_gap: Option<f32>,
     /// The reward constant k per metre (default: 10 / (500 · 0.2 m) = 0.1, so the best 500-step
     /// episode totals 10; 50 reads "average reward" as the mean per step, a best step earning 10).
     /// Test scores are always scaled so that the best episode scores 10.
@@ -315,6 +319,9 @@ impl Plan {
         }
         if let Some(b) = args.blocks {
             p.generic.generic.blocks = b as usize;
+        }
+        if let Some(g) = args.spawn_gap {
+            p.generic.generic.spawn_gap_m = g;
         }
         if let Some(k) = args.reward_k {
             p.corridor.reward_k = Some(k);
