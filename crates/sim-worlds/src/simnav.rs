@@ -19,8 +19,8 @@
 //!   Z, a pinhole of `hfov_deg` at `camera_height` on the robot's front) divided by `max_depth_m` and
 //!   clamped to [0, 1] (nothing hit reads 1), rows top first. Stack frames with
 //!   [`rl_core::wrappers::FrameStack`].
-//! - After a collision, [`SimnavEnv::last_contact`] says what was struck (a wall or an obstacle)
-//!   and where: the contact pose and, in a Generic map, the block along the track.
+//! - After a collision, [`SimnavEnv::last_contact`] says what was struck (a wall or an obstacle);
+//!   the pose and, in a Generic map, [`SimnavEnv::block`] (the block along the track) say where.
 //! - Same seed (`reset(Some(seed))`), same episode and same map, bit for bit.
 
 use crate::camera::{link_from_optical, pinhole};
@@ -136,22 +136,13 @@ impl GenericMapConfig {
         // the begin block's obstacle is drawn by rejection (up to 1 000 centres): for every radius
         // at least a twentieth of the centres must clear the spawn gap, so that no map fails to
         // draw (at most 0.95^1000 ≈ 5e-23 a map)
-        let (b, t) = (self.block_m, self.wall_thickness_m);
-        let (sx, sy) = (0.25 * b, 0.5 * b);
         for i in 0..=8 {
             let [r0, r1] = self.obstacle_radius_m;
             let r = r0 + (r1 - r0) * i as f32 / 8.0;
-            let lo = 0.5 * t + self.obstacle_wall_gap_m + r;
-            let span = b - 2.0 * lo;
+            let (lo, hi) = self.centre_range(r);
             let n = 64;
-            let mut clear = 0;
-            for gx in 0..n {
-                for gy in 0..n {
-                    let x = lo + span * (gx as f32 + 0.5) / n as f32;
-                    let y = lo + span * (gy as f32 + 0.5) / n as f32;
-                    clear += usize::from((x - sx).hypot(y - sy) >= r + self.spawn_gap_m);
-                }
-            }
+            let at = |g: usize| lo + (hi - lo) * (g as f32 + 0.5) / n as f32;
+            let clear = (0..n * n).filter(|&g| self.clears_spawn(Vec2::new(at(g / n), at(g % n)), r)).count();
             if clear * 20 < n * n {
                 return Err(SimError::config(
                     "generic.spawn_gap_m",
@@ -165,6 +156,24 @@ impl GenericMapConfig {
             }
         }
         Ok(())
+    }
+
+    /// The spawn point of every map: on the begin block's centre line, a quarter block from its
+    /// back wall (the begin block is the grid cell at the origin, entered along +x).
+    fn spawn_point(&self) -> Vec2 {
+        Vec2::new(0.25 * self.block_m, 0.5 * self.block_m)
+    }
+
+    /// The range of each coordinate of an obstacle's centre of radius `r`, from its block's corner:
+    /// its surface at least `obstacle_wall_gap_m` from the walls.
+    fn centre_range(&self, r: f32) -> (f32, f32) {
+        let lo = 0.5 * self.wall_thickness_m + self.obstacle_wall_gap_m + r;
+        (lo, self.block_m - lo)
+    }
+
+    /// Whether a begin-block obstacle of radius `r` centred at `p` keeps `spawn_gap_m` from the spawn.
+    fn clears_spawn(&self, p: Vec2, r: f32) -> bool {
+        p.distance(self.spawn_point()) >= r + self.spawn_gap_m
     }
 }
 
@@ -296,18 +305,17 @@ pub fn generate_map(cfg: &GenericMapConfig, seed: u64) -> Result<GenericMap, Sim
     })?;
     let b = cfg.block_m;
     let t = cfg.wall_thickness_m;
-    let spawn = Pose2::new((0.25 * b) as f64, (0.5 * b) as f64, 0.0);
+    let sp = cfg.spawn_point();
+    let spawn = Pose2::new(sp.x as f64, sp.y as f64, 0.0);
     let mut blocks = Vec::with_capacity(track.len());
     for (kind, cell, h_in, h_out) in track {
         let r = rng.random_range(cfg.obstacle_radius_m[0]..=cfg.obstacle_radius_m[1]);
-        let lo = 0.5 * t + cfg.obstacle_wall_gap_m + r;
-        let hi = b - lo;
+        let (lo, hi) = cfg.centre_range(r);
         let origin = Vec2::new(cell[0] as f32 * b, cell[1] as f32 * b);
         let mut c = None;
         for _ in 0..1000 {
             let p = origin + Vec2::new(rng.random_range(lo..=hi), rng.random_range(lo..=hi));
-            let far = kind != BlockKind::Begin
-                || p.distance(Vec2::new(spawn.x as f32, spawn.y as f32)) >= r + cfg.spawn_gap_m;
+            let far = kind != BlockKind::Begin || cfg.clears_spawn(p, r);
             if far {
                 c = Some(p);
                 break;
@@ -552,16 +560,13 @@ impl Struck {
     }
 }
 
-/// The collision that ended an episode.
+/// The collision that ended an episode (where: the robot's [`SimnavEnv::pose`] and
+/// [`SimnavEnv::block`], which stay at the contact until the next reset).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Contact {
     pub struck: Struck,
     /// The scene object's name (`wall_3`, `obstacle_0`, …).
     pub object: String,
-    /// Where the robot stopped, at the contact.
-    pub pose: Pose2,
-    /// In a Generic map: the track index of the block the robot stood in (0 = the begin block).
-    pub block: Option<usize>,
 }
 
 /// The environment.
@@ -845,7 +850,7 @@ impl Env for SimnavEnv {
                 _ => Struck::Wall,
             };
             let object = object.map(|o| o.name.clone()).unwrap_or_default();
-            self.contact = Some(Contact { struck, object, pose: self.pose, block: self.block() });
+            self.contact = Some(Contact { struck, object });
         }
         self.steps += 1;
         let truncated = !terminated && self.steps >= self.config.max_steps;

@@ -215,8 +215,7 @@ fn a_collision_costs_ten_and_ends_the_episode() {
     assert_eq!(t, 4, "hit at step {}", t + 1);
     assert!(env.pose().y > 0.19 && env.pose().y < 0.21, "stopped at the contact, y = {}", env.pose().y);
     let c = env.last_contact().expect("the contact is recorded").clone();
-    assert_eq!((c.struck, c.object.as_str(), c.block), (Struck::Wall, "wall_south", None), "{c:?}");
-    assert_eq!(c.pose, env.pose());
+    assert_eq!((c.struck, c.object.as_str(), env.block()), (Struck::Wall, "wall_south", None), "{c:?}");
     assert!(env.step(0).is_err(), "a step after the end needs a reset");
     env.reset(Some(1)).unwrap();
     assert!(env.last_contact().is_none(), "a reset clears the contact");
@@ -260,11 +259,10 @@ fn a_contact_names_what_was_struck_and_the_block_along_the_track() {
         }
         let c = drive_into(&mut env, from).expect("the obstacle ahead is hit");
         assert_eq!(
-            (c.struck, c.object.clone(), c.block),
+            (c.struck, c.object.clone(), env.block()),
             (Struck::Obstacle, format!("obstacle_{k}"), Some(k)),
             "{c:?}"
         );
-        assert_eq!(env.block(), Some(k));
         hit.push(k);
     }
     assert!(hit.len() >= 3, "obstacles approached: {hit:?}");
@@ -272,7 +270,7 @@ fn a_contact_names_what_was_struck_and_the_block_along_the_track() {
     let s = map.spawn;
     let c = drive_into(&mut env, Pose2::new(s.x, s.y, s.yaw + std::f64::consts::PI))
         .expect("the back wall is hit");
-    assert_eq!((c.struck, c.block), (Struck::Wall, Some(0)), "{c:?}");
+    assert_eq!((c.struck, env.block()), (Struck::Wall, Some(0)), "{c:?}");
     assert!(c.object.starts_with("wall"), "{c:?}");
     assert_eq!(map.block_at(-1e4, -1e4), None);
 }
