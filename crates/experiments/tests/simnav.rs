@@ -137,7 +137,35 @@ fn tiny_simnav_end_to_end() {
     let s2: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["table"], s2["table"]);
+    // `--policies p-gen4` without the γ sweep trains only P_Gen4's jobs, and they are the same jobs:
+    // its cells equal the whole run's bit for bit; the others' are empty, their claims undecided
+    let dir_g4 = dir.with_extension("p_gen4");
+    let only = simnav::Args {
+        run: RunArgs { out: Some(dir_g4.clone()), ..args.run.clone() },
+        policies: Some(vec![simnav::Policy::PGen4]),
+        gamma_sweep: Some(vec![0.95]),
+        ..args.clone()
+    };
+    simnav::run(&only).expect("the P_Gen4-only run succeeds");
+    let s3: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir_g4.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s3["table"]["p_gen4"], s["table"]["p_gen4"]);
+    for p in ["p_cor", "p_gen1"] {
+        for m in ["corridor", "generic"] {
+            assert!(s3["table"][p][m]["mean"].is_null(), "table.{p}.{m}: {}", s3["table"][p][m]);
+            assert_eq!(s3["table"][p][m]["per_seed"].as_array().map(Vec::len), Some(0));
+        }
+    }
+    assert!(s3["claims"]["single_frame_worse"]["reproduced"].is_null(), "{}", s3["claims"]);
+    assert!(s3["claims"]["p_gen4_generalises"]["reproduced"].is_boolean(), "{}", s3["claims"]);
+    assert_eq!(std::fs::read_dir(dir_g4.join("jobs")).unwrap().count(), seeds);
+    let report = std::fs::read_to_string(dir_g4.join("report.md")).unwrap();
+    assert!(report.contains("| P_Cor | generic |") && report.contains("not trained in this run"), "{report}");
+    let config: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir_g4.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["plan"]["policies"], serde_json::json!(["p_gen4"]), "{config}");
     let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&dir_g4);
 }
 
 #[test]
@@ -160,4 +188,21 @@ fn bad_flags_are_refused_before_work() {
         ..simnav::Args::default()
     };
     assert_eq!(simnav::Plan::from_args(&ok).unwrap().generic.generic.spawn_gap_m, 1.2);
+    assert!(mk(|a| a.policies = Some(Vec::new())).contains("--policies"));
+    assert!(mk(|a| a.obstacle_radius = Some(vec![0.2])).contains("--obstacle-radius"));
+    assert!(mk(|a| a.obstacle_radius = Some(vec![0.1, 0.2, 0.3])).contains("--obstacle-radius"));
+    assert!(mk(|a| a.obstacle_radius = Some(vec![0.3, 0.2])).contains("obstacle_radius_m"));
+    assert!(mk(|a| a.obstacle_radius = Some(vec![0.0, 0.2])).contains("obstacle_radius_m"));
+    assert!(
+        mk(|a| a.obstacle_radius = Some(vec![0.2, 2.0])).contains("generic.block_m"),
+        "no room in a block"
+    );
+    // the flags as a user types them: the policies in Table 3.1's order, each once
+    let argv: Vec<String> = ["--tiny", "--policies", "p-gen1,p-gen4,p-gen1", "--obstacle-radius", "0.15,0.3"]
+        .map(String::from)
+        .to_vec();
+    let parsed: simnav::Args = experiments::parse_args("simnav", &argv).expect("the flags parse");
+    let plan = simnav::Plan::from_args(&parsed).unwrap();
+    assert_eq!(plan.policies, [simnav::Policy::PGen4, simnav::Policy::PGen1]);
+    assert_eq!(plan.generic.generic.obstacle_radius_m, [0.15, 0.3]);
 }

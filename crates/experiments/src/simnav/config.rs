@@ -116,6 +116,10 @@ pub struct Plan {
     pub eval_steps: usize,
     /// Seed of the test episodes (start poses, Generic maps), the same for every policy.
     pub eval_seed: u64,
+    /// The Table 3.1 policies trained (and tested in both worlds); all three unless `--policies`
+    /// names fewer (left out of `config.json` when all three, as before the field existed).
+    #[serde(default = "all_policies", skip_serializing_if = "is_all_policies")]
+    pub policies: Vec<Policy>,
     /// Discount of the three Table 3.1 policies.
     pub gamma: f32,
     /// The γ sweep (Fig. 3.5), trained as `sweep_policy`.
@@ -153,6 +157,11 @@ pub struct Args {
     /// Test episode length (the paper: 500).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub eval_steps: Option<u64>,
+    /// The Table 3.1 policies to train, comma-separated (default all three); a sensitivity of a
+    /// Generic map's parameters can train only the policies trained there. Cells of the others
+    /// stay empty and their claims undecided.
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub policies: Option<Vec<Policy>>,
     /// Discount of the three Table 3.1 policies (default 0.95, the paper's best).
     #[arg(long)]
     pub gamma: Option<f32>,
@@ -187,6 +196,9 @@ pub struct Args {
     /// (default 1: the obstacle's near side at least 0.8 m from the robot's side).
     #[arg(long)]
     pub spawn_gap: Option<f32>,
+    /// Radius range (m) of a Generic map's obstacles, `LOW,HIGH` (default 0.15,0.5).
+    #[arg(long, value_delimiter = ',', num_args = 1)]
+    pub obstacle_radius: Option<Vec<f32>>,
     /// The reward constant k per metre (default: 10 / (500 · 0.2 m) = 0.1, so the best 500-step
     /// episode totals 10; 50 reads "average reward" as the mean per step, a best step earning 10).
     /// Test scores are always scaled so that the best episode scores 10.
@@ -260,6 +272,7 @@ impl Plan {
             eval_episodes,
             eval_steps,
             eval_seed: 0x51A7,
+            policies: all_policies(),
             gamma: 0.95,
             gamma_sweep: vec![0.9, 0.95, 0.99],
             sweep_policy: Policy::PCor,
@@ -290,6 +303,10 @@ impl Plan {
             p.eval_steps = n as usize;
             p.corridor.max_steps = n as usize;
             p.generic.max_steps = n as usize;
+        }
+        if let Some(ps) = &args.policies {
+            // in the order of Table 3.1, each once
+            p.policies = Policy::ALL.into_iter().filter(|q| ps.contains(q)).collect();
         }
         if let Some(g) = args.gamma {
             p.gamma = g;
@@ -323,6 +340,12 @@ impl Plan {
         if let Some(g) = args.spawn_gap {
             p.generic.generic.spawn_gap_m = g;
         }
+        if let Some(r) = &args.obstacle_radius {
+            let &[lo, hi] = r.as_slice() else {
+                bail!("--obstacle-radius {r:?}: expected two radii LOW,HIGH in metres");
+            };
+            p.generic.generic.obstacle_radius_m = [lo, hi];
+        }
         if let Some(k) = args.reward_k {
             p.corridor.reward_k = Some(k);
             p.generic.reward_k = Some(k);
@@ -339,6 +362,9 @@ impl Plan {
     pub fn validate(&self) -> Result<()> {
         if self.seeds.is_empty() {
             bail!("--seeds: at least 1");
+        }
+        if self.policies.is_empty() {
+            bail!("--policies: at least one of p-cor, p-gen4, p-gen1");
         }
         for (k, g) in std::iter::once(("--gamma", self.gamma))
             .chain(self.gamma_sweep.iter().map(|&g| ("--gamma-sweep", g)))
@@ -396,6 +422,14 @@ impl Plan {
             ..self.dqn.clone()
         })
     }
+}
+
+fn all_policies() -> Vec<Policy> {
+    Policy::ALL.to_vec()
+}
+
+fn is_all_policies(p: &[Policy]) -> bool {
+    p == Policy::ALL
 }
 
 /// Derive an independent stream seed from a run seed (SplitMix64 via rl-core).

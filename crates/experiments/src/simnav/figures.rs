@@ -54,16 +54,20 @@ pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], s: &Summary) -> Result<V
             k,
         ));
     }
-    let path = out.join("training_curves.png");
-    line_chart(
-        &path,
-        "Training-episode return (mean over seeds)",
-        "training step",
-        "episode return",
-        &ser,
-        (900, 560),
-    )?;
-    figs.push(path);
+    // a policy left out by `--policies` (or the sweep's policy) has no curve
+    ser.retain(|s| !s.points.is_empty());
+    if !ser.is_empty() {
+        let path = out.join("training_curves.png");
+        line_chart(
+            &path,
+            "Training-episode return (mean over seeds)",
+            "training step",
+            "episode return",
+            &ser,
+            (900, 560),
+        )?;
+        figs.push(path);
+    }
     // the γ sweep
     let mut ser = Vec::new();
     let sweep = plan.sweep_policy;
@@ -81,10 +85,13 @@ pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], s: &Summary) -> Result<V
         let head = if d { "dueling" } else { "plain head" };
         ser.push(series(format!("γ = {g} ({head})"), curve(&js, plan.train_steps, plan.curve_every), k));
     }
-    let path = out.join("gamma_sweep.png");
-    let title = format!("γ sweep: {} training-episode return", sweep.label());
-    line_chart(&path, &title, "training step", "episode return", &ser, (900, 560))?;
-    figs.push(path);
+    ser.retain(|s| !s.points.is_empty());
+    if !ser.is_empty() {
+        let path = out.join("gamma_sweep.png");
+        let title = format!("γ sweep: {} training-episode return", sweep.label());
+        line_chart(&path, &title, "training step", "episode return", &ser, (900, 560))?;
+        figs.push(path);
+    }
     // where along the Generic track the test episodes collided (when the jobs recorded it)
     let ser: Vec<Series> = Policy::ALL
         .into_iter()

@@ -538,7 +538,13 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
             num(c.sd_episodes),
             if per.is_empty() { "—".to_string() } else { format!("{:.0} %", 100.0 * c.collision_share) },
             if per.is_empty() { "—".to_string() } else { format!("{:.0} %", 100.0 * c.forward_share) },
-            if per.is_empty() { "no finished job".to_string() } else { per.join(", ") }
+            if !plan.policies.contains(&c.policy) {
+                "not trained in this run (`--policies`)".to_string()
+            } else if per.is_empty() {
+                "no finished job".to_string()
+            } else {
+                per.join(", ")
+            }
         );
     }
     r += &format!(
@@ -606,6 +612,9 @@ pub fn report_md(plan: &Plan, s: &Summary, figs: &[PathBuf], timing: &str, git: 
     r += "\n## The paper's claims\n\n| claim | paper | ours | reproduced |\n|---|---|---|---|\n";
     for (_, what, paper, ours, ok) in s.verdicts() {
         let verdict = match ok {
+            None if plan.policies.len() < Policy::ALL.len() => {
+                "undecided: a policy it needs is not in this run's `--policies` (or its job has not finished)"
+            }
             None => "not yet: a job it needs has not finished",
             Some(true) => "yes",
             Some(false) => "no",

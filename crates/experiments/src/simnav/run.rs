@@ -16,13 +16,13 @@ use std::time::Instant;
 
 const NAME: &str = "simnav";
 
-/// The jobs of a plan: the three Table 3.1 policies at `gamma` (tested in both worlds), then the
+/// The jobs of a plan: the Table 3.1 policies at `gamma` (tested in both worlds), then the
 /// γ sweep of `sweep_policy` (tested in its own world; the sweep's γ equal to `gamma` is the Table
 /// 3.1 job itself), then the plain-head variant if asked, each for every seed.
 pub fn jobs(plan: &Plan) -> Vec<JobSpec> {
     let mut v = Vec::new();
     for &seed in &plan.seeds {
-        for policy in super::config::Policy::ALL {
+        for &policy in &plan.policies {
             v.push(JobSpec { policy, gamma: plan.gamma, dueling: true, seed, both_maps: true });
         }
         for &g in &plan.gamma_sweep {
@@ -49,7 +49,7 @@ pub fn jobs(plan: &Plan) -> Vec<JobSpec> {
 fn fingerprint(plan: &Plan, spec: &JobSpec) -> Value {
     let mut p = serde_json::to_value(plan).unwrap_or(Value::Null);
     if let Some(o) = p.as_object_mut() {
-        for k in ["seeds", "threads", "size", "gamma_sweep", "plain_head"] {
+        for k in ["seeds", "threads", "size", "gamma_sweep", "plain_head", "policies"] {
             o.remove(k);
         }
     }
