@@ -198,11 +198,14 @@ fn bad_flags_are_refused_before_work() {
         "no room in a block"
     );
     // the flags as a user types them: the policies in Table 3.1's order, each once
-    let argv: Vec<String> = ["--tiny", "--policies", "p-gen1,p-gen4,p-gen1", "--obstacle-radius", "0.15,0.3"]
-        .map(String::from)
-        .to_vec();
+    let argv: Vec<String> =
+        ["--tiny", "--policies", "p-gen1,p-gen4,p-gen1", "--obstacle-radius", "0.15,0.3", "--no-obstacles"]
+            .map(String::from)
+            .to_vec();
     let parsed: simnav::Args = experiments::parse_args("simnav", &argv).expect("the flags parse");
     let plan = simnav::Plan::from_args(&parsed).unwrap();
     assert_eq!(plan.policies, [simnav::Policy::PGen4, simnav::Policy::PGen1]);
     assert_eq!(plan.generic.generic.obstacle_radius_m, [0.15, 0.3]);
+    assert!(!plan.generic.generic.obstacles);
+    assert!(simnav::Plan::from_args(&ok).unwrap().generic.generic.obstacles, "obstacles by default");
 }

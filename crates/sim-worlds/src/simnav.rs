@@ -70,6 +70,11 @@ pub struct GenericMapConfig {
     pub block_m: f32,
     pub wall_height_m: f32,
     pub wall_thickness_m: f32,
+    /// Whether each block holds its cylinder obstacle (an ablation when false: the maps are drawn
+    /// from the same stream, so a seed gives the same track either way, without the cylinders).
+    /// Left out of serialised configs when true.
+    #[serde(default = "yes", skip_serializing_if = "is_yes")]
+    pub obstacles: bool,
     /// Radius range of the one cylinder obstacle per block (m).
     pub obstacle_radius_m: [f32; 2],
     /// Least gap between an obstacle and a wall (m); above the robot's diameter, every block stays
@@ -86,11 +91,20 @@ impl Default for GenericMapConfig {
             block_m: 4.0,
             wall_height_m: 1.0,
             wall_thickness_m: 0.1,
+            obstacles: true,
             obstacle_radius_m: [0.15, 0.5],
             obstacle_wall_gap_m: 0.5,
             spawn_gap_m: 1.0,
         }
     }
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_yes(b: &bool) -> bool {
+    *b
 }
 
 impl GenericMapConfig {
@@ -191,14 +205,15 @@ pub enum BlockKind {
 }
 
 /// One block of a generated map: its grid cell, kind, the headings it is entered and left by
-/// (0 = +x, 1 = +y, 2 = −x, 3 = −y) and its obstacle (centre, radius; m).
+/// (0 = +x, 1 = +y, 2 = −x, 3 = −y) and its obstacle (centre, radius; m; `None` when the map
+/// has no obstacles).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Block {
     pub cell: [i32; 2],
     pub kind: BlockKind,
     pub heading_in: u8,
     pub heading_out: u8,
-    pub obstacle: ([f32; 2], f32),
+    pub obstacle: Option<([f32; 2], f32)>,
 }
 
 /// A generated map: the blocks in track order, the scene built from them and the fixed spawn.
@@ -288,7 +303,7 @@ fn material(name: &str, pattern: Pattern, color: [f32; 3], color2: [f32; 3]) -> 
 /// Assemble a Generic map from `seed`: a self-avoiding track of `cfg.blocks` blocks on a square grid
 /// (begin block, then straight / left / right blocks in random order, an end block), walls on every
 /// closed side, and one cylinder obstacle of random radius at a random place in each block, at least
-/// `obstacle_wall_gap_m` from the walls and `spawn_gap_m` from the spawn. The spawn is fixed: a
+/// `obstacle_wall_gap_m` from the walls and `spawn_gap_m` from the spawn (none if `!cfg.obstacles`). The spawn is fixed: a
 /// quarter block from the begin block's back wall, facing its exit. Same seed, same map.
 pub fn generate_map(cfg: &GenericMapConfig, seed: u64) -> Result<GenericMap, SimError> {
     cfg.validate()?;
@@ -328,7 +343,9 @@ pub fn generate_map(cfg: &GenericMapConfig, seed: u64) -> Result<GenericMap, Sim
                 "a gap that leaves room for the begin block's obstacle",
             )
         })?;
-        blocks.push(Block { cell, kind, heading_in: h_in, heading_out: h_out, obstacle: ([c.x, c.y], r) });
+        // drawn either way, so that a map without obstacles has the track of the same seed with them
+        let obstacle = cfg.obstacles.then_some(([c.x, c.y], r));
+        blocks.push(Block { cell, kind, heading_in: h_in, heading_out: h_out, obstacle });
     }
     // closed sides → wall edges, deduplicated (two neighbouring blocks share one wall)
     let mut edges: BTreeSet<(i32, i32)> = BTreeSet::new();
@@ -382,7 +399,7 @@ pub fn generate_map(cfg: &GenericMapConfig, seed: u64) -> Result<GenericMap, Sim
         });
     }
     for (k, blk) in blocks.iter().enumerate() {
-        let ([x, y], r) = blk.obstacle;
+        let Some(([x, y], r)) = blk.obstacle else { continue };
         objects.push(Object {
             name: format!("obstacle_{k}"),
             shape: Shape::Cylinder { radius: r, half_height: 0.5 * h },

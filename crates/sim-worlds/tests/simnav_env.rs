@@ -75,7 +75,7 @@ fn generated_maps_are_connected_with_a_free_spawn_and_one_obstacle_per_block() {
         assert_eq!(obstacles, 10, "one obstacle per block");
         for (i, b) in m.blocks.iter().enumerate() {
             let r = m.block_rect(i);
-            let ([x, y], rad) = b.obstacle;
+            let ([x, y], rad) = b.obstacle.expect("the default map has obstacles");
             assert!(rad >= cfg.obstacle_radius_m[0] && rad <= cfg.obstacle_radius_m[1]);
             assert!(r.contains(glam::Vec2::new(x, y)), "seed {seed}: obstacle {i} outside its block");
         }
@@ -245,7 +245,7 @@ fn a_contact_names_what_was_struck_and_the_block_along_the_track() {
     let mut hit = Vec::new();
     for k in [0, 1, 5, 9] {
         // from the block's centre line, 1 m short of the obstacle, facing it
-        let ([ox, oy], r) = map.blocks[k].obstacle;
+        let ([ox, oy], r) = map.blocks[k].obstacle.expect("the default map has obstacles");
         let rect = map.block_rect(k);
         let (cx, cy) = ((rect.min.x + rect.max.x) / 2.0, (rect.min.y + rect.max.y) / 2.0);
         let (dx, dy) = (ox - cx, oy - cy);
@@ -340,4 +340,38 @@ fn a_snapshot_restores_the_episode_bit_for_bit_with_a_map_per_episode() {
         let rest = &actions[cut..];
         assert_eq!(drive(&mut b, rest, &mut live_b), drive(&mut a, rest, &mut live_a), "cut {cut}");
     }
+}
+
+#[test]
+fn a_map_without_obstacles_has_the_track_of_the_same_seed_and_no_cylinders() {
+    let with = GenericMapConfig { blocks: 12, ..GenericMapConfig::default() };
+    let without = GenericMapConfig { obstacles: false, ..with.clone() };
+    for seed in [0, 1, 17, 4242] {
+        let (a, b) = (generate_map(&with, seed).unwrap(), generate_map(&without, seed).unwrap());
+        assert_eq!(a.spawn, b.spawn);
+        for (x, y) in a.blocks.iter().zip(&b.blocks) {
+            assert_eq!(
+                (x.cell, x.kind, x.heading_in, x.heading_out),
+                (y.cell, y.kind, y.heading_in, y.heading_out)
+            );
+            assert!(x.obstacle.is_some() && y.obstacle.is_none(), "seed {seed}");
+        }
+        let tagged = |m: &GenericMap, tag: &str| {
+            m.scene.objects.iter().filter(|o| o.tag.as_deref() == Some(tag)).count()
+        };
+        assert_eq!(tagged(&a, "obstacle"), 12);
+        assert_eq!(tagged(&b, "obstacle"), 0, "seed {seed}");
+        assert_eq!(tagged(&a, "wall"), tagged(&b, "wall"), "seed {seed}: the same walls");
+        // every block reachable, and more floor than with the cylinders
+        let (na, _) = reachable_blocks(&a, 0.2, 0.2);
+        let (nb, blocks) = reachable_blocks(&b, 0.2, 0.2);
+        assert_eq!(blocks.len(), 12, "seed {seed}");
+        assert!(nb > na, "seed {seed}: {nb} reachable cells without obstacles, {na} with");
+    }
+    // a config with obstacles serialises as before the field existed; one without says so
+    let json = serde_json::to_value(&with).unwrap();
+    assert!(json.get("obstacles").is_none(), "{json}");
+    assert_eq!(serde_json::to_value(&without).unwrap()["obstacles"], false);
+    let back: GenericMapConfig = serde_json::from_value(json).unwrap();
+    assert!(back.obstacles);
 }

@@ -199,6 +199,10 @@ pub struct Args {
     /// Radius range (m) of a Generic map's obstacles, `LOW,HIGH` (default 0.15,0.5).
     #[arg(long, value_delimiter = ',', num_args = 1)]
     pub obstacle_radius: Option<Vec<f32>>,
+    /// Generic maps without their cylinder obstacles (an ablation: the same tracks, walls only),
+    /// in training and test.
+    #[arg(long)]
+    pub no_obstacles: bool,
     /// The reward constant k per metre (default: 10 / (500 · 0.2 m) = 0.1, so the best 500-step
     /// episode totals 10; 50 reads "average reward" as the mean per step, a best step earning 10).
     /// Test scores are always scaled so that the best episode scores 10.
@@ -345,6 +349,9 @@ impl Plan {
                 bail!("--obstacle-radius {r:?}: expected two radii LOW,HIGH in metres");
             };
             p.generic.generic.obstacle_radius_m = [lo, hi];
+        }
+        if args.no_obstacles {
+            p.generic.generic.obstacles = false;
         }
         if let Some(k) = args.reward_k {
             p.corridor.reward_k = Some(k);
