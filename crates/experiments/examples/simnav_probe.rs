@@ -1,0 +1,243 @@
+//! Does a trained simnav policy react to the obstacle in front of it? Loads the Table 3.1 policies
+//! a run kept (`RUN_DIR/jobs/<hash>/policy.safetensors`), places the robot in the run's Generic
+//! maps driving straight at a block's cylinder, and asks each policy for its greedy action at a
+//! range of gaps (robot surface to obstacle surface) — then asks again at the same poses in the same
+//! maps without their obstacles (`GenericMapConfig::obstacles = false` draws the same tracks). The
+//! frame stack holds the frames of the last steps of that straight approach, 0.2 m apart (a stack
+//! of one for P_Gen1). Prints per policy and gap the share of poses at which the policy drives
+//! straight on (action 0: no turn, forward), with and without the obstacle: a policy that sees
+//! the cylinder stops driving straight at it as the gap closes, and does not where there is none.
+//!
+//! `cargo run --release -p experiments --example simnav_probe -- RUN_DIR [MAPS]` (default 40 maps).
+
+use anyhow::{Context, Result, bail};
+use experiments::simnav::{JobSpec, Plan, Policy};
+use nets::{LayerSpec, Mode, Sequential, Tensor};
+use rl_core::Env;
+use robots::Pose2;
+use sim_worlds::simnav::{MapKind, SimnavEnv};
+use std::path::{Path, PathBuf};
+
+const GAPS: [f64; 7] = [2.0, 1.5, 1.0, 0.8, 0.6, 0.4, 0.2];
+/// Frames of the approach in the stack, 0.2 m (one forward step) apart.
+const STEP_M: f64 = 0.2;
+
+fn plan_of(dir: &Path) -> Result<Plan> {
+    let p = dir.join("config.json");
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
+    let mut plan = v.get("plan").cloned().with_context(|| format!("{}: no `plan`", p.display()))?;
+    if let Some(o) = plan.as_object_mut() {
+        o.insert("threads".into(), 0.into());
+    }
+    serde_json::from_value(plan).with_context(|| format!("{}: `plan` is not a simnav plan", p.display()))
+}
+
+/// The Table 3.1 jobs of the run that kept their policy: spec and network.
+fn policies(dir: &Path) -> Result<Vec<(JobSpec, Sequential, PathBuf)>> {
+    let mut out = Vec::new();
+    let jobs = dir.join("jobs");
+    for e in std::fs::read_dir(&jobs).with_context(|| format!("reading {}", jobs.display()))? {
+        let job = e?.path();
+        let file = job.join("policy.safetensors");
+        if !file.is_file() {
+            continue;
+        }
+        let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(job.join("job.json"))?)
+            .with_context(|| format!("{}/job.json", job.display()))?;
+        let spec: JobSpec = serde_json::from_value(j["key"]["spec"].clone())
+            .with_context(|| format!("{}/job.json: key.spec", job.display()))?;
+        if !spec.both_maps {
+            continue;
+        }
+        let bytes = std::fs::read(&file)?;
+        let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+        let layers = meta
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get("layers"))
+            .with_context(|| format!("{}: no `layers` metadata", file.display()))?;
+        let specs: Vec<LayerSpec> = serde_json::from_str(layers)?;
+        let mut net = Sequential::new(&specs, 0)?;
+        net.load_safetensors(&file)?;
+        out.push((spec, net, file));
+    }
+    out.sort_by_key(|(s, _, _)| (Policy::ALL.iter().position(|&p| p == s.policy), s.seed));
+    Ok(out)
+}
+
+/// The observation of `frames` stacked frames of a straight approach ending at `at`.
+fn stacked(env: &mut SimnavEnv, at: Pose2, frames: usize) -> Vec<f32> {
+    let mut obs = Vec::new();
+    for k in (0..frames).rev() {
+        let back = k as f64 * STEP_M;
+        env.set_pose(Pose2::new(at.x - back * at.yaw.cos(), at.y - back * at.yaw.sin(), at.yaw));
+        obs.extend(env.normalise(&env.depth()));
+    }
+    env.set_pose(at);
+    obs
+}
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(dir) = args.first().map(PathBuf::from) else {
+        bail!("usage: simnav_probe RUN_DIR [MAPS]");
+    };
+    let maps: u64 = args.get(1).map(|s| s.parse()).transpose().context("MAPS: a count")?.unwrap_or(40);
+    let plan = plan_of(&dir)?;
+    let mut nets = policies(&dir)?;
+    if nets.is_empty() {
+        bail!("{}: no Table 3.1 job kept its policy.safetensors", dir.display());
+    }
+    let n = plan.generic.image as usize;
+    println!(
+        "{}: {} policies, {maps} maps, obstacle radius {:?} m; share of poses driving straight at the obstacle (with / without it)",
+        dir.display(),
+        nets.len(),
+        plan.generic.generic.obstacle_radius_m
+    );
+    print!("{:<14}", "policy");
+    for g in GAPS {
+        print!(" {:>13}", format!("gap {g} m"));
+    }
+    println!(" {:>6}", "poses");
+    let mut rollouts = Vec::new();
+    for (spec, net, _) in &mut nets {
+        let pol = spec.policy;
+        let frames = pol.frames(&plan);
+        let mut with_cfg = plan.env_config(MapKind::Generic, pol, false);
+        with_cfg.map_per_episode = true;
+        let mut without_cfg = with_cfg.clone();
+        without_cfg.generic.obstacles = false;
+        let mut env = SimnavEnv::new(with_cfg, 7)?;
+        let mut bare = SimnavEnv::new(without_cfg, 7)?;
+        let (mut straight, mut straight_bare, mut poses) =
+            ([0usize; GAPS.len()], [0usize; GAPS.len()], [0usize; GAPS.len()]);
+        for m in 0..maps {
+            env.reset(Some(1000 + m)).map_err(|e| anyhow::anyhow!("{e}"))?;
+            bare.reset(Some(1000 + m)).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let (map, bare_map) =
+                (env.map().context("a Generic map")?.clone(), bare.map().context("a Generic map")?.clone());
+            if map.blocks.iter().zip(&bare_map.blocks).any(|(a, b)| a.cell != b.cell) {
+                bail!("map {m}: the tracks with and without obstacles differ");
+            }
+            for blk in &map.blocks {
+                let Some(([ox, oy], r)) = blk.obstacle else { continue };
+                let yaw = f64::from(blk.heading_in) * std::f64::consts::FRAC_PI_2;
+                for (gi, &gap) in GAPS.iter().enumerate() {
+                    // the robot's front `gap` short of the obstacle's surface, driving along the
+                    // block's entry heading straight at its centre
+                    let back = f64::from(r) + 0.2 + gap;
+                    let at =
+                        Pose2::new(f64::from(ox) - back * yaw.cos(), f64::from(oy) - back * yaw.sin(), yaw);
+                    // every frame of the approach free and on the track, in both maps
+                    let free = (0..frames).all(|k| {
+                        let b = k as f64 * STEP_M;
+                        let p = Pose2::new(at.x - b * yaw.cos(), at.y - b * yaw.sin(), yaw);
+                        map.block_at(p.x as f32, p.y as f32).is_some()
+                            && !env.world().body_collides(env.body(), p, 0.0)
+                    });
+                    if !free {
+                        continue;
+                    }
+                    for (e, count) in [(&mut env, &mut straight), (&mut bare, &mut straight_bare)] {
+                        let obs = stacked(e, at, frames);
+                        let q = net.forward(&Tensor::new(vec![1, frames, n, n], obs)?, Mode::Eval)?;
+                        let q = q.data();
+                        let best = (0..q.len()).max_by(|&a, &b| q[a].total_cmp(&q[b])).unwrap_or(0);
+                        count[gi] += usize::from(best == 0);
+                    }
+                    poses[gi] += 1;
+                }
+            }
+        }
+        print!("{:<14}", format!("{} s{}", pol.label(), spec.seed));
+        for gi in 0..GAPS.len() {
+            let p = poses[gi].max(1) as f64;
+            print!(
+                " {:>13}",
+                format!("{:.2} / {:.2}", straight[gi] as f64 / p, straight_bare[gi] as f64 / p)
+            );
+        }
+        println!(" {:>6}", poses.iter().min().copied().unwrap_or(0));
+        rollouts.push((format!("{} s{}", pol.label(), spec.seed), rollout(net, &mut env, &plan, pol, maps)?));
+    }
+    println!(
+        "\nGreedy rollouts of {ROLLOUT_STEPS} steps from the approach at each gap (the stack as above): share that \
+         strike the obstacle ahead / strike anything else / drive {ROLLOUT_STEPS} steps free"
+    );
+    print!("{:<14}", "policy");
+    for g in ROLLOUT_GAPS {
+        print!(" {:>20}", format!("gap {g} m"));
+    }
+    println!();
+    for (name, r) in rollouts {
+        print!("{name:<14}");
+        for [a, b, c] in r {
+            let t = (a + b + c).max(1) as f64;
+            print!(" {:>20}", format!("{:.2} / {:.2} / {:.2}", a as f64 / t, b as f64 / t, c as f64 / t));
+        }
+        println!();
+    }
+    Ok(())
+}
+
+const ROLLOUT_GAPS: [f64; 4] = [2.0, 1.5, 1.0, 0.6];
+const ROLLOUT_STEPS: usize = 20;
+
+/// From the straight approach at each of [`ROLLOUT_GAPS`], the greedy policy drives
+/// [`ROLLOUT_STEPS`] steps: counts of (struck the obstacle approached, struck anything else, free).
+fn rollout(
+    net: &mut Sequential,
+    env: &mut SimnavEnv,
+    plan: &Plan,
+    pol: Policy,
+    maps: u64,
+) -> Result<Vec<[usize; 3]>> {
+    let frames = pol.frames(plan);
+    let n = plan.generic.image as usize;
+    let mut out = vec![[0usize; 3]; ROLLOUT_GAPS.len()];
+    for m in 0..maps {
+        env.reset(Some(1000 + m)).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let map = env.map().context("a Generic map")?.clone();
+        for (k, blk) in map.blocks.iter().enumerate() {
+            let Some(([ox, oy], r)) = blk.obstacle else { continue };
+            let yaw = f64::from(blk.heading_in) * std::f64::consts::FRAC_PI_2;
+            for (gi, &gap) in ROLLOUT_GAPS.iter().enumerate() {
+                let back = f64::from(r) + 0.2 + gap;
+                let at = Pose2::new(f64::from(ox) - back * yaw.cos(), f64::from(oy) - back * yaw.sin(), yaw);
+                let free = (0..frames).all(|j| {
+                    let b = j as f64 * STEP_M;
+                    let p = Pose2::new(at.x - b * yaw.cos(), at.y - b * yaw.sin(), yaw);
+                    map.block_at(p.x as f32, p.y as f32).is_some()
+                        && !env.world().body_collides(env.body(), p, 0.0)
+                });
+                if !free {
+                    continue;
+                }
+                // a fresh episode on the same map (same seed), then the approach
+                env.reset(Some(1000 + m)).map_err(|e| anyhow::anyhow!("{e}"))?;
+                let mut obs = stacked(env, at, frames);
+                let frame = n * n;
+                let mut outcome = 2;
+                for _ in 0..ROLLOUT_STEPS {
+                    let q = net.forward(&Tensor::new(vec![1, frames, n, n], obs.clone())?, Mode::Eval)?;
+                    let q = q.data();
+                    let a = (0..q.len()).max_by(|&x, &y| q[x].total_cmp(&q[y])).unwrap_or(0);
+                    let st = env.step(a).map_err(|e| anyhow::anyhow!("{e}"))?;
+                    if st.terminated {
+                        let hit = env.last_contact().map(|c| c.object.clone()).unwrap_or_default();
+                        outcome = usize::from(hit != format!("obstacle_{k}"));
+                        break;
+                    }
+                    obs.drain(..frame);
+                    obs.extend(st.obs);
+                }
+                out[gi][outcome] += 1;
+            }
+        }
+    }
+    Ok(out)
+}
