@@ -7,6 +7,9 @@
 //! of one for P_Gen1). Prints per policy and gap the share of poses at which the policy drives
 //! straight on (action 0: no turn, forward), with and without the obstacle: a policy that sees
 //! the cylinder stops driving straight at it as the gap closes, and does not where there is none.
+//! Then greedy rollouts from the approach: how often the policy strikes the cylinder it faced.
+//! A run trained with `--no-obstacles` is probed in the same maps with their obstacles (a control:
+//! such a policy has never seen one).
 //!
 //! `cargo run --release -p experiments --example simnav_probe -- RUN_DIR [MAPS]` (default 40 maps).
 
@@ -109,6 +112,8 @@ fn main() -> Result<()> {
         let frames = pol.frames(&plan);
         let mut with_cfg = plan.env_config(MapKind::Generic, pol, false);
         with_cfg.map_per_episode = true;
+        // the run's Generic maps, with their obstacles even when the run trained without them
+        with_cfg.generic.obstacles = true;
         let mut without_cfg = with_cfg.clone();
         without_cfg.generic.obstacles = false;
         let mut env = SimnavEnv::new(with_cfg, 7)?;
