@@ -18,7 +18,7 @@ use experiments::simnav::{JobSpec, Plan, Policy};
 use nets::{LayerSpec, Mode, Sequential, Tensor};
 use rl_core::Env;
 use robots::Pose2;
-use sim_worlds::simnav::{MapKind, SimnavEnv};
+use sim_worlds::simnav::{Block, GenericMap, MapKind, SimnavEnv};
 use std::path::{Path, PathBuf};
 
 const GAPS: [f64; 7] = [2.0, 1.5, 1.0, 0.8, 0.6, 0.4, 0.2];
@@ -69,6 +69,22 @@ fn policies(dir: &Path) -> Result<Vec<(JobSpec, Sequential, PathBuf)>> {
     }
     out.sort_by_key(|(s, _, _)| (Policy::ALL.iter().position(|&p| p == s.policy), s.seed));
     Ok(out)
+}
+
+/// The pose of the robot's front `gap` short of block `blk`'s obstacle surface, driving along the
+/// block's entry heading straight at the obstacle's centre — if every pose of the `frames`-step
+/// approach to it is free and on the track (`None` too when the block has no obstacle).
+fn approach(env: &SimnavEnv, map: &GenericMap, blk: &Block, gap: f64, frames: usize) -> Option<Pose2> {
+    let ([ox, oy], r) = blk.obstacle?;
+    let yaw = f64::from(blk.heading_in) * std::f64::consts::FRAC_PI_2;
+    let back = f64::from(r) + f64::from(env.config.robot_radius_m) + gap;
+    let at = Pose2::new(f64::from(ox) - back * yaw.cos(), f64::from(oy) - back * yaw.sin(), yaw);
+    let free = (0..frames).all(|k| {
+        let b = k as f64 * STEP_M;
+        let p = Pose2::new(at.x - b * yaw.cos(), at.y - b * yaw.sin(), yaw);
+        map.block_at(p.x as f32, p.y as f32).is_some() && !env.world().body_collides(env.body(), p, 0.0)
+    });
+    free.then_some(at)
 }
 
 /// The observation of `frames` stacked frames of a straight approach ending at `at`.
@@ -129,24 +145,8 @@ fn main() -> Result<()> {
                 bail!("map {m}: the tracks with and without obstacles differ");
             }
             for blk in &map.blocks {
-                let Some(([ox, oy], r)) = blk.obstacle else { continue };
-                let yaw = f64::from(blk.heading_in) * std::f64::consts::FRAC_PI_2;
                 for (gi, &gap) in GAPS.iter().enumerate() {
-                    // the robot's front `gap` short of the obstacle's surface, driving along the
-                    // block's entry heading straight at its centre
-                    let back = f64::from(r) + 0.2 + gap;
-                    let at =
-                        Pose2::new(f64::from(ox) - back * yaw.cos(), f64::from(oy) - back * yaw.sin(), yaw);
-                    // every frame of the approach free and on the track, in both maps
-                    let free = (0..frames).all(|k| {
-                        let b = k as f64 * STEP_M;
-                        let p = Pose2::new(at.x - b * yaw.cos(), at.y - b * yaw.sin(), yaw);
-                        map.block_at(p.x as f32, p.y as f32).is_some()
-                            && !env.world().body_collides(env.body(), p, 0.0)
-                    });
-                    if !free {
-                        continue;
-                    }
+                    let Some(at) = approach(&env, &map, blk, gap, frames) else { continue };
                     for (e, count) in [(&mut env, &mut straight), (&mut bare, &mut straight_bare)] {
                         let obs = stacked(e, at, frames);
                         let q = net.forward(&Tensor::new(vec![1, frames, n, n], obs)?, Mode::Eval)?;
@@ -208,20 +208,8 @@ fn rollout(
         env.reset(Some(1000 + m)).map_err(|e| anyhow::anyhow!("{e}"))?;
         let map = env.map().context("a Generic map")?.clone();
         for (k, blk) in map.blocks.iter().enumerate() {
-            let Some(([ox, oy], r)) = blk.obstacle else { continue };
-            let yaw = f64::from(blk.heading_in) * std::f64::consts::FRAC_PI_2;
             for (gi, &gap) in ROLLOUT_GAPS.iter().enumerate() {
-                let back = f64::from(r) + 0.2 + gap;
-                let at = Pose2::new(f64::from(ox) - back * yaw.cos(), f64::from(oy) - back * yaw.sin(), yaw);
-                let free = (0..frames).all(|j| {
-                    let b = j as f64 * STEP_M;
-                    let p = Pose2::new(at.x - b * yaw.cos(), at.y - b * yaw.sin(), yaw);
-                    map.block_at(p.x as f32, p.y as f32).is_some()
-                        && !env.world().body_collides(env.body(), p, 0.0)
-                });
-                if !free {
-                    continue;
-                }
+                let Some(at) = approach(env, &map, blk, gap, frames) else { continue };
                 // a fresh episode on the same map (same seed), then the approach
                 env.reset(Some(1000 + m)).map_err(|e| anyhow::anyhow!("{e}"))?;
                 let mut obs = stacked(env, at, frames);
