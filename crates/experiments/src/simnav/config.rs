@@ -159,7 +159,8 @@ pub struct Args {
     pub eval_steps: Option<u64>,
     /// The Table 3.1 policies to train, comma-separated (default all three); a sensitivity of a
     /// Generic map's parameters can train only the policies trained there. Cells of the others
-    /// stay empty and their claims undecided.
+    /// stay empty and their claims undecided. The γ sweep is apart from it (`--gamma-sweep 0.95`
+    /// leaves the sweep out).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub policies: Option<Vec<Policy>>,
     /// Discount of the three Table 3.1 policies (default 0.95, the paper's best).
