@@ -15,8 +15,9 @@
 
 use anyhow::{Context, Result, bail};
 use experiments::simnav::{JobSpec, Plan, Policy};
-use nets::{LayerSpec, Mode, Sequential, Tensor};
+use nets::{Mode, Sequential, Tensor};
 use rl_core::Env;
+use rl_core::dqn::argmax;
 use robots::Pose2;
 use sim_worlds::simnav::{Block, GenericMap, MapKind, SimnavEnv};
 use std::path::{Path, PathBuf};
@@ -38,7 +39,7 @@ fn plan_of(dir: &Path) -> Result<Plan> {
 }
 
 /// The Table 3.1 jobs of the run that kept their policy: spec and network.
-fn policies(dir: &Path) -> Result<Vec<(JobSpec, Sequential, PathBuf)>> {
+fn policies(dir: &Path) -> Result<Vec<(JobSpec, Sequential)>> {
     let mut out = Vec::new();
     let jobs = dir.join("jobs");
     for e in std::fs::read_dir(&jobs).with_context(|| format!("reading {}", jobs.display()))? {
@@ -51,24 +52,19 @@ fn policies(dir: &Path) -> Result<Vec<(JobSpec, Sequential, PathBuf)>> {
             .with_context(|| format!("{}/job.json", job.display()))?;
         let spec: JobSpec = serde_json::from_value(j["key"]["spec"].clone())
             .with_context(|| format!("{}/job.json: key.spec", job.display()))?;
-        if !spec.both_maps {
-            continue;
+        if spec.both_maps {
+            out.push((spec, Sequential::from_safetensors(&file)?));
         }
-        let bytes = std::fs::read(&file)?;
-        let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
-        let layers = meta
-            .metadata()
-            .as_ref()
-            .and_then(|m| m.get("layers"))
-            .with_context(|| format!("{}: no `layers` metadata", file.display()))?;
-        let specs: Vec<LayerSpec> = serde_json::from_str(layers)?;
-        let mut net = Sequential::new(&specs, 0)?;
-        net.load_safetensors(&file)?;
-        out.push((spec, net, file));
     }
-    out.sort_by_key(|(s, _, _)| (Policy::ALL.iter().position(|&p| p == s.policy), s.seed));
+    out.sort_by_key(|(s, _)| (Policy::ALL.iter().position(|&p| p == s.policy), s.seed));
     Ok(out)
+}
+
+/// The policy's greedy action for a `frames × n × n` observation (ties to the lowest index, as the
+/// agent's).
+fn greedy(net: &mut Sequential, obs: Vec<f32>, frames: usize, n: usize) -> Result<usize> {
+    let q = net.forward(&Tensor::new(vec![1, frames, n, n], obs)?, Mode::Eval)?;
+    Ok(argmax(q.data()))
 }
 
 /// The pose of the robot's front `gap` short of block `blk`'s obstacle surface, driving along the
@@ -123,7 +119,7 @@ fn main() -> Result<()> {
     }
     println!(" {:>6}", "poses");
     let mut rollouts = Vec::new();
-    for (spec, net, _) in &mut nets {
+    for (spec, net) in &mut nets {
         let pol = spec.policy;
         let frames = pol.frames(&plan);
         let mut with_cfg = plan.env_config(MapKind::Generic, pol, false);
@@ -148,11 +144,8 @@ fn main() -> Result<()> {
                 for (gi, &gap) in GAPS.iter().enumerate() {
                     let Some(at) = approach(&env, &map, blk, gap, frames) else { continue };
                     for (e, count) in [(&mut env, &mut straight), (&mut bare, &mut straight_bare)] {
-                        let obs = stacked(e, at, frames);
-                        let q = net.forward(&Tensor::new(vec![1, frames, n, n], obs)?, Mode::Eval)?;
-                        let q = q.data();
-                        let best = (0..q.len()).max_by(|&a, &b| q[a].total_cmp(&q[b])).unwrap_or(0);
-                        count[gi] += usize::from(best == 0);
+                        let a = greedy(net, stacked(e, at, frames), frames, n)?;
+                        count[gi] += usize::from(a == 0);
                     }
                     poses[gi] += 1;
                 }
@@ -216,9 +209,7 @@ fn rollout(
                 let frame = n * n;
                 let mut outcome = 2;
                 for _ in 0..ROLLOUT_STEPS {
-                    let q = net.forward(&Tensor::new(vec![1, frames, n, n], obs.clone())?, Mode::Eval)?;
-                    let q = q.data();
-                    let a = (0..q.len()).max_by(|&x, &y| q[x].total_cmp(&q[y])).unwrap_or(0);
+                    let a = greedy(net, obs.clone(), frames, n)?;
                     let st = env.step(a).map_err(|e| anyhow::anyhow!("{e}"))?;
                     if st.terminated {
                         let hit = env.last_contact().map(|c| c.object.clone()).unwrap_or_default();

@@ -107,16 +107,11 @@ fn tiny_simnav_end_to_end() {
     let mut policies = 0;
     for job in std::fs::read_dir(dir.join("jobs")).unwrap() {
         let p = job.unwrap().path().join("policy.safetensors");
-        let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-        let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
-        let layers = &meta.metadata().as_ref().unwrap()["layers"];
-        let specs: Vec<nets::LayerSpec> = serde_json::from_str(layers).unwrap();
-        let mut net = nets::Sequential::new(&specs, 0).unwrap();
-        let before = net.params().to_vec();
-        net.load_safetensors(&p).unwrap();
+        let net = nets::Sequential::from_safetensors(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let fresh = nets::Sequential::new(net.specs(), 0).unwrap();
         assert_ne!(
             net.params(),
-            &before[..],
+            fresh.params(),
             "{}: the trained weights differ from a fresh net's",
             p.display()
         );

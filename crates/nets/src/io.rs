@@ -100,4 +100,25 @@ impl Sequential {
             std::fs::read(path).map_err(|source| NetError::Io { path: path.to_path_buf(), source })?;
         self.load_safetensors_bytes(&bytes, &path.display().to_string())
     }
+
+    /// Builds the network a safetensors file written by [`Sequential::save_safetensors`]
+    /// describes (its layer spec under the metadata key `"layers"`) and loads its parameters into
+    /// it. Dropout layers draw from a stream of seed 0 (they act only in training mode).
+    pub fn from_safetensors(path: &Path) -> Result<Sequential, NetError> {
+        let bytes =
+            std::fs::read(path).map_err(|source| NetError::Io { path: path.to_path_buf(), source })?;
+        let origin = path.display().to_string();
+        let format = |msg: String| NetError::Format { path: origin.clone(), msg };
+        let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| format(e.to_string()))?;
+        let layers = meta
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get("layers"))
+            .ok_or_else(|| format("no layer spec (metadata key \"layers\")".into()))?;
+        let specs: Vec<crate::LayerSpec> =
+            serde_json::from_str(layers).map_err(|e| format(format!("metadata \"layers\": {e}")))?;
+        let mut net = Sequential::new(&specs, 0)?;
+        net.load_safetensors_bytes(&bytes, &origin)?;
+        Ok(net)
+    }
 }

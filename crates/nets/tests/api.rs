@@ -130,6 +130,18 @@ fn safetensors_round_trip_and_refusals() {
     let mut loaded = Sequential::new(&specs, 6).expect("spec");
     loaded.load_safetensors(&path).expect("load");
     assert_eq!(loaded.params(), net.params());
+    // the file carries its layer spec: the network is rebuilt from the file alone
+    let rebuilt = Sequential::from_safetensors(&path).expect("rebuild from the file");
+    assert_eq!(rebuilt.specs(), &specs[..]);
+    assert_eq!(rebuilt.params(), net.params());
+    // a file without the spec says so, naming the file
+    let bare = dir.join("bare.safetensors");
+    let data: Vec<u8> = [1.0f32, 2.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2], &data).expect("view");
+    std::fs::write(&bare, safetensors::serialize([("0.bias", view)], None).expect("serialise"))
+        .expect("write");
+    let err = Sequential::from_safetensors(&bare).expect_err("no spec").to_string();
+    assert!(err.contains("bare.safetensors") && err.contains("layers"), "{err}");
 
     // a different shape is refused, naming the tensor and both shapes
     let mut wrong = Sequential::new(
