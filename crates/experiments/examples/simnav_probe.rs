@@ -3,8 +3,8 @@
 //! maps driving straight at a block's cylinder, and asks each policy for its greedy action at a
 //! range of gaps (robot surface to obstacle surface) — then asks again at the same poses in the same
 //! maps without their obstacles (`GenericMapConfig::obstacles = false` draws the same tracks). The
-//! frame stack holds the frames of the last steps of that straight approach, 0.2 m apart (a stack
-//! of one for P_Gen1). Prints per policy and gap the share of poses at which the policy drives
+//! frame stack holds the frames of the last steps of that straight approach, one forward step
+//! (`step_m`) apart (a stack of one for P_Gen1). Prints per policy and gap the share of poses at which the policy drives
 //! straight on (action 0: no turn, forward), with and without the obstacle: a policy that sees
 //! the cylinder stops driving straight at it as the gap closes, and does not where there is none.
 //! Then greedy rollouts from the approach: how often the policy strikes the cylinder it faced.
@@ -23,8 +23,6 @@ use sim_worlds::simnav::{Block, GenericMap, MapKind, SimnavEnv};
 use std::path::{Path, PathBuf};
 
 const GAPS: [f64; 7] = [2.0, 1.5, 1.0, 0.8, 0.6, 0.4, 0.2];
-/// Frames of the approach in the stack, 0.2 m (one forward step) apart.
-const STEP_M: f64 = 0.2;
 
 fn plan_of(dir: &Path) -> Result<Plan> {
     let p = dir.join("config.json");
@@ -76,7 +74,7 @@ fn approach(env: &SimnavEnv, map: &GenericMap, blk: &Block, gap: f64, frames: us
     let back = f64::from(r) + f64::from(env.config.robot_radius_m) + gap;
     let at = Pose2::new(f64::from(ox) - back * yaw.cos(), f64::from(oy) - back * yaw.sin(), yaw);
     let free = (0..frames).all(|k| {
-        let b = k as f64 * STEP_M;
+        let b = k as f64 * env.config.step_m;
         let p = Pose2::new(at.x - b * yaw.cos(), at.y - b * yaw.sin(), yaw);
         map.block_at(p.x as f32, p.y as f32).is_some() && !env.world().body_collides(env.body(), p, 0.0)
     });
@@ -87,7 +85,7 @@ fn approach(env: &SimnavEnv, map: &GenericMap, blk: &Block, gap: f64, frames: us
 fn stacked(env: &mut SimnavEnv, at: Pose2, frames: usize) -> Vec<f32> {
     let mut obs = Vec::new();
     for k in (0..frames).rev() {
-        let back = k as f64 * STEP_M;
+        let back = k as f64 * env.config.step_m;
         env.set_pose(Pose2::new(at.x - back * at.yaw.cos(), at.y - back * at.yaw.sin(), at.yaw));
         obs.extend(env.normalise(&env.depth()));
     }

@@ -41,6 +41,23 @@ fn series(label: String, points: Vec<(f64, f64)>, k: usize) -> Series {
     Series { label, points, color: PALETTE[k % PALETTE.len()], style: Style::Line }
 }
 
+/// A line chart of the series that have points, added to `figs`; none when no series has any (a
+/// policy left out by `--policies`, a γ sweep or "ends" no job recorded).
+fn chart(
+    figs: &mut Vec<PathBuf>,
+    path: PathBuf,
+    title: &str,
+    [x, y]: [&str; 2],
+    mut ser: Vec<Series>,
+) -> Result<()> {
+    ser.retain(|s| !s.points.is_empty());
+    if !ser.is_empty() {
+        line_chart(&path, title, x, y, &ser, (900, 560))?;
+        figs.push(path);
+    }
+    Ok(())
+}
+
 /// Every figure; returns their paths.
 pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], s: &Summary) -> Result<Vec<PathBuf>> {
     let mut figs = Vec::new();
@@ -54,20 +71,8 @@ pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], s: &Summary) -> Result<V
             k,
         ));
     }
-    // a policy left out by `--policies` (or the sweep's policy) has no curve
-    ser.retain(|s| !s.points.is_empty());
-    if !ser.is_empty() {
-        let path = out.join("training_curves.png");
-        line_chart(
-            &path,
-            "Training-episode return (mean over seeds)",
-            "training step",
-            "episode return",
-            &ser,
-            (900, 560),
-        )?;
-        figs.push(path);
-    }
+    let title = "Training-episode return (mean over seeds)";
+    chart(&mut figs, out.join("training_curves.png"), title, ["training step", "episode return"], ser)?;
     // the γ sweep
     let mut ser = Vec::new();
     let sweep = plan.sweep_policy;
@@ -85,13 +90,8 @@ pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], s: &Summary) -> Result<V
         let head = if d { "dueling" } else { "plain head" };
         ser.push(series(format!("γ = {g} ({head})"), curve(&js, plan.train_steps, plan.curve_every), k));
     }
-    ser.retain(|s| !s.points.is_empty());
-    if !ser.is_empty() {
-        let path = out.join("gamma_sweep.png");
-        let title = format!("γ sweep: {} training-episode return", sweep.label());
-        line_chart(&path, &title, "training step", "episode return", &ser, (900, 560))?;
-        figs.push(path);
-    }
+    let title = format!("γ sweep: {} training-episode return", sweep.label());
+    chart(&mut figs, out.join("gamma_sweep.png"), &title, ["training step", "episode return"], ser)?;
     // where along the Generic track the test episodes collided (when the jobs recorded it)
     let ser: Vec<Series> = Policy::ALL
         .into_iter()
@@ -110,18 +110,13 @@ pub fn all(out: &Path, plan: &Plan, jobs: &[JobResult], s: &Summary) -> Result<V
             })
         })
         .collect();
-    if !ser.is_empty() {
-        let path = out.join("collisions_by_block.png");
-        line_chart(
-            &path,
-            "Generic maps: share of test episodes ended by a collision by each block",
-            "track block (0 = the begin block)",
-            "share of test episodes",
-            &ser,
-            (900, 560),
-        )?;
-        figs.push(path);
-    }
+    chart(
+        &mut figs,
+        out.join("collisions_by_block.png"),
+        "Generic maps: share of test episodes ended by a collision by each block",
+        ["track block (0 = the begin block)", "share of test episodes"],
+        ser,
+    )?;
     // routes of the first seed's first test episode
     let first = plan.seeds.first().copied().unwrap_or(0);
     let seed0 = job::eval_seeds(plan).first().copied().unwrap_or(0);
