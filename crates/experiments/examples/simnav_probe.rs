@@ -7,7 +7,8 @@
 //! (`step_m`) apart (a stack of one for P_Gen1). Prints per policy and gap the share of poses at which the policy drives
 //! straight on (action 0: no turn, forward), with and without the obstacle: a policy that sees
 //! the cylinder stops driving straight at it as the gap closes, and does not where there is none.
-//! Then greedy rollouts from the approach: how often the policy strikes the cylinder it faced.
+//! Then greedy rollouts from the approach: how often the policy strikes the cylinder it faced, and
+//! how (the cylinder still in the camera's field or already beside it, the turns before the strike).
 //! A run trained with `--no-obstacles` is probed in the same maps with their obstacles (a control:
 //! such a policy has never seen one).
 //!
@@ -169,11 +170,39 @@ fn main() -> Result<()> {
         print!(" {:>20}", format!("gap {g} m"));
     }
     println!();
-    for (name, r) in rollouts {
+    for (name, (r, _)) in &rollouts {
         print!("{name:<14}");
-        for [a, b, c] in r {
+        for &[a, b, c] in r {
             let t = (a + b + c).max(1) as f64;
             print!(" {:>20}", format!("{:.2} / {:.2} / {:.2}", a as f64 / t, b as f64 / t, c as f64 / t));
+        }
+        println!();
+    }
+    println!(
+        "\nHow those rollouts struck the obstacle ahead: strikes / share with the cylinder inside the \
+         camera's field at the start of the striking step / in some frame of the stack the policy \
+         saw / mean turning actions before it / mean |heading change| since the approach (degrees)"
+    );
+    print!("{:<14}", "policy");
+    for g in ROLLOUT_GAPS {
+        print!(" {:>28}", format!("gap {g} m"));
+    }
+    println!();
+    for (name, (_, st)) in &rollouts {
+        print!("{name:<14}");
+        for s in st {
+            let k = s.n.max(1) as f64;
+            print!(
+                " {:>28}",
+                format!(
+                    "{} / {:.2} / {:.2} / {:.1} / {:.0}",
+                    s.n,
+                    s.in_view as f64 / k,
+                    s.in_stack as f64 / k,
+                    s.turned as f64 / k,
+                    s.heading_deg / k
+                )
+            );
         }
         println!();
     }
@@ -184,17 +213,20 @@ const ROLLOUT_GAPS: [f64; 4] = [2.0, 1.5, 1.0, 0.6];
 const ROLLOUT_STEPS: usize = 20;
 
 /// From the straight approach at each of [`ROLLOUT_GAPS`], the greedy policy drives
-/// [`ROLLOUT_STEPS`] steps: counts of (struck the obstacle approached, struck anything else, free).
+/// [`ROLLOUT_STEPS`] steps: counts of (struck the obstacle approached, struck anything else, free),
+/// and how the strikes of the obstacle approached happened.
 fn rollout(
     net: &mut Sequential,
     env: &mut SimnavEnv,
     plan: &Plan,
     pol: Policy,
     maps: u64,
-) -> Result<Vec<[usize; 3]>> {
+) -> Result<(Vec<[usize; 3]>, Vec<Strikes>)> {
     let frames = pol.frames(plan);
     let n = plan.generic.image as usize;
+    let (hfov, front) = (env.config.hfov_deg.to_radians(), f64::from(env.config.robot_radius_m));
     let mut out = vec![[0usize; 3]; ROLLOUT_GAPS.len()];
+    let mut strikes = vec![Strikes::default(); ROLLOUT_GAPS.len()];
     for m in 0..maps {
         env.reset(Some(1000 + m)).map_err(|e| anyhow::anyhow!("{e}"))?;
         let map = env.map().context("a Generic map")?.clone();
@@ -206,20 +238,79 @@ fn rollout(
                 let mut obs = stacked(env, at, frames);
                 let frame = n * n;
                 let mut outcome = 2;
+                let mut turned = 0usize;
+                // the poses the stacked frames were taken at, oldest first
+                let mut seen: std::collections::VecDeque<Pose2> = (0..frames)
+                    .rev()
+                    .map(|k| {
+                        let b = k as f64 * env.config.step_m;
+                        Pose2::new(at.x - b * at.yaw.cos(), at.y - b * at.yaw.sin(), at.yaw)
+                    })
+                    .collect();
                 for _ in 0..ROLLOUT_STEPS {
+                    let before = env.pose();
                     let a = greedy(net, obs.clone(), frames, n)?;
+                    turned += usize::from(a / 2 != 0);
                     let st = env.step(a).map_err(|e| anyhow::anyhow!("{e}"))?;
                     if st.terminated {
                         let hit = env.last_contact().map(|c| c.object.clone()).unwrap_or_default();
                         outcome = usize::from(hit != format!("obstacle_{k}"));
+                        if outcome == 0 {
+                            let ([ox, oy], r) = blk.obstacle.context("struck a block's obstacle")?;
+                            let s = &mut strikes[gi];
+                            s.n += 1;
+                            let visible = |p: &Pose2| in_view(camera(*p, front), [ox, oy], r, hfov);
+                            s.in_view += usize::from(visible(&before));
+                            s.in_stack += usize::from(seen.iter().any(visible));
+                            s.turned += turned;
+                            s.heading_deg += wrap(env.pose().yaw - at.yaw).abs().to_degrees();
+                        }
                         break;
                     }
                     obs.drain(..frame);
                     obs.extend(st.obs);
+                    seen.pop_front();
+                    seen.push_back(env.pose());
                 }
                 out[gi][outcome] += 1;
             }
         }
     }
-    Ok(out)
+    Ok((out, strikes))
+}
+
+/// How the rollouts from one gap struck the obstacle they approached.
+#[derive(Debug, Clone, Default)]
+struct Strikes {
+    n: usize,
+    /// Strikes where some of the cylinder lay inside the camera's horizontal field at the pose the
+    /// striking step started from (the last frame the policy saw).
+    in_view: usize,
+    /// Strikes where the cylinder lay inside the field in some frame of the stack the policy saw.
+    in_stack: usize,
+    /// Turning actions before the strike, summed over the strikes.
+    turned: usize,
+    /// |heading change| from the approach to the strike (degrees), summed.
+    heading_deg: f64,
+}
+
+/// The camera's pose: on the robot's front, `front` ahead of its centre.
+fn camera(p: Pose2, front: f64) -> Pose2 {
+    Pose2::new(p.x + front * p.yaw.cos(), p.y + front * p.yaw.sin(), p.yaw)
+}
+
+/// An angle in (−π, π].
+fn wrap(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let w = a.rem_euclid(t);
+    if w > std::f64::consts::PI { w - t } else { w }
+}
+
+/// Whether some of the vertical cylinder at `c` (radius `r`) lies within the horizontal field
+/// `hfov` (radians) of a camera at `p` looking along its heading.
+fn in_view(p: Pose2, c: [f32; 2], r: f32, hfov: f64) -> bool {
+    let (dx, dy) = (f64::from(c[0]) - p.x, f64::from(c[1]) - p.y);
+    let d = dx.hypot(dy);
+    let half_width = (f64::from(r) / d).min(1.0).asin();
+    wrap(dy.atan2(dx) - p.yaw).abs() - half_width < hfov / 2.0
 }

@@ -192,15 +192,35 @@ fn bad_flags_are_refused_before_work() {
         mk(|a| a.obstacle_radius = Some(vec![0.2, 2.0])).contains("generic.block_m"),
         "no room in a block"
     );
+    assert!(mk(|a| a.hfov = Some(10.0)).contains("--hfov"));
+    assert!(mk(|a| a.hfov = Some(170.0)).contains("--hfov"));
+    assert!(mk(|a| a.hfov = Some(f64::NAN)).contains("--hfov"));
+    assert!(mk(|a| a.max_depth = Some(0.0)).contains("--max-depth"));
+    assert!(mk(|a| a.max_depth = Some(f32::INFINITY)).contains("--max-depth"));
     // the flags as a user types them: the policies in Table 3.1's order, each once
-    let argv: Vec<String> =
-        ["--tiny", "--policies", "p-gen1,p-gen4,p-gen1", "--obstacle-radius", "0.15,0.3", "--no-obstacles"]
-            .map(String::from)
-            .to_vec();
+    let argv: Vec<String> = [
+        "--tiny",
+        "--policies",
+        "p-gen1,p-gen4,p-gen1",
+        "--obstacle-radius",
+        "0.15,0.3",
+        "--no-obstacles",
+        "--hfov",
+        "120",
+        "--max-depth",
+        "4",
+    ]
+    .map(String::from)
+    .to_vec();
     let parsed: simnav::Args = experiments::parse_args("simnav", &argv).expect("the flags parse");
     let plan = simnav::Plan::from_args(&parsed).unwrap();
     assert_eq!(plan.policies, [simnav::Policy::PGen4, simnav::Policy::PGen1]);
     assert_eq!(plan.generic.generic.obstacle_radius_m, [0.15, 0.3]);
     assert!(!plan.generic.generic.obstacles);
-    assert!(simnav::Plan::from_args(&ok).unwrap().generic.generic.obstacles, "obstacles by default");
+    for world in [&plan.corridor, &plan.generic] {
+        assert_eq!((world.hfov_deg, world.max_depth_m), (120.0, 4.0));
+    }
+    let default = simnav::Plan::from_args(&ok).unwrap();
+    assert!(default.generic.generic.obstacles, "obstacles by default");
+    assert_eq!((default.generic.hfov_deg, default.generic.max_depth_m), (90.0, 10.0));
 }

@@ -181,6 +181,13 @@ pub struct Args {
     /// Frames stacked for P_Cor and P_Gen4 (P_Gen1 always sees 1).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16))]
     pub frames: Option<u64>,
+    /// Horizontal field of the depth camera in degrees, both worlds (default 90, UnrealCV's; the
+    /// image stays square, so the vertical field follows).
+    #[arg(long)]
+    pub hfov: Option<f64>,
+    /// Depth (m) that reads 1 in the observation, nearer depths scaled linearly (default 10).
+    #[arg(long)]
+    pub max_depth: Option<f32>,
     /// Replay buffer size.
     #[arg(long, value_parser = clap::value_parser!(u64).range(100..=10_000_000))]
     pub buffer: Option<u64>,
@@ -326,6 +333,20 @@ impl Plan {
         if let Some(n) = args.image {
             p.corridor.image = n;
             p.generic.image = n;
+        }
+        if let Some(h) = args.hfov {
+            if !(h.is_finite() && h > 10.0 && h < 170.0) {
+                bail!("--hfov {h}: expected a horizontal field in degrees, in (10, 170)");
+            }
+            p.corridor.hfov_deg = h;
+            p.generic.hfov_deg = h;
+        }
+        if let Some(d) = args.max_depth {
+            if !(d.is_finite() && d > 0.0) {
+                bail!("--max-depth {d}: expected a positive depth in metres");
+            }
+            p.corridor.max_depth_m = d;
+            p.generic.max_depth_m = d;
         }
         if let Some(n) = args.frames {
             p.frames = n as usize;
