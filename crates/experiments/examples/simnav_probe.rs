@@ -179,13 +179,14 @@ fn main() -> Result<()> {
         println!();
     }
     println!(
-        "\nHow those rollouts struck the obstacle ahead: strikes / share with the cylinder inside the \
+        "\nHow those rollouts struck the obstacle ahead: strikes / mean steps to the strike / share with the cylinder inside the \
          camera's field at the start of the striking step / in some frame of the stack the policy \
-         saw / mean turning actions before it / mean |heading change| since the approach (degrees)"
+         saw / mean turning actions before it / of them or the others, mean stays / mean |heading \
+         change| since the approach (degrees)"
     );
     print!("{:<14}", "policy");
     for g in ROLLOUT_GAPS {
-        print!(" {:>28}", format!("gap {g} m"));
+        print!(" {:>40}", format!("gap {g} m"));
     }
     println!();
     for (name, (_, st)) in &rollouts {
@@ -193,13 +194,15 @@ fn main() -> Result<()> {
         for s in st {
             let k = s.n.max(1) as f64;
             print!(
-                " {:>28}",
+                " {:>40}",
                 format!(
-                    "{} / {:.2} / {:.2} / {:.1} / {:.0}",
+                    "{} / {:.1} / {:.2} / {:.2} / {:.1} / {:.1} / {:.0}",
                     s.n,
+                    s.steps as f64 / k,
                     s.in_view as f64 / k,
                     s.in_stack as f64 / k,
                     s.turned as f64 / k,
+                    s.stayed as f64 / k,
                     s.heading_deg / k
                 )
             );
@@ -238,7 +241,7 @@ fn rollout(
                 let mut obs = stacked(env, at, frames);
                 let frame = n * n;
                 let mut outcome = 2;
-                let mut turned = 0usize;
+                let (mut turned, mut stayed) = (0usize, 0usize);
                 // the poses the stacked frames were taken at, oldest first
                 let mut seen: std::collections::VecDeque<Pose2> = (0..frames)
                     .rev()
@@ -247,10 +250,11 @@ fn rollout(
                         Pose2::new(at.x - b * at.yaw.cos(), at.y - b * at.yaw.sin(), at.yaw)
                     })
                     .collect();
-                for _ in 0..ROLLOUT_STEPS {
+                for t in 0..ROLLOUT_STEPS {
                     let before = env.pose();
                     let a = greedy(net, obs.clone(), frames, n)?;
                     turned += usize::from(a / 2 != 0);
+                    stayed += a % 2;
                     let st = env.step(a).map_err(|e| anyhow::anyhow!("{e}"))?;
                     if st.terminated {
                         let hit = env.last_contact().map(|c| c.object.clone()).unwrap_or_default();
@@ -263,6 +267,8 @@ fn rollout(
                             s.in_view += usize::from(visible(&before));
                             s.in_stack += usize::from(seen.iter().any(visible));
                             s.turned += turned;
+                            s.stayed += stayed;
+                            s.steps += t + 1;
                             s.heading_deg += wrap(env.pose().yaw - at.yaw).abs().to_degrees();
                         }
                         break;
@@ -290,6 +296,10 @@ struct Strikes {
     in_stack: usize,
     /// Turning actions before the strike, summed over the strikes.
     turned: usize,
+    /// Steps up to and including the striking one, summed over the strikes.
+    steps: usize,
+    /// "Stay" actions (no forward step) before the strike, summed over the strikes.
+    stayed: usize,
     /// |heading change| from the approach to the strike (degrees), summed.
     heading_deg: f64,
 }
