@@ -181,7 +181,7 @@ fn main() -> Result<()> {
     println!(
         "\nHow those rollouts struck the obstacle ahead: strikes / mean steps to the strike / share with the cylinder inside the \
          camera's field at the start of the striking step / in some frame of the stack the policy \
-         saw / mean turning actions before it / of them or the others, mean stays / mean |heading \
+         saw / mean turning actions up to it / mean stays (turning or not) before it / mean |heading \
          change| since the approach (degrees)"
     );
     print!("{:<14}", "policy");
@@ -294,11 +294,12 @@ struct Strikes {
     in_view: usize,
     /// Strikes where the cylinder lay inside the field in some frame of the stack the policy saw.
     in_stack: usize,
-    /// Turning actions before the strike, summed over the strikes.
+    /// Turning actions up to and including the striking one, summed over the strikes.
     turned: usize,
     /// Steps up to and including the striking one, summed over the strikes.
     steps: usize,
-    /// "Stay" actions (no forward step) before the strike, summed over the strikes.
+    /// "Stay" actions (no forward step) before the strike, summed over the strikes (the striking
+    /// action drives: a cylinder turning in place sweeps nothing new).
     stayed: usize,
     /// |heading change| from the approach to the strike (degrees), summed.
     heading_deg: f64,
