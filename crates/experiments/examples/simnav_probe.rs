@@ -20,6 +20,7 @@ use nets::{Mode, Sequential, Tensor};
 use rl_core::Env;
 use rl_core::dqn::argmax;
 use robots::Pose2;
+use robots::drive::wrap_angle;
 use sim_worlds::simnav::{Block, GenericMap, MapKind, SimnavEnv};
 use std::path::{Path, PathBuf};
 
@@ -73,21 +74,29 @@ fn approach(env: &SimnavEnv, map: &GenericMap, blk: &Block, gap: f64, frames: us
     let ([ox, oy], r) = blk.obstacle?;
     let yaw = f64::from(blk.heading_in) * std::f64::consts::FRAC_PI_2;
     let back = f64::from(r) + f64::from(env.config.robot_radius_m) + gap;
-    let at = Pose2::new(f64::from(ox) - back * yaw.cos(), f64::from(oy) - back * yaw.sin(), yaw);
-    let free = (0..frames).all(|k| {
-        let b = k as f64 * env.config.step_m;
-        let p = Pose2::new(at.x - b * yaw.cos(), at.y - b * yaw.sin(), yaw);
+    let at = ahead(Pose2::new(f64::from(ox), f64::from(oy), yaw), -back);
+    let free = approach_poses(at, frames, env.config.step_m).all(|p| {
         map.block_at(p.x as f32, p.y as f32).is_some() && !env.world().body_collides(env.body(), p, 0.0)
     });
     free.then_some(at)
 }
 
+/// The poses of a `frames`-step straight approach ending at `at`, one forward step (`step_m`)
+/// apart, oldest first.
+fn approach_poses(at: Pose2, frames: usize, step_m: f64) -> impl Iterator<Item = Pose2> {
+    (0..frames).rev().map(move |k| ahead(at, -(k as f64) * step_m))
+}
+
+/// `p` moved `d` along its heading.
+fn ahead(p: Pose2, d: f64) -> Pose2 {
+    Pose2::new(p.x + d * p.yaw.cos(), p.y + d * p.yaw.sin(), p.yaw)
+}
+
 /// The observation of `frames` stacked frames of a straight approach ending at `at`.
 fn stacked(env: &mut SimnavEnv, at: Pose2, frames: usize) -> Vec<f32> {
     let mut obs = Vec::new();
-    for k in (0..frames).rev() {
-        let back = k as f64 * env.config.step_m;
-        env.set_pose(Pose2::new(at.x - back * at.yaw.cos(), at.y - back * at.yaw.sin(), at.yaw));
+    for p in approach_poses(at, frames, env.config.step_m) {
+        env.set_pose(p);
         obs.extend(env.normalise(&env.depth()));
     }
     env.set_pose(at);
@@ -227,6 +236,7 @@ fn rollout(
 ) -> Result<(Vec<[usize; 3]>, Vec<Strikes>)> {
     let frames = pol.frames(plan);
     let n = plan.generic.image as usize;
+    // the camera sits on the robot's front, its radius ahead of the centre
     let (hfov, front) = (env.config.hfov_deg.to_radians(), f64::from(env.config.robot_radius_m));
     let mut out = vec![[0usize; 3]; ROLLOUT_GAPS.len()];
     let mut strikes = vec![Strikes::default(); ROLLOUT_GAPS.len()];
@@ -243,13 +253,8 @@ fn rollout(
                 let mut outcome = 2;
                 let (mut turned, mut stayed) = (0usize, 0usize);
                 // the poses the stacked frames were taken at, oldest first
-                let mut seen: std::collections::VecDeque<Pose2> = (0..frames)
-                    .rev()
-                    .map(|k| {
-                        let b = k as f64 * env.config.step_m;
-                        Pose2::new(at.x - b * at.yaw.cos(), at.y - b * at.yaw.sin(), at.yaw)
-                    })
-                    .collect();
+                let mut seen: std::collections::VecDeque<Pose2> =
+                    approach_poses(at, frames, env.config.step_m).collect();
                 for t in 0..ROLLOUT_STEPS {
                     let before = env.pose();
                     let a = greedy(net, obs.clone(), frames, n)?;
@@ -263,13 +268,13 @@ fn rollout(
                             let ([ox, oy], r) = blk.obstacle.context("struck a block's obstacle")?;
                             let s = &mut strikes[gi];
                             s.n += 1;
-                            let visible = |p: &Pose2| in_view(camera(*p, front), [ox, oy], r, hfov);
+                            let visible = |p: &Pose2| in_view(ahead(*p, front), [ox, oy], r, hfov);
                             s.in_view += usize::from(visible(&before));
                             s.in_stack += usize::from(seen.iter().any(visible));
                             s.turned += turned;
                             s.stayed += stayed;
                             s.steps += t + 1;
-                            s.heading_deg += wrap(env.pose().yaw - at.yaw).abs().to_degrees();
+                            s.heading_deg += wrap_angle(env.pose().yaw - at.yaw).abs().to_degrees();
                         }
                         break;
                     }
@@ -305,23 +310,11 @@ struct Strikes {
     heading_deg: f64,
 }
 
-/// The camera's pose: on the robot's front, `front` ahead of its centre.
-fn camera(p: Pose2, front: f64) -> Pose2 {
-    Pose2::new(p.x + front * p.yaw.cos(), p.y + front * p.yaw.sin(), p.yaw)
-}
-
-/// An angle in (−π, π].
-fn wrap(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let w = a.rem_euclid(t);
-    if w > std::f64::consts::PI { w - t } else { w }
-}
-
 /// Whether some of the vertical cylinder at `c` (radius `r`) lies within the horizontal field
 /// `hfov` (radians) of a camera at `p` looking along its heading.
 fn in_view(p: Pose2, c: [f32; 2], r: f32, hfov: f64) -> bool {
     let (dx, dy) = (f64::from(c[0]) - p.x, f64::from(c[1]) - p.y);
     let d = dx.hypot(dy);
     let half_width = (f64::from(r) / d).min(1.0).asin();
-    wrap(dy.atan2(dx) - p.yaw).abs() - half_width < hfov / 2.0
+    wrap_angle(dy.atan2(dx) - p.yaw).abs() - half_width < hfov / 2.0
 }

@@ -192,11 +192,11 @@ fn bad_flags_are_refused_before_work() {
         mk(|a| a.obstacle_radius = Some(vec![0.2, 2.0])).contains("generic.block_m"),
         "no room in a block"
     );
-    assert!(mk(|a| a.hfov = Some(10.0)).contains("--hfov"));
-    assert!(mk(|a| a.hfov = Some(170.0)).contains("--hfov"));
-    assert!(mk(|a| a.hfov = Some(f64::NAN)).contains("--hfov"));
-    assert!(mk(|a| a.max_depth = Some(0.0)).contains("--max-depth"));
-    assert!(mk(|a| a.max_depth = Some(f32::INFINITY)).contains("--max-depth"));
+    assert!(mk(|a| a.hfov = Some(10.0)).contains("hfov_deg"));
+    assert!(mk(|a| a.hfov = Some(170.0)).contains("hfov_deg"));
+    assert!(mk(|a| a.hfov = Some(f64::NAN)).contains("hfov_deg"));
+    assert!(mk(|a| a.max_depth = Some(0.0)).contains("max_depth_m"));
+    assert!(mk(|a| a.max_depth = Some(f32::INFINITY)).contains("max_depth_m"));
     // the flags as a user types them: the policies in Table 3.1's order, each once
     let argv: Vec<String> = [
         "--tiny",

@@ -334,17 +334,12 @@ impl Plan {
             p.corridor.image = n;
             p.generic.image = n;
         }
+        // both bounded by the worlds' `validate` (`hfov_deg`, `max_depth_m`)
         if let Some(h) = args.hfov {
-            if !(h.is_finite() && h > 10.0 && h < 170.0) {
-                bail!("--hfov {h}: expected a horizontal field in degrees, in (10, 170)");
-            }
             p.corridor.hfov_deg = h;
             p.generic.hfov_deg = h;
         }
         if let Some(d) = args.max_depth {
-            if !(d.is_finite() && d > 0.0) {
-                bail!("--max-depth {d}: expected a positive depth in metres");
-            }
             p.corridor.max_depth_m = d;
             p.generic.max_depth_m = d;
         }
