@@ -16,7 +16,7 @@
 use crate::agent::{Agent, AgentError, Phase, TrainStats as StepStats, Transition};
 use crate::bounds::ConfigError;
 use crate::checkpoint::{self, CheckpointError, Sections};
-use crate::replay::{Batch, History, ReplayBuffer, ReplayParts};
+use crate::replay::{Batch, FrameParts, History, ReplayBuffer, ReplayParts};
 use crate::schedule::Schedule;
 use nets::{
     AdamConfig, AnyOptimizer, LayerSpec, Mode, NetError, Optimizer, OptimizerConfig, Sequential, Tensor,
@@ -81,6 +81,12 @@ pub struct DqnConfig {
     /// trunk per frame (`fold_time` … `unfold_time`) before the LSTM.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub obs_shape: Option<Vec<usize>>,
+    /// The observation is a stack of this many frames, oldest first, as
+    /// [`crate::wrappers::FrameStack`] gives it: the replay stores each frame once
+    /// ([`ReplayBuffer::stacked`]: this many times less memory, the same batches) and refuses an
+    /// observation that is not such a stack. `None`: whole observations. Not with `recurrent`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay_frames: Option<usize>,
     pub optimizer: OptimizerConfig,
     pub gamma: f32,
     pub batch_size: usize,
@@ -127,6 +133,7 @@ impl Default for DqnConfig {
             recurrent: None,
             layers: None,
             obs_shape: None,
+            replay_frames: None,
             optimizer: OptimizerConfig::Adam(AdamConfig { lr: 2.3e-3, ..AdamConfig::default() }),
             gamma: 0.99,
             batch_size: 64,
@@ -159,7 +166,7 @@ impl DqnConfig {
     /// the optimiser's ([`nets::OptimizerConfig::validate`]); `gamma` in [0, 1]; `batch_size`,
     /// `hidden[i]`, `recurrent.hidden`, `recurrent.seq_len`, `gradient_steps` in [1, 2^24]
     /// (`gradient_steps` may be 0: no training); `buffer_size` in [1, 2^40]; `train_freq` and
-    /// `target_update_interval` >= 1; `tau` in (0, 1]; `max_grad_norm` finite and > 0;
+    /// `target_update_interval` >= 1; `replay_frames` >= 2 and not with `recurrent`; `tau` in (0, 1]; `max_grad_norm` finite and > 0;
     /// `exploration_*` and every value of `epsilon` in [0, 1]; `eval_max_steps` in
     /// [1, [`crate::bounds::MAX_TOTAL_STEPS`]].
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -181,6 +188,16 @@ impl DqnConfig {
             count("recurrent.hidden", r.hidden as u64, 1, MAX_DIM)?;
             count("recurrent.seq_len", r.seq_len as u64, 1, MAX_DIM)?;
         }
+        if let Some(k) = self.replay_frames {
+            count("replay_frames", k as u64, 2, MAX_DIM)?;
+            if self.recurrent.is_some() {
+                return Err(ConfigError::out_of_range(
+                    "replay_frames",
+                    k,
+                    "no value with `recurrent` (a replay of stacked frames keeps no sequences)",
+                ));
+            }
+        }
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return Err(ConfigError::out_of_range("tau", self.tau, "a value in (0, 1]"));
         }
@@ -200,12 +217,14 @@ impl DqnConfig {
 
     /// Bytes the agent needs at most for `obs_dim` inputs, beyond the networks' parameters (which
     /// [`nets::Sequential::new`] checks): the full replay buffer (observation and next observation,
-    /// action, reward, flags per transition), a burst's sampled indices, and the activations and
+    /// or with `replay_frames` their newest frames, action, reward, flags per transition), a
+    /// burst's sampled indices, and the activations and
     /// gradients of a batch through the widest layer, online and target.
     pub fn memory_estimate(&self, obs_dim: usize) -> u128 {
         let (o, b) = (obs_dim as u128, self.batch_size as u128);
         let seq = self.recurrent.map_or(1, |r| r.seq_len) as u128;
-        let replay = self.buffer_size as u128 * (8 * o + 9);
+        let stored = self.replay_frames.map_or(o, |k| o / k.max(1) as u128);
+        let replay = self.buffer_size as u128 * (8 * stored + 9);
         let burst = self.gradient_steps as u128 * b * 12;
         let widest =
             self.hidden.iter().copied().chain(self.recurrent.map(|r| r.hidden)).max().unwrap_or(0) as u128;
@@ -375,9 +394,14 @@ impl Dqn {
         let mut target = online.clone();
         target.copy_from(&online)?;
         let seq_len = cfg.recurrent.map_or(1, |r| r.seq_len);
+        let replay = match cfg.replay_frames {
+            None => ReplayBuffer::new(cfg.buffer_size, obs_dim, derive_seed(seed, 2)),
+            Some(k) => ReplayBuffer::stacked(cfg.buffer_size, obs_dim, k, derive_seed(seed, 2))
+                .map_err(|e| DqnError::Config(format!("replay_frames {k}: {e}")))?,
+        };
         Ok(Dqn {
             opt: AnyOptimizer::new(&cfg.optimizer),
-            replay: ReplayBuffer::new(cfg.buffer_size, obs_dim, derive_seed(seed, 2)),
+            replay,
             rng: ChaCha8Rng::seed_from_u64(derive_seed(seed, 3)),
             cfg,
             online,
@@ -701,8 +725,13 @@ impl Agent<Vec<f32>> for Dqn {
         s.put("rng.agent", checkpoint::rng_bytes(&self.rng));
         // the observations straight from the buffer: one copy of a replay that can be gigabytes
         let rp = self.replay.to_parts_without_observations();
-        let rmeta =
+        let mut rmeta =
             serde_json::json!({"capacity": rp.capacity, "obs_dim": rp.obs_dim, "pos": rp.pos, "len": rp.len});
+        if let Some(st) = &rp.stack {
+            rmeta["frames"] = st.frames.into();
+            rmeta["pushed"] = st.pushed.into();
+            s.put("replay.frame_flags", st.flags.clone());
+        }
         s.put("replay.meta", rmeta.to_string().into_bytes());
         let (obs, next_obs) = self.replay.observations();
         s.put("replay.obs", checkpoint::f32_bytes(obs));
@@ -754,6 +783,27 @@ impl Agent<Vec<f32>> for Dqn {
             .map_err(|e| bad(format!("replay.meta: {e}")))?;
         let rn =
             |k: &str| rmeta[k].as_u64().map(|v| v as usize).ok_or_else(|| bad(format!("replay.meta.{k}")));
+        let stored_frames = if rmeta.get("frames").is_some() { rn("frames")? } else { 1 };
+        // a checkpoint of whole observations restacks into an agent that stores frames
+        if stored_frames != self.replay.frames() && stored_frames > 1 {
+            return Err(CheckpointError::Mismatch {
+                path: path.to_path_buf(),
+                msg: format!(
+                    "the checkpoint's replay stores observations as {stored_frames} frame(s) each, this agent's as {} (replay_frames)",
+                    self.replay.frames()
+                ),
+            }
+            .into());
+        }
+        let stack = if stored_frames > 1 {
+            Some(FrameParts {
+                frames: stored_frames,
+                pushed: rn("pushed")? as u64,
+                flags: s.get(path, "replay.frame_flags")?.to_vec(),
+            })
+        } else {
+            None
+        };
         let parts = ReplayParts {
             capacity: rn("capacity")?,
             obs_dim: rn("obs_dim")?,
@@ -766,8 +816,18 @@ impl Agent<Vec<f32>> for Dqn {
             rewards: f32s("replay.rewards")?,
             flags: s.get(path, "replay.flags")?.to_vec(),
             rng: checkpoint::bytes_rng(s.get(path, "rng.replay")?).ok_or_else(|| bad("rng.replay".into()))?,
+            stack,
         };
-        self.replay = ReplayBuffer::from_parts(parts).map_err(bad)?;
+        let replay = ReplayBuffer::from_parts(parts).map_err(bad)?;
+        let k = self.replay.frames();
+        self.replay = if k > 1 {
+            replay.restack(k).map_err(|e| CheckpointError::Mismatch {
+                path: path.to_path_buf(),
+                msg: format!("its replay of whole observations cannot be kept as {k}-frame stacks: {e}"),
+            })?
+        } else {
+            replay
+        };
         self.n_updates = num("n_updates")?;
         self.steps = num("steps")?;
         self.synced_at = None;

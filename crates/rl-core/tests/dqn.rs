@@ -10,7 +10,7 @@ use rl_core::dqn::{Dqn, DqnConfig, Loss, Recurrent};
 use rl_core::envs::{CartPole, GridConfig, GridWorld, Shaping};
 use rl_core::replay::{Batch, ReplayBuffer};
 use rl_core::train::{Budget, Explore, Plan, RunSummary, TrainError, evaluate, train_from};
-use rl_core::{DiscreteEncoding, DiscreteObs, Env, Schedule, TimeLimit};
+use rl_core::{DiscreteEncoding, DiscreteObs, Env, FrameStack, Schedule, TimeLimit};
 use std::path::{Path, PathBuf};
 
 type Grid = DiscreteObs<TimeLimit<GridWorld>>;
@@ -522,5 +522,190 @@ fn all_finite_matches_the_per_value_check() {
                 assert!(!all_finite(&v), "{bad} at {at} of {n}");
             }
         }
+    }
+}
+
+/// Push `n` transitions of a `k`-frame stack over CartPole (random actions, episodes also cut at
+/// random lengths of 1 to 30 steps) into every buffer of `bufs`.
+fn push_stacked_cartpole(bufs: &mut [&mut ReplayBuffer], k: usize, n: usize, seed: u64) {
+    let mut env = FrameStack::new(CartPole::v1(), k);
+    let mut state = seed;
+    let mut rnd = |m: u64| {
+        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (state >> 33) % m
+    };
+    let mut obs = env.reset(Some(seed)).unwrap();
+    let mut cut = 1 + rnd(30);
+    let mut t = 0;
+    for i in 0..n {
+        let a = rnd(2) as usize;
+        let s = env.step(a).unwrap();
+        t += 1;
+        // the last push ends its episode: the next call starts a new one
+        let truncated = s.truncated || t >= cut || i + 1 == n;
+        for b in bufs.iter_mut() {
+            b.push(&obs, a, s.reward as f32, &s.obs, s.terminated, s.terminated || truncated).unwrap();
+        }
+        obs = s.obs;
+        if s.terminated || truncated {
+            obs = env.reset(Some(rnd(1 << 30))).unwrap();
+            (cut, t) = (1 + rnd(30), 0);
+        }
+    }
+}
+
+/// A replay of stacked frames against whole observations: the same pushes (4 frames of CartPole,
+/// episodes of 1 to 30 steps, a ring of 37 transitions overwritten many times) draw the same
+/// indices and give bit-identical batches of every stored transition, at every fill level
+/// checked, with `(37 + 3) / (37 · 4)` of the observation memory; taken apart and rebuilt, the
+/// buffer is the same and goes on the same.
+#[test]
+fn stacked_replay_gives_the_batches_of_whole_observations() {
+    let (cap, k, d) = (37usize, 4usize, 4usize);
+    let mut whole = ReplayBuffer::new(cap, k * d, 3);
+    let mut stacked = ReplayBuffer::stacked(cap, k * d, k, 3).unwrap();
+    assert_eq!(stacked.frames(), k);
+    for (round, n) in [5usize, 30, 40, 200, 400].into_iter().enumerate() {
+        push_stacked_cartpole(&mut [&mut whole, &mut stacked], k, n, round as u64);
+        assert_eq!(stacked.len(), whole.len());
+        let all: Vec<usize> = (0..whole.len()).collect();
+        let (mut bw, mut bs) = (Batch::default(), Batch::default());
+        whole.gather(&all, 1, &mut bw);
+        stacked.gather(&all, 1, &mut bs);
+        whole.gather_next(&all, 1, &mut bw.next_obs);
+        stacked.gather_next(&all, 1, &mut bs.next_obs);
+        assert_eq!(bw.obs.len(), all.len() * k * d);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&bs.obs), bits(&bw.obs), "round {round}: observations");
+        assert_eq!(bits(&bs.next_obs), bits(&bw.next_obs), "round {round}: next observations");
+        assert_eq!((&bs.actions, &bs.rewards, &bs.terminated), (&bw.actions, &bw.rewards, &bw.terminated));
+        // whole observations restacked give the same batches too
+        let mut re = whole.clone().restack(k).unwrap();
+        let mut br = Batch::default();
+        re.gather(&all, 1, &mut br);
+        re.gather_next(&all, 1, &mut br.next_obs);
+        assert_eq!(bits(&br.obs), bits(&bw.obs), "round {round}: restacked observations");
+        assert_eq!(bits(&br.next_obs), bits(&bw.next_obs), "round {round}: restacked next observations");
+        let (mut x, mut y, mut z) = (Batch::default(), Batch::default(), Batch::default());
+        whole.sample(64, &mut x);
+        stacked.sample(64, &mut y);
+        re.sample(64, &mut z);
+        assert_eq!(x, y, "round {round}: sampled batches");
+        assert_eq!(x, z, "round {round}: sampled batches of the restacked buffer");
+        // and go on as the whole buffer
+        let (mut w2, mut r2) = (whole.clone(), re);
+        push_stacked_cartpole(&mut [&mut w2, &mut r2], k, 45, 99);
+        let (mut x, mut z) = (Batch::default(), Batch::default());
+        w2.sample(64, &mut x);
+        r2.sample(64, &mut z);
+        assert!(x == z, "round {round}: the restacked buffer goes on as the whole one");
+    }
+    assert_eq!(whole.observation_bytes(), 2 * cap * k * d * 4);
+    assert_eq!(stacked.observation_bytes(), 2 * (cap + k - 1) * d * 4);
+    let mut rebuilt = ReplayBuffer::from_parts(stacked.to_parts()).unwrap();
+    assert_eq!(rebuilt, stacked);
+    push_stacked_cartpole(&mut [&mut rebuilt, &mut whole], k, 50, 9);
+    let (mut x, mut y) = (Batch::default(), Batch::default());
+    whole.sample(64, &mut x);
+    rebuilt.sample(64, &mut y);
+    assert_eq!(x, y, "a rebuilt buffer goes on as the whole one");
+    // inconsistent parts are refused, naming what is wrong
+    let mut parts = stacked.to_parts();
+    parts.stack.as_mut().unwrap().flags[0] ^= 2;
+    let e = ReplayBuffer::from_parts(parts).unwrap_err();
+    assert!(e.contains("flags of slot"), "{e}");
+    // a whole buffer whose observations are not stacks is not restacked
+    let mut w = ReplayBuffer::new(4, 4, 0);
+    w.push(&[1., 2., 3., 4.], 0, 0.0, &[3., 4., 5., 6.], false, false).unwrap();
+    let e = w.restack(2).unwrap_err();
+    assert!(e.contains("slot 0") && e.contains("frame 0 of the observation"), "{e}");
+    let mut parts = stacked.to_parts();
+    parts.obs.pop();
+    assert!(ReplayBuffer::from_parts(parts).unwrap_err().contains("inconsistent"));
+}
+
+/// What is not a frame stack, or a next observation that is not its stack's successor, is refused
+/// with an error naming the frame, and leaves the buffer as it was; bad sizes are refused at
+/// construction.
+#[test]
+fn stacked_replay_refuses_what_is_not_a_stack() {
+    let mut rb = ReplayBuffer::stacked(10, 6, 3, 0).unwrap();
+    // an episode's first observation must repeat its first frame (a reset's padding)
+    let e = rb.push(&[1., 1., 1., 2., 1., 1.], 0, 0.0, &[1., 2., 1., 1., 3., 3.], false, false).unwrap_err();
+    assert!(e.contains("frame 1 of the observation"), "{e}");
+    rb.push(&[1., 1., 1., 1., 1., 1.], 0, 0.0, &[1., 1., 1., 1., 2., 2.], false, false).unwrap();
+    // the next step's older frames must be the stored newest frames
+    let e = rb.push(&[1., 1., 9., 9., 2., 2.], 0, 0.0, &[9., 9., 2., 2., 3., 3.], false, false).unwrap_err();
+    assert!(e.contains("frame 1 of the observation"), "{e}");
+    let e = rb.push(&[1., 1., 1., 1., 2., 2.], 0, 0.0, &[1., 1., 7., 7., 3., 3.], false, false).unwrap_err();
+    assert!(e.contains("frame 1 of the next observation is not frame 2"), "{e}");
+    assert_eq!(rb.len(), 1, "refused pushes leave the buffer unchanged");
+    rb.push(&[1., 1., 1., 1., 2., 2.], 0, 0.0, &[1., 1., 2., 2., 3., 3.], false, true).unwrap();
+    // after an episode end, a new stack starts
+    rb.push(&[5., 5., 5., 5., 5., 5.], 1, 0.0, &[5., 5., 5., 5., 6., 6.], false, false).unwrap();
+    let mut b = Batch::default();
+    rb.gather(&[0, 1, 2], 1, &mut b);
+    assert_eq!(b.obs, [[1.; 6], [1., 1., 1., 1., 2., 2.], [5.; 6]].concat());
+    for (cap, dim, k) in [(10, 6, 1), (10, 7, 3), (10, 0, 2)] {
+        assert!(ReplayBuffer::stacked(cap, dim, k, 0).unwrap_err().contains("frames"));
+    }
+}
+
+fn stacked_cfg(frames: Option<usize>) -> DqnConfig {
+    DqnConfig { buffer_size: 150, replay_frames: frames, ..cartpole_cfg() }
+}
+
+fn stacked_run(cfg: DqnConfig, out: &Path, run: &Run, resume: Option<&Path>, stop: u64) -> Vec<f32> {
+    let mut env = FrameStack::new(CartPole::v1(), 3);
+    let eval = FrameStack::new(CartPole::v1(), 3);
+    let mut agent = Dqn::new(12, 2, cfg, 9).unwrap();
+    run_dqn(&mut agent, &mut env, eval, run, out, resume, stop).unwrap();
+    agent.online.params().to_vec()
+}
+
+/// DQN on 3 stacked CartPole frames learns the same weights, bit for bit, whether its replay
+/// (150 transitions, overwritten ten times) keeps whole observations or each frame once; a run
+/// stopped after its checkpoint and resumed ends with the same weights; a checkpoint of one
+/// storage is refused by an agent of the other; `replay_frames` is checked.
+#[test]
+fn stacked_replay_trains_as_whole_observations_and_resumes() {
+    let run = Run { checkpoint_every: 700, ..quiet(1500, 4) };
+    let (a, b, c) = (tmp("stack-a"), tmp("stack-b"), tmp("stack-c"));
+    let whole = stacked_run(stacked_cfg(None), &a, &run, None, u64::MAX);
+    let frames = stacked_run(stacked_cfg(Some(3)), &b, &run, None, u64::MAX);
+    assert_eq!(whole, frames);
+    stacked_run(stacked_cfg(Some(3)), &c, &run, None, 1000);
+    let kept = tmp("stack-ckpt");
+    std::fs::create_dir_all(&kept).unwrap();
+    std::fs::copy(c.join("checkpoint.bin"), kept.join("at700.bin")).unwrap();
+    let resumed = stacked_run(stacked_cfg(Some(3)), &c, &run, Some(&kept.join("at700.bin")), u64::MAX);
+    assert_eq!(resumed, frames, "resumed weights equal the uninterrupted run's");
+    let mut agent = Dqn::new(12, 2, stacked_cfg(None), 9).unwrap();
+    let sections = rl_core::checkpoint::Sections::read(&kept.join("at700.bin")).unwrap();
+    let e = agent.load(&sections, &kept.join("at700.bin")).unwrap_err();
+    assert!(e.to_string().contains("3 frame(s) each, this agent's as 1"), "{e}");
+    // a checkpoint of whole observations is restacked by an agent that stores frames
+    let d = tmp("stack-d");
+    stacked_run(stacked_cfg(None), &d, &run, None, 1000);
+    let path = d.join("checkpoint.bin");
+    let sections = rl_core::checkpoint::Sections::read(&path).unwrap();
+    let mut whole_agent = Dqn::new(12, 2, stacked_cfg(None), 9).unwrap();
+    whole_agent.load(&sections, &path).unwrap();
+    let mut frames_agent = Dqn::new(12, 2, stacked_cfg(Some(3)), 9).unwrap();
+    frames_agent.load(&sections, &path).unwrap();
+    assert_eq!(frames_agent.replay.frames(), 3);
+    assert_eq!(frames_agent.replay.len(), 150);
+    let (mut x, mut y) = (Batch::default(), Batch::default());
+    whole_agent.replay.sample(100, &mut x);
+    frames_agent.replay.sample(100, &mut y);
+    assert_eq!(x, y);
+    for (frames, recurrent) in [(Some(1), None), (Some(3), Some(Recurrent { hidden: 4, seq_len: 2 }))] {
+        let e = Dqn::new(12, 2, DqnConfig { recurrent, ..stacked_cfg(frames) }, 9).unwrap_err();
+        assert!(e.to_string().contains("replay_frames"), "{e}");
+    }
+    let e = Dqn::new(10, 2, stacked_cfg(Some(3)), 9).unwrap_err();
+    assert!(e.to_string().contains("replay_frames 3"), "{e}");
+    for p in [a, b, c, d, kept] {
+        let _ = std::fs::remove_dir_all(p);
     }
 }

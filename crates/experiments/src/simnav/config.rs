@@ -442,6 +442,8 @@ impl Plan {
             dueling,
             layers: Some(layers),
             obs_shape: Some(vec![f, n, n]),
+            // each depth frame once in replay (the same batches, a quarter of the memory at 4)
+            replay_frames: (f > 1).then_some(f),
             eval_max_steps: self.eval_steps as u64,
             ..self.dqn.clone()
         })
