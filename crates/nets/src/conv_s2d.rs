@@ -119,6 +119,7 @@ fn space_to_depth_samples(g: &S2dGeo, x: &[f32], b0: usize, b1: usize, s: &mut [
     prow.clear();
     prow.resize(ws * sw, 0.0);
     let inside = g.w.min(ws * sw - pw.min(ws * sw)); // input columns that land in the rows
+    let wide = wide_deal(simd::level());
     for b in b0..b1 {
         for c in 0..g.cin {
             let plane = &x[(b * g.cin + c) * g.h * g.w..(b * g.cin + c + 1) * g.h * g.w];
@@ -141,8 +142,8 @@ fn space_to_depth_samples(g: &S2dGeo, x: &[f32], b0: usize, b1: usize, s: &mut [
                         &prow[..]
                     };
                     match sw {
-                        4 => deal::<4>(src, s, top, ld, ws),
-                        2 => deal::<2>(src, s, top, ld, ws),
+                        4 => deal::<4>(wide, src, s, top, ld, ws),
+                        2 => deal::<2>(wide, src, s, top, ld, ws),
                         _ => {
                             for e in 0..sw {
                                 let dst = &mut s[top + e * ld..top + e * ld + ws];
@@ -158,11 +159,19 @@ fn space_to_depth_samples(g: &S2dGeo, x: &[f32], b0: usize, b1: usize, s: &mut [
     }
 }
 
+/// Whether [`deal`] may take its AVX-512 blocks at level `lv` (checked once per rearrangement,
+/// not per row: the feature check is not free).
+fn wide_deal(lv: simd::Level) -> bool {
+    lv >= simd::Level::Avx512 && simd::Level::Avx512.supported()
+}
+
 /// `s[top + e·ld + X] = prow[X·SW + e]` for `e < SW`, `X < ws`: one pass over `prow`, each
 /// group of `SW` values dealt to the `SW` rows (a pass per row read `prow` value by value, ≈ 3 %
-/// of the simnav step).
+/// of the simnav step). With `SW == 4`, blocks of 16 groups by AVX-512 permutes when `wide`
+/// ([`wide_deal`], [`deal4_avx512`]), then blocks of 4 by SSE transposes, then value by value:
+/// moves only, the same bits either way.
 #[inline(always)]
-fn deal<const SW: usize>(prow: &[f32], s: &mut [f32], top: usize, ld: usize, ws: usize) {
+fn deal<const SW: usize>(wide: bool, prow: &[f32], s: &mut [f32], top: usize, ld: usize, ws: usize) {
     let mut rows: [&mut [f32]; SW] = std::array::from_fn(|_| <&mut [f32]>::default());
     let mut rest = &mut s[top..];
     for (e, row) in rows.iter_mut().enumerate() {
@@ -176,10 +185,17 @@ fn deal<const SW: usize>(prow: &[f32], s: &mut [f32], top: usize, ld: usize, ws:
         // blocks of 4 groups as 4 × 4 transposes in SSE registers (the x86-64 baseline, so no
         // level to choose; the compiler kept the scalar moves)
         use std::arch::x86_64::*;
-        full = ws / 4 * 4;
         let [r0, r1, r2, r3] = &mut rows[..] else { unreachable!("SW == 4") };
-        for (xb, q) in prow[..full * 4].chunks_exact(16).enumerate() {
-            let x = xb * 4;
+        let wide = if wide {
+            // SAFETY: `wide` comes from `wide_deal`, whose `supported()` checked that the CPU has
+            // AVX-512F; `prow` holds at least `4·ws` values (the caller's row) and each row `ws`.
+            unsafe { deal4_avx512(&prow[..ws * 4], [&mut **r0, &mut **r1, &mut **r2, &mut **r3]) }
+        } else {
+            0
+        };
+        full = ws / 4 * 4;
+        for (xb, q) in prow[wide * 4..full * 4].chunks_exact(16).enumerate() {
+            let x = wide + xb * 4;
             let (d0, d1, d2, d3) =
                 (&mut r0[x..x + 4], &mut r1[x..x + 4], &mut r2[x..x + 4], &mut r3[x..x + 4]);
             // SAFETY: SSE is part of the x86-64 baseline; `q` holds 16 values, each `d*` 4.
@@ -204,6 +220,48 @@ fn deal<const SW: usize>(prow: &[f32], s: &mut [f32], top: usize, ld: usize, ws:
             rows[e][x] = prow[x * SW + e];
         }
     }
+}
+
+/// The blocks of 16 groups of [`deal::<4>`]: `rows[e][X] = prow[4·X + e]` for `X` below the
+/// largest multiple of 16 at most `ws = prow.len() / 4`, which it returns. 64 values (16 groups)
+/// per block: four loads, two rounds of four two-source permutes (pairs `e = 0, 1` and `2, 3` of
+/// eight groups, then the even and odd values of two such), four stores.
+///
+/// # Safety
+///
+/// The CPU has AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn deal4_avx512(prow: &[f32], rows: [&mut [f32]; 4]) -> usize {
+    use std::arch::x86_64::*;
+    let ws = prow.len() / 4;
+    let full = ws / 16 * 16;
+    assert!(rows.iter().all(|r| r.len() >= full));
+    const PAIRS_LO: [i32; 16] = [0, 1, 4, 5, 8, 9, 12, 13, 16, 17, 20, 21, 24, 25, 28, 29];
+    const PAIRS_HI: [i32; 16] = [2, 3, 6, 7, 10, 11, 14, 15, 18, 19, 22, 23, 26, 27, 30, 31];
+    const EVEN: [i32; 16] = [0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30];
+    const ODD: [i32; 16] = [1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31];
+    // SAFETY: the index arrays hold 16 i32 each (unaligned loads); `prow` holds `4·ws ≥ 4·full`
+    // values, read 64 at a time below `4·full`; each row holds at least `full` values (asserted),
+    // written 16 at a time below `full`.
+    unsafe {
+        let ld = |a: &[i32; 16]| _mm512_loadu_si512(a.as_ptr().cast());
+        let (lo, hi, even, odd) = (ld(&PAIRS_LO), ld(&PAIRS_HI), ld(&EVEN), ld(&ODD));
+        let p = prow.as_ptr();
+        for x in (0..full).step_by(16) {
+            let q = p.add(4 * x);
+            let (a, b) = (_mm512_loadu_ps(q), _mm512_loadu_ps(q.add(16)));
+            let (c, d) = (_mm512_loadu_ps(q.add(32)), _mm512_loadu_ps(q.add(48)));
+            // (e0, e1) and (e2, e3) of groups x..x+8 and x+8..x+16
+            let (ab01, ab23) = (_mm512_permutex2var_ps(a, lo, b), _mm512_permutex2var_ps(a, hi, b));
+            let (cd01, cd23) = (_mm512_permutex2var_ps(c, lo, d), _mm512_permutex2var_ps(c, hi, d));
+            _mm512_storeu_ps(rows[0].as_mut_ptr().add(x), _mm512_permutex2var_ps(ab01, even, cd01));
+            _mm512_storeu_ps(rows[1].as_mut_ptr().add(x), _mm512_permutex2var_ps(ab01, odd, cd01));
+            _mm512_storeu_ps(rows[2].as_mut_ptr().add(x), _mm512_permutex2var_ps(ab23, even, cd23));
+            _mm512_storeu_ps(rows[3].as_mut_ptr().add(x), _mm512_permutex2var_ps(ab23, odd, cd23));
+        }
+    }
+    full
 }
 
 /// `s[depth · ld]` = the space-to-depth rearrangement of `x` (`[batch, cin, h, w]`), zero where
@@ -386,20 +444,7 @@ fn shift_sums(
     let (ws, ow) = (g.ws(), g.ow);
     if fused && (g.r, g.t) == (2, 2) {
         let zr: [&[f32]; 4] = std::array::from_fn(|pq| &z[start(pq / 2, pq % 2)..]);
-        for (oy, orow) in out.chunks_exact_mut(ow).enumerate() {
-            let r = oy * ws;
-            let (z0, z1, z2, z3) =
-                (&zr[0][r..r + ow], &zr[1][r..r + ow], &zr[2][r..r + ow], &zr[3][r..r + ow]);
-            if relu {
-                for (x, v) in orow.iter_mut().enumerate() {
-                    *v = (z0[x] + z1[x] + z2[x] + z3[x] + bias).max(0.0);
-                }
-            } else {
-                for (x, v) in orow.iter_mut().enumerate() {
-                    *v = z0[x] + z1[x] + z2[x] + z3[x] + bias;
-                }
-            }
-        }
+        sum4_plane(out, zr, ws, ow, bias, relu);
         return;
     }
     for p in 0..g.r {
@@ -419,6 +464,42 @@ fn shift_sums(
         out.iter_mut().for_each(|v| *v = (*v + bias).max(0.0));
     } else {
         out.iter_mut().for_each(|v| *v += bias);
+    }
+}
+
+/// `v[x] = a[x] + b[x] + c[x] + d[x] + bias` (in that order), then with `relu` `max(·, 0)`, for
+/// the `N` values from `x` on (unrolled, so that a run is a few vector operations).
+#[inline(always)]
+fn sum4_run<const N: usize>(v: &mut [f32], [a, b, c, d]: &[&[f32]; 4], x: usize, bias: f32, relu: bool) {
+    let (v, a, b, c, d) = (&mut v[x..x + N], &a[x..x + N], &b[x..x + N], &c[x..x + N], &d[x..x + N]);
+    for i in 0..N {
+        let t = a[i] + b[i] + c[i] + d[i] + bias;
+        v[i] = if relu { t.max(0.0) } else { t };
+    }
+}
+
+simd::multiversion! {
+    /// The fused shift sums of [`shift_sums`] over one `oh × ow` plane `out`: row `oy` from the
+    /// four runs of `zr` at `oy·ws`, by runs of 16, then 4, then single values (each value's sum
+    /// in the same order: the same bits at every level).
+    fn sum4_plane / sum4_plane_at(out: &mut [f32], zr: [&[f32]; 4], ws: usize, ow: usize, bias: f32, relu: bool) {
+        for (oy, orow) in out.chunks_exact_mut(ow).enumerate() {
+            let r = oy * ws;
+            let z = [&zr[0][r..r + ow], &zr[1][r..r + ow], &zr[2][r..r + ow], &zr[3][r..r + ow]];
+            let mut x = 0;
+            while x + 16 <= ow {
+                sum4_run::<16>(orow, &z, x, bias, relu);
+                x += 16;
+            }
+            while x + 4 <= ow {
+                sum4_run::<4>(orow, &z, x, bias, relu);
+                x += 4;
+            }
+            while x < ow {
+                sum4_run::<1>(orow, &z, x, bias, relu);
+                x += 1;
+            }
+        }
     }
 }
 
@@ -818,11 +899,14 @@ mod tests {
     /// `depth_to_space` is the transpose of `space_to_depth`: `⟨S(x), v⟩ = ⟨x, Sᵀ(v)⟩` on a
     /// padded, non-square geometry (each input value lands in exactly one place, or none).
     /// The one-pass `deal` gives the bits of the row-by-row copy it replaced, for both
-    /// monomorphised strides, rows of `S` wider than the grid row and a source longer than needed.
+    /// monomorphised strides, rows of `S` wider than the grid row and a source longer than needed,
+    /// grid rows of one and two 16-group blocks and remainders, at every SIMD level.
     #[test]
     fn deal_matches_the_row_by_row_copy() {
         let mut seed = 11u64;
-        for &(sw, ws, ld) in &[(4usize, 21usize, 30usize), (2, 7, 7), (4, 1, 5), (2, 13, 40)] {
+        for &(sw, ws, ld) in
+            &[(4usize, 21usize, 30usize), (2, 7, 7), (4, 1, 5), (2, 13, 40), (4, 37, 40), (4, 16, 16)]
+        {
             let prow: Vec<f32> = (0..ws * sw + 3).map(|_| crate::gemm::lcg(&mut seed)).collect();
             let top = 3;
             let len = top + (sw - 1) * ld + ws + 2;
@@ -833,18 +917,21 @@ mod tests {
                     want[top + e * ld + x] = prow[x * sw + e];
                 }
             }
-            let mut got = s0.clone();
-            match sw {
-                4 => deal::<4>(&prow, &mut got, top, ld, ws),
-                _ => deal::<2>(&prow, &mut got, top, ld, ws),
+            for lv in simd::levels() {
+                let mut got = s0.clone();
+                match sw {
+                    4 => deal::<4>(wide_deal(lv), &prow, &mut got, top, ld, ws),
+                    _ => deal::<2>(wide_deal(lv), &prow, &mut got, top, ld, ws),
+                }
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "sw {sw} ws {ws} ld {ld} at {lv}");
             }
-            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&got), bits(&want), "sw {sw} ws {ws} ld {ld}");
         }
     }
 
     /// The fused four-shift sum gives the bits of the pass-per-shift loop on the simnav geometry
-    /// (random values, signed zeros, infinities and NaN among them).
+    /// (random values, signed zeros, infinities and NaN among them), with and without the ReLU,
+    /// at every SIMD level.
     #[test]
     fn fused_shift_sums_match_the_general_loop() {
         let g = S2dGeo::new(4, 16, [8, 8], [4, 4], [0, 0], 3, [84, 84], [20, 20]).expect("simnav");
@@ -862,12 +949,17 @@ mod tests {
             .collect();
         for (b, o, bias) in [(0usize, 0usize, 0.25f32), (1, 7, -0.0), (2, 15, 3.5)] {
             let start = |p: usize, q: usize| ((p * 2 + q) * g.cout + o) * m + b * hw + g.shift(p, q);
-            let mut want = vec![0.0f32; g.oh * g.ow];
-            let mut got = vec![1.0f32; g.oh * g.ow];
-            shift_sums(&g, &z, start, bias, &mut want, false, false);
-            shift_sums(&g, &z, start, bias, &mut got, true, false);
-            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&got), bits(&want), "sample {b} output {o}");
+            for relu in [false, true] {
+                let mut want = vec![0.0f32; g.oh * g.ow];
+                shift_sums(&g, &z, start, bias, &mut want, false, relu);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                for lv in simd::levels() {
+                    let mut got = vec![1.0f32; g.oh * g.ow];
+                    let zr: [&[f32]; 4] = std::array::from_fn(|pq| &z[start(pq / 2, pq % 2)..]);
+                    sum4_plane_at(lv, &mut got, zr, g.ws(), g.ow, bias, relu);
+                    assert_eq!(bits(&got), bits(&want), "sample {b} output {o} relu {relu} at {lv}");
+                }
+            }
         }
     }
 
