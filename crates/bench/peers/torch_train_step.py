@@ -2,7 +2,12 @@
 network shapes that perf writes to a JSON file (the `nets` crate's LayerSpec format), on the CPU with
 one thread. Prints one JSON line per shape: {"name", "median_ms", "repeats", "calls"}.
 
-usage: torch_train_step.py SHAPES.json [--quick]
+With --serve (what perf uses: rounds alternating with its own, see docs/PERFORMANCE.md) it builds
+every shape's network and warms it up, prints {"ready": true}, then answers each stdin line
+"NAME SECONDS" by running whole steps of that shape for at least SECONDS and printing
+{"name", "calls", "s_per_call"}; "quit" or the end of stdin ends it.
+
+usage: torch_train_step.py SHAPES.json [--quick] [--serve]
 """
 import json
 import sys
@@ -67,27 +72,65 @@ def median(v):
     return s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
 
 
+def make_step(sh):
+    """One train step of shape `sh` on a fixed batch (forward, MSE, zero_grad, backward, Adam)."""
+    net = nn.Sequential(*[layer(s) for s in sh["layers"]])
+    net.train()
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    x = torch.rand([sh["batch"], *sh["input"]]) * 2 - 1
+    with torch.no_grad():
+        y = torch.rand_like(net(x)) * 2 - 1
+
+    def step():
+        out = net(x)
+        loss = nn.functional.mse_loss(out, y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    return step
+
+
+def serve(shapes, warmup_s):
+    steps = {}
+    for sh in shapes:
+        step = make_step(sh)
+        t = time.perf_counter()
+        while time.perf_counter() - t < warmup_s:
+            step()
+        steps[sh["name"]] = step
+    print(json.dumps({"ready": True}), flush=True)
+    for line in sys.stdin:
+        parts = line.split()
+        if not parts or parts[0] == "quit":
+            break
+        if len(parts) != 2 or parts[0] not in steps:
+            print(json.dumps({"error": f"expected 'NAME SECONDS' with a known shape, got {line.strip()!r}"}),
+                  flush=True)
+            continue
+        step, seconds = steps[parts[0]], float(parts[1])
+        calls = 0
+        t = time.perf_counter()
+        while True:
+            step()
+            calls += 1
+            el = time.perf_counter() - t
+            if el >= seconds:
+                break
+        print(json.dumps({"name": parts[0], "calls": calls, "s_per_call": el / calls}), flush=True)
+
+
 def main():
     if len(sys.argv) < 2:
         raise SystemExit(__doc__)
     quick = "--quick" in sys.argv[2:]
     warmup_s, repeats, min_repeat_s = (0.05, 5, 0.02) if quick else (0.3, 15, 0.1)
     shapes = json.load(open(sys.argv[1]))
+    if "--serve" in sys.argv[2:]:
+        serve(shapes, warmup_s)
+        return
     for sh in shapes:
-        net = nn.Sequential(*[layer(s) for s in sh["layers"]])
-        net.train()
-        opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-        x = torch.rand([sh["batch"], *sh["input"]]) * 2 - 1
-        with torch.no_grad():
-            y = torch.rand_like(net(x)) * 2 - 1
-
-        def step():
-            out = net(x)
-            loss = nn.functional.mse_loss(out, y)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-
+        step = make_step(sh)
         t = time.perf_counter()
         step()
         first = max(time.perf_counter() - t, 1e-9)

@@ -196,6 +196,20 @@ impl Figure {
         };
         self.peer = Some(peer.into());
         self.peer_value = Some(round_sig(peer_value, 5));
+        self.set_ratio(ratio);
+    }
+
+    /// Attaches a peer measured in rounds alternating with ours (see `peers::paired_torch`):
+    /// `peer_value` is the peer's median over the rounds, `ratio` the median of the rounds' own
+    /// ratios (peer time over ours, each pair taken moments apart), listed in `paired_ratios`.
+    pub fn set_paired_peer(&mut self, peer: &str, peer_value: f64, ratios: &[f64]) {
+        self.set_peer(peer, peer_value);
+        self.set_ratio(timing::median(ratios));
+        let listed: Vec<f64> = ratios.iter().map(|&r| round_sig(r, 3)).collect();
+        self.extra.insert("paired_ratios".into(), listed.into());
+    }
+
+    fn set_ratio(&mut self, ratio: f64) {
         self.ratio = Some(round_sig(ratio, 4));
         if let Some(g) = &self.goal
             && let Some(x) = g.strip_prefix("ratio >= ").and_then(|x| x.parse::<f64>().ok())
@@ -577,4 +591,23 @@ pub fn run(quick: bool, peers: bool, only: &[String]) -> Result<()> {
     out.write_all(text.as_bytes()).context("writing to stdout")?;
     eprintln!("perf: {} figures written to {}", figs.len(), path.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A paired peer's ratio is the median of the rounds' ratios (not the peer's median over our
+    /// main value), and the goal is judged on it.
+    #[test]
+    fn a_paired_ratio_is_the_median_of_the_rounds() {
+        let fig = || Figure::from_seconds("nets/x", "µs", 10e-6, 1).with_goal(Goal::RatioAtLeast(2.0));
+        let mut f = fig();
+        f.set_paired_peer("torch", 30.0, &[1.9, 2.4, 2.1]);
+        assert_eq!((f.peer_value, f.ratio, f.goal_met), (Some(30.0), Some(2.1), Some(true)));
+        assert_eq!(f.extra["paired_ratios"], serde_json::json!([1.9, 2.4, 2.1]));
+        let mut f = fig();
+        f.set_paired_peer("torch", 30.0, &[1.5, 3.0, 1.9, 1.8]);
+        assert_eq!((f.ratio, f.goal_met), (Some(1.85), Some(false)), "peer_value / value would say 3");
+    }
 }

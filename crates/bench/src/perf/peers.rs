@@ -19,10 +19,11 @@
 //! lenses with pixel noise: the same image sizes and a scene of the same size, not the same pixels.
 
 use super::Figure;
-use super::work::{CalibWork, NetShape, StereoWork};
+use super::work::{CalibWork, NetShape, NetStep, StereoWork};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::Instant;
 
 fn peers_dir() -> PathBuf {
     super::workspace_root().join("crates/bench/peers")
@@ -90,6 +91,112 @@ pub fn json_lines(py: &Path, script: &Path, args: &[String]) -> Result<Vec<serde
         bail!("{} printed no JSON line; stdout: {text}", script.display());
     }
     Ok(v)
+}
+
+/// Rounds of the paired nets measurement and the seconds each side runs per round.
+fn paired_plan(quick: bool) -> (usize, f64) {
+    if quick { (3, 0.05) } else { (9, 0.3) }
+}
+
+/// Our train steps of `st` for at least `secs` seconds on the calling thread: seconds per call.
+fn time_ours(st: &mut NetStep, secs: f64) -> Result<f64> {
+    let t = Instant::now();
+    let mut calls = 0u32;
+    loop {
+        std::hint::black_box(st.step()?);
+        calls += 1;
+        let el = t.elapsed().as_secs_f64();
+        if el >= secs {
+            return Ok(el / f64::from(calls));
+        }
+    }
+}
+
+/// PyTorch's train steps on the nets shapes, measured in rounds paired with ours, so that a slow
+/// spell of a shared machine falls on both sides of a ratio rather than on one figure: the peer
+/// script serves steps on request (`torch_train_step.py --serve`, one thread); per shape, after a
+/// warm-up of ours, each of [`paired_plan`]'s rounds times ours and PyTorch's for about the same
+/// seconds each, back to back (the order swapped every other round). The figure keeps its own
+/// value (the main measurement); `peer_value` is PyTorch's median per-call time over the rounds
+/// and `ratio` the median of the rounds' ratios, listed in `paired_ratios`.
+fn paired_torch(
+    py: &Path,
+    shapes_path: &Path,
+    shapes: &[NetShape],
+    quick: bool,
+    label: &str,
+    figs: &mut [Figure],
+) -> Result<()> {
+    use std::io::{BufRead, BufReader, Write};
+    let script = peers_dir().join("torch_train_step.py");
+    tracing::info!("peer: {} {} --serve", script.display(), shapes_path.display());
+    let mut cmd = Command::new(py);
+    cmd.arg(&script).arg(shapes_path).arg("--serve");
+    if quick {
+        cmd.arg("--quick");
+    }
+    let mut child = cmd
+        .env("OMP_NUM_THREADS", "1")
+        .env("MKL_NUM_THREADS", "1")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("running {} {}", py.display(), script.display()))?;
+    let (Some(mut to_peer), Some(from)) = (child.stdin.take(), child.stdout.take()) else {
+        bail!("{}: no pipes to the peer", script.display());
+    };
+    let mut from = BufReader::new(from);
+    let mut read = |what: &str| -> Result<serde_json::Value> {
+        let mut line = String::new();
+        loop {
+            line.clear();
+            if from.read_line(&mut line)? == 0 {
+                bail!("{} ended while perf waited for {what} (its error is above)", script.display());
+            }
+            if line.trim_start().starts_with('{') {
+                let v: serde_json::Value = serde_json::from_str(&line)
+                    .with_context(|| format!("{}: a line that is not JSON: {line}", script.display()))?;
+                if let Some(e) = v.get("error") {
+                    bail!("{}: {e}", script.display());
+                }
+                return Ok(v);
+            }
+        }
+    };
+    read("its networks to be ready")?;
+    let (rounds, secs) = paired_plan(quick);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().context("building a rayon pool")?;
+    for sh in shapes {
+        let mut st = NetStep::new(sh)?;
+        pool.install(|| time_ours(&mut st, secs))?;
+        let (mut ours, mut peer) = (Vec::with_capacity(rounds), Vec::with_capacity(rounds));
+        for r in 0..rounds {
+            let mut theirs = || -> Result<f64> {
+                writeln!(to_peer, "{} {secs}", sh.name)?;
+                to_peer.flush()?;
+                num(&read(&format!("a {} round", sh.name))?, "s_per_call", "torch peer")
+            };
+            if r % 2 == 0 {
+                ours.push(pool.install(|| time_ours(&mut st, secs))?);
+                peer.push(theirs()?);
+            } else {
+                peer.push(theirs()?);
+                ours.push(pool.install(|| time_ours(&mut st, secs))?);
+            }
+        }
+        let ratios: Vec<f64> = peer.iter().zip(&ours).map(|(p, o)| p / o).collect();
+        tracing::info!("{}: PyTorch / ours per round {ratios:.3?}", sh.name);
+        let f = find(figs, &format!("nets/train_step/{}", sh.name))?;
+        let peer_value = super::timing::median(&peer) / super::time_unit(&f.unit).unwrap_or(1e-6);
+        f.set_paired_peer(label, peer_value, &ratios);
+    }
+    writeln!(to_peer, "quit").ok();
+    drop(to_peer);
+    let status = child.wait().with_context(|| format!("waiting for {}", script.display()))?;
+    if !status.success() {
+        bail!("{} failed ({status})", script.display());
+    }
+    Ok(())
 }
 
 fn num(v: &serde_json::Value, key: &str, what: &str) -> Result<f64> {
@@ -235,18 +342,12 @@ pub fn run_all(quick: bool, dir: &Path, work: &PeerWork<'_>, figs: &mut Vec<Figu
     let v = |k: &str| ver.get(k).and_then(|x| x.as_str()).unwrap_or("?").to_string();
     let q: Vec<String> = if quick { vec!["--quick".into()] } else { vec![] };
 
-    // PyTorch train steps on the same shapes
+    // PyTorch train steps on the same shapes, in rounds alternating with ours
     if !shapes.is_empty() {
         let shapes_path = dir.join("nets_shapes.json");
         rl_core::checkpoint::write_atomic(&shapes_path, serde_json::to_string_pretty(&shapes)?.as_bytes())?;
-        let mut args = vec![shapes_path.display().to_string()];
-        args.extend(q.iter().cloned());
         let torch = format!("pytorch-{}", v("torch"));
-        for line in json_lines(&py, &peers_dir().join("torch_train_step.py"), &args)? {
-            let name = line.get("name").and_then(|x| x.as_str()).context("torch peer: line without name")?;
-            let ms = num(&line, "median_ms", "torch peer")?;
-            find(figs, &format!("nets/train_step/{name}"))?.set_peer(&torch, ms * 1e3);
-        }
+        paired_torch(&py, &shapes_path, shapes, quick, &torch, figs)?;
     }
 
     // OpenCV on the same pairs
