@@ -166,9 +166,9 @@ impl DqnConfig {
     /// the optimiser's ([`nets::OptimizerConfig::validate`]); `gamma` in [0, 1]; `batch_size`,
     /// `hidden[i]`, `recurrent.hidden`, `recurrent.seq_len`, `gradient_steps` in [1, 2^24]
     /// (`gradient_steps` may be 0: no training); `buffer_size` in [1, 2^40]; `train_freq` and
-    /// `target_update_interval` >= 1; `replay_frames` >= 2 and not with `recurrent`; `tau` in (0, 1]; `max_grad_norm` finite and > 0;
-    /// `exploration_*` and every value of `epsilon` in [0, 1]; `eval_max_steps` in
-    /// [1, [`crate::bounds::MAX_TOTAL_STEPS`]].
+    /// `target_update_interval` >= 1; `replay_frames` >= 2 and not with `recurrent`; `tau` in
+    /// (0, 1]; `max_grad_norm` finite and > 0; `exploration_*` and every value of `epsilon` in
+    /// [0, 1]; `eval_max_steps` in [1, [`crate::bounds::MAX_TOTAL_STEPS`]].
     pub fn validate(&self) -> Result<(), ConfigError> {
         use crate::bounds::{count, probability_schedule, unit};
         self.optimizer.validate().map_err(|e| match e {
@@ -218,8 +218,8 @@ impl DqnConfig {
     /// Bytes the agent needs at most for `obs_dim` inputs, beyond the networks' parameters (which
     /// [`nets::Sequential::new`] checks): the full replay buffer (observation and next observation,
     /// or with `replay_frames` their newest frames, action, reward, flags per transition), a
-    /// burst's sampled indices, and the activations and
-    /// gradients of a batch through the widest layer, online and target.
+    /// burst's sampled indices, and the activations and gradients of a batch through the widest
+    /// layer, online and target.
     pub fn memory_estimate(&self, obs_dim: usize) -> u128 {
         let (o, b) = (obs_dim as u128, self.batch_size as u128);
         let seq = self.recurrent.map_or(1, |r| r.seq_len) as u128;
