@@ -200,10 +200,12 @@ impl Figure {
     }
 
     /// Attaches a peer measured in rounds alternating with ours (see `peers::paired_torch`):
-    /// `peer_value` is the peer's median over the rounds, `ratio` the median of the rounds' own
-    /// ratios (peer time over ours, each pair taken moments apart), listed in `paired_ratios`.
-    pub fn set_paired_peer(&mut self, peer: &str, peer_value: f64, ratios: &[f64]) {
+    /// `peer_value` is the peer's median over the rounds and `paired_value` ours (both in the
+    /// figure's unit), `ratio` the median of the rounds' own ratios (peer time over ours, each
+    /// pair taken moments apart), listed in `paired_ratios`.
+    pub fn set_paired_peer(&mut self, peer: &str, peer_value: f64, paired_value: f64, ratios: &[f64]) {
         self.set_peer(peer, peer_value);
+        self.extra.insert("paired_value".into(), round_sig(paired_value, 5).into());
         self.set_ratio(timing::median(ratios));
         let listed: Vec<f64> = ratios.iter().map(|&r| round_sig(r, 3)).collect();
         self.extra.insert("paired_ratios".into(), listed.into());
@@ -603,11 +605,11 @@ mod tests {
     fn a_paired_ratio_is_the_median_of_the_rounds() {
         let fig = || Figure::from_seconds("nets/x", "µs", 10e-6, 1).with_goal(Goal::RatioAtLeast(2.0));
         let mut f = fig();
-        f.set_paired_peer("torch", 30.0, &[1.9, 2.4, 2.1]);
+        f.set_paired_peer("torch", 30.0, 14.0, &[1.9, 2.4, 2.1]);
         assert_eq!((f.peer_value, f.ratio, f.goal_met), (Some(30.0), Some(2.1), Some(true)));
         assert_eq!(f.extra["paired_ratios"], serde_json::json!([1.9, 2.4, 2.1]));
         let mut f = fig();
-        f.set_paired_peer("torch", 30.0, &[1.5, 3.0, 1.9, 1.8]);
+        f.set_paired_peer("torch", 30.0, 16.0, &[1.5, 3.0, 1.9, 1.8]);
         assert_eq!((f.ratio, f.goal_met), (Some(1.85), Some(false)), "peer_value / value would say 3");
     }
 }

@@ -117,8 +117,8 @@ fn time_ours(st: &mut NetStep, secs: f64) -> Result<f64> {
 /// script serves steps on request (`torch_train_step.py --serve`, one thread); per shape, after a
 /// warm-up of ours, each of [`paired_plan`]'s rounds times ours and PyTorch's for about the same
 /// seconds each, back to back (the order swapped every other round). The figure keeps its own
-/// value (the main measurement); `peer_value` is PyTorch's median per-call time over the rounds
-/// and `ratio` the median of the rounds' ratios, listed in `paired_ratios`.
+/// value (the main measurement); `peer_value` is PyTorch's median per-call time over the rounds,
+/// `paired_value` ours, and `ratio` the median of the rounds' ratios, listed in `paired_ratios`.
 fn paired_torch(
     py: &Path,
     shapes_path: &Path,
@@ -187,8 +187,10 @@ fn paired_torch(
         let ratios: Vec<f64> = peer.iter().zip(&ours).map(|(p, o)| p / o).collect();
         tracing::info!("{}: PyTorch / ours per round {ratios:.3?}", sh.name);
         let f = find(figs, &format!("nets/train_step/{}", sh.name))?;
-        let peer_value = super::timing::median(&peer) / super::time_unit(&f.unit).unwrap_or(1e-6);
-        f.set_paired_peer(label, peer_value, &ratios);
+        let unit = super::time_unit(&f.unit).unwrap_or(1e-6);
+        let (peer_value, ours_value) =
+            (super::timing::median(&peer) / unit, super::timing::median(&ours) / unit);
+        f.set_paired_peer(label, peer_value, ours_value, &ratios);
     }
     writeln!(to_peer, "quit").ok();
     drop(to_peer);
