@@ -172,6 +172,8 @@ fn wide_deal(lv: simd::Level) -> bool {
 /// moves only, the same bits either way.
 #[inline(always)]
 fn deal<const SW: usize>(wide: bool, prow: &[f32], s: &mut [f32], top: usize, ld: usize, ws: usize) {
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = wide;
     let mut rows: [&mut [f32]; SW] = std::array::from_fn(|_| <&mut [f32]>::default());
     let mut rest = &mut s[top..];
     for (e, row) in rows.iter_mut().enumerate() {
@@ -222,7 +224,7 @@ fn deal<const SW: usize>(wide: bool, prow: &[f32], s: &mut [f32], top: usize, ld
     }
 }
 
-/// The blocks of 16 groups of [`deal::<4>`]: `rows[e][X] = prow[4·X + e]` for `X` below the
+/// The blocks of 16 groups of [`deal`] with `SW == 4`: `rows[e][X] = prow[4·X + e]` for `X` below the
 /// largest multiple of 16 at most `ws = prow.len() / 4`, which it returns. 64 values (16 groups)
 /// per block: four loads, two rounds of four two-source permutes (pairs `e = 0, 1` and `2, 3` of
 /// eight groups, then the even and odd values of two such), four stores.
