@@ -8,9 +8,11 @@ call, warm-up, repeats of at least a minimum length, the median per call):
 - `depth W H`: one W x H frame (90 deg field, segmentation mask off);
 - `rgb W H`: one W x H colour frame (60 deg field, the UAV study's camera; segmentation mask off).
 
-Prints one JSON line per item: {"kind", "width", "height", "median_s", "repeats", "calls"}.
+Prints one JSON line per item: {"kind", "width", "height", "median_s", "repeats", "calls"}. With
+--serve (what perf uses: rounds paired with its own, see docs/PERFORMANCE.md) it serves the items
+by kind instead (`serve.py`).
 
-usage: pybullet_render.py stereo 640 360 [depth 84 84] [rgb 256 256 ...] [--quick]
+usage: pybullet_render.py stereo 640 360 [depth 84 84] [rgb 256 256 ...] [--quick] [--serve]
 """
 import json
 import sys
@@ -18,6 +20,7 @@ import time
 
 import numpy as np
 import pybullet as p
+from serve import serve
 
 
 def median(v):
@@ -68,6 +71,28 @@ def room():
             cyl(0.3, 0.8, [x, y, 0.4], colour)
 
 
+def make_work(kind, w, h):
+    """One item of `kind` at W x H as a function (its own camera, bound now)."""
+    if kind == "stereo":
+        proj = p.computeProjectionMatrixFOV(fov=84, aspect=w / h, nearVal=0.05, farVal=12)
+        views = [p.computeViewMatrix([0, dy, 0.25], [1, dy * 10, 0.25], [0, 0, 1]) for dy in (-0.043, 0.043)]
+
+        def work():
+            for view in views:
+                p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER)
+        return work
+    if kind in ("depth", "rgb"):
+        # depth: a 90-degree field; rgb: one colour image through 60 degrees (the UAV study's camera)
+        proj = p.computeProjectionMatrixFOV(fov=90 if kind == "depth" else 60, aspect=w / h, nearVal=0.05,
+                                            farVal=12)
+        view = p.computeViewMatrix([0, 0, 0.25], [1, 0.3, 0.25], [0, 0, 1])
+
+        def work():
+            p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK)
+        return work
+    raise SystemExit(f"unknown kind {kind!r}; expected stereo, depth or rgb")
+
+
 def main():
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     if len(args) < 3 or len(args) % 3:
@@ -76,33 +101,12 @@ def main():
     plan = (0.05, 5, 0.02) if quick else (0.3, 15, 0.1)
     p.connect(p.DIRECT)
     room()
-    for k in range(0, len(args), 3):
-        kind, w, h = args[k], int(args[k + 1]), int(args[k + 2])
-        if kind == "stereo":
-            proj = p.computeProjectionMatrixFOV(fov=84, aspect=w / h, nearVal=0.05, farVal=12)
-            views = [p.computeViewMatrix([0, dy, 0.25], [1, dy * 10, 0.25], [0, 0, 1]) for dy in (-0.043, 0.043)]
-
-            def work():
-                for view in views:
-                    p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER)
-        elif kind == "depth":
-            proj = p.computeProjectionMatrixFOV(fov=90, aspect=w / h, nearVal=0.05, farVal=12)
-            view = p.computeViewMatrix([0, 0, 0.25], [1, 0.3, 0.25], [0, 0, 1])
-
-            def work():
-                p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER,
-                                 flags=p.ER_NO_SEGMENTATION_MASK)
-        elif kind == "rgb":
-            # one colour image through a 60-degree field (the UAV study's camera)
-            proj = p.computeProjectionMatrixFOV(fov=60, aspect=w / h, nearVal=0.05, farVal=12)
-            view = p.computeViewMatrix([0, 0, 0.25], [1, 0.3, 0.25], [0, 0, 1])
-
-            def work():
-                p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER,
-                                 flags=p.ER_NO_SEGMENTATION_MASK)
-        else:
-            raise SystemExit(f"unknown kind {kind!r}; expected stereo, depth or rgb")
-        s, repeats, calls = timed(work, *plan)
+    items = [(args[k], int(args[k + 1]), int(args[k + 2])) for k in range(0, len(args), 3)]
+    if "--serve" in sys.argv[1:]:
+        serve({kind: make_work(kind, w, h) for kind, w, h in items}, plan[0])
+        return
+    for kind, w, h in items:
+        s, repeats, calls = timed(make_work(kind, w, h), *plan)
         print(json.dumps({"kind": kind, "width": w, "height": h, "median_s": s, "repeats": repeats,
                           "calls": calls}), flush=True)
 

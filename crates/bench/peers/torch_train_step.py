@@ -2,10 +2,8 @@
 network shapes that perf writes to a JSON file (the `nets` crate's LayerSpec format), on the CPU with
 one thread. Prints one JSON line per shape: {"name", "median_ms", "repeats", "calls"}.
 
-With --serve (what perf uses: rounds alternating with its own, see docs/PERFORMANCE.md) it builds
-every shape's network and warms it up, prints {"ready": true}, then answers each stdin line
-"NAME SECONDS" by running whole steps of that shape for at least SECONDS and printing
-{"name", "calls", "s_per_call"}; "quit" or the end of stdin ends it.
+With --serve (what perf uses: rounds paired with its own, see docs/PERFORMANCE.md) it builds every
+shape's network and serves its train steps by name (`serve.py`).
 
 usage: torch_train_step.py SHAPES.json [--quick] [--serve]
 """
@@ -15,6 +13,7 @@ import time
 
 import torch
 import torch.nn as nn
+from serve import serve
 
 torch.set_num_threads(1)
 torch.manual_seed(0)
@@ -91,35 +90,6 @@ def make_step(sh):
     return step
 
 
-def serve(shapes, warmup_s):
-    steps = {}
-    for sh in shapes:
-        step = make_step(sh)
-        t = time.perf_counter()
-        while time.perf_counter() - t < warmup_s:
-            step()
-        steps[sh["name"]] = step
-    print(json.dumps({"ready": True}), flush=True)
-    for line in sys.stdin:
-        parts = line.split()
-        if not parts or parts[0] == "quit":
-            break
-        if len(parts) != 2 or parts[0] not in steps:
-            print(json.dumps({"error": f"expected 'NAME SECONDS' with a known shape, got {line.strip()!r}"}),
-                  flush=True)
-            continue
-        step, seconds = steps[parts[0]], float(parts[1])
-        calls = 0
-        t = time.perf_counter()
-        while True:
-            step()
-            calls += 1
-            el = time.perf_counter() - t
-            if el >= seconds:
-                break
-        print(json.dumps({"name": parts[0], "calls": calls, "s_per_call": el / calls}), flush=True)
-
-
 def main():
     if len(sys.argv) < 2:
         raise SystemExit(__doc__)
@@ -127,7 +97,7 @@ def main():
     warmup_s, repeats, min_repeat_s = (0.05, 5, 0.02) if quick else (0.3, 15, 0.1)
     shapes = json.load(open(sys.argv[1]))
     if "--serve" in sys.argv[2:]:
-        serve(shapes, warmup_s)
+        serve({sh["name"]: make_step(sh) for sh in shapes}, warmup_s)
         return
     for sh in shapes:
         step = make_step(sh)

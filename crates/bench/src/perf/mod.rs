@@ -199,7 +199,7 @@ impl Figure {
         self.set_ratio(ratio);
     }
 
-    /// Attaches a peer measured in rounds alternating with ours (see `peers::paired_torch`):
+    /// Attaches a peer measured in rounds alternating with ours (see `peers::paired_rounds`):
     /// `peer_value` is the peer's median over the rounds and `paired_value` ours (both in the
     /// figure's unit), `ratio` the median of the rounds' own ratios (peer time over ours, each
     /// pair taken moments apart), listed in `paired_ratios`.

@@ -17,9 +17,12 @@
 //! `render/uav-camera-256x256@1t`: one 256 × 256 colour frame against the UAV's). TinyRenderer
 //! renders untextured, undistorted boxes and cylinders, ours the textured room through the study's
 //! lenses with pixel noise: the same image sizes and a scene of the same size, not the same pixels.
+//!
+//! PyTorch and TinyRenderer are timed in rounds paired with ours ([`paired_rounds`]: the peer
+//! scripts serve their works on request with `--serve`); OpenCV and SB3 side after side.
 
 use super::Figure;
-use super::work::{CalibWork, NetShape, NetStep, StereoWork};
+use super::work::{CalibWork, NetShape, NetStep, RenderWork, StereoWork, UavCamera};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -93,17 +96,17 @@ pub fn json_lines(py: &Path, script: &Path, args: &[String]) -> Result<Vec<serde
     Ok(v)
 }
 
-/// Rounds of the paired nets measurement and the seconds each side runs per round.
+/// Rounds of a paired measurement and the seconds each side runs per round.
 fn paired_plan(quick: bool) -> (usize, f64) {
     if quick { (3, 0.05) } else { (9, 0.3) }
 }
 
-/// Our train steps of `st` for at least `secs` seconds on the calling thread: seconds per call.
-fn time_ours(st: &mut NetStep, secs: f64) -> Result<f64> {
+/// Calls of `work` for at least `secs` seconds on the calling thread: seconds per call.
+fn time_ours(work: &mut (dyn FnMut() -> Result<()> + Send), secs: f64) -> Result<f64> {
     let t = Instant::now();
     let mut calls = 0u32;
     loop {
-        std::hint::black_box(st.step()?);
+        work()?;
         calls += 1;
         let el = t.elapsed().as_secs_f64();
         if el >= secs {
@@ -112,26 +115,35 @@ fn time_ours(st: &mut NetStep, secs: f64) -> Result<f64> {
     }
 }
 
-/// PyTorch's train steps on the nets shapes, measured in rounds paired with ours, so that a slow
-/// spell of a shared machine falls on both sides of a ratio rather than on one figure: the peer
-/// script serves steps on request (`torch_train_step.py --serve`, one thread); per shape, after a
-/// warm-up of ours, each of [`paired_plan`]'s rounds times ours and PyTorch's for about the same
-/// seconds each, back to back (the order swapped every other round). The figure keeps its own
-/// value (the main measurement); `peer_value` is PyTorch's median per-call time over the rounds,
-/// `paired_value` ours, and `ratio` the median of the rounds' ratios, listed in `paired_ratios`.
-fn paired_torch(
+/// One figure of a paired measurement: the peer's name for the work, the figure, and our side
+/// of it (one item per call).
+struct Paired<'a> {
+    key: String,
+    figure: String,
+    ours: Box<dyn FnMut() -> Result<()> + Send + 'a>,
+}
+
+/// A peer measured in rounds paired with ours, so that a slow spell of a shared machine falls on
+/// both sides of a ratio rather than on one figure: the peer script serves its works on request
+/// (`script args… --serve`, see `crates/bench/peers/serve.py`, one thread); per item, after a
+/// warm-up of ours, each of [`paired_plan`]'s rounds times ours and the peer's for about the same
+/// seconds each, back to back (the order swapped every other round), ours on a one-thread pool.
+/// The figure keeps its own value (the main measurement); `peer_value` is the peer's median over
+/// the rounds, `paired_value` ours, and `ratio` the median of the rounds' ratios (peer time over
+/// ours), listed in `paired_ratios`.
+fn paired_rounds(
     py: &Path,
-    shapes_path: &Path,
-    shapes: &[NetShape],
+    script: &Path,
+    args: &[String],
     quick: bool,
     label: &str,
+    items: Vec<Paired<'_>>,
     figs: &mut [Figure],
 ) -> Result<()> {
     use std::io::{BufRead, BufReader, Write};
-    let script = peers_dir().join("torch_train_step.py");
-    tracing::info!("peer: {} {} --serve", script.display(), shapes_path.display());
+    tracing::info!("peer: {} {} --serve", script.display(), args.join(" "));
     let mut cmd = Command::new(py);
-    cmd.arg(&script).arg(shapes_path).arg("--serve");
+    cmd.arg(script).args(args).arg("--serve");
     if quick {
         cmd.arg("--quick");
     }
@@ -163,33 +175,32 @@ fn paired_torch(
             }
         }
     };
-    read("its networks to be ready")?;
+    read("its works to be ready")?;
     let (rounds, secs) = paired_plan(quick);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().context("building a rayon pool")?;
-    for sh in shapes {
-        let mut st = NetStep::new(sh)?;
-        pool.install(|| time_ours(&mut st, secs))?;
+    for mut item in items {
+        let work = &mut *item.ours;
+        pool.install(|| time_ours(work, secs))?;
         let (mut ours, mut peer) = (Vec::with_capacity(rounds), Vec::with_capacity(rounds));
         for r in 0..rounds {
             let mut theirs = || -> Result<f64> {
-                writeln!(to_peer, "{} {secs}", sh.name)?;
+                writeln!(to_peer, "{} {secs}", item.key)?;
                 to_peer.flush()?;
-                num(&read(&format!("a {} round", sh.name))?, "s_per_call", "torch peer")
+                num(&read(&format!("a round of {}", item.key))?, "s_per_call", "peer")
             };
             if r % 2 == 0 {
-                ours.push(pool.install(|| time_ours(&mut st, secs))?);
+                ours.push(pool.install(|| time_ours(work, secs))?);
                 peer.push(theirs()?);
             } else {
                 peer.push(theirs()?);
-                ours.push(pool.install(|| time_ours(&mut st, secs))?);
+                ours.push(pool.install(|| time_ours(work, secs))?);
             }
         }
         let ratios: Vec<f64> = peer.iter().zip(&ours).map(|(p, o)| p / o).collect();
-        tracing::info!("{}: PyTorch / ours per round {ratios:.3?}", sh.name);
-        let f = find(figs, &format!("nets/train_step/{}", sh.name))?;
-        let unit = super::time_unit(&f.unit).unwrap_or(1e-6);
+        tracing::info!("{}: peer / ours per round {ratios:.3?}", item.figure);
+        let f = find(figs, &item.figure)?;
         let (peer_value, ours_value) =
-            (super::timing::median(&peer) / unit, super::timing::median(&ours) / unit);
+            (f.in_unit(super::timing::median(&peer)), f.in_unit(super::timing::median(&ours)));
         f.set_paired_peer(label, peer_value, ours_value, &ratios);
     }
     writeln!(to_peer, "quit").ok();
@@ -349,7 +360,21 @@ pub fn run_all(quick: bool, dir: &Path, work: &PeerWork<'_>, figs: &mut Vec<Figu
         let shapes_path = dir.join("nets_shapes.json");
         rl_core::checkpoint::write_atomic(&shapes_path, serde_json::to_string_pretty(&shapes)?.as_bytes())?;
         let torch = format!("pytorch-{}", v("torch"));
-        paired_torch(&py, &shapes_path, shapes, quick, &torch, figs)?;
+        let mut items = Vec::new();
+        for sh in shapes {
+            let mut st = NetStep::new(sh)?;
+            let ours = Box::new(move || -> Result<()> {
+                std::hint::black_box(st.step()?);
+                Ok(())
+            });
+            items.push(Paired {
+                key: sh.name.to_string(),
+                figure: format!("nets/train_step/{}", sh.name),
+                ours,
+            });
+        }
+        let args = [shapes_path.display().to_string()];
+        paired_rounds(&py, &peers_dir().join("torch_train_step.py"), &args, quick, &torch, items, figs)?;
     }
 
     // OpenCV on the same pairs
@@ -384,25 +409,52 @@ pub fn run_all(quick: bool, dir: &Path, work: &PeerWork<'_>, figs: &mut Vec<Figu
     if render {
         match pybullet_version(&py) {
             Ok(pv) => {
-                let mut args: Vec<String> =
-                    ["stereo", "640", "360", "depth", "84", "84", "rgb", "256", "256"]
-                        .iter()
-                        .map(|s| s.to_string())
-                        .collect();
-                args.extend(q.iter().cloned());
+                // our side of the three one-thread figures, the same work as theirs
+                let rw = RenderWork::new()?;
+                let uav = UavCamera::new()?;
+                let side = uav.side().to_string();
+                let mut stereo = rw.stereo(640, 360, false);
+                let mut depth = rw.depth84();
+                let items = vec![
+                    Paired {
+                        key: "stereo".into(),
+                        figure: "render/miro-stereo-640x360@1t".into(),
+                        ours: Box::new(move || {
+                            std::hint::black_box(stereo.render());
+                            Ok(())
+                        }),
+                    },
+                    Paired {
+                        key: "depth".into(),
+                        figure: "render/depth-84x84@1t".into(),
+                        ours: Box::new(move || {
+                            std::hint::black_box(depth.one());
+                            Ok(())
+                        }),
+                    },
+                    Paired {
+                        key: "rgb".into(),
+                        figure: format!("render/uav-camera-{side}x{side}@1t"),
+                        ours: Box::new(|| {
+                            std::hint::black_box(uav.capture()?);
+                            Ok(())
+                        }),
+                    },
+                ];
+                let args: Vec<String> = ["stereo", "640", "360", "depth", "84", "84", "rgb", &side, &side]
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect();
                 let name = format!("pybullet-tinyrenderer-{pv}");
-                for line in json_lines(&py, &peers_dir().join("pybullet_render.py"), &args)? {
-                    let kind = line.get("kind").and_then(|x| x.as_str()).unwrap_or("?");
-                    let s = num(&line, "median_s", "pybullet peer")?;
-                    let fig = match kind {
-                        "stereo" => "render/miro-stereo-640x360@1t",
-                        "depth" => "render/depth-84x84@1t",
-                        "rgb" => "render/uav-camera-256x256@1t",
-                        other => bail!("pybullet peer: unknown kind {other}"),
-                    };
-                    // pairs/s and frames/s: one item per call
-                    find(figs, fig)?.set_peer(&name, 1.0 / s);
-                }
+                paired_rounds(
+                    &py,
+                    &peers_dir().join("pybullet_render.py"),
+                    &args,
+                    quick,
+                    &name,
+                    items,
+                    figs,
+                )?;
             }
             Err(e) => tracing::warn!("no TinyRenderer comparison: {e:#}"),
         }
