@@ -123,6 +123,18 @@ struct Paired<'a> {
     ours: Box<dyn FnMut() -> Result<()> + Send + 'a>,
 }
 
+impl<'a> Paired<'a> {
+    /// The peer's item `key` for figure `figure`, our side a call of `work` (its result kept from
+    /// the optimiser).
+    fn new<T>(key: &str, figure: impl Into<String>, mut work: impl FnMut() -> Result<T> + Send + 'a) -> Self {
+        let ours = Box::new(move || {
+            std::hint::black_box(work()?);
+            Ok(())
+        });
+        Paired { key: key.to_string(), figure: figure.into(), ours }
+    }
+}
+
 /// A peer measured in rounds paired with ours, so that a slow spell of a shared machine falls on
 /// both sides of a ratio rather than on one figure: the peer script serves its works on request
 /// (`script args… --serve`, see `crates/bench/peers/serve.py`, one thread); per item, after a
@@ -363,15 +375,7 @@ pub fn run_all(quick: bool, dir: &Path, work: &PeerWork<'_>, figs: &mut Vec<Figu
         let mut items = Vec::new();
         for sh in shapes {
             let mut st = NetStep::new(sh)?;
-            let ours = Box::new(move || -> Result<()> {
-                std::hint::black_box(st.step()?);
-                Ok(())
-            });
-            items.push(Paired {
-                key: sh.name.to_string(),
-                figure: format!("nets/train_step/{}", sh.name),
-                ours,
-            });
+            items.push(Paired::new(sh.name, format!("nets/train_step/{}", sh.name), move || st.step()));
         }
         let args = [shapes_path.display().to_string()];
         paired_rounds(&py, &peers_dir().join("torch_train_step.py"), &args, quick, &torch, items, figs)?;
@@ -416,30 +420,9 @@ pub fn run_all(quick: bool, dir: &Path, work: &PeerWork<'_>, figs: &mut Vec<Figu
                 let mut stereo = rw.stereo(640, 360, false);
                 let mut depth = rw.depth84();
                 let items = vec![
-                    Paired {
-                        key: "stereo".into(),
-                        figure: "render/miro-stereo-640x360@1t".into(),
-                        ours: Box::new(move || {
-                            std::hint::black_box(stereo.render());
-                            Ok(())
-                        }),
-                    },
-                    Paired {
-                        key: "depth".into(),
-                        figure: "render/depth-84x84@1t".into(),
-                        ours: Box::new(move || {
-                            std::hint::black_box(depth.one());
-                            Ok(())
-                        }),
-                    },
-                    Paired {
-                        key: "rgb".into(),
-                        figure: format!("render/uav-camera-{side}x{side}@1t"),
-                        ours: Box::new(|| {
-                            std::hint::black_box(uav.capture()?);
-                            Ok(())
-                        }),
-                    },
+                    Paired::new("stereo", "render/miro-stereo-640x360@1t", move || Ok(stereo.render())),
+                    Paired::new("depth", "render/depth-84x84@1t", move || Ok(depth.one())),
+                    Paired::new("rgb", format!("render/uav-camera-{side}x{side}@1t"), || uav.capture()),
                 ];
                 let args: Vec<String> = ["stereo", "640", "360", "depth", "84", "84", "rgb", &side, &side]
                     .iter()
