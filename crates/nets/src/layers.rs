@@ -654,35 +654,16 @@ fn gather<const KW: usize>(g: Windows, kw: usize, src: &[f32], pixels: &mut [f32
     let kw = if KW == 0 { kw } else { KW };
     let kk = g.cin * g.kh * kw;
     let plane = g.hp * g.wp;
-    if KW == 4 && g.kh == 4 {
-        // 4 × 4 windows (the simnav and UAV second layers): a channel's 16 values from one
-        // bounds-checked span of four input rows
-        let wp = g.wp;
-        for oy in 0..g.oh {
-            for ox in 0..g.ow {
-                let px = &mut pixels[(oy * g.ow + ox) * kk..(oy * g.ow + ox + 1) * kk];
-                for (c, d) in px.chunks_exact_mut(16).enumerate() {
-                    let top = c * plane + oy * g.sh * wp + ox * g.sw;
-                    let rows = &src[top..top + 3 * wp + 4];
-                    for (i, d) in d.chunks_exact_mut(4).enumerate() {
-                        copy_run(d, &rows[i * wp..i * wp + 4]);
-                    }
-                }
-            }
-        }
-        return;
-    }
+    // a channel's `kh·kw` values from one bounds-checked span of its `kh` input rows
+    let span = (g.kh - 1) * g.wp + kw;
     for oy in 0..g.oh {
         for ox in 0..g.ow {
             let px = &mut pixels[(oy * g.ow + ox) * kk..(oy * g.ow + ox + 1) * kk];
-            let mut runs = px.chunks_exact_mut(kw);
-            for c in 0..g.cin {
+            for (c, d) in px.chunks_exact_mut(g.kh * kw).enumerate() {
                 let top = c * plane + oy * g.sh * g.wp + ox * g.sw;
-                for i in 0..g.kh {
-                    let s = top + i * g.wp;
-                    if let Some(d) = runs.next() {
-                        copy_run(d, &src[s..s + kw]);
-                    }
+                let rows = &src[top..top + span];
+                for (i, d) in d.chunks_exact_mut(kw).enumerate() {
+                    copy_run(d, &rows[i * g.wp..i * g.wp + kw]);
                 }
             }
         }
@@ -697,35 +678,17 @@ fn scatter_add<const KW: usize>(g: Windows, kw: usize, pixels: &[f32], dst: &mut
     let kw = if KW == 0 { kw } else { KW };
     let kk = g.cin * g.kh * kw;
     let plane = g.hp * g.wp;
-    if KW == 4 && g.kh == 4 {
-        // as in `gather`: a channel's 16 values into one bounds-checked span of four rows, in
-        // the same order (pixel, channel, kernel row)
-        let wp = g.wp;
-        for oy in 0..g.oh {
-            for ox in 0..g.ow {
-                let px = &pixels[(oy * g.ow + ox) * kk..(oy * g.ow + ox + 1) * kk];
-                for (c, r) in px.chunks_exact(16).enumerate() {
-                    let top = c * plane + oy * g.sh * wp + ox * g.sw;
-                    let rows = &mut dst[top..top + 3 * wp + 4];
-                    for (i, r) in r.chunks_exact(4).enumerate() {
-                        add_run(&mut rows[i * wp..i * wp + 4], r);
-                    }
-                }
-            }
-        }
-        return;
-    }
+    // as in `gather`: a channel's values into one bounds-checked span of its rows, in the order
+    // pixel, channel, kernel row
+    let span = (g.kh - 1) * g.wp + kw;
     for oy in 0..g.oh {
         for ox in 0..g.ow {
             let px = &pixels[(oy * g.ow + ox) * kk..(oy * g.ow + ox + 1) * kk];
-            let mut runs = px.chunks_exact(kw);
-            for c in 0..g.cin {
+            for (c, r) in px.chunks_exact(g.kh * kw).enumerate() {
                 let top = c * plane + oy * g.sh * g.wp + ox * g.sw;
-                for i in 0..g.kh {
-                    let s = top + i * g.wp;
-                    if let Some(r) = runs.next() {
-                        add_run(&mut dst[s..s + kw], r);
-                    }
+                let rows = &mut dst[top..top + span];
+                for (i, r) in r.chunks_exact(kw).enumerate() {
+                    add_run(&mut rows[i * g.wp..i * g.wp + kw], r);
                 }
             }
         }
