@@ -143,25 +143,23 @@ impl Frames {
         }
         (first, stored)
     }
-    /// The transition whose newest frame is frame `t` of the stack ending at `g`.
-    fn source(&self, g: u64, t: usize) -> u64 {
+    /// The transitions whose newest frames make up the stack ending at `g`, oldest first (`k` of
+    /// them, the padding repeating the first).
+    fn sources(&self, g: u64) -> impl Iterator<Item = u64> {
         let (first, stored) = self.stack_start(g);
         let pad = self.k - stored;
-        if t < pad { first } else { first + (t - pad) as u64 }
+        (0..self.k).map(move |t| if t < pad { first } else { first + (t - pad) as u64 })
     }
     /// Append the observation of transition `g` (`skip == 1`: without its oldest frame).
     fn stack_into(&self, g: u64, skip: usize, out: &mut Vec<f32>) {
-        let (first, stored) = self.stack_start(g);
-        let pad = self.k - stored;
-        for t in skip..self.k {
-            out.extend_from_slice(self.frame(if t < pad { first } else { first + (t - pad) as u64 }));
+        for src in self.sources(g).skip(skip) {
+            out.extend_from_slice(self.frame(src));
         }
     }
     fn push(&mut self, obs: &[f32], next_obs: &[f32], flag: u8) -> Result<(), String> {
         let (k, d, g) = (self.k, self.d, self.pushed);
         let newest = &obs[(k - 1) * d..];
-        for t in 0..k - 1 {
-            let src = self.source(g, t);
+        for (t, src) in self.sources(g).enumerate().take(k - 1) {
             let want = if src == g { newest } else { self.frame(src) };
             if !same_bits(&obs[t * d..(t + 1) * d], want) {
                 return Err(format!(
